@@ -139,13 +139,15 @@ class ODACLearner(SAC):
         self.odac = odac
         self.logit_prior = math.log(odac.prior_continue / (1.0 - odac.prior_continue))
         if odac.dynamics == "learned":
-            self.model: LaplaceGoalModel | None = LaplaceGoalModel(
-                observation_dim, self.action_dim, goal_dim, odac.model_hidden_sizes, odac.log_scale_bound,
-                generator=generator, device=device)
+            self.model: LaplaceGoalModel | None = self.build_model(observation_dim, goal_dim, generator)
             self.model_optimizer: torch.optim.Adam | None = adam(self.model.parameters(), odac.model_lr)
         else:
             self.model, self.model_optimizer = None, None
         self.reward_normaliser = torch.ones((), device=self.device)  # C_i of App. B.4.3
+
+    def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> LaplaceGoalModel:
+        return LaplaceGoalModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
+                                self.odac.log_scale_bound, generator=generator, device=self.device)
 
     def goal_log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
                       goal: torch.Tensor) -> torch.Tensor:
@@ -199,17 +201,25 @@ class ODACLearner(SAC):
         next_q = self.critic_target(next_state, goal, next_action).min(dim=0).values
         return self.derived_reward(log_prob_goal, next_q)[1]
 
+    def model_loss(self, batch: TensorBatch) -> torch.Tensor:
+        """Eq. 2.21 on the real transition: −log p_ψ of the next achieved goal (independent of the relabelled goal)."""
+        return -self.model.log_prob(batch.observation, batch.action, batch.achieved_goal,
+                                    batch.next_achieved_goal).mean()
+
+    def critic_batch(self, batch: TensorBatch) -> TensorBatch:
+        """The batch SAC's step trains on: the real one (Dyna mixes in model transitions)."""
+        return batch
+
     def update(self, batch: TensorBatch) -> dict[str, float]:
         if self.model is None:
             return super().update(batch)
-        # Eq. 2.21 on the real transition: the next achieved goal does not depend on the relabelled goal. Checked
-        # before any step, so a non-finite loss leaves the learner unchanged; SAC's step does not touch the model.
-        model_loss = -self.model.log_prob(batch.observation, batch.action, batch.achieved_goal,
-                                          batch.next_achieved_goal).mean()
+        # Checked before any step, so a non-finite loss leaves the learner unchanged; SAC's step does not touch
+        # the model, and the model steps on the real batch only.
+        model_loss = self.model_loss(batch)
         value = float(model_loss.detach())
         if not math.isfinite(value):
-            raise FloatingPointError(f"ODAC model_loss is {value}; the learner's state is unchanged by it")
-        diagnostics = super().update(batch)
+            raise FloatingPointError(f"{type(self).__name__} model_loss is {value}; the learner's state is unchanged by it")
+        diagnostics = super().update(self.critic_batch(batch))
         self.model_optimizer.zero_grad(set_to_none=True)
         model_loss.backward()
         self.model_optimizer.step()

@@ -20,6 +20,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "sac-oracle": "goalbench.baselines.sac_oracle:SACOracle",
     "uvd": "goalbench.baselines.uvd:UVD",
     "discern": "goalbench.baselines.discern:DISCERN",
+    "dyna": "goalbench.baselines.dyna:Dyna",
 }
 
 # task id -> protocol class import path; each class takes the task id (full or smoke variant).

@@ -120,6 +120,22 @@ def _check_device(device: str) -> None:
         raise UsageError(f"--device {device!r}: valid devices are cpu, cuda, cuda:N")
 
 
+def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
+    """Record every (spec, variant) membership, then return each distinct run once: results that plan the
+    same run (Fig 2.4's and Table 2.1's ODAC) share it instead of training it twice. Creating the store
+    first also stops on an incompatible one before any work starts."""
+    store = Store(store_root)
+    try:
+        distinct: dict[str, RunUnit] = {}
+        for unit in units:
+            store.ensure_run(run_id=unit.run_id, spec_id=unit.spec_id, variant=unit.variant, method=unit.method,
+                             task=unit.task, seed=unit.seed, scale=unit.scale, config=unit.config, budget=unit.budget)
+            distinct.setdefault(unit.run_id, unit)
+    finally:
+        store.close()
+    return list(distinct.values())
+
+
 def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     selected, not_implemented = resolve_target(args.target, specs)
     _check_device(args.device)
@@ -134,7 +150,7 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     for spec in selected:
         units += plan_runs(spec, args.scale, args.seeds or spec.default_seeds(args.scale), extra_methods=tuple(args.method),
                            device=args.device, record=not args.no_recordings)
-    Store(args.out).close()  # creates the store, or stops on an incompatible one before any work starts
+    units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
     with progress_display(len(units)) as progress:
         bar = progress.add_task(f"{args.target} ({args.scale})", total=len(units))

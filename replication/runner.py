@@ -54,7 +54,9 @@ class RunUnit:
 
     def __post_init__(self) -> None:
         # Recording or not does not change the numbers, so it is not part of the identity; the device does.
-        identity = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("run_id", "record")}
+        # Nor do the spec and variant that plan it: results that plan the same run share it.
+        identity = {f.name: getattr(self, f.name) for f in fields(self)
+                    if f.name not in ("run_id", "record", "spec_id", "variant")}
         digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
         object.__setattr__(self, "run_id", digest[:16])
 

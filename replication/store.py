@@ -3,8 +3,10 @@
 SQLite in WAL mode with a busy timeout is safe for several ``replicate`` processes on one folder; every
 write is a transaction, so a killed process leaves either the old or the new state, never half of one.
 A run's row is created once and never replaced: its id is a hash of everything that defines it
-(spec, method, task, seed, scale, full config), so a different config is a different run, and a
-finished run is never overwritten. While a process works on a run it holds an exclusive ``flock`` on
+(method, task, seed, scale, full config, budget), so a different config is a different run, and a
+finished run is never overwritten. Results share runs: the thesis draws Fig 2.4, Table 2.1 and Figs B.1,
+B.3 and B.4 from the same ODAC runs, so a run belongs to every (spec, variant) that plans it
+(``members``) and is trained once. While a process works on a run it holds an exclusive ``flock`` on
 the run's lock file; the kernel releases it when the process dies, so a crashed run is simply picked up
 again by the next ``replicate`` and resumes from its last checkpoint.
 """
@@ -26,15 +28,13 @@ from typing import Any
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 DATABASE_NAME = "results.sqlite"
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
     run_id TEXT PRIMARY KEY,
-    spec_id TEXT NOT NULL,
-    variant TEXT NOT NULL,
     method TEXT NOT NULL,
     task TEXT NOT NULL,
     seed INTEGER NOT NULL,
@@ -53,6 +53,12 @@ CREATE TABLE IF NOT EXISTS runs (
     wall_time_s REAL NOT NULL DEFAULT 0,
     progress INTEGER NOT NULL DEFAULT 0,
     error TEXT
+);
+CREATE TABLE IF NOT EXISTS members (
+    spec_id TEXT NOT NULL,
+    variant TEXT NOT NULL,
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    PRIMARY KEY (spec_id, variant, run_id)
 );
 CREATE TABLE IF NOT EXISTS curves (
     run_id TEXT NOT NULL REFERENCES runs(run_id),
@@ -77,6 +83,8 @@ class StoreError(RuntimeError):
 
 @dataclass(frozen=True)
 class RunRecord:
+    """A stored run as one (spec, variant) sees it; a shared run has one record per member."""
+
     run_id: str
     spec_id: str
     variant: str
@@ -165,40 +173,49 @@ class Store:
 
     def ensure_run(self, *, run_id: str, spec_id: str, variant: str, method: str, task: str, seed: int,
                    scale: str, config: dict[str, Any], budget: int) -> RunRecord:
-        """Create the run's row if it does not exist yet; an existing row is returned untouched."""
+        """Create the run's row if it does not exist yet and make it a member of (spec, variant); an
+        existing row is returned untouched."""
         with self.transaction() as connection:
             connection.execute(
-                "INSERT OR IGNORE INTO runs (run_id, spec_id, variant, method, task, seed, scale, config, budget,"
-                " status, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
-                (run_id, spec_id, variant, method, task, seed, scale, json.dumps(config, sort_keys=True), budget,
-                 time.time()),
+                "INSERT OR IGNORE INTO runs (run_id, method, task, seed, scale, config, budget, status, created_at)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, 'pending', ?)",
+                (run_id, method, task, seed, scale, json.dumps(config, sort_keys=True), budget, time.time()),
             )
-        return self.run(run_id)
+            connection.execute("INSERT OR IGNORE INTO members VALUES (?, ?, ?)", (spec_id, variant, run_id))
+        return self.run(run_id, spec_id=spec_id, variant=variant)
 
-    def run(self, run_id: str) -> RunRecord:
+    def run(self, run_id: str, *, spec_id: str | None = None, variant: str | None = None) -> RunRecord:
+        """The run as member (spec_id, variant); without them, as its first member."""
         row = self._connection.execute(
-            "SELECT run_id, spec_id, variant, method, task, seed, scale, config, budget, status, progress,"
+            "SELECT run_id, method, task, seed, scale, config, budget, status, progress,"
             " wall_time_s, versions, git_commit, host, protocol, protocol_hash, error FROM runs WHERE run_id = ?",
             (run_id,),
         ).fetchone()
         if row is None:
             raise StoreError(f"no run {run_id} in {self.root}")
+        if spec_id is None or variant is None:
+            member = self._connection.execute(
+                "SELECT spec_id, variant FROM members WHERE run_id = ? ORDER BY spec_id, variant LIMIT 1", (run_id,)
+            ).fetchone()
+            spec_id, variant = member if member else ("", "")
         return RunRecord(
-            run_id=row[0], spec_id=row[1], variant=row[2], method=row[3], task=row[4], seed=row[5], scale=row[6],
-            config=json.loads(row[7]), budget=row[8], status=row[9], progress=row[10], wall_time_s=row[11],
-            versions=json.loads(row[12]) if row[12] else {}, git_commit=row[13], host=row[14], protocol=row[15],
-            protocol_hash=row[16], error=row[17],
+            run_id=row[0], spec_id=spec_id, variant=variant, method=row[1], task=row[2], seed=row[3], scale=row[4],
+            config=json.loads(row[5]), budget=row[6], status=row[7], progress=row[8], wall_time_s=row[9],
+            versions=json.loads(row[10]) if row[10] else {}, git_commit=row[11], host=row[12], protocol=row[13],
+            protocol_hash=row[14], error=row[15],
         )
 
     def runs(self, spec_id: str | None = None) -> list[RunRecord]:
-        query, arguments = "SELECT run_id FROM runs", ()
+        """One record per (spec, variant, run) membership, of one spec or of all."""
+        query = "SELECT m.spec_id, m.variant, m.run_id FROM members m JOIN runs r USING (run_id)"
+        arguments: tuple[str, ...] = ()
         if spec_id is not None:
-            query, arguments = query + " WHERE spec_id = ?", (spec_id,)
-        ids = [row[0] for row in self._connection.execute(query + " ORDER BY spec_id, variant, task, seed", arguments)]
-        return [self.run(run_id) for run_id in ids]
+            query, arguments = query + " WHERE m.spec_id = ?", (spec_id,)
+        rows = self._connection.execute(query + " ORDER BY m.spec_id, m.variant, r.task, r.seed", arguments).fetchall()
+        return [self.run(run_id, spec_id=spec, variant=variant) for spec, variant, run_id in rows]
 
     def spec_ids(self) -> list[str]:
-        return [row[0] for row in self._connection.execute("SELECT DISTINCT spec_id FROM runs ORDER BY spec_id")]
+        return [row[0] for row in self._connection.execute("SELECT DISTINCT spec_id FROM members ORDER BY spec_id")]
 
     def mark_started(self, run_id: str, *, versions: dict[str, str], git_commit: str | None, host: str,
                      protocol: str, protocol_hash: str) -> None:

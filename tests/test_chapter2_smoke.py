@@ -12,7 +12,7 @@ from goalbench.benchmark.registry import load_method, protocol_for
 
 TASKS = ["Box2D", "AntFullState", "SawyerPush", "FetchPush", "FetchPushFixedGoal", "SawyerWindow", "SawyerFaucet"]
 METHODS = {"odac": {"model_hidden_sizes": [16, 16]}, "her": {"success_threshold": 0.1}, "sac-oracle": {},
-           "uvd": {}, "discern": {"num_decoys": 4}}
+           "uvd": {}, "discern": {"num_decoys": 4}, "dyna": {"model_hidden_sizes": [16, 16]}}
 
 
 @pytest.mark.parametrize("method", sorted(METHODS))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sqlite3
@@ -37,6 +38,19 @@ def grid_unit(budget: int = 30, eval_every: int = 5, checkpoint_every: int = 5) 
     return RunUnit(spec_id="test", variant="odac", method="goalbench.baselines.tabular_odac:TabularODAC",
                    task="goalbench/Box2DGrid-smoke-v1", seed=3, scale="smoke", config={}, budget=budget,
                    eval_every=eval_every, checkpoint_every=checkpoint_every, record=False)
+
+
+def test_the_same_run_planned_by_two_results_has_one_id_and_is_registered_for_both(tmp_path):
+    figure, table = grid_unit(), dataclasses.replace(grid_unit(), spec_id="other", variant="ablation-odac")
+    assert figure.run_id == table.run_id
+    assert dataclasses.replace(grid_unit(), seed=4).run_id != figure.run_id
+    distinct = cli.register_runs(str(tmp_path / "out"), [figure, table])
+    assert distinct == [figure]
+    store = Store(tmp_path / "out", create=False)
+    try:
+        assert {(run.spec_id, run.variant) for run in store.runs()} == {("test", "odac"), ("other", "ablation-odac")}
+    finally:
+        store.close()
 
 
 # -- listing and help ---------------------------------------------------------------------------------

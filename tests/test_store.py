@@ -25,6 +25,19 @@ def test_run_row_is_created_once_and_never_replaced(tmp_path):
     assert again.versions == {"numpy": "2"} and again.git_commit == "abc"
 
 
+def test_a_run_shared_by_two_results_is_one_row_seen_by_each_under_its_own_variant(tmp_path):
+    store = Store(tmp_path / "out")
+    store.ensure_run(run_id="r1", **RUN)
+    store.ensure_run(run_id="r1", **{**RUN, "spec_id": "table-y", "variant": "odac"})
+    store.record("r1", 0, {"eval/x": 2.0}, {}, progress=0, wall_time_s=0)
+    assert store.spec_ids() == ["fig-x", "table-y"]
+    (in_figure,), (in_table,) = store.runs("fig-x"), store.runs("table-y")
+    assert (in_figure.spec_id, in_figure.variant) == ("fig-x", "a")
+    assert (in_table.spec_id, in_table.variant) == ("table-y", "odac")
+    assert in_figure.run_id == in_table.run_id == "r1"
+    assert len(store.runs()) == 2 and store.curve("r1", "eval/x")[1].tolist() == [2.0]
+
+
 def test_curves_and_artifacts_round_trip_and_discard_after(tmp_path):
     store = Store(tmp_path / "out")
     store.ensure_run(run_id="r1", **RUN)
