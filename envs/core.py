@@ -31,6 +31,9 @@ class GoalTask(gym.Env):
     max_episode_steps: int
     #: Steps taken in the current episode (reset sets it to 0).
     _steps: int
+    #: True where ``info["benchmark_reward"]`` carries the source benchmark's own reward for the task's fixed
+    #: goal (Meta-World), which the thesis's SAC oracle trains on; it is not a function of the goals.
+    provides_benchmark_reward: bool = False
 
     @abstractmethod
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:

@@ -147,6 +147,7 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}  # Meta-World: 5 frames of 2.5 ms per step
     scene: ArticulatedScene
+    provides_benchmark_reward = True
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
                  height: int = 480) -> None:

@@ -166,14 +166,15 @@ class OffPolicyGoalMethod(Method):
         observation, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
         keys = ("observation", "achieved_goal", "desired_goal")
         rows = {key: [observation[key]] for key in keys}
-        actions, total = [], 0.0
+        actions, infos, total = [], [], 0.0
         for _ in range(self.horizon):
             if self.env_steps < self.config.warmup_steps:
                 action = self.env.action_space.sample()
             else:
                 action = self._exploration_action(observation, actions[-1] if actions else None)
-            observation, reward, terminated, truncated, _ = self.env.step(action)
+            observation, reward, terminated, truncated, info = self.env.step(action)
             total += float(reward)
+            infos.append(info)
             for key in keys:
                 rows[key].append(observation[key])
             actions.append(action)
@@ -181,8 +182,12 @@ class OffPolicyGoalMethod(Method):
             self._learn()
             if terminated or truncated:
                 break
-        self.buffer.add_episode({key: np.asarray(value) for key, value in rows.items()}, np.asarray(actions))
+        self.add_episode({key: np.asarray(value) for key, value in rows.items()}, np.asarray(actions), infos)
         return total
+
+    def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Store a finished episode; methods whose reward comes from the step infos store it from them."""
+        self.buffer.add_episode(rows, actions)
 
     def _exploration_action(self, observation: dict[str, np.ndarray], previous: np.ndarray | None) -> np.ndarray:
         """SAC samples its stochastic policy; TD3/DDPG add Gaussian noise to μ; optionally repeated or random

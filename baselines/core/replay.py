@@ -329,7 +329,7 @@ class EpisodeReplayBuffer:
             goal[rows] = self._checked_goals(goal_sampler(len(rows), rng), len(rows), "goal_sampler")
 
         next_achieved_goal = self._achieved_goal_rows.take(state + 1, axis=0)
-        reward = np.asarray(self.task.compute_reward(next_achieved_goal, goal, {}), dtype=np.float32)
+        reward = self._rewards_of(transition, next_achieved_goal, goal)
         terminal = np.asarray(self.task.compute_terminated(next_achieved_goal, goal, {}), dtype=np.float32)
         if reward.shape != (batch_size,) or terminal.shape != (batch_size,):
             raise ValueError(f"the task's compute_reward/compute_terminated must return one value per row, shape "
@@ -345,6 +345,10 @@ class EpisodeReplayBuffer:
             terminal=terminal,
             strategy=strategy.astype(np.int64),
         )
+
+    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Rewards of the sampled rows (flat transition indices), recomputed for their possibly relabelled goals."""
+        return np.asarray(self.task.compute_reward(next_achieved_goal, goal, {}), dtype=np.float32)
 
     def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Next achieved goals of ``n`` uniformly drawn stored transitions, (n, goal_dim) float32."""
@@ -403,3 +407,55 @@ class EpisodeReplayBuffer:
     def _layout(self) -> dict[str, int]:
         return {"num_slots": self.num_slots, "max_episode_steps": self.max_episode_steps,
                 "observation_dim": self.observation_dim, "goal_dim": self.goal_dim, "action_dim": self.action_dim}
+
+
+class StoredRewardReplayBuffer(EpisodeReplayBuffer):
+    """Episodes together with the reward each transition received, for a reward that is not a function of the
+    achieved and desired goals (Meta-World's benchmark reward, which the thesis's SAC oracle uses on Sawyer
+    Window and Faucet). Relabelling would pair those rewards with goals they were not computed for, so every
+    relabelling fraction must be 0."""
+
+    def __init__(self, task: RelabelTask, *, relabel: RelabelConfig, **sizes: Any) -> None:
+        if not isinstance(relabel, RelabelConfig):
+            raise TypeError(f"relabel must be a RelabelConfig, got {type(relabel).__name__}")
+        relabelled = {name: value for name, value in relabel.fractions().items() if value}
+        if relabelled:
+            raise ValueError(f"stored rewards belong to the goal each episode was collected with, so relabelling "
+                             f"must be off (every fraction 0); got {relabelled}")
+        super().__init__(task, relabel=relabel, **sizes)
+        self._rewards = np.zeros((self.num_slots, self.max_episode_steps), dtype=np.float32)
+        self._reward_rows = self._rewards.reshape(-1)
+
+    @property
+    def nbytes(self) -> int:
+        return super().nbytes + self._rewards.nbytes
+
+    def add_episode(self, observations: dict[str, np.ndarray], actions: np.ndarray,
+                    rewards: np.ndarray | None = None) -> None:
+        """As :meth:`EpisodeReplayBuffer.add_episode`, with ``rewards`` (T,): the reward of each transition."""
+        if rewards is None:
+            raise ValueError("this buffer stores each transition's reward: pass rewards of shape (T,)")
+        rewards = np.asarray(rewards, dtype=np.float32)
+        steps = len(np.asarray(actions))
+        if rewards.shape != (steps,) or not np.all(np.isfinite(rewards)):
+            raise ValueError(f"rewards must be {steps} finite values, one per action; got shape {rewards.shape}")
+        slot = self._next_slot
+        super().add_episode(observations, actions)
+        self._rewards[slot] = 0.0
+        self._rewards[slot, :steps] = rewards
+
+    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        return self._reward_rows.take(transition)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "rewards": self._rewards[:self.num_episodes].copy()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        filled = min(int(state["episodes_added"]), self.num_slots)
+        rewards = np.asarray(state["rewards"])
+        if rewards.shape != (filled, self.max_episode_steps):
+            raise ValueError(f"replay state 'rewards' has shape {rewards.shape}, expected "
+                             f"{(filled, self.max_episode_steps)}")
+        super().load_state_dict(state)
+        self._rewards[:filled] = rewards
+        self._rewards[filled:] = 0.0
