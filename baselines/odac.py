@@ -44,7 +44,7 @@ from goalbench.baselines.core.networks import adam, materialise, mlp
 from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from goalbench.baselines.core.replay import TensorBatch
 from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.benchmark.interfaces import CapabilityMissing, RewardFunction
+from goalbench.benchmark.interfaces import CapabilityMissing, DiscountFunction, RewardFunction
 from goalbench.envs.core import PointGoalTask
 
 _LOG_2 = math.log(2.0)
@@ -210,6 +210,17 @@ class ODACLearner(SAC):
         """The batch SAC's step trains on: the real one (Dyna mixes in model transitions)."""
         return batch
 
+    @torch.no_grad()
+    def probe_continue_probability(self, observation: torch.Tensor, achieved_goal: torch.Tensor,
+                                   action: torch.Tensor, next_observation: torch.Tensor,
+                                   goal: torch.Tensor) -> torch.Tensor:
+        """q̂0(Δ=0) of Eq. 2.15 for observed transitions (Fig B.3), with a′ the policy's mean action at s′ so
+        the probe is deterministic."""
+        log_prob_goal = self.goal_log_prob(observation, action, achieved_goal, goal)
+        next_action = self.actor.mean_action(next_observation, goal)
+        next_q = self.critic_target(next_observation, goal, next_action).min(dim=0).values
+        return self.derived_reward(log_prob_goal, next_q)[0]
+
     def update(self, batch: TensorBatch) -> dict[str, float]:
         if self.model is None:
             return super().update(batch)
@@ -238,7 +249,6 @@ class ODAC(OffPolicyGoalMethod):
     config_class = ODACConfig
     sac_learner = ODACLearner
 
-
     def reward_function(self) -> RewardFunction:
         """ODAC's derived reward r̂(s, a, g) now (thesis Fig B.4), on tasks whose observation is the achieved goal."""
         if not isinstance(self.task, PointGoalTask):
@@ -252,3 +262,16 @@ class ODAC(OffPolicyGoalMethod):
             return learner.probe_reward(state, state, as_tensor(actions), as_tensor(goals)).cpu().numpy()
 
         return reward
+
+    def discount_function(self) -> DiscountFunction:
+        """ODAC's inferred q̂0(Δ=0) per transition (thesis Fig B.3): its learned, state-dependent discount."""
+        learner = self.learner
+
+        def discount(observations: np.ndarray, achieved_goals: np.ndarray, actions: np.ndarray,
+                     next_observations: np.ndarray, next_achieved_goals: np.ndarray, goals: np.ndarray) -> np.ndarray:
+            as_tensor = lambda array: torch.as_tensor(np.asarray(array), dtype=torch.float32, device=learner.device)
+            return learner.probe_continue_probability(as_tensor(observations), as_tensor(achieved_goals),
+                                                      as_tensor(actions), as_tensor(next_observations),
+                                                      as_tensor(goals)).cpu().numpy()
+
+        return discount

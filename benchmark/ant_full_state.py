@@ -20,6 +20,15 @@ The cases hold only the per-episode seeds: the goal pose comes from MuJoCo at ev
 builds it, so the hash cannot change with the last bits of a MuJoCo build; the offset, noise scale and
 physics constants that define the start and the goal are in ``parameters()`` and hashed.
 
+Discount probe (thesis Fig B.3, methods with a ``discount_function()``, e.g. ODAC): the method's learned
+discount q_Δ(Δ=0) on every transition of every evaluation episode, for the desired pose. Metrics
+``continue_probability_mean``; ``continue_probability_upright`` / ``continue_probability_flipped``, its mean
+over transitions into states with the torso up / upside down (NaN when no episode flips); ``flipped_any``,
+the fraction of episodes that flip at some step. Artifacts ``fig_b3/continue_probability`` and
+``fig_b3/torso_up`` (one value per transition, of the next state) for the example episode of Fig B.3: the
+first episode that flips, else the first one (metric ``fig_b3_episode``). Version 2 added the probe and the
+``flipped_any`` metric; the cases are unchanged.
+
 Artifacts: the per-episode arrays of every metric. Rollouts: each episode's pose trajectory and goal.
 """
 
@@ -31,7 +40,7 @@ import gymnasium as gym
 import numpy as np
 
 import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
+from goalbench.benchmark.interfaces import CapabilityMissing, Method
 from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
 from goalbench.envs.ant_full_state import (
     FRAME_SKIP,
@@ -50,7 +59,7 @@ EPISODES = {"goalbench/AntFullState-v1": 50, "goalbench/AntFullState-smoke-v1": 
 
 
 class AntFullStateProtocol(EvaluationProtocol):
-    version = 1
+    version = 2
     seed = 2411  # fixed protocol seed (any constant; "24" for Fig 2.4)
 
     def __init__(self, task_id: str) -> None:
@@ -62,7 +71,9 @@ class AntFullStateProtocol(EvaluationProtocol):
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
                 "normalise": True, "goal_offset": list(GOAL_OFFSET), "reset_noise_scale": RESET_NOISE_SCALE,
                 "gear": GEAR, "timestep": TIMESTEP, "frame_skip": FRAME_SKIP,
-                "start": "task reset (nominal pose + noise)", "goal": "task desired pose (rest pose at the offset)"}
+                "start": "task reset (nominal pose + noise)", "goal": "task desired pose (rest pose at the offset)",
+                "discount_probe": "every transition; example episode: the first that flips, else the first",
+                "flipped": "torso up axis world z < 0"}
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
@@ -84,7 +95,34 @@ class AntFullStateProtocol(EvaluationProtocol):
             )
         finally:
             env.close()
-        flipped = np.array([float(torso_up(rollout["achieved_goal"][-1]) < 0.0) for rollout in result.rollouts])
-        result.metrics["flipped_final"] = float(flipped.mean())
-        result.artifacts["per_episode/flipped_final"] = flipped
+        up = [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]  # (T + 1,) per episode
+        flipped = np.array([float(episode_up[-1] < 0.0) for episode_up in up])
+        flipped_any = np.array([float((episode_up < 0.0).any()) for episode_up in up])
+        result.metrics.update(flipped_final=float(flipped.mean()), flipped_any=float(flipped_any.mean()))
+        result.artifacts.update({"per_episode/flipped_final": flipped, "per_episode/flipped_any": flipped_any})
+        self._probe_discount(method, result, up)
         return result
+
+    def _probe_discount(self, method: Method, result: EvaluationResult, up: list[np.ndarray]) -> None:
+        if not hasattr(method, "discount_function"):  # a stand-in with only ``agent()``
+            return
+        try:
+            discount = method.discount_function()
+        except CapabilityMissing:
+            return
+        per_episode = []
+        for rollout in result.rollouts:
+            observation, achieved = rollout["observation"], rollout["achieved_goal"]
+            goals = np.tile(rollout["desired_goal"], (len(achieved) - 1, 1))
+            per_episode.append(np.asarray(discount(observation[:-1], achieved[:-1], rollout["action"],
+                                                   observation[1:], achieved[1:], goals), dtype=np.float64))
+        values, next_up = np.concatenate(per_episode), np.concatenate([episode_up[1:] for episode_up in up])
+        flipped = next_up < 0.0
+        example = next((index for index, episode_up in enumerate(up) if (episode_up < 0.0).any()), 0)
+        result.metrics.update(
+            continue_probability_mean=float(values.mean()),
+            continue_probability_upright=float(values[~flipped].mean()) if (~flipped).any() else float("nan"),
+            continue_probability_flipped=float(values[flipped].mean()) if flipped.any() else float("nan"),
+            fig_b3_episode=float(example))
+        result.artifacts.update({"fig_b3/continue_probability": per_episode[example],
+                                 "fig_b3/torso_up": up[example][1:]})

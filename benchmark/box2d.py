@@ -16,8 +16,11 @@ r(s, a = 0, g) for the desired outcome g on a 33 × 33 grid of ball positions ov
 NaN where the ball cannot be (inside the inflated box). Artifact ``reward_map`` ([row, column], row 0 at
 y = −4), metrics ``reward_map_min`` / ``reward_map_max`` and ``reward_far_corner``, the reward at (−4, −4):
 the thesis draws the goal near the bottom right of an image whose y axis points down, so its "top-left"
-penalty (−1.6 early, −107 late, C-B.4) is this corner's. Methods without the capability are evaluated
-without the probe.
+penalty (−1.6 early, −107 late, C-B.4) is this corner's. ``reward_slope_near_goal`` and ``reward_slope_far``:
+the mean magnitude of the map's gradient (reward per unit length, central differences on the grid, cells next
+to the box left out) within ``NEAR_GOAL`` of g and beyond ``FAR_FROM_GOAL`` from it, for C-B.4's "flat near
+g, a gradient only far from g" early and "a much larger gradient near g" later. Methods without the
+capability are evaluated without the probe. Version 2 added the two slopes; the cases are unchanged.
 
 Artifacts: the per-episode arrays of every metric (and the map). Rollouts: each episode's trajectory and goal.
 """
@@ -43,10 +46,13 @@ from goalbench.envs.box2d import DESIRED_GOAL, MAX_VELOCITY, NOISE_STD, START, S
 # episodes of a deterministic policy differ little: 20 suffice; the smoke variant keeps CI fast.
 EPISODES = {"goalbench/Box2D-v1": 20, "goalbench/Box2D-smoke-v1": 5}
 REWARD_GRID = np.linspace(-4.0, 4.0, 33)  # ball positions of the Fig B.4 reward probe, per axis
+# Fig B.4 regions ([NS]; chosen here): "near g" is within 2 of it (a quarter of the arena's width), "far" is
+# beyond 5 (the left third of the arena, where the start and the thesis's "top-left" corner lie).
+NEAR_GOAL, FAR_FROM_GOAL = 2.0, 5.0
 
 
 class Box2DProtocol(EvaluationProtocol):
-    version = 1
+    version = 2
     seed = 2402  # fixed protocol seed (any constant; "24" for Fig 2.4)
 
     def __init__(self, task_id: str) -> None:
@@ -57,7 +63,8 @@ class Box2DProtocol(EvaluationProtocol):
     def parameters(self) -> dict[str, Any]:
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
                 "normalise": True, "max_velocity": MAX_VELOCITY, "noise_std": NOISE_STD,
-                "reward_grid": REWARD_GRID.tolist(), "reward_probe_action": [0.0, 0.0]}
+                "reward_grid": REWARD_GRID.tolist(), "reward_probe_action": [0.0, 0.0],
+                "reward_slope_regions": {"near_goal": NEAR_GOAL, "far_from_goal": FAR_FROM_GOAL}}
 
     def cases(self) -> dict[str, np.ndarray]:
         return fixed_start_and_goal_cases(self.seed, self.episodes, np.array(START), np.array(DESIRED_GOAL))
@@ -76,7 +83,19 @@ class Box2DProtocol(EvaluationProtocol):
         values = np.full(len(points), np.nan)
         values[free] = reward(points[free], np.zeros((int(free.sum()), 2)),
                               np.tile(np.array(DESIRED_GOAL), (int(free.sum()), 1)))
-        result.artifacts["reward_map"] = values.reshape(len(REWARD_GRID), len(REWARD_GRID))
+        reward_map = values.reshape(len(REWARD_GRID), len(REWARD_GRID))
+        result.artifacts["reward_map"] = reward_map
         result.metrics.update(reward_map_min=float(np.nanmin(values)), reward_map_max=float(np.nanmax(values)),
-                              reward_far_corner=float(values[0]))
+                              reward_far_corner=float(values[0]), **reward_slopes(reward_map))
         return result
+
+
+def reward_slopes(reward_map: np.ndarray) -> dict[str, float]:
+    """Mean gradient magnitude of a Fig B.4 map near the goal and far from it (see the module docstring)."""
+    spacing = float(REWARD_GRID[1] - REWARD_GRID[0])
+    d_row, d_column = np.gradient(reward_map, spacing)  # NaN next to the box, where a neighbour is blocked
+    slope = np.hypot(d_row, d_column).reshape(-1)
+    points = np.stack(np.meshgrid(REWARD_GRID, REWARD_GRID), axis=-1).reshape(-1, 2)
+    distance = np.linalg.norm(points - np.array(DESIRED_GOAL), axis=-1)
+    near, far = (distance <= NEAR_GOAL) & np.isfinite(slope), (distance >= FAR_FROM_GOAL) & np.isfinite(slope)
+    return {"reward_slope_near_goal": float(slope[near].mean()), "reward_slope_far": float(slope[far].mean())}

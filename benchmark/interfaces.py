@@ -7,9 +7,11 @@ asked through one of three narrow capabilities:
 
 * :meth:`Method.agent`: an :class:`Agent` that acts in the task (goal-reaching protocols);
 * :meth:`Method.goal_distribution`: a :class:`GoalSampler` (goal-coverage protocols, e.g. Skew-Fit);
-* :meth:`Method.reward_function`: a :class:`RewardFunction` (reward-shaping probes, e.g. ODAC's Fig 2.1).
+* :meth:`Method.reward_function`: a :class:`RewardFunction` (reward-shaping probes, e.g. ODAC's Fig 2.1);
+* :meth:`Method.discount_function`: a :class:`DiscountFunction` (the learned discount along a trajectory,
+  ODAC's q_Δ of Fig B.3).
 
-See ``docs/design.md`` for how TDM, DisCo, RIG/Skew-Fit/LEAP, meta-RL and offline methods map onto these.
+See ``benchmark/DESIGN.md`` for how TDM, DisCo, RIG/Skew-Fit/LEAP, meta-RL and offline methods map onto these.
 """
 
 from __future__ import annotations
@@ -48,6 +50,15 @@ class RewardFunction(Protocol):
 
     def __call__(self, states: np.ndarray, actions: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Rewards of shape ``(batch,)``."""
+
+
+@runtime_checkable
+class DiscountFunction(Protocol):
+    """The per-transition discount (probability of continuing) a method learned, on batches of transitions."""
+
+    def __call__(self, observations: np.ndarray, achieved_goals: np.ndarray, actions: np.ndarray,
+                 next_observations: np.ndarray, next_achieved_goals: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Discounts of shape ``(batch,)``, in [0, 1]."""
 
 
 class CapabilityMissing(RuntimeError):
@@ -100,6 +111,9 @@ class Method(ABC):
 
     def reward_function(self) -> RewardFunction:
         raise CapabilityMissing(f"method {self.name!r} provides no reward function for reward probes")
+
+    def discount_function(self) -> DiscountFunction:
+        raise CapabilityMissing(f"method {self.name!r} provides no learned discount for discount probes")
 
     def recording(self) -> dict[str, np.ndarray]:
         """Extra arrays worth showing in the evaluation's rerun recording (e.g. Skew-Fit's skewed samples)."""

@@ -122,11 +122,14 @@ def rollout_goal_reaching(
         observation, _ = env.reset(seed=int(episode_seeds[index]), options=options)
         agent.reset(observation, horizon)
         achieved = [task.evaluation_state()["achieved_goal"]]
+        observations, actions = [observation["observation"]], []
         total_reward = 0.0
         for _ in range(horizon):
-            observation, reward, terminated, truncated, _ = env.step(agent.act(observation))
+            actions.append(agent.act(observation))
+            observation, reward, terminated, truncated, _ = env.step(actions[-1])
             total_reward += float(reward)
             achieved.append(task.evaluation_state()["achieved_goal"])
+            observations.append(observation["observation"])
             if terminated or truncated:
                 break
         trajectory = np.asarray(achieved, dtype=np.float64)
@@ -143,7 +146,9 @@ def rollout_goal_reaching(
             values["normalised_final_distance"] = float(distance[-1] / max(distance[0], 1e-12))
         for name, value in values.items():
             per_episode.setdefault(name, []).append(value)
-        rollouts.append({"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64)})
+        rollouts.append({"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64),
+                         "observation": np.asarray(observations, dtype=np.float64),
+                         "action": np.asarray(actions, dtype=np.float64)})
     metrics = {name: float(np.mean(values)) for name, values in per_episode.items()}
     artifacts = {f"per_episode/{name}": np.asarray(values) for name, values in per_episode.items()}
     return EvaluationResult(metrics=metrics, artifacts=artifacts, rollouts=rollouts)

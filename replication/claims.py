@@ -5,11 +5,14 @@ interval over seeds decides it: ``reproduced`` when the whole interval lies on t
 ``not reproduced`` when it lies entirely on the other side, ``inconclusive`` when it straddles (too few
 seeds, or too much spread). A claim is reproduced when all its checks are, not reproduced when any is.
 
-Check kinds (operands name a variant, a metric and a step ``at``: ``"final"``, ``"start"`` or a number):
+Check kinds (operands name a variant, a metric, a step ``at``: ``"final"``, ``"start"`` or a number, and
+optionally a ``task`` (without one, the values of all the spec's tasks are bootstrapped stratified by task)
+and a ``spec`` (another result's runs at the same scale, for claims that compare two results):
 
 * ``threshold``: the mean of an operand ``>=`` or ``<=`` a value;
 * ``comparison``: operand ``a`` better than operand ``b`` (``better = "higher"|"lower"``) by ``margin``;
-  paired per seed when both come from the same variant;
+  paired per seed when both come from the same variant; a negative margin is a tolerance, "a not worse than
+  b by more than |margin|" (the thesis's "tied-lowest", "performs relatively well");
 * ``increase``: an operand's value at ``to`` above its value at ``from``, paired per seed.
 """
 
@@ -21,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from goalbench.replication import stats
-from goalbench.replication.spec import Spec
+from goalbench.replication.spec import Spec, load_specs
 from goalbench.replication.store import RunRecord, Store
 
 BOOTSTRAP_SEED = 20_240_101  # fixed, so a report is reproducible from the same store
@@ -49,10 +52,23 @@ class ResultTable:
 
     def __init__(self, store: Store, spec: Spec, scale: str) -> None:
         self.store, self.spec, self.scale = store, spec, scale
+        self._others: dict[str, ResultTable] = {}
         self.runs: dict[str, list[RunRecord]] = {}
         for run in store.runs(spec.id):
             if run.scale == scale and run.status == "finished":
                 self.runs.setdefault(run.variant, []).append(run)
+
+    def of_spec(self, spec_id: str) -> ResultTable:
+        """The table of another spec at the same scale (a claim that compares two results, e.g. C-B.2b)."""
+        if spec_id == self.spec.id:
+            return self
+        if spec_id not in self._others:
+            specs = load_specs()
+            if spec_id not in specs:
+                raise ValueError(f"{self.spec.id}: a claim operand names spec {spec_id!r}, which does not exist; "
+                                 f"specs: {sorted(specs)}")
+            self._others[spec_id] = ResultTable(self.store, specs[spec_id], self.scale)
+        return self._others[spec_id]
 
     def resolve_step(self, at: Any, run: RunRecord | None = None) -> int:
         """``"final"`` is the run's own budget (tasks of one result may have different budgets), else the scale's."""
@@ -62,19 +78,29 @@ class ResultTable:
             return 0
         return int(at)
 
-    def values(self, variant: str, metric: str, at: Any) -> np.ndarray:
-        """Shape (seeds, tasks): the metric at step ``at`` for each finished run of the variant."""
+    def values(self, variant: str, metric: str, at: Any, task: str | None = None) -> np.ndarray:
+        """Shape (seeds, tasks): the metric at step ``at`` for each finished run of the variant (of ``task``
+        alone when given: the spec's id of it, whatever variant of the task the scale runs). A seed whose value
+        is missing or NaN (a probe that had nothing to measure) is left out."""
+        return self.seed_values(variant, metric, at, task)[1]
+
+    def seed_values(self, variant: str, metric: str, at: Any, task: str | None = None) -> tuple[list[int], np.ndarray]:
+        """(seeds, values of shape (seeds, tasks)) as :meth:`values`, with the seed of each row."""
+        wanted = None if task is None else self.spec.task_for(task, self.scale)
         by_task: dict[str, dict[int, float]] = {}
         for run in self.runs.get(variant, []):
+            if wanted is not None and run.task != wanted:
+                continue
             step = self.resolve_step(at, run)
             steps, values = self.store.curve(run.run_id, metric)
             hit = np.flatnonzero(steps == step)
-            if hit.size:
+            if hit.size and np.isfinite(values[hit[0]]):
                 by_task.setdefault(run.task, {})[run.seed] = float(values[hit[0]])
         if not by_task:
-            return np.empty((0, 0))
+            return [], np.empty((0, 0))
         seeds = sorted(set.intersection(*(set(v) for v in by_task.values())))
-        return np.array([[by_task[task][seed] for task in sorted(by_task)] for seed in seeds])
+        return seeds, np.array([[by_task[task][seed] for task in sorted(by_task)] for seed in seeds]).reshape(
+            len(seeds), len(by_task))
 
 
 def _decide(effect: stats.Interval) -> stats.Verdict:
@@ -87,7 +113,23 @@ def _shift(interval: stats.Interval, offset: float, sign: float) -> stats.Interv
 
 
 def _operand_text(operand: dict[str, Any]) -> str:
-    return f"{operand['metric']}[{operand['variant']} @ {operand.get('at', 'final')}]"
+    where = f" on {operand['task'].removeprefix('goalbench/')}" if "task" in operand else ""
+    where += f" of {operand['spec']}" if "spec" in operand else ""
+    return f"{operand['metric']}[{operand['variant']}{where} @ {operand.get('at', 'final')}]"
+
+
+def _operand_values(table: ResultTable, operand: dict[str, Any]) -> np.ndarray:
+    table = table.of_spec(operand.get("spec", table.spec.id))
+    return table.values(operand["variant"], operand["metric"], operand.get("at", "final"), operand.get("task"))
+
+
+def _paired_values(table: ResultTable, a: dict[str, Any], b: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The two operands' values on the seeds both have, row for row."""
+    table_a, table_b = table.of_spec(a.get("spec", table.spec.id)), table.of_spec(b.get("spec", table.spec.id))
+    seeds_a, values_a = table_a.seed_values(a["variant"], a["metric"], a.get("at", "final"), a.get("task"))
+    seeds_b, values_b = table_b.seed_values(b["variant"], b["metric"], b.get("at", "final"), b.get("task"))
+    common = sorted(set(seeds_a) & set(seeds_b))
+    return (values_a[[seeds_a.index(seed) for seed in common]], values_b[[seeds_b.index(seed) for seed in common]])
 
 
 def evaluate_check(table: ResultTable, check: dict[str, Any], rng: np.random.Generator) -> CheckResult:
@@ -95,7 +137,7 @@ def evaluate_check(table: ResultTable, check: dict[str, Any], rng: np.random.Gen
     if kind == "threshold":
         operand = check
         description = f"mean {_operand_text(operand)} {check['op']} {check['value']}"
-        values = table.values(operand["variant"], operand["metric"], operand.get("at", "final"))
+        values = _operand_values(table, operand)
         if values.shape[0] < 2:
             return CheckResult(description, None, "inconclusive", f"{values.shape[0]} finished seed(s); need at least 2")
         interval = stats.stratified_bootstrap_ci(values, "mean", rng=rng, reps=BOOTSTRAP_REPS)
@@ -107,12 +149,17 @@ def evaluate_check(table: ResultTable, check: dict[str, Any], rng: np.random.Gen
         sign = 1.0 if check.get("better", "higher") == "higher" else -1.0
         margin = float(check.get("margin", 0.0))
         relation = ">" if sign > 0 else "<"
-        description = f"mean {_operand_text(a)} {relation} mean {_operand_text(b)}" + (f" by {margin}" if margin else "")
-        values_a = table.values(a["variant"], a["metric"], a.get("at", "final"))
-        values_b = table.values(b["variant"], b["metric"], b.get("at", "final"))
-        if min(values_a.shape[0], values_b.shape[0]) < 2:
+        if margin < 0:  # a tolerance: a is not worse than b by more than |margin|
+            slack = "+" if sign < 0 else "−"
+            description = f"mean {_operand_text(a)} {relation} mean {_operand_text(b)} {slack} {-margin:g} (tolerance)"
+        else:
+            description = f"mean {_operand_text(a)} {relation} mean {_operand_text(b)}" + (f" by {margin:g}" if margin else "")
+        paired = (a["variant"], a.get("spec")) == (b["variant"], b.get("spec"))  # the same runs: seed by seed
+        values_a, values_b = _paired_values(table, a, b) if paired else (_operand_values(table, a),
+                                                                         _operand_values(table, b))
+        if min(values_a.shape[0], values_b.shape[0]) < 2 or values_a.shape[1:] != values_b.shape[1:]:
             return CheckResult(description, None, "inconclusive", "fewer than 2 finished seeds on a side")
-        if a["variant"] == b["variant"]:
+        if paired:
             interval = stats.stratified_bootstrap_ci(values_a - values_b, "mean", rng=rng, reps=BOOTSTRAP_REPS)
         else:
             interval = stats.difference_ci(values_a, values_b, statistic="mean", rng=rng, reps=BOOTSTRAP_REPS)
@@ -124,8 +171,8 @@ def evaluate_check(table: ResultTable, check: dict[str, Any], rng: np.random.Gen
     if kind == "increase":
         start, end = check.get("from", "start"), check.get("to", "final")
         description = f"{check['metric']}[{check['variant']}] rises from {start} to {end}"
-        values_start = table.values(check["variant"], check["metric"], start)
-        values_end = table.values(check["variant"], check["metric"], end)
+        operand = {"variant": check["variant"], "metric": check["metric"], **({"task": check["task"]} if "task" in check else {})}
+        values_start, values_end = _paired_values(table, {**operand, "at": start}, {**operand, "at": end})
         if values_start.shape[0] < 2 or values_start.shape != values_end.shape:
             return CheckResult(description, None, "inconclusive", "fewer than 2 finished seeds")
         effect = _shift(stats.stratified_bootstrap_ci(values_end - values_start, "mean", rng=rng,

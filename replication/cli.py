@@ -69,6 +69,9 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     run.add_argument("--address", help="with --backend ray: the address of a running Ray cluster")
     run.add_argument("--method", action="append", default=[], metavar="MODULE:CLASS",
                      help="add an outside Method (import path) as an extra variant; may repeat")
+    run.add_argument("--task", action="append", default=[], metavar="TASK_ID",
+                     help="run only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may "
+                          "repeat. The report covers whatever the folder holds")
     run.add_argument("--device", default="cpu", help="torch device for the methods: cpu (default) or cuda")
     run.add_argument("--no-recordings", action="store_true", help="skip the rerun .rrd recordings")
     sub.add_parser("list", help="list every thesis result with its status")
@@ -120,6 +123,16 @@ def _check_device(device: str) -> None:
         raise UsageError(f"--device {device!r}: valid devices are cpu, cuda, cuda:N")
 
 
+def _only_tasks(units: list[RunUnit], tasks: list[str], specs: list[Spec], scale: str) -> list[RunUnit]:
+    """The units on ``tasks`` (full ids; the scale's variant of each is what runs)."""
+    known = sorted({task for spec in specs for task in spec.tasks})
+    unknown = [task for task in tasks if task not in known]
+    if unknown:
+        raise UsageError(f"--task {', '.join(unknown)}: not a task of the selected results; their tasks: {known}")
+    wanted = {spec.task_for(task, scale) for spec in specs for task in tasks if task in spec.tasks}
+    return [unit for unit in units if unit.task in wanted]
+
+
 def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
     """Record every (spec, variant) membership, then return each distinct run once: results that plan the
     same run (Fig 2.4's and Table 2.1's ODAC) share it instead of training it twice. Creating the store
@@ -150,6 +163,8 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     for spec in selected:
         units += plan_runs(spec, args.scale, args.seeds or spec.default_seeds(args.scale), extra_methods=tuple(args.method),
                            device=args.device, record=not args.no_recordings)
+    if args.task:
+        units = _only_tasks(units, args.task, selected, args.scale)
     units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
     with progress_display(len(units)) as progress:

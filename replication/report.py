@@ -76,10 +76,19 @@ def claims_section(results: list[ClaimResult]) -> Section:
     return Section("\n".join(lines_md) + "\n", f"<ul>{''.join(lines_html)}</ul>")
 
 
-def _curve_rows(table: ResultTable, metric: str) -> list[dict[str, Any]]:
+def _runs_of(table: ResultTable, variant: str, task: str | None) -> list[Any]:
+    """The variant's finished runs, of one task (the spec's id of it) when given."""
+    runs = table.runs.get(variant, [])
+    if task is None:
+        return runs
+    wanted = table.spec.task_for(task, table.scale)
+    return [run for run in runs if run.task == wanted]
+
+
+def _curve_rows(table: ResultTable, metric: str, task: str | None = None) -> list[dict[str, Any]]:
     rows = []
     for variant in table.spec.variants:
-        runs = table.runs.get(variant.key, [])
+        runs = _runs_of(table, variant.key, task)
         curves = [table.store.curve(run.run_id, metric) for run in runs]
         curves = [c for c in curves if c[0].size]
         if not curves:
@@ -93,7 +102,7 @@ def _curve_rows(table: ResultTable, metric: str) -> list[dict[str, Any]]:
 
 
 def curve_figure(table: ResultTable, figure: dict[str, Any]) -> str | None:
-    rows = _curve_rows(table, figure["metric"])
+    rows = _curve_rows(table, figure["metric"], figure.get("task"))
     if not rows:
         return None
     data = alt.Data(values=rows)
@@ -135,47 +144,89 @@ def _heatmap(array: np.ndarray, title: str, markers: list[tuple[str, np.ndarray]
     return alt.layer(*layers).properties(title=title, width=180, height=180)
 
 
+def _panel_artifact(table: ResultTable, panel: dict[str, Any]) -> tuple[Any, int, np.ndarray] | None:
+    """(run, step, array) of a figure panel: its variant's run of ``seed`` (on ``task``), the artifact at ``at``."""
+    runs = [run for run in _runs_of(table, panel["variant"], panel.get("task")) if run.seed == panel.get("seed", 0)]
+    if not runs:
+        return None
+    found = table.store.artifact(runs[0].run_id, panel["artifact"], table.resolve_step(panel.get("at", "final"), runs[0]))
+    return None if found is None else (runs[0], *found)
+
+
 def heatmap_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None, list[str]]:
     charts, sources = [], []
     for panel in figure["panels"]:
-        runs = [r for r in table.runs.get(panel["variant"], []) if r.seed == panel.get("seed", 0)]
-        if not runs:
-            continue
-        found = table.store.artifact(runs[0].run_id, panel["artifact"], table.resolve_step(panel.get("at", "final"), runs[0]))
+        found = _panel_artifact(table, panel)
         if found is None:
             continue
-        step, array = found
+        run, step, array = found
         markers = []
         for text, name in panel.get("markers", {}).items():
-            marker = table.store.artifact(runs[0].run_id, name, step)
+            marker = table.store.artifact(run.run_id, name, step)
             if marker is not None:
                 markers.append((text, marker[1]))
         charts.append(_heatmap(np.asarray(array, dtype=float), f"{panel['label']} (step {step})", markers))
-        sources.append(f"{panel['label']}: run {runs[0].run_id}, artifact {panel['artifact']} at step {step}")
+        sources.append(f"{panel['label']}: run {run.run_id}, artifact {panel['artifact']} at step {step}")
     if not charts:
         return None, []
     combined = alt.hconcat(*charts).resolve_scale(color="independent").properties(title=figure["title"])
     return _svg(combined), sources
 
 
+def _thesis_value(reference: dict[str, Any], task: str, variant: str, metric: str, multi_task: bool) -> str:
+    """The thesis's number for the cell: ``values[task][variant][metric]`` in a multi-task reference file,
+    ``values[variant][metric]`` in a single-task one."""
+    values = reference.get("values", {})
+    if multi_task:
+        values = values.get(task, {})
+    return str(values.get(variant, {}).get(metric, reference.get("not_stated", "not stated")))
+
+
 def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
-    metrics = table.spec.table_metrics
+    """Final values per task, variant and metric: mean (standard error) in the thesis's units (the spec's
+    ``table_scale``, e.g. Table 2.1's ×100) beside the thesis's verbatim number, then the spread and a 95% CI."""
+    spec, metrics = table.spec, table.spec.table_metrics
     rng = np.random.default_rng(BOOTSTRAP_SEED)
-    header = ["variant", "metric", "seeds", "mean ± std", "IQM", "95% CI of mean", "thesis"]
+    multi_task = len(spec.tasks) > 1
+    header = ["task"] * multi_task + ["variant", "metric", "seeds", "mean (s.e.)", "thesis", "mean ± std", "IQM",
+                                      "95% CI of mean"]
     rows = []
-    thesis_values = reference.get("values", {})
-    for variant in table.spec.variants:
-        for metric in metrics:
-            values = table.values(variant.key, metric, "final")
-            if values.size == 0:
-                continue
-            ci = (stats.stratified_bootstrap_ci(values, "mean", rng=rng, reps=10_000)
-                  if values.shape[0] >= 2 else None)
-            thesis = thesis_values.get(variant.key, {}).get(metric, reference.get("not_stated", "not stated"))
-            rows.append([variant.label, metric, str(values.shape[0]), f"{values.mean():.4g} ± {values.std():.3g}",
-                         f"{stats.iqm(values):.4g}", "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]",
-                         str(thesis)])
+    for task in spec.tasks if multi_task else [None]:
+        for variant in spec.variants:
+            for metric in metrics:
+                scale = spec.table_scale.get(metric, 1.0)
+                values = table.values(variant.key, metric, "final", task) * scale
+                if values.size == 0:
+                    continue
+                seeds = values.shape[0]
+                ci = stats.stratified_bootstrap_ci(values, "mean", rng=rng, reps=10_000) if seeds >= 2 else None
+                error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
+                rows.append(([task.removeprefix("goalbench/")] if multi_task else []) + [
+                    variant.label, metric + (f" ×{scale:g}" if scale != 1 else ""), str(seeds),
+                    f"{values.mean():.3g} ({error:.2g})",
+                    _thesis_value(reference, task or "", variant.key, metric, multi_task),
+                    f"{values.mean():.4g} ± {values.std():.3g}", f"{stats.iqm(values):.4g}",
+                    "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]"])
     return _table(header, rows)
+
+
+def trace_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None, list[str]]:
+    """1-D artifacts of one run (a quantity along one evaluation trajectory) as lines over the time step."""
+    rows, sources = [], []
+    for panel in figure["panels"]:
+        found = _panel_artifact(table, panel)
+        if found is None:
+            continue
+        run, step, array = found
+        rows += [{"t": t, "value": float(value), "series": panel["label"]} for t, value in enumerate(np.ravel(array))]
+        sources.append(f"{panel['label']}: run {run.run_id} ({run.task}), artifact {panel['artifact']} at "
+                       f"step {step}")
+    if not rows:
+        return None, []
+    chart = alt.Chart(alt.Data(values=rows)).mark_line(point=True).encode(
+        x=alt.X("t:Q", title=figure.get("x_label", "time step")), y=alt.Y("value:Q", title=figure.get("y_label")),
+        color=alt.Color("series:N", title=None)).properties(title=figure["title"], width=460, height=280)
+    return _svg(chart), sources
 
 
 def _versions_text(versions: dict[str, str]) -> str:
@@ -236,6 +287,8 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         if figure["kind"] == "curve":
             svg = curve_figure(table, figure)
             sources = [f"mean ± std over seeds of {figure['metric']} from the runs listed under Provenance"]
+        elif figure["kind"] == "trace":
+            svg, sources = trace_figure(table, figure)
         else:
             svg, sources = heatmap_figure(table, figure)
         if svg is None:

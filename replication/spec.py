@@ -79,6 +79,9 @@ class Spec:
     # Per-task method settings ([task_config."<id>"]), e.g. Table B.2's network sizes: deep-merged over the scale's
     # overrides and under each variant's own config, so a variant (an ablation) still has the last word.
     task_config: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # Per table metric, the factor the report's table multiplies it by to show it in the thesis's units
+    # (Table 2.1's normalised distances ×100); other metrics are shown as stored.
+    table_scale: dict[str, float] = field(default_factory=dict)
 
     def default_seeds(self, scale: str) -> int:
         return self.scales[scale].seeds or self.seeds
@@ -112,7 +115,54 @@ def _read(name: str) -> dict[str, Any]:
         raise SpecError(f"specs/{name}: {error}") from error
 
 
+# What a spec takes from the spec whose runs it reads (``runs_from``) and must not redefine.
+INHERITED_KEYS = ("tasks", "seeds", "budget_unit", "task_config")
+
+
+def _inherit_runs(data: dict[str, Any], name: str) -> dict[str, Any]:
+    """A spec with ``runs_from = { spec = "fig-2.4", variants = [...], tasks = [...] }`` reports on (some of)
+    another spec's runs: the thesis draws Table 2.1 and Figs B.1, B.3 and B.4 from the runs behind Fig 2.4.
+    It takes that spec's seeds, per-task settings and scales, the named variants (default: all) and tasks
+    (default: all), so those runs are the same ones (the same run ids) and are trained once. It may add
+    variants of its own (Table 2.1's ablations), which run on the same tasks and settings; with scales of its
+    own (Table B.1's budgets) it inherits no variants, since different budgets are different runs."""
+    source = data["runs_from"]
+    redefined = [key for key in INHERITED_KEYS if key in data]
+    if redefined:
+        raise SpecError(f"specs/{name}: takes its runs from {source.get('spec')!r} and must not also define "
+                        f"{redefined}")
+    base = _read(f"{source['spec']}.toml")
+    if "runs_from" in base:  # Fig B.1 reads Table 2.1's runs, which are partly Fig 2.4's
+        base = _inherit_runs(base, f"{source['spec']}.toml")
+    known = {v["key"]: v for v in base["variants"]}
+    wanted = source.get("variants", [] if "scales" in data else list(known))
+    unknown = [key for key in wanted if key not in known]
+    if unknown:
+        raise SpecError(f"specs/{name}: runs_from variants {unknown} are not in {source['spec']!r}; its variants: "
+                        f"{list(known)}")
+    if wanted and "scales" in data:
+        raise SpecError(f"specs/{name}: defines its own scales, so its runs differ from {source['spec']!r}'s and it "
+                        "cannot share that spec's variants; drop runs_from.variants or the scales")
+    inherited = {key: base[key] for key in INHERITED_KEYS if key in base}
+    scales = data.get("scales", base["scales"])
+    if "tasks" in source:  # a subset of the tasks, with their own settings only
+        unknown = [task for task in source["tasks"] if task not in base["tasks"]]
+        if unknown:
+            raise SpecError(f"specs/{name}: runs_from tasks {unknown} are not in {source['spec']!r}; its tasks: "
+                            f"{base['tasks']}")
+        keep = lambda settings: {task: value for task, value in settings.items() if task in source["tasks"]}
+        inherited["tasks"] = list(source["tasks"])
+        inherited["task_config"] = keep(base.get("task_config", {}))
+        scales = {scale: {**settings, "tasks": keep(settings.get("tasks", {}))} for scale, settings in scales.items()}
+    # The choices and deviations behind the runs are the base spec's; the spec's own come first.
+    notes = {key: [*data.get(key, []), *base.get(key, [])] for key in ("choices", "deviations")}
+    return {**data, **inherited, "scales": scales, "variants": [*(known[key] for key in wanted),
+                                                                *data.get("variants", [])], **notes}
+
+
 def _parse(data: dict[str, Any], name: str) -> Spec:
+    if "runs_from" in data:
+        data = _inherit_runs(data, name)
     try:
         variants = tuple(Variant(key=v["key"], method=v["method"], label=v.get("label", v["key"]),
                                  config=dict(v.get("config", {}))) for v in data["variants"])
@@ -133,9 +183,11 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
             deviations=tuple(data.get("deviations", [])), choices=tuple(data.get("choices", [])),
             budget_unit=data["budget_unit"], table_metrics=tuple(data.get("table_metrics", [])),
             reference=data.get("reference"), task_config={task: dict(c) for task, c in data.get("task_config", {}).items()},
+            table_scale={metric: float(factor) for metric, factor in data.get("table_scale", {}).items()},
         )
     except KeyError as error:
         raise SpecError(f"specs/{name}: missing field {error}") from error
+    _check_claims(spec, name)
     missing = [s for s in SCALES if s not in spec.scales]
     if missing:
         raise SpecError(f"specs/{name}: scales {missing} missing; every spec defines {list(SCALES)}")
@@ -153,6 +205,23 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
                 raise SpecError(f"specs/{name}: scale {scale.name}{where}: checkpoint_every must be a multiple of "
                                 "eval_every")
     return spec
+
+
+def _check_claims(spec: Spec, name: str) -> None:
+    """Every claim operand names a variant and task of its spec (or of the other spec it names)."""
+    variants = {variant.key for variant in spec.variants}
+    for claim in spec.claims:
+        for check in claim.get("checks", []):
+            operands = [check[key] for key in ("a", "b") if key in check] or [check]
+            for operand in operands:
+                if "spec" in operand:
+                    continue  # checked when the claim is evaluated, once every spec is loaded
+                if operand.get("variant") not in variants:
+                    raise SpecError(f"specs/{name}: claim {claim['id']} names variant {operand.get('variant')!r}; "
+                                    f"variants: {sorted(variants)}")
+                if "task" in operand and operand["task"] not in spec.tasks:
+                    raise SpecError(f"specs/{name}: claim {claim['id']} names task {operand['task']!r}; tasks: "
+                                    f"{list(spec.tasks)}")
 
 
 def load_specs() -> dict[str, Spec]:

@@ -270,7 +270,7 @@ def test_protocol_is_deterministic_and_pins_the_task_start_and_goal():
     second = protocol.evaluate(PolicyMethod(_random_policy(0)))
     assert first.metrics == second.metrics
     assert set(first.metrics) == {"final_distance", "position_distance", "normalised_final_distance", "min_distance",
-                                  "success_final", "success_any", "return", "flipped_final"}
+                                  "success_final", "success_any", "return", "flipped_final", "flipped_any"}
     task = _task(SMOKE)
     for rollout, seed in zip(first.rollouts, protocol.cases()["episode_seeds"], strict=True):
         assert rollout["achieved_goal"].shape == (26, 15)
@@ -295,3 +295,34 @@ def test_evaluator_separates_a_pose_held_at_the_goal_from_random_actions():
     assert random.metrics["success_any"] == 0.0
     assert 0.85 < random.metrics["normalised_final_distance"] < 1.15
     assert random.metrics["position_distance"] > 6.0
+
+
+class _UprightDiscount(PolicyMethod):
+    """A stand-in whose "learned discount" is 0.5 + 0.4 · (torso up of the next state): known per transition."""
+
+    def discount_function(self):
+        return lambda observations, achieved, actions, next_observations, next_achieved, goals: (
+            0.5 + 0.4 * torso_up(next_achieved))
+
+
+def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_a_flipping_example():
+    """Fig B.3's probe on two episodes: one from the true start (stays upright), one started on its back."""
+    protocol = AntFullStateProtocol(SMOKE)
+    env = gym.make(SMOKE)
+    method = _UprightDiscount(_random_policy(0))
+    goal = env.unwrapped.desired_goal
+    upright_start = env.unwrapped.reset(seed=0)[0]["achieved_goal"]
+    result = rollout_goal_reaching(env, method.agent(), goals=np.tile(goal, (2, 1)),
+                                   start_states=np.stack([upright_start, UPSIDE_DOWN]), episode_seeds=np.arange(2),
+                                   horizon=25, success_threshold=SUCCESS_DISTANCE, normalise=True)
+    up = [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]
+    assert (up[0] > 0).all() and (up[1] < 0).all()
+    protocol._probe_discount(method, result, up)
+    assert result.metrics["continue_probability_upright"] == pytest.approx(np.mean(0.5 + 0.4 * up[0][1:]))
+    assert result.metrics["continue_probability_flipped"] == pytest.approx(np.mean(0.5 + 0.4 * up[1][1:]))
+    assert result.metrics["fig_b3_episode"] == 1.0  # the first episode that flips
+    np.testing.assert_allclose(result.artifacts["fig_b3/continue_probability"], 0.5 + 0.4 * up[1][1:])
+    np.testing.assert_array_equal(result.artifacts["fig_b3/torso_up"], up[1][1:])
+    # Without a flip the flipped mean is NaN (nothing to measure) and the example is the first episode.
+    protocol._probe_discount(method, result, [up[0], up[0]])
+    assert np.isnan(result.metrics["continue_probability_flipped"]) and result.metrics["fig_b3_episode"] == 0.0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import goalbench.envs  # noqa: F401
-from goalbench.benchmark.box2d import Box2DProtocol
+from goalbench.benchmark.box2d import REWARD_GRID, Box2DProtocol, reward_slopes
 from goalbench.envs.box2d import BLOCKED_HALF_EXTENT, Box2DEnv, in_blocked_square, move
 from policies import PolicyMethod
 
@@ -135,3 +135,18 @@ def test_evaluator_separates_scripted_greedy_and_random_policies():
     assert set(protocol.cases()) == {"goals", "start_states", "episode_seeds"}
     with pytest.raises(ValueError, match="valid task ids"):
         Box2DProtocol("goalbench/Box2D-v9")
+
+
+def test_reward_slopes_measure_the_map_gradient_near_and_far_from_the_goal():
+    """Fig B.4's slopes on synthetic maps: a plane of slope 3 reads 3 in both regions; a map flat near g and
+    steep far from it reads 0 near and the far region's slope."""
+    x, y = np.meshgrid(REWARD_GRID, REWARD_GRID)  # [row, column] = [y, x], as the probe's map
+    blocked = in_blocked_square(np.stack([x, y], axis=-1).reshape(-1, 2)).reshape(x.shape)
+    plane = np.where(blocked, np.nan, -3.0 * x)
+    slopes = reward_slopes(plane)
+    assert slopes["reward_slope_near_goal"] == pytest.approx(3.0) and slopes["reward_slope_far"] == pytest.approx(3.0)
+    distance = np.hypot(x - 3.5, y - 2.0)
+    shaped = np.where(blocked, np.nan, -2.0 * np.maximum(distance - 3.0, 0.0))  # flat within 3 of g
+    slopes = reward_slopes(shaped)
+    assert slopes["reward_slope_near_goal"] == 0.0
+    assert slopes["reward_slope_far"] == pytest.approx(2.0, abs=0.05)

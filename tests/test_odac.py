@@ -169,7 +169,32 @@ def test_reward_probe_is_the_trained_reward_and_maps_box2d():
     assert np.isnan(grid).sum() == 19 * 19  # positions strictly inside the inflated box (−2.5, 2.5)²
     assert result.metrics["reward_far_corner"] == grid[0, 0]
     assert result.metrics["reward_map_min"] <= grid[0, 0] <= result.metrics["reward_map_max"]
+    assert np.isfinite(result.metrics["reward_slope_near_goal"]) and np.isfinite(result.metrics["reward_slope_far"])
     # A method without the capability is still evaluated, without the probe.
     her_like = load_method("sac-oracle")(TASK, make_config(load_method("sac-oracle").config_class, {
         key: value for key, value in SMALL.items() if key != "model_hidden_sizes"}), seed=0)
     assert "reward_map" not in protocol_for(TASK).evaluate(her_like).artifacts
+
+
+@pytest.mark.parametrize("posterior", ["inferred", "prior"])
+def test_discount_probe_is_the_trained_q0_on_the_ant(posterior):
+    """Fig B.3's probe: q̂0 of Eq. 2.15 for the evaluator's transitions, capped at p0 (= p0 under fix qT)."""
+    task = "goalbench/AntFullState-smoke-v1"
+    method = ODAC(task, make_config(ODACConfig, {**SMALL, "warmup_steps": 25, "posterior": posterior}), seed=0)
+    method.train(50)
+    result = protocol_for(task).evaluate(method)
+    trace = result.artifacts["fig_b3/continue_probability"]
+    rollout = result.rollouts[int(result.metrics["fig_b3_episode"])]
+    tensor = lambda array: torch.as_tensor(array, dtype=torch.float32)
+    observation, achieved = tensor(rollout["observation"]), tensor(rollout["achieved_goal"])
+    goal = tensor(rollout["desired_goal"]).expand(25, -1)
+    learner = method.learner
+    with torch.no_grad():
+        log_p = learner.goal_log_prob(observation[:-1], tensor(rollout["action"]), achieved[:-1], goal)
+        next_q = learner.critic_target(observation[1:], goal, learner.actor.mean_action(observation[1:], goal)).min(dim=0).values
+        expected, _, _ = learner.derived_reward(log_p, next_q)
+    np.testing.assert_allclose(trace, expected.numpy(), rtol=1e-5)
+    assert trace.shape == (25,) and np.all((trace >= 0.0) & (trace <= 0.99 + 1e-6))
+    if posterior == "prior":
+        np.testing.assert_allclose(trace, 0.99, rtol=1e-6)
+    assert 0.0 <= result.metrics["continue_probability_mean"] <= 0.99 + 1e-6

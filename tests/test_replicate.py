@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -140,6 +141,22 @@ def test_smoke_run_writes_report_and_rerun_skips(tmp_path, capsys):
     assert replicate("fig-2.1", "--scale", "smoke", "--seeds", "2", "--jobs", "1", "--out", str(out)) == 0
     assert "2 skipped" in capsys.readouterr().out
     assert curves(out, "eval/success_any") == first
+
+
+def test_chapter2_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(tmp_path, capsys):
+    """Issue #4's CI check: every chapter-2 result at smoke scale through the CLI, shared runs trained once."""
+    out = tmp_path / "ch2"
+    assert replicate("chapter2", "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(out)) == 0
+    printed = capsys.readouterr().out
+    specs = [spec for spec in load_specs().values() if spec.chapter == "chapter2"]
+    distinct = {unit.run_id for spec in specs for unit in plan_runs(spec, "smoke", 2)}
+    assert f"runs: {len(distinct)} finished" in printed
+    index = (out / "report" / "index.md").read_text()
+    for spec in specs:
+        for claim in spec.claims:
+            assert re.search(rf"\| {re.escape(claim['id'])} \| (✅|❌|❔)", index), claim["id"]
+    assert "fig-b.4-smoke-figure-1.svg" in (out / "report" / "fig-b.4-smoke.md").read_text()
+    assert "×100" in (out / "report" / "table-2.1-smoke.md").read_text()
 
 
 def test_run_records_provenance(tmp_path):
