@@ -147,7 +147,7 @@ def rollout_goal_reaching(
         for name, value in values.items():
             per_episode.setdefault(name, []).append(value)
         rollouts.append({"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64),
-                         "observation": np.asarray(observations, dtype=np.float64),
+                         "observation": np.asarray(observations),  # its own dtype: images stay uint8
                          "action": np.asarray(actions, dtype=np.float64)})
     metrics = {name: float(np.mean(values)) for name, values in per_episode.items()}
     artifacts = {f"per_episode/{name}": np.asarray(values) for name, values in per_episode.items()}

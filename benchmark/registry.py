@@ -43,6 +43,8 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/SawyerFaucet-smoke-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
     "goalbench/SawyerPush-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
     "goalbench/SawyerPush-smoke-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
+    **{f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
+       for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")},
 }
 
 

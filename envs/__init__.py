@@ -21,6 +21,11 @@ TASKS = (
     ("SawyerFaucet-v1", "goalbench.envs.metaworld_articulated:SawyerFaucetEnv", 100, 30, {}),
     # Smoke horizon 40: long enough for a scripted push and the hand's return (about 37 steps).
     ("SawyerPush-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 40, {}),
+    # RIG's Visual Reacher: the state task and its 48 px image version (smoke horizon 15: enough for the hand
+    # to cover two thirds of its box).
+    ("SawyerReachXY-v1", "goalbench.envs.sawyer_reach:SawyerReachXYEnv", 50, 15, {}),
+    ("VisualReacher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,
+     {"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48}),
 )
 
 

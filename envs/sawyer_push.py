@@ -64,8 +64,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import GoalTask
-from goalbench.envs.sawyer_scene import FRAME_SKIP, TIMESTEP, SawyerScene
+from goalbench.envs.sawyer_scene import PlanarHandTask, SawyerScene
 
 TABLE_CENTRE = (0.0, 0.6)
 TABLE_HALF_SIZE = (0.25, 0.20)  # the thesis's table: 50 cm side to side (x) × 40 cm deep (y)
@@ -106,17 +105,12 @@ def _inside(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
     return np.all((points >= low - _TOLERANCE) & (points <= high + _TOLERANCE), axis=-1)
 
 
-class SawyerPushEnv(GoalTask):
+class SawyerPushEnv(PlanarHandTask):
     """ODAC's Sawyer Push: push the puck to its goal, then bring the hand to its goal (module docstring)."""
-
-    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (FRAME_SKIP * TIMESTEP))}
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
                  height: int = 128) -> None:
-        self._set_episode_settings(max_episode_steps, render_mode)
-        if width < 8 or height < 8:
-            raise ValueError(f"width and height must be at least 8 pixels, got {width} x {height}")
-        self.width, self.height = int(width), int(height)
+        self._set_view_settings(max_episode_steps, render_mode, width, height)
         self.scene = SawyerScene(
             _PUCK_XML,
             mocap_low=np.r_[TABLE_LOW, HAND_HEIGHT],
@@ -179,21 +173,10 @@ class SawyerPushEnv(GoalTask):
         self._steps = 0
         return self._observation(), self._info()
 
-    def step(self, action: Any):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (2,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite hand XY displacement of shape (2,) in [-1, 1] "
-                             f"(units of {ACTION_SCALE} m), got {action!r}")
-        self.scene.step(np.r_[action, 0.0])
-        return self._step_result()
-
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
         return self.scene.render(self.width, self.height)
-
-    def close(self) -> None:
-        self.scene.close()
 
     # --- internals -----------------------------------------------------------------------------------
 

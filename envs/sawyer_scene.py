@@ -47,19 +47,32 @@ pickup) all use the authors' multiworld control scheme (original-code.md §2.0),
 Rendering uses a fixed top-down camera ``top`` (image right = +x, image up = +y) over the table, or any
 camera a task adds; headless MuJoCo needs an OpenGL backend: ``MUJOCO_GL`` defaults to ``egl`` here
 (set before MuJoCo is imported); ``osmesa`` also works.
+
+Agent views (``render_view``, the images an image-based method sees) come from the authors' free cameras
+(``CAMERAS``: lookat, distance, elevation and azimuth as multiworld's camera functions set them), never show
+sites (goal markers; multiworld's ImageEnv hides them too) and are rendered fast: no multisampling, shadows, reflections or skybox. With MuJoCo's defaults a 48 × 48 frame of
+this scene costs about 60 ms on this machine's software renderer (the arm's meshes have 66k faces, and the
+shadow and reflection passes draw them again); without those passes, about 8 ms on a loaded core
+(``goalbench-bench render`` measures it). Images are stored top row first; the authors' mujoco-py images
+were bottom-up (upside down), which changes nothing a method can learn.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
 
 from collections.abc import Mapping  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from typing import Any  # noqa: E402
 from importlib import resources  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
+from goalbench.envs.core import GoalTask  # noqa: E402
 
 TIMESTEP = 0.002  # multiworld's pusher XMLs and shared_config
 FRAME_SKIP = 50  # physics steps per control step: 0.1 s per step
@@ -74,6 +87,34 @@ ARM_SETTLE_STEPS = 10  # control steps the arm settles at its start before the o
 OBJECT_SETTLE_STEPS = 2  # control steps the placed objects settle on the table (contacts form)
 REST_SETTLE_STEPS = 50  # control steps the rest configuration settles at construction (from zero angles)
 _ARM_ROOT_BODY = "right_arm_base_link"  # every body below it is the moving arm (gravity compensated)
+
+
+@dataclass(frozen=True)
+class ViewCamera:
+    """A free camera as multiworld's camera functions set it: the point looked at, the distance to it and the
+    elevation and azimuth in degrees (MuJoCo's free-camera convention, the same as mujoco-py's)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    elevation: float
+    azimuth: float
+
+    def mjv_camera(self) -> mujoco.MjvCamera:
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.lookat[:] = self.lookat
+        camera.distance, camera.elevation, camera.azimuth = self.distance, self.elevation, self.azimuth
+        return camera
+
+
+# The authors' cameras (original-code.md §2.1, §2.5), by multiworld's names.
+CAMERAS = {
+    "sawyer_xyz_reacher_camera_v0": ViewCamera((0.0, 0.85, 0.3), 0.4, -35.0, 270.0),
+    "sawyer_init_camera_zoomed_in": ViewCamera((0.0, 0.85, 0.2), 0.3, -45.0, 270.0),
+}
+# Render passes an agent view skips: they cost most of a frame on a software renderer and add nothing a
+# method needs to see.
+_SKIPPED_PASSES = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
 
 
 def _metaworld_assets() -> str:
@@ -133,6 +174,14 @@ class SawyerScene:
         self._finger_positions = np.array([CLAW_OFFSET - finger_half_gap, finger_half_gap - CLAW_OFFSET])
         self._compensate_arm_gravity()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._view_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        # Agent views render without multisampling, a model-level setting: a copy of the model keeps the
+        # ``render()`` images as they were (the copy shares nothing with the simulated model's state).
+        self._view_model = copy.copy(self.model)
+        self._view_model.vis.quality.offsamples = 0
+        # Sites (goal markers) are never drawn in an agent's view: the goal is given as an image of its own.
+        self._view_option = mujoco.MjvOption()
+        self._view_option.sitegroup[:] = 0
 
         self.rest_hand_position = self._checked_hand_position(rest_hand_position, "rest_hand_position")
         mujoco.mj_resetData(self.model, self.data)
@@ -199,10 +248,22 @@ class SawyerScene:
         renderer.update_scene(self.data, camera=camera)
         return renderer.render()
 
+    def render_view(self, width: int, height: int, camera: ViewCamera) -> np.ndarray:
+        """An agent's RGB image (height, width, 3) uint8 from a free camera, rendered fast (module docstring)."""
+        renderer = self._view_renderers.get((width, height))
+        if renderer is None:
+            renderer = self._view_renderers[(width, height)] = mujoco.Renderer(self._view_model, height=height,
+                                                                               width=width)
+        renderer.update_scene(self.data, camera=camera.mjv_camera(), scene_option=self._view_option)
+        for render_pass in _SKIPPED_PASSES:
+            renderer.scene.flags[render_pass] = 0
+        return renderer.render()
+
     def close(self) -> None:
-        for renderer in self._renderers.values():
+        for renderer in (*self._renderers.values(), *self._view_renderers.values()):
             renderer.close()
         self._renderers.clear()
+        self._view_renderers.clear()
 
     # --- internals -----------------------------------------------------------------------------------
 
@@ -249,3 +310,29 @@ class SawyerScene:
         for index in range(1, MOCAP_INCREMENTS + 1):
             self.data.mocap_pos[0] = start + (target - start) * index / MOCAP_INCREMENTS
             mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP // MOCAP_INCREMENTS)
+
+
+class PlanarHandTask(GoalTask):
+    """A Sawyer task whose action moves the hand in XY at the fixed height of its mocap box (Sawyer Push, Sawyer
+    Reach XY): the action is a displacement of ``scene.action_scale`` metres per unit, clipped to [−1, 1]."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (FRAME_SKIP * TIMESTEP))}
+    scene: SawyerScene
+
+    def _set_view_settings(self, max_episode_steps: int, render_mode: str | None, width: int, height: int) -> None:
+        """The episode settings and the size of ``render()`` images."""
+        self._set_episode_settings(max_episode_steps, render_mode)
+        if width < 8 or height < 8:
+            raise ValueError(f"width and height must be at least 8 pixels, got {width} x {height}")
+        self.width, self.height = int(width), int(height)
+
+    def step(self, action: Any):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be a finite hand XY displacement of shape (2,) in [-1, 1] "
+                             f"(units of {self.scene.action_scale} m), got {action!r}")
+        self.scene.step(np.r_[action, 0.0])
+        return self._step_result()
+
+    def close(self) -> None:
+        self.scene.close()

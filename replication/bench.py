@@ -2,6 +2,7 @@
 
     goalbench-bench her-fetchpush --steps 3000 --seeds 1
     goalbench-bench her-fetchpush --steps 3000 --seeds 3 --success-steps 50000 --workers 2 --json bench.json
+    goalbench-bench render --size 48 --frames 300
 
 ``her-fetchpush`` trains goalbench HER+SAC and Stable-Baselines3 HER+SAC (the optional ``bench`` extra) on
 FetchPush with identical hyperparameters (2×256 networks, batch 256, 1M buffer, learning rate 1e-3, γ 0.95,
@@ -10,7 +11,10 @@ thread each) and reports env steps/s while training for both and their ratio (al
 the same machine), split into the gradient step and the rest; with ``--success-steps`` it also trains both
 for that many steps per seed and scores them with goalbench's fixed FetchPush evaluator.
 Finally it measures the GFLOP/s of one goalbench SAC update against plain matrix multiplies of the network's
-own layer shapes. Timings belong here, never in tests.
+own layer shapes.
+
+``render`` prints frames/s of every image task's agent view (``SawyerScene.render_view``) and of MuJoCo's
+default rendering of the same scene and camera, in the same run. Timings belong here, never in tests.
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
+import goalbench.envs  # registers the task ids
+import gymnasium as gym
 import numpy as np
 import torch
 from goalbench.baselines.her import HER, HERConfig
@@ -213,28 +218,81 @@ def her_fetchpush(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
-BENCHMARKS = {"her-fetchpush": her_fetchpush}
+def render(args: argparse.Namespace) -> dict[str, Any]:
+    """Frames/s of every image task's agent view, against MuJoCo's default rendering of the same scene and camera
+    (multisampling, shadows, reflections and skybox on) measured in the same run."""
+    result: dict[str, Any] = {"size": args.size, "frames": args.frames, "commit": git_commit(),
+                              "packages": package_versions(), "tasks": {}}
+    for task_id in image_task_ids():
+        env = gym.make(task_id).unwrapped
+        try:
+            env.reset(seed=0)
+            scene, camera = env.state_task.scene, env.camera
+            import mujoco  # here: the task modules choose MuJoCo's headless GL backend before it is imported
+
+            fast = _frames_per_second(lambda: scene.render_view(args.size, args.size, camera), args.frames)
+            default_renderer = mujoco.Renderer(scene.model, height=args.size, width=args.size)
+            try:
+                default = _frames_per_second(
+                    lambda: (default_renderer.update_scene(scene.data, camera=camera.mjv_camera()),
+                             default_renderer.render()), args.frames)
+            finally:
+                default_renderer.close()
+        finally:
+            env.close()
+        result["tasks"][task_id] = {"frames_per_s": fast, "default_frames_per_s": default, "speedup": fast / default}
+        print(f"{task_id}: {fast:.0f} frames/s at {args.size} px (MuJoCo's default settings: {default:.0f} frames/s, "
+              f"{fast / default:.1f}x)")
+    return result
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="goalbench-bench", description=__doc__.split("\n\n")[0])
-    parser.add_argument("benchmark", choices=sorted(BENCHMARKS))
-    parser.add_argument("--steps", type=int, default=3_000,
-                        help="timed env steps per implementation and seed (0 = skip the throughput measurement)")
-    parser.add_argument("--seeds", type=int, default=1, help="seeds (default 1)")
-    parser.add_argument("--success-steps", type=int, default=0,
-                        help="also train this many steps per seed and compare success (0 = skip; the issue asks 50000)")
-    parser.add_argument("--rounds", type=int, default=5, help="alternating timing rounds per seed (default 5)")
-    parser.add_argument("--workers", type=int, default=1,
-                        help="processes for the --success-steps runs, one seed each (one per core; default 1)")
-    parser.add_argument("--json", help="write the numbers to this file")
-    args = parser.parse_args(argv)
+def image_task_ids() -> list[str]:
+    """The registered image tasks (full ids; their smoke variants render the same scenes)."""
+    return [task_id for task_id in goalbench.envs.task_ids(include_smoke=False)
+            if gym.spec(task_id).entry_point == "goalbench.envs.image_goal:ImageGoalEnv"]
+
+
+def _frames_per_second(render_frame: Callable[[], Any], frames: int) -> float:
+    render_frame()  # the first frame builds the renderer and uploads the meshes
+    start = time.perf_counter()
+    for _ in range(frames):
+        render_frame()
+    return frames / (time.perf_counter() - start)
+
+
+def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.rounds < 1 or args.workers < 1 or args.seeds < 1:
         parser.error("--rounds, --workers and --seeds must be >= 1")
     if args.steps % (50 * args.rounds) or args.steps < 0 or args.success_steps % 50 or args.success_steps < 0:
         parser.error("--steps must be a multiple of 50 x --rounds (whole 50-step episodes per round) and "
                      "--success-steps a multiple of 50")
-    result = BENCHMARKS[args.benchmark](args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="goalbench-bench", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render}")
+    her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
+    her.add_argument("--steps", type=int, default=3_000,
+                     help="timed env steps per implementation and seed (0 = skip the throughput measurement)")
+    her.add_argument("--seeds", type=int, default=1, help="seeds (default 1)")
+    her.add_argument("--success-steps", type=int, default=0,
+                     help="also train this many steps per seed and compare success (0 = skip; the issue asks 50000)")
+    her.add_argument("--rounds", type=int, default=5, help="alternating timing rounds per seed (default 5)")
+    her.add_argument("--workers", type=int, default=1,
+                     help="processes for the --success-steps runs, one seed each (one per core; default 1)")
+    views = sub.add_parser("render", help="frames/s of every image task's agent view")
+    views.add_argument("--size", type=int, default=48, help="image width and height in pixels (default 48)")
+    views.add_argument("--frames", type=int, default=300, help="timed frames per task and setting (default 300)")
+    for command in (her, views):
+        command.add_argument("--json", help="write the numbers to this file")
+    args = parser.parse_args(argv)
+    if args.benchmark == "her-fetchpush":
+        _her_checks(her, args)
+        result = her_fetchpush(args)
+    else:
+        if args.size < 8 or args.frames < 1:
+            views.error("--size must be >= 8 and --frames >= 1")
+        result = render(args)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump(result, handle, indent=2)

@@ -25,3 +25,13 @@ def test_bad_step_counts_are_rejected(capsys):
     with pytest.raises(SystemExit):
         bench.main(["her-fetchpush", "--steps", "150", "--rounds", "2"])
     assert "multiple of 50 x --rounds" in capsys.readouterr().err
+
+
+def test_render_benchmark_reports_frames_per_second_for_every_image_task(tmp_path, capsys):
+    out = tmp_path / "render.json"
+    assert bench.main(["render", "--frames", "3", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert set(result["tasks"]) == set(bench.image_task_ids()) and "goalbench/VisualReacher-v1" in result["tasks"]
+    for numbers in result["tasks"].values():
+        assert numbers["frames_per_s"] > 0 and numbers["default_frames_per_s"] > 0 and numbers["speedup"] > 0
+    assert "frames/s at 48 px" in capsys.readouterr().out

@@ -60,16 +60,19 @@ def test_task_is_deterministic_under_seeding(task_id):
 def test_batched_goal_utilities(task_id):
     task = gym.make(task_id).unwrapped
     rng = np.random.default_rng(0)
-    goals = task.sample_goals(1000, rng)
-    assert goals.shape == (1000,) + task.observation_space["desired_goal"].shape
-    achieved = task.sample_goals(1000, rng)
+    shape = task.observation_space["desired_goal"].shape
+    n = 20 if len(shape) > 1 else 1000  # image goals are rendered one by one
+    goals = task.sample_goals(n, rng)
+    assert goals.shape == (n, *shape)
+    achieved = task.sample_goals(n, rng)
     rewards = task.compute_reward(achieved, goals, {})
-    assert rewards.shape == (1000,)
-    looped = np.array([task.compute_reward(a, g, {}) for a, g in zip(achieved[:50], goals[:50], strict=True)])
-    assert np.allclose(rewards[:50], looped)
-    assert task.compute_terminated(achieved, goals, {}).shape == (1000,)
-    assert task.compute_truncated(achieved, goals, {}).shape == (1000,)
-    assert task.compute_reward(achieved.reshape(10, 100, -1), goals.reshape(10, 100, -1), {}).shape == (10, 100)
+    assert rewards.shape == (n,)
+    looped = np.array([task.compute_reward(a, g, {}) for a, g in zip(achieved[:20], goals[:20], strict=True)])
+    assert np.allclose(rewards[:20], looped)
+    assert task.compute_terminated(achieved, goals, {}).shape == (n,)
+    assert task.compute_truncated(achieved, goals, {}).shape == (n,)
+    batched = (10, n // 10, *shape)
+    assert task.compute_reward(achieved.reshape(batched), goals.reshape(batched), {}).shape == (10, n // 10)
 
 
 @pytest.mark.parametrize("task_id", sorted(PROTOCOLS))

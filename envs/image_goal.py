@@ -1,0 +1,122 @@
+"""Image versions of the state Sawyer tasks: the agent sees pixels only (thesis §3.1.2, App. C.2.3.5).
+
+``ImageGoalEnv`` runs a state task (``goalbench.envs.sawyer_reach`` ...) and shows it through the task's own
+camera (``view_camera``, the authors'): ``observation`` and ``achieved_goal`` are the current image,
+``desired_goal`` the image of the goal, all ``(size, size, 3)`` uint8, top row first (48 px in the thesis's
+Skew-Fit experiments, 84 px in some of RIG's). The goal image is made as the thesis describes: "the
+environment is set to the goal" and rendered; here a second instance of the state task is reset to the
+state that shows the goal achieved (``view_start_for_goal``) and photographed, so the live simulation is never
+disturbed. Goal markers are never drawn (``SawyerScene.render_view``).
+
+What is not an image: ``evaluation_state()`` and ``goal_distance`` are the state task's, on ground-truth
+states (the evaluator's channel; the agent never gets it), so the fixed evaluators score image and state
+versions of a task the same way. ``compute_reward`` is the negative Euclidean distance between images scaled
+to [0, 1] (HER on pixels; RIG and Skew-Fit compute their own latent rewards). ``sample_goals`` renders goal
+images of goals from the state task's distribution. Reset options are the state task's (state goals and
+starts), so an evaluator pins an image episode exactly as a state one.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from goalbench.envs.core import GoalTask
+
+
+def _state_task_class(entry_point: str) -> type[GoalTask]:
+    module, _, name = entry_point.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+class ImageGoalEnv(GoalTask):
+    """A state Sawyer task whose observations and goals are camera images (module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, max_episode_steps: int, state_task: str, size: int = 48, render_mode: str | None = None) -> None:
+        self._set_episode_settings(max_episode_steps, render_mode)
+        if isinstance(size, bool) or not isinstance(size, int) or size < 8:
+            raise ValueError(f"size must be an integer number of pixels >= 8, got {size!r}")
+        task_class = _state_task_class(state_task)
+        self.state_task = task_class(max_episode_steps)
+        self._goal_view = task_class(max_episode_steps)  # reset to goal states to photograph them
+        self.size = size
+        self.camera = task_class.view_camera
+        image = gym.spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8)
+        self.observation_space = gym.spaces.Dict({"observation": image, "achieved_goal": image, "desired_goal": image})
+        self.action_space = self.state_task.action_space
+        self.metadata = {**self.metadata, "render_fps": self.state_task.metadata.get("render_fps")}
+        self._goal_image = np.zeros((size, size, 3), dtype=np.uint8)
+        self._steps = 0
+
+    # --- GoalTask contract ----------------------------------------------------------------------------
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """−‖achieved − desired‖ over the images' pixels scaled to [0, 1], batched over leading axes."""
+        achieved, desired = (np.asarray(image, dtype=np.float32) / 255.0 for image in (achieved_goal, desired_goal))
+        if achieved.shape[-3:] != (self.size, self.size, 3):
+            raise ValueError(f"images must end in shape ({self.size}, {self.size}, 3), got {achieved.shape}")
+        return -np.sqrt(np.square(achieved - desired).sum(axis=(-3, -2, -1)))
+
+    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return np.zeros(np.shape(achieved_goal)[:-3], dtype=bool)  # batched over the axes before the image's
+
+    def compute_truncated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return np.zeros(np.shape(achieved_goal)[:-3], dtype=bool)
+
+    def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
+        """The state task's distances, on ground-truth states (what the evaluators report)."""
+        return self.state_task.goal_distance(achieved_goal, desired_goal)
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Images of ``n`` goals from the state task's distribution, shape (n, size, size, 3) uint8."""
+        return np.stack([self.goal_image(goal) for goal in self.state_task.sample_goals(n, rng)]) if n else (
+            np.zeros((0, self.size, self.size, 3), dtype=np.uint8))
+
+    def evaluation_state(self) -> dict[str, np.ndarray]:
+        return self.state_task.evaluation_state()
+
+    def goal_image(self, goal: np.ndarray) -> np.ndarray:
+        """The image of state ``goal`` achieved: a second instance of the task reset to it, photographed."""
+        start = self.state_task.view_start_for_goal(goal)
+        self._goal_view.reset(options={"goal": goal, "start_state": start})
+        return self._goal_view.scene.render_view(self.size, self.size, self.camera)
+
+    # --- Gymnasium API --------------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = self._reset_options(options)
+        if "goal" not in options:
+            options["goal"] = self.state_task.sample_goals(1, self.np_random)[0]
+        self.state_task.reset(options=options)
+        self._goal_image = self.goal_image(self.state_task.evaluation_state()["desired_goal"])
+        self._steps = 0
+        return self._observation(), self._info()
+
+    def step(self, action: Any):
+        self.state_task.step(action)
+        return self._step_result()
+
+    def render(self) -> np.ndarray | None:
+        return None if self.render_mode is None else self._view()
+
+    def close(self) -> None:
+        self.state_task.close()
+        self._goal_view.close()
+
+    # --- internals -----------------------------------------------------------------------------------
+
+    def _view(self) -> np.ndarray:
+        return self.state_task.scene.render_view(self.size, self.size, self.camera)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        image = self._view()
+        return {"observation": image, "achieved_goal": image.copy(), "desired_goal": self._goal_image.copy()}
+
+    def _info(self) -> dict[str, Any]:
+        return self.state_task._info()
