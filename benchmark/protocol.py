@@ -165,14 +165,23 @@ def fixed_start_and_goal_cases(seed: int, episodes: int, start: np.ndarray, goal
     }
 
 
+def sampled_goal_cases(rng: np.random.Generator, goals: np.ndarray, start: np.ndarray) -> dict[str, np.ndarray]:
+    """Cases of a task with test goals drawn from its distribution (RIG's tasks): each goal from the one fixed
+    start, and per-episode env seeds drawn after the goals from the same protocol generator."""
+    episodes = len(goals)
+    return {"goals": np.asarray(goals, dtype=np.float64),
+            "start_states": np.tile(np.asarray(start, dtype=np.float64), (episodes, 1)),
+            "episode_seeds": rng.integers(0, 2**31 - 1, size=episodes, dtype=np.int64)}
+
+
 def evaluate_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int,
-                   success_threshold: float) -> EvaluationResult:
+                   success_threshold: float, normalise: bool = True) -> EvaluationResult:
     """:func:`rollout_goal_reaching` of the method's agent over ``goals``/``start_states``/``episode_seeds``
-    cases on a fresh env, normalised by the initial distance (ODAC's normalisation)."""
+    cases on a fresh env; ``normalise`` adds the distance normalised by the initial one (ODAC's)."""
     env = gym.make(task_id)
     try:
         return rollout_goal_reaching(env, method.agent(), goals=cases["goals"], start_states=cases["start_states"],
                                      episode_seeds=cases["episode_seeds"], horizon=horizon,
-                                     success_threshold=success_threshold, normalise=True)
+                                     success_threshold=success_threshold, normalise=normalise)
     finally:
         env.close()

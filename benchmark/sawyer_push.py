@@ -33,13 +33,16 @@ from goalbench.benchmark.protocol import (
     EvaluationResult,
     evaluate_cases,
     fixed_start_and_goal_cases,
+    sampled_goal_cases,
 )
 from goalbench.envs.sawyer_push import (
     ACTION_SCALE,
     DESIRED_GOAL,
     HAND_HEIGHT,
+    LAYOUTS,
     START_STATE,
     SUCCESS_DISTANCE,
+    sample_layout_goals,
 )
 from goalbench.envs.sawyer_scene import FRAME_SKIP, TIMESTEP
 
@@ -67,3 +70,47 @@ class SawyerPushProtocol(EvaluationProtocol):
     def evaluate(self, method: Method) -> EvaluationResult:
         return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
                               success_threshold=SUCCESS_DISTANCE)
+
+
+# RIG's Visual Pusher and its state version: 50 test goals ([NS]); 5 for the smoke ids.
+RIG_EPISODES = {f"goalbench/{name}": episodes for names, episodes in (
+    (("SawyerPushRIG-v1", "VisualPusher-v1"), 50), (("SawyerPushRIG-smoke-v1", "VisualPusher-smoke-v1"), 5))
+    for name in names}
+
+
+class SawyerPushRIGProtocol(EvaluationProtocol):
+    """Evaluator of RIG's Visual Pusher (thesis §3.1.2, Fig 3.3) and of its state version.
+
+    Cases: goals from the layout's own distribution (hand and puck goals uniform in their boxes, at least
+    7.5 cm apart so that each can be shown in a goal image) drawn with the protocol's fixed seed, each from the
+    authors' start (hand (0, 0.5), puck (0, 0.6)); the image version gets the image of the goal state. Metrics
+    from ground-truth states, not normalised (the thesis reports metres): ``final_distance`` (4-D),
+    ``hand_distance`` and ``puck_distance`` (RIG's "distance of objects (including the arm) to their goals")
+    at the last step, ``success_final`` / ``success_any`` below 0.06 m, ``min_distance``, ``return``.
+    """
+
+    version = 1
+    seed = 3104  # fixed protocol seed (any constant; "3" for the RIG chapter)
+
+    def __init__(self, task_id: str) -> None:
+        self.episodes = self.cases_for(task_id, RIG_EPISODES, "SawyerPushRIG")
+        self.task_id = task_id
+        self.horizon = gym.spec(task_id).max_episode_steps
+        self.layout = LAYOUTS["rig"]
+
+    def parameters(self) -> dict[str, Any]:
+        boxes = {name: [box[0].tolist(), box[1].tolist()] for name, box in (
+            ("hand_box", self.layout.hand_box), ("hand_goal_box", self.layout.hand_goal_box),
+            ("puck_goal_box", self.layout.puck_goal_box))}
+        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
+                "normalise": False, "action_scale": self.layout.action_scale, "frame_skip": FRAME_SKIP,
+                "timestep": TIMESTEP, "hand_height": HAND_HEIGHT, **boxes,
+                "image_size": gym.spec(self.task_id).kwargs.get("size")}
+
+    def cases(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed)
+        return sampled_goal_cases(rng, sample_layout_goals(self.layout, self.episodes, rng), self.layout.start_state)
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
+                              success_threshold=SUCCESS_DISTANCE, normalise=False)

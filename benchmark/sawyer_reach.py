@@ -22,7 +22,7 @@ import numpy as np
 
 import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
 from goalbench.envs.sawyer_reach import ACTION_SCALE, HAND_HEIGHT, HAND_HIGH, HAND_LOW, START, SUCCESS_DISTANCE
 
 # task id -> number of episodes ([NS] in the thesis): 50 test goals over the box; 5 for the smoke ids.
@@ -47,16 +47,8 @@ class SawyerReachProtocol(EvaluationProtocol):
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        return {"goals": rng.uniform(HAND_LOW, HAND_HIGH, size=(self.episodes, 2)),
-                "start_states": np.tile(START, (self.episodes, 1)),
-                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+        return sampled_goal_cases(rng, rng.uniform(HAND_LOW, HAND_HIGH, size=(self.episodes, 2)), START)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        env = gym.make(self.task_id)
-        try:
-            return rollout_goal_reaching(env, method.agent(), goals=cases["goals"], start_states=cases["start_states"],
-                                         episode_seeds=cases["episode_seeds"], horizon=self.horizon,
-                                         success_threshold=SUCCESS_DISTANCE, normalise=False)
-        finally:
-            env.close()
+        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
+                              success_threshold=SUCCESS_DISTANCE, normalise=False)

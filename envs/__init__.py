@@ -26,6 +26,11 @@ TASKS = (
     ("SawyerReachXY-v1", "goalbench.envs.sawyer_reach:SawyerReachXYEnv", 50, 15, {}),
     ("VisualReacher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,
      {"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48}),
+    # RIG's Visual Pusher: the state task (the authors' SawyerPushNIPS-v0 layout) and its 84 px image version,
+    # RIG's resolution; horizon 100, the authors' RIG path length (smoke 20).
+    ("SawyerPushRIG-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig"}),
+    ("VisualPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
+     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig"}, "size": 84}),
 )
 
 

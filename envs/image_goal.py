@@ -1,7 +1,7 @@
 """Image versions of the state Sawyer tasks: the agent sees pixels only (thesis §3.1.2, App. C.2.3.5).
 
-``ImageGoalEnv`` runs a state task (``goalbench.envs.sawyer_reach`` ...) and shows it through the task's own
-camera (``view_camera``, the authors'): ``observation`` and ``achieved_goal`` are the current image,
+``ImageGoalEnv`` runs a state task (``goalbench.envs.sawyer_reach``, ``goalbench.envs.sawyer_push`` with
+``state_kwargs``) and shows it through the task's own camera (``view_camera``, the authors'): ``observation`` and ``achieved_goal`` are the current image,
 ``desired_goal`` the image of the goal, all ``(size, size, 3)`` uint8, top row first (48 px in the thesis's
 Skew-Fit experiments, 84 px in some of RIG's). The goal image is made as the thesis describes: "the
 environment is set to the goal" and rendered; here a second instance of the state task is reset to the
@@ -37,15 +37,16 @@ class ImageGoalEnv(GoalTask):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, max_episode_steps: int, state_task: str, size: int = 48, render_mode: str | None = None) -> None:
+    def __init__(self, max_episode_steps: int, state_task: str, size: int = 48, render_mode: str | None = None,
+                 state_kwargs: dict[str, Any] | None = None) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         if isinstance(size, bool) or not isinstance(size, int) or size < 8:
             raise ValueError(f"size must be an integer number of pixels >= 8, got {size!r}")
         task_class = _state_task_class(state_task)
-        self.state_task = task_class(max_episode_steps)
-        self._goal_view = task_class(max_episode_steps)  # reset to goal states to photograph them
+        self.state_task = task_class(max_episode_steps, **(state_kwargs or {}))
+        self._goal_view = task_class(max_episode_steps, **(state_kwargs or {}))  # photographs goal states
         self.size = size
-        self.camera = task_class.view_camera
+        self.camera = self.state_task.view_camera
         image = gym.spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8)
         self.observation_space = gym.spaces.Dict({"observation": image, "achieved_goal": image, "desired_goal": image})
         self.action_space = self.state_task.action_space

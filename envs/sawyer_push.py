@@ -48,9 +48,20 @@ authors' ``state_distance``; vectorised over leading axes). ``info``: ``is_succe
 and ``puck_distance`` (XY distances to their goals; the authors' are 3-D and include a height offset).
 Truncation at the horizon only; no termination.
 
+Layouts (``layout``): ``"odac"`` is all of the above. ``"rig"`` is RIG's Visual Pusher under its pixels (registered
+as ``goalbench/SawyerPushRIG-v1``, and through ``goalbench.envs.image_goal`` as ``goalbench/VisualPusher-v1``):
+the authors' ``SawyerPushNIPS-v0`` numbers (original-code.md §2.1): mocap box [−0.1, 0.1] × [0.5, 0.7], 2 cm per
+unit action, hand start (0, 0.5) (where their reset clips to), puck start (0, 0.6), and a new goal each reset:
+hand uniform in [−0.05, 0.05] × [0.55, 0.65], puck uniform in [−0.2, 0.2] × [0.5, 0.7]. Unlike the authors',
+the two are drawn at least ``MIN_START_SEPARATION`` apart, so every goal can be shown in a goal image (the
+authors' set_to_goal then lets the hand shove the puck). With the hand limited to |x| ≤ 0.1, pushing moves the
+puck to |x| ≲ 0.16 at most (the hand pushes from 5.5 cm behind it): goals beyond are not reachable by pushing,
+as in the authors' layout. Both layouts use the same scene, hand height, fingers and puck.
+
 Reset options (how an evaluator pins an episode):
 
-* ``goal``: 4-D; the hand goal and the puck goal inside the table area. Default: the thesis's fixed goal.
+* ``goal``: 4-D; the hand goal and the puck goal inside their goal regions (the table area for ``odac``).
+  Default: the thesis's fixed goal (``odac``), a sampled one (``rig``).
 * ``start_state``: 4-D (hand XY, puck XY), inside the table area, with the hand at least 7.5 cm (puck
   radius plus the fingers' half-diagonal) from the puck so they do not overlap. Default: the thesis's
   fixed start. The arm is driven to the hand start and settles, then the puck is placed and settles (see
@@ -59,12 +70,13 @@ Reset options (how an evaluator pins an episode):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.sawyer_scene import PlanarHandTask, SawyerScene
+from goalbench.envs.sawyer_scene import CAMERAS, PlanarHandTask, SawyerScene, ViewCamera
 
 TABLE_CENTRE = (0.0, 0.6)
 TABLE_HALF_SIZE = (0.25, 0.20)  # the thesis's table: 50 cm side to side (x) × 40 cm deep (y)
@@ -90,6 +102,40 @@ TABLE_LOW = np.array(TABLE_CENTRE) - np.array(TABLE_HALF_SIZE)  # the mocap box 
 TABLE_HIGH = np.array(TABLE_CENTRE) + np.array(TABLE_HALF_SIZE)
 _TOLERANCE = 1e-9  # slack for region checks on points built from offsets in floating point
 
+
+@dataclass(frozen=True)
+class PushLayout:
+    """Where the hand moves, where starts and goals may lie, and how the task picks its goal."""
+
+    hand_box: tuple[np.ndarray, np.ndarray]  # the mocap box in XY: where the hand can go and start
+    puck_box: tuple[np.ndarray, np.ndarray]  # where a puck may start
+    hand_goal_box: tuple[np.ndarray, np.ndarray]
+    puck_goal_box: tuple[np.ndarray, np.ndarray]
+    start_state: np.ndarray  # hand XY, puck XY
+    fixed_goal: np.ndarray | None  # the one commanded goal, or None: each reset samples one (sample_goals)
+    action_scale: float
+    # Goals whose hand and puck overlap cannot be shown in a goal image: True samples only separated pairs.
+    separated_goals: bool
+    view_camera: ViewCamera
+
+
+_TABLE = (TABLE_LOW, TABLE_HIGH)
+LAYOUTS = {
+    # ODAC's Sawyer Push (module docstring): the thesis's table, start and goal.
+    "odac": PushLayout(hand_box=_TABLE, puck_box=_TABLE, hand_goal_box=_TABLE, puck_goal_box=_TABLE,
+                       start_state=START_STATE, fixed_goal=DESIRED_GOAL, action_scale=ACTION_SCALE,
+                       separated_goals=False, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    # RIG's Visual Pusher under the pixels (multiworld SawyerPushNIPS-v0, original-code.md §2.1): mocap box
+    # [−0.1, 0.1] × [0.5, 0.7], hand goals [−0.05, 0.05] × [0.55, 0.65], puck goals [−0.2, 0.2] × [0.5, 0.7],
+    # the hand starting where the authors' reset clips to, (0, 0.5), the puck always at (0, 0.6), 2 cm per step.
+    "rig": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
+                      puck_box=(np.array([-0.2, 0.5]), np.array([0.2, 0.7])),
+                      hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
+                      puck_goal_box=(np.array([-0.2, 0.5]), np.array([0.2, 0.7])),
+                      start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
+                      separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+}
+
 _PUCK_XML = f"""
 <body name="puck" pos="{TABLE_CENTRE[0]} {TABLE_CENTRE[1]} {PUCK_HALF_HEIGHT}">
   <freejoint name="puck"/>
@@ -109,14 +155,19 @@ class SawyerPushEnv(PlanarHandTask):
     """ODAC's Sawyer Push: push the puck to its goal, then bring the hand to its goal (module docstring)."""
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128) -> None:
+                 height: int = 128, layout: str = "odac") -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
+        if layout not in LAYOUTS:
+            raise ValueError(f"unknown layout {layout!r}; layouts: {sorted(LAYOUTS)}")
+        self.layout = LAYOUTS[layout]
+        self.view_camera = self.layout.view_camera
+        hand_low, hand_high = self.layout.hand_box
         self.scene = SawyerScene(
             _PUCK_XML,
-            mocap_low=np.r_[TABLE_LOW, HAND_HEIGHT],
-            mocap_high=np.r_[TABLE_HIGH, HAND_HEIGHT],
-            rest_hand_position=np.r_[HAND_START, HAND_HEIGHT],
-            action_scale=ACTION_SCALE,
+            mocap_low=np.r_[hand_low, HAND_HEIGHT],
+            mocap_high=np.r_[hand_high, HAND_HEIGHT],
+            rest_hand_position=np.r_[self.layout.start_state[:2], HAND_HEIGHT],
+            action_scale=self.layout.action_scale,
             finger_half_gap=FINGER_HALF_GAP,
             table_centre=TABLE_CENTRE,
             table_half_size=tuple(np.array(TABLE_HALF_SIZE) + TABLE_TOP_MARGIN),
@@ -127,9 +178,10 @@ class SawyerPushEnv(PlanarHandTask):
                                dtype=np.float64)
         self.observation_space = gym.spaces.Dict({"observation": state, "achieved_goal": state, "desired_goal": state})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.start_state = START_STATE.copy()
-        self.desired_goal = DESIRED_GOAL.copy()
-        self._goal = self.desired_goal.copy()
+        self.start_state = self.layout.start_state.copy()
+        fixed = self.layout.fixed_goal
+        self.desired_goal = None if fixed is None else fixed.copy()
+        self._goal = self.sample_goals(1, np.random.default_rng(0))[0] if fixed is None else fixed.copy()
         self._steps = 0
         self.reset()
 
@@ -150,21 +202,30 @@ class SawyerPushEnv(PlanarHandTask):
                 "puck": np.linalg.norm(difference[..., 2:], axis=-1)}
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` goals: hand and puck each uniform over the table area (independently), shape (n, 4)."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n must be a non-negative integer, got {n!r}")
-        return rng.uniform(np.tile(TABLE_LOW, 2), np.tile(TABLE_HIGH, 2), size=(int(n), 4))
+        """``n`` goals of the layout's distribution (``sample_layout_goals``), shape (n, 4)."""
+        return sample_layout_goals(self.layout, n, rng)
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
         return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
                 "hand_position": self.scene.hand_position(), "puck_position": self.scene.body_position("puck")}
+
+    def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
+        """The start state that shows ``goal`` achieved: hand and puck at their goals (how goal images are made);
+        a goal whose hand overlaps its puck cannot be shown and is refused."""
+        goal = self._checked_goal(goal)
+        return self._checked_start(goal, "goal (as the state shown in its image)")
 
     # --- Gymnasium API --------------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = self._reset_options(options)
-        goal = self._checked_goal(options["goal"]) if "goal" in options else self.desired_goal.copy()
+        if "goal" in options:
+            goal = self._checked_goal(options["goal"])
+        elif self.desired_goal is not None:
+            goal = self.desired_goal.copy()
+        else:
+            goal = self.sample_goals(1, self.np_random)[0]
         start = self._checked_start(options["start_state"]) if "start_state" in options else self.start_state.copy()
         self._goal = goal
         self.scene.set_site_position("hand_goal", np.r_[goal[:2], HAND_HEIGHT])
@@ -192,24 +253,48 @@ class SawyerPushEnv(PlanarHandTask):
         return {"is_success": bool(components["distance"] < SUCCESS_DISTANCE),
                 "hand_distance": float(components["hand"]), "puck_distance": float(components["puck"])}
 
-    def _checked_point(self, value: Any, name: str) -> np.ndarray:
+    def _checked_point(self, value: Any, name: str, hand_box: tuple[np.ndarray, np.ndarray],
+                       puck_box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         point = np.asarray(value, dtype=np.float64)
         if point.shape != (4,) or not np.all(np.isfinite(point)):
             raise ValueError(f"reset option {name!r} must be a finite 4-D point (hand x, hand y, puck x, puck y), "
                              f"got {value!r}")
-        if not (_inside(point[:2], TABLE_LOW, TABLE_HIGH) and _inside(point[2:], TABLE_LOW, TABLE_HIGH)):
-            raise ValueError(f"reset option {name!r} {point.tolist()} is off the table: the hand XY and the puck XY "
-                             f"must each lie in x ∈ [{TABLE_LOW[0]:.2f}, {TABLE_HIGH[0]:.2f}], "
-                             f"y ∈ [{TABLE_LOW[1]:.2f}, {TABLE_HIGH[1]:.2f}]")
+        if not (_inside(point[:2], *hand_box) and _inside(point[2:], *puck_box)):
+            raise ValueError(f"reset option {name!r} {point.tolist()} is outside its region: the hand XY must lie in "
+                             f"{_box_text(hand_box)} and the puck XY in {_box_text(puck_box)}")
         return point.copy()
 
     def _checked_goal(self, value: Any) -> np.ndarray:
-        return self._checked_point(value, "goal")
+        return self._checked_point(value, "goal", self.layout.hand_goal_box, self.layout.puck_goal_box)
 
-    def _checked_start(self, value: Any) -> np.ndarray:
-        start = self._checked_point(value, "start_state")
+    def _checked_start(self, value: Any, name: str = "start_state") -> np.ndarray:
+        boxes = ((self.layout.hand_goal_box, self.layout.puck_goal_box) if name != "start_state"
+                 else (self.layout.hand_box, self.layout.puck_box))
+        start = self._checked_point(value, name, *boxes)
         separation = float(np.linalg.norm(start[:2] - start[2:]))
         if separation < MIN_START_SEPARATION - _TOLERANCE:
-            raise ValueError(f"reset option 'start_state' {start.tolist()} puts the hand {separation:.3f} m from the "
-                             f"puck; starts need at least {MIN_START_SEPARATION} m so the fingers do not overlap it")
+            raise ValueError(f"reset option {name!r} {start.tolist()} puts the hand {separation:.3f} m from the "
+                             f"puck; it needs at least {MIN_START_SEPARATION} m so the fingers do not overlap it")
         return start
+
+
+def sample_layout_goals(layout: PushLayout, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` goals, shape (n, 4): the hand uniform over its goal box and the puck over its own, independently;
+    with ``separated_goals``, only pairs at least ``MIN_START_SEPARATION`` apart (rejection sampling)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+    low = np.r_[layout.hand_goal_box[0], layout.puck_goal_box[0]]
+    high = np.r_[layout.hand_goal_box[1], layout.puck_goal_box[1]]
+    if not layout.separated_goals:
+        return rng.uniform(low, high, size=(int(n), 4))
+    kept = np.zeros((0, 4))
+    while len(kept) < n:
+        drawn = rng.uniform(low, high, size=(2 * (int(n) - len(kept)) + 8, 4))
+        apart = np.linalg.norm(drawn[:, :2] - drawn[:, 2:], axis=1) >= MIN_START_SEPARATION
+        kept = np.concatenate([kept, drawn[apart]])
+    return kept[:n]
+
+
+def _box_text(box: tuple[np.ndarray, np.ndarray]) -> str:
+    low, high = box
+    return f"x ∈ [{low[0]:.2f}, {high[0]:.2f}], y ∈ [{low[1]:.2f}, {high[1]:.2f}]"

@@ -167,9 +167,9 @@ def test_reset_settles_deterministically_and_honours_the_options(task: SawyerPus
 
     with pytest.raises(ValueError, match="finite 4-D point"):
         task.reset(options={"goal": [0.0, 0.6]})
-    with pytest.raises(ValueError, match=r"off the table: .* x ∈ \[-0.25, 0.25\], y ∈ \[0.40, 0.80\]"):
+    with pytest.raises(ValueError, match=r"outside its region: the hand XY must lie in x ∈ \[-0.25, 0.25\], y ∈ \[0.40, 0.80\]"):
         task.reset(options={"goal": [0.3, 0.6, 0.0, 0.6]})  # hand goal beyond the table area
-    with pytest.raises(ValueError, match="off the table"):
+    with pytest.raises(ValueError, match="outside its region"):
         task.reset(options={"start_state": [0.0, 0.5, 0.0, 0.85]})  # puck start beyond it
     with pytest.raises(ValueError, match="at least 0.075 m"):
         task.reset(options={"start_state": [0.0, 0.5, 0.0, 0.55]})  # puck under the fingers

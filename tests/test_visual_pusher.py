@@ -1,0 +1,87 @@
+"""RIG's Visual Pusher and its state version: the authors' layout, separated goals, goal images, the evaluator."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import goalbench.envs  # noqa: F401
+from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol
+from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
+from policies import PolicyMethod
+from rendering import requires_gl
+
+STATE = "goalbench/SawyerPushRIG-v1"
+IMAGE = "goalbench/VisualPusher-v1"
+RIG = LAYOUTS["rig"]
+
+
+def rig_push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """Scripted (state version): get behind the puck, push it towards its goal, in 2 cm action units."""
+    hand, puck, puck_goal = observation["observation"][:2], observation["observation"][2:], observation["desired_goal"][2:]
+    to_goal = puck_goal - puck
+    if np.linalg.norm(to_goal) < 0.015:
+        return np.zeros(2)
+    direction = to_goal / np.linalg.norm(to_goal)
+    normal = np.array([-direction[1], direction[0]])
+    along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
+    if along < -0.05 and abs(lateral) < 0.01:
+        target = puck_goal - 0.055 * direction
+    elif along < -0.05:
+        target = puck - 0.065 * direction
+    else:
+        target = puck + np.copysign(0.08, lateral) * normal - 0.06 * direction
+    return np.clip((np.clip(target, *RIG.hand_box) - hand) / RIG.action_scale, -1.0, 1.0)
+
+
+def test_the_authors_start_and_step_size():
+    env = gym.make(STATE).unwrapped
+    observation, _ = env.reset(seed=0)
+    np.testing.assert_allclose(observation["observation"], [0.0, 0.5, 0.0, 0.6], atol=0.005)
+    hands = [env.step(np.array([1.0, 0.0]))[0]["observation"][:2] for _ in range(5)]
+    np.testing.assert_allclose(np.diff(hands, axis=0)[1:, 0], 0.02, atol=0.002)
+    assert env.desired_goal is None  # each reset draws its goal
+
+
+def test_goals_lie_in_their_boxes_apart_from_each_other_and_each_reset_draws_one():
+    goals = sample_layout_goals(RIG, 4000, np.random.default_rng(0))
+    assert np.all(goals[:, :2] >= RIG.hand_goal_box[0]) and np.all(goals[:, :2] <= RIG.hand_goal_box[1])
+    assert np.all(goals[:, 2:] >= RIG.puck_goal_box[0]) and np.all(goals[:, 2:] <= RIG.puck_goal_box[1])
+    assert np.linalg.norm(goals[:, :2] - goals[:, 2:], axis=1).min() >= MIN_START_SEPARATION
+    env = gym.make(STATE).unwrapped
+    first = env.reset(seed=1)[0]["desired_goal"]
+    assert not np.array_equal(first, env.reset(seed=2)[0]["desired_goal"])
+    np.testing.assert_array_equal(first, env.reset(seed=1)[0]["desired_goal"])
+    with pytest.raises(ValueError, match="at least 0.075 m"):
+        env.view_start_for_goal(np.array([0.0, 0.6, 0.02, 0.6]))  # hand on the puck: no image can show it
+
+
+@requires_gl
+def test_goal_image_is_the_view_of_the_goal_state():
+    env = gym.make(IMAGE).unwrapped
+    goal = np.array([0.04, 0.56, -0.12, 0.66])
+    observation, _ = env.reset(seed=0, options={"goal": goal})
+    assert observation["desired_goal"].shape == (84, 84, 3)
+    start_gap = -float(env.compute_reward(observation["achieved_goal"], observation["desired_goal"], None))
+    shown, _ = env.reset(seed=0, options={"goal": goal, "start_state": goal})  # the live sim set to the goal state
+    assert -float(env.compute_reward(shown["achieved_goal"], shown["desired_goal"], None)) < 0.25 * start_gap
+
+
+def test_evaluator_reports_ground_truth_hand_and_puck_distances():
+    protocol = SawyerPushRIGProtocol("goalbench/SawyerPushRIG-smoke-v1")
+    protocol.verify()
+    goals = protocol.cases()["goals"]
+    np.testing.assert_array_equal(goals, SawyerPushRIGProtocol("goalbench/VisualPusher-smoke-v1").cases()["goals"])
+    idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
+    np.testing.assert_allclose(idle.artifacts["per_episode/puck_distance"],
+                               np.linalg.norm(goals[:, 2:] - [0.0, 0.6], axis=1), atol=0.005)
+    np.testing.assert_allclose(idle.artifacts["per_episode/hand_distance"],
+                               np.linalg.norm(goals[:, :2] - [0.0, 0.5], axis=1), atol=0.005)
+
+
+def test_evaluator_separates_a_scripted_pusher_from_an_idle_hand():
+    protocol = SawyerPushRIGProtocol(STATE)
+    idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2))).metrics["puck_distance"]
+    pushed = protocol.evaluate(PolicyMethod(rig_push_policy)).metrics["puck_distance"]
+    assert pushed < 0.7 * idle, (pushed, idle)
