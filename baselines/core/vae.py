@@ -8,6 +8,13 @@
 * ``loss`` is the negative β-ELBO; ``log_density`` the importance-sampled marginal of App. C.2.3.1,
   log (1/N) Σ_i p(z_i) p(x|z_i) / q(z_i|x) with z_i ~ q(z|x); ``sample`` the decoder means of prior samples.
 
+``ConvVAE`` is the same model on images (the thesis's visual tasks): Skew-Fit's 48 × 48 architecture
+(App. C.2.3.5: three convolutions with kernels 5, 3, 3, 16, 32 and 64 filters, strides 3, 2, 2, a linear layer to
+the latent's mean and log-variance; the decoder mirrors it with transposed convolutions of kernels 3, 3, 6 and
+strides 2, 2, 3, the sizes LEAP's appendix lists, which give back exactly 48 px; 84 px images work with the same
+layers). Inputs are images as float tensors (..., 3, H, W) in [0, 1] (``images_to_tensor``); the decoder's
+output has no activation and a fixed std, as above (identity variance: decoder_std = 1).
+
 Every random draw takes an explicit ``torch.Generator`` (initialisation included), so a method that owns
 the generator can checkpoint and resume bit-identically; the global torch RNG is never used.
 """
@@ -17,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -38,53 +46,51 @@ def _gaussian_log_prob(x: torch.Tensor, mean: torch.Tensor, log_var: torch.Tenso
     return -0.5 * torch.sum(_LOG_2PI + log_var + (x - mean) ** 2 / torch.exp(log_var), dim=-1)
 
 
-class VAE(nn.Module):
-    """MLP β-VAE on ``input_dim`` vectors: Gaussian encoder, Gaussian decoder with a fixed std."""
+class _GaussianVAE(nn.Module):
+    """The β-VAE's probabilistic parts; subclasses build ``encoder`` (x -> 2·latent) and ``decoder`` (z -> x)
+    and say how many trailing axes one input has (``event_dims``)."""
 
-    def __init__(
-        self,
-        input_dim: int,
-        latent_dim: int,
-        *,
-        hidden_sizes: Sequence[int] = (400, 300),
-        decoder_std: float,
-        generator: torch.Generator,
-    ) -> None:
+    encoder: nn.Module
+    decoder: nn.Module
+    event_dims: int
+
+    def __init__(self, latent_dim: int, decoder_std: float) -> None:
         super().__init__()
-        if input_dim < 1 or latent_dim < 1:
-            raise ValueError(f"input_dim and latent_dim must be positive, got {input_dim} and {latent_dim}")
-        if any(size < 1 for size in hidden_sizes):
-            raise ValueError(f"hidden_sizes must be positive integers, got {list(hidden_sizes)}")
+        if latent_dim < 1:
+            raise ValueError(f"latent_dim must be positive, got {latent_dim}")
         if not decoder_std > 0:
             raise ValueError(f"decoder_std must be positive, got {decoder_std}")
-        self.input_dim = input_dim
         self.latent_dim = latent_dim
         self.decoder_std = float(decoder_std)
-        self.encoder = _mlp([input_dim, *hidden_sizes, 2 * latent_dim])
-        self.decoder = _mlp([latent_dim, *hidden_sizes, input_dim])
-        self.to_empty(device="cpu")
-        self._initialise(generator)
 
     def _initialise(self, generator: torch.Generator) -> None:
-        """PyTorch's default ``nn.Linear`` initialisation, drawn from ``generator``."""
+        """PyTorch's default ``nn.Linear``/``nn.Conv*`` initialisation, drawn from ``generator``."""
         for module in self.modules():
-            if isinstance(module, nn.Linear):
+            if isinstance(module, (nn.Linear, nn.Conv2d, nn.ConvTranspose2d)):
                 nn.init.kaiming_uniform_(module.weight, a=math.sqrt(5), generator=generator)
-                bound = 1.0 / math.sqrt(module.in_features)
+                fan_in = nn.init._calculate_fan_in_and_fan_out(module.weight)[0]
+                bound = 1.0 / math.sqrt(fan_in)
                 nn.init.uniform_(module.bias, -bound, bound, generator=generator)
+
+    def _batched(self, network: nn.Module, x: torch.Tensor, event_dims: int) -> torch.Tensor:
+        """``network`` on x's last ``event_dims`` axes, any number of leading axes kept."""
+        leading = x.shape[:x.dim() - event_dims]
+        out = network(x.reshape(-1, *x.shape[x.dim() - event_dims:]))
+        return out.reshape(*leading, *out.shape[1:])
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log-variance of q(z|x), each (..., latent_dim)."""
-        mean, log_var = self.encoder(x).chunk(2, dim=-1)
+        mean, log_var = self._batched(self.encoder, x, self.event_dims).chunk(2, dim=-1)
         return mean, log_var
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        """Mean of p(x|z), (..., input_dim)."""
-        return self.decoder(z)
+        """Mean of p(x|z), shaped like one input per latent."""
+        return self._batched(self.decoder, z, 1)
 
     def _decoder_log_prob(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        log_var = torch.full_like(x, 2.0 * math.log(self.decoder_std))
-        return _gaussian_log_prob(x, self.decode(z), log_var)
+        flat = lambda tensor: tensor.flatten(start_dim=tensor.dim() - self.event_dims)
+        mean = flat(self.decode(z))
+        return _gaussian_log_prob(flat(x), mean, torch.full_like(mean, 2.0 * math.log(self.decoder_std)))
 
     def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
         """Negative β-ELBO, averaged over the batch: −E_q[log p(x|z)] + β·KL(q(z|x) ‖ N(0, I))."""
@@ -111,7 +117,91 @@ class VAE(nn.Module):
 
     @torch.no_grad()
     def sample(self, n: int, generator: torch.Generator) -> torch.Tensor:
-        """Decoder means of ``n`` prior samples z ~ N(0, I), (n, input_dim)."""
+        """Decoder means of ``n`` prior samples z ~ N(0, I), (n, *input shape)."""
         parameter = next(self.parameters())
         z = torch.randn((n, self.latent_dim), generator=generator, dtype=parameter.dtype).to(parameter.device)
         return self.decode(z)
+
+
+class VAE(_GaussianVAE):
+    """MLP β-VAE on ``input_dim`` vectors: Gaussian encoder, Gaussian decoder with a fixed std."""
+
+    event_dims = 1
+
+    def __init__(
+        self,
+        input_dim: int,
+        latent_dim: int,
+        *,
+        hidden_sizes: Sequence[int] = (400, 300),
+        decoder_std: float,
+        generator: torch.Generator,
+    ) -> None:
+        super().__init__(latent_dim, decoder_std)
+        if input_dim < 1:
+            raise ValueError(f"input_dim must be positive, got {input_dim}")
+        if any(size < 1 for size in hidden_sizes):
+            raise ValueError(f"hidden_sizes must be positive integers, got {list(hidden_sizes)}")
+        self.input_dim = input_dim
+        self.encoder = _mlp([input_dim, *hidden_sizes, 2 * latent_dim])
+        self.decoder = _mlp([latent_dim, *hidden_sizes, input_dim])
+        self.to_empty(device="cpu")
+        self._initialise(generator)
+
+
+class ConvVAE(_GaussianVAE):
+    """Convolutional β-VAE on (3, size, size) images in [0, 1] (module docstring for the architecture)."""
+
+    event_dims = 3
+
+    def __init__(
+        self,
+        image_size: int,
+        latent_dim: int,
+        *,
+        decoder_std: float = 1.0,
+        channels: Sequence[int] = (16, 32, 64),
+        kernels: Sequence[int] = (5, 3, 3),
+        strides: Sequence[int] = (3, 2, 2),
+        decoder_kernels: Sequence[int] = (3, 3, 6),
+        decoder_strides: Sequence[int] = (2, 2, 3),
+        generator: torch.Generator,
+    ) -> None:
+        super().__init__(latent_dim, decoder_std)
+        if not len(channels) == len(kernels) == len(strides) == len(decoder_kernels) == len(decoder_strides) >= 1:
+            raise ValueError("channels, kernels, strides, decoder_kernels and decoder_strides need one entry per layer")
+        sizes = [image_size]
+        for kernel, stride in zip(kernels, strides):
+            sizes.append((sizes[-1] - kernel) // stride + 1)
+        if sizes[-1] < 1:
+            raise ValueError(f"{image_size} px images are too small for kernels {list(kernels)}, strides {list(strides)}")
+        decoded = sizes[-1]
+        for kernel, stride in zip(decoder_kernels, decoder_strides):
+            decoded = (decoded - 1) * stride + kernel
+        if decoded != image_size:
+            raise ValueError(f"the decoder (kernels {list(decoder_kernels)}, strides {list(decoder_strides)}) turns the "
+                             f"encoder's {sizes[-1]} x {sizes[-1]} maps into {decoded} px images, not {image_size}")
+        self.image_size = image_size
+        self._code_shape = (channels[-1], sizes[-1], sizes[-1])
+        code = channels[-1] * sizes[-1] ** 2
+        layers: list[nn.Module] = []
+        for fan_in, fan_out, kernel, stride in zip((3, *channels[:-1]), channels, kernels, strides):
+            layers += [nn.Conv2d(fan_in, fan_out, kernel, stride, device="meta"), nn.ReLU()]
+        self.encoder = nn.Sequential(*layers, nn.Flatten(), nn.Linear(code, 2 * latent_dim, device="meta"))
+        layers = [nn.Linear(latent_dim, code, device="meta"), nn.ReLU(), nn.Unflatten(1, self._code_shape)]
+        widths = (*reversed(channels), 3)
+        for index, (kernel, stride) in enumerate(zip(decoder_kernels, decoder_strides)):
+            layers.append(nn.ConvTranspose2d(widths[index], widths[index + 1], kernel, stride, device="meta"))
+            if index < len(decoder_kernels) - 1:
+                layers.append(nn.ReLU())
+        self.decoder = nn.Sequential(*layers)
+        self.to_empty(device="cpu")
+        self._initialise(generator)
+
+
+def images_to_tensor(images: torch.Tensor | np.ndarray, device: torch.device | str = "cpu") -> torch.Tensor:
+    """uint8 images (..., H, W, 3), as the image tasks observe them, to float (..., 3, H, W) in [0, 1]."""
+    tensor = torch.as_tensor(np.asarray(images), device=device)
+    if tensor.dtype != torch.uint8 or tensor.shape[-1] != 3:
+        raise ValueError(f"images must be uint8 arrays of shape (..., H, W, 3), got {tensor.dtype} {tuple(tensor.shape)}")
+    return tensor.movedim(-1, -3).to(torch.float32) / 255.0
