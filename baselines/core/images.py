@@ -1,0 +1,113 @@
+"""What RIG and Skew-Fit do with images before (and besides) RL: thesis Alg. 2, steps 1-3.
+
+1. ``collect_random_images``: a dataset D of images from an exploration policy that ignores the goal. As the
+   authors' dataset generator (original-code.md §3.2): Ornstein-Uhlenbeck random actions, the environment set
+   to a freshly sampled goal state every ``reset_every`` steps so that objects are seen in many places (a
+   random hand rarely moves a puck), every step's image kept. The thesis uses 100 images for Visual Reacher
+   and 10,000 for the other tasks.
+2. ``pretrain_vae``: the β-VAE fitted to D by Adam on minibatches.
+3. ``fit_latent_prior``: the "fitted prior", a diagonal Gaussian on the encoder means of D, from which RIG
+   samples exploration and relabelling goals instead of N(0, I).
+
+``OrnsteinUhlenbeckNoise`` is RIG's exploration noise too (θ = 0.15, σ = 0.3, Table C.1), on top of the policy's
+deterministic action. Every draw comes from a generator the caller passes, so datasets and runs are seeded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import goalbench.envs  # noqa: F401  (registers the task ids)
+from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
+
+
+class OrnsteinUhlenbeckNoise:
+    """x ← x + θ(μ − x) + σ·ε per step, ε ~ N(0, I), starting at μ = 0 (rlkit's OU strategy, dt = 1)."""
+
+    def __init__(self, dim: int, theta: float = 0.15, sigma: float = 0.3) -> None:
+        if dim < 1 or theta < 0 or sigma < 0:
+            raise ValueError(f"need dim >= 1, theta >= 0 and sigma >= 0, got {dim}, {theta}, {sigma}")
+        self.theta, self.sigma = float(theta), float(sigma)
+        self.state = np.zeros(dim)
+
+    def reset(self) -> None:
+        self.state[:] = 0.0
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        self.state += self.theta * (0.0 - self.state) + self.sigma * rng.standard_normal(self.state.shape)
+        return self.state.copy()
+
+
+def collect_random_images(task_id: str, n: int, seed: int, *, reset_every: int = 100) -> np.ndarray:
+    """``n`` images (n, H, W, 3) uint8 of an image task under OU random actions, the task set to a sampled goal
+    state every ``reset_every`` steps (step 1 above)."""
+    if n < 1 or reset_every < 1:
+        raise ValueError(f"n and reset_every must be positive, got {n} and {reset_every}")
+    env = gym.make(task_id)
+    task = env.unwrapped
+    if not hasattr(task, "state_task"):
+        raise ValueError(f"{task_id} is not an image task (goalbench.envs.image_goal.ImageGoalEnv)")
+    rng = np.random.default_rng(seed)
+    noise = OrnsteinUhlenbeckNoise(env.action_space.shape[0])
+    low, high = env.action_space.low, env.action_space.high
+    images = []
+    try:
+        while len(images) < n:
+            state = task.state_task.sample_goals(1, rng)[0]  # a goal state to start from: objects moved
+            observation, _ = env.reset(seed=int(rng.integers(2**31)),
+                                       options={"start_state": task.state_task.view_start_for_goal(state)})
+            noise.reset()
+            images.append(observation["observation"])
+            for _ in range(min(reset_every, n) - 1):
+                if len(images) >= n:
+                    break
+                observation, *_ = env.step(np.clip(noise.sample(rng), low, high).astype(np.float32))
+                images.append(observation["observation"])
+    finally:
+        env.close()
+    return np.stack(images[:n])
+
+
+@dataclass(frozen=True)
+class PretrainResult:
+    losses: np.ndarray  # the β-ELBO loss of every minibatch, in order
+    test_loss: float  # on the held-out fraction (NaN without one)
+
+
+def pretrain_vae(vae: ConvVAE, images: np.ndarray, *, beta: float, batches: int, batch_size: int = 128,
+                 lr: float = 1e-3, test_fraction: float = 0.1, generator: torch.Generator,
+                 device: torch.device | str = "cpu") -> PretrainResult:
+    """Fit the β-VAE to ``images`` by Adam on uniformly drawn minibatches (step 2 above); the authors hold out
+    10% of the dataset as a test set (``test_fraction``)."""
+    if batches < 1 or batch_size < 1 or not 0.0 <= test_fraction < 1.0:
+        raise ValueError(f"need batches >= 1, batch_size >= 1 and test_fraction in [0, 1), got {batches}, "
+                         f"{batch_size}, {test_fraction}")
+    data = images_to_tensor(images, device)
+    order = torch.randperm(len(data), generator=generator)
+    held_out = int(round(test_fraction * len(data)))
+    test, train = data[order[:held_out]], data[order[held_out:]]
+    optimizer = torch.optim.Adam(vae.parameters(), lr=lr)
+    losses = []
+    for _ in range(batches):
+        batch = train[torch.randint(0, len(train), (batch_size,), generator=generator)]
+        loss = vae.loss(batch, beta, generator)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    with torch.no_grad():
+        test_loss = float(vae.loss(test, beta, generator)) if held_out else float("nan")
+    return PretrainResult(np.asarray(losses), test_loss)
+
+
+@torch.no_grad()
+def fit_latent_prior(vae: ConvVAE, images: np.ndarray, device: torch.device | str = "cpu",
+                     batch_size: int = 512) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation (per latent dimension) of the encoder means of ``images`` (step 3 above)."""
+    means = torch.cat([vae.encode(images_to_tensor(images[start:start + batch_size], device))[0]
+                       for start in range(0, len(images), batch_size)])
+    return means.mean(dim=0).cpu().numpy(), means.std(dim=0).cpu().numpy()
