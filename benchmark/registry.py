@@ -45,8 +45,9 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/SawyerPush-smoke-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
     **{f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
        for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")},
-    **{f"goalbench/{name}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
-       for name in ("SawyerPushRIG-v1", "SawyerPushRIG-smoke-v1", "VisualPusher-v1", "VisualPusher-smoke-v1")},
+    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
+       for name in ("SawyerPushRIG", "VisualPusher", "SawyerPushTwoPucks", "VisualMultiObjectPusher")
+       for variant in ("-v1", "-smoke-v1")},
 }
 
 

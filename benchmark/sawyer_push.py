@@ -43,6 +43,7 @@ from goalbench.envs.sawyer_push import (
     START_STATE,
     SUCCESS_DISTANCE,
     sample_layout_goals,
+    sample_puck_starts,
 )
 from goalbench.envs.sawyer_scene import FRAME_SKIP, TIMESTEP
 
@@ -72,21 +73,29 @@ class SawyerPushProtocol(EvaluationProtocol):
                               success_threshold=SUCCESS_DISTANCE)
 
 
-# RIG's Visual Pusher and its state version: 50 test goals ([NS]); 5 for the smoke ids.
-RIG_EPISODES = {f"goalbench/{name}": episodes for names, episodes in (
-    (("SawyerPushRIG-v1", "VisualPusher-v1"), 50), (("SawyerPushRIG-smoke-v1", "VisualPusher-smoke-v1"), 5))
-    for name in names}
+# RIG's pushers and their state versions: 50 test goals ([NS]); 5 for the smoke ids.
+RIG_TASKS = ("SawyerPushRIG", "VisualPusher", "SawyerPushTwoPucks", "VisualMultiObjectPusher")
+RIG_EPISODES = {f"goalbench/{name}{variant}": episodes for name in RIG_TASKS
+                for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
+
+
+def _layout_of(task_id: str) -> str:
+    kwargs = gym.spec(task_id).kwargs
+    return kwargs.get("layout") or kwargs["state_kwargs"]["layout"]
 
 
 class SawyerPushRIGProtocol(EvaluationProtocol):
-    """Evaluator of RIG's Visual Pusher (thesis §3.1.2, Fig 3.3) and of its state version.
+    """Evaluator of RIG's Visual Pusher and Visual Multi-Object Pusher (thesis §3.1.2, Fig 3.3) and of their state
+    versions.
 
-    Cases: goals from the layout's own distribution (hand and puck goals uniform in their boxes, at least
-    7.5 cm apart so that each can be shown in a goal image) drawn with the protocol's fixed seed, each from the
-    authors' start (hand (0, 0.5), puck (0, 0.6)); the image version gets the image of the goal state. Metrics
-    from ground-truth states, not normalised (the thesis reports metres): ``final_distance`` (4-D),
-    ``hand_distance`` and ``puck_distance`` (RIG's "distance of objects (including the arm) to their goals")
-    at the last step, ``success_final`` / ``success_any`` below 0.06 m, ``min_distance``, ``return``.
+    Cases: goals from the layout's own distribution (hand and puck goals uniform in their boxes, their objects
+    apart so that each can be shown in a goal image) drawn with the protocol's fixed seed, each from the
+    authors' start (hand (0, 0.5); one puck at (0, 0.6), or two pucks drawn in their halves from the same seed);
+    the image versions get the image of the goal state. Metrics from ground-truth states, not normalised (the
+    thesis reports metres): ``final_distance`` (the whole state), ``hand_distance`` and each puck's distance
+    (``puck_distance``; ``puck_1_distance``, ``puck_2_distance``) — RIG's "distance of objects (including the
+    arm) to their goals" — at the last step, ``success_final`` / ``success_any`` below 0.06 m,
+    ``min_distance``, ``return``.
     """
 
     version = 1
@@ -96,20 +105,24 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
         self.episodes = self.cases_for(task_id, RIG_EPISODES, "SawyerPushRIG")
         self.task_id = task_id
         self.horizon = gym.spec(task_id).max_episode_steps
-        self.layout = LAYOUTS["rig"]
+        self.layout = LAYOUTS[_layout_of(task_id)]
 
     def parameters(self) -> dict[str, Any]:
-        boxes = {name: [box[0].tolist(), box[1].tolist()] for name, box in (
-            ("hand_box", self.layout.hand_box), ("hand_goal_box", self.layout.hand_goal_box),
-            ("puck_goal_box", self.layout.puck_goal_box))}
+        boxes = {"hand_box": self.layout.hand_box, "hand_goal_box": self.layout.hand_goal_box,
+                 **({"puck_goal_box": self.layout.puck_goal_boxes[0]} if self.layout.pucks == 1 else
+                    {f"puck_{index + 1}_goal_box": box for index, box in enumerate(self.layout.puck_goal_boxes)})}
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
                 "normalise": False, "action_scale": self.layout.action_scale, "frame_skip": FRAME_SKIP,
-                "timestep": TIMESTEP, "hand_height": HAND_HEIGHT, **boxes,
+                "timestep": TIMESTEP, "hand_height": HAND_HEIGHT,
+                **{name: [box[0].tolist(), box[1].tolist()] for name, box in boxes.items()},
                 "image_size": gym.spec(self.task_id).kwargs.get("size")}
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        return sampled_goal_cases(rng, sample_layout_goals(self.layout, self.episodes, rng), self.layout.start_state)
+        cases = sampled_goal_cases(rng, sample_layout_goals(self.layout, self.episodes, rng), self.layout.start_state)
+        if self.layout.random_puck_starts:  # drawn after the goals and seeds, so one-puck cases are unchanged
+            cases["start_states"] = sample_puck_starts(self.layout, self.episodes, rng)
+        return cases
 
     def evaluate(self, method: Method) -> EvaluationResult:
         return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,

@@ -94,7 +94,8 @@ class ImageGoalEnv(GoalTask):
         options = self._reset_options(options)
         if "goal" not in options:
             options["goal"] = self.state_task.sample_goals(1, self.np_random)[0]
-        self.state_task.reset(options=options)
+        # The state task draws whatever else a reset needs (random puck starts) from a seed of this env's generator.
+        self.state_task.reset(seed=int(self.np_random.integers(2**31)), options=options)
         self._goal_image = self.goal_image(self.state_task.evaluation_state()["desired_goal"])
         self._steps = 0
         return self._observation(), self._info()

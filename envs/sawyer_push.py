@@ -56,7 +56,13 @@ hand uniform in [−0.05, 0.05] × [0.55, 0.65], puck uniform in [−0.2, 0.2] �
 the two are drawn at least ``MIN_START_SEPARATION`` apart, so every goal can be shown in a goal image (the
 authors' set_to_goal then lets the hand shove the puck). With the hand limited to |x| ≤ 0.1, pushing moves the
 puck to |x| ≲ 0.16 at most (the hand pushes from 5.5 cm behind it): goals beyond are not reachable by pushing,
-as in the authors' layout. Both layouts use the same scene, hand height, fingers and puck.
+as in the authors' layout. ``"rig_two_pucks"`` is RIG's Visual Multi-Object Pusher (``goalbench/SawyerPushTwoPucks-v1``,
+``goalbench/VisualMultiObjectPusher-v1``; multiworld's SawyerMultiobjectEnv, original-code.md §2.6): hand, goals
+and two pucks in [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace" (puck 1
+left of x = 0, puck 2 right of it), the pucks placed anew at every reset (uniform in their halves, at least 9 cm
+apart and 7.5 cm from the hand at (0, 0.5)); state and goal are 6-D (hand, puck 1, puck 2). The authors' pucks
+there are heavier (mass 1) with low friction; ours are the same pucks as in the other layouts. All layouts use
+the same scene, hand height and fingers.
 
 Reset options (how an evaluator pins an episode):
 
@@ -89,6 +95,7 @@ PUCK_HALF_HEIGHT = 0.015
 PUCK_MASS = 0.1
 PUCK_ROTATIONAL_INERTIA = 1e5  # the authors': the puck cannot tip
 MIN_START_SEPARATION = 0.075  # hand-puck XY distance at a start: puck radius + the pusher's half-diagonal
+MIN_PUCK_SEPARATION = 0.09  # puck-puck XY distance at a start: two radii and 1 cm ([NS]; the authors' spacing 0.06)
 SUCCESS_DISTANCE = 0.06  # the authors' threshold (see the module docstring); [NS] in the thesis
 
 HAND_START = np.array([-0.15, 0.50])
@@ -103,48 +110,88 @@ TABLE_HIGH = np.array(TABLE_CENTRE) + np.array(TABLE_HALF_SIZE)
 _TOLERANCE = 1e-9  # slack for region checks on points built from offsets in floating point
 
 
+Box = tuple[np.ndarray, np.ndarray]
+
+
 @dataclass(frozen=True)
 class PushLayout:
     """Where the hand moves, where starts and goals may lie, and how the task picks its goal."""
 
-    hand_box: tuple[np.ndarray, np.ndarray]  # the mocap box in XY: where the hand can go and start
-    puck_box: tuple[np.ndarray, np.ndarray]  # where a puck may start
-    hand_goal_box: tuple[np.ndarray, np.ndarray]
-    puck_goal_box: tuple[np.ndarray, np.ndarray]
-    start_state: np.ndarray  # hand XY, puck XY
+    hand_box: Box  # the mocap box in XY: where the hand can go and start
+    puck_boxes: tuple[Box, ...]  # where each puck may start (one box per puck)
+    hand_goal_box: Box
+    puck_goal_boxes: tuple[Box, ...]
+    start_state: np.ndarray  # hand XY, then each puck's XY: the default start
     fixed_goal: np.ndarray | None  # the one commanded goal, or None: each reset samples one (sample_goals)
     action_scale: float
-    # Goals whose hand and puck overlap cannot be shown in a goal image: True samples only separated pairs.
+    # Goals whose objects overlap cannot be shown in a goal image: True samples only separated ones.
     separated_goals: bool
     view_camera: ViewCamera
+    # True: each reset places the pucks anew, uniform in their boxes and apart (the hand at its start).
+    random_puck_starts: bool = False
+
+    @property
+    def pucks(self) -> int:
+        return len(self.puck_boxes)
+
+    @property
+    def state_dim(self) -> int:
+        return 2 + 2 * self.pucks
 
 
 _TABLE = (TABLE_LOW, TABLE_HIGH)
+_RIG_AREA = (np.array([-0.2, 0.5]), np.array([0.2, 0.7]))
+_LEFT_HALF, _RIGHT_HALF = (np.array([-0.2, 0.5]), np.array([0.0, 0.7])), (np.array([0.0, 0.5]), np.array([0.2, 0.7]))
 LAYOUTS = {
     # ODAC's Sawyer Push (module docstring): the thesis's table, start and goal.
-    "odac": PushLayout(hand_box=_TABLE, puck_box=_TABLE, hand_goal_box=_TABLE, puck_goal_box=_TABLE,
+    "odac": PushLayout(hand_box=_TABLE, puck_boxes=(_TABLE,), hand_goal_box=_TABLE, puck_goal_boxes=(_TABLE,),
                        start_state=START_STATE, fixed_goal=DESIRED_GOAL, action_scale=ACTION_SCALE,
                        separated_goals=False, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
     # RIG's Visual Pusher under the pixels (multiworld SawyerPushNIPS-v0, original-code.md §2.1): mocap box
     # [−0.1, 0.1] × [0.5, 0.7], hand goals [−0.05, 0.05] × [0.55, 0.65], puck goals [−0.2, 0.2] × [0.5, 0.7],
     # the hand starting where the authors' reset clips to, (0, 0.5), the puck always at (0, 0.6), 2 cm per step.
-    "rig": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
-                      puck_box=(np.array([-0.2, 0.5]), np.array([0.2, 0.7])),
-                      hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
-                      puck_goal_box=(np.array([-0.2, 0.5]), np.array([0.2, 0.7])),
+    "rig": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])), puck_boxes=(_RIG_AREA,),
+                      hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])), puck_goal_boxes=(_RIG_AREA,),
                       start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
                       separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    # RIG's Visual Multi-Object Pusher (multiworld SawyerMultiobjectEnv, original-code.md §2.6): hand and pucks in
+    # [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace": puck 1 and its goal
+    # in the left half (x ≤ 0), puck 2 and its goal in the right half; the pucks start anew at every reset.
+    "rig_two_pucks": PushLayout(
+        hand_box=_RIG_AREA, puck_boxes=(_LEFT_HALF, _RIGHT_HALF), hand_goal_box=_RIG_AREA,
+        puck_goal_boxes=(_LEFT_HALF, _RIGHT_HALF), start_state=np.array([0.0, 0.5, -0.1, 0.65, 0.1, 0.65]),
+        fixed_goal=None, action_scale=0.02, separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+        random_puck_starts=True),
 }
+PUCK_COLOURS = (".15 .3 .85 1", ".9 .5 .1 1")  # blue, orange
 
-_PUCK_XML = f"""
-<body name="puck" pos="{TABLE_CENTRE[0]} {TABLE_CENTRE[1]} {PUCK_HALF_HEIGHT}">
-  <freejoint name="puck"/>
+
+def puck_names(pucks: int) -> list[str]:
+    """Body and joint names of the pucks: ``puck`` when there is one (ODAC's), ``puck_1``... otherwise."""
+    return ["puck"] if pucks == 1 else [f"puck_{index + 1}" for index in range(pucks)]
+
+
+def _objects_xml(pucks: int) -> str:
+    bodies = "".join(f"""
+<body name="{name}" pos="{TABLE_CENTRE[0] + 0.1 * index} {TABLE_CENTRE[1]} {PUCK_HALF_HEIGHT}">
+  <freejoint name="{name}"/>
   <inertial pos="0 0 0" mass="{PUCK_MASS}" diaginertia="{PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA}"/>
-  <geom name="puck" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" rgba=".15 .3 .85 1"/>
+  <geom name="{name}" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" rgba="{PUCK_COLOURS[index]}"/>
 </body>
-<site name="hand_goal" pos="0 0 {HAND_HEIGHT}" size="0.015" rgba=".9 .2 .2 .6"/>
-<site name="puck_goal" type="cylinder" pos="0 0 0.001" size="{PUCK_RADIUS} 0.001" rgba=".2 .8 .2 .6"/>
-"""
+<site name="{name}_goal" type="cylinder" pos="0 0 0.001" size="{PUCK_RADIUS} 0.001" rgba=".2 .8 .2 .6"/>"""
+                     for index, name in enumerate(puck_names(pucks)))
+    return bodies + f'\n<site name="hand_goal" pos="0 0 {HAND_HEIGHT}" size="0.015" rgba=".9 .2 .2 .6"/>\n'
+
+
+def separated(state: np.ndarray) -> np.ndarray:
+    """Whether the hand is at least ``MIN_START_SEPARATION`` from every puck and the pucks at least
+    ``MIN_PUCK_SEPARATION`` from each other, for states (..., 2 + 2k)."""
+    points = np.asarray(state).reshape(*np.shape(state)[:-1], -1, 2)
+    distance = np.linalg.norm(points[..., :, None, :] - points[..., None, :, :], axis=-1)
+    pucks = points.shape[-2] - 1
+    hand_ok = np.all(distance[..., 0, 1:] >= MIN_START_SEPARATION - _TOLERANCE, axis=-1)
+    pair = distance[..., 1:, 1:] + np.eye(pucks) * 1e9  # a puck's distance to itself does not count
+    return hand_ok & np.all(pair >= MIN_PUCK_SEPARATION - _TOLERANCE, axis=(-2, -1))
 
 
 def _inside(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -163,7 +210,7 @@ class SawyerPushEnv(PlanarHandTask):
         self.view_camera = self.layout.view_camera
         hand_low, hand_high = self.layout.hand_box
         self.scene = SawyerScene(
-            _PUCK_XML,
+            _objects_xml(self.layout.pucks),
             mocap_low=np.r_[hand_low, HAND_HEIGHT],
             mocap_high=np.r_[hand_high, HAND_HEIGHT],
             rest_hand_position=np.r_[self.layout.start_state[:2], HAND_HEIGHT],
@@ -172,10 +219,11 @@ class SawyerPushEnv(PlanarHandTask):
             table_centre=TABLE_CENTRE,
             table_half_size=tuple(np.array(TABLE_HALF_SIZE) + TABLE_TOP_MARGIN),
         )
-        # Hand and puck stay on the physical table top: the hand by the mocap box, the puck by its size.
-        top = np.array(TABLE_HALF_SIZE) + TABLE_TOP_MARGIN
-        state = gym.spaces.Box(np.tile(np.array(TABLE_CENTRE) - top, 2), np.tile(np.array(TABLE_CENTRE) + top, 2),
-                               dtype=np.float64)
+        self.pucks = puck_names(self.layout.pucks)
+        # Hand and pucks stay on the physical table top: the hand by the mocap box, the pucks by their size.
+        top, points = np.array(TABLE_HALF_SIZE) + TABLE_TOP_MARGIN, 1 + self.layout.pucks
+        state = gym.spaces.Box(np.tile(np.array(TABLE_CENTRE) - top, points),
+                               np.tile(np.array(TABLE_CENTRE) + top, points), dtype=np.float64)
         self.observation_space = gym.spaces.Dict({"observation": state, "achieved_goal": state, "desired_goal": state})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.start_state = self.layout.start_state.copy()
@@ -191,27 +239,31 @@ class SawyerPushEnv(PlanarHandTask):
         return -self.goal_distance(achieved_goal, desired_goal)["distance"]
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
-        """The 4-D state distance and, as the authors log them, the hand's and the puck's XY distances."""
+        """The whole state's distance and, as the authors log them, the hand's and each puck's XY distances."""
         achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
                                                 np.asarray(desired_goal, dtype=np.float64))
-        if achieved.shape[-1:] != (4,):
-            raise ValueError(f"goals must have a last axis of size 4 (hand XY, puck XY), got shape {achieved.shape}")
+        dim = self.layout.state_dim
+        if achieved.shape[-1:] != (dim,):
+            raise ValueError(f"goals must have a last axis of size {dim} (hand XY, then each puck's XY), got shape "
+                             f"{achieved.shape}")
         difference = achieved - desired
-        return {"distance": np.linalg.norm(difference, axis=-1),
-                "hand": np.linalg.norm(difference[..., :2], axis=-1),
-                "puck": np.linalg.norm(difference[..., 2:], axis=-1)}
+        parts = {"distance": np.linalg.norm(difference, axis=-1), "hand": np.linalg.norm(difference[..., :2], axis=-1)}
+        for index, name in enumerate(self.pucks):
+            parts[name] = np.linalg.norm(difference[..., 2 + 2 * index:4 + 2 * index], axis=-1)
+        return parts
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` goals of the layout's distribution (``sample_layout_goals``), shape (n, 4)."""
+        """``n`` goals of the layout's distribution (``sample_layout_goals``), shape (n, 2 + 2 × pucks)."""
         return sample_layout_goals(self.layout, n, rng)
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
         return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "hand_position": self.scene.hand_position(), "puck_position": self.scene.body_position("puck")}
+                "hand_position": self.scene.hand_position(),
+                **{f"{name}_position": self.scene.body_position(name) for name in self.pucks}}
 
     def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
-        """The start state that shows ``goal`` achieved: hand and puck at their goals (how goal images are made);
-        a goal whose hand overlaps its puck cannot be shown and is refused."""
+        """The start state that shows ``goal`` achieved: hand and pucks at their goals (how goal images are made);
+        a goal whose objects overlap cannot be shown and is refused."""
         goal = self._checked_goal(goal)
         return self._checked_start(goal, "goal (as the state shown in its image)")
 
@@ -226,11 +278,19 @@ class SawyerPushEnv(PlanarHandTask):
             goal = self.desired_goal.copy()
         else:
             goal = self.sample_goals(1, self.np_random)[0]
-        start = self._checked_start(options["start_state"]) if "start_state" in options else self.start_state.copy()
+        if "start_state" in options:
+            start = self._checked_start(options["start_state"])
+        elif self.layout.random_puck_starts:
+            start = sample_puck_starts(self.layout, 1, self.np_random)[0]
+        else:
+            start = self.start_state.copy()
         self._goal = goal
         self.scene.set_site_position("hand_goal", np.r_[goal[:2], HAND_HEIGHT])
-        self.scene.set_site_position("puck_goal", np.r_[goal[2:], 0.001])
-        self.scene.reset(np.r_[start[:2], HAND_HEIGHT], {"puck": np.r_[start[2:], PUCK_HALF_HEIGHT, 1.0, 0.0, 0.0, 0.0]})
+        placed = {}
+        for index, name in enumerate(self.pucks):
+            self.scene.set_site_position(f"{name}_goal", np.r_[goal[2 + 2 * index:4 + 2 * index], 0.001])
+            placed[name] = np.r_[start[2 + 2 * index:4 + 2 * index], PUCK_HALF_HEIGHT, 1.0, 0.0, 0.0, 0.0]
+        self.scene.reset(np.r_[start[:2], HAND_HEIGHT], placed)
         self._steps = 0
         return self._observation(), self._info()
 
@@ -242,7 +302,7 @@ class SawyerPushEnv(PlanarHandTask):
     # --- internals -----------------------------------------------------------------------------------
 
     def _state(self) -> np.ndarray:
-        return np.concatenate([self.scene.hand_position()[:2], self.scene.body_position("puck")[:2]])
+        return np.concatenate([self.scene.hand_position()[:2], *(self.scene.body_position(name)[:2] for name in self.pucks)])
 
     def _observation(self) -> dict[str, np.ndarray]:
         state = self._state()
@@ -251,50 +311,66 @@ class SawyerPushEnv(PlanarHandTask):
     def _info(self) -> dict[str, Any]:
         components = self.goal_distance(self._state(), self._goal)
         return {"is_success": bool(components["distance"] < SUCCESS_DISTANCE),
-                "hand_distance": float(components["hand"]), "puck_distance": float(components["puck"])}
+                **{f"{name}_distance": float(components[name]) for name in ("hand", *self.pucks)}}
 
-    def _checked_point(self, value: Any, name: str, hand_box: tuple[np.ndarray, np.ndarray],
-                       puck_box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    def _checked_point(self, value: Any, name: str, hand_box: Box, puck_boxes: tuple[Box, ...]) -> np.ndarray:
         point = np.asarray(value, dtype=np.float64)
-        if point.shape != (4,) or not np.all(np.isfinite(point)):
-            raise ValueError(f"reset option {name!r} must be a finite 4-D point (hand x, hand y, puck x, puck y), "
-                             f"got {value!r}")
-        if not (_inside(point[:2], *hand_box) and _inside(point[2:], *puck_box)):
+        dim = self.layout.state_dim
+        if point.shape != (dim,) or not np.all(np.isfinite(point)):
+            layout = "hand x, hand y, puck x, puck y" if dim == 4 else "hand XY, then each puck's XY"
+            raise ValueError(f"reset option {name!r} must be a finite {dim}-D point ({layout}), got {value!r}")
+        inside = _inside(point[:2], *hand_box) and all(
+            _inside(point[2 + 2 * index:4 + 2 * index], *box) for index, box in enumerate(puck_boxes))
+        if not inside:
+            pucks = "; ".join(f"{puck} XY in {_box_text(box)}" for puck, box in zip(self.pucks, puck_boxes))
             raise ValueError(f"reset option {name!r} {point.tolist()} is outside its region: the hand XY must lie in "
-                             f"{_box_text(hand_box)} and the puck XY in {_box_text(puck_box)}")
+                             f"{_box_text(hand_box)} and the {pucks}")
         return point.copy()
 
     def _checked_goal(self, value: Any) -> np.ndarray:
-        return self._checked_point(value, "goal", self.layout.hand_goal_box, self.layout.puck_goal_box)
+        return self._checked_point(value, "goal", self.layout.hand_goal_box, self.layout.puck_goal_boxes)
 
     def _checked_start(self, value: Any, name: str = "start_state") -> np.ndarray:
-        boxes = ((self.layout.hand_goal_box, self.layout.puck_goal_box) if name != "start_state"
-                 else (self.layout.hand_box, self.layout.puck_box))
+        boxes = ((self.layout.hand_goal_box, self.layout.puck_goal_boxes) if name != "start_state"
+                 else (self.layout.hand_box, self.layout.puck_boxes))
         start = self._checked_point(value, name, *boxes)
-        separation = float(np.linalg.norm(start[:2] - start[2:]))
-        if separation < MIN_START_SEPARATION - _TOLERANCE:
-            raise ValueError(f"reset option {name!r} {start.tolist()} puts the hand {separation:.3f} m from the "
-                             f"puck; it needs at least {MIN_START_SEPARATION} m so the fingers do not overlap it")
+        if not separated(start):
+            gaps = np.linalg.norm(start[2:].reshape(-1, 2) - start[:2], axis=1)
+            raise ValueError(f"reset option {name!r} {start.tolist()} puts the hand {gaps.min():.3f} m from a puck; it "
+                             f"needs at least {MIN_START_SEPARATION} m so the fingers do not overlap it (and pucks "
+                             f"{MIN_PUCK_SEPARATION} m from each other)")
         return start
 
 
-def sample_layout_goals(layout: PushLayout, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` goals, shape (n, 4): the hand uniform over its goal box and the puck over its own, independently;
-    with ``separated_goals``, only pairs at least ``MIN_START_SEPARATION`` apart (rejection sampling)."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    low = np.r_[layout.hand_goal_box[0], layout.puck_goal_box[0]]
-    high = np.r_[layout.hand_goal_box[1], layout.puck_goal_box[1]]
-    if not layout.separated_goals:
-        return rng.uniform(low, high, size=(int(n), 4))
-    kept = np.zeros((0, 4))
+def _uniform_separated(lows: np.ndarray, highs: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` states uniform in the box [lows, highs] whose objects are apart (``separated``), by rejection."""
+    kept = np.zeros((0, len(lows)))
     while len(kept) < n:
-        drawn = rng.uniform(low, high, size=(2 * (int(n) - len(kept)) + 8, 4))
-        apart = np.linalg.norm(drawn[:, :2] - drawn[:, 2:], axis=1) >= MIN_START_SEPARATION
-        kept = np.concatenate([kept, drawn[apart]])
+        drawn = rng.uniform(lows, highs, size=(2 * (n - len(kept)) + 8, len(lows)))
+        kept = np.concatenate([kept, drawn[separated(drawn)]])
     return kept[:n]
 
 
-def _box_text(box: tuple[np.ndarray, np.ndarray]) -> str:
+def sample_layout_goals(layout: PushLayout, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` goals, shape (n, 2 + 2k): the hand uniform over its goal box and each puck over its own, independently;
+    with ``separated_goals``, only goals whose objects are apart (``separated``; rejection sampling)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+    boxes = (layout.hand_goal_box, *layout.puck_goal_boxes)
+    low, high = np.concatenate([box[0] for box in boxes]), np.concatenate([box[1] for box in boxes])
+    if not layout.separated_goals:
+        return rng.uniform(low, high, size=(int(n), len(low)))
+    return _uniform_separated(low, high, int(n), rng)
+
+
+def sample_puck_starts(layout: PushLayout, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` starts: the hand at the layout's start, each puck uniform in its box, all apart, shape (n, 2 + 2k)."""
+    hand = layout.start_state[:2]
+    low = np.concatenate([hand, *(box[0] for box in layout.puck_boxes)])
+    high = np.concatenate([hand, *(box[1] for box in layout.puck_boxes)])
+    return _uniform_separated(low, high, n, rng)
+
+
+def _box_text(box: Box) -> str:
     low, high = box
     return f"x ∈ [{low[0]:.2f}, {high[0]:.2f}], y ∈ [{low[1]:.2f}, {high[1]:.2f}]"

@@ -47,7 +47,7 @@ def test_the_authors_start_and_step_size():
 def test_goals_lie_in_their_boxes_apart_from_each_other_and_each_reset_draws_one():
     goals = sample_layout_goals(RIG, 4000, np.random.default_rng(0))
     assert np.all(goals[:, :2] >= RIG.hand_goal_box[0]) and np.all(goals[:, :2] <= RIG.hand_goal_box[1])
-    assert np.all(goals[:, 2:] >= RIG.puck_goal_box[0]) and np.all(goals[:, 2:] <= RIG.puck_goal_box[1])
+    assert np.all(goals[:, 2:] >= RIG.puck_goal_boxes[0][0]) and np.all(goals[:, 2:] <= RIG.puck_goal_boxes[0][1])
     assert np.linalg.norm(goals[:, :2] - goals[:, 2:], axis=1).min() >= MIN_START_SEPARATION
     env = gym.make(STATE).unwrapped
     first = env.reset(seed=1)[0]["desired_goal"]
@@ -85,3 +85,36 @@ def test_evaluator_separates_a_scripted_pusher_from_an_idle_hand():
     idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2))).metrics["puck_distance"]
     pushed = protocol.evaluate(PolicyMethod(rig_push_policy)).metrics["puck_distance"]
     assert pushed < 0.7 * idle, (pushed, idle)
+
+
+TWO = "goalbench/SawyerPushTwoPucks-v1"
+
+
+def test_two_pucks_start_and_aim_in_their_own_halves_apart_from_each_other_and_the_hand():
+    env = gym.make(TWO).unwrapped
+    assert env.observation_space["observation"].shape == (6,) and env.pucks == ["puck_1", "puck_2"]
+    starts = []
+    for seed in range(6):
+        observation, info = env.reset(seed=seed)
+        state, goal = observation["observation"], observation["desired_goal"]
+        assert state[2] <= 0.005 and state[4] >= -0.005  # puck 1 left of x = 0, puck 2 right of it
+        assert goal[2] <= 0.0 and goal[4] >= 0.0
+        np.testing.assert_allclose(state[:2], [0.0, 0.5], atol=0.005)
+        assert set(info) == {"is_success", "hand_distance", "puck_1_distance", "puck_2_distance"}
+        starts.append(state[2:])
+    assert len({tuple(np.round(start, 3)) for start in starts}) == 6  # each reset places the pucks anew
+    goals = sample_layout_goals(LAYOUTS["rig_two_pucks"], 2000, np.random.default_rng(0))
+    assert np.linalg.norm(goals[:, 2:4] - goals[:, 4:6], axis=1).min() >= 0.09
+    with pytest.raises(ValueError, match=r"puck_2 XY in x ∈ \[0.00, 0.20\]"):
+        env.reset(options={"goal": np.array([0.0, 0.6, -0.1, 0.6, -0.1, 0.7])})  # puck 2's goal in the left half
+
+
+def test_two_puck_evaluator_pins_random_starts_and_reports_each_puck():
+    protocol = SawyerPushRIGProtocol("goalbench/SawyerPushTwoPucks-smoke-v1")
+    protocol.verify()
+    cases = protocol.cases()
+    assert cases["start_states"].shape == (5, 6) and len(np.unique(cases["start_states"][:, 2])) == 5
+    idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
+    for index in (1, 2):
+        expected = np.linalg.norm(cases["goals"][:, 2 * index:2 * index + 2] - cases["start_states"][:, 2 * index:2 * index + 2], axis=1)
+        np.testing.assert_allclose(idle.artifacts[f"per_episode/puck_{index}_distance"], expected, atol=0.005)
