@@ -1,0 +1,74 @@
+"""RIG's latent replay buffer: relabelling on stored latents, images kept, re-encoding after VAE training."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer
+from goalbench.baselines.core.replay import RelabelConfig, Strategy
+
+SHAPE = (8, 8, 3)
+
+
+def episode(seed: int, steps: int = 5):
+    """Images whose pixel value encodes (episode, step), and latents = a fake encoder of them."""
+    images = np.stack([np.full(SHAPE, 10 * seed + t, dtype=np.uint8) for t in range(steps + 1)])
+    latents = fake_encoder(images)
+    goal = np.tile(np.array([100.0 + seed, 0.0]), (steps + 1, 1))
+    return {"observation": latents, "achieved_goal": latents, "desired_goal": goal}, np.zeros((steps, 2)), images
+
+
+def fake_encoder(images: np.ndarray) -> np.ndarray:
+    value = images[:, 0, 0, 0].astype(np.float64)
+    return np.stack([value, -value], axis=1)
+
+
+def make_buffer(relabel=RelabelConfig(future=0.5, env=0.5)) -> LatentReplayBuffer:
+    return LatentReplayBuffer(LatentDistanceReward(np.zeros(2), np.ones(2)), capacity=20, max_episode_steps=5,
+                              latent_dim=2, action_dim=2, relabel=relabel, image_shape=SHAPE)
+
+
+def test_relabelled_rewards_are_latent_distances_and_prior_goals_come_from_the_fitted_prior():
+    buffer = make_buffer()
+    for seed in range(3):
+        buffer.add_episode(*episode(seed)[:2], images=episode(seed)[2])
+    batch = buffer.sample(500, np.random.default_rng(0))
+    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
+                               rtol=1e-5)
+    future = batch.strategy == Strategy.FUTURE
+    assert future.any() and np.all(batch.desired_goal[future, 0] > batch.observation[future, 0])  # later states
+    prior = batch.desired_goal[batch.strategy == Strategy.ENV]
+    assert abs(prior.mean()) < 0.2 and 0.8 < prior.std() < 1.2
+    assert buffer.nbytes > buffer._images.nbytes > 0
+
+
+def test_refresh_re_encodes_every_stored_image_and_sampled_images_are_stored_states():
+    buffer = make_buffer(RelabelConfig())
+    for seed in range(5):  # 4 slots: the first episode is overwritten
+        buffer.add_episode(*episode(seed)[:2], images=episode(seed)[2])
+    buffer.refresh(lambda images: 2.0 * fake_encoder(images))
+    batch = buffer.sample(200, np.random.default_rng(1))
+    values = batch.observation[:, 0] / 2.0
+    assert set(np.unique(values // 10).astype(int)) <= {1, 2, 3, 4}
+    np.testing.assert_allclose(batch.observation[:, 1], -batch.observation[:, 0])
+    np.testing.assert_allclose(batch.desired_goal[:, 0] - 100, values // 10)  # goal latents are not re-encoded
+    images = buffer.sample_images(300, np.random.default_rng(2))
+    assert images.shape == (300, *SHAPE) and set(np.unique(images[:, 0, 0, 0] % 10)) == set(range(6))
+
+
+def test_checkpoints_keep_the_images_and_bad_input_is_refused():
+    buffer = make_buffer()
+    buffer.add_episode(*episode(1)[:2], images=episode(1)[2])
+    restored = make_buffer()
+    restored.load_state_dict(buffer.state_dict())
+    np.testing.assert_array_equal(restored.sample_images(10, np.random.default_rng(0)),
+                                  buffer.sample_images(10, np.random.default_rng(0)))
+    with pytest.raises(ValueError, match="pass images"):
+        buffer.add_episode(*episode(2)[:2])
+    with pytest.raises(ValueError, match=r"uint8 of shape \(6, 8, 8, 3\)"):
+        buffer.add_episode(*episode(2)[:2], images=episode(2)[2].astype(np.float32))
+    with pytest.raises(ValueError, match=r"latents of shape \(n, 2\)"):
+        buffer.refresh(lambda images: np.zeros((len(images), 3)))
+    with pytest.raises(ValueError, match="empty buffer"):
+        make_buffer().sample_images(1, np.random.default_rng(0))
