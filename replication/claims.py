@@ -70,6 +70,13 @@ class ResultTable:
             self._others[spec_id] = ResultTable(self.store, specs[spec_id], self.scale)
         return self._others[spec_id]
 
+    def missing_tasks(self, variant: str, task: str | None = None) -> list[str]:
+        """The tasks (the spec's ids) an operand needs that have no finished run of ``variant`` yet: a claim over
+        all of a result's tasks is not decided on the few that have finished."""
+        have = {run.task for run in self.runs.get(variant, [])}
+        needed = [task] if task is not None else list(self.spec.tasks)
+        return [name for name in needed if self.spec.task_for(name, self.scale) not in have]
+
     def resolve_step(self, at: Any, run: RunRecord | None = None) -> int:
         """``"final"`` is the run's own budget (tasks of one result may have different budgets), else the scale's."""
         if at == "final":
@@ -132,8 +139,22 @@ def _paired_values(table: ResultTable, a: dict[str, Any], b: dict[str, Any]) -> 
     return (values_a[[seeds_a.index(seed) for seed in common]], values_b[[seeds_b.index(seed) for seed in common]])
 
 
+def _missing(table: ResultTable, operands: list[dict[str, Any]]) -> list[str]:
+    missing: list[str] = []
+    for operand in operands:
+        source = table.of_spec(operand.get("spec", table.spec.id))
+        missing += [task for task in source.missing_tasks(operand["variant"], operand.get("task")) if task not in missing]
+    return missing
+
+
 def evaluate_check(table: ResultTable, check: dict[str, Any], rng: np.random.Generator) -> CheckResult:
     kind = check["kind"]
+    operands = [check[key] for key in ("a", "b") if key in check] or [check]
+    missing = _missing(table, operands)
+    if missing and kind in ("threshold", "comparison", "increase"):
+        description = " vs ".join(_operand_text({"at": "final", **operand}) for operand in operands)
+        return CheckResult(description, None, "inconclusive",
+                           f"no finished runs yet on {', '.join(task.removeprefix('goalbench/') for task in missing)}")
     if kind == "threshold":
         operand = check
         description = f"mean {_operand_text(operand)} {check['op']} {check['value']}"

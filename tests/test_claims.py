@@ -100,3 +100,11 @@ def test_claims_naming_unknown_variants_or_tasks_are_refused_when_the_spec_loads
                                                       "b": operand("theirs")}]}
     with pytest.raises(SpecError, match="claim C-2 names task 'goalbench/Z-v1'"):
         _parse(spec_data([bad_task]), "x.toml")
+
+
+def test_a_claim_over_all_tasks_waits_for_every_task(tmp_path):
+    store = store_with(tmp_path, {("ours", TASKS[0]): [0.1, 0.12, 0.11, 0.1], ("theirs", TASKS[0]): [0.5, 0.52, 0.5, 0.51]})
+    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
+    pooled = check(table, a=operand("ours"), b=operand("theirs"))
+    assert pooled.verdict == "inconclusive" and pooled.note == "no finished runs yet on B-v1"
+    assert check(table, a=operand("ours", TASKS[0]), b=operand("theirs", TASKS[0])).verdict == "reproduced"
