@@ -63,9 +63,7 @@ class AntFullStateProtocol(EvaluationProtocol):
     seed = 2411  # fixed protocol seed (any constant; "24" for Fig 2.4)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "AntFullState")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps
+        self._set_episodic_task(task_id, EPISODES, "AntFullState")
 
     def parameters(self) -> dict[str, Any]:
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 import goalbench.envs  # noqa: F401  (registers the goalbench ids)
@@ -56,9 +55,7 @@ class Box2DProtocol(EvaluationProtocol):
     seed = 2402  # fixed protocol seed (any constant; "24" for Fig 2.4)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "Box2D")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps
+        self._set_episodic_task(task_id, EPISODES, "Box2D")
 
     def parameters(self) -> dict[str, Any]:
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,

@@ -76,9 +76,7 @@ class FetchPushProtocol(EvaluationProtocol):
     seed = 2401  # fixed protocol seed (any constant; "24" for Fig 2.4)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "FetchPush")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps  # from the registry: no MuJoCo model is built
+        self._set_episodic_task(task_id, EPISODES, "FetchPush")
         self.fixed_goal_offset = gym.spec(task_id).kwargs.get("fixed_goal_offset")
 
     def parameters(self) -> dict[str, Any]:

@@ -63,10 +63,8 @@ class MetaWorldArticulatedProtocol(EvaluationProtocol):
     version = 1
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "Sawyer Window/Faucet")
+        self._set_episodic_task(task_id, EPISODES, "Sawyer Window/Faucet")
         self.scene, _, self.seed = _PROTOCOLS[task_id]
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps  # from the registry: no MuJoCo model is built
 
     def parameters(self) -> dict[str, Any]:
         return {

@@ -59,6 +59,12 @@ class EvaluationProtocol(ABC):
             raise ValueError(f"no {kind} protocol for {task_id!r}; valid task ids: {sorted(per_task)}")
         return per_task[task_id]
 
+    def _set_episodic_task(self, task_id: str, per_task: dict[str, int], kind: str) -> None:
+        """Keep an episodic protocol's task id, episodes and horizon (from the registry: no MuJoCo model is built)."""
+        self.episodes = self.cases_for(task_id, per_task, kind)
+        self.task_id = task_id
+        self.horizon = gym.spec(task_id).max_episode_steps
+
     def parameters(self) -> dict[str, Any]:
         """Every number that defines the protocol besides its cases (episodes, horizon, thresholds...)."""
         return {}

@@ -56,9 +56,7 @@ class SawyerPushProtocol(EvaluationProtocol):
     seed = 2405  # fixed protocol seed (any constant; "2" for ODAC's chapter)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "SawyerPush")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps  # from the registry: no MuJoCo model is built
+        self._set_episodic_task(task_id, EPISODES, "SawyerPush")
 
     def parameters(self) -> dict[str, Any]:
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
@@ -102,9 +100,7 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
     seed = 3104  # fixed protocol seed (any constant; "3" for the RIG chapter)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, RIG_EPISODES, "SawyerPushRIG")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps
+        self._set_episodic_task(task_id, RIG_EPISODES, "SawyerPushRIG")
         self.layout = LAYOUTS[_layout_of(task_id)]
 
     def parameters(self) -> dict[str, Any]:

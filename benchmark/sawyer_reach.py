@@ -36,9 +36,7 @@ class SawyerReachProtocol(EvaluationProtocol):
     seed = 3103  # fixed protocol seed (any constant; "3" for the RIG chapter)
 
     def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "SawyerReach")
-        self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps
+        self._set_episodic_task(task_id, EPISODES, "SawyerReach")
 
     def parameters(self) -> dict[str, Any]:
         return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,

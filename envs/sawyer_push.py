@@ -229,7 +229,6 @@ class SawyerPushEnv(PlanarHandTask):
         self.start_state = self.layout.start_state.copy()
         fixed = self.layout.fixed_goal
         self.desired_goal = None if fixed is None else fixed.copy()
-        self._goal = self.sample_goals(1, np.random.default_rng(0))[0] if fixed is None else fixed.copy()
         self._steps = 0
         self.reset()
 

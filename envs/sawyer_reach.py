@@ -64,7 +64,6 @@ class SawyerReachXYEnv(PlanarHandTask):
         box = gym.spaces.Box(HAND_LOW - 0.02, HAND_HIGH + 0.02, dtype=np.float64)
         self.observation_space = gym.spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._goal = np.mean([HAND_LOW, HAND_HIGH], axis=0)
         self._steps = 0
         self.reset()
 
