@@ -115,6 +115,9 @@ class Method(ABC):
     def discount_function(self) -> DiscountFunction:
         raise CapabilityMissing(f"method {self.name!r} provides no learned discount for discount probes")
 
+    def close(self) -> None:
+        """Release what the method holds outside Python (simulators, renderers); the harness calls it at the end."""
+
     def recording(self) -> dict[str, np.ndarray]:
         """Extra arrays worth showing in the evaluation's rerun recording (e.g. Skew-Fit's skewed samples)."""
         return {}

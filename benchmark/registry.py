@@ -21,6 +21,8 @@ BUILTIN_METHODS: dict[str, str] = {
     "uvd": "goalbench.baselines.uvd:UVD",
     "discern": "goalbench.baselines.discern:DISCERN",
     "dyna": "goalbench.baselines.dyna:Dyna",
+    "rig": "goalbench.baselines.rig:RIG",
+    "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
 }
 
 # task id -> protocol class import path; each class takes the task id (full or smoke variant).

@@ -75,7 +75,7 @@ class ResultTable:
         all of a result's tasks is not decided on the few that have finished."""
         have = {run.task for run in self.runs.get(variant, [])}
         needed = [task] if task is not None else list(self.spec.tasks)
-        return [name for name in needed if self.spec.task_for(name, self.scale) not in have]
+        return [name for name in needed if self.spec.task_for(name, self.scale, variant) not in have]
 
     def resolve_step(self, at: Any, run: RunRecord | None = None) -> int:
         """``"final"`` is the run's own budget (tasks of one result may have different budgets), else the scale's."""
@@ -93,16 +93,18 @@ class ResultTable:
 
     def seed_values(self, variant: str, metric: str, at: Any, task: str | None = None) -> tuple[list[int], np.ndarray]:
         """(seeds, values of shape (seeds, tasks)) as :meth:`values`, with the seed of each row."""
-        wanted = None if task is None else self.spec.task_for(task, self.scale)
+        # Keyed by the spec's task, so variants that run elsewhere (``runs_on``) line up with the others.
+        spec_task = {self.spec.task_for(name, self.scale, variant): name for name in self.spec.tasks}
+        wanted = None if task is None else self.spec.task_for(task, self.scale, variant)
         by_task: dict[str, dict[int, float]] = {}
         for run in self.runs.get(variant, []):
-            if wanted is not None and run.task != wanted:
+            if wanted is not None and run.task != wanted or run.task not in spec_task:
                 continue
             step = self.resolve_step(at, run)
             steps, values = self.store.curve(run.run_id, metric)
             hit = np.flatnonzero(steps == step)
             if hit.size and np.isfinite(values[hit[0]]):
-                by_task.setdefault(run.task, {})[run.seed] = float(values[hit[0]])
+                by_task.setdefault(spec_task[run.task], {})[run.seed] = float(values[hit[0]])
         if not by_task:
             return [], np.empty((0, 0))
         seeds = sorted(set.intersection(*(set(v) for v in by_task.values())))

@@ -129,7 +129,8 @@ def _only_tasks(units: list[RunUnit], tasks: list[str], specs: list[Spec], scale
     unknown = [task for task in tasks if task not in known]
     if unknown:
         raise UsageError(f"--task {', '.join(unknown)}: not a task of the selected results; their tasks: {known}")
-    wanted = {spec.task_for(task, scale) for spec in specs for task in tasks if task in spec.tasks}
+    wanted = {spec.task_for(task, scale, variant.key) for spec in specs for task in tasks if task in spec.tasks
+              for variant in spec.variants}
     return [unit for unit in units if unit.task in wanted]
 
 

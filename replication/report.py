@@ -81,7 +81,7 @@ def _runs_of(table: ResultTable, variant: str, task: str | None) -> list[Any]:
     runs = table.runs.get(variant, [])
     if task is None:
         return runs
-    wanted = table.spec.task_for(task, table.scale)
+    wanted = table.spec.task_for(task, table.scale, variant)
     return [run for run in runs if run.task == wanted]
 
 

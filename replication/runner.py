@@ -76,7 +76,7 @@ def plan_runs(spec: Spec, scale: str, seeds: int, *, extra_methods: tuple[str, .
             budget = settings.budget_for(task)
             for seed in range(seeds):
                 units.append(RunUnit(
-                    spec_id=spec.id, variant=key, method=method_path(method), task=spec.task_for(task, scale),
+                    spec_id=spec.id, variant=key, method=method_path(method), task=spec.task_for(task, scale, key),
                     seed=seed, scale=scale, config=config, budget=budget.budget, eval_every=budget.eval_every,
                     checkpoint_every=budget.checkpoint_every, device=device, record=record,
                 ))
@@ -187,6 +187,8 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
         kept = "no checkpoint yet" if last_checkpoint is None else f"last good checkpoint at step {last_checkpoint}"
         store.mark_failed(unit.run_id, f"{type(error).__name__}: {error} ({kept}; results up to it are kept)")
         raise
+    finally:
+        method.close()
     store.mark_finished(unit.run_id)
     return "finished"
 

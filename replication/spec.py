@@ -30,6 +30,9 @@ class Variant:
     method: str
     label: str
     config: dict[str, Any] = field(default_factory=dict)
+    # Spec task -> the task this variant runs and is evaluated on instead, reported under the spec task: the
+    # state oracle of an image task runs on its state version (same evaluator cases, ground-truth metrics).
+    runs_on: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,12 @@ class Spec:
     def default_seeds(self, scale: str) -> int:
         return self.scales[scale].seeds or self.seeds
 
-    def task_for(self, task: str, scale: str) -> str:
+    def task_for(self, task: str, scale: str, variant: str | None = None) -> str:
+        """The registered id a run of ``task`` uses at ``scale``: the variant's ``runs_on`` task if it names one,
+        and the smoke version at smoke scale."""
+        for candidate in self.variants:
+            if candidate.key == variant:
+                task = candidate.runs_on.get(task, task)
         if self.scales[scale].task_variant == "full":
             return task
         name, version = task.rsplit("-", 1)
@@ -165,7 +173,8 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
         data = _inherit_runs(data, name)
     try:
         variants = tuple(Variant(key=v["key"], method=v["method"], label=v.get("label", v["key"]),
-                                 config=dict(v.get("config", {}))) for v in data["variants"])
+                                 config=dict(v.get("config", {})), runs_on=dict(v.get("runs_on", {})))
+                         for v in data["variants"])
         scales = {
             scale: Scale(name=scale, budget=int(s["budget"]), eval_every=int(s["eval_every"]),
                          checkpoint_every=int(s.get("checkpoint_every", s["eval_every"])),
@@ -188,6 +197,11 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
     except KeyError as error:
         raise SpecError(f"specs/{name}: missing field {error}") from error
     _check_claims(spec, name)
+    for variant in spec.variants:
+        stray = sorted(set(variant.runs_on) - set(spec.tasks))
+        if stray:
+            raise SpecError(f"specs/{name}: variant {variant.key!r} runs_on names tasks {stray} that the spec does not "
+                            f"run; its tasks: {list(spec.tasks)}")
     missing = [s for s in SCALES if s not in spec.scales]
     if missing:
         raise SpecError(f"specs/{name}: scales {missing} missing; every spec defines {list(SCALES)}")

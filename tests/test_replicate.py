@@ -159,6 +159,26 @@ def test_chapter2_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(
     assert "×100" in (out / "report" / "table-2.1-smoke.md").read_text()
 
 
+def test_chapter3_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(tmp_path, capsys):
+    """Issue #5's CI check: every chapter-3 result at smoke scale (RIG's and Fig 3.11), every visual task and method,
+    the oracle on each task's state version, shared runs trained once."""
+    out = tmp_path / "ch3"
+    assert replicate("chapter3", "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(out)) == 0
+    printed = capsys.readouterr().out
+    specs = [spec for spec in load_specs().values() if spec.chapter == "chapter3"]
+    units = [unit for spec in specs for unit in plan_runs(spec, "smoke", 2)]
+    assert f"runs: {len({unit.run_id for unit in units})} finished" in printed
+    oracle_tasks = {unit.task for unit in units if unit.spec_id == "fig-3.3" and unit.variant == "oracle"}
+    assert oracle_tasks == {"goalbench/SawyerReachXY-smoke-v1", "goalbench/SawyerPushRIG-smoke-v1",
+                            "goalbench/SawyerPushTwoPucks-smoke-v1"}
+    index = (out / "report" / "index.md").read_text()
+    for spec in specs:
+        for claim in spec.claims:
+            assert re.search(rf"\| {re.escape(claim['id'])} \| (✅|❌|❔)", index), claim["id"]
+    report = (out / "report" / "fig-3.3-smoke.md").read_text()
+    assert "| VisualPusher-v1 | Oracle (state) | eval/final_distance | 2 |" in report  # reported under the image task
+
+
 def test_run_records_provenance(tmp_path):
     store_root = tmp_path / "o"
     unit = grid_unit(budget=10)

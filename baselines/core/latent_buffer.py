@@ -9,10 +9,12 @@ again, so the latents always come from the current encoder.
 ``LatentReplayBuffer`` is that on goalbench's ``EpisodeReplayBuffer``: the base class holds the latents as its
 ``observation`` and ``achieved_goal`` rows and the episodes' goal latents as ``desired_goal``, so every relabelling
 source of the shared buffer works unchanged (``future``; the prior as the ``sampler`` source); rewards come from
-the relabelling task the method sets (``LatentDistanceReward``). Alongside, one uint8 image per state
-(s_0 .. s_T of each slot) is stored: ``refresh`` re-encodes them all with a new encoder, and
-``sample_images`` draws stored images for VAE training. Goal latents are not re-encoded: a goal drawn from the
-prior has no image, and it stays a sample of the prior.
+the relabelling task the method sets (``LatentDistanceReward``). Alongside, each state (s_0 .. s_T of each
+slot) keeps its uint8 image and the log-variance of its encoding: ``refresh`` re-encodes them all with a new
+encoder, and ``sample_images`` draws stored images for VAE training. Rewards that need more of the next state
+than its latent (RIG's Mahalanobis and pixel rewards, Fig 3.4) get it as the ``info`` argument of
+``compute_reward``: a ``NextStates`` with the log-variances and the images of the batch's next states. Goal
+latents are not re-encoded: a goal drawn from the prior has no image, and it stays a sample of the prior.
 
 Memory: one image per state, (T + 1)/T · H·W·3 bytes per transition (6.9 kB at 48 px, 21 kB at 84 px, so
 100,000 transitions take 0.7 or 2.1 GB) plus the latents.
@@ -21,13 +23,27 @@ Memory: one image per state, (T + 1)/T · H·W·3 bytes per transition (6.9 kB a
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from goalbench.baselines.core.replay import EpisodeReplayBuffer, RelabelConfig
 
-Encoder = Callable[[np.ndarray], np.ndarray]  # uint8 images (n, H, W, 3) -> latents (n, latent_dim)
+# uint8 images (n, H, W, 3) -> encoder means and log-variances, each (n, latent_dim)
+Encoder = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class NextStates:
+    """What a latent reward may use about a batch's next states besides their latents (``compute_reward``'s info)."""
+
+    log_variance: np.ndarray  # (n, latent_dim): of q(z | s') at the encoder that last encoded s'
+    _images: Callable[[], np.ndarray]
+
+    def images(self) -> np.ndarray:
+        """The next states' stored images (n, H, W, 3) uint8, gathered only when a reward asks."""
+        return self._images()
 
 
 class LatentDistanceReward:
@@ -58,39 +74,59 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
             raise ValueError(f"image_shape must be (H, W, 3), got {image_shape}")
         self.image_shape = tuple(int(size) for size in image_shape)
         self._images = np.zeros((self.num_slots, self.max_episode_steps + 1, *self.image_shape), dtype=np.uint8)
+        self._log_variances = np.zeros_like(self._observations)
+        self._image_rows = self._images.reshape(-1, *self.image_shape)
+        self._log_variance_rows = self._log_variances.reshape(-1, self.observation_dim)
 
     @property
     def nbytes(self) -> int:
-        return super().nbytes + self._images.nbytes
+        return super().nbytes + self._images.nbytes + self._log_variances.nbytes
 
     def add_episode(self, observations: dict[str, np.ndarray], actions: np.ndarray,
-                    images: np.ndarray | None = None) -> None:
-        """As ``EpisodeReplayBuffer.add_episode`` with latents as the observations, plus ``images`` (T + 1, H, W, 3)
-        uint8 of the states s_0 .. s_T."""
-        if images is None:
-            raise ValueError("a latent replay buffer stores each state's image: pass images of shape (T + 1, H, W, 3)")
-        images = np.asarray(images)
+                    images: np.ndarray | None = None, log_variances: np.ndarray | None = None) -> None:
+        """As ``EpisodeReplayBuffer.add_episode`` with latents (encoder means) as the observations, plus ``images``
+        (T + 1, H, W, 3) uint8 of the states s_0 .. s_T and their encodings' ``log_variances`` (T + 1, latent_dim)."""
+        if images is None or log_variances is None:
+            raise ValueError("a latent replay buffer stores each state's image and encoding log-variance: pass "
+                             "images (T + 1, H, W, 3) and log_variances (T + 1, latent_dim)")
+        images, log_variances = np.asarray(images), np.asarray(log_variances)
         steps = len(np.asarray(actions))
         if images.dtype != np.uint8 or images.shape != (steps + 1, *self.image_shape):
             raise ValueError(f"images must be uint8 of shape ({steps + 1}, {', '.join(map(str, self.image_shape))}) "
                              f"for {steps} actions, got {images.dtype} {images.shape}")
+        if log_variances.shape != (steps + 1, self.observation_dim):
+            raise ValueError(f"log_variances must have shape ({steps + 1}, {self.observation_dim}), got "
+                             f"{log_variances.shape}")
         slot = self._next_slot
         super().add_episode(observations, actions)
         self._images[slot] = 0
         self._images[slot, :steps + 1] = images
+        self._log_variances[slot] = 0
+        self._log_variances[slot, :steps + 1] = log_variances
 
     def refresh(self, encode: Encoder, batch_size: int = 1024) -> None:
-        """Re-encode every stored state's image with ``encode`` into its observation and achieved-goal latents."""
+        """Re-encode every stored state's image with ``encode`` into its latents (observation and achieved goal)
+        and log-variances."""
         for slot in range(self.num_episodes):
             length = int(self._lengths[slot])
             for start in range(0, length + 1, batch_size):
                 stop = min(start + batch_size, length + 1)
-                latents = np.asarray(encode(self._images[slot, start:stop]), dtype=np.float32)
-                if latents.shape != (stop - start, self.observation_dim):
-                    raise ValueError(f"encode must return latents of shape (n, {self.observation_dim}), got "
-                                     f"{latents.shape}")
-                self._observations[slot, start:stop] = latents
-                self._achieved_goals[slot, start:stop] = latents
+                means, log_variances = (np.asarray(part, dtype=np.float32)
+                                        for part in encode(self._images[slot, start:stop]))
+                expected = (stop - start, self.observation_dim)
+                if means.shape != expected or log_variances.shape != expected:
+                    raise ValueError(f"encode must return means and log-variances of shape (n, {self.observation_dim}),"
+                                     f" got {means.shape} and {log_variances.shape}")
+                self._observations[slot, start:stop] = means
+                self._achieved_goals[slot, start:stop] = means
+                self._log_variances[slot, start:stop] = log_variances
+
+    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        slot, step = np.divmod(transition, self.max_episode_steps)
+        next_state = slot * (self.max_episode_steps + 1) + step + 1
+        info = NextStates(self._log_variance_rows.take(next_state, axis=0),
+                          lambda: self._image_rows.take(next_state, axis=0))
+        return np.asarray(self.task.compute_reward(next_achieved_goal, goal, info), dtype=np.float32)
 
     def sample_images(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` stored state images drawn uniformly over all stored states, (n, H, W, 3) uint8."""
@@ -100,13 +136,17 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
         return self._images[slot, step + rng.integers(0, 2, size=n)]  # s_t or s_{t+1}: every state of an episode
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "images": self._images[:self.num_episodes].copy()}
+        return {**super().state_dict(), "images": self._images[:self.num_episodes].copy(),
+                "log_variances": self._log_variances[:self.num_episodes].copy()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled = min(int(state["episodes_added"]), self.num_slots)
-        images = np.asarray(state["images"])
-        if images.shape != (filled, *self._images.shape[1:]):
-            raise ValueError(f"replay state 'images' has shape {images.shape}, expected {(filled, *self._images.shape[1:])}")
+        arrays = {"images": self._images, "log_variances": self._log_variances}
+        for key, array in arrays.items():
+            if np.shape(state[key]) != (filled, *array.shape[1:]):
+                raise ValueError(f"replay state {key!r} has shape {np.shape(state[key])}, expected "
+                                 f"{(filled, *array.shape[1:])}")
         super().load_state_dict(state)
-        self._images[:filled] = images
-        self._images[filled:] = 0
+        for key, array in arrays.items():
+            array[:filled] = state[key]
+            array[filled:] = 0

@@ -220,6 +220,9 @@ class OffPolicyGoalMethod(Method):
     def agent(self) -> PolicyAgent:
         return PolicyAgent(self.learner)
 
+    def close(self) -> None:
+        self.env.close()
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "env_steps": self.env_steps,

@@ -205,3 +205,17 @@ def images_to_tensor(images: torch.Tensor | np.ndarray, device: torch.device | s
     if tensor.dtype != torch.uint8 or tensor.shape[-1] != 3:
         raise ValueError(f"images must be uint8 arrays of shape (..., H, W, 3), got {tensor.dtype} {tuple(tensor.shape)}")
     return tensor.movedim(-1, -3).to(torch.float32) / 255.0
+
+
+class ConvAutoencoder(ConvVAE):
+    """The deterministic convolutional autoencoder of Lange & Riedmiller's baseline: ``ConvVAE``'s layers, the code
+    is the encoder's mean, no KL term. ``loss`` ignores ``beta`` and draws nothing; ``encode`` reports a log-variance
+    of 0 so that code written for the VAE (the latent buffer, the fitted prior) works unchanged."""
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean = super().encode(x)[0]
+        return mean, torch.zeros_like(mean)
+
+    def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
+        """Negative log-likelihood of x under the decoder at the code: a scaled squared reconstruction error."""
+        return torch.mean(-self._decoder_log_prob(x, self.encode(x)[0]))

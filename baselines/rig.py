@@ -1,0 +1,325 @@
+"""RIG, reinforcement learning with imagined goals (Nair, Pong et al. 2018; thesis §3.1, Alg. 2, Table C.1).
+
+The agent sees camera images only. RIG learns a β-VAE on images and does goal-conditioned TD3 in its latent
+space; this module is Alg. 2 top to bottom:
+
+1. ``pretrain_images`` images from a random policy (100 for Visual Reacher, 10,000 elsewhere; the task is set to
+   a sampled goal state every 100 steps so objects are seen in many places, as the authors' generator did);
+2. the β-VAE (``baselines/core/vae.py``, Skew-Fit's conv architecture) fitted to them;
+3. the *fitted prior* p(z): a diagonal Gaussian on the encoder means of the training images;
+4. episodes: an imagined goal z_g ~ p(z) per episode, actions a = μ(e(s), z_g) + Ornstein-Uhlenbeck noise
+   (θ 0.15, σ 0.3), e(s) the encoder mean; every step ``updates_per_step`` (4) TD3 batches of 128 whose goals
+   are relabelled with probability λ = 0.5 by prior samples and 0.5 by later latents of the same episode
+   ("future"), with reward −‖z′ − z_g‖ on the next state's latent (Eq. 3.1, A = I);
+5. the VAE fine-tuned every ``vae_train_every`` environment steps on a mixture of the pretraining set D and the
+   replay buffer's images, after which every stored latent is re-encoded and the prior refitted.
+
+Evaluation (the fixed evaluator's agent): the goal *image* of each test episode is encoded once and the policy
+acts deterministically on e(s) and e(g), as the thesis evaluates ("the env is set to the goal, an image is
+captured and encoded").
+
+Ablations (Figs 3.4, 3.5, C.1-C.3) are config values:
+
+* ``reward``: ``latent_distance`` (RIG), ``log_probability`` (the Mahalanobis distance with A = the encoder
+  precision of q(z | s′): −‖z′ − z_g‖ weighted by exp(−log σ²(s′))), ``pixel_mse`` (z_g decoded to an image and
+  compared with s′'s image: −‖x′ − x̂_g‖ over pixels in [0, 1], the same metric HER on pixels uses);
+* ``relabel``: RIG's 0.5 prior (``env``: the relabelling task samples the prior) + 0.5 ``future``; Future = all
+  future, VAE = all prior, None = nothing relabelled (the spec's variants);
+* online vs offline VAE (Fig C.3): ``pretrain_images = 0`` with ``vae_train_every = 3000`` trains the VAE only on
+  the images seen so far; ``vae_train_every = 0`` never trains it (the "untrained VAE"). Without pretraining the
+  prior is first fitted on the first episode's images.
+
+Values the thesis leaves open ([NS]) and what is used (each also in the config's comments): network sizes
+[400, 300] (TD3's Table D.1 sizes; the authors' code); warm-up 4,000 uniform-action steps (the authors'
+``min_num_steps_before_training``); the fine-tuning period and size; the mixture of D and the buffer (0.5).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from goalbench.baselines.core.images import (
+    OrnsteinUhlenbeckNoise,
+    collect_random_images,
+    fit_latent_prior,
+    pretrain_vae,
+)
+from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
+from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
+from goalbench.baselines.core.replay import RelabelConfig
+from goalbench.baselines.core.td3 import TD3Config
+from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
+
+RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
+REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
+
+
+@dataclass
+class RIGConfig(OffPolicyConfig):
+    learner: str = "td3"  # Table C.1: TD3 (its TD3Config defaults are Table C.1's values)
+    updates_per_step: float = 4.0  # Table C.1: 4 training batches per time step
+    warmup_steps: int = 4_000  # [NS] the authors' min_num_steps_before_training (original-code.md §3.2)
+    # [NS] RIG's buffer size; the authors' 1e6 would hold 21 GB of 84 px images. 1e5 transitions of 84 px images
+    # are 2.1 GB, and no budget here fills more.
+    buffer_capacity: int = 100_000
+    # λ = 0.5 (Table C.1): half the goals from the fitted prior (the relabelling task's samples), half future.
+    relabel: RelabelConfig = field(default_factory=lambda: RelabelConfig(future=0.5, env=0.5))
+    ou_theta: float = 0.15  # Table C.1: OU exploration, θ = 0.15, σ = 0.3
+    ou_sigma: float = 0.3
+    reward: str = "latent_distance"  # Eq. 3.1 with A = I; Fig 3.4's ablations: "log_probability", "pixel_mse"
+    latent_dim: int = 4  # [NS] for RIG; the authors' pusher code: 4
+    beta: float = 0.1  # see the module docstring of the spec: chosen from measured probes, Table C.1's β = 5 is [AMBIG]
+    decoder_std: float = 1.0  # fixed std of the Gaussian decoder (identity variance, App. C.2.3.5)
+    pretrain_images: int = 10_000  # §3.1.2: 10,000 images (100 for Visual Reacher, set by its spec)
+    pretrain_batches: int = 2_000  # [NS] minibatches of pretraining
+    vae_batch_size: int = 128  # the authors' VAE batch
+    vae_lr: float = 1e-3  # the authors' VAE learning rate
+    vae_train_every: int = 5_000  # [NS] K of Alg. 2, in environment steps; 0 = the VAE is never trained again
+    vae_train_batches: int = 250  # [NS] minibatches per fine-tuning
+    vae_dataset_fraction: float = 0.5  # [NS] share of each fine-tuning batch drawn from D (the rest: the buffer)
+    prior_images: int = 2_000  # images the fitted prior is refitted on after fine-tuning
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.learner != "td3":
+            raise ValueError(f"RIG is TD3-based (Table C.1); got learner {self.learner!r}")
+        if self.reward not in REWARD_KINDS:
+            raise ValueError(f"unknown RIG reward {self.reward!r}; valid rewards: {list(REWARD_KINDS)}")
+        if self.relabel.sampler or self.relabel.buffer:
+            raise ValueError("RIG relabels with future and prior (env) goals only; sampler and buffer fractions must "
+                             "be 0")
+        for name in ("latent_dim", "vae_batch_size", "pretrain_batches", "vae_train_batches", "prior_images"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
+        for name in ("pretrain_images", "vae_train_every"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not (self.beta >= 0 and self.decoder_std > 0 and self.vae_lr > 0):
+            raise ValueError(f"need beta >= 0, decoder_std > 0 and vae_lr > 0, got {self.beta}, {self.decoder_std}, "
+                             f"{self.vae_lr}")
+        if not 0.0 <= self.vae_dataset_fraction <= 1.0:
+            raise ValueError(f"vae_dataset_fraction must be in [0, 1], got {self.vae_dataset_fraction}")
+        if self.ou_theta < 0 or self.ou_sigma < 0:
+            raise ValueError(f"ou_theta and ou_sigma must be >= 0, got {self.ou_theta}, {self.ou_sigma}")
+
+
+class LatentGoalReward(LatentDistanceReward):
+    """RIG's relabelling task: one of Fig 3.4's rewards on the next state, goals from the fitted prior."""
+
+    def __init__(self, kind: str, latent_dim: int, decode_goals: Any) -> None:
+        super().__init__(np.zeros(latent_dim), np.ones(latent_dim))  # N(0, I) until a prior is fitted
+        self.kind = kind
+        self._decode_goals = decode_goals  # latents (n, d) -> images (n, H, W, 3) float in [0, 1]
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        difference = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
+        if self.kind == "latent_distance":
+            return -np.linalg.norm(difference, axis=-1)
+        if not isinstance(info, NextStates):
+            raise ValueError(f"the {self.kind} reward needs the next states (a NextStates info from the latent buffer)")
+        if self.kind == "log_probability":
+            return -np.sqrt(np.sum(difference**2 * np.exp(-info.log_variance), axis=-1))
+        decoded = self._decode_goals(np.asarray(desired_goal, np.float32))
+        return -np.sqrt(np.square(info.images().astype(np.float32) / 255.0 - decoded).sum(axis=(-3, -2, -1)))
+
+
+class RIGAgent:
+    """Evaluation: encodes the goal image once per episode and the observation every step; deterministic μ."""
+
+    def __init__(self, vae: ConvVAE, learner: Any) -> None:
+        self._vae, self._learner = copy.deepcopy(vae), copy.deepcopy(learner)
+        self._goal_latent: np.ndarray | None = None
+
+    def _encode(self, image: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            parameter = next(self._vae.parameters())
+            return self._vae.encode(images_to_tensor(image[None], parameter.device))[0].cpu().numpy()
+
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        self._goal_latent = self._encode(observation["desired_goal"])
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        if self._goal_latent is None:
+            raise RuntimeError("call reset() with the episode's first observation before act()")
+        action = evaluation_action(self._learner, self._encode(observation["observation"]), self._goal_latent)
+        return action[0].cpu().numpy().astype(np.float64)
+
+
+class RIG(OffPolicyGoalMethod):
+    name = "rig"
+    config_class = RIGConfig
+    representation: type[ConvVAE] = ConvVAE  # L&R's baseline swaps in a deterministic autoencoder
+
+    def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
+        super().__init__(task_id, config, seed=seed, device=device)
+        image_shape = self.env.observation_space["observation"].shape
+        self.vae = self.representation(image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator)
+        self.vae.to(self.device)
+        self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
+        self.noise = OrnsteinUhlenbeckNoise(self.env.action_space.shape[0], config.ou_theta, config.ou_sigma)
+        self.dataset = np.zeros((0, *image_shape), dtype=np.uint8)  # D, collected at the first train() call
+        self.started = False
+        self.prior_fitted = False
+        self.vae_diagnostics: dict[str, float] = {}
+
+    # --- construction hooks of the shared loop -------------------------------------------------------------
+
+    def build_buffer(self) -> LatentReplayBuffer:
+        if not hasattr(self.task, "state_task"):
+            raise ValueError(f"RIG learns from images: {self.task_id!r} is not an image task (e.g. "
+                             "goalbench/VisualPusher-v1)")
+        config = self.config
+        return LatentReplayBuffer(None, capacity=config.buffer_capacity, max_episode_steps=self.horizon,
+                                  latent_dim=config.latent_dim, action_dim=self.env.action_space.shape[0],
+                                  relabel=config.relabel, image_shape=self.env.observation_space["observation"].shape)
+
+    def relabelling_task(self) -> LatentGoalReward:
+        self.goal_reward = LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode)
+        return self.goal_reward
+
+    def build_learner(self, observation_dim: int, goal_dim: int) -> Any:
+        return super().build_learner(self.config.latent_dim, self.config.latent_dim)  # policy and Q on latents
+
+    # --- the VAE -----------------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def encode(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Encoder means and log-variances of uint8 images (n, H, W, 3)."""
+        mean, log_var = self.vae.encode(images_to_tensor(images, self.device))
+        return mean.cpu().numpy(), log_var.cpu().numpy()
+
+    @torch.no_grad()
+    def _decode(self, latents: np.ndarray) -> np.ndarray:
+        images = self.vae.decode(torch.as_tensor(latents, device=self.device)).clamp(0.0, 1.0)
+        return images.movedim(-3, -1).cpu().numpy()
+
+    def _start(self) -> dict[str, float]:
+        """Alg. 2 steps 1-3, at the first train() call (a resumed run restores them from its checkpoint)."""
+        config = self.config
+        if config.pretrain_images:
+            self.dataset = collect_random_images(self.task_id, config.pretrain_images, int(self.rng.integers(2**31)))
+            result = pretrain_vae(self.vae, self.dataset, beta=config.beta, batches=config.pretrain_batches,
+                                  batch_size=config.vae_batch_size, lr=config.vae_lr, generator=self.generator,
+                                  device=self.device)
+            self.vae_diagnostics = {"vae_loss": float(result.losses[-50:].mean())}
+            if np.isfinite(result.test_loss):  # a held-out tenth of D (none in a tiny dataset)
+                self.vae_diagnostics["vae_pretrain_test_loss"] = result.test_loss
+            self._fit_prior(self.dataset)
+        self.started = True
+        return self.vae_diagnostics
+
+    def _fit_prior(self, images: np.ndarray) -> None:
+        self.goal_reward.prior_mean, self.goal_reward.prior_std = (
+            part.astype(np.float64) for part in fit_latent_prior(self.vae, images, self.device))
+        self.prior_fitted = True
+
+    def _train_vae(self) -> None:
+        """Alg. 2's fine-tuning: minibatches mixing D and the buffer's images, then re-encode and refit the prior."""
+        config = self.config
+        from_dataset = config.vae_dataset_fraction if len(self.dataset) else 0.0
+        losses = []
+        for _ in range(config.vae_train_batches):
+            n_dataset = int(self.rng.binomial(config.vae_batch_size, from_dataset))
+            images = np.concatenate([self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
+                                     self.buffer.sample_images(config.vae_batch_size - n_dataset, self.rng)])
+            loss = self.vae.loss(images_to_tensor(images, self.device), config.beta, self.generator)
+            self.vae_optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.vae_optimizer.step()
+            losses.append(float(loss.detach()))
+        self.buffer.refresh(self.encode)
+        prior_images = self.buffer.sample_images(config.prior_images, self.rng)
+        if len(self.dataset):
+            prior_images = np.concatenate([prior_images, self.dataset[:config.prior_images]])
+        self._fit_prior(prior_images)
+        self.vae_diagnostics = {**self.vae_diagnostics, "vae_loss": float(np.mean(losses))}
+
+    # --- training -------------------------------------------------------------------------------------------
+
+    def train(self, units: int) -> dict[str, float]:
+        if not self.started:
+            self._start()
+        result = super().train(units)
+        return {**result, **self.vae_diagnostics}
+
+    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The episode's goal latent: RIG imagines it, z_g ~ p(z)."""
+        return self.goal_reward.sample_goals(1, self.rng)[0].astype(np.float32)
+
+    def _run_episode(self) -> float:
+        config = self.config
+        observation, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
+        goal_latent = self.exploration_goal(observation)
+        self.noise.reset()
+        images = [observation["observation"]]
+        means, log_variances = (part[0] for part in self.encode(observation["observation"][None]))
+        latents, variances, actions, total = [means], [log_variances], [], 0.0
+        trains_vae = False
+        for _ in range(self.horizon):
+            if self.env_steps < config.warmup_steps:
+                action = self.env.action_space.sample()
+            else:
+                mean_action = evaluation_action(self.learner, latents[-1][None], goal_latent[None])[0].cpu().numpy()
+                action = np.clip(mean_action + self.noise.sample(self.rng), self.env.action_space.low,
+                                 self.env.action_space.high).astype(np.float32)
+            observation, reward, terminated, truncated, _ = self.env.step(action)
+            total += float(reward)
+            images.append(observation["observation"])
+            means, log_variances = (part[0] for part in self.encode(observation["observation"][None]))
+            latents.append(means)
+            variances.append(log_variances)
+            actions.append(action)
+            self.env_steps += 1
+            self._learn()
+            trains_vae |= bool(config.vae_train_every) and self.env_steps % config.vae_train_every == 0
+            if terminated or truncated:
+                break
+        latents_array = np.asarray(latents)
+        rows = {"observation": latents_array, "achieved_goal": latents_array,
+                "desired_goal": np.tile(goal_latent, (len(latents), 1))}
+        self.buffer.add_episode(rows, np.asarray(actions), images=np.asarray(images),
+                                log_variances=np.asarray(variances))
+        if not self.prior_fitted:
+            self._fit_prior(np.asarray(images))
+        if trains_vae:
+            self._train_vae()
+        return total
+
+    # --- evaluation and checkpoints -----------------------------------------------------------------------
+
+    def agent(self) -> RIGAgent:
+        return RIGAgent(self.vae, self.learner)
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """Stored images beside their reconstructions, and decoded prior samples (what the policy imagines)."""
+        if len(self.buffer) == 0:
+            return {}
+        rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
+        images = self.buffer.sample_images(8, rng)
+        reconstructions = self._decode(self.encode(images)[0])
+        imagined = self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32))
+        as_uint8 = lambda array: (np.clip(array, 0.0, 1.0) * 255).round().astype(np.uint8)
+        return {"vae_images": images, "vae_reconstructions": as_uint8(reconstructions),
+                "vae_imagined_goals": as_uint8(imagined)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "vae": copy.deepcopy(self.vae.state_dict()),
+                "vae_optimizer": copy.deepcopy(self.vae_optimizer.state_dict()), "dataset": self.dataset.copy(),
+                "prior": (self.goal_reward.prior_mean.copy(), self.goal_reward.prior_std.copy()),
+                "noise": self.noise.state.copy(), "started": self.started, "prior_fitted": self.prior_fitted,
+                "vae_diagnostics": dict(self.vae_diagnostics)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.vae.load_state_dict(state["vae"])
+        self.vae_optimizer.load_state_dict(state["vae_optimizer"])
+        self.dataset = np.asarray(state["dataset"], dtype=np.uint8)
+        self.goal_reward.prior_mean, self.goal_reward.prior_std = (np.array(part) for part in state["prior"])
+        self.noise.state[:] = state["noise"]
+        self.started, self.prior_fitted = bool(state["started"]), bool(state["prior_fitted"])
+        self.vae_diagnostics = dict(state["vae_diagnostics"])

@@ -1,0 +1,156 @@
+"""RIG: Alg. 2's pieces in one run (pretraining, fitted prior, imagined goals, fine-tuning, re-encoding),
+Fig 3.4's rewards against written-out formulas, resuming, the evaluator's agent, and bad configs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from goalbench.baselines.core.latent_buffer import NextStates
+from goalbench.baselines.core.replay import Strategy
+from goalbench.baselines.lange_riedmiller import LangeRiedmiller, LangeRiedmillerConfig
+from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
+from goalbench.benchmark.interfaces import make_config
+from goalbench.benchmark.registry import load_method, protocol_for
+from rendering import requires_gl
+
+TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
+SMALL = {"pretrain_images": 60, "pretrain_batches": 20, "vae_batch_size": 16, "warmup_steps": 30,
+         "vae_train_every": 45, "vae_train_batches": 5, "prior_images": 40, "buffer_capacity": 600,
+         "td3": {"hidden_sizes": [32, 32], "batch_size": 32}}
+
+
+def rig(seed: int = 0, **overrides) -> RIG:
+    return RIG(TASK, make_config(RIGConfig, {**SMALL, **overrides}), seed=seed)
+
+
+def stored(method: RIG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Images, latents and log-variances of every stored state."""
+    buffer, filled = method.buffer, method.buffer.num_episodes
+    lengths = buffer._lengths[:filled]
+    rows = [(slot, step) for slot in range(filled) for step in range(lengths[slot] + 1)]
+    slots, steps = np.array(rows).T
+    return buffer._images[slots, steps], buffer._observations[slots, steps], buffer._log_variances[slots, steps]
+
+
+@requires_gl
+def test_one_run_does_alg2_pretrain_prior_imagined_goals_finetune_and_reencode():
+    method = rig()
+    diagnostics = method.train(30)  # two episodes, the VAE pretrained first
+    assert method.dataset.shape == (60, 48, 48, 3) and np.isfinite(diagnostics["vae_loss"])
+    with torch.no_grad():
+        encodings = method.vae.encode(torch.as_tensor(method.dataset).movedim(-1, -3).float() / 255)[0].numpy()
+    np.testing.assert_allclose(method.goal_reward.prior_mean, encodings.mean(axis=0), rtol=1e-4, atol=1e-5)
+    # Exploration goals are imagined: each episode's goal latent is a prior draw, not the task's goal image.
+    goals = method.buffer._desired_goals[:2, 0]
+    assert not np.allclose(goals[0], goals[1])
+    vae_before = [parameter.clone() for parameter in method.vae.parameters()]
+    method.train(15)  # step 45: fine-tuning, then every stored latent comes from the new encoder
+    assert any(not torch.equal(a, b) for a, b in zip(vae_before, method.vae.parameters()))
+    images, latents, log_variances = stored(method)
+    means, fresh_log_variances = method.encode(images)
+    np.testing.assert_allclose(latents, means, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(log_variances, fresh_log_variances, rtol=1e-5, atol=1e-6)
+    batch = method.buffer.sample(400, method.rng)
+    assert set(batch.strategy.tolist()) == {Strategy.FUTURE, Strategy.ENV}  # λ = 0.5: prior, the rest future
+    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
+                               rtol=1e-5, atol=1e-6)
+    recording = method.recording()
+    assert {array.shape for array in recording.values()} == {(8, 48, 48, 3)}
+
+
+def test_fig_3_4_rewards_are_the_written_out_formulas():
+    rng = np.random.default_rng(0)
+    achieved, desired = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    log_variance = rng.normal(size=(5, 3))
+    images = rng.integers(0, 256, size=(5, 4, 4, 3), dtype=np.uint8)
+    decoded = rng.random((5, 4, 4, 3)).astype(np.float32)
+    info = NextStates(log_variance, lambda: images)
+    rewards = {kind: LatentGoalReward(kind, 3, lambda latents: decoded).compute_reward(achieved, desired, info)
+               for kind in ("latent_distance", "log_probability", "pixel_mse")}
+    for row in range(5):
+        difference = achieved[row] - desired[row]
+        assert rewards["latent_distance"][row] == pytest.approx(-np.sqrt(difference @ difference))
+        precision = np.diag(np.exp(-log_variance[row]))
+        assert rewards["log_probability"][row] == pytest.approx(-np.sqrt(difference @ precision @ difference))
+        pixels = images[row].astype(np.float64) / 255 - decoded[row]
+        assert rewards["pixel_mse"][row] == pytest.approx(-np.sqrt(np.sum(pixels**2)), rel=1e-5)
+    with pytest.raises(ValueError, match="needs the next states"):
+        LatentGoalReward("log_probability", 3, None).compute_reward(achieved, desired, {})
+
+
+@requires_gl
+@pytest.mark.parametrize("reward", ["log_probability", "pixel_mse"])
+def test_ablation_rewards_train(reward):
+    method = rig(reward=reward, warmup_steps=15)
+    diagnostics = method.train(60)  # updates from step 46, once the buffer holds a batch
+    assert np.isfinite(diagnostics["critic_loss"])
+    batch = method.buffer.sample(64, method.rng)
+    assert np.all(batch.reward <= 0) and not np.allclose(
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1))
+
+
+@requires_gl
+def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
+    whole = rig(seed=3)
+    whole.train(30)
+    whole.train(30)
+    first = rig(seed=3)
+    first.train(30)
+    resumed = rig(seed=3)
+    resumed.load_state_dict(first.state_dict())
+    resumed.train(30)
+    for a, b in zip(whole.learner.actor.parameters(), resumed.learner.actor.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    for a, b in zip(whole.vae.parameters(), resumed.vae.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
+
+
+@requires_gl
+def test_online_vae_without_pretraining_fits_its_prior_on_the_first_episode_and_the_evaluator_runs():
+    method = rig(pretrain_images=0)
+    method.train(15)
+    assert len(method.dataset) == 0 and method.prior_fitted
+    images = stored(method)[0]
+    with torch.no_grad():
+        means = method.vae.encode(torch.as_tensor(images).movedim(-1, -3).float() / 255)[0].numpy()
+    np.testing.assert_allclose(method.goal_reward.prior_mean, means.mean(axis=0), rtol=1e-4, atol=1e-5)
+    result = protocol_for(TASK).evaluate(method)
+    assert 0.0 <= result.metrics["final_distance"] < 1.0
+    assert load_method("rig") is RIG
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"reward": "euclid"}, "unknown RIG reward 'euclid'"),
+    ({"learner": "sac"}, "TD3-based"),
+    ({"relabel": {"sampler": 0.5}}, "future and prior"),
+    ({"vae_dataset_fraction": 1.5}, "vae_dataset_fraction"),
+    ({"pretrain_images": -1}, "pretrain_images must be >= 0"),
+])
+def test_bad_configs_are_refused(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_config(RIGConfig, overrides)
+
+
+def test_state_tasks_are_refused():
+    with pytest.raises(ValueError, match="not an image task"):
+        RIG("goalbench/SawyerReachXY-smoke-v1", RIGConfig(), seed=0)
+
+
+@requires_gl
+def test_lange_riedmiller_explores_toward_the_tasks_goal_images_with_a_deterministic_code():
+    method = LangeRiedmiller(TASK, make_config(LangeRiedmillerConfig, SMALL), seed=1)
+    method.train(15)
+    image_goal = method.env.unwrapped.goal_image(method.env.unwrapped.evaluation_state()["desired_goal"])
+    np.testing.assert_allclose(method.buffer._desired_goals[0, 0], method.encode(image_goal[None])[0][0], rtol=1e-5,
+                               atol=1e-6)  # the episode's goal is the encoded goal image, not a prior sample
+    assert np.all(method.buffer._log_variances[0] == 0.0)  # no posterior spread: an autoencoder
+    images = torch.as_tensor(method.dataset[:4]).movedim(-1, -3).float() / 255
+    first = method.vae.loss(images, 5.0, torch.Generator().manual_seed(0))
+    assert torch.equal(first, method.vae.loss(images, 0.0, torch.Generator().manual_seed(1)))  # no β, no draws
+    batch = method.buffer.sample(100, method.rng)
+    assert set(batch.strategy.tolist()) <= {Strategy.FUTURE, Strategy.ORIGINAL}
+    with pytest.raises(ValueError, match="no latent prior"):
+        make_config(LangeRiedmillerConfig, {"relabel": {"future": 0.5, "env": 0.5}})

@@ -1,0 +1,55 @@
+"""The RIG specs (Figs 3.3-3.5, C.1-C.3): shared runs, the ablations' settings, the oracle on state tasks."""
+
+from __future__ import annotations
+
+import pytest
+
+from goalbench.replication.runner import plan_runs
+from goalbench.replication.spec import SpecError, _parse, load_specs
+
+SPECS = load_specs()
+PUSHER = "goalbench/VisualPusher-v1"
+
+
+def units(result: str, scale: str = "quick"):
+    spec = SPECS[result]
+    return plan_runs(spec, scale, spec.default_seeds(scale))
+
+
+@pytest.mark.parametrize("scale", ["smoke", "quick", "paper"])
+def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appendix_ones(scale):
+    ids = lambda result, *variants: {unit.run_id for unit in units(result, scale)
+                                     if not variants or unit.variant in variants}
+    rig = ids("fig-3.3", "rig")
+    assert ids("fig-c.1", "rig") == ids("fig-c.2", "rig") == rig
+    assert ids("fig-3.4") <= ids("fig-c.2") and ids("fig-3.5") <= ids("fig-c.1")
+    assert ids("fig-c.3", "rig") <= rig and len(ids("fig-c.3")) == 3 * SPECS["fig-3.3"].default_seeds(scale)
+    assert len(rig) == 3 * SPECS["fig-3.3"].default_seeds(scale)
+
+
+def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
+    configs = {(unit.spec_id, unit.variant, unit.task): unit.config
+               for result in ("fig-3.3", "fig-c.1", "fig-c.2", "fig-c.3") for unit in units(result)}
+    rig = configs[("fig-3.3", "rig", PUSHER)]
+    assert rig["td3"]["batch_size"] == 128 and rig["td3"]["tau"] == 0.01 and rig["updates_per_step"] == 4.0
+    assert (rig["ou_theta"], rig["ou_sigma"]) == (0.15, 0.3) and rig["relabel"]["future"] == rig["relabel"]["env"] == 0.5
+    assert rig["pretrain_images"] == 10_000
+    assert configs[("fig-3.3", "rig", "goalbench/VisualReacher-v1")]["pretrain_images"] == 100
+    assert configs[("fig-c.1", "future", PUSHER)]["relabel"] == {**rig["relabel"], "future": 1.0, "env": 0.0}
+    assert configs[("fig-c.1", "vae", PUSHER)]["relabel"]["env"] == 1.0
+    assert sum(configs[("fig-c.1", "none", PUSHER)]["relabel"].values()) == 0.0
+    assert configs[("fig-c.2", "pixel-mse", PUSHER)]["reward"] == "pixel_mse"
+    online = configs[("fig-c.3", "online", PUSHER)]
+    assert online["pretrain_images"] == 0 and online["vae_train_every"] == 3000
+    assert configs[("fig-c.3", "untrained", PUSHER)]["vae_train_every"] == 0
+
+
+def test_the_oracle_runs_on_each_tasks_state_version_and_is_refused_an_unknown_task():
+    tasks = {unit.task for unit in units("fig-3.3") if unit.variant == "oracle"}
+    assert tasks == {"goalbench/SawyerReachXY-v1", "goalbench/SawyerPushRIG-v1", "goalbench/SawyerPushTwoPucks-v1"}
+    data = {"id": "x", "title": "x", "chapter": "chapter3", "source": "x", "tasks": [PUSHER], "seeds": 2,
+            "budget_unit": "env_steps",
+            "variants": [{"key": "oracle", "method": "her", "runs_on": {"goalbench/Nope-v1": "goalbench/Box2D-v1"}}],
+            "scales": {name: {"budget": 10, "eval_every": 5} for name in ("smoke", "quick", "paper")}}
+    with pytest.raises(SpecError, match="runs_on names tasks"):
+        _parse(data, "x.toml")
