@@ -50,10 +50,12 @@ camera a task adds; headless MuJoCo needs an OpenGL backend: ``MUJOCO_GL`` defau
 
 Agent views (``render_view``, the images an image-based method sees) come from the authors' free cameras
 (``CAMERAS``: lookat, distance, elevation and azimuth as multiworld's camera functions set them), never show
-sites (goal markers; multiworld's ImageEnv hides them too) and are rendered fast: no multisampling, shadows, reflections or skybox. With MuJoCo's defaults a 48 × 48 frame of
-this scene costs about 60 ms on this machine's software renderer (the arm's meshes have 66k faces, and the
-shadow and reflection passes draw them again); without those passes, about 8 ms on a loaded core
-(``goalbench-bench render`` measures it). Images are stored top row first; the authors' mujoco-py images
+sites (goal markers; multiworld's ImageEnv hides them too) and are rendered fast: no multisampling, shadows,
+reflections or skybox, and the arm's meshes decimated from 66k to about 6k faces (``simplify_view_meshes``: the
+same poses, coarser outlines). With MuJoCo's defaults a 48 × 48 frame of this scene costs about 60 ms on this
+machine's software renderer (the meshes' 66k faces, drawn again by the shadow and reflection passes); without
+those passes about 7 ms, and with the decimated meshes 1.2-2 ms on a loaded core (``goalbench-bench render``
+measures it). Images are stored top row first; the authors' mujoco-py images
 were bottom-up (upside down), which changes nothing a method can learn.
 """
 
@@ -115,6 +117,43 @@ CAMERAS = {
 # Render passes an agent view skips: they cost most of a frame on a software renderer and add nothing a
 # method needs to see.
 _SKIPPED_PASSES = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
+# Faces per arm mesh in agent views, the decimation's target (the full meshes have 2.4k-13.5k each, 66k in all:
+# 90% of a frame's cost on a software renderer).
+VIEW_MESH_FACES = 400
+
+
+def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
+    """Replace, in place, every mesh of ``model`` that has more than ``max_faces`` faces by a quadric-error
+    decimation of it (``fast_simplification``) aiming at ``max_faces`` (meshes with open borders keep more: the
+    arm's 66k faces become about 6k), with smooth vertex normals.
+
+    The decimated mesh is written into the start of the mesh's own rows of ``mesh_vert``/``mesh_face``/
+    ``mesh_normal`` in the compiled mesh frame, so every geom keeps its pose and the model can still render the
+    states of the full model's ``MjData``. Only for a model that is rendered, never simulated (collision data
+    is left as it was). Call before a renderer is made from it: renderers upload meshes once."""
+    import fast_simplification  # only agent views need it
+
+    for mesh in range(model.nmesh):
+        faces = int(model.mesh_facenum[mesh])
+        if faces <= max_faces:
+            continue
+        vertex_start, face_start = model.mesh_vertadr[mesh], model.mesh_faceadr[mesh]
+        vertices = model.mesh_vert[vertex_start:vertex_start + model.mesh_vertnum[mesh]].astype(np.float64)
+        triangles = model.mesh_face[face_start:face_start + faces]
+        vertices, triangles = fast_simplification.simplify(vertices, triangles, 1.0 - max_faces / faces)
+        corners = vertices[triangles]
+        face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
+        normals = np.zeros_like(vertices)
+        for corner in range(3):
+            np.add.at(normals, triangles[:, corner], face_normals)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        normal_start = model.mesh_normaladr[mesh]
+        model.mesh_vert[vertex_start:vertex_start + len(vertices)] = vertices
+        model.mesh_normal[normal_start:normal_start + len(vertices)] = normals
+        model.mesh_face[face_start:face_start + len(triangles)] = triangles
+        model.mesh_facenormal[face_start:face_start + len(triangles)] = triangles
+        model.mesh_vertnum[mesh] = model.mesh_normalnum[mesh] = len(vertices)
+        model.mesh_facenum[mesh] = len(triangles)
 
 
 def _metaworld_assets() -> str:
@@ -179,6 +218,7 @@ class SawyerScene:
         # ``render()`` images as they were (the copy shares nothing with the simulated model's state).
         self._view_model = copy.copy(self.model)
         self._view_model.vis.quality.offsamples = 0
+        simplify_view_meshes(self._view_model, VIEW_MESH_FACES)
         # Sites (goal markers) are never drawn in an agent's view: the goal is given as an image of its own.
         self._view_option = mujoco.MjvOption()
         self._view_option.sitegroup[:] = 0

@@ -85,6 +85,35 @@ def test_goal_markers_never_appear_in_the_agent_view():
     assert env.render().shape == (128, 128, 3)
 
 
+@requires_gl
+def test_agent_views_draw_simplified_arm_meshes_in_the_full_models_poses():
+    """The view model's decimated meshes keep every geom where the simulated model puts it: the fast view and a
+    view of the full meshes (same settings) differ only along mesh outlines, and decimation is deterministic."""
+    import copy
+
+    from goalbench.envs.sawyer_scene import VIEW_MESH_FACES, simplify_view_meshes
+
+    env = gym.make(STATE).unwrapped
+    env.reset(seed=0, options={"goal": np.array([0.1, 0.7])})
+    scene = env.scene
+    assert scene.model.mesh_facenum.max() > 10 * VIEW_MESH_FACES
+    assert scene._view_model.mesh_facenum.sum() < scene.model.mesh_facenum.sum() / 5
+    full = copy.copy(scene.model)
+    full.vis.quality.offsamples = 0
+    scene._view_model, fast_model = full, scene._view_model  # render the same state with the full meshes
+    scene._view_renderers.clear()
+    reference = scene.render_view(48, 48, env.view_camera).astype(float)
+    scene._view_model = fast_model
+    scene._view_renderers.clear()
+    fast = scene.render_view(48, 48, env.view_camera).astype(float)
+    changed = np.abs(fast - reference).max(axis=-1) > 30
+    assert changed.mean() < 0.03, changed.mean()  # outline pixels only
+    again = copy.copy(scene.model)
+    simplify_view_meshes(again, VIEW_MESH_FACES)
+    np.testing.assert_array_equal(again.mesh_vert, fast_model.mesh_vert)
+    np.testing.assert_array_equal(again.mesh_face, fast_model.mesh_face)
+
+
 def test_evaluator_scores_ground_truth_and_separates_greedy_from_random():
     protocol = SawyerReachProtocol(STATE)
     protocol.verify()
