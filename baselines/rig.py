@@ -72,8 +72,10 @@ class RIGConfig(OffPolicyConfig):
     ou_theta: float = 0.15  # Table C.1: OU exploration, θ = 0.15, σ = 0.3
     ou_sigma: float = 0.3
     reward: str = "latent_distance"  # Eq. 3.1 with A = I; Fig 3.4's ablations: "log_probability", "pixel_mse"
-    latent_dim: int = 4  # [NS] for RIG; the authors' pusher code: 4
-    beta: float = 0.1  # see the module docstring of the spec: chosen from measured probes, Table C.1's β = 5 is [AMBIG]
+    latent_dim: int = 4  # [NS] for RIG (the authors' pusher code: 4); the specs set 8 and 16 on the pushers
+    # Table C.1's β = 5 is relative to a likelihood scale the thesis does not give; with this summed unit-variance
+    # Gaussian decoder, 0.01 is the value measured to keep the puck's position decodable from the latent.
+    beta: float = 0.01
     decoder_std: float = 1.0  # fixed std of the Gaussian decoder (identity variance, App. C.2.3.5)
     pretrain_images: int = 10_000  # §3.1.2: 10,000 images (100 for Visual Reacher, set by its spec)
     pretrain_batches: int = 2_000  # [NS] minibatches of pretraining

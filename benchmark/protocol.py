@@ -116,13 +116,15 @@ def rollout_goal_reaching(
     horizon: int,
     success_threshold: float,
     normalise: bool,
+    reset_options: dict[str, np.ndarray] | None = None,
 ) -> EvaluationResult:
-    """Run one episode per test goal and summarise with the shared metric schema."""
+    """Run one episode per test goal and summarise with the shared metric schema. ``reset_options`` are further
+    per-episode reset options, one row per goal (e.g. which objects a scene has)."""
     task = env.unwrapped
     per_episode: dict[str, list[float]] = {}
     rollouts = []
     for index, goal in enumerate(goals):
-        options: dict[str, Any] = {"goal": goal}
+        options: dict[str, Any] = {"goal": goal, **{key: rows[index] for key, rows in (reset_options or {}).items()}}
         if start_states is not None:
             options["start_state"] = start_states[index]
         observation, _ = env.reset(seed=int(episode_seeds[index]), options=options)
@@ -181,13 +183,16 @@ def sampled_goal_cases(rng: np.random.Generator, goals: np.ndarray, start: np.nd
 
 
 def evaluate_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int,
-                   success_threshold: float, normalise: bool = True) -> EvaluationResult:
+                   success_threshold: float, normalise: bool = True,
+                   reset_options: tuple[str, ...] = ()) -> EvaluationResult:
     """:func:`rollout_goal_reaching` of the method's agent over ``goals``/``start_states``/``episode_seeds``
-    cases on a fresh env; ``normalise`` adds the distance normalised by the initial one (ODAC's)."""
+    cases on a fresh env; ``normalise`` adds the distance normalised by the initial one (ODAC's);
+    ``reset_options`` names further case arrays passed to each reset under their own names."""
     env = gym.make(task_id)
     try:
         return rollout_goal_reaching(env, method.agent(), goals=cases["goals"], start_states=cases["start_states"],
                                      episode_seeds=cases["episode_seeds"], horizon=horizon,
-                                     success_threshold=success_threshold, normalise=normalise)
+                                     success_threshold=success_threshold, normalise=normalise,
+                                     reset_options={key: cases[key] for key in reset_options})
     finally:
         env.close()

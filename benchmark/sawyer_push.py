@@ -37,6 +37,7 @@ from goalbench.benchmark.protocol import (
 )
 from goalbench.envs.sawyer_push import (
     ACTION_SCALE,
+    separated,
     DESIRED_GOAL,
     HAND_HEIGHT,
     LAYOUTS,
@@ -123,3 +124,69 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
     def evaluate(self, method: Method) -> EvaluationResult:
         return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
                               success_threshold=SUCCESS_DISTANCE, normalise=False)
+
+
+class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
+    """The two-puck evaluator (version 2) with RIG's variable-object test (thesis Fig 3.6): the version-1 episodes
+    (both pucks), then as many again in which the scene holds 0, 1 or 2 pucks (a third each, which puck at random
+    for one), the policy trained with both.
+
+    An absent puck is hidden from the agent's view and the physics and its goal is where it stays
+    (``present_pucks`` reset option of the task), so the distances count the present objects only. For a
+    comparison across object counts, ``object_distance`` is the mean XY distance of the present objects (the hand
+    and each present puck) to their goals at the last step. Metrics of the test episodes carry the prefix
+    ``variable_objects/``; the version-1 metrics are unchanged. Cases whose absent puck would overlap another
+    object of the goal image are redrawn.
+    """
+
+    version = 2
+    VARIABLE = "variable_objects/"
+
+    def variable_cases(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed + 1)
+        goals, starts, present = [], [], []
+        counts = np.arange(self.episodes) % 3  # 0, 1, 2 pucks, in turn
+        for count in counts:
+            while True:
+                goal = sample_layout_goals(self.layout, 1, rng)[0]
+                start = sample_puck_starts(self.layout, 1, rng)[0]
+                shown = np.zeros(self.layout.pucks, dtype=bool)
+                shown[rng.choice(self.layout.pucks, size=count, replace=False)] = True
+                shown_goal = goal.copy()
+                for index in np.flatnonzero(~shown):  # an absent puck stays at its start
+                    shown_goal[2 + 2 * index:4 + 2 * index] = start[2 + 2 * index:4 + 2 * index]
+                if separated(shown_goal):
+                    break
+            goals.append(goal)
+            starts.append(start)
+            present.append(shown)
+        return {"goals": np.array(goals), "start_states": np.array(starts), "present_pucks": np.array(present),
+                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+
+    def cases(self) -> dict[str, np.ndarray]:
+        return {**super().cases(), **{self.VARIABLE + key: value for key, value in self.variable_cases().items()}}
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        cases = self.cases()
+        base = {key: value for key, value in cases.items() if not key.startswith(self.VARIABLE)}
+        variable = {key.removeprefix(self.VARIABLE): value for key, value in cases.items()
+                    if key.startswith(self.VARIABLE)}
+        both = evaluate_cases(self.task_id, method, base, horizon=self.horizon, success_threshold=SUCCESS_DISTANCE,
+                              normalise=False)
+        mixed = evaluate_cases(self.task_id, method, variable, horizon=self.horizon,
+                               success_threshold=SUCCESS_DISTANCE, normalise=False, reset_options=("present_pucks",))
+        puck_keys = [f"puck_{index + 1}_distance" for index in range(self.layout.pucks)]
+        present = {"base": np.ones((self.episodes, self.layout.pucks), dtype=bool), "variable": variable["present_pucks"]}
+        metrics, artifacts = dict(both.metrics), dict(both.artifacts)
+        for name, result, prefix in (("base", both, ""), ("variable", mixed, self.VARIABLE)):
+            hand = result.artifacts["per_episode/hand_distance"]
+            pucks = np.stack([result.artifacts[f"per_episode/{key}"] for key in puck_keys], axis=1)
+            shown = present[name]
+            objects = (hand + (pucks * shown).sum(axis=1)) / (1 + shown.sum(axis=1))
+            metrics[f"{prefix}object_distance"] = float(objects.mean())
+            artifacts[f"{prefix}per_episode/object_distance"] = objects
+            if prefix:
+                metrics.update({prefix + key: value for key, value in result.metrics.items()})
+                artifacts.update({prefix + key: value for key, value in result.artifacts.items()})
+                artifacts[prefix + "present_pucks"] = shown
+        return EvaluationResult(metrics=metrics, artifacts=artifacts, rollouts=both.rollouts + mixed.rollouts)

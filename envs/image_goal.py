@@ -45,6 +45,7 @@ class ImageGoalEnv(GoalTask):
         task_class = _state_task_class(state_task)
         self.state_task = task_class(max_episode_steps, **(state_kwargs or {}))
         self._goal_view = task_class(max_episode_steps, **(state_kwargs or {}))  # photographs goal states
+        self.RESET_OPTIONS = self.state_task.RESET_OPTIONS  # the state task's (goal, start, what is in the scene)
         self.size = size
         self.camera = self.state_task.view_camera
         image = gym.spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8)
@@ -81,10 +82,11 @@ class ImageGoalEnv(GoalTask):
     def evaluation_state(self) -> dict[str, np.ndarray]:
         return self.state_task.evaluation_state()
 
-    def goal_image(self, goal: np.ndarray) -> np.ndarray:
-        """The image of state ``goal`` achieved: a second instance of the task reset to it, photographed."""
+    def goal_image(self, goal: np.ndarray, extra_options: dict[str, Any] | None = None) -> np.ndarray:
+        """The image of state ``goal`` achieved: a second instance of the task reset to it (with the episode's
+        other reset options that change what is in the scene, e.g. ``present_pucks``), photographed."""
         start = self.state_task.view_start_for_goal(goal)
-        self._goal_view.reset(options={"goal": goal, "start_state": start})
+        self._goal_view.reset(options={**(extra_options or {}), "goal": goal, "start_state": start})
         return self._goal_view.scene.render_view(self.size, self.size, self.camera)
 
     # --- Gymnasium API --------------------------------------------------------------------------------
@@ -96,7 +98,8 @@ class ImageGoalEnv(GoalTask):
             options["goal"] = self.state_task.sample_goals(1, self.np_random)[0]
         # The state task draws whatever else a reset needs (random puck starts) from a seed of this env's generator.
         self.state_task.reset(seed=int(self.np_random.integers(2**31)), options=options)
-        self._goal_image = self.goal_image(self.state_task.evaluation_state()["desired_goal"])
+        scene_options = {key: value for key, value in options.items() if key not in ("goal", "start_state")}
+        self._goal_image = self.goal_image(self.state_task.evaluation_state()["desired_goal"], scene_options)
         self._steps = 0
         return self._observation(), self._info()
 

@@ -72,6 +72,9 @@ Reset options (how an evaluator pins an episode):
   radius plus the fingers' half-diagonal) from the puck so they do not overlap. Default: the thesis's
   fixed start. The arm is driven to the hand start and settles, then the puck is placed and settles (see
   sawyer_scene).
+* ``present_pucks``: one boolean per puck (default all true), for RIG's variable-object test (Fig 3.6): an
+  absent puck is hidden from every view, touches nothing and stays at its start, and its goal is where it is,
+  so it adds nothing to any distance. Training never uses it: the state keeps its fixed length.
 """
 
 from __future__ import annotations
@@ -201,6 +204,8 @@ def _inside(points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
 class SawyerPushEnv(PlanarHandTask):
     """ODAC's Sawyer Push: push the puck to its goal, then bring the hand to its goal (module docstring)."""
 
+    RESET_OPTIONS = ("goal", "start_state", "present_pucks")
+
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
                  height: int = 128, layout: str = "odac") -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
@@ -283,6 +288,12 @@ class SawyerPushEnv(PlanarHandTask):
             start = sample_puck_starts(self.layout, 1, self.np_random)[0]
         else:
             start = self.start_state.copy()
+        present = self._checked_presence(options.get("present_pucks"))
+        for index, name in enumerate(self.pucks):
+            self.scene.set_object_shown(name, bool(present[index]))
+            if not present[index]:  # an absent puck's goal is where it stays: no distance to cover
+                goal = goal.copy()
+                goal[2 + 2 * index:4 + 2 * index] = start[2 + 2 * index:4 + 2 * index]
         self._goal = goal
         self.scene.set_site_position("hand_goal", np.r_[goal[:2], HAND_HEIGHT])
         placed = {}
@@ -325,6 +336,15 @@ class SawyerPushEnv(PlanarHandTask):
             raise ValueError(f"reset option {name!r} {point.tolist()} is outside its region: the hand XY must lie in "
                              f"{_box_text(hand_box)} and the {pucks}")
         return point.copy()
+
+    def _checked_presence(self, value: Any) -> np.ndarray:
+        if value is None:
+            return np.ones(len(self.pucks), dtype=bool)
+        present = np.asarray(value)
+        if present.shape != (len(self.pucks),) or present.dtype != bool:
+            raise ValueError(f"reset option 'present_pucks' must be {len(self.pucks)} booleans (one per puck: "
+                             f"{self.pucks}), got {value!r}")
+        return present
 
     def _checked_goal(self, value: Any) -> np.ndarray:
         return self._checked_point(value, "goal", self.layout.hand_goal_box, self.layout.puck_goal_boxes)

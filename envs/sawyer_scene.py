@@ -222,6 +222,7 @@ class SawyerScene:
         # Sites (goal markers) are never drawn in an agent's view: the goal is given as an image of its own.
         self._view_option = mujoco.MjvOption()
         self._view_option.sitegroup[:] = 0
+        self._shown_defaults: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
 
         self.rest_hand_position = self._checked_hand_position(rest_hand_position, "rest_hand_position")
         mujoco.mj_resetData(self.model, self.data)
@@ -242,6 +243,21 @@ class SawyerScene:
 
     def body_position(self, name: str) -> np.ndarray:
         return self.data.xpos[self.model.body(name).id].copy()
+
+    def set_object_shown(self, body: str, shown: bool) -> None:
+        """Show or hide a free object (RIG's variable-object test): hidden, its geoms are invisible in every view
+        and touch nothing, and gravity is compensated so it stays where it was placed. Shown is the model's own."""
+        body_id = self.model.body(body).id
+        geoms = np.flatnonzero(self.model.geom_bodyid == body_id)
+        if body not in self._shown_defaults:
+            self._shown_defaults[body] = (self.model.geom_rgba[geoms, 3].copy(), self.model.geom_contype[geoms].copy(),
+                                          self.model.geom_conaffinity[geoms].copy(), float(self.model.body_gravcomp[body_id]))
+        alpha, contype, conaffinity, gravcomp = self._shown_defaults[body]
+        for model in (self.model, self._view_model):
+            model.geom_rgba[geoms, 3] = alpha if shown else 0.0
+        self.model.geom_contype[geoms] = contype if shown else 0
+        self.model.geom_conaffinity[geoms] = conaffinity if shown else 0
+        self.model.body_gravcomp[body_id] = gravcomp if shown else 1.0
 
     def set_site_position(self, name: str, position: np.ndarray) -> None:
         """Move a (visual) site, e.g. a goal marker; sites of the world body never affect the physics."""

@@ -24,6 +24,7 @@ def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appe
     assert ids("fig-c.1", "rig") == ids("fig-c.2", "rig") == rig
     assert ids("fig-3.4") <= ids("fig-c.2") and ids("fig-3.5") <= ids("fig-c.1")
     assert ids("fig-c.3", "rig") <= rig and len(ids("fig-c.3")) == 3 * SPECS["fig-3.3"].default_seeds(scale)
+    assert ids("fig-3.6") <= rig and len(ids("fig-3.6")) == SPECS["fig-3.3"].default_seeds(scale)  # its evaluator
     assert len(rig) == 3 * SPECS["fig-3.3"].default_seeds(scale)
 
 

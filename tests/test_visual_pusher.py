@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import goalbench.envs  # noqa: F401
-from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol
+from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushTwoPucksProtocol
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
 from policies import PolicyMethod
 from rendering import requires_gl
@@ -110,7 +110,7 @@ def test_two_pucks_start_and_aim_in_their_own_halves_apart_from_each_other_and_t
 
 
 def test_two_puck_evaluator_pins_random_starts_and_reports_each_puck():
-    protocol = SawyerPushRIGProtocol("goalbench/SawyerPushTwoPucks-smoke-v1")
+    protocol = SawyerPushTwoPucksProtocol("goalbench/SawyerPushTwoPucks-smoke-v1")
     protocol.verify()
     cases = protocol.cases()
     assert cases["start_states"].shape == (5, 6) and len(np.unique(cases["start_states"][:, 2])) == 5
@@ -118,3 +118,49 @@ def test_two_puck_evaluator_pins_random_starts_and_reports_each_puck():
     for index in (1, 2):
         expected = np.linalg.norm(cases["goals"][:, 2 * index:2 * index + 2] - cases["start_states"][:, 2 * index:2 * index + 2], axis=1)
         np.testing.assert_allclose(idle.artifacts[f"per_episode/puck_{index}_distance"], expected, atol=0.005)
+
+
+def orange_pixels(image: np.ndarray) -> int:
+    """Pixels of puck 2's colour (orange)."""
+    red, green, blue = (image[..., channel].astype(int) for channel in range(3))
+    return int(np.sum((red > 170) & (green > 80) & (green < 170) & (blue < 80)))
+
+
+@requires_gl
+def test_an_absent_puck_is_invisible_touches_nothing_and_adds_no_distance():
+    env = gym.make("goalbench/VisualMultiObjectPusher-v1").unwrapped
+    goal = np.array([0.0, 0.62, -0.12, 0.56, 0.13, 0.55])
+    start = np.array([0.0, 0.5, -0.1, 0.66, 0.1, 0.62])
+    observation, _ = env.reset(seed=0, options={"goal": goal, "start_state": start})
+    assert orange_pixels(observation["observation"]) > 10 and orange_pixels(observation["desired_goal"]) > 10
+    observation, info = env.reset(seed=0, options={"goal": goal, "start_state": start,
+                                                   "present_pucks": np.array([True, False])})
+    assert orange_pixels(observation["observation"]) == 0 and orange_pixels(observation["desired_goal"]) == 0
+    assert info["puck_2_distance"] == 0.0 and info["puck_1_distance"] > 0.0
+    for _ in range(12):  # the hand sweeps through where puck 2 is; it stays put
+        env.step(np.array([1.0, 1.0], dtype=np.float32))
+    state = env.evaluation_state()
+    np.testing.assert_allclose(state["achieved_goal"][4:], start[4:], atol=1e-6)
+    assert env.goal_distance(state["achieved_goal"], state["desired_goal"])["puck_2"] == pytest.approx(0.0, abs=1e-6)
+    observation, _ = env.reset(seed=0, options={"goal": goal, "start_state": start})  # shown again
+    assert orange_pixels(observation["observation"]) > 10
+    with pytest.raises(ValueError, match="'present_pucks' must be 2 booleans"):
+        env.reset(options={"present_pucks": [1, 0]})
+
+
+def test_variable_object_episodes_hold_0_1_or_2_pucks_and_report_per_object_distances():
+    protocol = SawyerPushTwoPucksProtocol("goalbench/SawyerPushTwoPucks-v1")
+    protocol.verify()
+    cases = protocol.variable_cases()
+    counts = cases["present_pucks"].sum(axis=1)
+    assert np.bincount(counts).tolist() == [17, 17, 16] and cases["goals"].shape == (50, 6)
+    idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
+    metrics, artifacts = idle.metrics, idle.artifacts
+    assert {"object_distance", "variable_objects/object_distance", "variable_objects/final_distance"} <= set(metrics)
+    # Idle, each episode's distance is the distance from the start state: absent pucks count as zero.
+    expected_final = []
+    for goal, start, present in zip(cases["goals"], cases["start_states"], cases["present_pucks"]):
+        gaps = [np.linalg.norm(goal[:2] - start[:2])] + [
+            np.linalg.norm(goal[2 + 2 * i:4 + 2 * i] - start[2 + 2 * i:4 + 2 * i]) for i in range(2) if present[i]]
+        expected_final.append(np.mean(gaps))
+    np.testing.assert_allclose(artifacts["variable_objects/per_episode/object_distance"], expected_final, atol=0.005)
