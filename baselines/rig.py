@@ -53,7 +53,7 @@ from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentR
 from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
 from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.core.td3 import TD3Config
-from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
+from goalbench.baselines.core.vae import ConvVAE, SpatialAutoencoder, images_to_tensor
 
 RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
 REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
@@ -155,7 +155,7 @@ class RIGAgent:
 class RIG(OffPolicyGoalMethod):
     name = "rig"
     config_class = RIGConfig
-    representation: type[ConvVAE] = ConvVAE  # L&R's baseline swaps in a deterministic autoencoder
+    representation: type[ConvVAE | SpatialAutoencoder] = ConvVAE  # L&R and DSAE swap in their autoencoders
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)

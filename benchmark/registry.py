@@ -23,6 +23,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "dyna": "goalbench.baselines.dyna:Dyna",
     "rig": "goalbench.baselines.rig:RIG",
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
+    "dsae": "goalbench.baselines.dsae:DSAE",
 }
 
 # task id -> protocol class import path; each class takes the task id (full or smoke variant).

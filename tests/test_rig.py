@@ -9,6 +9,8 @@ import torch
 
 from goalbench.baselines.core.latent_buffer import NextStates
 from goalbench.baselines.core.replay import Strategy
+from goalbench.baselines.core.vae import SpatialAutoencoder
+from goalbench.baselines.dsae import DSAE, DSAEConfig
 from goalbench.baselines.lange_riedmiller import LangeRiedmiller, LangeRiedmillerConfig
 from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
 from goalbench.benchmark.interfaces import make_config
@@ -154,3 +156,33 @@ def test_lange_riedmiller_explores_toward_the_tasks_goal_images_with_a_determini
     assert set(batch.strategy.tolist()) <= {Strategy.FUTURE, Strategy.ORIGINAL}
     with pytest.raises(ValueError, match="no latent prior"):
         make_config(LangeRiedmillerConfig, {"relabel": {"future": 0.5, "env": 0.5}})
+
+
+def test_spatial_autoencoder_points_are_the_soft_argmax_of_each_feature_map():
+    network = SpatialAutoencoder(48, 4, generator=torch.Generator().manual_seed(0))
+    maps = torch.full((1, 2, 13, 13), -1e4)  # 48 px -> 21 -> 17 -> 13 px maps
+    maps[0, 0, 3, 10] = maps[0, 1, 12, 0] = 0.0  # one hot pixel per map: row 3, column 10 and row 12, column 0
+    class FixedMaps(torch.nn.Module):
+        def forward(self, x):
+            return maps.expand(len(x), -1, -1, -1)
+
+    network.encoder = FixedMaps()
+    points, log_variance = network.encode(torch.zeros(2, 3, 48, 48))
+    grid = torch.linspace(-1, 1, 13)
+    torch.testing.assert_close(points[0], torch.stack([grid[10], grid[3], grid[0], grid[12]]))
+    assert torch.equal(log_variance, torch.zeros(2, 4))
+    with pytest.raises(ValueError, match="even number"):
+        SpatialAutoencoder(48, 3, generator=torch.Generator())
+
+
+@requires_gl
+def test_dsae_learns_feature_points_and_trains_through_the_shared_loop():
+    method = DSAE(TASK, make_config(DSAEConfig, {**SMALL, "pretrain_batches": 60}), seed=2)
+    method.train(15)
+    images = torch.as_tensor(method.dataset).movedim(-1, -3).float() / 255
+    points = method.encode(method.dataset)[0]
+    assert points.shape == (60, 32) and np.all(np.abs(points) <= 1.0)
+    untrained = SpatialAutoencoder(48, 32, generator=torch.Generator().manual_seed(2))
+    generator = torch.Generator()
+    assert method.vae.loss(images, 0.0, generator) < 0.5 * untrained.loss(images, 0.0, generator)
+    assert load_method("dsae") is DSAE

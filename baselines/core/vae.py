@@ -41,6 +41,16 @@ def _mlp(sizes: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _initialise(network: nn.Module, generator: torch.Generator) -> None:
+    """PyTorch's default ``nn.Linear``/``nn.Conv*`` initialisation of every layer, drawn from ``generator``."""
+    for module in network.modules():
+        if isinstance(module, (nn.Linear, nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.kaiming_uniform_(module.weight, a=math.sqrt(5), generator=generator)
+            fan_in = nn.init._calculate_fan_in_and_fan_out(module.weight)[0]
+            bound = 1.0 / math.sqrt(fan_in)
+            nn.init.uniform_(module.bias, -bound, bound, generator=generator)
+
+
 def _gaussian_log_prob(x: torch.Tensor, mean: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
     """log N(x; mean, exp(log_var)) summed over the last axis."""
     return -0.5 * torch.sum(_LOG_2PI + log_var + (x - mean) ** 2 / torch.exp(log_var), dim=-1)
@@ -64,13 +74,7 @@ class _GaussianVAE(nn.Module):
         self.decoder_std = float(decoder_std)
 
     def _initialise(self, generator: torch.Generator) -> None:
-        """PyTorch's default ``nn.Linear``/``nn.Conv*`` initialisation, drawn from ``generator``."""
-        for module in self.modules():
-            if isinstance(module, (nn.Linear, nn.Conv2d, nn.ConvTranspose2d)):
-                nn.init.kaiming_uniform_(module.weight, a=math.sqrt(5), generator=generator)
-                fan_in = nn.init._calculate_fan_in_and_fan_out(module.weight)[0]
-                bound = 1.0 / math.sqrt(fan_in)
-                nn.init.uniform_(module.bias, -bound, bound, generator=generator)
+        _initialise(self, generator)
 
     def _batched(self, network: nn.Module, x: torch.Tensor, event_dims: int) -> torch.Tensor:
         """``network`` on x's last ``event_dims`` axes, any number of leading axes kept."""
@@ -219,3 +223,62 @@ class ConvAutoencoder(ConvVAE):
     def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
         """Negative log-likelihood of x under the decoder at the code: a scaled squared reconstruction error."""
         return torch.mean(-self._decoder_log_prob(x, self.encode(x)[0]))
+
+
+class SpatialAutoencoder(nn.Module):
+    """Deep spatial autoencoder (Finn et al. 2016), the representation of the thesis's DSAE baseline.
+
+    Encoder: three convolutions (64, 32 and 16 filters; kernels 7, 5, 5; the first with stride 2; ReLU), then a
+    spatial soft-argmax per channel: each of the ``latent_dim / 2`` feature maps becomes the expected image
+    coordinates (x, y) in [−1, 1] of its softmax, so the code is ``latent_dim`` feature-point coordinates.
+    Decoder: one linear layer from the points to a downsampled grayscale image (a quarter of the side), the
+    paper's reconstruction target; ``loss`` is its squared error summed over pixels, averaged over the batch.
+
+    It has ``ConvVAE``'s interface where RIG's machinery uses it (``encode`` returns the points and a log-variance
+    of 0, ``loss(x, beta, generator)`` ignores β and draws nothing) so the L&R loop trains it unchanged.
+    """
+
+    def __init__(self, image_size: int, latent_dim: int, *, decoder_std: float = 1.0,
+                 generator: torch.Generator) -> None:
+        super().__init__()
+        if latent_dim < 2 or latent_dim % 2:
+            raise ValueError(f"latent_dim must be an even number >= 2 (two coordinates per feature point), got "
+                             f"{latent_dim}")
+        self.latent_dim, self.image_size, self.decoder_std = latent_dim, image_size, float(decoder_std)
+        points = latent_dim // 2
+        self.encoder = nn.Sequential(nn.Conv2d(3, 64, 7, 2, device="meta"), nn.ReLU(),
+                                     nn.Conv2d(64, 32, 5, 1, device="meta"), nn.ReLU(),
+                                     nn.Conv2d(32, points, 5, 1, device="meta"))
+        size = ((image_size - 7) // 2 + 1) - 8
+        if size < 2:
+            raise ValueError(f"{image_size} px images are too small for the spatial autoencoder")
+        self.target_size = max(image_size // 4, 4)
+        self.decoder = nn.Linear(latent_dim, self.target_size**2, device="meta")
+        self.to_empty(device="cpu")
+        _initialise(self, generator)
+        grid = torch.linspace(-1.0, 1.0, size)  # pixel centres of the feature maps, row-major
+        self.register_buffer("_grid_x", grid.repeat(size), persistent=False)
+        self.register_buffer("_grid_y", grid.repeat_interleave(size), persistent=False)
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        leading = x.shape[:-3]
+        maps = self.encoder(x.reshape(-1, *x.shape[-3:])).flatten(start_dim=2)  # (n, points, size²)
+        weights = torch.softmax(maps, dim=-1)
+        points = torch.stack([weights @ self._grid_x, weights @ self._grid_y], dim=-1).flatten(start_dim=1)
+        points = points.reshape(*leading, self.latent_dim)
+        return points, torch.zeros_like(points)
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """The reconstructed downsampled grayscale image (..., 1, side, side)."""
+        return self.decoder(z).reshape(*z.shape[:-1], 1, self.target_size, self.target_size)
+
+    def target(self, x: torch.Tensor) -> torch.Tensor:
+        """What the decoder reconstructs: the image in grayscale, average-pooled to a quarter of its side."""
+        leading = x.shape[:-3]
+        gray = x.reshape(-1, *x.shape[-3:]).mean(dim=-3, keepdim=True)
+        pooled = nn.functional.adaptive_avg_pool2d(gray, self.target_size)
+        return pooled.reshape(*leading, 1, self.target_size, self.target_size)
+
+    def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
+        error = self.decode(self.encode(x)[0]) - self.target(x)
+        return torch.mean(0.5 * torch.sum(error.flatten(start_dim=-3) ** 2, dim=-1) / self.decoder_std**2)
