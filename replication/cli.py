@@ -91,6 +91,9 @@ def resolve_target(target: str, specs: dict[str, Spec]) -> tuple[list[Spec], lis
         return [specs[i] for i in ids if i in specs], [i for i in ids if i not in specs]
     if target in specs:
         return [specs[target]], []
+    if target in planned and planned[target].not_reproducible:
+        raise UsageError(f"{target} is not reproducible in simulation ({planned[target].not_reproducible}); its simulated "
+                         f"counterpart is {planned[target].counterpart}")
     if target in planned:
         where = f" (planned in issue {planned[target].issue})" if planned[target].issue else ""
         raise UsageError(f"{target} is not implemented yet{where}; implemented results: {sorted(specs)}")
@@ -106,6 +109,10 @@ def command_list(specs: dict[str, Spec]) -> int:
             if result_id in specs:
                 spec = specs[result_id]
                 print(f"  {result_id:<18} implemented  {spec.title} ({len(spec.variants)} variants, {spec.seeds} seeds)")
+            elif planned[result_id].not_reproducible:
+                result = planned[result_id]
+                print(f"  {result_id:<18} real robot   {result.title}: {result.not_reproducible}; simulated "
+                      f"counterpart {result.counterpart}")
             else:
                 issue = f" [issue {planned[result_id].issue}]" if planned[result_id].issue else ""
                 print(f"  {result_id:<18} planned      {planned[result_id].title}{issue}")

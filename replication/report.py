@@ -21,7 +21,7 @@ import vl_convert
 
 from goalbench.replication import stats
 from goalbench.replication.claims import BOOTSTRAP_SEED, ClaimResult, ResultTable, evaluate_claims
-from goalbench.replication.spec import Spec, load_specs
+from goalbench.replication.spec import Spec, load_planned, load_specs
 from goalbench.replication.store import Store
 
 VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive"}
@@ -342,6 +342,14 @@ def write_report(store_root: str | Path) -> Path:
                     index_md.append(f"| [{spec_id}]({stem}.md) | {scale} | {claim.id} | {VERDICT_MARK[claim.verdict]} |")
                 index_html.append(f"<li><a href='{stem}.html'>{html.escape(spec_id)} ({scale})</a>: "
                                   + ", ".join(f"{c.id} {VERDICT_MARK[c.verdict]}" for c in claims) + "</li>")
+        robot = [result for result in load_planned().values() if result.not_reproducible]
+        if robot:
+            index_md += ["", "## Not reproducible in simulation", "", "| result | why | simulated counterpart |",
+                         "|---|---|---|"]
+            index_md += [f"| {r.id}: {r.title} | {r.not_reproducible} | {r.counterpart} |" for r in robot]
+            index_html.append("<li>Not reproducible in simulation: " + "; ".join(
+                f"{html.escape(r.id)} ({html.escape(r.not_reproducible)}; counterpart {html.escape(r.counterpart)})"
+                for r in robot) + "</li>")
         (folder / "index.md").write_text("\n".join(index_md) + "\n")
         (folder / "index.html").write_text(
             f"<!doctype html><html><head><meta charset='utf-8'><title>goalbench report</title><style>{_STYLE}</style>"

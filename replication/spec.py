@@ -113,6 +113,9 @@ class PlannedResult:
     title: str
     chapter: str
     issue: str
+    # Real-robot results: why simulation cannot reproduce them, and the implemented result closest to them.
+    not_reproducible: str = ""
+    counterpart: str = ""
 
 
 def _read(name: str) -> dict[str, Any]:
@@ -252,7 +255,8 @@ def load_specs() -> dict[str, Spec]:
 def load_planned() -> dict[str, PlannedResult]:
     """Thesis results listed but not implemented yet, by id."""
     data = _read("planned.toml")
-    return {p["id"]: PlannedResult(id=p["id"], title=p["title"], chapter=p["chapter"], issue=p.get("issue", ""))
+    return {p["id"]: PlannedResult(id=p["id"], title=p["title"], chapter=p["chapter"], issue=p.get("issue", ""),
+                                   not_reproducible=p.get("not_reproducible", ""), counterpart=p.get("counterpart", ""))
             for p in data["planned"]}
 
 

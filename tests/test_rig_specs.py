@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from goalbench.replication import cli
 from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import SpecError, _parse, load_specs
 
@@ -54,3 +55,14 @@ def test_the_oracle_runs_on_each_tasks_state_version_and_is_refused_an_unknown_t
             "scales": {name: {"budget": 10, "eval_every": 5} for name in ("smoke", "quick", "paper")}}
     with pytest.raises(SpecError, match="runs_on names tasks"):
         _parse(data, "x.toml")
+
+
+def test_real_robot_results_are_listed_as_not_reproducible_with_their_simulated_counterparts(tmp_path, capsys):
+    assert cli.main(["list"]) == 0
+    listing = capsys.readouterr().out
+    assert "fig-3.7            real robot" in listing and "simulated counterpart fig-3.3" in listing
+    assert cli.main(["run", "fig-3.8", "--out", str(tmp_path / "o")]) == 2
+    assert "not reproducible in simulation" in capsys.readouterr().err
+    assert cli.main(["run", "fig-3.11", "--scale", "smoke", "--no-recordings", "--out", str(tmp_path / "o")]) == 0
+    index = (tmp_path / "o" / "report" / "index.md").read_text()
+    assert "## Not reproducible in simulation" in index and "| fig-3.7: Real-world visual reaching" in index
