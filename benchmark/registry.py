@@ -49,7 +49,8 @@ PROTOCOLS: dict[str, str] = {
     **{f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
        for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")},
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
-       for name in ("SawyerPushRIG", "VisualPusher") for variant in ("-v1", "-smoke-v1")},
+       for name in ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy")
+       for variant in ("-v1", "-smoke-v1")},
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
        for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher") for variant in ("-v1", "-smoke-v1")},
 }

@@ -73,7 +73,8 @@ class SawyerPushProtocol(EvaluationProtocol):
 
 
 # RIG's pushers and their state versions: 50 test goals ([NS]); 5 for the smoke ids.
-RIG_TASKS = ("SawyerPushRIG", "VisualPusher", "SawyerPushTwoPucks", "VisualMultiObjectPusher")
+RIG_TASKS = ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy", "SawyerPushTwoPucks",
+             "VisualMultiObjectPusher")
 RIG_EPISODES = {f"goalbench/{name}{variant}": episodes for name in RIG_TASKS
                 for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
 

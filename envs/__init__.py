@@ -31,6 +31,10 @@ TASKS = (
     ("SawyerPushRIG-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig"}),
     ("VisualPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
      {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig"}, "size": 84}),
+    # Fig C.3's easier Visual Pusher: the goal space three quarters as wide.
+    ("SawyerPushRIGEasy-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_easy"}),
+    ("VisualPusherEasy-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
+     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_easy"}, "size": 84}),
     # RIG's Visual Multi-Object Pusher: two pucks, each with its goal in its own half (same horizon and size).
     ("SawyerPushTwoPucks-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_two_pucks"}),
     ("VisualMultiObjectPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,

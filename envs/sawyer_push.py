@@ -56,7 +56,10 @@ hand uniform in [−0.05, 0.05] × [0.55, 0.65], puck uniform in [−0.2, 0.2] �
 the two are drawn at least ``MIN_START_SEPARATION`` apart, so every goal can be shown in a goal image (the
 authors' set_to_goal then lets the hand shove the puck). With the hand limited to |x| ≤ 0.1, pushing moves the
 puck to |x| ≲ 0.16 at most (the hand pushes from 5.5 cm behind it): goals beyond are not reachable by pushing,
-as in the authors' layout. ``"rig_two_pucks"`` is RIG's Visual Multi-Object Pusher (``goalbench/SawyerPushTwoPucks-v1``,
+as in the authors' layout. ``"rig_easy"`` is the
+"slightly easier" Visual Pusher of Fig C.3 (``goalbench/SawyerPushRIGEasy-v1``, ``goalbench/VisualPusherEasy-v1``):
+``"rig"`` with its goal space cut to three quarters laterally (hand goals |x| ≤ 0.0375, puck goals |x| ≤ 0.15).
+``"rig_two_pucks"`` is RIG's Visual Multi-Object Pusher (``goalbench/SawyerPushTwoPucks-v1``,
 ``goalbench/VisualMultiObjectPusher-v1``; multiworld's SawyerMultiobjectEnv, original-code.md §2.6): hand, goals
 and two pucks in [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace" (puck 1
 left of x = 0, puck 2 right of it), the pucks placed anew at every reset (uniform in their halves, at least 9 cm
@@ -157,6 +160,13 @@ LAYOUTS = {
                       hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])), puck_goal_boxes=(_RIG_AREA,),
                       start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
                       separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    # Fig C.3's "slightly easier" Visual Pusher: RIG's, with the goal space cut to three quarters laterally (x),
+    # hand goals |x| <= 0.0375 and puck goals |x| <= 0.15 (App. C.1.1.3).
+    "rig_easy": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])), puck_boxes=(_RIG_AREA,),
+                           hand_goal_box=(np.array([-0.0375, 0.55]), np.array([0.0375, 0.65])),
+                           puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
+                           start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
+                           separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
     # RIG's Visual Multi-Object Pusher (multiworld SawyerMultiobjectEnv, original-code.md §2.6): hand and pucks in
     # [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace": puck 1 and its goal
     # in the left half (x ≤ 0), puck 2 and its goal in the right half; the pucks start anew at every reset.

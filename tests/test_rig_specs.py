@@ -24,7 +24,7 @@ def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appe
     rig = ids("fig-3.3", "rig")
     assert ids("fig-c.1", "rig") == ids("fig-c.2", "rig") == rig
     assert ids("fig-3.4") <= ids("fig-c.2") and ids("fig-3.5") <= ids("fig-c.1")
-    assert ids("fig-c.3", "rig") <= rig and len(ids("fig-c.3")) == 3 * SPECS["fig-3.3"].default_seeds(scale)
+    assert not ids("fig-c.3") & rig and len(ids("fig-c.3")) == 3 * SPECS["fig-c.3"].default_seeds(scale)  # own task
     assert ids("fig-3.6") <= rig and len(ids("fig-3.6")) == SPECS["fig-3.3"].default_seeds(scale)  # its evaluator
     assert len(rig) == 3 * SPECS["fig-3.3"].default_seeds(scale)
 
@@ -41,9 +41,11 @@ def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
     assert configs[("fig-c.1", "vae", PUSHER)]["relabel"]["env"] == 1.0
     assert sum(configs[("fig-c.1", "none", PUSHER)]["relabel"].values()) == 0.0
     assert configs[("fig-c.2", "pixel-mse", PUSHER)]["reward"] == "pixel_mse"
-    online = configs[("fig-c.3", "online", PUSHER)]
-    assert online["pretrain_images"] == 0 and online["vae_train_every"] == 3000
-    assert configs[("fig-c.3", "untrained", PUSHER)]["vae_train_every"] == 0
+    easy = "goalbench/VisualPusherEasy-v1"
+    online = configs[("fig-c.3", "online", easy)]
+    assert online["pretrain_images"] == 0 and online["vae_train_every"] == 3000 and online["latent_dim"] == 8
+    assert configs[("fig-c.3", "untrained", easy)]["vae_train_every"] == 0
+    assert configs[("fig-c.3", "rig", easy)]["pretrain_images"] == 10_000
 
 
 def test_the_oracle_runs_on_each_tasks_state_version_and_is_refused_an_unknown_task():

@@ -164,3 +164,14 @@ def test_variable_object_episodes_hold_0_1_or_2_pucks_and_report_per_object_dist
             np.linalg.norm(goal[2 + 2 * i:4 + 2 * i] - start[2 + 2 * i:4 + 2 * i]) for i in range(2) if present[i]]
         expected_final.append(np.mean(gaps))
     np.testing.assert_allclose(artifacts["variable_objects/per_episode/object_distance"], expected_final, atol=0.005)
+
+
+def test_fig_c3_easier_pusher_has_three_quarters_of_the_lateral_goal_space():
+    easy, full = LAYOUTS["rig_easy"], LAYOUTS["rig"]
+    for part in range(2):
+        width = lambda box: box[1][0] - box[0][0]
+        boxes = (easy.hand_goal_box, easy.puck_goal_boxes[0]), (full.hand_goal_box, full.puck_goal_boxes[0])
+        assert width(boxes[0][part]) == pytest.approx(0.75 * width(boxes[1][part]))
+    goals = gym.make("goalbench/SawyerPushRIGEasy-v1").unwrapped.sample_goals(500, np.random.default_rng(0))
+    assert np.abs(goals[:, 0]).max() <= 0.0375 and np.abs(goals[:, 2]).max() <= 0.15
+    SawyerPushRIGProtocol("goalbench/VisualPusherEasy-v1").verify()
