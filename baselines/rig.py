@@ -168,6 +168,7 @@ class RIG(OffPolicyGoalMethod):
         self.started = False
         self.prior_fitted = False
         self.vae_diagnostics: dict[str, float] = {}
+        self.pretraining_losses = np.zeros(0)  # the β-ELBO loss of every pretraining minibatch
 
     # --- construction hooks of the shared loop -------------------------------------------------------------
 
@@ -208,6 +209,7 @@ class RIG(OffPolicyGoalMethod):
             result = pretrain_vae(self.vae, self.dataset, beta=config.beta, batches=config.pretrain_batches,
                                   batch_size=config.vae_batch_size, lr=config.vae_lr, generator=self.generator,
                                   device=self.device)
+            self.pretraining_losses = result.losses
             self.vae_diagnostics = {"vae_loss": float(result.losses[-50:].mean())}
             if np.isfinite(result.test_loss):  # a held-out tenth of D (none in a tiny dataset)
                 self.vae_diagnostics["vae_pretrain_test_loss"] = result.test_loss
@@ -298,22 +300,24 @@ class RIG(OffPolicyGoalMethod):
         return RIGAgent(self.vae, self.learner)
 
     def recording(self) -> dict[str, np.ndarray]:
-        """Stored images beside their reconstructions, and decoded prior samples (what the policy imagines)."""
+        """Stored images beside their reconstructions, decoded prior samples (what the policy imagines), and the
+        VAE's pretraining curve (its later losses are the store's ``train/vae_loss`` curve)."""
         if len(self.buffer) == 0:
-            return {}
+            return {"vae_pretraining_losses": self.pretraining_losses.copy()} if len(self.pretraining_losses) else {}
         rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
         images = self.buffer.sample_images(8, rng)
         reconstructions = self._decode(self.encode(images)[0])
         imagined = self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32))
         as_uint8 = lambda array: (np.clip(array, 0.0, 1.0) * 255).round().astype(np.uint8)
         return {"vae_images": images, "vae_reconstructions": as_uint8(reconstructions),
-                "vae_imagined_goals": as_uint8(imagined)}
+                "vae_imagined_goals": as_uint8(imagined), "vae_pretraining_losses": self.pretraining_losses.copy()}
 
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "vae": copy.deepcopy(self.vae.state_dict()),
                 "vae_optimizer": copy.deepcopy(self.vae_optimizer.state_dict()), "dataset": self.dataset.copy(),
                 "prior": (self.goal_reward.prior_mean.copy(), self.goal_reward.prior_std.copy()),
                 "noise": self.noise.state.copy(), "started": self.started, "prior_fitted": self.prior_fitted,
+                "pretraining_losses": self.pretraining_losses.copy(),
                 "vae_diagnostics": dict(self.vae_diagnostics)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -324,4 +328,5 @@ class RIG(OffPolicyGoalMethod):
         self.goal_reward.prior_mean, self.goal_reward.prior_std = (np.array(part) for part in state["prior"])
         self.noise.state[:] = state["noise"]
         self.started, self.prior_fitted = bool(state["started"]), bool(state["prior_fitted"])
+        self.pretraining_losses = np.asarray(state["pretraining_losses"])
         self.vae_diagnostics = dict(state["vae_diagnostics"])

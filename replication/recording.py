@@ -22,6 +22,9 @@ def _log_array(stream: rr.RecordingStream, path: str, array: np.ndarray) -> None
         stream.log(path, rr.Points3D(array, radii=0.02))
     elif array.ndim == 0 or array.size == 1:
         stream.log(path, rr.Scalars(float(array.reshape(-1)[0])))
+    elif array.ndim == 4 and array.shape[-1] == 3 and array.dtype == np.uint8:  # a sequence of RGB images
+        for index, image in enumerate(array):  # (an episode's camera frames, a VAE's reconstructions)
+            stream.log(f"{path}/{index}", rr.Image(image))
     else:
         stream.log(path, rr.Tensor(array))
 

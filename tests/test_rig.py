@@ -59,7 +59,8 @@ def test_one_run_does_alg2_pretrain_prior_imagined_goals_finetune_and_reencode()
     np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
                                rtol=1e-5, atol=1e-6)
     recording = method.recording()
-    assert {array.shape for array in recording.values()} == {(8, 48, 48, 3)}
+    assert {array.shape for name, array in recording.items() if name != "vae_pretraining_losses"} == {(8, 48, 48, 3)}
+    assert recording["vae_pretraining_losses"].shape == (20,)  # one loss per pretraining minibatch
 
 
 def test_fig_3_4_rewards_are_the_written_out_formulas():
@@ -186,3 +187,25 @@ def test_dsae_learns_feature_points_and_trains_through_the_shared_loop():
     generator = torch.Generator()
     assert method.vae.loss(images, 0.0, generator) < 0.5 * untrained.loss(images, 0.0, generator)
     assert load_method("dsae") is DSAE
+
+
+@requires_gl
+def test_the_recording_holds_the_episodes_frames_and_the_vaes_reconstructions_as_images(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from goalbench.replication.recording import write_evaluation_recording
+
+    method = rig()
+    method.train(30)
+    result = protocol_for(TASK).evaluate(method)
+    assert result.rollouts[0]["observation"].dtype == np.uint8  # the agent's camera frames
+    path = tmp_path / "eval.rrd"
+    write_evaluation_recording(path, run_id="r", step=30, result=result, method_arrays=method.recording())
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    printed = subprocess.run([str(rerun_cli), "rrd", "print", "--verbose", str(path)], capture_output=True, text=True,
+                             env={**os.environ, "HOME": str(tmp_path)}, timeout=120)
+    assert printed.returncode == 0, printed.stderr
+    assert "/method/vae_reconstructions/7" in printed.stdout and "/rollouts/0/observation/0" in printed.stdout
