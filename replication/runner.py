@@ -190,6 +190,9 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
     finally:
         method.close()
     store.mark_finished(unit.run_id)
+    # A finished run is never resumed, and its results are in the store; the checkpoint would only hold disk (an
+    # image method's holds its replay images: about 1 GB per run at 84 px).
+    store.remove_checkpoint(unit.run_id)
     return "finished"
 
 

@@ -190,6 +190,7 @@ def test_run_records_provenance(tmp_path):
     assert run.protocol == "goalbench/Box2DGrid-smoke-v1/eval-v1" and len(run.protocol_hash) == 64
     assert run.host and run.config == unit.config
     assert store.curve(run.run_id, "eval/success_any")[0].tolist() == [0, 5, 10]
+    assert store.load_checkpoint(run.run_id) is None  # a finished run keeps its results, not its resumption state
 
 
 def test_crash_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
