@@ -35,6 +35,8 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/FetchPush-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
     "goalbench/FetchPush-smoke-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
     "goalbench/FetchPushFixedGoal-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
+    "goalbench/FetchReach-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
+    "goalbench/FetchReach-smoke-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
     "goalbench/FetchPushFixedGoal-smoke-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
     "goalbench/Box2D-v1": "goalbench.benchmark.box2d:Box2DProtocol",
     "goalbench/Box2D-smoke-v1": "goalbench.benchmark.box2d:Box2DProtocol",

@@ -10,6 +10,8 @@ TASKS = (
     ("FourRooms-v1", "goalbench.envs.four_rooms:FourRoomsEnv", 8, 4, {}),
     ("Box2DGrid-v1", "goalbench.envs.box2d_grid:Box2DGridEnv", 30, 15, {}),
     ("FetchPush-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {}),
+    # Fig C.4's Fetch Reach (the gripper is the goal); smoke horizon 10, as Fetch Push's.
+    ("FetchReach-v1", "goalbench.envs.fetch_reach:FetchReachTask", 50, 10, {}),
     # Fig 2.4's Fetch: one fixed desired goal far from the start (envs/fetch_push.py); FetchPush-v1 is Fig B.2's.
     ("FetchPushFixedGoal-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {"fixed_goal_offset": (0.15, 0.15)}),
     # Smoke horizon 30: long enough to show progress around the box (going around it takes about 50 steps).

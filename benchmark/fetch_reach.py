@@ -1,0 +1,52 @@
+"""Evaluator of Fetch Reach (thesis Fig C.4, App. C.1.1.4): the gripper to a goal in the air.
+
+Test goals are drawn from the protocol's seed with the task's own sampler (offsets from the gripper's start,
+uniform in ±0.15 m per axis, ``goalbench.envs.fetch_reach.sample_goal_offsets``), stored as offsets so the cases
+cannot change with MuJoCo's setup, and turned into positions with the env's own centre at evaluation time. The
+gripper always starts at its initial position. Metrics (shared schema, ``benchmark/protocol.py``):
+``success_final`` / ``success_any`` (the gripper within 5 cm of the goal, Gymnasium-Robotics' threshold, at the
+last / any step: the success rate Fig C.4 plots), ``final_distance``, ``min_distance``, ``return``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import goalbench.envs  # noqa: F401  (registers the goalbench ids)
+from goalbench.benchmark.interfaces import Method
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from goalbench.envs.fetch_reach import INNER_ENV_ID, SUCCESS_DISTANCE, TARGET_RANGE, sample_goal_offsets
+
+# task id -> test episodes ([NS]; 100, as Fetch Push's and the HER code's averaging window).
+EPISODES = {"goalbench/FetchReach-v1": 100, "goalbench/FetchReach-smoke-v1": 10}
+
+
+class FetchReachProtocol(EvaluationProtocol):
+    version = 1
+    seed = 3141  # fixed protocol seed (any constant; "3" for the RIG chapter)
+
+    def __init__(self, task_id: str) -> None:
+        self._set_episodic_task(task_id, EPISODES, "FetchReach")
+
+    def parameters(self) -> dict[str, Any]:
+        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
+                "normalise": False, "inner_env": INNER_ENV_ID, "goal_offset_range": TARGET_RANGE,
+                "offsets_from": "gripper initial position"}
+
+    def cases(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed)
+        return {"goal_offsets": sample_goal_offsets(self.episodes, rng),
+                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        cases = self.cases()
+        env = gym.make(self.task_id)
+        try:
+            return rollout_goal_reaching(env, method.agent(), goals=env.unwrapped.goals_from_offsets(cases["goal_offsets"]),
+                                         start_states=None, episode_seeds=cases["episode_seeds"], horizon=self.horizon,
+                                         success_threshold=SUCCESS_DISTANCE, normalise=False)
+        finally:
+            env.close()
