@@ -69,6 +69,30 @@ def test_fig_c4_variants_get_baselines_her_settings_and_their_update_rates():
     assert ours["updates_per_step"] == pytest.approx(256 / 50) and ours["learner"] == "ddpg"
     assert (ours["relabel"]["future"], ours["relabel"]["env"]) == (0.4, 0.5)
     assert ours["ddpg"]["hidden_sizes"] == (256, 256, 256) and ours["ddpg"]["batch_size"] == 256
+    assert ours["ddpg"]["action_l2"] == 1.0
     her = configs[("her-dense-64", "goalbench/FetchReach-v1")]
     assert her["relabel"]["future"] == pytest.approx(0.8) and her["reward"] == "dense"
     assert her["updates_per_step"] == pytest.approx(64 / 50)
+
+
+def test_ddpg_action_l2_penalises_the_actors_actions_in_half_ranges():
+    import torch
+
+    from goalbench.baselines.core.ddpg import DDPG, DDPGConfig
+    from goalbench.baselines.core.replay import TensorBatch
+
+    def learner(l2: float) -> DDPG:
+        return DDPG(3, 2, [-2.0, -2.0], [2.0, 2.0], DDPGConfig(hidden_sizes=(8,), action_l2=l2),
+                    generator=torch.Generator().manual_seed(0))
+
+    generator = torch.Generator().manual_seed(1)
+    rand = lambda *shape: torch.randn(*shape, generator=generator)
+    batch = TensorBatch(observation=rand(5, 3), achieved_goal=rand(5, 2), desired_goal=rand(5, 2), action=rand(5, 2),
+                        reward=rand(5), next_observation=rand(5, 3), next_achieved_goal=rand(5, 2),
+                        terminal=torch.zeros(5), strategy=torch.zeros(5, dtype=torch.int64))
+    plain, penalised = learner(0.0), learner(0.5)
+    with torch.no_grad():
+        actions = plain.actor(batch.observation, batch.desired_goal)
+    expected = 0.5 * (actions / 2.0).square().mean().item()
+    difference = penalised.update(batch)["actor_loss"] - plain.update(batch)["actor_loss"]
+    assert difference == pytest.approx(expected, rel=1e-5)

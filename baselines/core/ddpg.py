@@ -4,7 +4,8 @@ One :meth:`DDPG.update` on a batch (s, g, a, r, s′, terminal):
 
     y  = reward_scale · r + γ (1 − terminal) Q̄(s′, g, μ̄(s′, g))
     critic loss  mean (Q(s, g, a) − y)²
-    actor loss   −mean Q(s, g, μ(s, g))                 (gradient to the actor only)
+    actor loss   −mean Q(s, g, μ(s, g)) + action_l2 · mean (μ(s, g) / half range)²   (gradient to the actor only;
+                 the penalty is OpenAI baselines HER's, which keeps a sparse-reward actor off its bounds)
     then one Adam step each, and μ̄ ← (1 − τ) μ̄ + τ μ, Q̄ ← (1 − τ) Q̄ + τ Q (every update).
 
 Both losses use the parameters from before the update (as rlkit's DDPG trainer does), so one finite check guards
@@ -52,6 +53,8 @@ class DDPGConfig:
     batch_size: int = 128
     # [NS] App. D.1.1.4 tunes it per env over {0.01, 1, 100, 10000}; methods set their own.
     reward_scale: float = 1.0
+    # OpenAI baselines HER's action_l2 (1.0 there, thesis Fig C.4); 0 is plain DDPG (TDM's).
+    action_l2: float = 0.0
 
     def __post_init__(self) -> None:
         check_learner_config(self, positive=("actor_lr", "critic_lr"))
@@ -105,6 +108,8 @@ class DDPG(Checkpointable):
 
         action = self.actor(batch.observation, batch.desired_goal)
         actor_loss = -self.critic.q1(batch.observation, batch.desired_goal, action).mean()
+        if config.action_l2:
+            actor_loss = actor_loss + config.action_l2 * (action / self.actor.half_range).square().mean()
 
         # One device sync for the check and the diagnostics together.
         values = torch.stack([critic_loss, actor_loss, q.mean()]).tolist()
