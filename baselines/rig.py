@@ -53,7 +53,7 @@ from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentR
 from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
 from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.core.td3 import TD3Config
-from goalbench.baselines.core.vae import ConvVAE, SpatialAutoencoder, images_to_tensor
+from goalbench.baselines.core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
 
 RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
 REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
@@ -130,10 +130,15 @@ class LatentGoalReward(LatentDistanceReward):
         return -np.sqrt(np.square(info.images().astype(np.float32) / 255.0 - decoded).sum(axis=(-3, -2, -1)))
 
 
+def _as_uint8(images: np.ndarray) -> np.ndarray:
+    """Decoded images in [0, 1] as uint8."""
+    return (np.clip(images, 0.0, 1.0) * 255).round().astype(np.uint8)
+
+
 class RIGAgent:
     """Evaluation: encodes the goal image once per episode and the observation every step; deterministic μ."""
 
-    def __init__(self, vae: ConvVAE, learner: Any) -> None:
+    def __init__(self, vae: Representation, learner: Any) -> None:
         self._vae, self._learner = copy.deepcopy(vae), copy.deepcopy(learner)
         self._goal_latent: np.ndarray | None = None
 
@@ -155,12 +160,13 @@ class RIGAgent:
 class RIG(OffPolicyGoalMethod):
     name = "rig"
     config_class = RIGConfig
-    representation: type[ConvVAE | SpatialAutoencoder] = ConvVAE  # L&R and DSAE swap in their autoencoders
+    representation: RepresentationFactory = ConvVAE  # L&R and DSAE swap in their autoencoders
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
         image_shape = self.env.observation_space["observation"].shape
-        self.vae = self.representation(image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator)
+        self.vae: Representation = self.representation(image_shape[0], config.latent_dim,
+                                                       decoder_std=config.decoder_std, generator=self.generator)
         self.vae.to(self.device)
         self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
         self.noise = OrnsteinUhlenbeckNoise(self.env.action_space.shape[0], config.ou_theta, config.ou_sigma)
@@ -306,11 +312,13 @@ class RIG(OffPolicyGoalMethod):
             return {"vae_pretraining_losses": self.pretraining_losses.copy()} if len(self.pretraining_losses) else {}
         rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
         images = self.buffer.sample_images(8, rng)
-        reconstructions = self._decode(self.encode(images)[0])
-        imagined = self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32))
-        as_uint8 = lambda array: (np.clip(array, 0.0, 1.0) * 255).round().astype(np.uint8)
-        return {"vae_images": images, "vae_reconstructions": as_uint8(reconstructions),
-                "vae_imagined_goals": as_uint8(imagined), "vae_pretraining_losses": self.pretraining_losses.copy()}
+        imagined = _as_uint8(self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32)))
+        return {"vae_images": images, "vae_reconstructions": self.reconstruct(images), "vae_imagined_goals": imagined,
+                "vae_pretraining_losses": self.pretraining_losses.copy()}
+
+    def reconstruct(self, images: np.ndarray) -> np.ndarray:
+        """Decoded encoder means of ``images``: the thesis's ĝ of Fig 3.2 (DSAE's are quarter-size grayscale)."""
+        return _as_uint8(self._decode(self.encode(images)[0]))
 
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "vae": copy.deepcopy(self.vae.state_dict()),

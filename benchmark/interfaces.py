@@ -122,6 +122,12 @@ class Method(ABC):
         """Extra arrays worth showing in the evaluation's rerun recording (e.g. Skew-Fit's skewed samples)."""
         return {}
 
+    def reconstruct(self, images: np.ndarray) -> np.ndarray | None:
+        """What the method's learned representation makes of ``images`` (n, H, W, 3) uint8, as uint8 images
+        (any size; gray or RGB), or None for a method without one. The harness stores it beside the
+        evaluation's goal images (the thesis's Fig 3.2 shows each goal image g beside its VAE reconstruction ĝ)."""
+        return None
+
 
 def make_config(config_class: type, overrides: dict[str, Any]) -> Any:
     """Build ``config_class`` from the thesis defaults plus ``overrides``; unknown keys are an error."""

@@ -11,6 +11,10 @@ Metric schema for goal-reaching protocols (one schema for every task):
 * ``final_distance`` and ``<component>_distance`` per named component (as the thesis names them);
 * ``normalised_final_distance`` where the thesis normalises (final over initial distance);
 * ``min_distance``, ``success_final``, ``success_any``, ``return``.
+
+On image tasks the result also keeps ``rollout_strips`` (the thesis's Fig 3.2 material): for the first
+``STRIP_EPISODES`` test episodes, the goal image and ``STRIP_FRAMES`` observations evenly spaced from the first
+to the last step, uint8 (episodes, 1 + frames, H, W, 3).
 """
 
 from __future__ import annotations
@@ -35,6 +39,23 @@ class EvaluationResult:
     metrics: dict[str, float]
     artifacts: dict[str, np.ndarray] = field(default_factory=dict)
     rollouts: list[dict[str, np.ndarray]] = field(default_factory=list)
+
+
+STRIP_EPISODES = 3
+STRIP_FRAMES = 6
+
+
+def rollout_strips(rollouts: list[dict[str, np.ndarray]]) -> np.ndarray | None:
+    """Goal image and evenly spaced frames of the first ``STRIP_EPISODES`` image rollouts (None for state tasks)."""
+    images = [rollout for rollout in rollouts[:STRIP_EPISODES] if "goal_image" in rollout]
+    if not images:
+        return None
+    strips = []
+    for rollout in images:
+        frames = rollout["observation"]
+        steps = np.linspace(0, len(frames) - 1, STRIP_FRAMES).round().astype(int)
+        strips.append(np.concatenate([rollout["goal_image"][None], frames[steps]]))
+    return np.stack(strips).astype(np.uint8)
 
 
 class ProtocolHashMismatch(RuntimeError):
@@ -129,6 +150,7 @@ def rollout_goal_reaching(
             options["start_state"] = start_states[index]
         observation, _ = env.reset(seed=int(episode_seeds[index]), options=options)
         agent.reset(observation, horizon)
+        goal_seen = observation["desired_goal"]  # the goal as the agent gets it (an image on image tasks)
         achieved = [task.evaluation_state()["achieved_goal"]]
         observations, actions = [observation["observation"]], []
         total_reward = 0.0
@@ -154,11 +176,17 @@ def rollout_goal_reaching(
             values["normalised_final_distance"] = float(distance[-1] / max(distance[0], 1e-12))
         for name, value in values.items():
             per_episode.setdefault(name, []).append(value)
-        rollouts.append({"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64),
-                         "observation": np.asarray(observations),  # its own dtype: images stay uint8
-                         "action": np.asarray(actions, dtype=np.float64)})
+        rollout = {"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64),
+                   "observation": np.asarray(observations),  # its own dtype: images stay uint8
+                   "action": np.asarray(actions, dtype=np.float64)}
+        if np.ndim(goal_seen) == 3:
+            rollout["goal_image"] = np.asarray(goal_seen)
+        rollouts.append(rollout)
     metrics = {name: float(np.mean(values)) for name, values in per_episode.items()}
     artifacts = {f"per_episode/{name}": np.asarray(values) for name, values in per_episode.items()}
+    strips = rollout_strips(rollouts)
+    if strips is not None:
+        artifacts["rollout_strips"] = strips
     return EvaluationResult(metrics=metrics, artifacts=artifacts, rollouts=rollouts)
 
 

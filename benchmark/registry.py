@@ -24,6 +24,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "rig": "goalbench.baselines.rig:RIG",
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
     "dsae": "goalbench.baselines.dsae:DSAE",
+    "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
 }
 
 # task id -> protocol class import path; each class takes the task id (full or smoke variant).
@@ -37,6 +38,8 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/FetchPushFixedGoal-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
     "goalbench/FetchReach-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
     "goalbench/FetchReach-smoke-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
+    "goalbench/FetchPickAndPlace-v1": "goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
+    "goalbench/FetchPickAndPlace-smoke-v1": "goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
     "goalbench/FetchPushFixedGoal-smoke-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
     "goalbench/Box2D-v1": "goalbench.benchmark.box2d:Box2DProtocol",
     "goalbench/Box2D-smoke-v1": "goalbench.benchmark.box2d:Box2DProtocol",
@@ -55,6 +58,10 @@ PROTOCOLS: dict[str, str] = {
        for variant in ("-v1", "-smoke-v1")},
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
        for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher") for variant in ("-v1", "-smoke-v1")},
+    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol"
+       for name in ("SawyerDoor", "VisualDoor") for variant in ("-v1", "-smoke-v1")},
+    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol"
+       for name in ("SawyerPickup", "VisualPickup") for variant in ("-v1", "-smoke-v1")},
 }
 
 

@@ -12,6 +12,8 @@ TASKS = (
     ("FetchPush-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {}),
     # Fig C.4's Fetch Reach (the gripper is the goal); smoke horizon 10, as Fetch Push's.
     ("FetchReach-v1", "goalbench.envs.fetch_reach:FetchReachTask", 50, 10, {}),
+    # Fig C.4's third Fetch task, Pick and Place (the object to goals on the table or in the air); smoke horizon 10.
+    ("FetchPickAndPlace-v1", "goalbench.envs.fetch_pick_and_place:FetchPickAndPlaceTask", 50, 10, {}),
     # Fig 2.4's Fetch: one fixed desired goal far from the start (envs/fetch_push.py); FetchPush-v1 is Fig B.2's.
     ("FetchPushFixedGoal-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {"fixed_goal_offset": (0.15, 0.15)}),
     # Smoke horizon 30: long enough to show progress around the box (going around it takes about 50 steps).
@@ -42,6 +44,14 @@ TASKS = (
     ("VisualMultiObjectPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
      {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_two_pucks"},
       "size": 84}),
+    # Visual Door (RIG, Skew-Fit): horizon 100 (Skew-Fit's), 48 px; smoke 20: enough to hook the handle and pull.
+    ("SawyerDoor-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {}),
+    ("VisualDoor-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
+     {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48}),
+    # Visual Pick and Place / Pickup: horizon 50 (Skew-Fit's), 48 px; smoke 15: enough to grasp and lift.
+    ("SawyerPickup-v1", "goalbench.envs.sawyer_pickup:SawyerPickupEnv", 50, 15, {}),
+    ("VisualPickup-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,
+     {"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48}),
 )
 
 

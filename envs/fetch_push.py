@@ -1,15 +1,14 @@
 """Fetch Push: Gymnasium-Robotics' ``FetchPush-v4`` as a goalbench task (thesis App. B.4.1, Table B.2).
 
 The thesis's ODAC Fetch Push uses "the same goal representation as in prior work": the goal is the
-object's position. This task keeps Gymnasium-Robotics' env unchanged and only adds goalbench's contract:
+object's position. This task keeps Gymnasium-Robotics' env unchanged and only adds goalbench's contract
+(``fetch_base.FetchGoalTask``: the inner-env plumbing, action checks, reward delegation and rendering):
 
 * Observations are the inner env's dict: ``observation`` (25-D: gripper and object positions, relative
   position, finger joints, object rotation, velocities), ``achieved_goal`` (object position, 3-D) and
   ``desired_goal`` (3-D). Actions are its 4-D Box(−1, 1) (gripper XYZ displacement of up to 5 cm per
-  step; the fourth, finger, action has no effect because Push blocks the gripper). Out-of-range actions
-  are clipped by the inner env.
-* Reward is the inner env's sparse reward, −1 unless the object is within 5 cm of the goal, then 0
-  (``compute_reward`` delegates to the inner env's, which is vectorised over leading axes).
+  step; the fourth, finger, action has no effect because Push blocks the gripper).
+* Reward is the inner env's sparse reward, −1 unless the object is within 5 cm of the goal, then 0.
 * Horizon 50 (Table B.2, and Gymnasium-Robotics' own limit); truncation only, no termination.
 
 Distributions, read from gymnasium_robotics/envs/fetch/fetch_env.py (``MujocoFetchEnv._reset_sim`` and
@@ -38,26 +37,15 @@ Reset options (how an evaluator pins an episode):
   square and the 0.1 m exclusion disc), so it pins a start the inner env itself could draw. It is set in
   the object's free joint after the inner reset, followed by ``mj_forward``, and the inner env's state
   is then the same as if its own sampler had drawn that XY (the goal draw does not depend on it).
-
-Rendering passes ``render_mode="rgb_array"`` through to the inner env. Headless MuJoCo needs an OpenGL
-backend; ``MUJOCO_GL`` defaults to ``egl`` here (set before MuJoCo is imported); ``osmesa`` also works.
 """
 
 from __future__ import annotations
 
-import os
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import numpy as np
 
-from typing import Any  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import gymnasium_robotics  # noqa: E402
-import numpy as np  # noqa: E402
-
-from goalbench.envs.core import WrappedGoalTask  # noqa: E402
-
-gym.register_envs(gymnasium_robotics)
+from goalbench.envs.fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchPush-v4"  # gymnasium-robotics 1.4 MuJoCo Fetch Push
 SUCCESS_DISTANCE = 0.05  # Gymnasium-Robotics' distance_threshold for Push; the thesis gives none ([NS])
@@ -68,20 +56,14 @@ _TOLERANCE = 1e-9  # slack for region checks on points rebuilt from offsets in f
 _OBJECT_JOINT = "object0:joint"  # the object's free joint in push.xml (qpos: XYZ, then a quaternion)
 
 
-def _check_count(n: int) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    return int(n)
-
-
 def sample_goal_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 2) goal XY offsets from the gripper's start XY, uniform in [−0.15, 0.15]² as the inner env."""
-    return rng.uniform(-TARGET_RANGE, TARGET_RANGE, size=(_check_count(n), 2))
+    return rng.uniform(-TARGET_RANGE, TARGET_RANGE, size=(check_count(n), 2))
 
 
 def sample_start_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     """(n, 2) object start XY offsets, uniform in [−0.15, 0.15]² outside the 0.1 m disc, as the inner env."""
-    offsets = rng.uniform(-OBJECT_RANGE, OBJECT_RANGE, size=(_check_count(n), 2))
+    offsets = rng.uniform(-OBJECT_RANGE, OBJECT_RANGE, size=(check_count(n), 2))
     rejected = np.linalg.norm(offsets, axis=-1) < MIN_START_DISTANCE
     while rejected.any():  # rejection sampling, like the inner env's while loop
         offsets[rejected] = rng.uniform(-OBJECT_RANGE, OBJECT_RANGE, size=(int(rejected.sum()), 2))
@@ -89,33 +71,25 @@ def sample_start_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     return offsets
 
 
-class FetchPushTask(WrappedGoalTask):
+class FetchPushTask(FetchGoalTask):
     """Gymnasium-Robotics' FetchPush-v4 with goalbench's batched goal utilities and pinned resets."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # 25 Hz control, as the inner env
+    inner_env_id = INNER_ENV_ID
+    inner_arguments = {"target_range": TARGET_RANGE, "obj_range": OBJECT_RANGE, "target_in_the_air": False,
+                       "target_offset": 0.0, "block_gripper": True}
+    success_distance = SUCCESS_DISTANCE
+    goal_body = "object"  # the thesis reports the "final distance of the object to the goal"
+    finger_action = "unused finger command"  # the inner env blocks the gripper
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
                  height: int = 480, fixed_goal_offset: tuple[float, float] | None = None) -> None:
-        self._set_episode_settings(max_episode_steps, render_mode)
         if fixed_goal_offset is not None:
             offset = np.asarray(fixed_goal_offset, dtype=np.float64)
             if offset.shape != (2,) or np.any(np.abs(offset) > TARGET_RANGE + _TOLERANCE):
                 raise ValueError(f"fixed_goal_offset must be an XY offset within ±{TARGET_RANGE} m of the gripper's "
                                  f"start (the inner env's goal square), got {fixed_goal_offset!r}")
         self.fixed_goal_offset = None if fixed_goal_offset is None else tuple(float(v) for v in fixed_goal_offset)
-        # The registered id gives exactly Gymnasium-Robotics' FetchPush-v4 arguments; unwrapped, because
-        # this class does the time limit and the checks itself.
-        self._inner = gym.make(INNER_ENV_ID, render_mode=render_mode, width=width, height=height).unwrapped
-        expected = {"target_range": TARGET_RANGE, "obj_range": OBJECT_RANGE, "distance_threshold": SUCCESS_DISTANCE,
-                    "target_in_the_air": False, "target_offset": 0.0, "reward_type": "sparse"}
-        found = {name: getattr(self._inner, name) for name in expected}
-        if found != expected:
-            raise RuntimeError(f"{INNER_ENV_ID} no longer has the arguments this task documents: {found} != {expected}")
-
-        self.observation_space = self._inner.observation_space
-        self.action_space = self._inner.action_space
-        self._last_observation: dict[str, np.ndarray] | None = None  # the inner env has no goal before reset
-        self._steps = 0
+        super().__init__(max_episode_steps, render_mode, width, height)
 
     # --- the goal and start regions -------------------------------------------------------------------
 
@@ -150,31 +124,13 @@ class FetchPushTask(WrappedGoalTask):
 
     # --- GoalTask contract ----------------------------------------------------------------------------
 
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
-        if achieved.shape[-1:] != (3,):
-            raise ValueError(f"goals must have a last axis of size 3 (object XYZ), got shape {achieved.shape}")
-        # The inner env's reward (float32, as it returns), vectorised over leading axes; it needs equal shapes.
-        return self._inner.compute_reward(achieved, desired, info)
-
-    def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
-        difference = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
-        distance = np.linalg.norm(difference, axis=-1)
-        # The thesis reports the "final distance of the object to the goal"; the goal is the object position.
-        return {"distance": distance, "object": distance}
-
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` goals from the inner env's goal distribution (see the module docstring), shape (n, 3)."""
         return self.goals_from_offsets(sample_goal_offsets(n, rng))
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
-        observation = self._current()
-        return {
-            "achieved_goal": observation["achieved_goal"].copy(),
-            "desired_goal": observation["desired_goal"].copy(),
-            "gripper_position": observation["observation"][:3].copy(),  # the robot0:grip site
-        }
+        gripper_position = self._current()["observation"][:3].copy()  # the robot0:grip site
+        return {**super().evaluation_state(), "gripper_position": gripper_position}
 
     # --- Gymnasium API --------------------------------------------------------------------------------
 
@@ -200,23 +156,6 @@ class FetchPushTask(WrappedGoalTask):
         self._steps = 0
         return self._observation(), self._info()
 
-    def step(self, action: Any):
-        self._current()
-        action = np.asarray(action, dtype=np.float32)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(
-                f"action must be a finite array of shape {self.action_space.shape} (gripper dx, dy, dz, unused "
-                f"finger command, each in [-1, 1]), got {action!r}"
-            )
-        self._last_observation, _, _, _, _ = self._inner.step(action)
-        return self._step_result()
-
-    def _checked_goal(self, value: Any) -> np.ndarray:
-        goal = np.asarray(value, dtype=np.float64)
-        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-            raise ValueError(f"reset option 'goal' must be a finite 3-D object position, got {value!r}")
-        return goal.copy()
-
     def _checked_start(self, value: Any) -> np.ndarray:
         start = np.asarray(value, dtype=np.float64)
         if start.shape != (2,) or not np.all(np.isfinite(start)):
@@ -228,16 +167,3 @@ class FetchPushTask(WrappedGoalTask):
                 f"±{OBJECT_RANGE} m per axis of {self.region_centre.tolist()} and at least {MIN_START_DISTANCE} m from it"
             )
         return start
-
-    def _current(self) -> dict[str, np.ndarray]:
-        if self._last_observation is None:
-            raise RuntimeError("FetchPushTask has no state before the first reset(); call reset() first")
-        return self._last_observation
-
-    def _observation(self) -> dict[str, np.ndarray]:
-        return {key: value.copy() for key, value in self._current().items()}
-
-    def _info(self) -> dict[str, Any]:
-        observation = self._current()
-        distance = self.goal_distance(observation["achieved_goal"], observation["desired_goal"])["distance"]
-        return {"is_success": bool(distance < SUCCESS_DISTANCE)}

@@ -249,9 +249,6 @@ class SawyerPushEnv(PlanarHandTask):
 
     # --- GoalTask contract ----------------------------------------------------------------------------
 
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
-
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """The whole state's distance and, as the authors log them, the hand's and each puck's XY distances."""
         achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),

@@ -69,9 +69,6 @@ class SawyerReachXYEnv(PlanarHandTask):
 
     # --- GoalTask contract ----------------------------------------------------------------------------
 
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
-
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """The hand's XY distance to its goal (the authors' ``hand_distance``)."""
         if np.shape(achieved_goal)[-1:] != (2,):

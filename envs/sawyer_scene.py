@@ -66,6 +66,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
 
+from abc import abstractmethod  # noqa: E402
 from collections.abc import Mapping  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from typing import Any  # noqa: E402
@@ -75,6 +76,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from goalbench.envs.core import GoalTask  # noqa: E402
+from goalbench.envs.goal_sets import load_goal_set  # noqa: E402
 
 TIMESTEP = 0.002  # multiworld's pusher XMLs and shared_config
 FRAME_SKIP = 50  # physics steps per control step: 0.1 s per step
@@ -89,6 +91,18 @@ ARM_SETTLE_STEPS = 10  # control steps the arm settles at its start before the o
 OBJECT_SETTLE_STEPS = 2  # control steps the placed objects settle on the table (contacts form)
 REST_SETTLE_STEPS = 50  # control steps the rest configuration settles at construction (from zero angles)
 _ARM_ROOT_BODY = "right_arm_base_link"  # every body below it is the moving arm (gravity compensated)
+_CLAW_BODIES = ("rightclaw", "rightpad", "leftclaw", "leftpad")
+
+
+@dataclass(frozen=True)
+class HandBox:
+    """A box geom fixed to the hand (the door task's hook), placed in a frame at the hand's centre with the
+    world's axes when the hand points down: ``position`` and ``half_size`` in metres along world x, y, z."""
+
+    name: str
+    position: tuple[float, float, float]
+    half_size: tuple[float, float, float]
+    rgba: tuple[float, float, float, float] = (0.2, 0.2, 0.2, 1.0)
 
 
 @dataclass(frozen=True)
@@ -160,7 +174,8 @@ def _metaworld_assets() -> str:
     return str(resources.files("metaworld") / "assets")
 
 
-def scene_xml(objects_xml: str, *, table_centre: tuple[float, float], table_half_size: tuple[float, float]) -> str:
+def scene_xml(objects_xml: str, *, table_centre: tuple[float, float], table_half_size: tuple[float, float],
+              table_top: float = 0.0, timestep: float = TIMESTEP, weld_solref: str = WELD_SOLREF) -> str:
     """The MJCF of the shared scene with ``objects_xml`` (worldbody elements of the task) added."""
     assets = _metaworld_assets()
     cx, cy = table_centre
@@ -168,24 +183,43 @@ def scene_xml(objects_xml: str, *, table_centre: tuple[float, float], table_half
     return f"""
 <mujoco model="goalbench_sawyer">
   <compiler angle="radian" meshdir="{assets}/sawyer_xyz"/>
-  <option timestep="{TIMESTEP}"/>
+  <option timestep="{timestep}"/>
   <include file="{assets}/objects/assets/xyz_base_dependencies.xml"/>
   <visual><headlight ambient="0.5 0.5 0.5"/></visual>
   <worldbody>
     <light directional="true" pos="0 0 2" dir="0 0 -1" diffuse=".5 .5 .5"/>
     <camera name="top" pos="{cx} {cy} 1.1" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <include file="{assets}/objects/assets/xyz_base.xml"/>
-    <geom name="table" type="box" pos="{cx} {cy} -0.02" size="{hx} {hy} 0.02" rgba=".75 .72 .62 1"/>
+    <geom name="table" type="box" pos="{cx} {cy} {table_top - 0.02}" size="{hx} {hy} 0.02" rgba=".75 .72 .62 1"/>
     {objects_xml}
   </worldbody>
   <equality>
-    <weld name="mocap_weld" body1="mocap" body2="hand" relpose="0 0 0 1 0 0 0" solref="{WELD_SOLREF}"/>
+    <weld name="mocap_weld" body1="mocap" body2="hand" relpose="0 0 0 1 0 0 0" solref="{weld_solref}"/>
   </equality>
   <actuator>
-    <position name="right_finger" joint="r_close" kp="{FINGER_SERVO_GAIN}" ctrlrange="0 0.04"/>
-    <position name="left_finger" joint="l_close" kp="{FINGER_SERVO_GAIN}" ctrlrange="-0.03 0"/>
+    <position name="right_finger" joint="r_close" kp="{FINGER_SERVO_GAIN}" ctrlrange="-1 1"/>
+    <position name="left_finger" joint="l_close" kp="{FINGER_SERVO_GAIN}" ctrlrange="-1 1"/>
   </actuator>
 </mujoco>"""
+
+
+def _finger_positions(finger_half_gap: float) -> np.ndarray:
+    """The claw slides' positions (right, left) that put each claw ``finger_half_gap`` from the hand's centre
+    line, the gap clipped to what the claws reach ([CLAW_OFFSET − 0.03, CLAW_OFFSET])."""
+    gap = float(np.clip(finger_half_gap, CLAW_OFFSET - 0.03, CLAW_OFFSET))
+    return np.array([CLAW_OFFSET - gap, gap - CLAW_OFFSET])
+
+
+def _compiled_with_hand_boxes(xml: str, hand_boxes: tuple[HandBox, ...]) -> mujoco.MjModel:
+    """The scene ``xml`` compiled with ``hand_boxes`` fixed to the hand, in a frame that has the world's axes
+    when the hand points down (``HAND_DOWN_QUATERNION``), so the boxes are given as a task sees them."""
+    spec = mujoco.MjSpec.from_string(xml)
+    w, x, y, z = HAND_DOWN_QUATERNION
+    frame = spec.body("hand").add_body(name="hand_attachment", quat=[w, -x, -y, -z])
+    for box in hand_boxes:
+        frame.add_geom(name=box.name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.position),
+                       size=list(box.half_size), rgba=list(box.rgba), mass=0.01, contype=1, conaffinity=1)
+    return spec.compile()
 
 
 class SawyerScene:
@@ -194,7 +228,9 @@ class SawyerScene:
 
     def __init__(self, objects_xml: str, *, mocap_low: np.ndarray, mocap_high: np.ndarray,
                  rest_hand_position: np.ndarray, action_scale: float, finger_half_gap: float,
-                 table_centre: tuple[float, float], table_half_size: tuple[float, float]) -> None:
+                 table_centre: tuple[float, float], table_half_size: tuple[float, float], table_top: float = 0.0,
+                 timestep: float = TIMESTEP, weld_solref: str = WELD_SOLREF, hand_boxes: tuple[HandBox, ...] = (),
+                 claws: bool = True) -> None:
         self.mocap_low = np.asarray(mocap_low, dtype=np.float64)
         self.mocap_high = np.asarray(mocap_high, dtype=np.float64)
         if self.mocap_low.shape != (3,) or self.mocap_high.shape != (3,) or np.any(self.mocap_low > self.mocap_high):
@@ -203,14 +239,20 @@ class SawyerScene:
             raise ValueError(f"action_scale must be positive (metres per full action), got {action_scale}")
         if not CLAW_OFFSET - 0.03 <= finger_half_gap <= CLAW_OFFSET:  # the left claw closes by at most 3 cm
             raise ValueError(f"finger_half_gap must be in [{CLAW_OFFSET - 0.03}, {CLAW_OFFSET}] m, got {finger_half_gap}")
+        if timestep <= 0:
+            raise ValueError(f"timestep must be positive (seconds per physics step), got {timestep}")
         self.action_scale = float(action_scale)
-        self.model = mujoco.MjModel.from_xml_string(
-            scene_xml(objects_xml, table_centre=table_centre, table_half_size=table_half_size))
+        self.timestep = float(timestep)
+        xml = scene_xml(objects_xml, table_centre=table_centre, table_half_size=table_half_size, table_top=table_top,
+                        timestep=timestep, weld_solref=weld_solref)
+        self.model = _compiled_with_hand_boxes(xml, hand_boxes) if hand_boxes else mujoco.MjModel.from_xml_string(xml)
+        if not claws:
+            self._remove_claws()
         self.data = mujoco.MjData(self.model)
         self._hand_body = self.model.body("hand").id
         self._arm_qpos = np.array([self.model.joint(name).qposadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
         self._arm_dofs = np.array([self.model.joint(name).dofadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
-        self._finger_positions = np.array([CLAW_OFFSET - finger_half_gap, finger_half_gap - CLAW_OFFSET])
+        self._finger_positions = _finger_positions(finger_half_gap)
         self._compensate_arm_gravity()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._view_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
@@ -259,6 +301,32 @@ class SawyerScene:
         self.model.geom_conaffinity[geoms] = conaffinity if shown else 0
         self.model.body_gravcomp[body_id] = gravcomp if shown else 1.0
 
+    def set_finger_half_gap(self, finger_half_gap: float) -> None:
+        """Command the claws to ``finger_half_gap`` (each claw's distance from the hand's centre line, in
+        [CLAW_OFFSET − 0.03, CLAW_OFFSET]); the servos move them there during the following physics steps."""
+        self.data.ctrl[:] = _finger_positions(finger_half_gap)
+
+    def set_grip(self, command: float) -> None:
+        """Meta-World's gripper control: the claw servos get targets ``command`` metres past open (clipped to
+        [−1, 1]), far beyond the claws' 3-4 cm of travel, so ``command`` acts as a squeezing force of about
+        ``FINGER_SERVO_GAIN × command`` newtons per claw (−1 opens). Position targets within the travel
+        (``set_finger_half_gap``) move the heavily damped claws at only about a millimetre per step."""
+        command = float(np.clip(command, -1.0, 1.0))
+        self.data.ctrl[:] = [command, -command]
+
+    def finger_half_gap(self) -> float:
+        """The claws' mean distance from the hand's centre line now (the gripper's opening, halved)."""
+        right, left = self.data.qpos[self._arm_qpos[len(ARM_JOINTS):]]
+        return float(CLAW_OFFSET - (right - left) / 2.0)
+
+    def snapshot(self) -> mujoco.MjData:
+        """A copy of the whole simulator state (positions, velocities, mocap, controls, solver warm start)."""
+        return copy.copy(self.data)
+
+    def restore(self, snapshot: mujoco.MjData) -> None:
+        """Go back to a ``snapshot``'s state exactly (the snapshot itself stays untouched for later restores)."""
+        self.data = copy.copy(snapshot)
+
     def set_site_position(self, name: str, position: np.ndarray) -> None:
         """Move a (visual) site, e.g. a goal marker; sites of the world body never affect the physics."""
         self.model.site_pos[self.model.site(name).id] = position
@@ -272,13 +340,16 @@ class SawyerScene:
         target = self.data.mocap_pos[0] + self.action_scale * np.clip(action, -1.0, 1.0)
         self._move_mocap_to(np.clip(target, self.mocap_low, self.mocap_high))
 
-    def reset(self, hand_position: np.ndarray, object_qpos: Mapping[str, np.ndarray]) -> None:
+    def reset(self, hand_position: np.ndarray, object_qpos: Mapping[str, np.ndarray],
+              finger_half_gap: float | None = None, grip: float | None = None) -> None:
         """Drive the arm from its rest configuration to ``hand_position`` and settle, then place the objects:
-        joint name -> qpos for the joints given, the model default for every other non-arm joint."""
+        joint name -> qpos for the joints given, the model default for every other non-arm joint. The claws
+        are held at ``finger_half_gap`` (default: the scene's) throughout; with ``grip`` they squeeze (``set_grip``)
+        from when the objects are placed, so an object placed between them is held as the scene settles."""
         hand_position = self._checked_hand_position(hand_position, "hand_position")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._arm_qpos] = self._rest_qpos
-        self._hold_fingers()
+        self._hold_fingers(finger_half_gap)
         self.data.mocap_pos[0] = self.rest_hand_position
         mujoco.mj_forward(self.model, self.data)
         self._drive_without_contacts(hand_position, ARM_SETTLE_STEPS)
@@ -291,6 +362,8 @@ class SawyerScene:
             address = self.model.joint(joint).qposadr[0]
             self.data.qpos[address:address + len(qpos)] = qpos
         mujoco.mj_forward(self.model, self.data)
+        if grip is not None:
+            self.set_grip(grip)
         for _ in range(OBJECT_SETTLE_STEPS):
             mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
 
@@ -332,6 +405,14 @@ class SawyerScene:
                              f"[{self.mocap_low.tolist()}, {self.mocap_high.tolist()}]")
         return position
 
+    def _remove_claws(self) -> None:
+        """A hand without its gripper (the door task's, which carries a hook instead, as the authors' door arm):
+        the claws are invisible and touch nothing."""
+        for body in _CLAW_BODIES:
+            geoms = np.flatnonzero(self.model.geom_bodyid == self.model.body(body).id)
+            self.model.geom_rgba[geoms, 3] = 0.0
+            self.model.geom_contype[geoms] = self.model.geom_conaffinity[geoms] = 0
+
     def _compensate_arm_gravity(self) -> None:
         root = self.model.body(_ARM_ROOT_BODY).id
         for body in range(self.model.nbody):
@@ -341,9 +422,10 @@ class SawyerScene:
             if ancestor == root:
                 self.model.body_gravcomp[body] = 1.0
 
-    def _hold_fingers(self) -> None:
-        self.data.qpos[self._arm_qpos[len(ARM_JOINTS):]] = self._finger_positions
-        self.data.ctrl[:] = self._finger_positions
+    def _hold_fingers(self, finger_half_gap: float | None = None) -> None:
+        positions = self._finger_positions if finger_half_gap is None else _finger_positions(finger_half_gap)
+        self.data.qpos[self._arm_qpos[len(ARM_JOINTS):]] = positions
+        self.data.ctrl[:] = positions
 
     def _drive_without_contacts(self, target: np.ndarray, settle_steps: int) -> None:
         """Move the mocap to ``target`` in steps of at most one full action per axis, then hold it for
@@ -368,11 +450,10 @@ class SawyerScene:
             mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP // MOCAP_INCREMENTS)
 
 
-class PlanarHandTask(GoalTask):
-    """A Sawyer task whose action moves the hand in XY at the fixed height of its mocap box (Sawyer Push, Sawyer
-    Reach XY): the action is a displacement of ``scene.action_scale`` metres per unit, clipped to [−1, 1]."""
+class SawyerTask(GoalTask):
+    """What every task on the shared scene has: a ``SawyerScene``, a size for ``render()`` images, the reward
+    −distance (the ``distance`` of the task's ``goal_distance``, the authors' reward on every Sawyer task)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (FRAME_SKIP * TIMESTEP))}
     scene: SawyerScene
 
     def _set_view_settings(self, max_episode_steps: int, render_mode: str | None, width: int, height: int) -> None:
@@ -382,6 +463,19 @@ class PlanarHandTask(GoalTask):
             raise ValueError(f"width and height must be at least 8 pixels, got {width} x {height}")
         self.width, self.height = int(width), int(height)
 
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
+
+    def close(self) -> None:
+        self.scene.close()
+
+
+class PlanarHandTask(SawyerTask):
+    """A Sawyer task whose action moves the hand in XY at the fixed height of its mocap box (Sawyer Push, Sawyer
+    Reach XY): the action is a displacement of ``scene.action_scale`` metres per unit, clipped to [−1, 1]."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / (FRAME_SKIP * TIMESTEP))}
+
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,) or not np.all(np.isfinite(action)):
@@ -390,5 +484,61 @@ class PlanarHandTask(GoalTask):
         self.scene.step(np.r_[action, 0.0])
         return self._step_result()
 
-    def close(self) -> None:
-        self.scene.close()
+
+class PresampledGoalTask(SawyerTask):
+    """A Sawyer task whose goals are presampled states (the door, the pickup; ``goalbench.envs.goal_sets``):
+    ``sample_goals`` draws from the training set, a goal image shows the goal state itself, and the reset options
+    ``goal`` and ``start_state`` are states of the task (``_checked_state``), the start put in place by ``_place``.
+    ``render()`` shows the agent's view."""
+
+    training_goal_set: str
+    start_state: np.ndarray
+    view_camera: ViewCamera
+    _goal: np.ndarray
+    _training_goals: np.ndarray | None = None  # loaded on first use: the goal sets' drives run without them
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` goals drawn uniformly (with replacement) from the presampled training set."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n must be a non-negative integer, got {n!r}")
+        if self._training_goals is None:
+            self._training_goals = load_goal_set(self.training_goal_set)
+        return self._training_goals[rng.integers(len(self._training_goals), size=int(n))].copy()
+
+    def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
+        """The start state that shows ``goal`` achieved: the goal state itself (goals are reached states)."""
+        return self._checked_state(goal, "goal")
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = self._reset_options(options)
+        if "goal" in options:
+            self._goal = self._checked_state(options["goal"], "goal")
+        else:
+            self._goal = self.sample_goals(1, self.np_random)[0]
+        start = (self._checked_state(options["start_state"], "start_state") if "start_state" in options
+                 else self.start_state)
+        self._place(start)
+        self._steps = 0
+        return self._observation(), self._info()
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        return self.scene.render_view(self.width, self.height, self.view_camera)
+
+    @abstractmethod
+    def _checked_state(self, value: Any, name: str) -> np.ndarray:
+        """A reset option's state, checked: a clear error says what is wrong and what is valid."""
+
+    @abstractmethod
+    def _place(self, start: np.ndarray) -> None:
+        """Reset the scene to ``start`` (goal markers at ``self._goal``)."""
+
+    @abstractmethod
+    def _state(self) -> np.ndarray:
+        """The achieved goal now."""
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        state = self._state()
+        return {"observation": state, "achieved_goal": state.copy(), "desired_goal": self._goal.copy()}

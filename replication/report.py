@@ -8,7 +8,9 @@ choices made where it is silent, and a provenance table tracing every number to 
 
 from __future__ import annotations
 
+import base64
 import html
+import io
 import json
 from dataclasses import dataclass
 from importlib import resources
@@ -18,12 +20,14 @@ from typing import Any
 import altair as alt
 import numpy as np
 import vl_convert
+from PIL import Image
 
 from goalbench.replication import stats
 from goalbench.replication.claims import BOOTSTRAP_SEED, ClaimResult, ResultTable, evaluate_claims
 from goalbench.replication.spec import Spec, load_planned, load_specs
 from goalbench.replication.store import Store
 
+STRIP_SCALE = 2  # strips' cells are drawn at twice the images' size
 VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive"}
 
 
@@ -173,6 +177,45 @@ def heatmap_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | No
     return _svg(combined), sources
 
 
+def _strip_image(strips: np.ndarray, reconstructions: np.ndarray | None) -> Image.Image:
+    """One row per episode: the goal image, its reconstruction (when the method has one; resized to the goal's
+    size, gray shown as gray), then the rollout's frames, each cell enlarged ``STRIP_SCALE`` times."""
+    episodes, cells, height, width, _ = strips.shape
+    columns = cells + (reconstructions is not None)
+    gap = 4
+    sheet = Image.new("RGB", (columns * (width * STRIP_SCALE + gap), episodes * (height * STRIP_SCALE + gap)), "white")
+    for row in range(episodes):
+        images = [Image.fromarray(strips[row, 0])]
+        if reconstructions is not None:
+            images.append(Image.fromarray(np.squeeze(reconstructions[row])).convert("RGB").resize((width, height)))
+        images += [Image.fromarray(frame) for frame in strips[row, 1:]]
+        for column, image in enumerate(images):
+            cell = image.resize((width * STRIP_SCALE, height * STRIP_SCALE), Image.NEAREST)
+            sheet.paste(cell, (column * (width * STRIP_SCALE + gap), row * (height * STRIP_SCALE + gap)))
+    return sheet
+
+
+def strips_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[tuple[str, bytes]], list[str]]:
+    """PNG sheets of a run's evaluation episodes (Fig 3.2): per panel, its variant's seed-``seed`` run on its task,
+    the stored ``rollout_strips`` and ``goal_reconstructions`` of the evaluation at ``at`` (default: the last)."""
+    sheets, sources = [], []
+    for panel in figure["panels"]:
+        found = _panel_artifact(table, {**panel, "artifact": "rollout_strips"})
+        if found is None:
+            continue
+        run, step, strips = found
+        reconstructions = table.store.artifact(run.run_id, "goal_reconstructions", step)
+        sheet = _strip_image(np.asarray(strips, dtype=np.uint8),
+                             None if reconstructions is None else np.asarray(reconstructions[1], dtype=np.uint8))
+        buffer = io.BytesIO()
+        sheet.save(buffer, format="PNG")
+        sheets.append((f"{panel['label']} (step {step})", buffer.getvalue()))
+        columns = "goal image, its reconstruction, " if reconstructions is not None else "goal image, "
+        sources.append(f"{panel['label']}: run {run.run_id}, evaluation at step {step}; each row one test episode: "
+                       f"{columns}then {strips.shape[1] - 1} frames from the first to the last step")
+    return sheets, sources
+
+
 def _thesis_value(reference: dict[str, Any], task: str, variant: str, metric: str, multi_task: bool) -> str:
     """The thesis's number for the cell: ``values[task][variant][metric]`` in a multi-task reference file,
     ``values[variant][metric]`` in a single-task one."""
@@ -284,12 +327,26 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     body.append("<h2>Figures</h2>")
     for index, figure in enumerate(spec.figures):
         sources: list[str] = []
+        if figure["kind"] == "strips":
+            sheets, sources = strips_figure(table, figure)
+            if not sheets:
+                md += [f"*{figure['title']}: no data yet.*", ""]
+                continue
+            md += [f"**{figure['title']}**", ""]
+            body.append(f"<h3>{html.escape(figure['title'])}</h3>")
+            for number, ((label, png), source) in enumerate(zip(sheets, sources)):
+                name = f"{spec.id}-{scale}-figure-{index + 1}-{number + 1}.png"
+                (folder / name).write_bytes(png)
+                md += [f"![{label}]({name})", "", f"- {source}", ""]
+                body.append(f"<figure><img alt=\"{html.escape(label)}\" src=\"data:image/png;base64,"
+                            f"{base64.b64encode(png).decode()}\"><figcaption>{html.escape(source)}</figcaption></figure>")
+            continue
         if figure["kind"] == "curve":
             svg = curve_figure(table, figure)
             sources = [f"mean ± std over seeds of {figure['metric']} from the runs listed under Provenance"]
         elif figure["kind"] == "trace":
             svg, sources = trace_figure(table, figure)
-        else:
+        else:  # heatmaps (spec.FIGURE_KINDS)
             svg, sources = heatmap_figure(table, figure)
         if svg is None:
             md += [f"*{figure['title']}: no data yet.*", ""]

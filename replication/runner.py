@@ -127,6 +127,10 @@ def _evaluate_and_record(store: Store, unit: RunUnit, method: Any, protocol: Any
                          started: float, elapsed_before: float) -> float:
     """Evaluate, record and return the run's wall time so far (training and evaluation since ``started``)."""
     result = protocol.evaluate(method)
+    if "rollout_strips" in result.artifacts:  # Fig 3.2: each strip's goal image beside the method's reconstruction
+        reconstructions = method.reconstruct(result.artifacts["rollout_strips"][:, 0])
+        if reconstructions is not None:
+            result.artifacts["goal_reconstructions"] = np.asarray(reconstructions, dtype=np.uint8)
     elapsed = elapsed_before + time.perf_counter() - started
     scalars = {f"train/{name}": value for name, value in diagnostics.items()}
     scalars.update({f"eval/{name}": value for name, value in result.metrics.items()})

@@ -200,6 +200,10 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
     except KeyError as error:
         raise SpecError(f"specs/{name}: missing field {error}") from error
     _check_claims(spec, name)
+    for figure in spec.figures:
+        if figure.get("kind") not in FIGURE_KINDS:
+            raise SpecError(f"specs/{name}: figure {figure.get('title', '?')!r} has kind {figure.get('kind')!r}; "
+                            f"kinds: {list(FIGURE_KINDS)}")
     for variant in spec.variants:
         stray = sorted(set(variant.runs_on) - set(spec.tasks))
         if stray:
@@ -222,6 +226,11 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
                 raise SpecError(f"specs/{name}: scale {scale.name}{where}: checkpoint_every must be a multiple of "
                                 "eval_every")
     return spec
+
+
+# curve: a metric over training; trace: a stored per-step array; heatmaps: stored 2-D arrays; strips: stored
+# evaluation images (goal, reconstruction, rollout frames: Fig 3.2).
+FIGURE_KINDS = ("curve", "trace", "heatmaps", "strips")
 
 
 def _check_claims(spec: Spec, name: str) -> None:

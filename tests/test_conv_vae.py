@@ -1,4 +1,5 @@
-"""The convolutional β-VAE of the visual tasks: shapes at 48 and 84 px, seeded construction, it learns images."""
+"""The convolutional β-VAE of the visual tasks: shapes at 48 and 84 px, seeded construction, it learns images; RIG's
+three image models have the ``Representation`` interface."""
 
 from __future__ import annotations
 
@@ -6,7 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
+from goalbench.baselines.core.vae import (
+    ConvAutoencoder,
+    ConvVAE,
+    Representation,
+    SpatialAutoencoder,
+    images_to_tensor,
+)
 
 
 def square_images(n: int, size: int, seed: int) -> np.ndarray:
@@ -57,3 +64,24 @@ def test_it_learns_to_reconstruct_and_scores_seen_images_above_noise():
     noise = torch.rand((16, 3, 48, 48), generator=torch.Generator().manual_seed(4))
     seen = vae.log_density(data[:16], torch.Generator().manual_seed(5)).mean()
     assert float(seen) > float(vae.log_density(noise, torch.Generator().manual_seed(5)).mean())
+
+
+@pytest.mark.parametrize("representation,reconstruction", [
+    (ConvVAE, (3, 48, 48)), (ConvAutoencoder, (3, 48, 48)), (SpatialAutoencoder, (1, 12, 12))])
+def test_rigs_representations_have_the_interface_its_loop_uses(representation, reconstruction):
+    model = representation(48, 4, decoder_std=1.0, generator=torch.Generator().manual_seed(0))  # RIG's call
+    assert isinstance(model, Representation)
+    x = images_to_tensor(square_images(5, 48, 0))
+    mean, log_var = model.encode(x)
+    assert mean.shape == log_var.shape == (5, 4)
+    if representation is not ConvVAE:  # the deterministic codes
+        assert torch.equal(log_var, torch.zeros_like(log_var))
+    assert model.decode(mean).shape == (5, *reconstruction)
+    loss = model.loss(x, 0.01, torch.Generator().manual_seed(1))
+    assert loss.shape == () and torch.isfinite(loss)
+    loss.backward()
+    assert all(parameter.grad is not None for parameter in model.parameters())
+
+
+def test_a_module_without_encode_decode_and_loss_is_not_a_representation():
+    assert not isinstance(torch.nn.Linear(2, 2), Representation)

@@ -64,12 +64,12 @@ def test_her_dense_reward_is_the_negative_distance_and_refuses_a_threshold():
 def test_fig_c4_variants_get_baselines_her_settings_and_their_update_rates():
     units = plan_runs(load_specs()["fig-c.4"], "quick", 1)
     configs = {(unit.variant, unit.task): unit.config for unit in units}
-    assert len(configs) == 16
+    assert len(configs) == 24  # 8 variants on Fetch Reach, Push and Pick and Place
     ours = configs[("ours-sparse-256", "goalbench/FetchPush-v1")]
     assert ours["updates_per_step"] == pytest.approx(256 / 50) and ours["learner"] == "ddpg"
     assert (ours["relabel"]["future"], ours["relabel"]["env"]) == (0.4, 0.5)
     assert ours["ddpg"]["hidden_sizes"] == (256, 256, 256) and ours["ddpg"]["batch_size"] == 256
-    assert ours["ddpg"]["action_l2"] == 1.0
+    assert ours["ddpg"]["action_l2"] == 1.0 and ours["ddpg"]["normalise_inputs"]
     her = configs[("her-dense-64", "goalbench/FetchReach-v1")]
     assert her["relabel"]["future"] == pytest.approx(0.8) and her["reward"] == "dense"
     assert her["updates_per_step"] == pytest.approx(64 / 50)

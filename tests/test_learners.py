@@ -17,6 +17,7 @@ from goalbench.baselines.core.networks import (
     check_batch,
     soft_update,
 )
+from goalbench.baselines.core.normaliser import RunningNormaliser
 from goalbench.baselines.core.sac import SAC, SACConfig
 from goalbench.baselines.core.td3 import TD3, TD3Config
 
@@ -399,3 +400,104 @@ def test_learner_solves_a_one_step_goal_reaching_bandit(cls: type, overrides: di
     # critic loss falls about 100-fold.
     assert final < 0.15 and final < 0.4 * initial
     assert np.mean(critic_losses[-20:]) < 0.1 * np.mean(critic_losses[:20])
+
+
+# ---------------------------------------------------------------------------------------------- input normalisation
+
+
+def test_running_normaliser_follows_baselines_her_statistics_and_clips() -> None:
+    normaliser = RunningNormaliser(3)
+    # Before any update: mean 0, std 1, so inputs are only clipped to ±5.
+    torch.testing.assert_close(normaliser(np.array([[0.5, -7.0, 300.0]])), torch.tensor([[0.5, -5.0, 5.0]]))
+    rng = np.random.default_rng(0)
+    values = np.c_[rng.normal(2.0, 3.0, 500), np.full(500, 0.42), rng.normal(0.0, 1.0, 500)]
+    values[0, 2] = 1e6  # counted as 200, baselines' clip_obs
+    normaliser.update(values[:200])
+    normaliser.update(values[200:])  # in two parts: the sums are what counts
+    clipped = np.clip(values, -200.0, 200.0)
+    assert normaliser.count == 500
+    np.testing.assert_allclose(normaliser.mean.numpy(), clipped.mean(axis=0), rtol=1e-6)
+    expected_std = np.maximum(clipped.std(axis=0), 0.01)  # a constant input gets baselines' floor, norm_eps
+    np.testing.assert_allclose(normaliser.std.numpy(), expected_std, rtol=1e-5)
+    assert normaliser.std[1].item() == pytest.approx(0.01)
+    inputs = np.array([[2.0, 0.43, 0.0], [1e4, 0.0, -1e4]], dtype=np.float32)
+    expected = np.clip((np.clip(inputs, -200, 200) - clipped.mean(axis=0)) / expected_std, -5.0, 5.0)
+    np.testing.assert_allclose(normaliser(inputs).numpy(), expected, rtol=1e-5, atol=1e-6)
+    assert normaliser(torch.zeros(4, 3)).dtype == torch.float32
+
+    restored = RunningNormaliser(3)
+    restored.load_state_dict(normaliser.state_dict())
+    assert torch.equal(restored.mean, normaliser.mean) and torch.equal(restored.std, normaliser.std)
+    with pytest.raises(ValueError, match="last axis of size 3"):
+        normaliser.update(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        normaliser.update(np.full((1, 3), np.nan))
+    with pytest.raises(ValueError, match=r"shape \(2,\), expected \(3,\)"):
+        restored.load_state_dict({"sum": np.zeros(2), "sum_of_squares": np.zeros(2), "count": 1})
+
+
+def shifted_statistics(learner: DDPG, generator: torch.Generator) -> None:
+    """Statistics far from the raw batches' (mean 3, std 2), so normalising changes every input."""
+    learner.update_input_statistics(3.0 + 2.0 * torch.randn(256, OBS, generator=generator).numpy(),
+                                    3.0 + 2.0 * torch.randn(256, GOAL, generator=generator).numpy())
+
+
+def test_ddpg_with_normalised_inputs_is_ddpg_on_normalised_batches() -> None:
+    normalised, plain = make(DDPG, seed=0, normalise_inputs=True), make(DDPG, seed=0)
+    assert plain.observation_normaliser is None and plain.goal_normaliser is None
+    data = torch.Generator().manual_seed(0)
+    shifted_statistics(normalised, data)
+    for _ in range(3):
+        batch = random_batch(16, data)
+        by_hand = TransitionBatch(**{**batch.__dict__,
+                                     "observation": normalised.observation_normaliser(batch.observation),
+                                     "next_observation": normalised.observation_normaliser(batch.next_observation),
+                                     "desired_goal": normalised.goal_normaliser(batch.desired_goal)})
+        assert normalised.update(batch) == plain.update(by_hand)  # every network, targets included, sees them
+    assert_same(parameters(normalised), parameters(plain))
+    observation, goal = random_batch(5, data).observation, random_batch(5, data).desired_goal
+    torch.testing.assert_close(normalised.act(observation, goal), plain.act(
+        normalised.observation_normaliser(observation), normalised.goal_normaliser(goal)), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="normalise_inputs is off"):
+        plain.update_input_statistics(np.zeros((1, OBS)), np.zeros((1, GOAL)))
+
+
+def test_ddpg_normaliser_state_round_trips_and_a_config_mismatch_is_refused() -> None:
+    data = torch.Generator().manual_seed(0)
+    original = make(DDPG, seed=0, normalise_inputs=True)
+    shifted_statistics(original, data)
+    original.update(random_batch(16, data))
+    state = original.state_dict()
+    batches = [random_batch(16, data) for _ in range(3)]
+    expected = [original.update(batch) for batch in batches]
+    shifted_statistics(original, data)
+    assert state["observation_normaliser"]["count"] == 256  # the snapshot does not follow later statistics
+
+    restored = make(DDPG, seed=1, normalise_inputs=True)
+    restored.load_state_dict(state)
+    assert [restored.update(batch) for batch in batches] == expected
+    assert_same(parameters(restored), parameters(original))
+    with pytest.raises(ValueError, match="config mismatch"):
+        make(DDPG).load_state_dict(state)
+    with pytest.raises(ValueError, match="config mismatch"):
+        restored.load_state_dict(make(DDPG).state_dict())
+
+
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
+    not torch.cuda.is_available(), reason="no CUDA device"))])
+def test_ddpg_normalisers_live_on_the_learners_device(device: str) -> None:
+    learner = DDPG(OBS, GOAL, -np.ones(ACT), np.ones(ACT), DDPGConfig(hidden_sizes=SMALL, normalise_inputs=True),
+                   generator=torch.Generator().manual_seed(0), device=device)
+    data = torch.Generator().manual_seed(0)
+    shifted_statistics(learner, data)
+    for normaliser in (learner.observation_normaliser, learner.goal_normaliser):
+        assert normaliser.mean.device.type == device and normaliser.std.device.type == device
+    batch = random_batch(16, data)
+    learner.update(TransitionBatch(**{name: tensor.to(device) for name, tensor in batch.__dict__.items()}))
+    action = learner.act(np.zeros((3, OBS)), np.zeros((3, GOAL)), noise_std=0.3,
+                         generator=torch.Generator().manual_seed(0))
+    assert action.device.type == device and action.shape == (3, ACT)
+    moved = make(DDPG, normalise_inputs=True)
+    moved.load_state_dict(learner.state_dict())  # a checkpoint from one device loads on another
+    assert moved.observation_normaliser.mean.device.type == "cpu"
+    torch.testing.assert_close(moved.observation_normaliser.mean, learner.observation_normaliser.mean.cpu())

@@ -156,3 +156,63 @@ def test_repeat_and_random_exploration_actions(monkeypatch):
         mixed.train(20)
     with pytest.raises(ValueError, match=r"repeat_action_probability must be in \[0, 1\]"):
         make_config(HERConfig, {"repeat_action_probability": 1.5})
+
+
+NORMALISED_DDPG = {"learner": "ddpg", "ddpg": {**SMALL["ddpg"], "normalise_inputs": True}}
+
+
+def test_ddpg_input_normalisation_is_off_by_default_and_draws_nothing_then():
+    default, normalised = her(2, learner="ddpg"), her(2, **NORMALISED_DDPG)
+    explicit = her(2, learner="ddpg", ddpg={**SMALL["ddpg"], "normalise_inputs": False})
+    assert default.learner.observation_normaliser is None
+    for method in (default, explicit, normalised):
+        method.train(100)
+    # Off, the run is the run without the option: the same parameters and the same generator state (no draws).
+    assert all(torch.equal(a, b) for a, b in zip(parameters(default), parameters(explicit), strict=True))
+    assert default.rng.bit_generator.state == explicit.rng.bit_generator.state
+    assert default.state_dict()["learner"].keys() == explicit.state_dict()["learner"].keys()
+    assert not all(torch.equal(a, b) for a, b in zip(parameters(default), parameters(normalised), strict=True))
+    assert default.rng.bit_generator.state != normalised.rng.bit_generator.state
+
+
+def test_ddpg_input_statistics_come_from_each_stored_episode_with_relabelled_goals(monkeypatch):
+    method = her(0, relabel={"future": 1.0}, **NORMALISED_DDPG)
+    calls = []
+    update = method.learner.update_input_statistics
+
+    def recorded(observations, goals):
+        stored = method.buffer.state_dict()
+        slot = (stored["next_slot"] - 1) % method.buffer.num_slots  # the episode just stored
+        calls.append((observations, goals, stored["observations"][slot], stored["achieved_goals"][slot]))
+        update(observations, goals)
+
+    monkeypatch.setattr(method.learner, "update_input_statistics", recorded)
+    method.train(60)
+    assert len(calls) == 6  # once per stored episode, one transition per step
+    for observations, goals, episode_observations, episode_achieved in calls:
+        assert observations.shape == (10, 25) and goals.shape == (10, 3)
+        assert all((row == episode_observations[:10]).all(axis=1).any() for row in observations)
+        # "future" relabelling: every goal is an achieved goal of a later state of that episode.
+        assert all((row == episode_achieved[1:]).all(axis=1).any() for row in goals)
+    assert method.learner.observation_normaliser.count == method.learner.goal_normaliser.count == 60
+    np.testing.assert_allclose(method.learner.goal_normaliser.mean.numpy(),
+                               np.concatenate([goals for _, goals, _, _ in calls]).mean(axis=0), rtol=1e-6)
+
+
+def test_ddpg_with_input_normalisation_resumes_exactly():
+    straight = her(1, **NORMALISED_DDPG)
+    straight.train(100)
+    straight_tail = straight.train(100)
+
+    interrupted = her(1, **NORMALISED_DDPG)
+    interrupted.train(100)
+    resumed = her(1, **NORMALISED_DDPG)
+    resumed.load_state_dict(interrupted.state_dict())
+    assert resumed.train(100) == straight_tail
+    assert all(torch.equal(a, b) for a, b in zip(parameters(resumed), parameters(straight), strict=True))
+    for name in ("observation_normaliser", "goal_normaliser"):
+        resumed_state, straight_state = (getattr(m.learner, name).state_dict() for m in (resumed, straight))
+        assert resumed_state["count"] == straight_state["count"] == 200
+        np.testing.assert_array_equal(resumed_state["sum"], straight_state["sum"])
+    protocol = protocol_for(TASK)
+    assert protocol.evaluate(resumed).metrics == protocol.evaluate(straight).metrics

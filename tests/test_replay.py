@@ -168,6 +168,20 @@ def test_fifo_overwrites_the_oldest_episode():
     assert np.all(buffer.state_dict()["observations"][0, 3:] == 0)
 
 
+@pytest.mark.parametrize("lengths", [(5, 1, 8), (8, 8, 8, 6)])  # partly full, and wrapped around to slot 0
+def test_latest_episode_samples_only_the_episode_added_last_relabelled(lengths):
+    buffer = make_buffer(RelabelConfig(future=0.5, env=0.2), lengths=lengths, capacity=3 * 8)
+    latest, steps = len(lengths) - 1, lengths[-1]
+    batch = buffer.sample(5000, np.random.default_rng(7), latest_episode=True)
+    assert np.all(batch.observation[:, 0] == latest)
+    assert set(np.unique(batch.observation[:, 1])) == set(range(steps))  # uniform over its steps
+    future = batch.strategy == Strategy.FUTURE
+    assert np.all(batch.desired_goal[future, 0] == latest) and np.all(batch.desired_goal[future, 1] >= 1)
+    assert np.all(batch.desired_goal[batch.strategy == Strategy.ENV, 0] >= ENV_MARK)
+    expected_reward = FakeTask().compute_reward(batch.next_achieved_goal, batch.desired_goal, {})
+    np.testing.assert_allclose(batch.reward, expected_reward, rtol=1e-6)
+
+
 @pytest.mark.parametrize("lengths", [(5, 1, 8), (5, 1, 8, 3, 8, 2, 7)])  # partly full, and wrapped around
 def test_state_dict_round_trip_gives_identical_samples(lengths):
     buffer = make_buffer(MIXTURE, lengths=lengths, capacity=40)

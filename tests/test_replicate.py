@@ -170,7 +170,8 @@ def test_chapter3_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(
     assert f"runs: {len({unit.run_id for unit in units})} finished" in printed
     oracle_tasks = {unit.task for unit in units if unit.spec_id == "fig-3.3" and unit.variant == "oracle"}
     assert oracle_tasks == {"goalbench/SawyerReachXY-smoke-v1", "goalbench/SawyerPushRIG-smoke-v1",
-                            "goalbench/SawyerPushTwoPucks-smoke-v1"}
+                            "goalbench/SawyerPushTwoPucks-smoke-v1", "goalbench/SawyerDoor-smoke-v1",
+                            "goalbench/SawyerPickup-smoke-v1"}
     index = (out / "report" / "index.md").read_text()
     for spec in specs:
         for claim in spec.claims:

@@ -1,12 +1,19 @@
-"""The RIG specs (Figs 3.3-3.5, C.1-C.3): shared runs, the ablations' settings, the oracle on state tasks."""
+"""The RIG specs (Figs 3.2-3.5, C.1-C.3): shared runs, the ablations' settings, the oracle on state tasks, Fig 3.2's
+strips."""
 
 from __future__ import annotations
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
+from goalbench.benchmark.protocol import STRIP_EPISODES, STRIP_FRAMES
+from goalbench.benchmark.sawyer_presampled import PICKUP_EPISODES
+from goalbench.envs.goal_sets import load_goal_set
 from goalbench.replication import cli
 from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import SpecError, _parse, load_specs
+from goalbench.replication.store import Store
 
 SPECS = load_specs()
 PUSHER = "goalbench/VisualPusher-v1"
@@ -22,11 +29,14 @@ def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appe
     ids = lambda result, *variants: {unit.run_id for unit in units(result, scale)
                                      if not variants or unit.variant in variants}
     rig = ids("fig-3.3", "rig")
-    assert ids("fig-c.1", "rig") == ids("fig-c.2", "rig") == rig
+    ablated_tasks = set(SPECS["fig-c.1"].tasks)  # the three tasks the thesis's ablations cover
+    assert ablated_tasks == set(SPECS["fig-c.2"].tasks) < set(SPECS["fig-3.3"].tasks)
+    assert ids("fig-c.1", "rig") == ids("fig-c.2", "rig") < rig
+    assert len(ids("fig-c.1", "rig")) == len(ablated_tasks) * SPECS["fig-3.3"].default_seeds(scale)
     assert ids("fig-3.4") <= ids("fig-c.2") and ids("fig-3.5") <= ids("fig-c.1")
     assert not ids("fig-c.3") & rig and len(ids("fig-c.3")) == 3 * SPECS["fig-c.3"].default_seeds(scale)  # own task
     assert ids("fig-3.6") <= rig and len(ids("fig-3.6")) == SPECS["fig-3.3"].default_seeds(scale)  # its evaluator
-    assert len(rig) == 3 * SPECS["fig-3.3"].default_seeds(scale)
+    assert len(rig) == 5 * SPECS["fig-3.3"].default_seeds(scale)  # five tasks
 
 
 def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
@@ -50,7 +60,8 @@ def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
 
 def test_the_oracle_runs_on_each_tasks_state_version_and_is_refused_an_unknown_task():
     tasks = {unit.task for unit in units("fig-3.3") if unit.variant == "oracle"}
-    assert tasks == {"goalbench/SawyerReachXY-v1", "goalbench/SawyerPushRIG-v1", "goalbench/SawyerPushTwoPucks-v1"}
+    assert tasks == {"goalbench/SawyerReachXY-v1", "goalbench/SawyerPushRIG-v1", "goalbench/SawyerPushTwoPucks-v1",
+                     "goalbench/SawyerDoor-v1", "goalbench/SawyerPickup-v1"}
     data = {"id": "x", "title": "x", "chapter": "chapter3", "source": "x", "tasks": [PUSHER], "seeds": 2,
             "budget_unit": "env_steps",
             "variants": [{"key": "oracle", "method": "her", "runs_on": {"goalbench/Nope-v1": "goalbench/Box2D-v1"}}],
@@ -68,3 +79,27 @@ def test_real_robot_results_are_listed_as_not_reproducible_with_their_simulated_
     assert cli.main(["run", "fig-3.11", "--scale", "smoke", "--no-recordings", "--out", str(tmp_path / "o")]) == 0
     index = (tmp_path / "o" / "report" / "index.md").read_text()
     assert "## Not reproducible in simulation" in index and "| fig-3.7: Real-world visual reaching" in index
+
+
+def test_fig_3_2_strips_show_the_evaluators_goal_images_beside_rigs_reconstructions(tmp_path, capsys):
+    out = tmp_path / "fig32"
+    assert cli.main(["run", "fig-3.2", "--scale", "smoke", "--task", "goalbench/VisualPickup-v1", "--jobs", "1",
+                     "--no-recordings", "--out", str(out)]) == 0
+    store = Store(out)
+    try:
+        run = next(run for run in store.runs() if run.task == "goalbench/VisualPickup-smoke-v1")
+        step, strips = store.artifact(run.run_id, "rollout_strips")
+        _, reconstructions = store.artifact(run.run_id, "goal_reconstructions", step)
+        episodes = PICKUP_EPISODES["goalbench/VisualPickup-smoke-v1"]
+        assert strips.shape == (min(STRIP_EPISODES, episodes), 1 + STRIP_FRAMES, 48, 48, 3) and strips.dtype == np.uint8
+        assert reconstructions.shape == (len(strips), 48, 48, 3)
+        goals = load_goal_set("sawyer_pickup_test")[:len(strips)]
+        env = gym.make("goalbench/VisualPickup-smoke-v1").unwrapped
+        for goal, strip in zip(goals, strips):  # the strip's first image is the test goal's image
+            np.testing.assert_array_equal(strip[0], env.goal_image(goal))
+    finally:
+        store.close()
+    report = (out / "report" / "fig-3.2-smoke.md").read_text()
+    assert "![Visual Pick and Place" in report and "its reconstruction" in report
+    png = next((out / "report").glob("fig-3.2-smoke-figure-1-*.png"))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -11,6 +11,11 @@ One :meth:`DDPG.update` on a batch (s, g, a, r, s′, terminal):
 Both losses use the parameters from before the update (as rlkit's DDPG trainer does), so one finite check guards
 both steps and a failing update raises ``FloatingPointError`` leaving the learner unchanged.
 
+``normalise_inputs`` (off by default) is OpenAI baselines HER's input normalisation (``normaliser.py``): every
+network, the targets included, sees s, s′ and g normalised by running statistics of observations and goals, in
+updates and in :meth:`DDPG.act`. The statistics change only through :meth:`DDPG.update_input_statistics`, which the
+training loop calls after storing each episode (baselines' ``store_episode``), never in :meth:`DDPG.update`.
+
 Exploration noise is the caller's: ``act(..., noise_std=σ, generator=...)`` adds clipped Gaussian noise; OU noise
 belongs to the training loop, on top of ``act(..., noise_std=0)``.
 """
@@ -35,6 +40,7 @@ from goalbench.baselines.core.networks import (
     raise_if_not_finite,
     soft_update,
 )
+from goalbench.baselines.core.normaliser import RunningNormaliser
 
 
 @dataclass
@@ -55,6 +61,9 @@ class DDPGConfig:
     reward_scale: float = 1.0
     # OpenAI baselines HER's action_l2 (1.0 there, thesis Fig C.4); 0 is plain DDPG (TDM's).
     action_l2: float = 0.0
+    # OpenAI baselines HER's running normalisation of observations and goals (thesis Fig C.4's code); off is plain
+    # DDPG on raw inputs (TDM's).
+    normalise_inputs: bool = False
 
     def __post_init__(self) -> None:
         check_learner_config(self, positive=("actor_lr", "critic_lr"))
@@ -90,6 +99,12 @@ class DDPG(Checkpointable):
         self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
         self.critic_optimizer = adam(self.critic.parameters(), config.critic_lr)
         self.num_updates = 0
+        # One normaliser per input, shared by the networks and their targets (as baselines' o_stats and g_stats).
+        self.observation_normaliser: RunningNormaliser | None = None
+        self.goal_normaliser: RunningNormaliser | None = None
+        if config.normalise_inputs:
+            self.observation_normaliser = RunningNormaliser(observation_dim, device=device)
+            self.goal_normaliser = RunningNormaliser(goal_dim, device=device)
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
 
@@ -97,17 +112,22 @@ class DDPG(Checkpointable):
         """One critic step, one actor step and the target updates; returns diagnostics."""
         check_batch(batch, self.observation_dim, self.goal_dim, self.action_dim)
         config = self.config
+        observation, next_observation, goal = batch.observation, batch.next_observation, batch.desired_goal
+        if self.observation_normaliser is not None:
+            observation = self.observation_normaliser(observation)
+            next_observation = self.observation_normaliser(next_observation)
+            goal = self.goal_normaliser(goal)
 
         with torch.no_grad():
-            next_action = self.actor_target(batch.next_observation, batch.desired_goal)
-            next_q = self.critic_target.q1(batch.next_observation, batch.desired_goal, next_action)
+            next_action = self.actor_target(next_observation, goal)
+            next_q = self.critic_target.q1(next_observation, goal, next_action)
             target = config.reward_scale * batch.reward + config.gamma * (1.0 - batch.terminal) * next_q
 
-        q = self.critic.q1(batch.observation, batch.desired_goal, batch.action)
+        q = self.critic.q1(observation, goal, batch.action)
         critic_loss = (q - target).square().mean()
 
-        action = self.actor(batch.observation, batch.desired_goal)
-        actor_loss = -self.critic.q1(batch.observation, batch.desired_goal, action).mean()
+        action = self.actor(observation, goal)
+        actor_loss = -self.critic.q1(observation, goal, action).mean()
         if config.action_l2:
             actor_loss = actor_loss + config.action_l2 * (action / self.actor.half_range).square().mean()
 
@@ -137,8 +157,20 @@ class DDPG(Checkpointable):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """μ(s, g) plus Gaussian noise of std ``noise_std`` half action ranges (drawn with ``generator``), clipped
-        into the bounds, on the learner's device; ``noise_std=0`` is the evaluation action."""
+        into the bounds, on the learner's device; ``noise_std=0`` is the evaluation action. Inputs are raw (normalised
+        here when ``normalise_inputs`` is on)."""
+        if self.observation_normaliser is not None:
+            observation, goal = self.observation_normaliser(observation), self.goal_normaliser(goal)
         return self.actor.exploration_action(observation, goal, noise_std=noise_std, generator=generator)
+
+    def update_input_statistics(self, observations: np.ndarray, goals: np.ndarray) -> None:
+        """Add raw observations (..., observation_dim) and goals (..., goal_dim) to the normalisers' statistics
+        (baselines HER: the observations and relabelled goals of a sample of the episode just stored)."""
+        if self.observation_normaliser is None:
+            raise ValueError("this DDPG does not normalise its inputs (normalise_inputs is off): no statistics to "
+                             "update")
+        self.observation_normaliser.update(observations)
+        self.goal_normaliser.update(goals)
 
     def _parts(self) -> dict[str, Any]:
         """Everything the state holds, by name: what :func:`snapshot` copies and :func:`restore` loads."""
@@ -149,5 +181,7 @@ class DDPG(Checkpointable):
             "critic_target": self.critic_target,
             "actor_optimizer": self.actor_optimizer,
             "critic_optimizer": self.critic_optimizer,
+            "observation_normaliser": self.observation_normaliser,
+            "goal_normaliser": self.goal_normaliser,
             "num_updates": self.num_updates,
         }

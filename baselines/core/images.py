@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
+from goalbench.baselines.core.vae import Representation, images_to_tensor
 
 
 class OrnsteinUhlenbeckNoise:
@@ -78,7 +78,7 @@ class PretrainResult:
     test_loss: float  # on the held-out fraction (NaN without one)
 
 
-def pretrain_vae(vae: ConvVAE, images: np.ndarray, *, beta: float, batches: int, batch_size: int = 128,
+def pretrain_vae(vae: Representation, images: np.ndarray, *, beta: float, batches: int, batch_size: int = 128,
                  lr: float = 1e-3, test_fraction: float = 0.1, generator: torch.Generator,
                  device: torch.device | str = "cpu") -> PretrainResult:
     """Fit the β-VAE to ``images`` by Adam on uniformly drawn minibatches (step 2 above); the authors hold out
@@ -105,7 +105,7 @@ def pretrain_vae(vae: ConvVAE, images: np.ndarray, *, beta: float, batches: int,
 
 
 @torch.no_grad()
-def fit_latent_prior(vae: ConvVAE, images: np.ndarray, device: torch.device | str = "cpu",
+def fit_latent_prior(vae: Representation, images: np.ndarray, device: torch.device | str = "cpu",
                      batch_size: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """Mean and standard deviation (per latent dimension) of the encoder means of ``images`` (step 3 above)."""
     means = torch.cat([vae.encode(images_to_tensor(images[start:start + batch_size], device))[0]

@@ -107,8 +107,9 @@ def mlp(sizes: Sequence[int], activation: Callable[[], nn.Module] = relu) -> nn.
 
 
 def materialise(module: nn.Module, generator: torch.Generator, device: torch.device) -> None:
-    """Allocate ``module``'s meta parameters on the CPU, initialise every ``nn.Linear`` from ``generator``
-    (PyTorch's default: weight and bias uniform in ±1/√fan_in), then move it to ``device``."""
+    """Allocate ``module``'s meta parameters on the CPU, initialise every ``nn.Linear`` and ``nn.Conv2d`` from
+    ``generator`` (PyTorch's default for both: weight and bias uniform in ±1/√fan_in, fan_in the inputs of one
+    output unit), then move it to ``device``."""
     if generator.device.type != "cpu":
         raise ValueError(
             f"initialise from a CPU torch.Generator (same weights on every device), got {generator.device}"
@@ -116,8 +117,8 @@ def materialise(module: nn.Module, generator: torch.Generator, device: torch.dev
     module.to_empty(device="cpu")
     with torch.no_grad():
         for layer in module.modules():
-            if isinstance(layer, nn.Linear):
-                bound = 1.0 / math.sqrt(layer.in_features)
+            if isinstance(layer, (nn.Linear, nn.Conv2d)):
+                bound = 1.0 / math.sqrt(layer.weight[0].numel())
                 layer.weight.uniform_(-bound, bound, generator=generator)
                 layer.bias.uniform_(-bound, bound, generator=generator)
     module.to(device)

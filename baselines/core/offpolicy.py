@@ -4,7 +4,9 @@ One budget unit is one environment step. Training runs whole episodes: each star
 the method's own generator, acts with the learner's exploration policy (SAC's stochastic policy, or
 TD3/DDPG's deterministic policy plus Gaussian noise), and after ``warmup_steps`` random-action steps does
 ``updates_per_step`` gradient steps per environment step (a fractional ratio accumulates as credit).
-Finished episodes go to the goal-relabelling replay buffer.
+Finished episodes go to the goal-relabelling replay buffer; with DDPG's ``normalise_inputs``, a relabelled sample
+of each stored episode (one transition per step) then updates the learner's input statistics, as OpenAI baselines
+HER's ``store_episode`` does.
 
 Chunks end on episode boundaries, so the harness's evaluation and checkpoint points (multiples of
 ``eval_every`` steps) must be multiples of the horizon: then a checkpoint never has to capture a simulator
@@ -183,6 +185,10 @@ class OffPolicyGoalMethod(Method):
             if terminated or truncated:
                 break
         self.add_episode({key: np.asarray(value) for key, value in rows.items()}, np.asarray(actions), infos)
+        if isinstance(self.learner, DDPG) and self.learner.config.normalise_inputs:
+            # Only when on: no draws from self.rng otherwise, so runs without it are unchanged.
+            sample = self.buffer.sample(len(actions), self.rng, latest_episode=True)
+            self.learner.update_input_statistics(sample.observation, sample.desired_goal)
         return total
 
     def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:

@@ -286,10 +286,13 @@ class EpisodeReplayBuffer:
 
     # --- sampling --------------------------------------------------------------------------------------------
 
-    def sample(self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None, *,
+               latest_episode: bool = False) -> Batch:
         """``batch_size`` uniform transitions, goals relabelled by ``self.relabel``, rewards recomputed.
 
-        ``goal_sampler`` is the ``sampler`` source, required when its fraction is positive.
+        ``goal_sampler`` is the ``sampler`` source, required when its fraction is positive. ``latest_episode`` draws
+        the transitions from the episode added last only (uniform over its steps; goals relabelled all the same):
+        what OpenAI baselines HER updates its input normalisers with after storing an episode.
         """
         if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
@@ -300,7 +303,11 @@ class EpisodeReplayBuffer:
 
         uniform = rng.random(batch_size)
         strategy = np.minimum(np.searchsorted(self._strategy_cdf, uniform, side="right"), self._last_strategy)
-        slot, step = self._sample_transitions(batch_size, rng)
+        if latest_episode:
+            slot = np.full(batch_size, (self._next_slot - 1) % self.num_slots)
+            step = rng.integers(self._lengths[slot[0]], size=batch_size)
+        else:
+            slot, step = self._sample_transitions(batch_size, rng)
         length = self._lengths[slot]
         first_state = slot * (self.max_episode_steps + 1)  # flat row of s_0 in the state arrays
         state = first_state + step  # flat row of s_t

@@ -87,17 +87,21 @@ class TD3(Checkpointable):
         *,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        networks: tuple[DeterministicActor, TwinQ] | None = None,
     ) -> None:
+        """``networks``: an actor and twin critics the caller built on ``device`` for these dims and bounds (HER on
+        pixels' convolutional ones); None builds MLPs on concat(s, g) of ``config.hidden_sizes``."""
         self.config = config
         self.device = torch.device(device)
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
-        self.actor = DeterministicActor(
-            observation_dim, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator, device=device
-        )
+        if networks is None:
+            actor = DeterministicActor(observation_dim, goal_dim, action_low, action_high, config.hidden_sizes,
+                                       generator=generator, device=device)
+            networks = actor, TwinQ(observation_dim, goal_dim, actor.action_dim, config.hidden_sizes,
+                                    generator=generator, device=device)
+        self.actor, self.critic = networks
         self.action_dim = self.actor.action_dim
-        self.critic = TwinQ(observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator,
-                            device=device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)

@@ -13,22 +13,51 @@
 the latent's mean and log-variance; the decoder mirrors it with transposed convolutions of kernels 3, 3, 6 and
 strides 2, 2, 3, the sizes LEAP's appendix lists, which give back exactly 48 px; 84 px images work with the same
 layers). Inputs are images as float tensors (..., 3, H, W) in [0, 1] (``images_to_tensor``); the decoder's
-output has no activation and a fixed std, as above (identity variance: decoder_std = 1).
+output has no activation and a fixed std, as above (identity variance: decoder_std = 1). The encoder's
+convolutions (``conv_layers``, ``CONV_CHANNELS``/``CONV_KERNELS``/``CONV_STRIDES``) are also the trunk of HER on
+pixels' networks (``baselines/her_pixels.py``).
 
 Every random draw takes an explicit ``torch.Generator`` (initialisation included), so a method that owns
 the generator can checkpoint and resume bit-identically; the global torch RNG is never used.
+
+``Representation`` is the interface by which RIG's loop (``baselines/rig.py``, ``baselines/core/images.py``) uses
+its image model: ``ConvVAE``, L&R's ``ConvAutoencoder`` and DSAE's ``SpatialAutoencoder`` all have it, and each
+class is a ``RepresentationFactory``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
 from torch import nn
 
 _LOG_2PI = math.log(2.0 * math.pi)
+
+# Skew-Fit's encoder convolutions (App. C.2.3.5): filters, kernels and strides per layer.
+CONV_CHANNELS: tuple[int, ...] = (16, 32, 64)
+CONV_KERNELS: tuple[int, ...] = (5, 3, 3)
+CONV_STRIDES: tuple[int, ...] = (3, 2, 2)
+
+
+def conv_layers(in_channels: int, channels: Sequence[int], kernels: Sequence[int],
+                strides: Sequence[int]) -> list[nn.Module]:
+    """Unpadded ``Conv2d`` -> ``ReLU`` per layer, on the meta device (initialised by the owner)."""
+    layers: list[nn.Module] = []
+    for fan_in, fan_out, kernel, stride in zip((in_channels, *channels[:-1]), channels, kernels, strides):
+        layers += [nn.Conv2d(fan_in, fan_out, kernel, stride, device="meta"), nn.ReLU()]
+    return layers
+
+
+def conv_output_size(image_size: int, kernels: Sequence[int], strides: Sequence[int]) -> int:
+    """Side of the last feature map of :func:`conv_layers` on ``image_size`` px images."""
+    size = image_size
+    for kernel, stride in zip(kernels, strides):
+        size = (size - kernel) // stride + 1
+    return size
 
 
 def _mlp(sizes: Sequence[int]) -> nn.Sequential:
@@ -54,6 +83,45 @@ def _initialise(network: nn.Module, generator: torch.Generator) -> None:
 def _gaussian_log_prob(x: torch.Tensor, mean: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
     """log N(x; mean, exp(log_var)) summed over the last axis."""
     return -0.5 * torch.sum(_LOG_2PI + log_var + (x - mean) ** 2 / torch.exp(log_var), dim=-1)
+
+
+@runtime_checkable
+class Representation(Protocol):
+    """An image model as RIG's loop uses it: images are float tensors (..., 3, H, W) in [0, 1] (``images_to_tensor``),
+    codes are (..., latent_dim); the rest is ``nn.Module``'s, for training, devices and checkpoints."""
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-variance of the code of images x, each (..., latent_dim); the mean is RIG's latent, and a
+        deterministic code reports a log-variance of 0."""
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """The reconstruction from codes z (..., latent_dim), an image (..., C, h, w) on the inputs' [0, 1] scale,
+        not clamped: (..., 3, H, W) for the VAEs, the downsampled grayscale target for ``SpatialAutoencoder``."""
+
+    def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
+        """Scalar loss to minimise on images x (batch, 3, H, W), averaged over the batch: the VAE's negative β-ELBO
+        (posterior samples drawn from ``generator``), the autoencoders' reconstruction error (no β, no draws)."""
+
+    def parameters(self, recurse: bool = True) -> Iterator[nn.Parameter]:
+        """``nn.Module``'s: what the optimiser trains; the first one's device is where inputs go."""
+
+    def to(self, device: torch.device | str) -> Representation:
+        """``nn.Module``'s: moves the parameters to ``device`` in place."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """``nn.Module``'s: the parameters, for checkpoints."""
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> Any:
+        """``nn.Module``'s: restores a ``state_dict``."""
+
+
+class RepresentationFactory(Protocol):
+    """How RIG builds its representation: the class itself, called with the image side and the code size."""
+
+    def __call__(self, image_size: int, latent_dim: int, *, decoder_std: float,
+                 generator: torch.Generator) -> Representation:
+        """A model of (3, image_size, image_size) images with ``latent_dim``-D codes; ``decoder_std`` is the fixed
+        std of the Gaussian decoder, and every initial weight is drawn from ``generator``."""
 
 
 class _GaussianVAE(nn.Module):
@@ -164,9 +232,9 @@ class ConvVAE(_GaussianVAE):
         latent_dim: int,
         *,
         decoder_std: float = 1.0,
-        channels: Sequence[int] = (16, 32, 64),
-        kernels: Sequence[int] = (5, 3, 3),
-        strides: Sequence[int] = (3, 2, 2),
+        channels: Sequence[int] = CONV_CHANNELS,
+        kernels: Sequence[int] = CONV_KERNELS,
+        strides: Sequence[int] = CONV_STRIDES,
         decoder_kernels: Sequence[int] = (3, 3, 6),
         decoder_strides: Sequence[int] = (2, 2, 3),
         generator: torch.Generator,
@@ -174,25 +242,22 @@ class ConvVAE(_GaussianVAE):
         super().__init__(latent_dim, decoder_std)
         if not len(channels) == len(kernels) == len(strides) == len(decoder_kernels) == len(decoder_strides) >= 1:
             raise ValueError("channels, kernels, strides, decoder_kernels and decoder_strides need one entry per layer")
-        sizes = [image_size]
-        for kernel, stride in zip(kernels, strides):
-            sizes.append((sizes[-1] - kernel) // stride + 1)
-        if sizes[-1] < 1:
+        side = conv_output_size(image_size, kernels, strides)
+        if side < 1:
             raise ValueError(f"{image_size} px images are too small for kernels {list(kernels)}, strides {list(strides)}")
-        decoded = sizes[-1]
+        decoded = side
         for kernel, stride in zip(decoder_kernels, decoder_strides):
             decoded = (decoded - 1) * stride + kernel
         if decoded != image_size:
             raise ValueError(f"the decoder (kernels {list(decoder_kernels)}, strides {list(decoder_strides)}) turns the "
-                             f"encoder's {sizes[-1]} x {sizes[-1]} maps into {decoded} px images, not {image_size}")
+                             f"encoder's {side} x {side} maps into {decoded} px images, not {image_size}")
         self.image_size = image_size
-        self._code_shape = (channels[-1], sizes[-1], sizes[-1])
-        code = channels[-1] * sizes[-1] ** 2
-        layers: list[nn.Module] = []
-        for fan_in, fan_out, kernel, stride in zip((3, *channels[:-1]), channels, kernels, strides):
-            layers += [nn.Conv2d(fan_in, fan_out, kernel, stride, device="meta"), nn.ReLU()]
-        self.encoder = nn.Sequential(*layers, nn.Flatten(), nn.Linear(code, 2 * latent_dim, device="meta"))
-        layers = [nn.Linear(latent_dim, code, device="meta"), nn.ReLU(), nn.Unflatten(1, self._code_shape)]
+        self._code_shape = (channels[-1], side, side)
+        code = channels[-1] * side**2
+        self.encoder = nn.Sequential(*conv_layers(3, channels, kernels, strides), nn.Flatten(),
+                                     nn.Linear(code, 2 * latent_dim, device="meta"))
+        layers: list[nn.Module] = [nn.Linear(latent_dim, code, device="meta"), nn.ReLU(),
+                                   nn.Unflatten(1, self._code_shape)]
         widths = (*reversed(channels), 3)
         for index, (kernel, stride) in enumerate(zip(decoder_kernels, decoder_strides)):
             layers.append(nn.ConvTranspose2d(widths[index], widths[index + 1], kernel, stride, device="meta"))
@@ -234,8 +299,8 @@ class SpatialAutoencoder(nn.Module):
     Decoder: one linear layer from the points to a downsampled grayscale image (a quarter of the side), the
     paper's reconstruction target; ``loss`` is its squared error summed over pixels, averaged over the batch.
 
-    It has ``ConvVAE``'s interface where RIG's machinery uses it (``encode`` returns the points and a log-variance
-    of 0, ``loss(x, beta, generator)`` ignores β and draws nothing) so the L&R loop trains it unchanged.
+    It is a ``Representation`` (``encode`` returns the points and a log-variance of 0, ``loss(x, beta, generator)``
+    ignores β and draws nothing) so the L&R loop trains it unchanged.
     """
 
     def __init__(self, image_size: int, latent_dim: int, *, decoder_std: float = 1.0,

@@ -1,0 +1,63 @@
+"""Evaluator of Fetch Pick and Place (thesis Fig C.4, App. C.1.1.4): the object to a goal on the table or in the air.
+
+Test goals are drawn from the protocol's seed with the task's own sampler (offsets from the region's centre: XY
+uniform in ±0.15 m of the gripper's start, on the table or, for half of them, up to 0.45 m above it;
+``goalbench.envs.fetch_pick_and_place.sample_goal_offsets``), stored as offsets so the cases cannot change with
+MuJoCo's setup, and turned into positions with the env's own centre at evaluation time. The object start is the
+inner env's draw from each episode's seed (the task has no ``start_state`` option), so the cases are the goals and
+the episode seeds, as Fetch Reach's. Metrics (shared schema, ``benchmark/protocol.py``): ``success_final`` /
+``success_any`` (the object within 5 cm of the goal, Gymnasium-Robotics' threshold, at the last / any step: the
+success rate Fig C.4 plots), ``final_distance`` = ``object_distance``, ``min_distance``, ``return``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import goalbench.envs  # noqa: F401  (registers the goalbench ids)
+from goalbench.benchmark.interfaces import Method
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from goalbench.envs.fetch_pick_and_place import (
+    AIR_HEIGHT,
+    AIR_PROBABILITY,
+    INNER_ENV_ID,
+    SUCCESS_DISTANCE,
+    TARGET_RANGE,
+    sample_goal_offsets,
+)
+
+# task id -> test episodes ([NS]; 100, as the other Fetch tasks' and the HER code's averaging window).
+EPISODES = {"goalbench/FetchPickAndPlace-v1": 100, "goalbench/FetchPickAndPlace-smoke-v1": 10}
+
+
+class FetchPickAndPlaceProtocol(EvaluationProtocol):
+    version = 1
+    seed = 3142  # fixed protocol seed (any constant; next to Fetch Reach's 3141)
+
+    def __init__(self, task_id: str) -> None:
+        self._set_episodic_task(task_id, EPISODES, "FetchPickAndPlace")
+
+    def parameters(self) -> dict[str, Any]:
+        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
+                "normalise": False, "inner_env": INNER_ENV_ID, "goal_offset_range": TARGET_RANGE,
+                "air_height": AIR_HEIGHT, "air_probability": AIR_PROBABILITY,
+                "offsets_from": "gripper initial XY, object resting height"}
+
+    def cases(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed)
+        return {"goal_offsets": sample_goal_offsets(self.episodes, rng),
+                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        cases = self.cases()
+        env = gym.make(self.task_id)
+        try:
+            goals = env.unwrapped.goals_from_offsets(cases["goal_offsets"])
+            return rollout_goal_reaching(env, method.agent(), goals=goals, start_states=None,
+                                         episode_seeds=cases["episode_seeds"], horizon=self.horizon,
+                                         success_threshold=SUCCESS_DISTANCE, normalise=False)
+        finally:
+            env.close()

@@ -1,0 +1,78 @@
+"""Evaluators of the Sawyer tasks whose test goals are presampled: Sawyer Door / Visual Door and Sawyer Pickup /
+Visual Pickup (thesis §3.1.2, App. C.2.4; Figs 3.3 and 3.14).
+
+The authors evaluate these tasks on fixed goal files (the door's ``door_goals.npy``, the pickup's "corrected"
+goals), not on the task's sampler: a goal must be a state the simulator can be in. Cases: the first
+``EPISODES`` goals of the task's stored test set (``goalbench.envs.goal_sets``: states reached by driving the
+simulator, hashed; the set's hash is part of the cases, so a changed set changes the protocol's hash), each
+from the task's fixed start (door closed, hand at its start; object on the table under the open hand). The
+image versions get each goal as the image of that state, the state versions as the state.
+
+Metrics (``benchmark/protocol.py``'s schema, from ground-truth states): Door: ``angle_distance`` (the final
+|goal angle − angle| in radians: the thesis's door metric), ``hand_distance`` (3-D, metres) and
+``final_distance`` (their sum, the authors' total distance). Pickup: ``object_distance`` (the final object's
+distance to its goal in the y-z plane, metres: the thesis's pickup metric), ``hand_distance`` and
+``final_distance`` (their sum). ``success_final`` / ``success_any``: ``final_distance`` below 0.06 at the last /
+any step ([NS]; the authors' threshold). Pickup test goals are 75% in the air (every fourth on the ground).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import goalbench.envs  # noqa: F401  (registers the goalbench ids)
+from goalbench.benchmark.interfaces import Method
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
+from goalbench.envs import sawyer_door, sawyer_pickup
+from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
+
+# task id -> test episodes ([NS]): 50 door goals (RIG's other tasks use 50); 100 pickup goals, so that the 75/25
+# split is exact; 5 and 4 for the smoke ids.
+DOOR_EPISODES = {"goalbench/SawyerDoor-v1": 50, "goalbench/VisualDoor-v1": 50,
+                 "goalbench/SawyerDoor-smoke-v1": 5, "goalbench/VisualDoor-smoke-v1": 5}
+PICKUP_EPISODES = {"goalbench/SawyerPickup-v1": 100, "goalbench/VisualPickup-v1": 100,
+                   "goalbench/SawyerPickup-smoke-v1": 4, "goalbench/VisualPickup-smoke-v1": 4}
+
+
+class _PresampledGoalProtocol(EvaluationProtocol):
+    version = 1
+    goal_set: str
+    start_state: np.ndarray
+    success_threshold: float
+    episodes_per_task: dict[str, int]
+
+    def __init__(self, task_id: str) -> None:
+        self._set_episodic_task(task_id, self.episodes_per_task, type(self).__name__)
+
+    def parameters(self) -> dict[str, Any]:
+        spec = GOAL_SETS[self.goal_set]
+        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": self.success_threshold,
+                "normalise": False, "goal_set": f"{spec.name}-v{spec.version}", "goal_set_sha256": spec.sha256,
+                "image_size": gym.spec(self.task_id).kwargs.get("size")}
+
+    def cases(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed)
+        return sampled_goal_cases(rng, load_goal_set(self.goal_set)[:self.episodes], self.start_state)
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
+                              success_threshold=self.success_threshold, normalise=False)
+
+
+class SawyerDoorProtocol(_PresampledGoalProtocol):
+    seed = 3331  # fixed protocol seed (any constant; "3" for the RIG chapter)
+    goal_set = "sawyer_door_test"
+    start_state = sawyer_door.START_STATE
+    success_threshold = sawyer_door.SUCCESS_DISTANCE
+    episodes_per_task = DOOR_EPISODES
+
+
+class SawyerPickupProtocol(_PresampledGoalProtocol):
+    seed = 3332
+    goal_set = "sawyer_pickup_test"
+    start_state = sawyer_pickup.START_STATE
+    success_threshold = sawyer_pickup.SUCCESS_DISTANCE
+    episodes_per_task = PICKUP_EPISODES

@@ -1,0 +1,59 @@
+"""Physics fingerprints of goalbench's own MuJoCo scenes: a fixed start, 40 fixed pseudo-random actions, and the
+states reached, compared with the values stored in ``physics_fingerprints.json``.
+
+A change to a scene, to the shared Sawyer scene or to MuJoCo itself that moves any trajectory by more than
+``TOLERANCE`` fails here, so results of different goalbench versions are known to come from the same physics
+(or a task gets a new version). After an intended change: ``python tests/test_physics_fingerprints.py --write``
+prints the new values and writes them (only then, and the task ids' versions should be bumped).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import goalbench.envs  # noqa: F401
+
+STORED = Path(__file__).with_name("physics_fingerprints.json")
+TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
+STEPS = 40
+# Every task whose physics goalbench builds itself (the Fetch and Meta-World tasks keep their libraries' scenes).
+TASKS = ("goalbench/SawyerReachXY-v1", "goalbench/SawyerPush-v1", "goalbench/SawyerPushRIG-v1",
+         "goalbench/SawyerPushTwoPucks-v1", "goalbench/SawyerDoor-v1", "goalbench/SawyerPickup-v1",
+         "goalbench/Box2D-v1", "goalbench/AntFullState-v1")
+
+
+def fingerprint(task_id: str) -> list[list[float]]:
+    """The achieved goal every 10 steps from the task's default start, toward a goal of its own distribution,
+    under actions drawn from a generator seeded by the task's name."""
+    env = gym.make(task_id).unwrapped
+    try:
+        observation, _ = env.reset(seed=0, options={"goal": env.sample_goals(1, np.random.default_rng(0))[0]})
+        rng = np.random.default_rng(sum(task_id.encode()))
+        states = [observation["achieved_goal"].tolist()]
+        for step in range(1, STEPS + 1):
+            observation, *_ = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32))
+            if step % 10 == 0:
+                states.append(observation["achieved_goal"].tolist())
+        return states
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("task_id", TASKS)
+def test_physics_matches_the_stored_fingerprint(task_id):
+    stored = json.loads(STORED.read_text())
+    assert task_id in stored, f"no stored fingerprint for {task_id}: run python tests/test_physics_fingerprints.py --write"
+    np.testing.assert_allclose(fingerprint(task_id), stored[task_id], atol=TOLERANCE, rtol=0)
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--write"]:
+        sys.exit("usage: python tests/test_physics_fingerprints.py --write  (after an intended physics change)")
+    STORED.write_text(json.dumps({task_id: fingerprint(task_id) for task_id in TASKS}, indent=1) + "\n")
+    print(f"wrote {STORED}")
