@@ -45,6 +45,8 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/Box2D-smoke-v1": "goalbench.benchmark.box2d:Box2DProtocol",
     "goalbench/AntFullState-v1": "goalbench.benchmark.ant_full_state:AntFullStateProtocol",
     "goalbench/AntFullState-smoke-v1": "goalbench.benchmark.ant_full_state:AntFullStateProtocol",
+    "goalbench/AntLabyrinth-v1": "goalbench.benchmark.ant_maze:AntMazeProtocol",
+    "goalbench/AntLabyrinth-smoke-v1": "goalbench.benchmark.ant_maze:AntMazeProtocol",
     "goalbench/SawyerWindow-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
     "goalbench/SawyerWindow-smoke-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
     "goalbench/SawyerFaucet-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
@@ -59,7 +61,8 @@ PROTOCOLS: dict[str, str] = {
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
        for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher") for variant in ("-v1", "-smoke-v1")},
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol"
-       for name in ("SawyerDoor", "VisualDoor") for variant in ("-v1", "-smoke-v1")},
+       for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
+       for variant in ("-v1", "-smoke-v1")},
     **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol"
        for name in ("SawyerPickup", "VisualPickup") for variant in ("-v1", "-smoke-v1")},
 }

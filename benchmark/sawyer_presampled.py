@@ -31,8 +31,9 @@ from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
 
 # task id -> test episodes ([NS]): 50 door goals (RIG's other tasks use 50); 100 pickup goals, so that the 75/25
 # split is exact; 5 and 4 for the smoke ids.
-DOOR_EPISODES = {"goalbench/SawyerDoor-v1": 50, "goalbench/VisualDoor-v1": 50,
-                 "goalbench/SawyerDoor-smoke-v1": 5, "goalbench/VisualDoor-smoke-v1": 5}
+DOOR_EPISODES = {f"goalbench/{name}{variant}": episodes
+                 for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
+                 for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
 PICKUP_EPISODES = {"goalbench/SawyerPickup-v1": 100, "goalbench/VisualPickup-v1": 100,
                    "goalbench/SawyerPickup-smoke-v1": 4, "goalbench/VisualPickup-smoke-v1": 4}
 

@@ -20,6 +20,8 @@ TASKS = (
     ("Box2D-v1", "goalbench.envs.box2d:Box2DEnv", 100, 30, {}),
     # Smoke horizon 25: a quarter of the thesis's 100 steps, enough for the ant to move off its start.
     ("AntFullState-v1", "goalbench.envs.ant_full_state:AntFullStateEnv", 100, 25, {}),
+    # Skew-Fit's Ant labyrinth (Fig 3.12): path length 300 (Table C.5); smoke 50, enough to leave the start.
+    ("AntLabyrinth-v1", "goalbench.envs.ant_maze:AntMazeEnv", 300, 50, {}),
     # Smoke horizon 30: enough for the hand to reach the handle (about 30 steps from its start).
     ("SawyerWindow-v1", "goalbench.envs.metaworld_articulated:SawyerWindowEnv", 100, 30, {}),
     ("SawyerFaucet-v1", "goalbench.envs.metaworld_articulated:SawyerFaucetEnv", 100, 30, {}),
@@ -48,6 +50,10 @@ TASKS = (
     ("SawyerDoor-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {}),
     ("VisualDoor-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
      {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48}),
+    # Skew-Fit's door: the hand and the door are never reset between episodes (only the goal changes).
+    ("SawyerDoorResetFree-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {"reset_free": True}),
+    ("VisualDoorResetFree-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
+     {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "state_kwargs": {"reset_free": True}, "size": 48}),
     # Visual Pick and Place / Pickup: horizon 50 (Skew-Fit's), 48 px; smoke 15: enough to grasp and lift.
     ("SawyerPickup-v1", "goalbench.envs.sawyer_pickup:SawyerPickupEnv", 50, 15, {}),
     ("VisualPickup-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,

@@ -18,7 +18,10 @@ The thesis: the arm opens a door "by latching onto the handle" (RIG); the action
   end (``HOOK``). At the start the tip hangs just above the gap between handle and panel; two steps down and a
   pull toward the robot open the door (measured: 0.82 rad after 20 steps of (0.3, −1, 0)).
 * **Start** (non-reset-free, the authors' ``SawyerDoorOpen-v0``): hand at (−0.05, 0.635, 0.225), door closed.
-  Skew-Fit's reset-free variant is not registered here.
+  ``reset_free=True`` is Skew-Fit's door (``SawyerDoorHookResetFreeEnv-v1``; registered as
+  ``goalbench/SawyerDoorResetFree-v1`` and ``goalbench/VisualDoorResetFree-v1``): "the hand and door are not
+  reset at the end of each trajectory", a reset only draws a new goal; the first reset, and any reset given a
+  ``start_state`` (the evaluator's), puts the scene at its start as usual, so both versions are evaluated alike.
 * **Goals** are presampled (the authors' ``door_goals.npy``; their ``set_to_goal`` is unimplemented because "the
   hand may be in the door"): ``drive_to_goals`` draws a target angle in [0, 0.83] and a target hand position in
   the hand box, *drives* the hooked hand until the door reaches the angle, lifts the hook off the handle, moves
@@ -103,8 +106,11 @@ class SawyerDoorEnv(PresampledGoalTask):
     start_state = START_STATE
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128) -> None:
+                 height: int = 128, reset_free: bool = False) -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
+        self.reset_free = bool(reset_free)
+        self._placed = False  # reset-free: whether the scene has been put at a start yet
+        self._keep_scene = False
         self.scene = SawyerScene(
             _DOOR_XML, mocap_low=HAND_LOW, mocap_high=HAND_HIGH, rest_hand_position=HAND_START,
             action_scale=ACTION_SCALE, finger_half_gap=0.05, table_centre=(0.0, 0.6), table_half_size=(0.45, 0.5),
@@ -159,9 +165,16 @@ class SawyerDoorEnv(PresampledGoalTask):
                              f"({_ANGLE_SLACK} rad of slack)")
         return state
 
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        # Reset-free: without an explicit start the scene stays as the last episode left it; only the goal changes.
+        self._keep_scene = self.reset_free and self._placed and "start_state" not in (options or {})
+        return super().reset(seed=seed, options=options)
+
     def _place(self, start: np.ndarray) -> None:
         self.scene.set_site_position("hand_goal", self._goal[:3])
-        self.scene.reset(np.clip(start[:3], HAND_LOW, HAND_HIGH), {_DOOR_JOINT: start[3:]})
+        if not self._keep_scene:
+            self.scene.reset(np.clip(start[:3], HAND_LOW, HAND_HIGH), {_DOOR_JOINT: start[3:]})
+            self._placed = True
 
     def _angle(self) -> float:
         return float(self.scene.data.qpos[self._door_qpos])

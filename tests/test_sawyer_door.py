@@ -136,3 +136,21 @@ def test_visual_door_shows_the_goal_state_and_the_door_angle():
     np.testing.assert_array_equal(observation["observation"], observation["desired_goal"])
     difference = np.abs(env.goal_image(closed).astype(int) - env.goal_image(opened).astype(int))
     assert (difference.sum(axis=-1) > 60).mean() > 0.05  # the door's swing is plainly visible
+
+
+def test_the_reset_free_door_keeps_hand_and_door_and_only_draws_a_new_goal():
+    env = gym.make("goalbench/SawyerDoorResetFree-v1").unwrapped
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step(np.array([0.0, 0.0, -1.0]))
+    for _ in range(10):
+        observation, *_ = env.step(np.array([0.3, -1.0, 0.0]))
+    left = observation["observation"]
+    assert left[3] > 0.3
+    observation, _ = env.reset(seed=1)
+    # Nothing moved (positions are recomputed from the same joint state: MuJoCo's step reports them from before
+    # its last integration, a fraction of a millimetre behind).
+    np.testing.assert_allclose(observation["observation"], left, atol=1e-3)
+    assert not np.array_equal(observation["desired_goal"], START_STATE)
+    observation, _ = env.reset(options={"start_state": START_STATE})  # the evaluator's reset is a real one
+    np.testing.assert_allclose(observation["observation"], START_STATE, atol=0.005)
