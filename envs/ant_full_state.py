@@ -61,6 +61,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
 
 import xml.etree.ElementTree as ElementTree  # noqa: E402
+from abc import abstractmethod  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -147,10 +148,64 @@ def torso_up(poses: np.ndarray) -> np.ndarray:
     return 1.0 - 2.0 * (x**2 + y**2)
 
 
-class AntFullStateEnv(GoalTask):
+class AntTask(GoalTask):
+    """What the thesis's ant tasks share (this one, the Skew-Fit labyrinth): an Ant ``model`` and ``data``, Ant-v3's
+    noisy start around ``nominal_start`` or a checked ``start_state`` (``_checked_start``), motor-command steps of
+    ``FRAME_SKIP`` physics steps, and ``rgb_array`` rendering from the model camera ``render_camera``."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    nominal_start: np.ndarray
+    render_camera: str
+    width: int
+    height: int
+    _renderer: mujoco.Renderer | None = None
+
+    def _start(self, options: dict[str, Any]) -> None:
+        """Put the ant at the episode's start: ``options["start_state"]`` if given, else Ant-v3's reset noise."""
+        if "start_state" in options:
+            qpos, qvel = self._checked_start(options["start_state"])
+        else:  # Ant-v3's reset noise, in its order: positions, then velocities
+            qpos = self.nominal_start + self.np_random.uniform(-RESET_NOISE_SCALE, RESET_NOISE_SCALE, self.model.nq)
+            qvel = RESET_NOISE_SCALE * self.np_random.standard_normal(self.model.nv)
+            qpos[_QUATERNION] /= np.linalg.norm(qpos[_QUATERNION])
+        mujoco.mj_resetData(self.model, self.data)  # no solver warm start carried over from the last episode
+        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
+        mujoco.mj_forward(self.model, self.data)
+        self._steps = 0
+
+    @abstractmethod
+    def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
+        """A ``start_state`` option as (qpos, qvel), checked."""
+
+    def step(self, action: Any):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be a finite array of shape {self.action_space.shape} (motor commands "
+                             f"in [-1, 1], clamped by MuJoCo), got {action!r}")
+        self.data.ctrl[:] = action
+        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
+        return self._step_result()
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+        self._renderer.update_scene(self.data, camera=self.render_camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class AntFullStateEnv(AntTask):
     """Gym's Ant with gear 120, no contact forces and no termination; the goal is a full 15-D rest pose."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / (TIMESTEP * FRAME_SKIP)))}
+    render_camera = "track"  # the asset's camera that follows the torso
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
                  height: int = 480) -> None:
@@ -223,39 +278,8 @@ class AntFullStateEnv(GoalTask):
         super().reset(seed=seed)
         options = self._reset_options(options)
         self._goal = self._checked_pose(options["goal"], "goal") if "goal" in options else self.desired_goal.copy()
-        if "start_state" in options:
-            qpos, qvel = self._checked_start(options["start_state"])
-        else:  # Ant-v3's reset noise, in its order: positions, then velocities
-            qpos = self.nominal_start + self.np_random.uniform(-RESET_NOISE_SCALE, RESET_NOISE_SCALE, self.model.nq)
-            qvel = RESET_NOISE_SCALE * self.np_random.standard_normal(self.model.nv)
-            qpos[_QUATERNION] /= np.linalg.norm(qpos[_QUATERNION])
-        mujoco.mj_resetData(self.model, self.data)  # no solver warm start carried over from the last episode
-        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
-        mujoco.mj_forward(self.model, self.data)
-        self._steps = 0
+        self._start(options)
         return self._observation(), self._info()
-
-    def step(self, action: Any):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape {self.action_space.shape} (motor commands "
-                             f"in [-1, 1], clamped by MuJoCo), got {action!r}")
-        self.data.ctrl[:] = action
-        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
-        return self._step_result()
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
-        self._renderer.update_scene(self.data, camera="track")
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
     def _checked_pose(self, value: Any, name: str) -> np.ndarray:
         pose = np.asarray(value, dtype=np.float64)

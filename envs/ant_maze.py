@@ -58,8 +58,7 @@ import numpy as np  # noqa: E402
 
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE  # noqa: E402
 
-from goalbench.envs.ant_full_state import ASSET, FRAME_SKIP, GEAR, RESET_NOISE_SCALE, TIMESTEP  # noqa: E402
-from goalbench.envs.core import GoalTask  # noqa: E402
+from goalbench.envs.ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask  # noqa: E402
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
 MAZE = tuple(tuple(int(cell) for cell in row) for row in MEDIUM_MAZE)
@@ -109,10 +108,11 @@ def build_model() -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
 
 
-class AntMazeEnv(GoalTask):
+class AntMazeEnv(AntTask):
     """The thesis's Ant in a walled labyrinth; the goal is a torso XY in the maze's free space."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / (TIMESTEP * FRAME_SKIP)))}
+    render_camera = "maze"  # straight down on the whole labyrinth
 
     def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
                  height: int = 480) -> None:
@@ -168,39 +168,8 @@ class AntMazeEnv(GoalTask):
         options = self._reset_options(options)
         self._goal = (self._checked_goal(options["goal"]) if "goal" in options
                       else self.sample_goals(1, self.np_random)[0])
-        if "start_state" in options:
-            qpos, qvel = self._checked_start(options["start_state"])
-        else:  # Ant-v3's reset noise, in its order: positions, then velocities
-            qpos = self.nominal_start + self.np_random.uniform(-RESET_NOISE_SCALE, RESET_NOISE_SCALE, self.model.nq)
-            qvel = RESET_NOISE_SCALE * self.np_random.standard_normal(self.model.nv)
-            qpos[_QUATERNION] /= np.linalg.norm(qpos[_QUATERNION])
-        mujoco.mj_resetData(self.model, self.data)  # no solver warm start carried over from the last episode
-        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
-        mujoco.mj_forward(self.model, self.data)
-        self._steps = 0
+        self._start(options)
         return self._observation(), self._info()
-
-    def step(self, action: Any):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape {self.action_space.shape} (motor commands "
-                             f"in [-1, 1], clamped by MuJoCo), got {action!r}")
-        self.data.ctrl[:] = action
-        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
-        return self._step_result()
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
-        self._renderer.update_scene(self.data, camera="maze")
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
     def _checked_goal(self, value: Any) -> np.ndarray:
         goal = np.asarray(value, dtype=np.float64)
