@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -85,11 +85,13 @@ class RIGConfig(OffPolicyConfig):
     vae_train_batches: int = 250  # [NS] minibatches per fine-tuning
     vae_dataset_fraction: float = 0.5  # [NS] share of each fine-tuning batch drawn from D (the rest: the buffer)
     prior_images: int = 2_000  # images the fitted prior is refitted on after fine-tuning
+    learners: ClassVar[tuple[str, ...]] = ("td3",)  # the learners the method's episode loop can explore with
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.learner != "td3":
-            raise ValueError(f"RIG is TD3-based (Table C.1); got learner {self.learner!r}")
+        if self.learner not in self.learners:
+            raise ValueError(f"RIG is TD3-based (Table C.1); {type(self).__name__} supports learners "
+                             f"{list(self.learners)}, got learner {self.learner!r}")
         if self.reward not in REWARD_KINDS:
             raise ValueError(f"unknown RIG reward {self.reward!r}; valid rewards: {list(REWARD_KINDS)}")
         if self.relabel.sampler or self.relabel.buffer:
@@ -228,15 +230,23 @@ class RIG(OffPolicyGoalMethod):
             part.astype(np.float64) for part in fit_latent_prior(self.vae, images, self.device))
         self.prior_fitted = True
 
+    def _vae_training_batches(self) -> int:
+        """Minibatches in this fine-tuning round (Skew-Fit's schedule changes it over the run)."""
+        return self.config.vae_train_batches
+
+    def _vae_training_images(self, n: int) -> np.ndarray:
+        """One fine-tuning minibatch: D and the buffer's images mixed by ``vae_dataset_fraction``."""
+        from_dataset = self.config.vae_dataset_fraction if len(self.dataset) else 0.0
+        n_dataset = int(self.rng.binomial(n, from_dataset))
+        return np.concatenate([self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
+                               self.buffer.sample_images(n - n_dataset, self.rng)])
+
     def _train_vae(self) -> None:
         """Alg. 2's fine-tuning: minibatches mixing D and the buffer's images, then re-encode and refit the prior."""
         config = self.config
-        from_dataset = config.vae_dataset_fraction if len(self.dataset) else 0.0
         losses = []
-        for _ in range(config.vae_train_batches):
-            n_dataset = int(self.rng.binomial(config.vae_batch_size, from_dataset))
-            images = np.concatenate([self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
-                                     self.buffer.sample_images(config.vae_batch_size - n_dataset, self.rng)])
+        for _ in range(self._vae_training_batches()):
+            images = self._vae_training_images(config.vae_batch_size)
             loss = self.vae.loss(images_to_tensor(images, self.device), config.beta, self.generator)
             self.vae_optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -261,6 +271,12 @@ class RIG(OffPolicyGoalMethod):
         """The episode's goal latent: RIG imagines it, z_g ~ p(z)."""
         return self.goal_reward.sample_goals(1, self.rng)[0].astype(np.float32)
 
+    def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
+        """Table C.1's exploration: μ(e(s), z_g) plus OU noise, clipped to the action box."""
+        mean_action = evaluation_action(self.learner, latent[None], goal_latent[None])[0].cpu().numpy()
+        return np.clip(mean_action + self.noise.sample(self.rng), self.env.action_space.low,
+                       self.env.action_space.high).astype(np.float32)
+
     def _run_episode(self) -> float:
         config = self.config
         observation, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
@@ -274,9 +290,7 @@ class RIG(OffPolicyGoalMethod):
             if self.env_steps < config.warmup_steps:
                 action = self.env.action_space.sample()
             else:
-                mean_action = evaluation_action(self.learner, latents[-1][None], goal_latent[None])[0].cpu().numpy()
-                action = np.clip(mean_action + self.noise.sample(self.rng), self.env.action_space.low,
-                                 self.env.action_space.high).astype(np.float32)
+                action = self._policy_action(latents[-1], goal_latent)
             observation, reward, terminated, truncated, _ = self.env.step(action)
             total += float(reward)
             images.append(observation["observation"])

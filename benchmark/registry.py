@@ -22,6 +22,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "discern": "goalbench.baselines.discern:DISCERN",
     "dyna": "goalbench.baselines.dyna:Dyna",
     "rig": "goalbench.baselines.rig:RIG",
+    "skew-fit": "goalbench.baselines.skewfit:SkewFit",
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
     "dsae": "goalbench.baselines.dsae:DSAE",
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",

@@ -135,6 +135,24 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
         slot, step = self._sample_transitions(n, rng)
         return self._images[slot, step + rng.integers(0, 2, size=n)]  # s_t or s_{t+1}: every state of an episode
 
+    def stored_images(self) -> np.ndarray:
+        """Every filled slot's image rows (slot · (T + 1) + step), a read-only view; rows past an episode's end are
+        zero padding, ``state_rows`` lists the others."""
+        view = self._image_rows[:self.num_episodes * (self.max_episode_steps + 1)].view()
+        view.flags.writeable = False
+        return view
+
+    def state_rows(self) -> np.ndarray:
+        """The rows of ``stored_images`` that hold a stored state (s_0 .. s_T of each filled slot), increasing."""
+        steps = np.arange(self.max_episode_steps + 1)
+        filled = self.num_episodes
+        valid = steps[None, :] <= self._lengths[:filled, None]
+        return np.flatnonzero(valid.reshape(-1))
+
+    def latents_at(self, rows: np.ndarray) -> np.ndarray:
+        """The stored latents (encoder means) of rows of ``stored_images``, (n, latent_dim)."""
+        return self._observations.reshape(-1, self.observation_dim)[np.asarray(rows, dtype=np.int64)]
+
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "images": self._images[:self.num_episodes].copy(),
                 "log_variances": self._log_variances[:self.num_episodes].copy()}

@@ -209,6 +209,20 @@ class SkewedSampler:
         self._grow_to(images)
         return self._estimate(images, np.arange(len(self)), generator)
 
+    def state_dict(self) -> dict[str, np.ndarray | int]:
+        """The cache, so that a resumed run samples what the uninterrupted one would without re-estimating."""
+        return {"model_version": self.model_version, "log_densities": self._log_densities.copy(),
+                "estimated_at": self._estimated_at.copy()}
+
+    def load_state_dict(self, state: dict[str, np.ndarray | int]) -> None:
+        log_densities, estimated_at = np.asarray(state["log_densities"]), np.asarray(state["estimated_at"])
+        if log_densities.shape != estimated_at.shape or log_densities.ndim != 1:
+            raise ValueError(f"sampler state needs two equal 1-D arrays, got {log_densities.shape} and "
+                             f"{estimated_at.shape}")
+        self.model_version = int(state["model_version"])
+        self._log_densities = log_densities.astype(np.float64)
+        self._estimated_at = estimated_at.astype(np.int64)
+
     def _check_estimated(self) -> None:
         if len(self) == 0:
             raise ValueError("the store is empty: refresh with at least one image first")

@@ -1,0 +1,220 @@
+"""Skew-Fit: RIG with a skewed goal distribution (Pong, Dalal, Lin et al. 2020; thesis §3.2, Alg. 3 and 9,
+App. C.2.3, Table C.4).
+
+RIG (``baselines/rig.py``) with Alg. 9's Skew-Fit steps:
+
+* no VAE pretraining (``pretrain_images = 0``; original-code.md: "The Skew-Fit VAE is never pre-trained"): the VAE
+  is trained online from the replay buffer's state images, and the prior first fitted on the first episode;
+* p_skewed ∝ q̂(s)^α over the buffer's stored states (Eqs. 3.3-3.4), q̂ the VAE's importance-sampled density
+  (App. C.2.3.1, N = ``num_latents`` = 10), cached per stored image by ``core/skew.py``'s ``SkewedSampler``;
+* VAE training on SIR samples from p_skewed instead of RIG's mixture of D and a uniform buffer sample;
+* exploration goals and the relabelling's "env" goals (λ = 0.5 of each batch, Alg. 9) from ``goal_source``:
+  ``"skewed"``: z_g = μ_φ(s_g), s_g ~ p_skewed (the stored latent of a resampled buffer state; Table C.4 for Door,
+  Pickup and Real Door, and the ant), or ``"prior"``: RIG's fitted prior q_G (Table C.4 for Pusher). While the
+  buffer is empty the exploration goal comes from the prior (Alg. 9);
+* skewing starts at ``start_skew_steps`` environment steps (Alg. 9: "uniform MLE from R for the first 5000 total
+  steps"; the authors' ``start_skew_epoch`` 10 of 500 steps): before it the VAE batches and the "skewed" goals are
+  uniform over the buffer's states (α = 0), and no density is estimated;
+* VAE schedule 1 of App. C.2.3.5: every 500 steps, 1,000 batches before the skew starts and 200 after.
+
+Density refresh policy: Alg. 9 rebuilds p_skewed after every episode, and the authors recompute every stored
+image's q̂ after each VAE update. Here, after each episode (and before each VAE round, so that its batches see the
+episode just stored) the sampler estimates every new or overwritten state, plus ``density_refresh_fraction`` of
+the cache estimated under an older VAE, oldest first; after each VAE round ``model_updated`` marks the whole
+cache old. 1.0 is the authors' full recomputation; it costs 3-4 ms per image on one CPU thread (5-7 min for a
+full 1e5 buffer every 500 steps), so the default re-estimates a tenth per episode and the cache is current within
+ten episodes of a VAE update. ``train/skew_time_share`` logs the share of each ``train`` call's wall time spent
+estimating densities.
+
+Learner (``learner``): SAC by default, as the thesis's Skew-Fit (App. C.2.3.3: the stochastic policy explores with
+no added noise; the authors' SAC settings), or ``"td3"``, RIG's TD3 with OU noise, for Fig C.5 (Skew-Fit "performs
+consistently well with both SAC and TD3"). Both run RIG's episode loop; only the exploration action differs.
+
+Values the thesis leaves open ([NS]) and what is used (each also in the config's comments): with Table C.3
+missing, SAC's RL batch 1024 and 2 updates per step (the authors' values); the density-refresh fraction (0.1);
+warm-up 10,000 uniform-action steps (App. C.2.3.3's delay of all network training, the authors'
+``min_num_steps_before_training``); which prior "q_G" means (RIG's fitted prior on encoder means, which the
+authors' pickup script also uses); padding rows of short episodes are estimated but never sampled; the start of
+skewing at exactly ``start_skew_steps`` (a VAE round at that step is already skewed). Schedule 2's later
+1,000-step period and the per-task values of Table C.4 (α, β, latent size, goal source) are set by the specs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from goalbench.baselines.core.sac import SAC, SACConfig
+from goalbench.baselines.core.skew import SkewedSampler, sample_skewed, skew_log_probabilities
+from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
+
+GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
+
+
+@dataclass
+class SkewFitConfig(RIGConfig):
+    learner: str = "sac"  # §3.2.4's runs use SAC; Fig C.5's "td3" is RIG's TD3 with OU noise
+    learners: ClassVar[tuple[str, ...]] = ("sac", "td3")
+    # SACConfig's defaults are the authors' (original-code.md §3.1: [400, 300], lr 1e-3, τ 1e-3, automatic entropy
+    # tuning); [NS] (Table C.3 is missing) the RL batch: the authors' 1024.
+    sac: SACConfig = field(default_factory=lambda: SACConfig(batch_size=1024))
+    updates_per_step: float = 2.0  # [NS] the authors' 1000 gradient steps per 500-step epoch
+    pretrain_images: int = 0  # the Skew-Fit VAE is never pre-trained (original-code.md §3.1 note 2)
+    warmup_steps: int = 10_000  # [NS] App. C.2.3.3: all network training delayed for the first 10,000 steps
+    alpha: float = -1.0  # Table C.4: −1 (Pusher, Pickup), −1/2 (Door, Real Door); the ant −2.5 (Table C.5)
+    goal_source: str = "skewed"  # Table C.4 "Sample Goals From": p_skewed (Door, Pickup, Real Door); Pusher "prior"
+    start_skew_steps: int = 5_000  # Alg. 9: uniform MLE for the first 5,000 steps (authors: start_skew_epoch 10)
+    vae_train_every: int = 500  # App. C.2.3.5 schedules 1 and 2: every 500 steps
+    vae_initial_train_batches: int = 1_000  # schedules 1 and 2: 1,000 batches per round before the skew starts
+    vae_train_batches: int = 200  # schedules 1 and 2: 200 batches per round once skewing
+    num_latents: int = 10  # App. C.2.3.1: N = 10 importance samples per density estimate
+    posterior_std: float | None = None  # core/skew.py's [AMBIG] option; None: the encoder's own variance
+    density_refresh_fraction: float = 0.1  # [NS] see the module docstring's refresh policy; 1.0: the authors'
+    density_batch_size: int = 256  # images per density batch (memory only; the estimates do not depend on it)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (np.isfinite(self.alpha) and self.alpha <= 0):
+            raise ValueError(f"alpha must be a finite number <= 0 (0: no skew; Table C.4 uses -1 and -1/2), got "
+                             f"{self.alpha!r}")
+        if self.goal_source not in GOAL_SOURCES:
+            raise ValueError(f"unknown Skew-Fit goal_source {self.goal_source!r}; valid sources: {list(GOAL_SOURCES)}")
+        if self.start_skew_steps < 0:
+            raise ValueError(f"start_skew_steps must be >= 0, got {self.start_skew_steps}")
+        for name in ("vae_initial_train_batches", "num_latents", "density_batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
+        if self.posterior_std is not None and not self.posterior_std > 0:
+            raise ValueError(f"posterior_std must be positive or None, got {self.posterior_std!r}")
+        if not 0 < self.density_refresh_fraction <= 1:
+            raise ValueError(f"density_refresh_fraction must be in (0, 1], got {self.density_refresh_fraction}")
+
+
+class SkewedGoalReward(LatentGoalReward):
+    """RIG's relabelling task whose goals come from ``skewed_goals`` (p_skewed) when given, else from the prior."""
+
+    def __init__(self, kind: str, latent_dim: int, decode_goals: Any, skewed_goals: Any | None) -> None:
+        super().__init__(kind, latent_dim, decode_goals)
+        self._skewed_goals = skewed_goals  # (n, rng) -> goal latents (n, latent_dim), or None: the prior
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.sample_prior(n, rng) if self._skewed_goals is None else self._skewed_goals(n, rng)
+
+    def sample_prior(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return super().sample_goals(n, rng)
+
+
+class SkewFit(RIG):
+    name = "skew-fit"
+    config_class = SkewFitConfig
+
+    def __init__(self, task_id: str, config: SkewFitConfig, *, seed: int, device: str = "cpu") -> None:
+        super().__init__(task_id, config, seed=seed, device=device)
+        self.sampler = SkewedSampler(self.vae, alpha=config.alpha, num_latents=config.num_latents,
+                                     posterior_std=config.posterior_std,
+                                     refresh_fraction=config.density_refresh_fraction,
+                                     batch_size=config.density_batch_size, device=self.device)
+        self.densities_seen = 0  # buffer episodes the sampler has been told about (to mark overwritten rows)
+        self.skew_started = False  # set at the first density refresh: from then on the cache covers the buffer
+        self.density_seconds = 0.0  # wall time in density estimation during the current train() call
+
+    def relabelling_task(self) -> SkewedGoalReward:
+        skewed = self._skewed_goals if self.config.goal_source == "skewed" else None
+        self.goal_reward = SkewedGoalReward(self.config.reward, self.config.latent_dim, self._decode, skewed)
+        return self.goal_reward
+
+    # --- p_skewed ---------------------------------------------------------------------------------------------
+
+    def _refresh_densities(self) -> None:
+        """From ``start_skew_steps`` on, bring the density cache up to the buffer (the module docstring's policy)."""
+        if self.env_steps < self.config.start_skew_steps:
+            return
+        started = time.perf_counter()
+        rows_per_slot = self.buffer.max_episode_steps + 1
+        for episode in range(self.densities_seen, self.buffer.episodes_added):
+            rows = (episode % self.buffer.num_slots) * rows_per_slot + np.arange(rows_per_slot)
+            self.sampler.mark_stale(rows[rows < len(self.sampler)])  # an overwritten slot; new slots are appended
+        self.densities_seen = self.buffer.episodes_added
+        self.sampler.refresh(self.buffer.stored_images(), self.generator)
+        self.density_seconds += time.perf_counter() - started
+        self.skew_started = True
+
+    def _skew_inputs(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The state rows of ``buffer.stored_images``, their cached log q̂ and α; before the skew, α = 0."""
+        rows = self.buffer.state_rows()
+        if not self.skew_started:
+            return rows, np.zeros(len(rows)), 0.0
+        return rows, self.sampler.log_densities[rows], self.config.alpha
+
+    def skewed_log_probabilities(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state rows of ``buffer.stored_images`` and their log p_skewed (uniform before the skew)."""
+        rows, log_densities, alpha = self._skew_inputs()
+        return rows, skew_log_probabilities(log_densities, alpha)
+
+    def sample_skewed_rows(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """SIR: ``n`` rows of ``buffer.stored_images`` from p_skewed (uniform over states before the skew)."""
+        rows, log_densities, alpha = self._skew_inputs()
+        return rows[sample_skewed(log_densities, alpha, n, rng)]
+
+    def _skewed_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.buffer.latents_at(self.sample_skewed_rows(n, rng)).astype(np.float32)
+
+    # --- RIG's hooks ------------------------------------------------------------------------------------------
+
+    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """z_g = μ_φ(s_g), s_g ~ p_skewed ("skewed"), or RIG's z_g ~ p(z) ("prior", or while the buffer is empty)."""
+        if not len(self.buffer):
+            return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
+        return super().exploration_goal(observation)  # the relabelling task's goal source
+
+    def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
+        """SAC samples its stochastic policy with no added noise (App. C.2.3.3); TD3 explores as RIG's."""
+        if not isinstance(self.learner, SAC):
+            return super()._policy_action(latent, goal_latent)
+        action = self.learner.act(latent[None], goal_latent[None], deterministic=False, generator=self.generator)
+        return action[0].cpu().numpy().astype(np.float32)
+
+    def _vae_training_batches(self) -> int:
+        return self.config.vae_train_batches if self.skew_started else self.config.vae_initial_train_batches
+
+    def _vae_training_images(self, n: int) -> np.ndarray:
+        return self.buffer.stored_images()[self.sample_skewed_rows(n, self.rng)]
+
+    def _train_vae(self) -> None:
+        self._refresh_densities()  # the batches must see the episode just stored
+        super()._train_vae()
+        self.sampler.model_updated()
+
+    def _run_episode(self) -> float:
+        total = super()._run_episode()
+        self._refresh_densities()  # Alg. 9: p_skewed is rebuilt after each episode
+        return total
+
+    def train(self, units: int) -> dict[str, float]:
+        started, self.density_seconds = time.perf_counter(), 0.0
+        result = super().train(units)
+        return {**result, "skew_time_share": self.density_seconds / (time.perf_counter() - started)}
+
+    # --- evaluation and checkpoints ---------------------------------------------------------------------------
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """RIG's recording plus stored images resampled from p_skewed (what the VAE is trained on and, with the
+        "skewed" source, the goals)."""
+        arrays = super().recording()
+        if len(self.buffer):
+            rows = self.sample_skewed_rows(8, np.random.default_rng(0))  # a fixed draw, as RIG's recording
+            arrays["skewed_images"] = self.buffer.stored_images()[rows]
+        return arrays
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "sampler": self.sampler.state_dict(), "densities_seen": self.densities_seen,
+                "skew_started": self.skew_started}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.sampler.load_state_dict(state["sampler"])
+        self.densities_seen = int(state["densities_seen"])
+        self.skew_started = bool(state["skew_started"])
