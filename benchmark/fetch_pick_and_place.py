@@ -14,12 +14,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
 from goalbench.envs.fetch_pick_and_place import (
     AIR_HEIGHT,
     AIR_PROBABILITY,
@@ -52,12 +51,5 @@ class FetchPickAndPlaceProtocol(EvaluationProtocol):
                 "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        env = gym.make(self.task_id)
-        try:
-            goals = env.unwrapped.goals_from_offsets(cases["goal_offsets"])
-            return rollout_goal_reaching(env, method.agent(), goals=goals, start_states=None,
-                                         episode_seeds=cases["episode_seeds"], horizon=self.horizon,
-                                         success_threshold=SUCCESS_DISTANCE, normalise=False)
-        finally:
-            env.close()
+        return evaluate_goal_offset_cases(self.task_id, method, self.cases(), horizon=self.horizon,
+                                          success_threshold=SUCCESS_DISTANCE)

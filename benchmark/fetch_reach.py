@@ -12,12 +12,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
 from goalbench.envs.fetch_reach import INNER_ENV_ID, SUCCESS_DISTANCE, TARGET_RANGE, sample_goal_offsets
 
 # task id -> test episodes ([NS]; 100, as Fetch Push's and the HER code's averaging window).
@@ -42,11 +41,5 @@ class FetchReachProtocol(EvaluationProtocol):
                 "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        env = gym.make(self.task_id)
-        try:
-            return rollout_goal_reaching(env, method.agent(), goals=env.unwrapped.goals_from_offsets(cases["goal_offsets"]),
-                                         start_states=None, episode_seeds=cases["episode_seeds"], horizon=self.horizon,
-                                         success_threshold=SUCCESS_DISTANCE, normalise=False)
-        finally:
-            env.close()
+        return evaluate_goal_offset_cases(self.task_id, method, self.cases(), horizon=self.horizon,
+                                          success_threshold=SUCCESS_DISTANCE)

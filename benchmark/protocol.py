@@ -224,3 +224,18 @@ def evaluate_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *
                                      reset_options={key: cases[key] for key in reset_options})
     finally:
         env.close()
+
+
+def evaluate_goal_offset_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int,
+                               success_threshold: float) -> EvaluationResult:
+    """:func:`rollout_goal_reaching` over ``goal_offsets``/``episode_seeds`` cases, the goals placed by the env's
+    own ``goals_from_offsets`` (the Fetch tasks: their goal region's centre comes from the inner env's setup) and
+    each episode starting from the env's own start."""
+    env = gym.make(task_id)
+    try:
+        goals = env.unwrapped.goals_from_offsets(cases["goal_offsets"])
+        return rollout_goal_reaching(env, method.agent(), goals=goals, start_states=None,
+                                     episode_seeds=cases["episode_seeds"], horizon=horizon,
+                                     success_threshold=success_threshold, normalise=False)
+    finally:
+        env.close()

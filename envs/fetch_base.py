@@ -107,6 +107,19 @@ class FetchGoalTask(WrappedGoalTask):
         self._last_observation, _, _, _, _ = self._inner.step(action)
         return self._step_result()
 
+    @property
+    def region_centre(self) -> np.ndarray:
+        """The point the task's goal offsets are measured from (its evaluator stores goals as offsets from it, so
+        the cases do not depend on MuJoCo's setup)."""
+        raise NotImplementedError(f"{type(self).__name__} measures no goal offsets")
+
+    def goals_from_offsets(self, offsets: np.ndarray) -> np.ndarray:
+        """3-D offsets from ``region_centre``, shape (..., 3) -> goals, shape (..., 3)."""
+        offsets = np.asarray(offsets, dtype=np.float64)
+        if offsets.shape[-1:] != (3,):
+            raise ValueError(f"goal offsets must have a last axis of size 3 (XYZ), got shape {offsets.shape}")
+        return self.region_centre + offsets
+
     def _checked_goal(self, value: Any) -> np.ndarray:
         """The ``goal`` reset option as a finite 3-D point; subclasses add their region check."""
         goal = np.asarray(value, dtype=np.float64)

@@ -76,13 +76,6 @@ class FetchPickAndPlaceTask(FetchGoalTask):
         """(c_x, c_y, h): the gripper's initial XY and the object's resting height, the base of the goal region."""
         return np.r_[self._inner.initial_gripper_xpos[:2], self._inner.height_offset]
 
-    def goals_from_offsets(self, offsets: np.ndarray) -> np.ndarray:
-        """Offsets from ``region_centre``, shape (..., 3) -> goals, shape (..., 3)."""
-        offsets = np.asarray(offsets, dtype=np.float64)
-        if offsets.shape[-1:] != (3,):
-            raise ValueError(f"goal offsets must have a last axis of size 3 (XYZ), got shape {offsets.shape}")
-        return self.region_centre + offsets
-
     # --- GoalTask contract ----------------------------------------------------------------------------
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -51,12 +51,6 @@ class FetchReachTask(FetchGoalTask):
         """The gripper's initial position, the centre of the goal cube."""
         return self._inner.initial_gripper_xpos[:3].copy()
 
-    def goals_from_offsets(self, offsets: np.ndarray) -> np.ndarray:
-        offsets = np.asarray(offsets, dtype=np.float64)
-        if offsets.shape[-1:] != (3,):
-            raise ValueError(f"goal offsets must have a last axis of size 3 (XYZ), got shape {offsets.shape}")
-        return self.region_centre + offsets
-
     # --- GoalTask contract ----------------------------------------------------------------------------
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
