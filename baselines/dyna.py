@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import torch
 from goalbench.baselines.core.networks import materialise, mlp
 from goalbench.baselines.core.replay import TensorBatch
-from goalbench.baselines.odac import ODAC, ODACConfig, ODACLearner, laplace_log_prob
+from goalbench.baselines.odac import ODAC, ODACConfig, ODACLearner, factorised_log_prob
 
 
 @dataclass
@@ -49,16 +49,17 @@ class DynaConfig(ODACConfig):
 
 
 class TransitionModel(torch.nn.Module):
-    """p_ψ(s′, g′ | s, a): a factorised Laplace over the next observation and the next achieved goal, each
-    centred at the current one plus a learned offset."""
+    """p_ψ(s′, g′ | s, a): a factorised Laplace (or Gaussian, as ODAC's model on the task) over the next observation
+    and the next achieved goal, each centred at the current one plus a learned offset."""
 
     def __init__(self, observation_dim: int, action_dim: int, goal_dim: int, hidden_sizes: tuple[int, ...],
-                 log_scale_bound: float, *, generator: torch.Generator, device: torch.device | str) -> None:
+                 log_scale_bound: float, distribution: str, *, generator: torch.Generator,
+                 device: torch.device | str) -> None:
         super().__init__()
         self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * (observation_dim + goal_dim)])
         materialise(self.net, generator, torch.device(device))
         self.observation_dim, self.goal_dim = observation_dim, goal_dim
-        self.log_scale_bound = log_scale_bound
+        self.log_scale_bound, self.distribution = log_scale_bound, distribution
 
     def _location_and_log_scale(self, observation: torch.Tensor, action: torch.Tensor,
                                 achieved_goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -69,25 +70,30 @@ class TransitionModel(torch.nn.Module):
 
     def log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
                  goal: torch.Tensor) -> torch.Tensor:
-        """log p_ψ(g | s, a): the goal marginal (the factorised Laplace's goal dimensions), ODAC's reward term."""
+        """log p_ψ(g | s, a): the goal marginal (the factorised model's goal dimensions), ODAC's reward term."""
         location, log_scale = self._location_and_log_scale(observation, action, achieved_goal)
         goal_part = slice(self.observation_dim, None)
-        return laplace_log_prob(goal, location[:, goal_part], log_scale[:, goal_part])
+        return factorised_log_prob(self.distribution, goal, location[:, goal_part], log_scale[:, goal_part])
 
     def mean_next(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor) -> torch.Tensor:
-        """The predicted next achieved goal (the Laplace's location), as ODAC's reward probe needs."""
+        """The predicted next achieved goal (the model's location), as ODAC's reward probe needs."""
         return self._location_and_log_scale(observation, action, achieved_goal)[0][:, self.observation_dim:]
 
     def transition_log_prob(self, batch: TensorBatch) -> torch.Tensor:
         """log p_ψ(s′, g′ | s, a) of the batch's real next observation and achieved goal, shape (B,)."""
         location, log_scale = self._location_and_log_scale(batch.observation, batch.action, batch.achieved_goal)
-        return laplace_log_prob(torch.cat([batch.next_observation, batch.next_achieved_goal], dim=-1), location,
-                                log_scale)
+        return factorised_log_prob(self.distribution, torch.cat([batch.next_observation, batch.next_achieved_goal],
+                                                                dim=-1), location, log_scale)
 
     def sample(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
                generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-        """(s̃′, g̃′) ~ p_ψ(· | s, a) by inverse CDF: location − b·sign(u)·log(1 − 2|u|), u ~ U(−½, ½)."""
+        """(s̃′, g̃′) ~ p_ψ(· | s, a): a Laplace by inverse CDF, location − b·sign(u)·log(1 − 2|u|), u ~ U(−½, ½);
+        a Gaussian as location + σ·ε, ε ~ N(0, I)."""
         location, log_scale = self._location_and_log_scale(observation, action, achieved_goal)
+        if self.distribution == "gaussian":
+            noise = torch.randn(location.shape, generator=generator, device=location.device)
+            next_state = location + log_scale.exp() * noise
+            return next_state[:, :self.observation_dim], next_state[:, self.observation_dim:]
         uniform = torch.rand(location.shape, generator=generator, device=location.device) - 0.5
         # 1 − 2|u| > 0 except at u = −½ exactly, which rand's [0, 1) can produce: keep it off log(0).
         magnitude = torch.log1p(-2.0 * uniform.abs()).clamp(min=-50.0)
@@ -100,7 +106,8 @@ class DynaLearner(ODACLearner):
 
     def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> TransitionModel:
         return TransitionModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
-                               self.odac.log_scale_bound, generator=generator, device=self.device)
+                               self.odac.log_scale_bound, self.odac.model_distribution, generator=generator,
+                               device=self.device)
 
     def model_loss(self, batch: TensorBatch) -> torch.Tensor:
         return -self.model.transition_log_prob(batch).mean()

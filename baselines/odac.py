@@ -14,7 +14,9 @@ step of the model on the real transition (s, a) → f(s′) (Eq. 2.21). The acti
 it is SAC's entropy term; q̂0 is a constant in the losses (stop-gradient, the natural reading of [NS]).
 
 Dynamics model p_ψ (Eq. 2.21): a factorised Laplace over the achieved goal of the next state,
-Laplace(f(s) + g_ψ(s, a), b_ψ(s, a)), with g_ψ and log b_ψ from one MLP on (s, a) ([64, 64], ReLU, App. B.4.3).
+Laplace(f(s) + g_ψ(s, a), b_ψ(s, a)), with g_ψ and log b_ψ from one MLP on (s, a) ([64, 64], ReLU, App. B.4.3);
+``model_distribution = "gaussian"`` makes it N(f(s) + g_ψ, b_ψ²), the thesis's model for the 2-D navigation task
+(App. B.4.3: "Gaussian model, tanh output"; the Box 2D specs set it).
 The thesis's σ is inconsistent ("learned mean and fixed σ = 0.00001"); here log b is learned and bounded to
 [−2, 2] by a tanh, as the authors' learned delta model, trained with Adam at their learning rate 1e-2.
 
@@ -48,6 +50,7 @@ from goalbench.benchmark.interfaces import CapabilityMissing, DiscountFunction, 
 from goalbench.envs.core import PointGoalTask
 
 _LOG_2 = math.log(2.0)
+_LOG_2PI = math.log(2.0 * math.pi)
 
 
 @dataclass
@@ -72,6 +75,8 @@ class ODACConfig(OffPolicyConfig):
     posterior: Literal["inferred", "prior"] = "inferred"
     # [NS] the fixed model's Laplace scale b (fix p̂d).
     fixed_scale: float = 1.0
+    # App. B.4.3: the learned model is a factorised Laplace, Gaussian on the 2-D navigation task.
+    model_distribution: Literal["laplace", "gaussian"] = "laplace"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -83,6 +88,9 @@ class ODACConfig(OffPolicyConfig):
             raise ValueError(f"dynamics must be 'learned' or 'fixed', got {self.dynamics!r}")
         if self.posterior not in ("inferred", "prior"):
             raise ValueError(f"posterior must be 'inferred' or 'prior', got {self.posterior!r}")
+        if self.model_distribution not in MODEL_DISTRIBUTIONS:
+            raise ValueError(f"model_distribution must be one of {list(MODEL_DISTRIBUTIONS)}, got "
+                             f"{self.model_distribution!r}")
         if self.reward_normalisation not in ("log_likelihood", "derived_reward"):
             raise ValueError("reward_normalisation must be 'log_likelihood' or 'derived_reward', "
                              f"got {self.reward_normalisation!r}")
@@ -94,26 +102,28 @@ class ODACConfig(OffPolicyConfig):
         self.model_hidden_sizes = tuple(int(size) for size in self.model_hidden_sizes)
 
 
-class LaplaceGoalModel(torch.nn.Module):
-    """p_ψ(g′ | s, a) = Π_d Laplace(g′_d; f(s)_d + μ_d(s, a), b_d(s, a)): the next achieved goal."""
+class GoalModel(torch.nn.Module):
+    """p_ψ(g′ | s, a) = Π_d D(g′_d; f(s)_d + μ_d(s, a), b_d(s, a)), D a Laplace or a Gaussian of std b: the next
+    achieved goal."""
 
     def __init__(self, observation_dim: int, action_dim: int, goal_dim: int, hidden_sizes: tuple[int, ...],
-                 log_scale_bound: float, *, generator: torch.Generator, device: torch.device | str) -> None:
+                 log_scale_bound: float, distribution: str, *, generator: torch.Generator,
+                 device: torch.device | str) -> None:
         super().__init__()
         self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * goal_dim])
         materialise(self.net, generator, torch.device(device))
         self.goal_dim = goal_dim
-        self.log_scale_bound = log_scale_bound
+        self.log_scale_bound, self.distribution = log_scale_bound, distribution
 
     def log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
                  goal: torch.Tensor) -> torch.Tensor:
         """log p_ψ(goal | s, a) summed over goal dimensions, shape (B,); ``achieved_goal`` is f(s)."""
         mean_delta, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).split(self.goal_dim, dim=-1)
         log_scale = self.log_scale_bound * torch.tanh(raw_log_scale)
-        return laplace_log_prob(goal, achieved_goal + mean_delta, log_scale)
+        return factorised_log_prob(self.distribution, goal, achieved_goal + mean_delta, log_scale)
 
     def mean_next(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor) -> torch.Tensor:
-        """The predicted next achieved goal f(s) + μ(s, a) (the Laplace's location)."""
+        """The predicted next achieved goal f(s) + μ(s, a) (the model's location)."""
         mean_delta = self.net(torch.cat([observation, action], dim=-1))[..., :self.goal_dim]
         return achieved_goal + mean_delta
 
@@ -122,6 +132,21 @@ def laplace_log_prob(value: torch.Tensor, location: torch.Tensor, log_scale: tor
     """Σ_d log Laplace(value_d; location_d, b_d) with log b given, shape (B,)."""
     log_scale = torch.as_tensor(log_scale, dtype=value.dtype, device=value.device)
     return (-(value - location).abs() * torch.exp(-log_scale) - log_scale - _LOG_2).sum(dim=-1)
+
+
+def gaussian_log_prob(value: torch.Tensor, location: torch.Tensor, log_scale: torch.Tensor | float) -> torch.Tensor:
+    """Σ_d log N(value_d; location_d, σ_d²) with log σ given, shape (B,)."""
+    log_scale = torch.as_tensor(log_scale, dtype=value.dtype, device=value.device)
+    return (-0.5 * ((value - location) * torch.exp(-log_scale)) ** 2 - log_scale - 0.5 * _LOG_2PI).sum(dim=-1)
+
+
+MODEL_DISTRIBUTIONS = {"laplace": laplace_log_prob, "gaussian": gaussian_log_prob}
+
+
+def factorised_log_prob(distribution: str, value: torch.Tensor, location: torch.Tensor,
+                        log_scale: torch.Tensor | float) -> torch.Tensor:
+    """Σ_d log D(value_d; location_d, scale_d) for D the named distribution (``MODEL_DISTRIBUTIONS``)."""
+    return MODEL_DISTRIBUTIONS[distribution](value, location, log_scale)
 
 
 def bernoulli_kl(q: torch.Tensor, p: float) -> torch.Tensor:
@@ -139,15 +164,16 @@ class ODACLearner(SAC):
         self.odac = odac
         self.logit_prior = math.log(odac.prior_continue / (1.0 - odac.prior_continue))
         if odac.dynamics == "learned":
-            self.model: LaplaceGoalModel | None = self.build_model(observation_dim, goal_dim, generator)
+            self.model: GoalModel | None = self.build_model(observation_dim, goal_dim, generator)
             self.model_optimizer: torch.optim.Adam | None = adam(self.model.parameters(), odac.model_lr)
         else:
             self.model, self.model_optimizer = None, None
         self.reward_normaliser = torch.ones((), device=self.device)  # C_i of App. B.4.3
 
-    def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> LaplaceGoalModel:
-        return LaplaceGoalModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
-                                self.odac.log_scale_bound, generator=generator, device=self.device)
+    def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> GoalModel:
+        return GoalModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
+                         self.odac.log_scale_bound, self.odac.model_distribution, generator=generator,
+                         device=self.device)
 
     def goal_log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
                       goal: torch.Tensor) -> torch.Tensor:

@@ -19,13 +19,15 @@ RIG (``baselines/rig.py``) with Alg. 9's Skew-Fit steps:
   (Table C.4's Pusher and Pickup) adds ``vae_late_train_every`` = 1,000 from ``vae_late_start_steps`` = 50k on.
 
 Density refresh policy: Alg. 9 rebuilds p_skewed after every episode, and the authors recompute every stored
-image's q̂ after each VAE update. Here, after each episode (and before each VAE round, so that its batches see the
-episode just stored) the sampler estimates every new or overwritten state, plus ``density_refresh_fraction`` of
-the cache estimated under an older VAE, oldest first; after each VAE round ``model_updated`` marks the whole
-cache old. 1.0 is the authors' full recomputation; it costs 3-4 ms per image on one CPU thread (5-7 min for a
-full 1e5 buffer every 500 steps), so the default re-estimates a tenth per episode and the cache is current within
-ten episodes of a VAE update. ``train/skew_time_share`` logs the share of each ``train`` call's wall time spent
-estimating densities.
+image's q̂ after each VAE update. Here, after each episode, before each VAE round (so that its batches see the
+episode just stored) and right after it, the sampler estimates every new or overwritten state, plus
+``density_refresh_fraction`` of the rows estimated under an older VAE, drawn at random; after each VAE round
+``model_updated`` marks the whole cache old. p_skewed uses only the rows estimated under the current VAE, each old
+row weighted by the inverse of the fraction re-estimated (``core/skew.py``'s ``SkewedSampler.log_weights``): a
+consistent estimate of the authors' p_skewed from one VAE, never a mix of versions. 1.0 is the authors' full
+recomputation; it costs 3-4 ms per image on one CPU thread (5-7 min for a full 1e5 buffer every 500 steps), so the
+default re-estimates a tenth per refresh and the whole cache is current within ten refreshes of a VAE update.
+``train/skew_time_share`` logs the share of each ``train`` call's wall time spent estimating densities.
 
 Learner (``learner``): SAC by default, as the thesis's Skew-Fit (App. C.2.3.3: the stochastic policy explores with
 no added noise; the authors' SAC settings), or ``"td3"``, RIG's TD3 with OU noise, for Fig C.5 (Skew-Fit "performs
@@ -48,8 +50,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.baselines.core.skew import SkewedSampler, sample_skewed, skew_log_probabilities
+from goalbench.baselines.core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
 from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
 
 GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
@@ -79,6 +82,9 @@ class SkewFitConfig(RIGConfig):
     posterior_std: float | None = None  # core/skew.py's [AMBIG] option; None: the encoder's own variance
     density_refresh_fraction: float = 0.1  # [NS] see the module docstring's refresh policy; 1.0: the authors'
     density_batch_size: int = 256  # images per density batch (memory only; the estimates do not depend on it)
+    # App. C.2.3.3: 50% of the relabelled goals from the goal distribution ("env": the relabelling task's source,
+    # p_skewed or the prior), 30% future, the rest the rollout's own goal (RIG's 0.5 / 0.5 is not Skew-Fit's).
+    relabel: RelabelConfig = field(default_factory=lambda: RelabelConfig(future=0.3, env=0.5))
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -156,22 +162,23 @@ class SkewFit(RIG):
         self.sampler.refresh(self.buffer.stored_images(), self.generator)
         self.density_seconds += time.perf_counter() - started
 
-    def _skew_inputs(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """The state rows of ``buffer.stored_images``, their cached log q̂ and α; before the skew, α = 0."""
+    def _skew_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state rows of ``buffer.stored_images`` and their SIR log weights under the current VAE (uniform
+        before the skew)."""
         rows = self.buffer.state_rows()
         if not (self.skew_started and self.estimates_densities):
-            return rows, np.zeros(len(rows)), 0.0
-        return rows, self.sampler.log_densities[rows], self.config.alpha
+            return rows, np.zeros(len(rows))
+        return rows, self.sampler.log_weights(rows)
 
     def skewed_log_probabilities(self) -> tuple[np.ndarray, np.ndarray]:
         """The state rows of ``buffer.stored_images`` and their log p_skewed (uniform before the skew)."""
-        rows, log_densities, alpha = self._skew_inputs()
-        return rows, skew_log_probabilities(log_densities, alpha)
+        rows, log_weights = self._skew_inputs()
+        return rows, normalised_log_weights(log_weights)
 
     def sample_skewed_rows(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """SIR: ``n`` rows of ``buffer.stored_images`` from p_skewed (uniform over states before the skew)."""
-        rows, log_densities, alpha = self._skew_inputs()
-        return rows[sample_skewed(log_densities, alpha, n, rng)]
+        rows, log_weights = self._skew_inputs()
+        return rows[sample_log_weights(log_weights, n, rng)]
 
     def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` goal latents (n, latent_dim) float32 for exploration and for the relabelling's "env" goals when
@@ -212,6 +219,7 @@ class SkewFit(RIG):
         self._refresh_densities()  # the batches must see the episode just stored
         super()._train_vae()
         self.sampler.model_updated()
+        self._refresh_densities()  # p_skewed from the new VAE alone needs rows estimated under it
 
     def _run_episode(self) -> float:
         total = super()._run_episode()

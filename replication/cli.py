@@ -202,9 +202,16 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
 def _print_verdicts(folder: os.PathLike[str]) -> None:
     print(f"report: {os.path.join(folder, 'index.html')} (and index.md)")
     with open(os.path.join(folder, "index.md")) as handle:
-        for line in handle:
-            if any(mark in line for mark in VERDICT_MARK.values()):
-                print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
+        lines = handle.read().splitlines()
+    for line in lines:
+        if any(mark in line for mark in VERDICT_MARK.values()):
+            print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
+    if "## Lost and pending seeds" in lines:
+        print("lost and pending seeds (counted in every verdict above):")
+        for line in lines[lines.index("## Lost and pending seeds") + 4:]:
+            if not line.startswith("|"):
+                break
+            print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
 
 
 def main(argv: list[str] | None = None) -> int:

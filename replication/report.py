@@ -8,10 +8,13 @@ choices made where it is silent, and a provenance table tracing every number to 
 
 from __future__ import annotations
 
+import ast
 import base64
 import html
+import inspect
 import io
 import json
+import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -22,13 +25,31 @@ import numpy as np
 import vl_convert
 from PIL import Image
 
+from goalbench.benchmark.registry import MethodNotFound, load_method
 from goalbench.replication import stats
-from goalbench.replication.claims import BOOTSTRAP_SEED, ClaimResult, ResultTable, evaluate_claims
+from goalbench.replication.claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
 from goalbench.replication.spec import Spec, load_planned, load_specs
 from goalbench.replication.store import Store
 
 STRIP_SCALE = 2  # strips' cells are drawn at twice the images' size
-VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive"}
+VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive",
+                "too few seeds": "❔ inconclusive (too few seeds)", "not evaluated": "⏸ not evaluated (smoke scale)"}
+
+METHODS_NOTE = (
+    f"How verdicts are decided. Each check is a one-sided t-test at level {stats.ALPHA} (the side of a 95% "
+    "two-sided t-interval): Welch's test between independent variants, the one-sample test on per-seed differences "
+    "when both operands are the same runs, the one-sample test against the bound for thresholds; a seed's values "
+    "over several tasks are averaged first. Below "
+    f"{stats.MIN_SEEDS} observed seeds in an arm a check is inconclusive (too few seeds). A claim whose checks must "
+    "all hold is reproduced when each holds at that level (an intersection-union test) and not reproduced when "
+    "Holm's procedure over the checks' opposite tests rejects one; a claim that one check settles (combine = any) "
+    "is reproduced when Holm's procedure over its checks rejects one. Simulated with no true effect, this rule "
+    "said reproduced at most at its nominal rate at 2 to 9 seeds per arm (tests/test_decision_rule.py); the "
+    "percentile bootstrap it replaces said so up to 18% of the time at 2 seeds. With 3 seeds an exact permutation "
+    "test has only 20 distinct splits (smallest one-sided p-value 0.05), so it could never decide at this level. "
+    "Every tolerance (a tie within a margin) also needs its method to have learned, so a tie at failure passes "
+    "nothing. Lost seeds (failed, diverged, or no finite value) are counted, and the test that a claim holds "
+    "imputes them at the least favourable observed value. Smoke-scale runs are never judged.")
 
 
 @dataclass
@@ -64,20 +85,68 @@ def _format_interval(interval: stats.Interval | None) -> str:
     return f"{interval.point:+.3g} [{interval.low:+.3g}, {interval.high:+.3g}]"
 
 
+def _check_detail(check: CheckResult) -> str:
+    arms = " / ".join(str(n) for n in check.n)
+    detail = f"{check.description}: effect {_format_interval(check.effect)} (95% t-interval)"
+    if check.n:
+        detail += f", n {arms}"
+    if any(check.lost):
+        detail += f", lost {' / '.join(str(n) for n in check.lost)}"
+    if check.effect is not None:
+        detail += f", p(holds) {check.p_holds:.3g}, p(fails) {check.p_fails:.3g}"
+    detail += f" → {VERDICT_MARK[check.verdict]}"
+    return detail + (f"; {check.note}" if check.note else "")
+
+
 def claims_section(results: list[ClaimResult]) -> Section:
     lines_md, lines_html = [], []
     for claim in results:
-        lines_md.append(f"- **{claim.id}** {VERDICT_MARK[claim.verdict]}: {claim.text}")
+        mode = " (any one check settles it)" if claim.combine == "any" else ""
+        lines_md.append(f"- **{claim.id}** {VERDICT_MARK[claim.verdict]}{mode}: {claim.text}")
         items = []
         for check in claim.checks:
-            detail = f"{check.description}: effect {_format_interval(check.effect)} (95% CI) → {check.verdict}"
-            if check.note:
-                detail += f"; {check.note}"
-            lines_md.append(f"  - {detail}")
-            items.append(f"<li>{html.escape(detail)}</li>")
-        lines_html.append(f"<li><b>{html.escape(claim.id)}</b> {VERDICT_MARK[claim.verdict]}: "
+            details = [_check_detail(check)]
+            if check.learned is not None:
+                details.append("it learned: " + _check_detail(check.learned))
+            lines_md.append(f"  - {details[0]}")
+            lines_md += [f"    - {detail}" for detail in details[1:]]
+            items.append(f"<li>{html.escape(details[0])}" + "".join(
+                f"<ul><li>{html.escape(detail)}</li></ul>" for detail in details[1:]) + "</li>")
+        lines_html.append(f"<li><b>{html.escape(claim.id)}</b> {VERDICT_MARK[claim.verdict]}{html.escape(mode)}: "
                           f"{html.escape(claim.text)}<ul>{''.join(items)}</ul></li>")
     return Section("\n".join(lines_md) + "\n", f"<ul>{''.join(lines_html)}</ul>")
+
+
+def seeds_table(table: ResultTable) -> Section:
+    """Per variant and task: the runs planned, finished, failed, diverged and not finished yet."""
+    header = ["variant", "task", "planned", "finished", "failed", "diverged", "pending"]
+    rows = []
+    for variant in table.spec.variants:
+        by_task: dict[str, list[Any]] = {}
+        for run in table.all_runs.get(variant.key, []):
+            by_task.setdefault(run.task, []).append(run)
+        for task, runs in sorted(by_task.items()):
+            failed = [run for run in runs if run.status == "failed"]
+            diverged = sum(1 for run in failed if (run.error or "").startswith("FloatingPointError"))
+            finished = sum(1 for run in runs if run.status == "finished")
+            rows.append([variant.label, task.removeprefix("goalbench/"), str(len(runs)), str(finished),
+                         str(len(failed) - diverged), str(diverged), str(len(runs) - finished - len(failed))])
+    return _table(header, rows)
+
+
+def lost_rows(table: ResultTable) -> list[list[str]]:
+    """One row per variant and task that lost or is still waiting for seeds: which seeds, and why."""
+    rows = []
+    for variant in table.spec.variants:
+        by_task: dict[str, list[Any]] = {}
+        for run in table.all_runs.get(variant.key, []):
+            if run.status != "finished":
+                by_task.setdefault(run.task, []).append(run)
+        for task, runs in sorted(by_task.items()):
+            what = ", ".join(f"seed {run.seed} " + ("diverged" if (run.error or "").startswith("FloatingPointError")
+                                                     else run.status) for run in sorted(runs, key=lambda r: r.seed))
+            rows.append([table.spec.id, table.scale, variant.key, task.removeprefix("goalbench/"), what])
+    return rows
 
 
 def _runs_of(table: ResultTable, variant: str, task: str | None) -> list[Any]:
@@ -89,7 +158,22 @@ def _runs_of(table: ResultTable, variant: str, task: str | None) -> list[Any]:
     return [run for run in runs if run.task == wanted]
 
 
-def _curve_rows(table: ResultTable, metric: str, task: str | None = None) -> list[dict[str, Any]]:
+def _band(values: np.ndarray, band: str) -> tuple[float, float]:
+    """The curve's band at one step: mean ± one std (ddof 1) or the 95% t-interval of the mean."""
+    if values.size < 2:
+        return float(values.mean()), float(values.mean())
+    if band == "ci95":
+        interval = stats.mean_interval(values)
+        return interval.low, interval.high
+    spread = float(values.std(ddof=1))
+    return float(values.mean()) - spread, float(values.mean()) + spread
+
+
+BAND_TEXT = {"std": "mean ± one standard deviation (ddof 1) over seeds",
+             "ci95": "mean and its 95% t-interval over seeds"}
+
+
+def _curve_rows(table: ResultTable, metric: str, task: str | None = None, band: str = "std") -> list[dict[str, Any]]:
     rows = []
     for variant in table.spec.variants:
         runs = _runs_of(table, variant.key, task)
@@ -100,13 +184,13 @@ def _curve_rows(table: ResultTable, metric: str, task: str | None = None) -> lis
         steps = sorted(set.intersection(*(set(c[0].tolist()) for c in curves)))
         for step in steps:
             values = np.array([c[1][np.flatnonzero(c[0] == step)[0]] for c in curves])
-            rows.append({"variant": variant.label, "step": step, "mean": float(values.mean()),
-                         "low": float(values.mean() - values.std()), "high": float(values.mean() + values.std())})
+            low, high = _band(values, band)
+            rows.append({"variant": variant.label, "step": step, "mean": float(values.mean()), "low": low, "high": high})
     return rows
 
 
 def curve_figure(table: ResultTable, figure: dict[str, Any]) -> str | None:
-    rows = _curve_rows(table, figure["metric"], figure.get("task"))
+    rows = _curve_rows(table, figure["metric"], figure.get("task"), figure.get("band", "std"))
     if not rows:
         return None
     data = alt.Data(values=rows)
@@ -248,6 +332,57 @@ def goal_grid_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[t
 IMAGE_FIGURES = {"strips": strips_figure, "goal_grid": goal_grid_figure}
 
 
+def _ns_blocks(docstring: str) -> list[str]:
+    """The paragraphs and bullets of a docstring that mark a choice where the thesis is silent ([NS])."""
+    blocks, current = [], []
+    for line in docstring.splitlines() + [""]:
+        if not line.strip() or line.lstrip().startswith("* "):
+            if current:
+                blocks.append(" ".join(current))
+            current = [line.strip().removeprefix("* ")] if line.strip() else []
+        else:
+            current.append(line.strip())
+    return [block for block in blocks if "[NS]" in block]
+
+
+def _ns_comments(source: str) -> list[str]:
+    """Comments that mark a [NS] choice, each with the code line it annotates (its own line or the next)."""
+    lines = source.splitlines()
+    found = []
+    for index, line in enumerate(lines):
+        code, hash_, comment = line.partition("#")
+        if not hash_ or "[NS]" not in comment:
+            continue
+        target = code.strip() or next((l.strip() for l in lines[index + 1:] if l.strip() and not
+                                       l.strip().startswith("#")), "")
+        found.append(f"{comment.strip()} (`{target}`)" if target else comment.strip())
+    return found
+
+
+def method_choices(spec: Spec) -> list[list[str]]:
+    """Rows (methods, module, choice) of every [NS] choice the spec's methods make in their code: their modules'
+    docstrings and config comments, along each method's and config's class hierarchy (a module shared by several
+    methods is listed once, with all of them), so the report shows every choice where the thesis is silent even
+    where the spec's own table does not repeat it."""
+    users: dict[Any, list[str]] = {}
+    for method in sorted({variant.method for variant in spec.variants}):
+        try:
+            cls = load_method(method)
+        except MethodNotFound:
+            continue  # an outside method: its choices are its author's to state
+        for klass in (*cls.__mro__, *cls.config_class.__mro__):
+            module = inspect.getmodule(klass)
+            if module and module.__name__.startswith("goalbench.baselines") and method not in users.get(module, []):
+                users.setdefault(module, []).append(method)
+    rows = []
+    for module in sorted(users, key=lambda m: m.__name__):
+        source = inspect.getsource(module)
+        for choice in _ns_blocks(ast.get_docstring(ast.parse(source)) or "") + _ns_comments(source):
+            rows.append([", ".join(users[module]), module.__name__.removeprefix("goalbench."),
+                         re.sub(r"\s+", " ", choice)])
+    return rows
+
+
 def _thesis_value(reference: dict[str, Any], task: str, variant: str, metric: str, multi_task: bool) -> str:
     """The thesis's number for the cell: ``values[task][variant][metric]`` in a multi-task reference file,
     ``values[variant][metric]`` in a single-task one."""
@@ -259,12 +394,12 @@ def _thesis_value(reference: dict[str, Any], task: str, variant: str, metric: st
 
 def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
     """Final values per task, variant and metric: mean (standard error) in the thesis's units (the spec's
-    ``table_scale``, e.g. Table 2.1's ×100) beside the thesis's verbatim number, then the spread and a 95% CI."""
+    ``table_scale``, e.g. Table 2.1's ×100) beside the thesis's verbatim number, then the spread and the 95%
+    t-interval of the mean (the interval the verdicts use). Standard deviations and errors use ddof 1."""
     spec, metrics = table.spec, table.spec.table_metrics
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
     multi_task = len(spec.tasks) > 1
     header = ["task"] * multi_task + ["variant", "metric", "seeds", "mean (s.e.)", "thesis", "mean ± std", "IQM",
-                                      "95% CI of mean"]
+                                      "95% t-interval of mean"]
     rows = []
     for task in spec.tasks if multi_task else [None]:
         for variant in spec.variants:
@@ -274,13 +409,14 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
                 if values.size == 0:
                     continue
                 seeds = values.shape[0]
-                ci = stats.stratified_bootstrap_ci(values, "mean", rng=rng, reps=10_000) if seeds >= 2 else None
+                ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
                 error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
                 rows.append(([task.removeprefix("goalbench/")] if multi_task else []) + [
                     variant.label, metric + (f" ×{scale:g}" if scale != 1 else ""), str(seeds),
                     f"{values.mean():.3g} ({error:.2g})",
                     _thesis_value(reference, task or "", variant.key, metric, multi_task),
-                    f"{values.mean():.4g} ± {values.std():.3g}", f"{stats.iqm(values):.4g}",
+                    f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
+                    f"{stats.iqm(values):.4g}",
                     "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]"])
     return _table(header, rows)
 
@@ -342,13 +478,16 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     body = [f"<h1>{html.escape(spec.id)}: {html.escape(spec.title)}</h1>",
             f"<p>Source: {html.escape(spec.source)}. Scale <b>{scale}</b> ({html.escape(budget_text)}; "
             f"{html.escape(settings.note)}). Seeds: {len(seeds)}.</p>"]
-    warning = stats.few_seeds_warning(len(seeds))
-    if warning:
+    if scale == "smoke":
+        warning = "Smoke scale checks the plumbing only: no claim is evaluated; the effects are shown for debugging."
         md += [f"> {warning}", ""]
         body.append(f"<p><i>{html.escape(warning)}</i></p>")
     section = claims_section(claims)
-    md += ["## Claims", "", section.markdown]
-    body += ["<h2>Claims</h2>", section.html]
+    md += ["## Claims", "", section.markdown, f"> {METHODS_NOTE}", ""]
+    body += ["<h2>Claims</h2>", section.html, f"<p><i>{html.escape(METHODS_NOTE)}</i></p>"]
+    section = seeds_table(table)
+    md += ["## Seeds: planned, finished, lost", "", section.markdown]
+    body += ["<h2>Seeds: planned, finished, lost</h2>", section.html]
     if reference.get("note"):
         md += [f"Thesis reference: {reference['note']}", ""]
         body.append(f"<p>Thesis reference: {html.escape(reference['note'])}</p>")
@@ -375,7 +514,8 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
             continue
         if figure["kind"] == "curve":
             svg = curve_figure(table, figure)
-            sources = [f"mean ± std over seeds of {figure['metric']} from the runs listed under Provenance"]
+            sources = [f"{BAND_TEXT[figure.get('band', 'std')]} of {figure['metric']} from the runs listed under "
+                       "Provenance"]
         elif figure["kind"] == "trace":
             svg, sources = trace_figure(table, figure)
         else:  # heatmaps (spec.FIGURE_KINDS)
@@ -393,6 +533,12 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         section = _table(["what", "thesis", "goalbench", "why"], rows) if rows else Section("None.\n", "<p>None.</p>")
         md += [f"## {title}", "", section.markdown]
         body += [f"<h2>{title}</h2>", section.html]
+    rows = method_choices(spec)
+    if rows:
+        title = "Choices in the methods' code where the thesis is silent ([NS] in their modules)"
+        section = _table(["method", "module", "choice"], rows)
+        md += [f"## {title}", "", section.markdown]
+        body += [f"<h2>{html.escape(title)}</h2>", section.html]
     if settings.note:
         md += [f"Scale note: {settings.note}", ""]
     section = provenance_table(table)
@@ -406,6 +552,16 @@ _STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:
           "figure{margin:1em 0}figcaption{font-size:0.8em;color:#555}")
 
 
+def _arms_text(claim: ClaimResult) -> str:
+    """The fewest and most observed seeds per arm over the claim's checks, and the seeds they lost."""
+    counts = [n for check in claim.checks for n in check.n]
+    lost = sum(n for check in claim.checks for n in check.lost)
+    if not counts:
+        return "none yet"
+    spread = str(min(counts)) if min(counts) == max(counts) else f"{min(counts)}-{max(counts)}"
+    return spread + (f" ({lost} lost over the checks)" if lost else "")
+
+
 def write_report(store_root: str | Path) -> Path:
     """Write ``report/index.md``, ``report/index.html`` and one pair per spec and scale; return the folder."""
     store = Store(store_root, create=False)
@@ -413,8 +569,10 @@ def write_report(store_root: str | Path) -> Path:
         specs = load_specs()
         folder = Path(store_root) / "report"
         folder.mkdir(exist_ok=True)
-        index_md = ["# goalbench replication report", "", "| result | scale | claim | verdict |", "|---|---|---|---|"]
+        index_md = ["# goalbench replication report", "", "| result | scale | claim | verdict | seeds per arm (lost) |",
+                    "|---|---|---|---|---|"]
         index_html = []
+        lost = []
         for spec_id in store.spec_ids():
             if spec_id not in specs:
                 index_md.append(f"| {spec_id} | | stored by another goalbench version; not reported | |")
@@ -422,15 +580,23 @@ def write_report(store_root: str | Path) -> Path:
             scales = sorted({run.scale for run in store.runs(spec_id)})
             for scale in scales:
                 markdown, body, claims = spec_report(store, specs[spec_id], scale, folder)
+                lost += lost_rows(ResultTable(store, specs[spec_id], scale))
                 stem = f"{spec_id}-{scale}"
                 (folder / f"{stem}.md").write_text(markdown)
                 (folder / f"{stem}.html").write_text(
                     f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(stem)}</title>"
                     f"<style>{_STYLE}</style></head><body>{body}</body></html>")
                 for claim in claims:
-                    index_md.append(f"| [{spec_id}]({stem}.md) | {scale} | {claim.id} | {VERDICT_MARK[claim.verdict]} |")
+                    index_md.append(f"| [{spec_id}]({stem}.md) | {scale} | {claim.id} | {VERDICT_MARK[claim.verdict]} | "
+                                    f"{_arms_text(claim)} |")
                 index_html.append(f"<li><a href='{stem}.html'>{html.escape(spec_id)} ({scale})</a>: "
                                   + ", ".join(f"{c.id} {VERDICT_MARK[c.verdict]}" for c in claims) + "</li>")
+        if lost:
+            index_md += ["", "## Lost and pending seeds", "", "| result | scale | variant | task | seeds |",
+                         "|---|---|---|---|---|"]
+            index_md += [f"| {' | '.join(row)} |" for row in lost]
+            index_html.append("<li>Lost and pending seeds: " + "; ".join(html.escape(" ".join(row)) for row in lost)
+                              + "</li>")
         robot = [result for result in load_planned().values() if result.not_reproducible]
         if robot:
             index_md += ["", "## Not reproducible in simulation", "", "| result | why | simulated counterpart |",

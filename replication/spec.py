@@ -204,6 +204,9 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
         if figure.get("kind") not in FIGURE_KINDS:
             raise SpecError(f"specs/{name}: figure {figure.get('title', '?')!r} has kind {figure.get('kind')!r}; "
                             f"kinds: {list(FIGURE_KINDS)}")
+        if figure.get("band", "std") not in CURVE_BANDS:
+            raise SpecError(f"specs/{name}: figure {figure.get('title', '?')!r} has band {figure.get('band')!r}; "
+                            f"bands: {list(CURVE_BANDS)}")
     for variant in spec.variants:
         stray = sorted(set(variant.runs_on) - set(spec.tasks))
         if stray:
@@ -231,23 +234,78 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
 # curve: a metric over training; trace: a stored per-step array; heatmaps: stored 2-D arrays; strips: stored
 # evaluation images (goal, reconstruction, rollout frames: Fig 3.2); goal_grid: stored proposed goals (Figs 3.9, C.8).
 FIGURE_KINDS = ("curve", "trace", "heatmaps", "strips", "goal_grid")
+# A curve's band over seeds, as the thesis draws it: one standard deviation (ddof 1; Chapters 2 and 3.2) or the
+# 95% t-interval of the mean (RIG's figures: "each plot shows a 95% confidence interval of the mean").
+CURVE_BANDS = ("std", "ci95")
+
+
+CHECK_KINDS = ("threshold", "comparison", "increase")
+COMBINE_MODES = ("all", "any")
+# The forms of a tolerance's ``learned`` condition; see claims.py.
+LEARNED_FORMS = ("below_start", "above_start", "threshold", "check")
+
+
+def expand_learned(check: dict[str, Any]) -> dict[str, Any]:
+    """The check behind a tolerance's ``learned`` condition. Its operand defaults to the tolerance's operand ``a``
+    (variant, metric, task, spec); ``variant``, ``metric`` and ``task`` may name another (an object's distance for
+    a manipulation claim, the contrasting method of a "prior methods fail" claim). Forms:
+    ``{ below_start = f }``: the final value below f times the run's own start value, per seed;
+    ``{ above_start = d }``: the final value above the start value by d, per seed;
+    ``{ op = ">=" | "<=", value = v }``: a threshold on the final value;
+    ``{ kind = "increase" | "threshold", ... }``: a whole check (the contrast a "prior methods fail" claim draws:
+    the same measure rising for the method the thesis says succeeds)."""
+    learned = check["learned"]
+    operand = {key: value for key, value in check["a"].items() if key in ("variant", "metric", "task", "spec")}
+    operand.update({key: learned[key] for key in ("variant", "metric", "task") if key in learned})
+    if "kind" in learned:
+        return {**operand, **learned}
+    if "below_start" in learned:
+        return {"kind": "comparison", "better": "lower", "a": {**operand, "at": "final"},
+                "b": {**operand, "at": "start", "times": float(learned["below_start"])}}
+    if "above_start" in learned:
+        return {"kind": "increase", **operand, "from": "start", "to": "final", "margin": float(learned["above_start"])}
+    return {"kind": "threshold", **operand, "at": "final", "op": learned["op"], "value": float(learned["value"])}
+
+
+def _learned_form(learned: Any) -> str | None:
+    if not isinstance(learned, dict):
+        return None
+    forms = [form for form in ("below_start", "above_start") if form in learned]
+    if "kind" in learned:
+        forms.append("check" if learned["kind"] in ("increase", "threshold") else "unknown")
+    elif {"op", "value"} <= set(learned) and learned["op"] in (">=", "<="):
+        forms.append("threshold")
+    return forms[0] if len(forms) == 1 else None
 
 
 def _check_claims(spec: Spec, name: str) -> None:
-    """Every claim operand names a variant and task of its spec (or of the other spec it names)."""
+    """Every claim operand names a variant and task of its spec (or of the other spec it names); every check has a
+    known kind; every tolerance says how it knows that its method learned (a tie at failure is no result)."""
     variants = {variant.key for variant in spec.variants}
     for claim in spec.claims:
+        where = f"specs/{name}: claim {claim['id']}"
+        if claim.get("combine", "all") not in COMBINE_MODES:
+            raise SpecError(f"{where} has combine = {claim['combine']!r}; valid: {list(COMBINE_MODES)}")
         for check in claim.get("checks", []):
-            operands = [check[key] for key in ("a", "b") if key in check] or [check]
-            for operand in operands:
+            if check.get("kind") not in CHECK_KINDS:
+                raise SpecError(f"{where} has a check of kind {check.get('kind')!r}; valid kinds: {list(CHECK_KINDS)}")
+            checks = [check]
+            if check["kind"] == "comparison" and float(check.get("margin", 0.0)) < 0:
+                if _learned_form(check.get("learned")) is None:
+                    raise SpecError(
+                        f"{where}: a tolerance (margin {check.get('margin')}) passes when every method fails alike, so "
+                        f"it needs learned = {{ below_start = f }}, {{ above_start = d }}, {{ op, value }} or a whole "
+                        f"increase or threshold check (forms {list(LEARNED_FORMS)}); got {check.get('learned')!r}")
+                checks.append(expand_learned(check))
+            elif "learned" in check:
+                raise SpecError(f"{where}: learned belongs to tolerances (comparisons with a negative margin)")
+            for operand in (o for c in checks for o in ([c[k] for k in ("a", "b") if k in c] or [c])):
                 if "spec" in operand:
                     continue  # checked when the claim is evaluated, once every spec is loaded
                 if operand.get("variant") not in variants:
-                    raise SpecError(f"specs/{name}: claim {claim['id']} names variant {operand.get('variant')!r}; "
-                                    f"variants: {sorted(variants)}")
+                    raise SpecError(f"{where} names variant {operand.get('variant')!r}; variants: {sorted(variants)}")
                 if "task" in operand and operand["task"] not in spec.tasks:
-                    raise SpecError(f"specs/{name}: claim {claim['id']} names task {operand['task']!r}; tasks: "
-                                    f"{list(spec.tasks)}")
+                    raise SpecError(f"{where} names task {operand['task']!r}; tasks: {list(spec.tasks)}")
 
 
 def load_specs() -> dict[str, Spec]:

@@ -1,12 +1,27 @@
-"""Robust aggregates and bootstrap intervals for replication reports.
+"""The decision rule of claims, and robust aggregates and bootstrap intervals for replication reports.
 
-Built on numpy and scipy only, so the replication suite never pulls in
-matplotlib through rliable.  The estimators follow Agarwal et al. (2021),
-"Deep RL at the Edge of the Statistical Precipice": with a handful of seeds
-per task a point estimate says little, so every claim is judged on a
-stratified bootstrap confidence interval instead.
+Built on numpy and scipy only, so the replication suite never pulls in matplotlib through rliable.
 
-Scores are laid out as ``(runs, tasks)``; a 1-D array is one task.
+**Decision rule.** A check is a one-sided t-test at level ``ALPHA`` = 0.025 (the side of a 95% two-sided
+t-interval): Welch's test for two independent arms, the one-sample test on per-seed differences when both
+operands come from the same runs, the one-sample test against a bound for thresholds. Seeds are the unit: a
+check over several tasks averages each seed's tasks first (every task weighs the same). Below ``MIN_SEEDS``
+observed seeds in an arm a check is "too few seeds", whatever its data. Why this rule and not another:
+
+* the percentile bootstrap's interval is too narrow at 2-9 seeds (n resamples of n values understate the
+  spread and have no t tails): with no true effect it said "reproduced" 18% / 11% / 7% of the time at
+  2 / 3 / 5 seeds per arm unpaired, and 25% / 13% / 10% paired, against a nominal 2.5%;
+* an exact permutation test is exact under exchangeability but coarse at these counts: 3 against 3 seeds have
+  C(6, 3) = 20 splits, so its smallest one-sided p-value is 1/20 = 0.05 and it could never decide at 0.025;
+  2 against 2 have 6 splits, 5 paired seeds 2^5 = 32 sign flips (smallest p 0.031);
+* the t-test is exact for normal seeds and, when both arms have the same distribution (the null it guards),
+  its statistic is symmetric, so its false-positive rate stays at or below nominal for skewed seeds too.
+  ``tests/test_decision_rule.py`` measures it at every seed count the specs use.
+
+At 2 seeds a t-interval has one degree of freedom (critical value 12.7): no power, and calibration that leans
+entirely on two values being normal; hence ``MIN_SEEDS`` = 3.
+
+Scores of the bootstrap helpers are laid out as ``(runs, tasks)``; a 1-D array is one task.
 """
 
 from __future__ import annotations
@@ -17,9 +32,13 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
+from scipy import stats as scipy_stats
 from scipy.stats import rankdata, trim_mean
 
-Verdict = Literal["reproduced", "not reproduced", "inconclusive"]
+Verdict = Literal["reproduced", "not reproduced", "inconclusive", "too few seeds", "not evaluated"]
+
+ALPHA = 0.025  # one-sided, per test: the side of a 95% two-sided interval
+MIN_SEEDS = 3  # observed seeds per arm below which a check is not decided
 
 Statistic = str | Callable[[np.ndarray], float]
 
@@ -271,28 +290,91 @@ def difference_ci(
     return _percentile_interval(point, samples, confidence)
 
 
-def verdict_from_interval(interval: Interval, *, margin: float = 0.0) -> Verdict:
-    """Judge a claim that the effect exceeds ``margin``.
+@dataclass(frozen=True)
+class TestResult:
+    """A one-sided test of "effect > 0": the effect with its t-interval, and a p-value for each side.
 
-    Only an interval wholly above the margin reproduces the claim; one at or
-    below it refutes it; one straddling it means the runs cannot tell.
+    ``p_holds`` is small when the data say the effect is positive (the claim holds), ``p_fails`` when they say
+    it is negative (the claim fails); ``n`` is the number of seeds in each arm.
     """
-    if interval.low > margin:
-        return "reproduced"
-    if interval.high <= margin:
-        return "not reproduced"
-    return "inconclusive"
+
+    effect: Interval
+    p_holds: float
+    p_fails: float
+    n: tuple[int, ...]
+    df: float
 
 
-def few_seeds_warning(n_runs: int, recommended: int = 5) -> str | None:
-    """Warn when there are too few runs for the intervals to be trusted.
+def t_parts(x: np.ndarray, y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(effect, standard error, degrees of freedom) along the last axis: Student's one-sample t-test of x when
+    ``y`` is None, Welch's test of x - y otherwise (Welch-Satterthwaite degrees of freedom; infinite when every
+    seed has the same value). Vectorised, so the simulations in the tests run the rule itself."""
+    if y is None:
+        n = x.shape[-1]
+        return x.mean(axis=-1), x.std(axis=-1, ddof=1) / np.sqrt(n), np.full(x.shape[:-1], n - 1.0)
+    var_x, var_y = x.var(axis=-1, ddof=1) / x.shape[-1], y.var(axis=-1, ddof=1) / y.shape[-1]
+    total = var_x + var_y
+    with np.errstate(invalid="ignore", divide="ignore"):
+        df = total**2 / (var_x**2 / (x.shape[-1] - 1) + var_y**2 / (y.shape[-1] - 1))
+    return x.mean(axis=-1) - y.mean(axis=-1), np.sqrt(total), np.where(total > 0, df, np.inf)
 
-    Percentile bootstrap intervals under-cover with very few seeds, so a
-    report built on them should say so next to the numbers.
-    """
-    if n_runs >= recommended:
-        return None
-    return (
-        f"only {n_runs} run(s) per task (at least {recommended} recommended): "
-        "bootstrap intervals from so few seeds are too narrow and verdicts are unreliable"
-    )
+
+def p_values(effect: np.ndarray, standard_error: np.ndarray, df: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided p-values (effect > 0, effect < 0) of t = effect / standard error. With no spread at all the sign
+    of the effect is certain: p = 0 on its side, 1 on the other, 1 on both for an exact tie."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        statistic = effect / standard_error
+    spread = standard_error > 0
+    p_holds = np.where(spread, scipy_stats.t.sf(np.where(spread, statistic, 0.0), df), np.where(effect > 0, 0.0, 1.0))
+    p_fails = np.where(spread, scipy_stats.t.cdf(np.where(spread, statistic, 0.0), df), np.where(effect < 0, 0.0, 1.0))
+    return p_holds, p_fails
+
+
+def _t_result(point: float, standard_error: float, df: float, n: tuple[int, ...], confidence: float) -> TestResult:
+    if not np.isfinite(point):
+        raise ValueError(f"the effect is not finite ({point}); lost seeds must be handled before testing")
+    p_holds, p_fails = p_values(np.asarray(point), np.asarray(standard_error), np.asarray(df))
+    half_width = scipy_stats.t.ppf(0.5 + confidence / 2.0, df) * standard_error if standard_error > 0 else 0.0
+    return TestResult(Interval(float(point), float(point - half_width), float(point + half_width), confidence),
+                      p_holds=float(p_holds), p_fails=float(p_fails), n=n, df=float(df))
+
+
+def _as_seeds(values: npt.ArrayLike, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if array.ndim != 1:
+        raise ValueError(f"{name} must be one value per seed (1-D); got shape {array.shape}")
+    if array.size < 2:
+        raise ValueError(f"{name} needs at least 2 seeds for a t-test; got {array.size}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} contains non-finite values; count lost seeds explicitly before testing")
+    return array
+
+
+def one_sample_test(values: npt.ArrayLike, *, confidence: float = 0.95) -> TestResult:
+    """Student's one-sample t-test of mean(values) > 0: a threshold (values minus the bound) or a paired
+    comparison (per-seed differences)."""
+    x = _as_seeds(values, "values")
+    return _t_result(*(float(part) for part in t_parts(x)), (x.size,), confidence)
+
+
+def welch_test(x: npt.ArrayLike, y: npt.ArrayLike, *, confidence: float = 0.95) -> TestResult:
+    """Welch's t-test of mean(x) - mean(y) > 0 for independent arms (unequal variances allowed)."""
+    x, y = _as_seeds(x, "x"), _as_seeds(y, "y")
+    return _t_result(*(float(part) for part in t_parts(x, y)), (x.size, y.size), confidence)
+
+
+def holm_adjust(p_values: npt.ArrayLike) -> np.ndarray:
+    """Holm's step-down adjusted p-values: rejecting every adjusted p <= alpha controls the family-wise error
+    rate at alpha under any dependence between the tests."""
+    p = np.asarray(p_values, dtype=float)
+    order = np.argsort(p)
+    factors = len(p) - np.arange(len(p))
+    adjusted_sorted = np.minimum(1.0, np.maximum.accumulate(p[order] * factors))
+    adjusted = np.empty_like(p)
+    adjusted[order] = adjusted_sorted
+    return adjusted
+
+
+def mean_interval(values: npt.ArrayLike, confidence: float = 0.95) -> Interval:
+    """The t-interval of the mean over seeds (the interval the decision rule uses), for tables and curves."""
+    return one_sample_test(values, confidence=confidence).effect

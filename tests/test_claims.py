@@ -1,97 +1,227 @@
-"""Claim checks on a synthetic store: per-task operands, tolerances, pairing, missing values, other specs."""
+"""Claim checks on synthetic stores: every check kind in both directions on mirrored data, tolerances and their
+"it learned" condition, family-wise combination, lost seeds, too few seeds, smoke scale, other specs' runs."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from goalbench.replication.claims import ResultTable, evaluate_check
+from goalbench.replication.claims import ResultTable, evaluate_check, evaluate_claim, evaluate_claims
 from goalbench.replication.spec import SpecError, _parse
 from goalbench.replication.store import Store
 
 TASKS = ["goalbench/A-v1", "goalbench/B-v1"]
 METRIC = "eval/d"
+SPREAD = np.array([-0.01, 0.01, 0.0, 0.005, -0.005])  # per-seed noise: five seeds, mean zero
 
 
 def spec_data(claims=(), spec_id="fig-x"):
     scale = {"budget": 2, "eval_every": 1}
-    return {"id": spec_id, "title": "t", "chapter": "c", "source": "s", "tasks": TASKS, "seeds": 4,
+    return {"id": spec_id, "title": "t", "chapter": "c", "source": "s", "tasks": TASKS, "seeds": 5,
             "budget_unit": "env_steps", "scales": {"smoke": scale, "quick": scale, "paper": scale},
             "variants": [{"key": "ours", "method": "m"}, {"key": "theirs", "method": "m"}], "claims": list(claims)}
 
 
-def store_with(tmp_path, values):
-    """values[(variant, task)] = list over seeds of the metric at the final step 2 (None: not recorded)."""
-    store = Store(tmp_path / "out")
+def store_with(tmp_path, values, *, start=1.0, scale="quick", failed=(), spec_id="fig-x", store=None):
+    """values[(variant, task)] = per-seed metric at the final step 2 (None: not recorded); ``start`` at step 0.
+    ``failed`` lists (variant, task, seed) runs that failed ("diverged" when the error is a FloatingPointError)."""
+    store = store or Store(tmp_path / "out")
     for (variant, task), per_seed in values.items():
         for seed, value in enumerate(per_seed):
-            run_id = f"{variant}-{task}-{seed}"
-            store.ensure_run(run_id=run_id, spec_id="fig-x", variant=variant, method="m", task=task, seed=seed,
-                             scale="quick", config={}, budget=2)
-            store.record(run_id, 0, {METRIC: 1.0, "eval/other": 0.5}, {}, progress=0, wall_time_s=0)
+            run_id = f"{spec_id}-{variant}-{task}-{seed}-{scale}"
+            store.ensure_run(run_id=run_id, spec_id=spec_id, variant=variant, method="m", task=task, seed=seed,
+                             scale=scale, config={}, budget=2)
+            store.record(run_id, 0, {METRIC: start, "eval/other": 0.5}, {}, progress=0, wall_time_s=0)
+            if (variant, task, seed) in failed:
+                store.mark_failed(run_id, "FloatingPointError: non-finite training diagnostics")
+                continue
             if value is not None:
                 store.record(run_id, 2, {METRIC: value}, {}, progress=2, wall_time_s=1)
             store.mark_finished(run_id)
     return store
 
 
-def check(table, **fields):
-    return evaluate_check(table, {"kind": "comparison", "better": "lower", **fields}, np.random.default_rng(0))
+def table_of(store, claims=(), scale="quick"):
+    return ResultTable(store, _parse(spec_data(claims), "x.toml"), scale)
 
 
 def operand(variant, task=None, at="final", metric=METRIC):
     return {"variant": variant, "metric": metric, "at": at, **({"task": task} if task else {})}
 
 
+def comparison(better, a="ours", b="theirs", task=TASKS[0], **fields):
+    return {"kind": "comparison", "a": operand(a, task), "b": operand(b, task), "better": better, **fields}
+
+
+def both_tasks(ours, theirs):
+    return {("ours", task): list(ours + SPREAD) for task in TASKS} | {("theirs", task): list(theirs + SPREAD)
+                                                                       for task in TASKS}
+
+
+@pytest.mark.parametrize("better", ["lower", "higher"])
+def test_a_comparison_is_reproduced_one_way_and_refuted_on_the_mirrored_data(tmp_path, better):
+    low, high = 0.2, 0.8
+    ours, theirs = (low, high) if better == "lower" else (high, low)
+    table = table_of(store_with(tmp_path, both_tasks(ours, theirs)))
+    assert evaluate_check(table, comparison(better)).verdict == "reproduced"
+    mirrored = table_of(store_with(tmp_path / "m", both_tasks(theirs, ours)))
+    assert evaluate_check(mirrored, comparison(better)).verdict == "not reproduced"
+
+
+@pytest.mark.parametrize("better", ["lower", "higher"])
+def test_a_positive_margin_needs_the_effect_to_exceed_it(tmp_path, better):
+    sign = 1 if better == "higher" else -1
+    table = table_of(store_with(tmp_path, both_tasks(0.5 + sign * 0.3, 0.5)))  # an effect of 0.3 the claimed way
+    assert evaluate_check(table, comparison(better, margin=0.1)).verdict == "reproduced"
+    assert evaluate_check(table, comparison(better, margin=0.5)).verdict == "not reproduced"
+    effect = evaluate_check(table, comparison(better, margin=0.1)).effect
+    assert effect.point == pytest.approx(0.2) and effect.low < 0.2 < effect.high
+
+
+@pytest.mark.parametrize(("op", "value", "expected"), [(">=", 0.4, "reproduced"), (">=", 0.6, "not reproduced"),
+                                                         ("<=", 0.6, "reproduced"), ("<=", 0.4, "not reproduced")])
+def test_a_threshold_in_both_directions(tmp_path, op, value, expected):
+    table = table_of(store_with(tmp_path, both_tasks(0.5, 0.5)))
+    check = {"kind": "threshold", "variant": "ours", "metric": METRIC, "at": "final", "op": op, "value": value}
+    assert evaluate_check(table, check).verdict == expected
+    assert evaluate_check(table, {**check, "task": TASKS[1]}).verdict == expected
+
+
+@pytest.mark.parametrize(("final", "expected"), [(1.5, "reproduced"), (0.5, "not reproduced")])
+def test_an_increase_is_paired_per_seed_and_works_both_ways(tmp_path, final, expected):
+    table = table_of(store_with(tmp_path, both_tasks(final, 0.0), start=1.0))
+    check = {"kind": "increase", "variant": "ours", "metric": METRIC, "from": "start", "to": "final"}
+    result = evaluate_check(table, check)
+    assert result.verdict == expected and result.n == (5,) and "paired" in result.note
+    assert result.effect.point == pytest.approx(final - 1.0)
+    assert evaluate_check(table, {**check, "margin": 1.0}).verdict == "not reproduced"
+
+
+def test_a_tolerance_needs_its_learned_condition(tmp_path):
+    with pytest.raises(SpecError, match="needs learned"):
+        _parse(spec_data([{"id": "C-1", "text": "t", "checks": [comparison("lower", margin=-0.05)]}]), "x.toml")
+    tie = comparison("lower", margin=-0.05, learned={"below_start": 0.75})
+    learned = table_of(store_with(tmp_path, both_tasks(0.31, 0.30), start=1.0))
+    result = evaluate_check(learned, tie)
+    assert result.verdict == "reproduced" and "+ 0.05 (tolerance)" in result.description
+    assert result.learned.verdict == "reproduced"
+    # The same tie where neither learned (both at their start value): the tie at failure is refuted.
+    failed = table_of(store_with(tmp_path / "f", both_tasks(1.0, 1.0), start=1.0))
+    result = evaluate_check(failed, tie)
+    assert result.verdict == "not reproduced" and result.learned.verdict == "not reproduced"
+    # A clear loss beyond the tolerance is refuted even when the method learned.
+    loss = table_of(store_with(tmp_path / "l", both_tasks(0.6, 0.3), start=1.0))
+    assert evaluate_check(loss, tie).verdict == "not reproduced"
+
+
+def test_learned_may_name_another_variant_and_a_threshold(tmp_path):
+    table = table_of(store_with(tmp_path, both_tasks(0.5, 0.2)))
+    contrast = comparison("lower", margin=-0.05, learned={"variant": "theirs", "op": "<=", "value": 0.3})
+    result = evaluate_check(table, {**contrast, "a": operand("theirs", TASKS[0]), "b": operand("ours", TASKS[0])})
+    assert result.learned.verdict == "reproduced" and result.verdict == "reproduced"
+    assert evaluate_check(table, {**contrast, "learned": {"variant": "ours", "op": "<=", "value": 0.3},
+                                  "a": operand("theirs", TASKS[0]), "b": operand("ours", TASKS[0])}
+                          ).verdict == "not reproduced"
+
+
+def test_fewer_than_three_seeds_is_too_few_whatever_the_data(tmp_path):
+    table = table_of(store_with(tmp_path, {("ours", TASKS[0]): [0.1, 0.1001], ("theirs", TASKS[0]): [9.0, 9.001]}))
+    result = evaluate_check(table, comparison("lower"))
+    assert result.verdict == "too few seeds" and result.n == (2, 2) and result.effect is None
+    claim = {"id": "C", "text": "t", "checks": [comparison("lower")]}
+    assert evaluate_claim(table, claim).verdict == "too few seeds"
+
+
+def test_all_claims_refute_family_wise_with_holm(tmp_path):
+    # One check on the wrong side with p about 0.016: alone it refutes; among four, Holm needs p <= 0.025 / 4.
+    values = {("ours", TASKS[0]): list(0.513 + SPREAD), ("theirs", TASKS[0]): list(0.5 + SPREAD[::-1])}
+    table = table_of(store_with(tmp_path, values))
+    single = {"id": "C", "text": "t", "checks": [comparison("lower")]}
+    assert 0.025 / 4 < evaluate_check(table, comparison("lower")).p_fails < 0.025
+    assert evaluate_claim(table, single).verdict == "not reproduced"
+    four = {**single, "checks": [comparison("lower")] * 4}
+    result = evaluate_claim(table, four)
+    assert result.verdict == "inconclusive" and {c.verdict for c in result.checks} == {"inconclusive"}
+    decisive = table_of(store_with(tmp_path / "d", both_tasks(0.9, 0.1)))
+    assert evaluate_claim(decisive, four).verdict == "not reproduced"
+    assert evaluate_claim(decisive, {**four, "checks": [comparison("higher")] * 4}).verdict == "reproduced"
+
+
+def test_any_claims_need_one_check_after_holm_and_refute_only_when_all_fail(tmp_path):
+    table = table_of(store_with(tmp_path, {("ours", TASKS[0]): list(0.2 + SPREAD), ("theirs", TASKS[0]): list(0.8 + SPREAD),
+                                           ("ours", TASKS[1]): list(0.8 + SPREAD), ("theirs", TASKS[1]): list(0.8 + SPREAD)}))
+    one_holds = {"id": "C", "text": "t", "combine": "any",
+                 "checks": [comparison("lower", task=TASKS[0]), comparison("lower", task=TASKS[1])]}
+    result = evaluate_claim(table, one_holds)
+    assert result.verdict == "reproduced" and [c.verdict for c in result.checks] == ["reproduced", "inconclusive"]
+    # As a conjunction the same checks are undecided; reversed, every check fails on one task and the other ties.
+    assert evaluate_claim(table, {**one_holds, "combine": "all"}).verdict == "inconclusive"
+    reversed_claim = {**one_holds, "checks": [comparison("higher", task=TASKS[0]), comparison("higher", task=TASKS[1])]}
+    assert evaluate_claim(table, reversed_claim).verdict == "inconclusive"
+    both_fail = {**one_holds, "checks": [comparison("higher", task=TASKS[0])] * 2}
+    assert evaluate_claim(table, both_fail).verdict == "not reproduced"
+    with pytest.raises(SpecError, match="combine"):
+        _parse(spec_data([{**one_holds, "combine": "most"}]), "x.toml")
+
+
+def test_lost_seeds_are_counted_and_counted_against_the_claim(tmp_path):
+    values = both_tasks(0.2, 0.3)
+    survivors = table_of(store_with(tmp_path, values))
+    assert evaluate_check(survivors, comparison("lower")).verdict == "reproduced"
+    # The better arm loses 2 of 5 seeds (one diverged, one with no value): judged on survivors it would still pass.
+    values[("ours", TASKS[0])][1] = None
+    lost = table_of(store_with(tmp_path / "l", values, failed={("ours", TASKS[0], 0)}))
+    result = evaluate_check(lost, comparison("lower"))
+    assert result.n == (3, 5) and result.lost == (2, 0)
+    assert "a lost 2 (seed 0 diverged, seed 1 no value at step 2)" in result.note
+    assert result.verdict != "reproduced"
+    arm = lost.arm(operand("ours", TASKS[0]))
+    assert arm.seeds == [2, 3, 4] and arm.lost == {0: "diverged", 1: "no value at step 2"}
+
+
+def test_pending_seeds_are_not_lost(tmp_path):
+    store = store_with(tmp_path, both_tasks(0.2, 0.8))
+    store.ensure_run(run_id="late", spec_id="fig-x", variant="ours", method="m", task=TASKS[0], seed=7, scale="quick",
+                     config={}, budget=2)
+    result = evaluate_check(table_of(store), comparison("lower"))
+    assert result.verdict == "reproduced" and result.lost == (0, 0) and "a 1 pending" in result.note
+
+
+def test_smoke_scale_is_never_evaluated(tmp_path):
+    store = store_with(tmp_path, both_tasks(0.2, 0.8), scale="smoke")
+    claims = [{"id": "C", "text": "t", "checks": [comparison("lower")]}]
+    spec = _parse(spec_data(claims), "x.toml")
+    [result] = evaluate_claims(store, spec, "smoke")
+    assert result.verdict == "not evaluated" and result.checks[0].verdict == "not evaluated"
+    assert result.checks[0].effect.point == pytest.approx(0.6)  # computed, shown, not judged
+
+
 def test_per_task_operands_decide_on_that_task_alone(tmp_path):
-    store = store_with(tmp_path, {("ours", TASKS[0]): [0.1, 0.12, 0.11, 0.1], ("theirs", TASKS[0]): [0.5, 0.52, 0.5, 0.51],
-                                  ("ours", TASKS[1]): [0.9, 0.92, 0.9, 0.91], ("theirs", TASKS[1]): [0.3, 0.31, 0.3, 0.3]})
-    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
-    assert check(table, a=operand("ours", TASKS[0]), b=operand("theirs", TASKS[0])).verdict == "reproduced"
-    assert check(table, a=operand("ours", TASKS[1]), b=operand("theirs", TASKS[1])).verdict == "not reproduced"
-    assert table.values("ours", METRIC, "final").shape == (4, 2)
-    assert table.values("ours", METRIC, "final", TASKS[1]).shape == (4, 1)
-
-
-def test_a_tolerance_accepts_a_tie_and_rejects_a_clear_loss(tmp_path):
-    store = store_with(tmp_path, {("ours", TASKS[0]): [0.32, 0.30, 0.31, 0.33], ("theirs", TASKS[0]): [0.30, 0.31, 0.30, 0.32],
-                                  ("ours", TASKS[1]): [0.6, 0.62, 0.61, 0.6], ("theirs", TASKS[1]): [0.3, 0.31, 0.3, 0.3]})
-    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
-    tie = check(table, a=operand("ours", TASKS[0]), b=operand("theirs", TASKS[0]), margin=-0.05)
-    assert tie.verdict == "reproduced" and "+ 0.05 (tolerance)" in tie.description
-    # Without the tolerance the same tie is undecided; a loss of 0.3 is beyond it.
-    assert check(table, a=operand("ours", TASKS[0]), b=operand("theirs", TASKS[0])).verdict != "reproduced"
-    assert check(table, a=operand("ours", TASKS[1]), b=operand("theirs", TASKS[1]), margin=-0.05).verdict == "not reproduced"
-
-
-def test_missing_or_nan_values_leave_their_seed_out_and_pairing_follows_seeds(tmp_path):
-    store = store_with(tmp_path, {("ours", TASKS[0]): [0.1, None, 0.2, float("nan")]})
-    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
-    seeds, values = table.seed_values("ours", METRIC, "final", TASKS[0])
-    assert seeds == [0, 2] and values.ravel().tolist() == [0.1, 0.2]
-    # Paired within a variant: final vs start on the seeds that have both (0 and 2), so the effect is exact.
-    result = check(table, a=operand("ours", TASKS[0]), b=operand("ours", TASKS[0], at="start"))
-    assert result.verdict == "reproduced" and result.effect.point == pytest.approx(1.0 - 0.15)
+    store = store_with(tmp_path, {("ours", TASKS[0]): list(0.1 + SPREAD), ("theirs", TASKS[0]): list(0.5 + SPREAD),
+                                  ("ours", TASKS[1]): list(0.9 + SPREAD), ("theirs", TASKS[1]): list(0.3 + SPREAD)})
+    table = table_of(store)
+    assert evaluate_check(table, comparison("lower", task=TASKS[0])).verdict == "reproduced"
+    assert evaluate_check(table, comparison("lower", task=TASKS[1])).verdict == "not reproduced"
+    assert table.values("ours", METRIC, "final").shape == (5, 2)
+    assert table.values("ours", METRIC, "final", TASKS[1]).shape == (5, 1)
+    # Pooled over both tasks each seed's mean is compared: 0.5 against 0.4, lower is not better here.
+    pooled = evaluate_check(table, {**comparison("lower"), "a": operand("ours"), "b": operand("theirs")})
+    assert pooled.effect.point == pytest.approx(-(0.5 - 0.4)) and pooled.verdict == "not reproduced"
 
 
 def test_an_operand_may_read_another_specs_runs(tmp_path, monkeypatch):
-    store = store_with(tmp_path, {("ours", TASKS[0]): [0.1, 0.1, 0.12, 0.11]})
+    store = store_with(tmp_path, {("ours", TASKS[0]): list(0.1 + SPREAD)})
     other = _parse({**spec_data(spec_id="fig-y"), "variants": [{"key": "v", "method": "m"}]}, "y.toml")
     monkeypatch.setattr("goalbench.replication.claims.load_specs", lambda: {"fig-y": other})
-    for seed in range(4):
-        run_id = f"y-{seed}"
-        store.ensure_run(run_id=run_id, spec_id="fig-y", variant="v", method="m", task=TASKS[0], seed=seed,
-                         scale="quick", config={}, budget=2)
-        store.record(run_id, 2, {METRIC: 0.6 + 0.01 * seed}, {}, progress=2, wall_time_s=1)
-        store.mark_finished(run_id)
-    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
-    result = check(table, a=operand("ours", TASKS[0]), b={**operand("v", TASKS[0]), "spec": "fig-y"})
+    store_with(tmp_path, {("v", TASKS[0]): list(0.6 + SPREAD)}, spec_id="fig-y", store=store)
+    table = table_of(store)
+    result = evaluate_check(table, {**comparison("lower"), "b": {**operand("v", TASKS[0]), "spec": "fig-y"}})
     assert result.verdict == "reproduced" and "of fig-y" in result.description
     with pytest.raises(ValueError, match="names spec 'fig-z'"):
-        check(table, a=operand("ours"), b={**operand("v"), "spec": "fig-z"})
+        evaluate_check(table, {**comparison("lower"), "b": {**operand("v"), "spec": "fig-z"}})
 
 
-def test_claims_naming_unknown_variants_or_tasks_are_refused_when_the_spec_loads():
+def test_claims_naming_unknown_variants_tasks_or_kinds_are_refused_when_the_spec_loads():
     bad_variant = {"id": "C-1", "text": "t", "checks": [{"kind": "threshold", "variant": "nobody", "metric": METRIC,
                                                          "op": ">=", "value": 0}]}
     with pytest.raises(SpecError, match="claim C-1 names variant 'nobody'"):
@@ -100,11 +230,17 @@ def test_claims_naming_unknown_variants_or_tasks_are_refused_when_the_spec_loads
                                                       "b": operand("theirs")}]}
     with pytest.raises(SpecError, match="claim C-2 names task 'goalbench/Z-v1'"):
         _parse(spec_data([bad_task]), "x.toml")
+    with pytest.raises(SpecError, match="kind 'ratio'"):
+        _parse(spec_data([{"id": "C-3", "text": "t", "checks": [{"kind": "ratio"}]}]), "x.toml")
+    bad_learned = {"id": "C-4", "text": "t", "checks": [comparison("lower", margin=-0.1,
+                                                                    learned={"variant": "nobody", "below_start": 0.5})]}
+    with pytest.raises(SpecError, match="claim C-4 names variant 'nobody'"):
+        _parse(spec_data([bad_learned]), "x.toml")
 
 
 def test_a_claim_over_all_tasks_waits_for_every_task(tmp_path):
-    store = store_with(tmp_path, {("ours", TASKS[0]): [0.1, 0.12, 0.11, 0.1], ("theirs", TASKS[0]): [0.5, 0.52, 0.5, 0.51]})
-    table = ResultTable(store, _parse(spec_data(), "x.toml"), "quick")
-    pooled = check(table, a=operand("ours"), b=operand("theirs"))
+    store = store_with(tmp_path, {("ours", TASKS[0]): list(0.1 + SPREAD), ("theirs", TASKS[0]): list(0.5 + SPREAD)})
+    table = table_of(store)
+    pooled = evaluate_check(table, {**comparison("lower"), "a": operand("ours"), "b": operand("theirs")})
     assert pooled.verdict == "inconclusive" and pooled.note == "no finished runs yet on B-v1"
-    assert check(table, a=operand("ours", TASKS[0]), b=operand("theirs", TASKS[0])).verdict == "reproduced"
+    assert evaluate_check(table, comparison("lower")).verdict == "reproduced"

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from goalbench.baselines.core.replay import TensorBatch
-from goalbench.baselines.odac import ODAC, ODACConfig, bernoulli_kl, laplace_log_prob
+from goalbench.baselines.odac import ODAC, ODACConfig, bernoulli_kl, gaussian_log_prob, laplace_log_prob
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 
@@ -35,6 +35,28 @@ def test_laplace_and_bernoulli_kl_match_torch_distributions():
                                                     torch.distributions.Bernoulli(probs=torch.tensor(0.99)))
     torch.testing.assert_close(bernoulli_kl(q, 0.99), expected_kl, rtol=1e-5, atol=1e-6)
     assert bernoulli_kl(torch.tensor(0.99), 0.99).item() == pytest.approx(0.0, abs=1e-7)
+
+
+def test_the_gaussian_model_matches_torch_and_box2d_specs_choose_it():
+    value, location, log_scale = torch.randn(5, 3), torch.randn(5, 3), torch.randn(5, 3).clamp(-2, 2)
+    expected = torch.distributions.Normal(location, log_scale.exp()).log_prob(value).sum(-1)
+    torch.testing.assert_close(gaussian_log_prob(value, location, log_scale), expected)
+    method = odac(model_distribution="gaussian")
+    method.train(120)
+    batch = batch_from(method)
+    model = method.learner.model
+    mean_delta, raw = model.net(torch.cat([batch.observation, batch.action], dim=-1)).split(model.goal_dim, dim=-1)
+    torch.testing.assert_close(model.log_prob(batch.observation, batch.action, batch.achieved_goal, batch.goal),
+                               gaussian_log_prob(batch.goal, batch.achieved_goal + mean_delta,
+                                                 model.log_scale_bound * torch.tanh(raw)))
+    with pytest.raises(ValueError, match="model_distribution"):
+        make_config(ODACConfig, {"model_distribution": "cauchy"})
+    from goalbench.replication.runner import plan_runs
+    from goalbench.replication.spec import load_specs
+
+    units = {(unit.variant, unit.task): unit.config for unit in plan_runs(load_specs()["fig-2.4"], "quick", 1)}
+    assert units[("odac", "goalbench/Box2D-v1")]["model_distribution"] == "gaussian"
+    assert units[("odac", "goalbench/AntFullState-v1")]["model_distribution"] == "laplace"
 
 
 def _reference_target(learner, batch, alpha, posterior: str, normalisation: str) -> tuple[torch.Tensor, torch.Tensor]:

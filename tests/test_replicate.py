@@ -165,7 +165,7 @@ def test_smoke_run_writes_report_and_rerun_skips(tmp_path, capsys):
     assert curves(out, "eval/success_any") == first
 
 
-def test_chapter2_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(tmp_path, capsys):
+def test_chapter2_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
     """Issue #4's CI check: every chapter-2 result at smoke scale through the CLI, shared runs trained once."""
     out = tmp_path / "ch2"
     assert replicate("chapter2", "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(out)) == 0
@@ -176,12 +176,12 @@ def test_chapter2_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(
     index = (out / "report" / "index.md").read_text()
     for spec in specs:
         for claim in spec.claims:
-            assert re.search(rf"\| {re.escape(claim['id'])} \| (✅|❌|❔)", index), claim["id"]
+            assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
     assert "fig-b.4-smoke-figure-1.svg" in (out / "report" / "fig-b.4-smoke.md").read_text()
     assert "×100" in (out / "report" / "table-2.1-smoke.md").read_text()
 
 
-def test_chapter3_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(tmp_path, capsys):
+def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
     """Issue #5's CI check: every chapter-3 result at smoke scale (RIG's and Fig 3.11), every visual task and method,
     the oracle on each task's state version, shared runs trained once."""
     out = tmp_path / "ch3"
@@ -197,7 +197,7 @@ def test_chapter3_smoke_runs_every_result_and_reports_a_verdict_for_every_claim(
     index = (out / "report" / "index.md").read_text()
     for spec in specs:
         for claim in spec.claims:
-            assert re.search(rf"\| {re.escape(claim['id'])} \| (✅|❌|❔)", index), claim["id"]
+            assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
     report = (out / "report" / "fig-3.3-smoke.md").read_text()
     assert "| VisualPusher-v1 | Oracle (state) | eval/final_distance | 2 |" in report  # reported under the image task
 

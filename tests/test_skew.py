@@ -140,7 +140,7 @@ def test_sampling_is_determined_by_the_generators():
     assert not np.array_equal(draw(0, 0), draw(1, 0))
 
 
-def test_cache_refresh_estimates_new_stale_and_oldest_rows_only():
+def test_cache_refresh_estimates_new_stale_and_a_random_share_of_older_rows():
     model, images, _ = unbalanced_mode_model([10, 10])
     generator = torch.Generator().manual_seed(0)
     sampler = SkewedSampler(model, alpha=-1.0, num_latents=20, refresh_fraction=0.25, batch_size=3)
@@ -150,18 +150,53 @@ def test_cache_refresh_estimates_new_stale_and_oldest_rows_only():
     np.testing.assert_array_equal(sampler.refresh(images[:12], generator), np.arange(8, 12))
     np.testing.assert_array_equal(sampler.log_densities[:8], first)
 
-    sampler.model_updated()  # 12 rows from an older VAE; a quarter of the cache = 3 rows a refresh, oldest first
-    np.testing.assert_array_equal(sampler.refresh(images[:12], generator), [0, 1, 2])
+    sampler.model_updated()  # 12 rows from an older VAE; a quarter of the cache = 3 rows a refresh, at random
+    done = set(sampler.refresh(images[:12], generator).tolist())
+    assert len(done) == 3 and done <= set(range(12))
     sampler.mark_stale(np.array([10]))
-    np.testing.assert_array_equal(sampler.refresh(images[:12], generator), [3, 4, 5, 10])
-    np.testing.assert_array_equal(sampler.refresh(images[:16], generator), [6, 7, 8, 9, 12, 13, 14, 15])
-    np.testing.assert_array_equal(sampler.refresh(images[:16], generator), [11])
+    second = set(sampler.refresh(images[:12], generator).tolist())
+    assert 10 in second and len(second - {10}) == 3 and not (second - {10}) & done
+    estimated = done | second
+    third = set(sampler.refresh(images[:16], generator).tolist())
+    assert {12, 13, 14, 15} <= third and len(third - {12, 13, 14, 15}) == 4
+    estimated |= third
+    rest = set(sampler.refresh(images[:16], generator).tolist())
+    assert estimated | rest == set(range(16)) and not estimated & rest
     assert sampler.refresh(images[:16], generator).size == 0
 
     sampler.model_updated()
     np.testing.assert_array_equal(sampler.recompute_all(images, generator), np.arange(20))
     assert sampler.refresh(images, generator).size == 0
     assert len(sampler) == 20 and len(sampler.sample(5, np.random.default_rng(0))) == 5
+
+
+def test_p_skewed_uses_only_the_current_vae_and_weights_the_subset_it_has_re_estimated():
+    model, images, labels = unbalanced_mode_model([60, 30, 10])
+    generator = torch.Generator().manual_seed(1)
+    sampler = SkewedSampler(model, alpha=-1.0, num_latents=50, refresh_fraction=0.4)
+    sampler.refresh(images[:80], generator)
+    sampler.model_updated()
+    with pytest.raises(ValueError, match="current VAE"):
+        sampler.sample(4, np.random.default_rng(0))
+    re_estimated = sampler.refresh(images, generator)  # 20 arrived rows plus 40 of the 80 that predate the update
+    arrived = np.arange(80, 100)
+    assert set(arrived) <= set(re_estimated) and len(re_estimated) == 60
+    weights = sampler.log_weights()
+    old = np.setdiff1d(np.arange(80), re_estimated)
+    assert np.all(np.isneginf(weights[old]))  # never an estimate of the older VAE
+    kept = np.setdiff1d(re_estimated, arrived)
+    np.testing.assert_allclose(weights[kept], -sampler.log_densities[kept] - np.log(40 / 80))
+    np.testing.assert_allclose(weights[arrived], -sampler.log_densities[arrived])
+    # Resampling from the re-estimated half targets p_skewed over the whole store: the modes come out near even.
+    full = SkewedSampler(model, alpha=-1.0, num_latents=50)
+    full.refresh(images, torch.Generator().manual_seed(2))
+    target = np.bincount(labels[full.sample(40_000, np.random.default_rng(3))], minlength=3) / 40_000
+    drawn = np.bincount(labels[sampler.sample(40_000, np.random.default_rng(4))], minlength=3) / 40_000
+    np.testing.assert_allclose(drawn, target, atol=0.08)
+    state = sampler.state_dict()
+    restored = SkewedSampler(model, alpha=-1.0, num_latents=50, refresh_fraction=0.4)
+    restored.load_state_dict(state)
+    np.testing.assert_array_equal(restored.log_weights(), weights)
 
 
 def test_grid_entropy():

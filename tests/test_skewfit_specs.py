@@ -83,14 +83,14 @@ def test_claims_use_each_tasks_plotted_metric():
     assert len(SPECS["fig-c.6"].claims[0]["checks"]) == 12  # every α < 0 against α = 0 on every task
 
 
-def test_fig_c6_smoke_run_of_the_pickup_panel_reports_a_verdict_for_every_claim(tmp_path, capsys):
+def test_fig_c6_smoke_run_of_the_pickup_panel_evaluates_no_claim(tmp_path, capsys):
     out = tmp_path / "x"
     assert cli.main(["run", "fig-c.6", "--scale", "smoke", "--task", PICKUP, "--jobs", "1", "--no-recordings",
                      "--out", str(out)]) == 0
     assert "runs: 10 finished" in capsys.readouterr().out  # five α, two seeds
     index = (out / "report" / "index.md").read_text()
     for claim in SPECS["fig-c.6"].claims:
-        assert re.search(rf"\| {re.escape(claim['id'])} \| (✅|❌|❔)", index), claim["id"]
+        assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
     report = (out / "report" / "fig-c.6-smoke.md").read_text()
     assert "| VisualPickup-v1 | α = 0 | eval/object_distance | 2 |" in report
     assert "Claim tolerances" in report  # Fig C.5's deviations come with the runs

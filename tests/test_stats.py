@@ -10,11 +10,12 @@ from goalbench.replication.stats import (
     AGGREGATES,
     Interval,
     difference_ci,
-    few_seeds_warning,
+    holm_adjust,
+    one_sample_test,
     iqm,
     probability_of_improvement,
     stratified_bootstrap_ci,
-    verdict_from_interval,
+    welch_test,
 )
 
 
@@ -226,7 +227,6 @@ def test_difference_ci_recovers_shift() -> None:
     ci = difference_ci(x, y, rng=_rng(33), reps=5000)
     assert ci.point == pytest.approx(x.mean() - y.mean())
     assert 0.5 < ci.low < ci.point < ci.high < 1.5
-    assert verdict_from_interval(ci) == "reproduced"
 
 
 def test_difference_ci_accepts_1d_and_named_statistics() -> None:
@@ -236,30 +236,54 @@ def test_difference_ci_accepts_1d_and_named_statistics() -> None:
     assert ci.low > 0
 
 
-# --- verdicts and warnings ----------------------------------------------------
+# --- the decision rule's tests ----------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    ("low", "high", "margin", "expected"),
-    [
-        (0.1, 0.5, 0.0, "reproduced"),
-        (-0.5, -0.1, 0.0, "not reproduced"),
-        (-0.5, 0.0, 0.0, "not reproduced"),
-        (-0.1, 0.5, 0.0, "inconclusive"),
-        (0.1, 0.5, 0.2, "inconclusive"),
-        (0.3, 0.5, 0.2, "reproduced"),
-    ],
-)
-def test_verdict_branches(low: float, high: float, margin: float, expected: str) -> None:
-    interval = Interval(point=(low + high) / 2, low=low, high=high, confidence=0.95)
-    assert verdict_from_interval(interval, margin=margin) == expected
+def test_welch_test_matches_scipy_and_its_interval_matches_its_p_value() -> None:
+    from scipy.stats import ttest_ind
+
+    x, y = np.array([1.0, 2.0, 3.5]), np.array([0.0, 1.0, 0.5, 0.2])
+    result = welch_test(x, y)
+    reference = ttest_ind(x, y, equal_var=False, alternative="greater")
+    assert result.p_holds == pytest.approx(reference.pvalue)
+    assert result.p_fails == pytest.approx(1 - reference.pvalue)
+    assert result.df == pytest.approx(reference.df)
+    assert result.n == (3, 4) and result.effect.point == pytest.approx(x.mean() - y.mean())
+    # The 95% interval's lower end is above 0 exactly when the one-sided p-value is below 0.025.
+    shifted = welch_test(x + 1.6, y)
+    assert (shifted.effect.low > 0) == (shifted.p_holds < 0.025)
+    assert (welch_test(x + 1.0, y).effect.low > 0) == (welch_test(x + 1.0, y).p_holds < 0.025)
 
 
-def test_few_seeds_warning() -> None:
-    warning = few_seeds_warning(3)
-    assert warning is not None and "3" in warning and "5" in warning
-    assert few_seeds_warning(5) is None
-    assert few_seeds_warning(9, recommended=10) is not None
+def test_one_sample_test_hand_example() -> None:
+    # mean 2, sd 0.816 (ddof 1), n 4: 3 degrees of freedom, t_{0.975, 3} = 3.182
+    result = one_sample_test([1.0, 2.0, 2.0, 3.0])
+    values = np.array([1.0, 2.0, 2.0, 3.0])
+    se = values.std(ddof=1) / 2
+    assert result.effect.point == pytest.approx(2.0)
+    assert result.effect.low == pytest.approx(2.0 - 3.1824463 * se, rel=1e-6)
+    assert result.df == 3 and result.n == (4,)
+    assert result.p_holds < 0.025 < result.p_fails
+
+
+def test_zero_spread_decides_on_the_sign_alone() -> None:
+    assert one_sample_test([0.5, 0.5, 0.5]).p_holds == 0.0
+    assert one_sample_test([-0.5, -0.5, -0.5]).p_fails == 0.0
+    tie = welch_test([1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
+    assert tie.p_holds == tie.p_fails == 1.0
+
+
+def test_tests_refuse_lost_seeds_left_in() -> None:
+    with pytest.raises(ValueError, match="non-finite"):
+        welch_test([1.0, np.nan, 2.0], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="at least 2 seeds"):
+        one_sample_test([1.0])
+
+
+def test_holm_hand_example() -> None:
+    # sorted 0.01, 0.03, 0.04 -> 3 * 0.01, max(0.03, 2 * 0.03), max(0.06, 1 * 0.04)
+    np.testing.assert_allclose(holm_adjust([0.01, 0.04, 0.03]), [0.03, 0.06, 0.06])
+    np.testing.assert_allclose(holm_adjust([0.5, 0.9]), [1.0, 1.0])
 
 
 # --- input errors -----------------------------------------------------------------

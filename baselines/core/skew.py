@@ -116,10 +116,7 @@ def skew_log_probabilities(log_densities: np.ndarray, alpha: float) -> np.ndarra
 
 def sample_skewed(log_densities: np.ndarray, alpha: float, n: int, rng: np.random.Generator) -> np.ndarray:
     """SIR: ``n`` row indices drawn with replacement with probabilities p_skewed ∝ q̂^α, (n,) int64."""
-    if int(n) != n or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    probabilities = np.exp(skew_log_probabilities(log_densities, alpha))
-    return rng.choice(len(probabilities), size=int(n), replace=True, p=probabilities)
+    return sample_log_weights(skew_log_probabilities(log_densities, alpha), n, rng)
 
 
 class SkewedSampler:
@@ -129,16 +126,20 @@ class SkewedSampler:
     are appended, overwritten rows are reported with ``mark_stale``, and ``model_updated`` says the VAE was trained.
 
     Refresh policy (``refresh``, e.g. after every episode, when Alg. 9 rebuilds p_skewed): estimate every new or stale
-    row, plus up to ``refresh_fraction`` of all rows among those estimated under an older VAE, oldest first, so the
-    whole cache is current within ⌈1/refresh_fraction⌉ refreshes of a VAE update. Rows estimated under the current VAE
-    are never re-estimated: that would only redraw the importance samples. ``recompute_all`` (e.g. right after VAE
-    training) estimates every row now. [NS] The thesis rebuilds p_skewed from the whole buffer and says nothing of
-    cost; between a VAE update and the last rolling refresh, p_skewed mixes estimates from two VAEs, which
-    ``recompute_all`` avoids at the price of one density pass over the store. Cost, measured on a shared 2-core CPU
-    with one torch thread (48 px ``ConvVAE``, latent 16, N = 10, batches of 256): 3-4 ms per image, against about
-    125 ms for one VAE training batch of 256. So a 100-step episode's 101 new rows cost about 0.4 s, the default
-    1 % of a 100,000-row store 3-4 s a refresh, and ``recompute_all`` on it 5-7 min (about 14 times a 200-batch
-    VAE training phase).
+    row, plus up to ``refresh_fraction`` of all rows among those estimated under an older VAE, drawn uniformly at
+    random, so the whole cache is current within ⌈1/refresh_fraction⌉ refreshes of a VAE update. Rows estimated
+    under the current VAE are never re-estimated: that would only redraw the importance samples.
+
+    p_skewed is consistent with the current VAE: ``log_weights`` (and so ``sample`` and ``log_probabilities``) use
+    only rows estimated under it, never a mix of VAE versions (image log-densities of two versions differ by more
+    than their spread within one). The rows re-estimated since an update are a uniform random subset of the rows
+    the store held at the update, each standing for 1/π of them (π the fraction re-estimated so far), and rows that
+    arrived since are all there (π = 1): resampling with weights q̂^α / π targets p_skewed over the whole store, as
+    the authors' recomputation of every stored density after each VAE update does. ``recompute_all`` is that
+    recomputation. Cost, measured on a shared 2-core CPU with one torch thread (48 px ``ConvVAE``, latent 16,
+    N = 10, batches of 256): 3-4 ms per image, against about 125 ms for one VAE training batch of 256; a
+    100-step episode's 101 new rows cost about 0.4 s, a tenth of a 30,000-row store 10-12 s, ``recompute_all`` on a
+    100,000-row store 5-7 min (about 14 times a 200-batch VAE training phase).
     """
 
     def __init__(self, model: GaussianLatentModel, *, alpha: float, num_latents: int = 10,
@@ -155,6 +156,7 @@ class SkewedSampler:
         self.model_version = 0
         self._log_densities = np.zeros(0)
         self._estimated_at = np.zeros(0, dtype=np.int64)  # model_version of each row's estimate; −1: none yet
+        self._arrived = np.zeros(0, dtype=bool)  # the row's image arrived after the last VAE update (π = 1)
 
     def __len__(self) -> int:
         return len(self._log_densities)
@@ -167,8 +169,9 @@ class SkewedSampler:
         return view
 
     def model_updated(self) -> None:
-        """The VAE changed: every cached estimate is now from an older model."""
+        """The VAE changed: every cached estimate is now from an older model, every row predates it."""
         self.model_version += 1
+        self._arrived[:] = False
 
     def mark_stale(self, rows: np.ndarray) -> None:
         """Rows whose image was replaced (a full buffer overwrote them): estimated again at the next refresh."""
@@ -176,6 +179,7 @@ class SkewedSampler:
         if np.any((rows < 0) | (rows >= len(self))):
             raise ValueError(f"rows must index the {len(self)} cached rows, got {rows.tolist()}")
         self._estimated_at[rows] = -1
+        self._arrived[rows] = True
 
     def _grow_to(self, images: np.ndarray) -> None:
         if len(images) < len(self):
@@ -184,6 +188,7 @@ class SkewedSampler:
         new = len(images) - len(self)
         self._log_densities = np.concatenate([self._log_densities, np.zeros(new)])
         self._estimated_at = np.concatenate([self._estimated_at, np.full(new, -1, dtype=np.int64)])
+        self._arrived = np.concatenate([self._arrived, np.ones(new, dtype=bool)])
 
     def _estimate(self, images: np.ndarray, rows: np.ndarray, generator: torch.Generator) -> np.ndarray:
         for start in range(0, len(rows), self.batch_size):  # gathers one batch of images at a time, not the store
@@ -201,8 +206,8 @@ class SkewedSampler:
         missing = np.flatnonzero(self._estimated_at < 0)
         older = np.flatnonzero((self._estimated_at >= 0) & (self._estimated_at < self.model_version))
         budget = math.ceil(self.refresh_fraction * len(self))
-        oldest_first = older[np.argsort(self._estimated_at[older], kind="stable")][:budget]
-        return self._estimate(images, np.sort(np.concatenate([missing, oldest_first])), generator)
+        chosen = older[torch.randperm(len(older), generator=generator).numpy()[:budget]]
+        return self._estimate(images, np.sort(np.concatenate([missing, chosen])), generator)
 
     def recompute_all(self, images: np.ndarray, generator: torch.Generator) -> np.ndarray:
         """Estimate every row of ``images`` under the current VAE; returns the rows estimated (all of them)."""
@@ -212,7 +217,7 @@ class SkewedSampler:
     def state_dict(self) -> dict[str, np.ndarray | int]:
         """The cache, so that a resumed run samples what the uninterrupted one would without re-estimating."""
         return {"model_version": self.model_version, "log_densities": self._log_densities.copy(),
-                "estimated_at": self._estimated_at.copy()}
+                "estimated_at": self._estimated_at.copy(), "arrived": self._arrived.copy()}
 
     def load_state_dict(self, state: dict[str, np.ndarray | int]) -> None:
         log_densities, estimated_at = np.asarray(state["log_densities"]), np.asarray(state["estimated_at"])
@@ -222,6 +227,7 @@ class SkewedSampler:
         self.model_version = int(state["model_version"])
         self._log_densities = log_densities.astype(np.float64)
         self._estimated_at = estimated_at.astype(np.int64)
+        self._arrived = np.asarray(state["arrived"], dtype=bool)
 
     def _check_estimated(self) -> None:
         if len(self) == 0:
@@ -229,15 +235,44 @@ class SkewedSampler:
         if np.any(self._estimated_at < 0):
             raise ValueError("some rows have no density estimate yet: call refresh with the store's images first")
 
-    def log_probabilities(self) -> np.ndarray:
-        """log p_skewed of every cached row (``skew_log_probabilities`` of the cache)."""
+    def log_weights(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """log(q̂^α / π) of ``rows`` (default: all) estimated under the current VAE, −inf for the others (see the
+        class docstring); SIR with these weights draws from p_skewed over the store."""
         self._check_estimated()
-        return skew_log_probabilities(self._log_densities, self.alpha)
+        current = self._estimated_at == self.model_version
+        predating = ~self._arrived
+        if not np.any(current):
+            raise ValueError("no row is estimated under the current VAE: refresh after model_updated")
+        fraction = np.count_nonzero(current & predating) / max(np.count_nonzero(predating), 1)
+        inclusion = np.where(self._arrived, 1.0, fraction)
+        with np.errstate(divide="ignore"):
+            weights = np.where(current, self.alpha * self._log_densities - np.log(inclusion), -np.inf)
+        return weights if rows is None else weights[rows]
+
+    def log_probabilities(self) -> np.ndarray:
+        """log p_skewed of every cached row: ``log_weights`` normalised (−inf for rows of an older VAE)."""
+        return normalised_log_weights(self.log_weights())
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """SIR: ``n`` row indices drawn with replacement from p_skewed, (n,)."""
-        self._check_estimated()
-        return sample_skewed(self._log_densities, self.alpha, n, rng)
+        return sample_log_weights(self.log_weights(), n, rng)
+
+
+def normalised_log_weights(log_weights: np.ndarray) -> np.ndarray:
+    """log softmax of ``log_weights`` (n,), float64; −inf entries (rows left out) stay −inf."""
+    log_weights = np.asarray(log_weights, dtype=np.float64)
+    if log_weights.ndim != 1 or not np.any(np.isfinite(log_weights)):
+        raise ValueError(f"log_weights must be a 1-D array with a finite entry, got shape {log_weights.shape}")
+    shifted = log_weights - log_weights[np.isfinite(log_weights)].max()
+    return shifted - np.log(np.sum(np.exp(shifted)))
+
+
+def sample_log_weights(log_weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` indices drawn with replacement with probabilities ∝ exp(log_weights), (n,) int64."""
+    if int(n) != n or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+    probabilities = np.exp(normalised_log_weights(log_weights))
+    return rng.choice(len(probabilities), size=int(n), replace=True, p=probabilities / probabilities.sum())
 
 
 def grid_entropy(points: np.ndarray, low: np.ndarray, high: np.ndarray, bins: int | np.ndarray) -> float:
