@@ -93,7 +93,8 @@ def _check_detail(check: CheckResult) -> str:
     if any(check.lost):
         detail += f", lost {' / '.join(str(n) for n in check.lost)}"
     if check.effect is not None:
-        detail += f", p(holds) {check.p_holds:.3g}, p(fails) {check.p_fails:.3g}"
+        joint = " with its learned condition" if check.learned is not None else ""
+        detail += f", p(holds{joint}) {check.p_holds:.3g}, p(fails{joint}) {check.p_fails:.3g}"
     detail += f" → {VERDICT_MARK[check.verdict]}"
     return detail + (f"; {check.note}" if check.note else "")
 
