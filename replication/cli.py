@@ -5,11 +5,13 @@
     replicate chapter3 --seeds 5 --out results/ch3 --jobs 2 --backend ray
     replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
     replicate report results/ch3
+    replicate export results/ch3 --to results/runs   (finished runs as JSON records, one per run)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections import Counter
@@ -21,7 +23,7 @@ from goalbench.replication.runner import RunUnit, plan_runs
 from goalbench.replication.spec import SCALES, Spec, chapters, load_planned, load_specs
 from goalbench.replication.store import Store, StoreError
 
-SUBCOMMANDS = ("run", "list", "report")
+SUBCOMMANDS = ("run", "list", "report", "export")
 DEFAULT_OUT = "goalbench-results"
 
 
@@ -54,7 +56,7 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="replicate", description="Replicate the thesis's tables and figures on goalbench's tasks and evaluators.",
         epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,list,report}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,list,report,export}")
     run = sub.add_parser("run", help="run a result, a chapter or all (the default subcommand)",
                          epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("target", help="result id (e.g. fig-3.11), chapter (e.g. chapter3) or 'all'")
@@ -77,6 +79,9 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     sub.add_parser("list", help="list every thesis result with its status")
     report = sub.add_parser("report", help="(re)write the report of a results folder")
     report.add_argument("out", help="results folder written by 'replicate run'")
+    export = sub.add_parser("export", help="write a results folder's finished runs as JSON records, one per run")
+    export.add_argument("out", help="results folder written by 'replicate run'")
+    export.add_argument("--to", required=True, help="folder for the records (e.g. results/runs); created if missing")
     return parser
 
 
@@ -214,6 +219,30 @@ def _print_verdicts(folder: os.PathLike[str]) -> None:
             print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
 
 
+def command_export(store_root: str, folder: str) -> int:
+    """One ``<run_id>.json`` per finished run; a record already there is kept, and one that differs is refused."""
+    store = Store(store_root, create=False)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        written = kept = 0
+        for run_id in sorted({run.run_id for run in store.runs() if run.status == "finished"}):
+            text = json.dumps(store.export_run(run_id), indent=1, sort_keys=True) + "\n"
+            path = os.path.join(folder, f"{run_id}.json")
+            if os.path.exists(path):
+                with open(path) as handle:
+                    if handle.read() != text:
+                        raise UsageError(f"{path} exists with a different record; a stored run is never overwritten")
+                kept += 1
+                continue
+            with open(path, "w") as handle:
+                handle.write(text)
+            written += 1
+    finally:
+        store.close()
+    print(f"export: {written} run records written to {folder}, {kept} already there")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     specs = load_specs()
@@ -230,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "run":
             return command_run(args, specs)
+        if args.command == "export":
+            return command_export(args.out, args.to)
     except (UsageError, MethodNotFound, StoreError) as error:
         print(f"replicate: error: {error}", file=sys.stderr)
         return 2

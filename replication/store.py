@@ -280,6 +280,25 @@ class Store:
             ).fetchone()
         return None if row is None else (row[0], _decode_array(row[1]))
 
+    def export_run(self, run_id: str) -> dict[str, Any]:
+        """A finished run as a text record: its identity, config, provenance, memberships and every scalar curve
+        (arrays are left out and counted), so reference runs can live in the repository as JSON."""
+        run = self.run(run_id)
+        if run.status != "finished":
+            raise StoreError(f"run {run_id} is {run.status}: only finished runs are exported")
+        members = self._connection.execute(
+            "SELECT spec_id, variant FROM members WHERE run_id=? ORDER BY spec_id, variant", (run_id,)).fetchall()
+        curves = {}
+        for name in self.curve_names(run_id):
+            steps, values = self.curve(run_id, name)
+            curves[name] = [[int(step), None if np.isnan(value) else float(value)] for step, value in zip(steps, values)]
+        arrays = self._connection.execute("SELECT COUNT(*) FROM artifacts WHERE run_id=?", (run_id,)).fetchone()[0]
+        return {"schema": SCHEMA_VERSION, "run_id": run.run_id, "method": run.method, "task": run.task,
+                "seed": run.seed, "scale": run.scale, "budget": run.budget, "config": run.config,
+                "members": [list(member) for member in members], "protocol": run.protocol,
+                "protocol_hash": run.protocol_hash, "versions": run.versions, "git_commit": run.git_commit,
+                "host": run.host, "wall_time_s": run.wall_time_s, "curves": curves, "arrays_left_out": arrays}
+
     # -- checkpoints and locks ---------------------------------------------------------------------
 
     def checkpoint_path(self, run_id: str) -> Path:

@@ -126,3 +126,32 @@ def test_two_processes_write_one_store_without_loss(tmp_path):
         steps, values = store.curve(f"r{worker}", "eval/x")
         assert steps.tolist() == list(range(50))
         assert values.tolist() == [float(worker * 100 + s) for s in range(50)]
+
+
+def test_export_writes_finished_runs_as_json_records_and_never_overwrites(tmp_path, capsys):
+    import json
+
+    from goalbench.replication import cli
+
+    store = Store(tmp_path / "out")
+    for run_id, finish in (("done", True), ("half", False)):
+        store.ensure_run(run_id=run_id, spec_id="fig-x", variant="v", method="m", task="goalbench/A-v1", seed=1,
+                         scale="quick", config={"lr": 0.1}, budget=2)
+        store.record(run_id, 0, {"eval/d": 1.0, "eval/nan": float("nan")}, {"map": np.zeros((2, 2))}, progress=0,
+                     wall_time_s=0.0)
+        store.record(run_id, 2, {"eval/d": 0.25}, {}, progress=2, wall_time_s=3.0)
+        if finish:
+            store.mark_finished(run_id)
+    store.close()
+    records = tmp_path / "runs"
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 0
+    assert "1 run records written" in capsys.readouterr().out
+    record = json.loads((records / "done.json").read_text())
+    assert record["config"] == {"lr": 0.1} and record["members"] == [["fig-x", "v"]] and record["seed"] == 1
+    assert record["curves"]["eval/d"] == [[0, 1.0], [2, 0.25]] and record["curves"]["eval/nan"] == [[0, None]]
+    assert record["arrays_left_out"] == 1 and not (records / "half.json").exists()
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 0
+    assert "0 run records written to" in capsys.readouterr().out
+    (records / "done.json").write_text("{}")
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 2
+    assert "never overwritten" in capsys.readouterr().err and (records / "done.json").read_text() == "{}"
