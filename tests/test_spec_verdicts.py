@@ -299,3 +299,18 @@ def test_the_cli_prints_the_verdicts_a_store_must_give_and_its_lost_seeds(tmp_pa
     assert "lost and pending seeds" in printed and "fig-2.1 quick odac Box2DGrid-v1 seed 4 diverged" in printed
     report = (untrained / "report" / "fig-2.1-quick.md").read_text()
     assert "| tabular ODAC | Box2DGrid-v1 | 5 | 4 | 0 | 1 | 0 |" in report
+
+
+def test_curves_draw_the_band_the_thesis_draws():
+    from goalbench.replication.report import _band
+
+    rig_curves = [figure for spec_id in ("fig-3.3", "fig-c.1", "fig-c.4") for figure in SPECS[spec_id].figures
+                  if figure["kind"] == "curve"]
+    assert rig_curves and all(figure["band"] == "ci95" for figure in rig_curves)  # RIG: 95% CI of the mean
+    assert all(figure.get("band", "std") == "std" for figure in SPECS["fig-2.4"].figures if figure["kind"] == "curve")
+    values = np.array([1.0, 2.0, 3.0, 4.0])
+    low, high = _band(values, "std")
+    assert (low, high) == pytest.approx((2.5 - values.std(ddof=1), 2.5 + values.std(ddof=1)))
+    low, high = _band(values, "ci95")
+    half = 3.1824463 * values.std(ddof=1) / 2  # t_{0.975, 3} times the standard error
+    assert (low, high) == pytest.approx((2.5 - half, 2.5 + half))
