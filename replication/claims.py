@@ -43,6 +43,9 @@ from goalbench.replication.spec import Spec, expand_learned, load_specs
 from goalbench.replication.store import RunRecord, Store
 
 
+IMPROVEMENT_SEED = 20_240_101  # the bootstrap of P(a better than b), fixed so a report is reproducible
+
+
 @dataclass(frozen=True)
 class CheckResult:
     description: str
@@ -305,7 +308,12 @@ def _test(table: ResultTable, check: dict[str, Any]) -> CheckResult:
     if min(n) < stats.MIN_SEEDS:
         return _undecided(description, "too few seeds", note, n, lost)
     holds, fails = two_sample_tests(sign * arms[0].values, lost[0], sign * arms[1].values, lost[1], margin)
-    return check_result(description, holds, fails, n, lost, "Welch" + (f"; {note}" * bool(note)))
+    # An effect size that ignores magnitudes (Agarwal et al. 2021), from a fixed bootstrap seed: shown, not judged.
+    improvement = stats.probability_of_improvement(sign * arms[0].values, sign * arms[1].values,
+                                                   rng=np.random.default_rng(IMPROVEMENT_SEED))
+    return check_result(description, holds, fails, n, lost,
+                        f"Welch; P(a better than b) {improvement.point:.2f} [{improvement.low:.2f}, "
+                        f"{improvement.high:.2f}]" + (f"; {note}" * bool(note)))
 
 
 def evaluate_check(table: ResultTable, check: dict[str, Any]) -> CheckResult:

@@ -260,36 +260,6 @@ def probability_of_improvement(
     return _percentile_interval(point, samples, confidence)
 
 
-def difference_ci(
-    x: npt.ArrayLike,
-    y: npt.ArrayLike,
-    *,
-    statistic: Statistic = "mean",
-    rng: np.random.Generator,
-    reps: int = 50_000,
-    confidence: float = 0.95,
-) -> Interval:
-    """Interval for ``statistic(x) - statistic(y)``.
-
-    x and y come from independent runs, so each is bootstrapped on its own
-    (stratified per task) and the differences of paired reps form the
-    interval.
-    """
-    _check_bootstrap(reps, confidence)
-    x_2d, y_2d = _as_scores(x, "x"), _as_scores(y, "y")
-    _same_tasks(x_2d, y_2d)
-    eval_x = _batched(statistic, one_dim=np.ndim(x) == 1)
-    eval_y = _batched(statistic, one_dim=np.ndim(y) == 1)
-    point = eval_x(x_2d[None])[0] - eval_y(y_2d[None])[0]
-    samples = np.concatenate(
-        [
-            eval_x(_resample(x_2d, rng, size)) - eval_y(_resample(y_2d, rng, size))
-            for size in _chunk_sizes(reps, x_2d.size + y_2d.size)
-        ]
-    )
-    return _percentile_interval(point, samples, confidence)
-
-
 @dataclass(frozen=True)
 class TestResult:
     """A one-sided test of "effect > 0": the effect with its t-interval, and a p-value for each side.

@@ -9,7 +9,6 @@ from goalbench.replication import stats
 from goalbench.replication.stats import (
     AGGREGATES,
     Interval,
-    difference_ci,
     holm_adjust,
     one_sample_test,
     iqm,
@@ -157,7 +156,6 @@ def test_same_seed_gives_identical_intervals() -> None:
 
     x, y = scores, scores + 0.5
     assert probability_of_improvement(x, y, rng=_rng(20)) == probability_of_improvement(x, y, rng=_rng(20))
-    assert difference_ci(x, y, rng=_rng(21), reps=1000) == difference_ci(x, y, rng=_rng(21), reps=1000)
 
 
 def test_small_chunks_give_the_same_interval_shape(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -215,25 +213,6 @@ def test_poi_lower_is_better_flips() -> None:
 def test_poi_rejects_mismatched_tasks() -> None:
     with pytest.raises(ValueError, match="same tasks"):
         probability_of_improvement(np.zeros((3, 2)), np.zeros((3, 4)), rng=_rng())
-
-
-# --- difference -----------------------------------------------------------------
-
-
-def test_difference_ci_recovers_shift() -> None:
-    rng = _rng(32)
-    y = rng.normal(0.0, 0.5, size=(30, 4))
-    x = rng.normal(1.0, 0.5, size=(25, 4))
-    ci = difference_ci(x, y, rng=_rng(33), reps=5000)
-    assert ci.point == pytest.approx(x.mean() - y.mean())
-    assert 0.5 < ci.low < ci.point < ci.high < 1.5
-
-
-def test_difference_ci_accepts_1d_and_named_statistics() -> None:
-    x, y = np.array([5.0, 6.0, 7.0, 100.0]), np.array([1.0, 2.0, 3.0, 4.0])
-    ci = difference_ci(x, y, statistic="median", rng=_rng(34), reps=2000)
-    assert ci.point == pytest.approx(6.5 - 2.5)
-    assert ci.low > 0
 
 
 # --- the decision rule's tests ----------------------------------------------------
@@ -302,7 +281,7 @@ def test_single_run_raises() -> None:
     with pytest.raises(ValueError, match=r"at least 2 runs.*got 1"):
         stratified_bootstrap_ci(np.ones((1, 3)), "mean", rng=_rng())
     with pytest.raises(ValueError, match=r"x needs at least 2 runs"):
-        difference_ci([1.0], [1.0, 2.0], rng=_rng())
+        probability_of_improvement([1.0], [1.0, 2.0], rng=_rng())
 
 
 def test_unknown_statistic_and_bad_arguments_raise() -> None:
