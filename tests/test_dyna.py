@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from goalbench.baselines.dyna import Dyna, DynaConfig, TransitionModel
-from goalbench.baselines.odac import laplace_log_prob
+from goalbench.baselines.odac import gaussian_log_prob, laplace_log_prob
 from goalbench.benchmark.interfaces import make_config
 
 TASK = "goalbench/SawyerPush-smoke-v1"  # observation (hand, puck) and achieved goal are both 4-D; horizon 40
@@ -21,7 +21,7 @@ def dyna(seed: int = 0, **overrides) -> Dyna:
 
 def test_model_samples_follow_its_laplace_and_its_goal_part_is_the_reward_marginal():
     generator = torch.Generator().manual_seed(0)
-    model = TransitionModel(3, 2, 2, (8,), 2.0, generator=generator, device="cpu")
+    model = TransitionModel(3, 2, 2, (8,), 2.0, "laplace", generator=generator, device="cpu")
     observation, action, achieved = torch.randn(1, 3), torch.randn(1, 2), torch.randn(1, 2)
     location, log_scale = model._location_and_log_scale(observation, action, achieved)
     repeat = lambda x: x.expand(200_000, -1)
@@ -32,6 +32,20 @@ def test_model_samples_follow_its_laplace_and_its_goal_part_is_the_reward_margin
     torch.testing.assert_close((drawn - location).abs().mean(dim=0), log_scale[0].exp(), atol=0.02, rtol=0.02)
     goal = torch.randn(1, 2)
     expected = laplace_log_prob(goal, location[:, 3:], log_scale[:, 3:])
+    torch.testing.assert_close(model.log_prob(observation, action, achieved, goal), expected)
+
+
+def test_a_gaussian_model_samples_its_gaussian_and_scores_with_it():
+    generator = torch.Generator().manual_seed(1)
+    model = TransitionModel(3, 2, 2, (8,), 2.0, "gaussian", generator=generator, device="cpu")
+    observation, action, achieved = torch.randn(1, 3), torch.randn(1, 2), torch.randn(1, 2)
+    location, log_scale = model._location_and_log_scale(observation, action, achieved)
+    repeat = lambda x: x.expand(200_000, -1)
+    drawn = torch.cat(model.sample(repeat(observation), repeat(action), repeat(achieved), generator), dim=-1)
+    torch.testing.assert_close(drawn.mean(dim=0), location[0], atol=0.02, rtol=0.0)
+    torch.testing.assert_close(drawn.std(dim=0), log_scale[0].exp(), atol=0.02, rtol=0.02)
+    goal = torch.randn(1, 2)
+    expected = gaussian_log_prob(goal, location[:, 3:], log_scale[:, 3:])
     torch.testing.assert_close(model.log_prob(observation, action, achieved, goal), expected)
 
 

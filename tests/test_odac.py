@@ -46,8 +46,9 @@ def test_the_gaussian_model_matches_torch_and_box2d_specs_choose_it():
     batch = batch_from(method)
     model = method.learner.model
     mean_delta, raw = model.net(torch.cat([batch.observation, batch.action], dim=-1)).split(model.goal_dim, dim=-1)
-    torch.testing.assert_close(model.log_prob(batch.observation, batch.action, batch.achieved_goal, batch.goal),
-                               gaussian_log_prob(batch.goal, batch.achieved_goal + mean_delta,
+    goal = batch.desired_goal
+    torch.testing.assert_close(model.log_prob(batch.observation, batch.action, batch.achieved_goal, goal),
+                               gaussian_log_prob(goal, batch.achieved_goal + mean_delta,
                                                  model.log_scale_bound * torch.tanh(raw)))
     with pytest.raises(ValueError, match="model_distribution"):
         make_config(ODACConfig, {"model_distribution": "cauchy"})
