@@ -226,8 +226,8 @@ def one_sample_tests(differences: np.ndarray, lost: int) -> tuple[stats.TestResu
     return holds, fails
 
 
-def two_sample_tests(x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int, margin: float
-                ) -> tuple[stats.TestResult, stats.TestResult]:
+def two_sample_tests(x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int,
+                     margin: float) -> tuple[stats.TestResult, stats.TestResult]:
     """Welch's tests of mean(x) - mean(y) > margin (x, y oriented so that higher is the claim's better)."""
     low, high = min(x.min(), y.min()), max(x.max(), y.max())
     holds = stats.welch_test(_impute(x, lost_x, low) - margin, _impute(y, lost_y, high))
@@ -236,7 +236,7 @@ def two_sample_tests(x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int, mar
 
 
 def check_result(description: str, holds: stats.TestResult, fails: stats.TestResult, n: tuple[int, ...],
-            lost: tuple[int, ...], note: str) -> CheckResult:
+                 lost: tuple[int, ...], note: str) -> CheckResult:
     # The effect shown is the one with lost seeds imputed against the claim, the interval the verdict rests on.
     return CheckResult(description, holds.effect, "inconclusive", note, n=n, lost=lost, p_holds=holds.p_holds,
                        p_fails=fails.p_fails)
