@@ -25,7 +25,7 @@ episode just stored) and right after it, the sampler estimates every new or over
 ``model_updated`` marks the whole cache old. p_skewed uses only the rows estimated under the current VAE, each old
 row weighted by the inverse of the fraction re-estimated (``core/skew.py``'s ``SkewedSampler.log_weights``): a
 consistent estimate of the authors' p_skewed from one VAE, never a mix of versions. 1.0 is the authors' full
-recomputation; it costs 3-4 ms per image on one CPU thread (5-7 min for a full 1e5 buffer every 500 steps), so the
+recomputation (on a full 1e5 buffer about fifteen 200-batch VAE rounds' worth of compute every 500 steps), so the
 default re-estimates a tenth per refresh and the whole cache is current within ten refreshes of a VAE update.
 ``train/skew_time_share`` logs the share of each ``train`` call's wall time spent estimating densities.
 

@@ -136,10 +136,9 @@ class SkewedSampler:
     the store held at the update, each standing for 1/π of them (π the fraction re-estimated so far), and rows that
     arrived since are all there (π = 1): resampling with weights q̂^α / π targets p_skewed over the whole store, as
     the authors' recomputation of every stored density after each VAE update does. ``recompute_all`` is that
-    recomputation. Cost, measured on a shared 2-core CPU with one torch thread (48 px ``ConvVAE``, latent 16,
-    N = 10, batches of 256): 3-4 ms per image, against about 125 ms for one VAE training batch of 256; a
-    100-step episode's 101 new rows cost about 0.4 s, a tenth of a 30,000-row store 10-12 s, ``recompute_all`` on a
-    100,000-row store 5-7 min (about 14 times a 200-batch VAE training phase).
+    recomputation. Cost: with N = 10 one image's estimate costs about 3% of one VAE training batch of 256 (48 px
+    ``ConvVAE``, one CPU thread), so re-estimating a tenth of a full 100,000-row store costs about one and a half
+    200-batch VAE training rounds, and ``recompute_all`` ten times that.
     """
 
     def __init__(self, model: GaussianLatentModel, *, alpha: float, num_latents: int = 10,
