@@ -265,7 +265,7 @@ def _describe(check: dict[str, Any]) -> str:
     raise ValueError(f"unknown check kind {kind!r}; valid kinds: threshold, comparison, increase")
 
 
-def _operands(check: dict[str, Any]) -> list[dict[str, Any]]:
+def check_operands(check: dict[str, Any]) -> list[dict[str, Any]]:
     if check["kind"] == "comparison":
         return [check["a"], check["b"]]
     if check["kind"] == "increase":
@@ -277,7 +277,7 @@ def _operands(check: dict[str, Any]) -> list[dict[str, Any]]:
 def _test(table: ResultTable, check: dict[str, Any]) -> CheckResult:
     """One check's tests, before the claim's combination decides its verdict."""
     description = _describe(check)
-    operands = _operands(check)
+    operands = check_operands(check)
     missing = _missing(table, operands)
     if missing:
         return _undecided(description, "inconclusive",

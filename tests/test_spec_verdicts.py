@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from goalbench.replication.claims import evaluate_claim, ResultTable
+from goalbench.replication.claims import ResultTable, check_operands as operands, evaluate_claim
 from goalbench.replication.spec import Spec, expand_learned, load_specs
 from goalbench.replication.store import Store
 
@@ -57,15 +57,6 @@ def bounds(metric: str) -> tuple[float, float]:
 def checks_of(claim: dict[str, Any]) -> list[dict[str, Any]]:
     """The claim's checks and the checks behind their "it learned" conditions."""
     return [c for check in claim["checks"] for c in [check] + ([expand_learned(check)] if "learned" in check else [])]
-
-
-def operands(check: dict[str, Any]) -> list[dict[str, Any]]:
-    if check["kind"] == "comparison":
-        return [check["a"], check["b"]]
-    if check["kind"] == "increase":
-        base = {k: check[k] for k in ("variant", "metric", "task", "spec") if k in check}
-        return [{**base, "at": check.get("to", "final")}, {**base, "at": check.get("from", "start")}]
-    return [check]
 
 
 def step_of(spec: Spec, task: str, at: Any) -> int:
