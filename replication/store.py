@@ -9,6 +9,11 @@ B.3 and B.4 from the same ODAC runs, so a run belongs to every (spec, variant) t
 (``members``) and is trained once. While a process works on a run it holds an exclusive ``flock`` on
 the run's lock file; the kernel releases it when the process dies, so a crashed run is simply picked up
 again by the next ``replicate`` and resumes from its last checkpoint.
+
+A store fails safe: an empty, truncated or garbage ``results.sqlite`` (SQLite would take an empty file for a
+new database), a foreign database, another schema version, a file where the folder should be and a folder
+that cannot be written are refused with a :class:`StoreError` saying what to do, and nothing is changed. A
+store opened ``read_only`` (reports, ``replicate check``, exports) writes nothing, and reads a read-only folder.
 """
 
 from __future__ import annotations
@@ -19,8 +24,11 @@ import io
 import json
 import os
 import pickle
+import shlex
+import shutil
 import sqlite3
 import time
+import urllib.parse
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +38,12 @@ import numpy as np
 
 SCHEMA_VERSION = 2
 DATABASE_NAME = "results.sqlite"
+_SUBFOLDERS = ("checkpoints", "locks", "recordings")
+# A new database is built under this prefix and linked into place whole (see Store._create).
+_NEW_DATABASE_PREFIX = f".{DATABASE_NAME}.new-"
+_SQLITE_HEADER = b"SQLite format 3\x00"
+_SQLITE_DAMAGED = (11, 26)  # SQLITE_CORRUPT, SQLITE_NOTADB
+_SQLITE_CANNOT_OPEN = (8, 14)  # SQLITE_READONLY (a read-only folder), SQLITE_CANTOPEN
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -115,46 +129,229 @@ def _decode_array(blob: bytes) -> np.ndarray:
     return np.load(io.BytesIO(blob), allow_pickle=False)
 
 
+def publish_new_file(temporary: Path, target: Path) -> bool:
+    """Give the finished file ``temporary`` the name ``target`` unless that exists (True if it took the name):
+    readers never see ``target`` part-written, and an existing ``target`` is never replaced. The caller removes
+    ``temporary``."""
+    try:
+        os.link(temporary, target)
+        return True
+    except FileExistsError:
+        return False
+    except OSError:
+        pass  # a filesystem without hard links: copy it into a file only this call can have created
+    try:
+        with open(temporary, "rb") as source, open(target, "xb") as copy:
+            shutil.copyfileobj(source, copy)
+    except FileExistsError:
+        return False
+    return True
+
+
+def _reason(error: BaseException) -> str:
+    return (error.strerror or str(error)).lower() if isinstance(error, OSError) else str(error)
+
+
+def _start_afresh(root: Path) -> str:
+    where = shlex.quote(str(root))
+    return (f"Restore it from a backup, or move the folder aside and rerun to start afresh: mv {where} "
+            f"{shlex.quote(str(root) + '.damaged')}")
+
+
+def _unreadable(database: Path, why: str) -> StoreError:
+    return StoreError(f"{database} is not a readable SQLite database ({why}): it is truncated, overwritten or "
+                      f"damaged. It was left as it is. {_start_afresh(database.parent)}")
+
+
+def _database_error(database: Path, error: sqlite3.DatabaseError) -> StoreError:
+    code = getattr(error, "sqlite_errorcode", None)
+    damaged = type(error) is sqlite3.DatabaseError if code is None else (code & 0xFF) in _SQLITE_DAMAGED
+    if damaged:
+        return _unreadable(database, str(error))
+    return StoreError(f"cannot read {database}: {error}")
+
+
+def _check_database_file(database: Path) -> None:
+    """Refuse, before SQLite opens it, a ``results.sqlite`` that cannot be a store. SQLite takes an empty file for
+    a new empty database, so an emptied store would otherwise be silently started afresh over its lost runs."""
+    if not database.is_file():
+        raise StoreError(f"{database} is not a file; it was left as it is. {_start_afresh(database.parent)}")
+    try:
+        with open(database, "rb") as handle:
+            header = handle.read(100)
+    except OSError as error:
+        raise StoreError(f"cannot read {database} ({_reason(error)})") from error
+    if not header:
+        raise StoreError(f"{database} is empty (0 bytes): the store's runs are not in it (a copy or a write cut "
+                         "short?), and goalbench never starts a new store over one; it was left as it is. "
+                         + _start_afresh(database.parent))
+    if not header.startswith(_SQLITE_HEADER):
+        raise _unreadable(database, "it does not start with the SQLite header")
+    if len(header) < 100:
+        raise _unreadable(database, f"it ends at byte {len(header)}, inside the SQLite header")
+    # SQLite's own rule (the header's page count is valid when its change counter matches): without a
+    # write-ahead log nothing can be mid-checkpoint, so a file shorter than that count was cut short.
+    page_size = int.from_bytes(header[16:18], "big") or 1
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    wal = Path(f"{database}-wal")
+    size = database.stat().st_size
+    if header[24:28] == header[92:96] and pages * page_size > size and not (wal.exists() and wal.stat().st_size):
+        raise _unreadable(database, f"its header counts {pages * page_size} bytes, the file has {size}")
+
+
+def _connect_read_only(database: Path) -> sqlite3.Connection:
+    """A connection that cannot write ``database`` and leaves no file behind. A read-only (``mode=ro``) handle in
+    a writable folder creates the ``-wal`` and ``-shm`` files of a WAL database and cannot remove them; so where
+    no process has the store open (no ``-wal``) and the folder is writable, a read-write handle with
+    ``query_only`` reads it (the last handle to close removes what it made). In a read-only folder SQLite cannot
+    make the ``-shm`` file: then, with no write-ahead log to read, nothing can be changing the database, and it
+    is opened ``immutable``."""
+    wal, journal = Path(f"{database}-wal"), Path(f"{database}-journal")
+    if not wal.exists() and not journal.exists() and all(os.access(p, os.W_OK) for p in (database.parent, database)):
+        connection = sqlite3.connect(database, timeout=60.0, isolation_level=None)
+        connection.execute("PRAGMA query_only = ON")
+        connection.execute("PRAGMA busy_timeout = 60000")
+        return connection
+    uri = f"file:{urllib.parse.quote(str(database.absolute()))}?mode=ro"
+    connection = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
+    try:
+        connection.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        return connection
+    except sqlite3.OperationalError as error:
+        connection.close()
+        if (getattr(error, "sqlite_errorcode", 0) & 0xFF) not in _SQLITE_CANNOT_OPEN:
+            raise
+        if wal.exists() and wal.stat().st_size:
+            raise StoreError(
+                f"{database} has a write-ahead log ({wal.name}) that SQLite cannot read in this read-only folder "
+                f"without its {database.name}-shm file; copy the folder somewhere writable and read the copy"
+            ) from error
+    return sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+
+
+def report_folder(store_root: str | os.PathLike[str], report_dir: str | os.PathLike[str] | None = None) -> Path:
+    """Where ``replicate report`` writes: ``report_dir``, else the store's ``report/``. Refused, saying what to do,
+    when it cannot be written (a read-only store needs ``--report-dir``)."""
+    root = Path(store_root)
+    folder = Path(report_dir) if report_dir is not None else root / "report"
+    if report_dir is None and not root.is_dir():
+        return folder  # no store here: opening it says so
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing.is_dir() and os.access(existing, os.W_OK | os.X_OK):
+        return folder
+    problem = f"{existing} is not writable" if existing.is_dir() else f"{existing} is a file, not a folder"
+    if report_dir is None:
+        raise StoreError(f"cannot write the report into {folder} ({problem}: the store is read-only); write it "
+                         f"elsewhere: replicate report {shlex.quote(str(root))} --report-dir DIR")
+    raise StoreError(f"cannot write the report into {folder} ({problem}); choose another --report-dir")
+
+
 class Store:
     """A results folder: ``results.sqlite``, ``checkpoints/``, ``locks/``, ``recordings/``, ``report/``."""
 
-    def __init__(self, root: str | os.PathLike[str], *, create: bool = True) -> None:
+    def __init__(self, root: str | os.PathLike[str], *, create: bool = True, read_only: bool = False) -> None:
+        """Open the results folder ``root``; with ``create`` (and not ``read_only``) start a store there if the
+        folder is new or empty. ``read_only`` writes nothing at all (no folders, database, WAL or lock files), so
+        a read-only folder can be read. A store that is damaged, foreign, of another schema version or (unless
+        ``read_only``) not writable is refused with a :class:`StoreError` that says what to do, and left as it was."""
         self.root = Path(root)
+        self.read_only = read_only
         database = self.root / DATABASE_NAME
-        if not database.exists():
-            if not create:
+        if self.root.exists() and not self.root.is_dir():
+            raise StoreError(f"{self.root} is a file, not a folder: a results store is a folder (pass --out a new or "
+                             "empty folder, or one written by 'replicate run')")
+        if not os.path.lexists(database):
+            if read_only or not create:
                 raise StoreError(f"{self.root} holds no goalbench results ({DATABASE_NAME} missing)")
-            if self.root.exists() and any(self.root.iterdir()):
+            self._create(database)
+        _check_database_file(database)
+        connection = None
+        try:
+            connection = _connect_read_only(database) if read_only else self._connect(database)
+            self._connection = connection
+            self._check_schema()
+            if not read_only:  # only in a store known to be goalbench's
+                for folder in _SUBFOLDERS:
+                    (self.root / folder).mkdir(exist_ok=True)
+        except BaseException as error:
+            if connection is not None:
+                connection.close()
+            if isinstance(error, sqlite3.DatabaseError):
+                raise _database_error(database, error) from error
+            if isinstance(error, OSError):
+                raise StoreError(f"cannot create {error.filename} ({_reason(error)})") from error
+            raise
+
+    def _create(self, database: Path) -> None:
+        """Start a store in a new or empty folder. The database is built under a temporary name and linked into
+        place whole, so no process ever opens a half-made (or empty) one, and of two processes creating the
+        same store at once the second simply opens the first's."""
+        if self.root.exists():
+            entries = [entry for entry in self.root.iterdir() if not entry.name.startswith(_NEW_DATABASE_PREFIX)]
+            if os.path.lexists(database):
+                return
+            if entries:
                 raise StoreError(
                     f"{self.root} is not empty and holds no {DATABASE_NAME}; refusing to write results into it "
                     "(choose an empty or new --out folder)"
                 )
-        self.root.mkdir(parents=True, exist_ok=True)
-        for sub in ("checkpoints", "locks", "recordings"):
-            (self.root / sub).mkdir(exist_ok=True)
-        self._connection = sqlite3.connect(database, timeout=60.0, isolation_level=None)
-        self._connection.execute("PRAGMA busy_timeout = 60000")
-        self._check_schema()
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise StoreError(f"cannot create the results folder {self.root} ({_reason(error)}); choose a folder "
+                             "you can write (--out DIR)") from error
+        if not os.access(self.root, os.W_OK | os.X_OK):
+            raise StoreError(f"cannot write into {self.root} (permission denied); choose a folder you can write "
+                             "(--out DIR)")
+        temporary = self.root / f"{_NEW_DATABASE_PREFIX}{os.getpid()}-{time.monotonic_ns()}"
+        try:
+            connection = sqlite3.connect(temporary, isolation_level=None)
+            try:
+                connection.execute("PRAGMA journal_mode = WAL")
+                connection.executescript(f"BEGIN IMMEDIATE; {_SCHEMA} INSERT INTO meta VALUES ('schema_version', "
+                                         f"'{SCHEMA_VERSION}'); COMMIT;")
+            finally:
+                connection.close()
+            publish_new_file(temporary, database)  # False: another process was first, and its store is used
+        except (OSError, sqlite3.Error) as error:
+            raise StoreError(f"cannot create {database} ({_reason(error)})") from error
+        finally:
+            for suffix in ("", "-wal", "-shm", "-journal"):
+                Path(f"{temporary}{suffix}").unlink(missing_ok=True)
+
+    def _connect(self, database: Path) -> sqlite3.Connection:
+        folders = [self.root / sub for sub in _SUBFOLDERS]
+        blocked = [path for path in (self.root, database, *folders) if path.exists() and not os.access(path, os.W_OK)]
+        if blocked:
+            where = shlex.quote(str(self.root))
+            raise StoreError(
+                f"{self.root} is read-only ({blocked[0]} cannot be written), so no runs can be recorded in it. It can "
+                f"still be read: replicate report {where} --report-dir DIR, replicate check {where}, replicate export "
+                f"{where} --to DIR. To go on running it, copy the folder somewhere writable and pass the copy as --out."
+            )
+        connection = sqlite3.connect(database, timeout=60.0, isolation_level=None)
+        connection.execute("PRAGMA busy_timeout = 60000")
+        return connection
 
     def _check_schema(self) -> None:
+        database = self.root / DATABASE_NAME
         tables = {row[0] for row in self._connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "meta" in tables:
             row = self._connection.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
             found = int(row[0]) if row else None
             if found != SCHEMA_VERSION:
                 raise StoreError(
-                    f"{self.root / DATABASE_NAME} was written with store schema version {found}, this goalbench "
+                    f"{database} was written with store schema version {found}, this goalbench "
                     f"reads version {SCHEMA_VERSION}; the store was left untouched. Use another --out folder, or "
                     "the goalbench version that wrote it."
                 )
             return
-        if tables:
-            raise StoreError(f"{self.root / DATABASE_NAME} is not a goalbench store (tables {sorted(tables)}); left untouched")
-        self._connection.execute("PRAGMA journal_mode = WAL")
-        # One script, one transaction: a second process creating the same store at once is harmless.
-        self._connection.executescript(
-            f"BEGIN IMMEDIATE; {_SCHEMA} INSERT OR IGNORE INTO meta VALUES ('schema_version', '{SCHEMA_VERSION}'); COMMIT;"
-        )
+        # goalbench creates a store whole (Store._create), so a database without its tables is someone else's.
+        found_tables = f"tables {sorted(tables)}" if tables else "it has no tables"
+        raise StoreError(f"{database} is not a goalbench store ({found_tables}); left untouched")
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -217,6 +414,35 @@ class Store:
     def spec_ids(self) -> list[str]:
         return [row[0] for row in self._connection.execute("SELECT DISTINCT spec_id FROM members ORDER BY spec_id")]
 
+    # -- integrity (``replicate check``) -----------------------------------------------------------
+
+    def integrity_problems(self) -> list[str]:
+        """SQLite's ``PRAGMA integrity_check``: nothing when the database is sound, else what it found."""
+        try:
+            found = [row[0] for row in self._connection.execute("PRAGMA integrity_check").fetchall()]
+        except sqlite3.DatabaseError as error:
+            return [str(error)]
+        return [] if found == ["ok"] else found
+
+    def status_counts(self) -> dict[str, int]:
+        """How many run rows have each status (a shared run counts once)."""
+        return dict(self._connection.execute("SELECT status, COUNT(*) FROM runs GROUP BY status ORDER BY status"))
+
+    def run_ids(self, status: str) -> list[str]:
+        return [row[0] for row in self._connection.execute(
+            "SELECT run_id FROM runs WHERE status=? ORDER BY run_id", (status,))]
+
+    def finished_runs_without_curves(self) -> list[str]:
+        return [row[0] for row in self._connection.execute(
+            "SELECT run_id FROM runs WHERE status='finished' AND run_id NOT IN (SELECT run_id FROM curves)"
+            " ORDER BY run_id")]
+
+    def members_without_run(self) -> list[tuple[str, str, str]]:
+        """(spec, variant, run) memberships whose run has no row."""
+        return [tuple(row) for row in self._connection.execute(
+            "SELECT spec_id, variant, run_id FROM members WHERE run_id NOT IN (SELECT run_id FROM runs)"
+            " ORDER BY spec_id, variant, run_id")]
+
     def mark_started(self, run_id: str, *, versions: dict[str, str], git_commit: str | None, host: str,
                      protocol: str, protocol_hash: str) -> None:
         with self.transaction() as connection:
@@ -267,6 +493,11 @@ class Store:
     def curve_names(self, run_id: str) -> list[str]:
         return [row[0] for row in self._connection.execute(
             "SELECT DISTINCT name FROM curves WHERE run_id=? ORDER BY name", (run_id,))]
+
+    def points(self, run_id: str) -> list[tuple[str, int, float | None]]:
+        """Every scalar point of the run as (metric, step, value), by metric then step; a NaN is None."""
+        return [tuple(row) for row in self._connection.execute(
+            "SELECT name, step, value FROM curves WHERE run_id=? ORDER BY name, step", (run_id,))]
 
     def artifact(self, run_id: str, name: str, step: int | None = None) -> tuple[int, np.ndarray] | None:
         """The artifact at ``step`` (default: the last step that has it)."""
@@ -337,6 +568,26 @@ class Store:
                 yield True
             finally:
                 fcntl.flock(handle, fcntl.LOCK_UN)
+
+    def lock_held(self, run_id: str) -> bool:
+        """Whether a live process (this one included) holds the run's lock now. Probed with a non-blocking shared
+        lock on a read-only handle, released at once: the holder is not disturbed and nothing is written."""
+        try:
+            handle = open(self.root / "locks" / f"{run_id}.lock", "rb")
+        except FileNotFoundError:
+            return False
+        with handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            return False
+
+    def runs_in_progress(self) -> list[str]:
+        """The unfinished runs a live process holds now (being trained, or about to be), sorted by id."""
+        unfinished = self._connection.execute("SELECT run_id FROM runs WHERE status != 'finished' ORDER BY run_id")
+        return [row[0] for row in unfinished.fetchall() if self.lock_held(row[0])]
 
     def recording_dir(self, run_id: str) -> Path:
         path = self.root / "recordings" / run_id
