@@ -1,9 +1,28 @@
 """goalbench tasks, registered with Gymnasium under versioned ``goalbench/<Name>-v<N>`` ids.
 
 Every task has a reduced-horizon ``-smoke`` variant for CI. Importing this package registers them.
+
+Importing Gymnasium-Robotics (the Fetch tasks, the Ant labyrinth's map) prints a notice, kept in
+``farama_notifications``, that its Adroit hand envs' rewards changed in 1.2.1; goalbench uses no Adroit env, so this
+package drops that one notice before any task module imports Gymnasium-Robotics (every other notice is kept).
 """
 
 from gymnasium.envs.registration import register, registry
+
+
+def _drop_adroit_notice() -> None:
+    """Remove Gymnasium-Robotics' Adroit notice from those its ``__init__`` prints at import (module docstring)."""
+    try:
+        from farama_notifications import notifications
+    except ImportError:  # no notices to print
+        return
+    robotics = notifications.get("gymnasium_robotics")
+    if isinstance(robotics, dict):
+        for version in [version for version, notice in robotics.items() if "AdroitHand" in str(notice)]:
+            del robotics[version]
+
+
+_drop_adroit_notice()
 
 # (id, entry point, full horizon, smoke horizon, kwargs)
 TASKS = (

@@ -38,7 +38,8 @@ by the physics, as the authors' goals were: the ant is placed at (5, −5), upri
 the end of their range nearest 0 (the bend a resting ant's weight pushes them to), 0.45 m high, and falls
 with zero torques until it is at rest (every velocity below 1e-4 for 10 consecutive steps). Dropping the
 asset's nominal pose there instead reaches the same pose (to 1e-13), only slower (~280 steps instead of ~15).
-It is computed at construction (milliseconds) and is about (5, −5, 0.372), upright, hips 0, ankles ±30°.
+It is computed at construction (milliseconds) and is about (5, −5, 0.372), upright, hips 0, ankles ±30°. It is
+fixed: every reset without a ``goal`` option has this goal, whatever the seed (only the start is random).
 
 ``sample_goals`` (relabelling, the Fig B.2 "uniform goals" variant): physically reached rest poses over the
 XY square [−6, 6]² (which holds the start, the goal and, roughly, the authors' pool's XY range), uniform in
@@ -71,6 +72,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from goalbench.envs.core import GoalTask  # noqa: E402
+from goalbench.envs.renderers import open_renderer  # noqa: E402
 
 ASSET = Path(gymnasium.envs.mujoco.__file__).parent / "assets" / "ant.xml"  # Gym's Ant-v3/v5 model
 GEAR = 120.0  # thesis: reduced from Ant-v3's 150
@@ -191,7 +193,7 @@ class AntTask(GoalTask):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+            self._renderer = open_renderer(self.model, self.height, self.width)
         self._renderer.update_scene(self.data, camera=self.render_camera)
         return self._renderer.render()
 

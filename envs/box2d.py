@@ -9,8 +9,10 @@ Geometry (lead's decisions; thesis App. B.4.1 and experiments.md §5 item 4):
   arena and box as the tabular ``Box2DGrid`` (Fig 2.1).
 * The agent is a ball of radius 0.5 (the authors' ``ball_radius``): its centre cannot enter the box
   inflated by the radius, the open square (−2.5, 2.5)². The centre is clipped to the arena [−4, 4]².
-* Start (−3.5, −2) and desired outcome (3.5, 2), both fixed (App. B.4.1). They lie on opposite sides of
-  the box, so going straight at the goal runs into the box's left face: the agent must go around it.
+* Start (−3.5, −2) and desired outcome (3.5, 2), both fixed (App. B.4.1): every reset (without a ``goal``
+  option) starts at the same point with the same goal, whatever the seed; only the action noise is random.
+  ``sample_goals`` (uniform over the free arena) is for relabelling, never an episode's goal. They lie on
+  opposite sides of the box, so going straight at the goal runs into the box's left face: the agent must go around it.
 
 Dynamics (App. B.4.1): the action is an XY velocity command in [−1, 1]², scaled by the maximum velocity 0.2
 per axis. Gaussian noise with standard deviation 10% of the maximum (0.02 per axis) is added, and the noisy

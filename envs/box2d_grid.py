@@ -11,6 +11,8 @@ Geometry (lead's decisions, thesis §2.3.5 / App. B.4.1 and experiments.md §5 i
   rows 1 and 2. Goal cell: its point mirror, (column 7, row 5). The continuous goal (3.5, 2) lies on the
   boundary of rows 5 and 6, so it does not pick a cell by itself; the mirror keeps the task symmetric. Both
   cells sit beside the box, on opposite sides, so the agent must go around it (shortest path 12 moves).
+  Both are fixed: every reset (without a ``goal`` or ``start_state`` option) starts in the start cell with the
+  goal cell as its goal, whatever the seed; only the slips are random.
 
 Dynamics exactly as App. B.3: actions Discrete(4) = up (+y), down (−y), left (−x), right (+x). With
 probability 1 − ε (ε = 0.1) the commanded move is made; with probability ε the action is ignored and the

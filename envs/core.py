@@ -9,6 +9,11 @@ vectorised over a leading batch axis), so SB3's HER and other Gymnasium tools wo
   fixed evaluator. The agent only ever receives observations, so this is a channel it does not get;
 * ``reset(options={"goal": ..., "start_state": ...})``: how an evaluator pins its test goals and
   start states.
+
+Seeded resets are reproducible on every task (Gymnasium's contract): ``reset(seed=s)`` gives the same episode
+whatever ran before it. Reset-free tasks (``reset_free``: Skew-Fit's door) carry their scene over only through
+unseeded resets; ``reset_for_next_episode`` is the reset of a training loop that draws a seed per episode and
+keeps that protocol.
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
+
+from goalbench.envs.renderers import close_at_exit
 
 OBSERVATION_KEYS = ("observation", "achieved_goal", "desired_goal")
 
@@ -38,6 +46,9 @@ class GoalTask(gym.Env):
     #: measured (Skew-Fit's goal-entropy proxy): the objects a task is about (door angle, puck XY, object YZ), or the
     #: agent's own position where that is the goal (ant XY). Empty where no such measure is defined.
     coverage_dims: tuple[int, ...] = ()
+    #: True where an unseeded reset keeps the scene as the last episode left it and only draws a new goal (Skew-Fit's
+    #: reset-free door); a seeded reset, or one given a ``start_state``, starts over on every task.
+    reset_free: bool = False
 
     @abstractmethod
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
@@ -98,6 +109,18 @@ class GoalTask(gym.Env):
         """Named distance components the thesis reports (batched), e.g. ``{"distance": ...}``."""
 
 
+def reset_for_next_episode(env: gym.Env, seed: int, options: dict[str, Any] | None = None):
+    """``env.reset(seed=seed, options=options)``, the reset of a training loop that draws a seed per episode, except
+    on a reset-free task (``GoalTask.reset_free``), where a seeded reset starts over: there ``seed`` reseeds the
+    task's generator and the reset is unseeded, so the scene carries over and the episode draws (its goal) are
+    those a seeded reset draws. ``env`` may be wrapped (``gym.make``'s wrappers); the task is ``env.unwrapped``."""
+    task = env.unwrapped
+    if not getattr(task, "reset_free", False):
+        return env.reset(seed=seed, options=options)
+    task.np_random, _ = seeding.np_random(seed)  # the generator reset(seed=seed) would make
+    return env.reset(options=options)
+
+
 def euclidean_goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
     """``{"distance": ‖achieved − desired‖}`` over the last axis, batched over leading axes."""
     difference = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
@@ -134,7 +157,9 @@ class WrappedGoalTask(GoalTask):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        return self._inner.render()
+        image = self._inner.render()
+        close_at_exit(self._inner)  # its viewer, now open, is closed at exit even if this task never is
+        return image
 
     def close(self) -> None:
         self._inner.close()

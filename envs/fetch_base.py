@@ -4,11 +4,13 @@ Fetch env, kept unchanged, with goalbench's contract added.
 * The inner env is built from its registered id (exactly Gymnasium-Robotics' arguments) and unwrapped: this class
   does the time limit and the checks itself. At construction it checks that the inner env still has the arguments
   the task documents, so an upstream change fails loudly instead of silently changing the task.
-* Observations are the inner env's dict (``observation``, ``achieved_goal``, ``desired_goal``), copied. The goal is
-  one body's position (``goal_body``: the object, the gripper), 3-D. Actions are its 4-D Box(−1, 1): gripper XYZ
-  displacement of up to 5 cm per step and a finger command (``finger_action``: no effect in Push and Reach, which
-  block the gripper; it opens and closes the fingers in Pick and Place). Actions must be finite and of that shape;
-  out-of-range values are clipped by the inner env.
+* Observations are the inner env's dict (``observation``, ``achieved_goal``, ``desired_goal``), copied. The goal
+  is one body's position (``goal_body``: the object, the gripper), 3-D. The observation space is the inner env's
+  too, unbounded: every box is (−inf, inf), as Gymnasium-Robotics declares it (``gymnasium.utils.env_checker`` warns
+  about it; a method that needs bounds, e.g. to normalise, must estimate them from data). Actions are its 4-D
+  Box(−1, 1): gripper XYZ displacement of up to 5 cm per step and a finger command (``finger_action``: no effect in
+  Push and Reach, which block the gripper; it opens and closes the fingers in Pick and Place). Actions must be
+  finite and of that shape; out-of-range values are clipped by the inner env.
 * Reward is the inner env's sparse reward, −1 unless the goal body is within ``success_distance`` of the goal,
   then 0 (``compute_reward`` delegates to the inner env's, which is vectorised over leading axes);
   ``info["is_success"]``: the goal body closer than ``success_distance`` to the goal. Truncation at the horizon

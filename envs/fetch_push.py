@@ -6,8 +6,10 @@ object's position. This task keeps Gymnasium-Robotics' env unchanged and only ad
 
 * Observations are the inner env's dict: ``observation`` (25-D: gripper and object positions, relative
   position, finger joints, object rotation, velocities), ``achieved_goal`` (object position, 3-D) and
-  ``desired_goal`` (3-D). Actions are its 4-D Box(−1, 1) (gripper XYZ displacement of up to 5 cm per
-  step; the fourth, finger, action has no effect because Push blocks the gripper).
+  ``desired_goal`` (3-D). Their spaces are Gymnasium-Robotics' unchanged, so unbounded: Box(−inf, inf) for all
+  three keys, although positions stay on and above the table in practice. Actions are its 4-D Box(−1, 1)
+  (gripper XYZ displacement of up to 5 cm per step; the fourth, finger, action has no effect because Push
+  blocks the gripper).
 * Reward is the inner env's sparse reward, −1 unless the object is within 5 cm of the goal, then 0.
 * Horizon 50 (Table B.2, and Gymnasium-Robotics' own limit); truncation only, no termination.
 

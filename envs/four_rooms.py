@@ -14,12 +14,14 @@ Geometry (lead's decisions; experiments.md §2.3 and §5 item 11, original-code.
 * The start is the centre of the bottom-right corner cell (main text: "the agent begins in the bottom-right
   room"; App. C.2.3.2's "bottom left corner" is taken as a slip).
 
-Dynamics (App. C.2.4): the action is a target position in the arena. The agent moves in a straight line
-toward it and stops at the first contact with a wall or the boundary ("if a move would pass through or into
-a wall, the agent stops at the wall"), then a Gaussian displacement with std 0.0605 × (size / 11) is
-applied, and stopped by walls in the same way. The agent is a point (no radius), so every valid cell is
-reachable; it may touch and slide along a wall face but never enter a wall's interior. Actions outside the
-arena are clipped to it.
+Dynamics (App. C.2.4): the action is a target position in the arena, not a velocity: the action space is the
+commanded position's box, ``Box(0, size, shape=(2,))`` (``Box(0, 11)`` per axis as registered), not the usual
+symmetric [−1, 1] (``gymnasium.utils.env_checker`` warns about that; a method with [−1, 1] outputs rescales them).
+The agent moves in a straight line toward it and stops at the first contact with a wall or the boundary ("if a move
+would pass through or into a wall, the agent stops at the wall"), then a Gaussian displacement with std 0.0605 ×
+(size / 11) is applied, and stopped by walls in the same way. The agent is a point (no radius), so every valid cell
+is reachable; it may touch and slide along a wall face but never enter a wall's interior. Actions outside the arena
+are clipped to it.
 
 Observation = achieved_goal = the 2-D position; desired_goal = the 2-D goal. Reward = −Euclidean distance.
 ``is_success`` means distance < 0.5 × (size / 11), half a cell ([NS]: the thesis reports no success rate

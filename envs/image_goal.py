@@ -10,11 +10,25 @@ disturbed. Goal markers are never drawn (``SawyerScene.render_view``).
 
 What is not an image: ``evaluation_state()`` and ``goal_distance`` are the state task's, on ground-truth
 states (the evaluator's channel; the agent never gets it), so the fixed evaluators score image and state
-versions of a task the same way. ``info["state_achieved_goal"]`` carries the same ground truth for diagnostics
-that a method logs but must not learn from (RIG's and Skew-Fit's goal-coverage entropy). ``compute_reward`` is the negative Euclidean distance between images scaled
-to [0, 1] (HER on pixels; RIG and Skew-Fit compute their own latent rewards). ``sample_goals`` renders goal
-images of goals from the state task's distribution. Reset options are the state task's (state goals and
-starts), so an evaluator pins an image episode exactly as a state one.
+versions of a task the same way. ``sample_goals`` renders goal images of goals from the state task's
+distribution. Reset options are the state task's (state goals and starts), so an evaluator pins an image episode
+exactly as a state one; so are its resets' rules (a reset-free state task is reset-free here too, seeded resets
+start over: ``goalbench.envs.sawyer_door``).
+
+**Privileged information in ``info``.** By default (``privileged_info=True``) ``info`` is ground truth: the state
+task's own ``info`` (``is_success``, its distances to the goal, e.g. the door's ``angle_difference``, the pickup's
+``picked_up``), all computed from the simulator's state, plus ``info["state_achieved_goal"]``, the ground-truth
+achieved goal itself. The suite's methods log these as diagnostics and never learn from them (RIG's and Skew-Fit's
+goal-coverage entropy). A training loop written outside the suite that reads ``info`` would get the state an image
+task is meant to hide: make the task with ``privileged_info=False`` (``gym.make(id, privileged_info=False)``) and
+``info`` is empty. The fixed evaluators do not read ``info`` (they score ``evaluation_state()``), so their numbers
+are the same either way.
+
+**Reward and goal layouts.** ``compute_reward`` is the negative Euclidean distance between images scaled to [0, 1]
+(HER on pixels; RIG and Skew-Fit compute their own latent rewards), batched over leading axes. It takes images
+channel-last, ``(..., size, size, 3)`` as the task gives them, or channel-first, ``(..., 3, size, size)``, as
+Stable-Baselines3 stores image observations (it transposes them and relabels with those), so SB3's HER works on
+the image tasks unchanged. The layout is never ambiguous: ``size`` is at least 8 pixels.
 """
 
 from __future__ import annotations
@@ -25,7 +39,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import GoalTask
+from goalbench.envs.core import GoalTask, reset_for_next_episode
 
 
 def _state_task_class(entry_point: str) -> type[GoalTask]:
@@ -39,13 +53,17 @@ class ImageGoalEnv(GoalTask):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, max_episode_steps: int, state_task: str, size: int = 48, render_mode: str | None = None,
-                 state_kwargs: dict[str, Any] | None = None) -> None:
+                 state_kwargs: dict[str, Any] | None = None, privileged_info: bool = True) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         if isinstance(size, bool) or not isinstance(size, int) or size < 8:
             raise ValueError(f"size must be an integer number of pixels >= 8, got {size!r}")
+        if not isinstance(privileged_info, bool):
+            raise ValueError(f"privileged_info must be True or False, got {privileged_info!r}")
+        self.privileged_info = privileged_info
         task_class = _state_task_class(state_task)
         self.state_task = task_class(max_episode_steps, **(state_kwargs or {}))
         self._goal_view = task_class(max_episode_steps, **(state_kwargs or {}))  # photographs goal states
+        self.reset_free = self.state_task.reset_free
         self.RESET_OPTIONS = self.state_task.RESET_OPTIONS
         self.coverage_dims = self.state_task.coverage_dims  # the state task's (goal, start, what is in the scene)
         self.size = size
@@ -60,10 +78,10 @@ class ImageGoalEnv(GoalTask):
     # --- GoalTask contract ----------------------------------------------------------------------------
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        """−‖achieved − desired‖ over the images' pixels scaled to [0, 1], batched over leading axes."""
-        achieved, desired = (np.asarray(image, dtype=np.float32) / 255.0 for image in (achieved_goal, desired_goal))
-        if achieved.shape[-3:] != (self.size, self.size, 3):
-            raise ValueError(f"images must end in shape ({self.size}, {self.size}, 3), got {achieved.shape}")
+        """−‖achieved − desired‖ over the images' pixels scaled to [0, 1], batched over leading axes; images
+        channel-last or channel-first (SB3's), each in either layout (module docstring)."""
+        achieved, desired = (self._channel_last(image, name) for image, name in
+                             ((achieved_goal, "achieved_goal"), (desired_goal, "desired_goal")))
         return -np.sqrt(np.square(achieved - desired).sum(axis=(-3, -2, -1)))
 
     def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
@@ -98,8 +116,13 @@ class ImageGoalEnv(GoalTask):
         options = self._reset_options(options)
         if "goal" not in options:
             options["goal"] = self.state_task.sample_goals(1, self.np_random)[0]
-        # The state task draws whatever else a reset needs (random puck starts) from a seed of this env's generator.
-        self.state_task.reset(seed=int(self.np_random.integers(2**31)), options=options)
+        # The state task draws whatever else a reset needs (random puck starts) from a seed of this env's generator;
+        # an unseeded reset stays unseeded for it, so a reset-free state task carries its scene over.
+        state_seed = int(self.np_random.integers(2**31))
+        if seed is None:
+            reset_for_next_episode(self.state_task, state_seed, options)
+        else:
+            self.state_task.reset(seed=state_seed, options=options)
         scene_options = {key: value for key, value in options.items() if key not in ("goal", "start_state")}
         self._goal_image = self.goal_image(self.state_task.evaluation_state()["desired_goal"], scene_options)
         self._steps = 0
@@ -118,6 +141,19 @@ class ImageGoalEnv(GoalTask):
 
     # --- internals -----------------------------------------------------------------------------------
 
+    def _channel_last(self, images: Any, name: str) -> np.ndarray:
+        """``images`` as float32 in [0, 1], channel-last: (..., size, size, 3) as they are, (..., 3, size, size)
+        moved; any other shape is an error naming the two."""
+        images = np.asarray(images)
+        channel_last, channel_first = (self.size, self.size, 3), (3, self.size, self.size)
+        if images.shape[-3:] == channel_first:
+            images = np.moveaxis(images, -3, -1)
+        elif images.shape[-3:] != channel_last:
+            raise ValueError(f"{name} images must end in shape {channel_last} (channel-last, as the task gives them) "
+                             f"or {channel_first} (channel-first, as Stable-Baselines3 stores them), got "
+                             f"{images.shape}")
+        return images.astype(np.float32) / 255.0
+
     def _view(self) -> np.ndarray:
         return self.state_task.scene.render_view(self.size, self.size, self.camera)
 
@@ -126,5 +162,8 @@ class ImageGoalEnv(GoalTask):
         return {"observation": image, "achieved_goal": image.copy(), "desired_goal": self._goal_image.copy()}
 
     def _info(self) -> dict[str, Any]:
-        # The ground-truth state rides along for diagnostics (Skew-Fit's goal-coverage entropy): never an input.
+        # Ground truth rides along for diagnostics (Skew-Fit's goal-coverage entropy), never an input; without
+        # privileged information nothing does (module docstring).
+        if not self.privileged_info:
+            return {}
         return {**self.state_task._info(), "state_achieved_goal": self.state_task.evaluation_state()["achieved_goal"]}

@@ -20,8 +20,19 @@ The thesis: the arm opens a door "by latching onto the handle" (RIG); the action
 * **Start** (non-reset-free, the authors' ``SawyerDoorOpen-v0``): hand at (−0.05, 0.635, 0.225), door closed.
   ``reset_free=True`` is Skew-Fit's door (``SawyerDoorHookResetFreeEnv-v1``; registered as
   ``goalbench/SawyerDoorResetFree-v1`` and ``goalbench/VisualDoorResetFree-v1``): "the hand and door are not
-  reset at the end of each trajectory", a reset only draws a new goal; the first reset, and any reset given a
-  ``start_state`` (the evaluator's), puts the scene at its start as usual, so both versions are evaluated alike.
+  reset at the end of each trajectory", a reset only draws a new goal. Which resets carry the scene over:
+
+  - ``reset()`` (``seed=None``) without a ``start_state``: the hand and the door stay where the last episode left
+    them; only the goal is drawn anew, from the env's generator as it stands. This is the reset-free protocol.
+  - ``reset(seed=...)``: a hard reset. The scene goes back to its start (or the ``start_state`` given), exactly as
+    a freshly made env's first reset, so a seeded reset is reproducible whatever ran before it (Gymnasium's
+    contract, which ``gymnasium.utils.env_checker.check_env`` checks).
+  - any reset given a ``start_state`` (the evaluator's, seeded or not) puts the scene at that start, so both
+    versions are evaluated alike.
+
+  A training loop that keeps drawing a seed per episode and wants the reset-free protocol seeds the generator
+  and resets unseeded: ``goalbench.envs.core.reset_for_next_episode`` does that (and is ``env.reset(seed=...)`` on
+  every other task).
 * **Goals** are presampled (the authors' ``door_goals.npy``; their ``set_to_goal`` is unimplemented because "the
   hand may be in the door"): ``drive_to_goals`` draws a target angle in [0, 0.83] and a target hand position in
   the hand box, *drives* the hooked hand until the door reaches the angle, lifts the hook off the handle, moves
@@ -167,8 +178,9 @@ class SawyerDoorEnv(PresampledGoalTask):
         return state
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        # Reset-free: without an explicit start the scene stays as the last episode left it; only the goal changes.
-        self._keep_scene = self.reset_free and self._placed and "start_state" not in (options or {})
+        # Reset-free: an unseeded reset without an explicit start keeps the scene as the last episode left it (only
+        # the goal changes); a seeded one starts over, as a fresh env (module docstring).
+        self._keep_scene = self.reset_free and self._placed and seed is None and "start_state" not in (options or {})
         return super().reset(seed=seed, options=options)
 
     def _place(self, start: np.ndarray) -> None:

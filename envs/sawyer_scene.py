@@ -77,6 +77,7 @@ import numpy as np  # noqa: E402
 
 from goalbench.envs.core import GoalTask  # noqa: E402
 from goalbench.envs.goal_sets import load_goal_set  # noqa: E402
+from goalbench.envs.renderers import open_renderer  # noqa: E402
 
 TIMESTEP = 0.002  # multiworld's pusher XMLs and shared_config
 FRAME_SKIP = 50  # physics steps per control step: 0.1 s per step
@@ -373,7 +374,7 @@ class SawyerScene:
         """An RGB image (height, width, 3) of the current state from a named camera."""
         renderer = self._renderers.get((width, height))
         if renderer is None:
-            renderer = self._renderers[(width, height)] = mujoco.Renderer(self.model, height=height, width=width)
+            renderer = self._renderers[(width, height)] = open_renderer(self.model, height, width)
         renderer.update_scene(self.data, camera=camera)
         return renderer.render()
 
@@ -381,8 +382,7 @@ class SawyerScene:
         """An agent's RGB image (height, width, 3) uint8 from a free camera, rendered fast (module docstring)."""
         renderer = self._view_renderers.get((width, height))
         if renderer is None:
-            renderer = self._view_renderers[(width, height)] = mujoco.Renderer(self._view_model, height=height,
-                                                                               width=width)
+            renderer = self._view_renderers[(width, height)] = open_renderer(self._view_model, height, width)
         renderer.update_scene(self.data, camera=camera.mjv_camera(), scene_option=self._view_option)
         for render_pass in _SKIPPED_PASSES:
             renderer.scene.flags[render_pass] = 0

@@ -9,6 +9,7 @@ import pytest
 import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_presampled import SawyerDoorProtocol
 from goalbench.envs import sawyer_door
+from goalbench.envs.core import reset_for_next_episode
 from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
 from goalbench.envs.sawyer_door import HAND_HIGH, HAND_LOW, START_STATE, drive_to_goals
 from policies import AgentMethod, PolicyMethod
@@ -16,6 +17,7 @@ from rendering import requires_gl
 
 STATE = "goalbench/SawyerDoor-v1"
 IMAGE = "goalbench/VisualDoor-v1"
+RESET_FREE = ["goalbench/SawyerDoorResetFree-smoke-v1", "goalbench/VisualDoorResetFree-smoke-v1"]
 
 
 class ScriptedDoorAgent:
@@ -138,19 +140,59 @@ def test_visual_door_shows_the_goal_state_and_the_door_angle():
     assert (difference.sum(axis=-1) > 60).mean() > 0.05  # the door's swing is plainly visible
 
 
-def test_the_reset_free_door_keeps_hand_and_door_and_only_draws_a_new_goal():
-    env = gym.make("goalbench/SawyerDoorResetFree-v1").unwrapped
-    env.reset(seed=0)
+def _pull_the_door_open(env) -> np.ndarray:
+    """Hook the handle and pull (12 steps); the state reached, with the door well open."""
     for _ in range(2):
         env.step(np.array([0.0, 0.0, -1.0]))
     for _ in range(10):
-        observation, *_ = env.step(np.array([0.3, -1.0, 0.0]))
-    left = observation["observation"]
-    assert left[3] > 0.3
-    observation, _ = env.reset(seed=1)
+        env.step(np.array([0.3, -1.0, 0.0]))
+    state = env.unwrapped.evaluation_state()["achieved_goal"]
+    assert state[3] > 0.3
+    return state
+
+
+@pytest.mark.parametrize("task_id", RESET_FREE)
+def test_the_reset_free_door_keeps_hand_and_door_and_only_draws_a_new_goal(task_id):
+    env = gym.make(task_id).unwrapped
+    assert env.reset_free
+    env.reset(seed=0)
+    left = _pull_the_door_open(env)
+    goal = env.evaluation_state()["desired_goal"]
+    env.reset()  # unseeded: the reset-free protocol
     # Nothing moved (positions are recomputed from the same joint state: MuJoCo's step reports them from before
     # its last integration, a fraction of a millimetre behind).
-    np.testing.assert_allclose(observation["observation"], left, atol=1e-3)
-    assert not np.array_equal(observation["desired_goal"], START_STATE)
-    observation, _ = env.reset(options={"start_state": START_STATE})  # the evaluator's reset is a real one
-    np.testing.assert_allclose(observation["observation"], START_STATE, atol=0.005)
+    np.testing.assert_allclose(env.evaluation_state()["achieved_goal"], left, atol=1e-3)
+    assert not np.array_equal(env.evaluation_state()["desired_goal"], goal)
+    env.reset(options={"start_state": START_STATE})  # the evaluator's reset is a real one
+    np.testing.assert_allclose(env.evaluation_state()["achieved_goal"], START_STATE, atol=0.005)
+
+
+@pytest.mark.parametrize("task_id", RESET_FREE)
+def test_a_seeded_reset_of_the_reset_free_door_starts_over_as_a_fresh_env(task_id):
+    fresh = gym.make(task_id).unwrapped
+    expected, _ = fresh.reset(seed=7)
+    env = gym.make(task_id).unwrapped
+    env.reset(seed=0)
+    _pull_the_door_open(env)
+    observation, _ = env.reset(seed=7)
+    for key in expected:
+        np.testing.assert_array_equal(observation[key], expected[key])
+    np.testing.assert_array_equal(env.evaluation_state()["achieved_goal"], fresh.evaluation_state()["achieved_goal"])
+
+
+@pytest.mark.parametrize("task_id", RESET_FREE)
+def test_a_training_loops_seeded_episodes_keep_the_reset_free_protocol(task_id):
+    """reset_for_next_episode (a seed per episode, as the suite's training loops draw) carries the scene over and
+    draws the goal a seeded reset draws: the door's goal from the seed is the non-reset-free door's."""
+    env = gym.make(task_id)
+    reset_for_next_episode(env, 0)
+    left = _pull_the_door_open(env)
+    reset_for_next_episode(env, 11)
+    np.testing.assert_allclose(env.unwrapped.evaluation_state()["achieved_goal"], left, atol=1e-3)
+    starting_over = gym.make(task_id.replace("ResetFree", "")).unwrapped
+    starting_over.reset(seed=11)
+    np.testing.assert_array_equal(env.unwrapped.evaluation_state()["desired_goal"],
+                                  starting_over.evaluation_state()["desired_goal"])
+    plain = gym.make(STATE)
+    np.testing.assert_array_equal(reset_for_next_episode(plain, 11)[0]["desired_goal"],
+                                  plain.reset(seed=11)[0]["desired_goal"])  # elsewhere it is reset(seed=...)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import goalbench.envs
 from goalbench.benchmark.freeze import frozen_record
 from goalbench.benchmark.protocol import ProtocolHashMismatch
 from goalbench.benchmark.registry import PROTOCOLS, protocol_for
-from goalbench.envs.core import OBSERVATION_KEYS, GoalTask
+from goalbench.envs.core import OBSERVATION_KEYS
 
 TASK_IDS = goalbench.envs.task_ids()
 
@@ -25,27 +24,6 @@ def test_every_task_has_a_smoke_variant_and_a_protocol():
         assert smoke in TASK_IDS
         assert gym.spec(smoke).max_episode_steps < gym.spec(task_id).max_episode_steps
     assert set(TASK_IDS) == set(PROTOCOLS)
-
-
-def _starting_over(task_id: str) -> dict:
-    """gym.make arguments that turn a reset-free task's resets into real ones (none for other tasks)."""
-    kwargs = gym.spec(task_id).kwargs
-    if kwargs.get("reset_free"):
-        return {"reset_free": False}
-    if kwargs.get("state_kwargs", {}).get("reset_free"):
-        return {"state_kwargs": {**kwargs["state_kwargs"], "reset_free": False}}
-    return {}
-
-
-@pytest.mark.parametrize("task_id", TASK_IDS)
-def test_task_passes_gymnasium_env_checker(task_id):
-    # A reset-free task (Skew-Fit's door) keeps the last episode's state by design, which the checker's
-    # determinism check (two seeded resets, a step after each) rejects: it is checked with resets that start over;
-    # tests/test_sawyer_door.py covers what its resets keep.
-    env = gym.make(task_id, **_starting_over(task_id))
-    check_env(env.unwrapped, skip_render_check=True)
-    assert isinstance(env.unwrapped, GoalTask)
-    assert set(OBSERVATION_KEYS) <= set(env.observation_space.spaces)
 
 
 def _rollout(task_id: str, seed: int, steps: int):

@@ -1,0 +1,49 @@
+"""Renderers that are closed before the interpreter exits, whether or not their env was closed.
+
+A ``mujoco.Renderer`` (or another library's MuJoCo viewer) frees its OpenGL context when it is closed or garbage
+collected. One still open when the interpreter exits is collected after MuJoCo's EGL module has been torn down,
+and its ``__del__`` then prints an ``AttributeError: 'NoneType' object has no attribute 'eglGetCurrentContext'``
+traceback per context: what a user who never calls ``env.close()`` on a visual task saw. goalbench's tasks open
+their MuJoCo renderers through ``open_renderer``, and a task that renders through another library's env hands that
+env to ``close_at_exit`` once it has rendered. Both keep a weak reference only (what nobody holds any more is freed
+as usual) and close what is still open at exit. The exit hook is registered once the first context exists, so after
+MuJoCo's EGL module registered its own hook that terminates the display: hooks run last-registered first, so the
+contexts are destroyed while the display and the EGL library are still there.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import weakref
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import
+
+_open: weakref.WeakSet[Any] = weakref.WeakSet()
+_exit_hook_registered = False
+
+
+def close_at_exit(closable: Any) -> None:
+    """Have ``closable.close()`` called at exit if ``closable`` is still alive then (closing twice is harmless for
+    renderers and envs). Call it after ``closable`` has opened its rendering context (module docstring)."""
+    global _exit_hook_registered
+    _open.add(closable)
+    if not _exit_hook_registered:
+        atexit.register(close_open_renderers)
+        _exit_hook_registered = True
+
+
+def open_renderer(model: Any, height: int, width: int) -> Any:
+    """A ``mujoco.Renderer`` of ``model`` (``height`` × ``width`` pixels), closed at exit if still open then."""
+    import mujoco  # here: the module itself stays light enough for goalbench.envs.core to import
+
+    renderer = mujoco.Renderer(model, height=height, width=width)
+    close_at_exit(renderer)
+    return renderer
+
+
+def close_open_renderers() -> None:
+    """Close every renderer and env handed to ``close_at_exit`` that is still alive."""
+    for closable in list(_open):
+        closable.close()
