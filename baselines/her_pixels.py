@@ -243,6 +243,7 @@ class HERPixels(OffPolicyGoalMethod):
     """The shared off-policy loop with the image buffer, the convolutional TD3 and RIG's OU exploration."""
 
     name = "her-pixels"
+    task_kinds = frozenset({"image"})
     config_class = HERPixelsConfig
 
     def __init__(self, task_id: str, config: HERPixelsConfig, *, seed: int, device: str = "cpu") -> None:

@@ -60,6 +60,7 @@ from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMet
 from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.core.td3 import TD3Config
 from goalbench.baselines.core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
+from goalbench.envs.core import reset_for_next_episode
 
 RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
 REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
@@ -167,6 +168,7 @@ class RIGAgent:
 
 class RIG(OffPolicyGoalMethod):
     name = "rig"
+    task_kinds = frozenset({"image"})
     config_class = RIGConfig
     representation: RepresentationFactory = ConvVAE  # L&R and DSAE swap in their autoencoders
 
@@ -334,7 +336,7 @@ class RIG(OffPolicyGoalMethod):
 
     def _run_episode(self) -> float:
         config = self.config
-        observation, info = self.env.reset(seed=int(self.rng.integers(2**31)))
+        observation, info = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
         infos = [info]
         goal_latent = self.exploration_goal(observation)
         self.noise.reset()

@@ -134,6 +134,7 @@ class IdealisedSkewFit(Method):
     name = "skewfit-idealised"
     config_class = IdealisedSkewFitConfig
     budget_unit = "iterations"
+    task_kinds = frozenset({"tabular"})
 
     def __init__(self, task_id: str, config: IdealisedSkewFitConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)

@@ -103,6 +103,7 @@ from goalbench.baselines.core.replay import Batch, EpisodeReplayBuffer, GoalSour
 from goalbench.baselines.core.sac import SACConfig
 from goalbench.baselines.core.skew import grid_entropy, skew_log_probabilities
 from goalbench.baselines.core.vae import VAE
+from goalbench.envs.core import reset_for_next_episode
 
 ENTROPY_SEED = 312  # the goal-entropy draw's fixed seed (any constant; "312" for Fig 3.12)
 _RECORDED_BUFFER_GOALS = 2000  # recording(): this many uniform buffer goals beside the proposed ones
@@ -339,7 +340,7 @@ class SkewFitState(OffPolicyGoalMethod):
 
     def _run_episode(self) -> float:
         config = self.config
-        observation, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
+        observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
         goal = self.exploration_goal(observation)
         observations, achieved = [observation["observation"]], [observation["achieved_goal"]]
         actions, infos = [], []

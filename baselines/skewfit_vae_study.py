@@ -268,6 +268,7 @@ class SkewFitVAEStudy(Method):
     name = "skewfit-vae-study"
     config_class = SkewFitVAEStudyConfig
     budget_unit = "iterations"  # one iteration = one epoch (module docstring)
+    task_kinds = frozenset({"image"})
 
     def __init__(self, task_id: str, config: SkewFitVAEStudyConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)

@@ -120,6 +120,7 @@ class TabularODAC(Method):
     name = "tabular-odac"
     config_class = TabularODACConfig
     budget_unit = "iterations"
+    task_kinds = frozenset({"tabular"})
 
     def __init__(self, task_id: str, config: TabularODACConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)

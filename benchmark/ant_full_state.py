@@ -61,6 +61,9 @@ EPISODES = {"goalbench/AntFullState-v1": 50, "goalbench/AntFullState-smoke-v1": 
 class AntFullStateProtocol(EvaluationProtocol):
     version = 2
     seed = 2411  # fixed protocol seed (any constant; "24" for Fig 2.4)
+    probes = {"discount_function": ("continue_probability_mean", "continue_probability_upright",  # Fig B.3
+                                    "continue_probability_flipped", "fig_b3_episode", "fig_b3/continue_probability",
+                                    "fig_b3/torso_up")}
 
     def __init__(self, task_id: str) -> None:
         self._set_episodic_task(task_id, EPISODES, "AntFullState")

@@ -53,6 +53,8 @@ NEAR_GOAL, FAR_FROM_GOAL = 2.0, 5.0
 class Box2DProtocol(EvaluationProtocol):
     version = 2
     seed = 2402  # fixed protocol seed (any constant; "24" for Fig 2.4)
+    probes = {"reward_function": ("reward_map", "reward_map_min", "reward_map_max", "reward_far_corner",
+                                  "reward_slope_near_goal", "reward_slope_far")}  # Fig B.4
 
     def __init__(self, task_id: str) -> None:
         self._set_episodic_task(task_id, EPISODES, "Box2D")

@@ -53,6 +53,7 @@ _NEIGHBOURS = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]], dtype=np.int64)
 class Box2DGridProtocol(EvaluationProtocol):
     version = 1
     seed = 2101  # fixed protocol seed (any constant; "21" for Fig 2.1)
+    capabilities = ("agent", "reward_function")
 
     def __init__(self, task_id: str) -> None:
         self.episodes = self.cases_for(task_id, EPISODES, "Box2DGrid")

@@ -59,6 +59,7 @@ class DoorDensityProtocol(EvaluationProtocol):
 
     version = 1
     seed = 702  # fixed evaluator seed (named after Table C.2)
+    capabilities = ("density_model",)
 
     def __init__(self, task_id: str) -> None:
         self.num_images = self.cases_for(task_id, NUM_IMAGES, "Visual Door density")

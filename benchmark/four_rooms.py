@@ -42,6 +42,7 @@ class FourRoomsCoverageProtocol(EvaluationProtocol):
 
     version = 1
     seed = 311  # fixed evaluator seed (named after Fig 3.11)
+    capabilities = ("goal_distribution",)
 
     def __init__(self, task_id: str) -> None:
         self.num_samples = self.cases_for(task_id, NUM_SAMPLES, "FourRooms coverage")

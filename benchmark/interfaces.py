@@ -26,6 +26,10 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 
 BudgetUnit = Literal["iterations", "env_steps"]
+# What a protocol may ask a method for (the Method methods of those names).
+CAPABILITIES = ("agent", "goal_distribution", "reward_function", "discount_function", "density_model")
+# Kinds of task: image observations and goals, state vectors, or the small grid tasks of Figs 2.1 and 3.11.
+TaskKind = Literal["state", "image", "tabular"]
 
 
 @runtime_checkable
@@ -80,6 +84,16 @@ class Method(ABC):
     name: ClassVar[str]
     config_class: ClassVar[type]
     budget_unit: ClassVar[BudgetUnit]
+    # The kinds of task the method can train on; None: any. The harness refuses other tasks before training.
+    task_kinds: ClassVar[frozenset[TaskKind] | None] = None
+
+    @classmethod
+    def provides(cls, capability: str) -> bool:
+        """Whether the method implements ``capability`` (one of ``CAPABILITIES``) rather than inheriting the
+        refusal (or the None) of this base class."""
+        if capability not in CAPABILITIES:
+            raise ValueError(f"unknown capability {capability!r}; capabilities: {list(CAPABILITIES)}")
+        return getattr(cls, capability) is not getattr(Method, capability)
 
     def __init__(self, task_id: str, config: Any, *, seed: int, device: str = "cpu") -> None:
         if not isinstance(config, self.config_class):

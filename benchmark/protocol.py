@@ -24,7 +24,7 @@ import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -43,6 +43,21 @@ class EvaluationResult:
 
 STRIP_EPISODES = 3
 STRIP_FRAMES = 6
+
+# Which way is better for the metrics the evaluators and methods report (names without ``eval/``/``train/``):
+# what an outside method is compared on. Metrics not matched (reward values, probes) have no direction.
+LOWER_IS_BETTER_ENDINGS = ("distance", "gradient_variance")
+HIGHER_IS_BETTER_PARTS = ("success", "entropy", "coverage", "pickup", "return")
+
+
+def metric_direction(metric: str) -> str | None:
+    """"lower", "higher" or None (no better side) for a stored metric name such as ``eval/final_distance``."""
+    name = metric.rsplit("/", 1)[-1]
+    if name == "nll" or name.startswith("nll_") or name.endswith(LOWER_IS_BETTER_ENDINGS):
+        return "lower"
+    if any(part in name for part in HIGHER_IS_BETTER_PARTS):
+        return "higher"
+    return None
 
 
 def rollout_strips(rollouts: list[dict[str, np.ndarray]]) -> np.ndarray | None:
@@ -63,11 +78,17 @@ class ProtocolHashMismatch(RuntimeError):
 
 
 class EvaluationProtocol(ABC):
-    """One task's fixed evaluator. Subclasses define ``task_id``, ``version``, ``seed`` and ``evaluate``."""
+    """One task's fixed evaluator. Subclasses define ``task_id``, ``version``, ``seed`` and ``evaluate``.
+
+    ``capabilities`` are the :class:`Method` capabilities every evaluation asks for; ``probes`` the optional ones,
+    each with the metrics and artifacts it adds when the method has it (a result that reads those needs it too).
+    The harness checks both against every method before it trains anything."""
 
     task_id: str
     version: int
     seed: int
+    capabilities: ClassVar[tuple[str, ...]] = ("agent",)
+    probes: ClassVar[dict[str, tuple[str, ...]]] = {}
 
     @property
     def protocol_id(self) -> str:

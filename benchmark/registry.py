@@ -8,8 +8,15 @@ through the harness as the reference implementations do.
 from __future__ import annotations
 
 import importlib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-from goalbench.benchmark.interfaces import Method
+import gymnasium as gym
+
+import goalbench.envs  # noqa: F401  (registers the task ids that task_kind looks up)
+from goalbench.benchmark.interfaces import Method, TaskKind, make_config
 from goalbench.benchmark.protocol import EvaluationProtocol
 
 BUILTIN_METHODS: dict[str, str] = {
@@ -95,6 +102,13 @@ def _import(reference: str) -> object:
         raise MethodNotFound(f"{reference!r} is not an import path of the form 'package.module:ClassName'")
     try:
         module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        # The module itself is missing (not a package it imports): say where Python looks for it.
+        missing_itself = error.name is not None and (module_name == error.name or module_name.startswith(error.name + "."))
+        hint = (f"; if {module_name!r} is a file of yours, run from its folder with PYTHONPATH set to that folder "
+                "(e.g. `PYTHONPATH=. replicate ...`), or install the package that provides it (`pip install -e .`)"
+                if missing_itself else "")
+        raise MethodNotFound(f"could not import module {module_name!r} (from {reference!r}): {error}{hint}") from error
     except ImportError as error:
         raise MethodNotFound(f"could not import module {module_name!r} (from {reference!r}): {error}") from error
     try:
@@ -122,8 +136,60 @@ def load_method(name_or_path: str) -> type[Method]:
     return cls
 
 
-def protocol_for(task_id: str) -> EvaluationProtocol:
+@dataclass(frozen=True)
+class OutsideMethod:
+    """A method added to a result from outside the spec (``--method MODULE:CLASS[@CONFIG.toml]``): its import path
+    and the config overrides read from its TOML file, validated against the method's ``config_class``."""
+
+    path: str
+    config: dict[str, Any] = field(default_factory=dict)
+    config_file: str | None = None
+
+    @property
+    def key(self) -> str:
+        """The variant key its runs are stored under: the import path, and the config file's name when it has one
+        (two configs of one class are two variants)."""
+        return self.path if self.config_file is None else f"{self.path}@{Path(self.config_file).name}"
+
+
+def parse_outside_method(argument: str) -> OutsideMethod:
+    """``MODULE:CLASS`` or ``MODULE:CLASS@CONFIG.toml`` (or a built-in name) -> an :class:`OutsideMethod` whose
+    config has been checked against the class's ``config_class`` with the same errors as the suite's methods."""
+    reference, _, config_file = argument.partition("@")
+    cls = load_method(reference)
+    overrides: dict[str, Any] = {}
+    if config_file:
+        try:
+            overrides = tomllib.loads(Path(config_file).read_text())
+        except OSError as error:
+            raise MethodNotFound(f"--method {argument}: cannot read the config file {config_file!r}: "
+                                 f"{error.strerror}") from error
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+            raise MethodNotFound(f"--method {argument}: {config_file} is not valid TOML: {error}") from error
+    try:
+        make_config(cls.config_class, overrides)
+    except (TypeError, ValueError) as error:
+        raise MethodNotFound(f"--method {argument}: {error}") from error
+    return OutsideMethod(path=method_path(reference), config=overrides, config_file=config_file or None)
+
+
+def protocol_class(task_id: str) -> type[EvaluationProtocol]:
+    """The evaluator class of ``task_id`` (its capabilities and probes are class attributes: nothing is built)."""
     if task_id not in PROTOCOLS:
         raise ValueError(f"no evaluation protocol for task {task_id!r}; tasks with one: {sorted(PROTOCOLS)}")
-    cls = _import(PROTOCOLS[task_id])
-    return cls(task_id)
+    return _import(PROTOCOLS[task_id])
+
+
+def protocol_for(task_id: str) -> EvaluationProtocol:
+    return protocol_class(task_id)(task_id)
+
+
+TABULAR_TASKS = ("goalbench/FourRooms-", "goalbench/Box2DGrid-")  # the grids of Figs 3.11 and 2.1
+
+
+def task_kind(task_id: str) -> TaskKind:
+    """"image" for the camera-image tasks, "tabular" for the small grids, "state" for the others."""
+    if task_id.startswith(TABULAR_TASKS):
+        return "tabular"
+    entry_point = gym.spec(task_id).entry_point
+    return "image" if str(entry_point).endswith(":ImageGoalEnv") else "state"

@@ -96,6 +96,16 @@ class ResultTable:
                 if run.status == "finished":
                     self.runs.setdefault(run.variant, []).append(run)
 
+    @property
+    def outside(self) -> list[str]:
+        """The variants stored for this result that its spec does not define: outside methods (``--method``)."""
+        own = {variant.key for variant in self.spec.variants}
+        return sorted(key for key in self.all_runs if key not in own)
+
+    def columns(self) -> list[tuple[str, str]]:
+        """(variant key, label) of every variant to show: the spec's, then the outside methods, marked as such."""
+        return [(v.key, v.label) for v in self.spec.variants] + [(key, f"{key} (outside)") for key in self.outside]
+
     def of_spec(self, spec_id: str) -> ResultTable:
         """The table of another spec at the same scale (a claim that compares two results, e.g. C-B.2b)."""
         if spec_id == self.spec.id:

@@ -6,24 +6,29 @@
     replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
     replicate report results/ch3
     replicate export results/ch3 --to results/runs   (finished runs as JSON records, one per run)
+    replicate export results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
+    replicate report results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
+    replicate check results/ch3                      (integrity and runs; changes nothing)
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections import Counter
 
-from goalbench.benchmark.registry import MethodNotFound
+from goalbench.benchmark.registry import MethodNotFound, parse_outside_method, task_kind
 from goalbench.replication.executors import BACKENDS, progress_display, run_local, run_ray
+from goalbench.replication.exports import export_store
+from goalbench.replication.preflight import needed_capabilities, plan_mismatches
 from goalbench.replication.report import VERDICT_MARK, write_report
 from goalbench.replication.runner import RunUnit, plan_runs
 from goalbench.replication.spec import SCALES, Spec, chapters, load_planned, load_specs
-from goalbench.replication.store import Store, StoreError
+from goalbench.replication.store import Store, StoreError, report_folder
+from goalbench.replication.store_check import command_check, in_progress_note
 
-SUBCOMMANDS = ("run", "list", "report", "export")
+SUBCOMMANDS = ("run", "list", "report", "export", "submit", "verify", "leaderboard", "check")
 DEFAULT_OUT = "goalbench-results"
 
 
@@ -56,7 +61,7 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="replicate", description="Replicate the thesis's tables and figures on goalbench's tasks and evaluators.",
         epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", metavar="{run,list,report,export}")
+    sub = parser.add_subparsers(dest="command", metavar="{run,list,report,export,submit,verify,leaderboard,check}")
     run = sub.add_parser("run", help="run a result, a chapter or all (the default subcommand)",
                          epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("target", help="result id (e.g. fig-3.11), chapter (e.g. chapter3) or 'all'")
@@ -69,19 +74,53 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
                      help="parallel runs, one torch thread each (default: the number of cores)")
     run.add_argument("--backend", choices=BACKENDS, default="local", help="local process pool or Ray (default local)")
     run.add_argument("--address", help="with --backend ray: the address of a running Ray cluster")
-    run.add_argument("--method", action="append", default=[], metavar="MODULE:CLASS",
-                     help="add an outside Method (import path) as an extra variant; may repeat")
+    run.add_argument("--method", action="append", default=[], metavar="MODULE:CLASS[@CONFIG.toml]",
+                     help="add an outside Method (import path; a TOML file of its config's fields after @) as an "
+                          "extra variant; may repeat. Checked against every result before anything trains")
     run.add_argument("--task", action="append", default=[], metavar="TASK_ID",
                      help="run only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may "
                           "repeat. The report covers whatever the folder holds")
     run.add_argument("--device", default="cpu", help="torch device for the methods: cpu (default) or cuda")
     run.add_argument("--no-recordings", action="store_true", help="skip the rerun .rrd recordings")
-    sub.add_parser("list", help="list every thesis result with its status")
+    listing = sub.add_parser("list", help="list every thesis result with its status")
+    listing.add_argument("--capabilities", action="store_true",
+                         help="per implemented result: what a method must provide, the budget unit and the task kinds")
     report = sub.add_parser("report", help="(re)write the report of a results folder")
     report.add_argument("out", help="results folder written by 'replicate run'")
-    export = sub.add_parser("export", help="write a results folder's finished runs as JSON records, one per run")
+    report.add_argument("--report-dir", metavar="DIR",
+                        help="write the report here instead of OUT/report (the store is only read, so it may be "
+                             "read-only)")
+    export = sub.add_parser("export", help="write a results folder's finished runs as JSON records or CSV tables")
     export.add_argument("out", help="results folder written by 'replicate run'")
     export.add_argument("--to", required=True, help="folder for the records (e.g. results/runs); created if missing")
+    export.add_argument("--format", choices=("json", "csv", "parquet"), default="json",
+                        help="json: one record per run (default); csv: curves.csv (every point) and final_values.csv "
+                             "(each metric at the run's final step); parquet: the same tables (needs pyarrow)")
+    check = sub.add_parser("check", help="check a results folder's integrity and runs without changing it "
+                                         "(exit 0 when clean, 1 when it found problems)")
+    check.add_argument("out", help="results folder written by 'replicate run'")
+    submit = sub.add_parser("submit", help="train one outside method on a result's runs into a result bundle")
+    submit.add_argument("result", help="result id (e.g. fig-2.4)")
+    submit.add_argument("--method", required=True, metavar="MODULE:CLASS[@CONFIG.toml]",
+                        help="the outside Method (import path; a TOML file of its config's fields after @)")
+    submit.add_argument("--out", required=True, help="new or empty folder for the bundle (never overwritten)")
+    submit.add_argument("--scale", choices=SCALES, default="quick", help="smoke, quick or paper (default quick)")
+    submit.add_argument("--seeds", type=_positive_int, help="seeds per task (default: the spec's own count)")
+    submit.add_argument("--task", action="append", default=[], metavar="TASK_ID",
+                        help="only this task of the result (its full id); may repeat")
+    submit.add_argument("--budget", type=_positive_int,
+                        help="train every task this long instead of the spec's budget (the open-budget track); a "
+                             "multiple of the tasks' evaluation interval")
+    submit.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+                        help="parallel runs, one torch thread each (default: the number of cores)")
+    submit.add_argument("--device", default="cpu", help="torch device for the method: cpu (default) or cuda")
+    verify = sub.add_parser("verify", help="check a result bundle against this installation and re-evaluate it")
+    verify.add_argument("bundle", help="bundle folder written by 'replicate submit'")
+    verify.add_argument("--runs", choices=("first", "all"), default="first",
+                        help="first: the first seed of each task (default); all: every run")
+    leaderboard = sub.add_parser("leaderboard", help="static HTML (and Markdown) leaderboard of bundles and stores")
+    leaderboard.add_argument("sources", nargs="+", help="result bundles and results folders")
+    leaderboard.add_argument("--out", required=True, help="folder for the pages (new, empty, or an earlier leaderboard)")
     return parser
 
 
@@ -121,6 +160,16 @@ def command_list(specs: dict[str, Spec]) -> int:
             else:
                 issue = f" [issue {planned[result_id].issue}]" if planned[result_id].issue else ""
                 print(f"  {result_id:<18} planned      {planned[result_id].title}{issue}")
+    return 0
+
+
+def command_capabilities(specs: dict[str, Spec]) -> int:
+    """What a method needs to run each implemented result (replication/preflight.py checks exactly these)."""
+    print("result        budget unit  a method must provide               tasks (kind)")
+    for spec in (specs[result_id] for ids in chapters(specs, {}).values() for result_id in ids):
+        needed = list(dict.fromkeys(c for task in spec.tasks for c in needed_capabilities(spec, task)))
+        tasks = ", ".join(f"{task.removeprefix('goalbench/')} ({task_kind(task)})" for task in spec.tasks)
+        print(f"{spec.id:<13} {spec.budget_unit:<12} {', '.join(f'{c}()' for c in needed):<35} {tasks}")
     return 0
 
 
@@ -172,9 +221,13 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     if not selected:
         print(f"{args.target}: no implemented results to run.")
         return 0
+    outside = tuple(parse_outside_method(argument) for argument in args.method)
+    problems = plan_mismatches(selected, args.scale, outside)
+    if problems:
+        raise UsageError("nothing was run: these methods do not fit these results\n  " + "\n  ".join(problems))
     units: list[RunUnit] = []
     for spec in selected:
-        units += plan_runs(spec, args.scale, args.seeds or spec.default_seeds(args.scale), extra_methods=tuple(args.method),
+        units += plan_runs(spec, args.scale, args.seeds or spec.default_seeds(args.scale), extra_methods=outside,
                            device=args.device, record=not args.no_recordings)
     if args.task:
         units = _only_tasks(units, args.task, selected, args.scale)
@@ -199,7 +252,10 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     print("runs: " + ", ".join(f"{count} {outcome}" for outcome, count in sorted(outcomes.items())))
     if outcomes["busy"]:
         print("Some runs are being run by another replicate process on this folder; rerun to pick up what is left.")
+    partial = in_progress_note(args.out)  # before the report: a run finishing meanwhile only makes it more complete
     folder = write_report(args.out)
+    if partial:
+        print(partial)
     _print_verdicts(folder)
     return 0
 
@@ -219,27 +275,10 @@ def _print_verdicts(folder: os.PathLike[str]) -> None:
             print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
 
 
-def command_export(store_root: str, folder: str) -> int:
-    """One ``<run_id>.json`` per finished run; a record already there is kept, and one that differs is refused."""
-    store = Store(store_root, create=False)
-    try:
-        os.makedirs(folder, exist_ok=True)
-        written = kept = 0
-        for run_id in sorted({run.run_id for run in store.runs() if run.status == "finished"}):
-            text = json.dumps(store.export_run(run_id), indent=1, sort_keys=True) + "\n"
-            path = os.path.join(folder, f"{run_id}.json")
-            if os.path.exists(path):
-                with open(path) as handle:
-                    if handle.read() != text:
-                        raise UsageError(f"{path} exists with a different record; a stored run is never overwritten")
-                kept += 1
-                continue
-            with open(path, "w") as handle:
-                handle.write(text)
-            written += 1
-    finally:
-        store.close()
-    print(f"export: {written} run records written to {folder}, {kept} already there")
+def command_export(store_root: str, folder: str, fmt: str = "json") -> int:
+    """JSON records (one ``<run_id>.json`` per finished run) or CSV/Parquet tables; a file already there is kept,
+    and one that differs is refused (:mod:`goalbench.replication.exports`)."""
+    print(export_store(store_root, folder, fmt))
     return 0
 
 
@@ -252,15 +291,27 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "list":
-            return command_list(specs)
+            return command_capabilities(specs) if args.capabilities else command_list(specs)
         if args.command == "report":
-            folder = write_report(args.out)
+            folder = write_report(args.out, report_folder(args.out, args.report_dir))
             _print_verdicts(folder)
             return 0
         if args.command == "run":
             return command_run(args, specs)
         if args.command == "export":
-            return command_export(args.out, args.to)
+            return command_export(args.out, args.to, args.format)
+        if args.command == "check":
+            return command_check(args.out)
+        if args.command == "submit":
+            from goalbench.replication.bundles import command_submit
+            _check_device(args.device)
+            return command_submit(args, specs)
+        if args.command == "verify":
+            from goalbench.replication.bundles import command_verify
+            return command_verify(args.bundle, args.runs)
+        if args.command == "leaderboard":
+            from goalbench.replication.leaderboard import command_leaderboard
+            return command_leaderboard(args.sources, args.out, specs)
     except (UsageError, MethodNotFound, StoreError) as error:
         print(f"replicate: error: {error}", file=sys.stderr)
         return 2

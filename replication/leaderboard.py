@@ -120,7 +120,7 @@ def store_rows(folder: Path, specs: dict[str, Spec]) -> tuple[list[Row], list[st
     """The rows of a results folder (every result and scale it holds), and notes on what it holds but cannot show."""
     rows: dict[tuple[str, ...], Row] = {}
     notes = []
-    store = Store(folder, create=False)
+    store = Store(folder, read_only=True)
     try:
         for spec_id in store.spec_ids():
             if spec_id not in specs:

@@ -28,10 +28,13 @@ from PIL import Image
 from goalbench.benchmark.registry import MethodNotFound, load_method
 from goalbench.replication import stats
 from goalbench.replication.claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
+from goalbench.replication.outside import Comparison, outside_comparisons
 from goalbench.replication.spec import Spec, load_planned, load_specs
 from goalbench.replication.store import Store
 
 STRIP_SCALE = 2  # strips' cells are drawn at twice the images' size
+VERDICT_WORDS = {"reproduced": "reproduced", "not reproduced": "not reproduced", "inconclusive": "inconclusive",
+                 "too few seeds": "inconclusive (too few seeds)", "not evaluated": "not evaluated (smoke scale)"}
 VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive",
                 "too few seeds": "❔ inconclusive (too few seeds)", "not evaluated": "⏸ not evaluated (smoke scale)"}
 
@@ -99,38 +102,134 @@ def _check_detail(check: CheckResult) -> str:
     return detail + (f"; {check.note}" if check.note else "")
 
 
+WAITING = "no finished runs yet on "
+
+
+def _deciding_check(claim: ClaimResult) -> CheckResult | None:
+    """The check a claim's verdict hinges on: the weakest of an "all" claim (largest p(holds)), the strongest of an
+    "any" claim; None when no check has data yet."""
+    tested = [check for check in claim.checks if check.effect is not None]
+    if not tested:
+        return None
+    pick = max if claim.combine == "all" else min
+    return pick(tested, key=lambda check: check.p_holds)
+
+
+def verdict_badge(verdict: str) -> str:
+    """The verdict as HTML: its words in a coloured box (the emoji alone needs an emoji font)."""
+    return f"<span class='verdict {verdict.replace(' ', '-')}'>{html.escape(VERDICT_WORDS[verdict])}</span>"
+
+
+def summary_table(results: list[ClaimResult]) -> Section:
+    """One row per claim: its id, the thesis's sentence, the verdict, the deciding check's effect, seeds per arm."""
+    header = ["claim", "the thesis says", "verdict", "effect [95% t-interval] of the deciding check", "seeds per arm (lost)"]
+    rows, cells_html = [], []
+    for claim in results:
+        deciding = _deciding_check(claim)
+        effect = "no data yet" if deciding is None else (
+            f"{_format_interval(deciding.effect)}" + (f" (weakest of {len(claim.checks)} checks)"
+                                                       if claim.combine == "all" and len(claim.checks) > 1 else
+                                                       f" (strongest of {len(claim.checks)})" if len(claim.checks) > 1
+                                                       else ""))
+        row = [claim.id, claim.text, VERDICT_MARK[claim.verdict], effect, _arms_text(claim)]
+        rows.append(row)
+        cells_html.append("<tr>" + "".join(f"<td>{html.escape(cell)}</td>" if index != 2 else
+                                           f"<td>{verdict_badge(claim.verdict)}</td>"
+                                           for index, cell in enumerate(row)) + "</tr>")
+    markdown = _table(header, rows).markdown
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    return Section(markdown, f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(cells_html)}</tbody></table>")
+
+
+def _check_lines(claim: ClaimResult) -> list[list[str]]:
+    """Each check's detail (with its learned condition under it); checks still waiting for runs share one line."""
+    lines, waiting = [], 0
+    tasks: list[str] = []
+    for check in claim.checks:
+        if check.effect is None and check.note.startswith(WAITING):
+            waiting += 1
+            tasks += [task for task in check.note.removeprefix(WAITING).split(", ") if task not in tasks]
+            continue
+        lines.append([_check_detail(check)] + (["it learned: " + _check_detail(check.learned)]
+                                               if check.learned is not None else []))
+    if waiting:
+        lines.append([f"{waiting} more check{'s' * (waiting > 1)} wait for finished runs on {', '.join(tasks)}"])
+    return lines
+
+
 def claims_section(results: list[ClaimResult]) -> Section:
-    lines_md, lines_html = [], []
+    """Per claim, its checks' predicates, effects and p-values, folded under the claim (HTML ``<details>``)."""
+    lines_md, blocks_html = [], []
     for claim in results:
         mode = " (any one check settles it)" if claim.combine == "any" else ""
-        lines_md.append(f"- **{claim.id}** {VERDICT_MARK[claim.verdict]}{mode}: {claim.text}")
-        items = []
-        for check in claim.checks:
-            details = [_check_detail(check)]
-            if check.learned is not None:
-                details.append("it learned: " + _check_detail(check.learned))
-            lines_md.append(f"  - {details[0]}")
-            lines_md += [f"    - {detail}" for detail in details[1:]]
-            items.append(f"<li>{html.escape(details[0])}" + "".join(
-                f"<ul><li>{html.escape(detail)}</li></ul>" for detail in details[1:]) + "</li>")
-        lines_html.append(f"<li><b>{html.escape(claim.id)}</b> {VERDICT_MARK[claim.verdict]}{html.escape(mode)}: "
-                          f"{html.escape(claim.text)}<ul>{''.join(items)}</ul></li>")
-    return Section("\n".join(lines_md) + "\n", f"<ul>{''.join(lines_html)}</ul>")
+        title = f"{claim.id} {VERDICT_MARK[claim.verdict]}{mode}: {len(claim.checks)} check{'s' * (len(claim.checks) > 1)}"
+        lines = _check_lines(claim)
+        lines_md.append(f"<details><summary>{html.escape(title)}</summary>\n")
+        for detail in lines:
+            lines_md.append(f"- {detail[0]}")
+            lines_md += [f"  - {more}" for more in detail[1:]]
+        lines_md.append("\n</details>\n")
+        items = "".join(f"<li>{html.escape(detail[0])}" + "".join(f"<ul><li>{html.escape(more)}</li></ul>"
+                                                                    for more in detail[1:]) + "</li>" for detail in lines)
+        blocks_html.append(f"<details><summary><b>{html.escape(claim.id)}</b> {verdict_badge(claim.verdict)}"
+                           f"{html.escape(mode)}: {html.escape(claim.text)}</summary><ul>{items}</ul></details>")
+    return Section("\n".join(lines_md) + "\n", "".join(blocks_html))
+
+
+def comparisons_section(comparisons: list[Comparison]) -> Section:
+    """The outside methods against each of the spec's variants (replication/outside.py): on the first table metric
+    that has a better side, one row per outside method and task, one column per variant; every metric's
+    comparison, with its seeds and p-values, folded under it."""
+    if not comparisons:
+        return Section("No comparisons: the outside methods share no task with a finished spec variant yet.\n",
+                       "<p>No comparisons: the outside methods share no task with a finished spec variant yet.</p>")
+    headline = comparisons[0].metric
+    variants = list(dict.fromkeys(c.variant for c in comparisons))
+    cells: dict[tuple[str, str], dict[str, str]] = {}
+    for c in comparisons:
+        if c.metric == headline:
+            effect = "n/a" if c.effect is None else f"{c.effect.point:+.3g} [{c.effect.low:+.3g}, {c.effect.high:+.3g}]"
+            cells.setdefault((c.outside, (c.task or "").removeprefix("goalbench/")), {})[c.variant] = \
+                f"{effect}: {c.verdict}"
+    summary = _table(["outside method", "task", *[f"vs {variant}" for variant in variants]],
+                     [[outside, task, *[row.get(variant, "—") for variant in variants]]
+                      for (outside, task), row in cells.items()])
+    caption = (f"{headline} ({comparisons[0].better} is better) at the end of training: outside minus variant, signed "
+               "so that positive favours the outside method, with its 95% t-interval and the result of the test.")
+    full = _comparison_rows(comparisons)
+    title = f"All {len(comparisons)} comparisons (every table metric with a better side)"
+    return Section(f"{caption}\n\n{summary.markdown}\n<details><summary>{title}</summary>\n\n{full.markdown}\n</details>\n",
+                   f"<p>{html.escape(caption)}</p>{summary.html}<details><summary>{html.escape(title)}</summary>"
+                   f"{full.html}</details>")
+
+
+def _comparison_rows(comparisons: list[Comparison]) -> Section:
+    header = ["outside method", "task", "metric (better)", "vs variant", "n (lost)", "effect [95% t-interval]",
+              "P(improvement) [95% CI]", "p better / worse (Holm)", "result"]
+    rows = []
+    for c in comparisons:
+        rows.append([c.outside, (c.task or "").removeprefix("goalbench/"), f"{c.metric} ({c.better})", c.variant,
+                     f"{c.n[0]} / {c.n[1]}" + (f" ({c.lost[0]} / {c.lost[1]})" if any(c.lost) else ""),
+                     _format_interval(c.effect),
+                     "n/a" if c.improvement is None else
+                     f"{c.improvement.point:.2f} [{c.improvement.low:.2f}, {c.improvement.high:.2f}]",
+                     "n/a" if c.effect is None else f"{c.p_better:.3g} / {c.p_worse:.3g}", c.verdict])
+    return _table(header, rows)
 
 
 def seeds_table(table: ResultTable) -> Section:
     """Per variant and task: the runs planned, finished, failed, diverged and not finished yet."""
     header = ["variant", "task", "planned", "finished", "failed", "diverged", "pending"]
     rows = []
-    for variant in table.spec.variants:
+    for key, label in table.columns():
         by_task: dict[str, list[Any]] = {}
-        for run in table.all_runs.get(variant.key, []):
+        for run in table.all_runs.get(key, []):
             by_task.setdefault(run.task, []).append(run)
         for task, runs in sorted(by_task.items()):
             failed = [run for run in runs if run.status == "failed"]
             diverged = sum(1 for run in failed if (run.error or "").startswith("FloatingPointError"))
             finished = sum(1 for run in runs if run.status == "finished")
-            rows.append([variant.label, task.removeprefix("goalbench/"), str(len(runs)), str(finished),
+            rows.append([label, task.removeprefix("goalbench/"), str(len(runs)), str(finished),
                          str(len(failed) - diverged), str(diverged), str(len(runs) - finished - len(failed))])
     return _table(header, rows)
 
@@ -138,15 +237,15 @@ def seeds_table(table: ResultTable) -> Section:
 def lost_rows(table: ResultTable) -> list[list[str]]:
     """One row per variant and task that lost or is still waiting for seeds: which seeds, and why."""
     rows = []
-    for variant in table.spec.variants:
+    for key, _ in table.columns():
         by_task: dict[str, list[Any]] = {}
-        for run in table.all_runs.get(variant.key, []):
+        for run in table.all_runs.get(key, []):
             if run.status != "finished":
                 by_task.setdefault(run.task, []).append(run)
         for task, runs in sorted(by_task.items()):
             what = ", ".join(f"seed {run.seed} " + ("diverged" if (run.error or "").startswith("FloatingPointError")
                                                      else run.status) for run in sorted(runs, key=lambda r: r.seed))
-            rows.append([table.spec.id, table.scale, variant.key, task.removeprefix("goalbench/"), what])
+            rows.append([table.spec.id, table.scale, key, task.removeprefix("goalbench/"), what])
     return rows
 
 
@@ -176,8 +275,8 @@ BAND_TEXT = {"std": "mean ± one standard deviation (ddof 1) over seeds",
 
 def _curve_rows(table: ResultTable, metric: str, task: str | None = None, band: str = "std") -> list[dict[str, Any]]:
     rows = []
-    for variant in table.spec.variants:
-        runs = _runs_of(table, variant.key, task)
+    for key, label in table.columns():
+        runs = _runs_of(table, key, task)
         curves = [table.store.curve(run.run_id, metric) for run in runs]
         curves = [c for c in curves if c[0].size]
         if not curves:
@@ -186,33 +285,73 @@ def _curve_rows(table: ResultTable, metric: str, task: str | None = None, band: 
         for step in steps:
             values = np.array([c[1][np.flatnonzero(c[0] == step)[0]] for c in curves])
             low, high = _band(values, band)
-            rows.append({"variant": variant.label, "step": step, "mean": float(values.mean()), "low": low, "high": high})
+            rows.append({"variant": label, "step": step, "mean": float(values.mean()), "low": low, "high": high,
+                         "source": "outside" if key in table.outside else "spec"})
     return rows
 
 
-def curve_figure(table: ResultTable, figure: dict[str, Any]) -> str | None:
+def _leading_number(text: Any) -> float | None:
+    """The thesis's verbatim cell as a number: "1.7 (1.2)" -> 1.7, ".14" -> 0.14; None when it states none."""
+    found = re.match(r"\s*([-+−]?(?:\d+\.?\d*|\.\d+))", str(text))
+    return None if found is None else float(found.group(1).replace("−", "-"))
+
+
+def _thesis_points(table: ResultTable, figure: dict[str, Any], reference: dict[str, Any],
+                   rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The thesis's final values of the curve's metric, one point per variant at that variant's last step, in the
+    stored units (the reference is in the table's units: Table 2.1's ×100)."""
+    multi_task = len(table.spec.tasks) > 1
+    task = figure.get("task") or (None if multi_task else table.spec.tasks[0])
+    if multi_task and task is None:
+        return []
+    scale = table.spec.table_scale.get(figure["metric"], 1.0)
+    points = []
+    for variant in table.spec.variants:
+        steps = [row["step"] for row in rows if row["variant"] == variant.label]
+        value = _leading_number(_thesis_value(reference, task, variant.key, figure["metric"], multi_task))
+        if steps and value is not None:
+            points.append({"variant": variant.label, "step": max(steps), "thesis": value / scale})
+    return points
+
+
+def curve_figure(table: ResultTable, figure: dict[str, Any], reference: dict[str, Any] | None = None) -> str | None:
+    """Mean curves with their band over seeds, one colour per variant (outside methods dashed), the thesis's
+    final values as diamonds where it states numbers, and the spec's reference lines."""
     rows = _curve_rows(table, figure["metric"], figure.get("task"), figure.get("band", "std"))
     if not rows:
         return None
-    data = alt.Data(values=rows)
-    x = alt.X("step:Q", title=figure.get("x_label", table.spec.budget_unit))
-    color = alt.Color("variant:N", title="variant")
+    integer_steps = table.spec.budget_unit == "iterations"
+    x = alt.X("step:Q", title=figure.get("x_label", table.spec.budget_unit),
+              axis=alt.Axis(format="d", tickMinStep=1) if integer_steps else alt.Axis(format="~s"))
+    labels = list(dict.fromkeys(row["variant"] for row in rows))
+    # One colour legend for every layer, its swatches drawn as opaque lines (not in the band's pale fill).
+    color = alt.Color("variant:N", title="variant", scale=alt.Scale(domain=labels),
+                      legend=alt.Legend(symbolType="stroke", symbolOpacity=1, symbolStrokeWidth=3, labelLimit=320))
     y_scale = alt.Scale(type=figure.get("y_scale", "linear"))
     if figure.get("y_scale") == "log":  # a std band can dip below zero; clip it to the smallest mean shown
         floor = min(row["mean"] for row in rows if row["mean"] > 0)
         rows = [{**row, "low": max(row["low"], floor)} for row in rows]
-        data = alt.Data(values=rows)
-    band = alt.Chart(data).mark_area(opacity=0.2).encode(x=x, y=alt.Y("low:Q", scale=y_scale), y2="high:Q",
-                                                         color=color)
-    line = alt.Chart(data).mark_line(point=True).encode(
-        x=x, y=alt.Y("mean:Q", title=figure.get("y_label", figure["metric"]), scale=y_scale), color=color)
+    data = alt.Data(values=rows)
+    band = alt.Chart(data).mark_area(opacity=0.15).encode(x=x, y=alt.Y("low:Q", scale=y_scale), y2="high:Q",
+                                                          color=color)
+    line = alt.Chart(data).mark_line(point=True, strokeWidth=2).encode(
+        x=x, y=alt.Y("mean:Q", title=figure.get("y_label", figure["metric"]), scale=y_scale), color=color,
+        strokeDash=alt.StrokeDash("source:N", title="method", scale=alt.Scale(domain=["spec", "outside"],
+                                                                               range=[[1, 0], [6, 3]]),
+                                  legend=None))  # the labels already say "(outside)"
     layers = [band, line]
-    for reference in figure.get("reference_lines", []):
-        rule_data = alt.Data(values=[{"y": reference["value"], "label": reference["label"]}])
+    points = _thesis_points(table, figure, reference or {}, rows)
+    if points:
+        layers.append(alt.Chart(alt.Data(values=points)).mark_point(shape="diamond", size=140, filled=True,
+                                                                    opacity=0.9).encode(
+            x="step:Q", y=alt.Y("thesis:Q", scale=y_scale), color=color, tooltip=["variant:N", "thesis:Q"]))
+    for reference_line in figure.get("reference_lines", []):
+        rule_data = alt.Data(values=[{"y": reference_line["value"], "label": reference_line["label"]}])
         layers.append(alt.Chart(rule_data).mark_rule(strokeDash=[4, 4], color="gray").encode(y="y:Q"))
         layers.append(alt.Chart(rule_data).mark_text(align="left", dx=4, dy=-6, color="gray").encode(
             y="y:Q", text="label:N", x=alt.value(0)))
-    chart = alt.layer(*layers).properties(title=figure["title"], width=460, height=280)
+    title = figure["title"] + (" (◆ the thesis's final value)" if points else "")
+    chart = alt.layer(*layers).properties(title=title, width=640, height=360)
     return _svg(chart)
 
 
@@ -230,7 +369,21 @@ def _heatmap(array: np.ndarray, title: str, markers: list[tuple[str, np.ndarray]
         marks = [{"column": int(cell[0]), "row": int(cell[1]), "text": text} for text, cell in markers]
         layers.append(alt.Chart(alt.Data(values=marks)).mark_text(fontSize=16, color="white").encode(
             x=x, y=y, text="text:N"))
-    return alt.layer(*layers).properties(title=title, width=180, height=180)
+    return alt.layer(*layers).properties(title=title, width=240, height=240)
+
+
+def _panels(table: ResultTable, figure: dict[str, Any]) -> list[dict[str, Any]]:
+    """The figure's panels, then the same panels for each outside method: one per distinct (task, artifact, step,
+    seed) of the spec's panels, labelled with the method."""
+    panels = list(figure["panels"])
+    for outside in table.outside:
+        seen = set()
+        for panel in figure["panels"]:
+            where = tuple(panel.get(key) for key in ("task", "artifact", "at", "seed"))
+            if where not in seen:
+                seen.add(where)
+                panels.append({**panel, "variant": outside, "label": f"{outside} (outside): {panel['label']}"})
+    return panels
 
 
 def _panel_artifact(table: ResultTable, panel: dict[str, Any]) -> tuple[Any, int, np.ndarray] | None:
@@ -244,7 +397,7 @@ def _panel_artifact(table: ResultTable, panel: dict[str, Any]) -> tuple[Any, int
 
 def heatmap_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None, list[str]]:
     charts, sources = [], []
-    for panel in figure["panels"]:
+    for panel in _panels(table, figure):
         found = _panel_artifact(table, panel)
         if found is None:
             continue
@@ -284,7 +437,7 @@ def strips_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[tupl
     """PNG sheets of a run's evaluation episodes (Fig 3.2): per panel, its variant's seed-``seed`` run on its task,
     the stored ``rollout_strips`` and ``goal_reconstructions`` of the evaluation at ``at`` (default: the last)."""
     sheets, sources = [], []
-    for panel in figure["panels"]:
+    for panel in _panels(table, figure):
         found = _panel_artifact(table, {**panel, "artifact": "rollout_strips"})
         if found is None:
             continue
@@ -317,7 +470,7 @@ def goal_grid_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[t
     """PNG grids of the goals a method proposed (Figs 3.9, C.8): per panel, its variant's seed-``seed`` run on its
     task, the ``proposed_goal_images`` stored with the evaluation at ``at`` (default: the last)."""
     sheets, sources = [], []
-    for panel in figure["panels"]:
+    for panel in _panels(table, figure):
         found = _panel_artifact(table, {**panel, "artifact": "proposed_goal_images"})
         if found is None:
             continue
@@ -402,20 +555,21 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
     header = ["task"] * multi_task + ["variant", "metric", "seeds", "mean (s.e.)", "thesis", "mean ± std", "IQM",
                                       "95% t-interval of mean"]
     rows = []
+    own = {variant.key for variant in spec.variants}
     for task in spec.tasks if multi_task else [None]:
-        for variant in spec.variants:
+        for key, label in table.columns():
             for metric in metrics:
                 scale = spec.table_scale.get(metric, 1.0)
-                values = table.values(variant.key, metric, "final", task) * scale
+                values = table.values(key, metric, "final", task) * scale
                 if values.size == 0:
                     continue
                 seeds = values.shape[0]
                 ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
                 error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
                 rows.append(([task.removeprefix("goalbench/")] if multi_task else []) + [
-                    variant.label, metric + (f" ×{scale:g}" if scale != 1 else ""), str(seeds),
+                    label, metric + (f" ×{scale:g}" if scale != 1 else ""), str(seeds),
                     f"{values.mean():.3g} ({error:.2g})",
-                    _thesis_value(reference, task or "", variant.key, metric, multi_task),
+                    _thesis_value(reference, task or "", key, metric, multi_task) if key in own else "— (outside method)",
                     f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
                     f"{stats.iqm(values):.4g}",
                     "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]"])
@@ -425,7 +579,7 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
 def trace_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None, list[str]]:
     """1-D artifacts of one run (a quantity along one evaluation trajectory) as lines over the time step."""
     rows, sources = [], []
-    for panel in figure["panels"]:
+    for panel in _panels(table, figure):
         found = _panel_artifact(table, panel)
         if found is None:
             continue
@@ -483,9 +637,22 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         warning = "Smoke scale checks the plumbing only: no claim is evaluated; the effects are shown for debugging."
         md += [f"> {warning}", ""]
         body.append(f"<p><i>{html.escape(warning)}</i></p>")
+    section = summary_table(claims)
+    md += ["## Claims", "", section.markdown]
+    body += ["<h2>Claims</h2>", section.html]
     section = claims_section(claims)
-    md += ["## Claims", "", section.markdown, f"> {METHODS_NOTE}", ""]
-    body += ["<h2>Claims</h2>", section.html, f"<p><i>{html.escape(METHODS_NOTE)}</i></p>"]
+    md += ["### Checks behind each verdict", "", section.markdown, f"> {METHODS_NOTE}", ""]
+    body += ["<h3>Checks behind each verdict</h3>", section.html, f"<p class='note'>{html.escape(METHODS_NOTE)}</p>"]
+    if table.outside:
+        intro = (f"Outside methods ({', '.join(table.outside)}) trained on the same tasks, budgets and fixed evaluators; "
+                 "each is compared with each of the spec's variants on the final value of every table metric that has "
+                 "a better side: Welch's one-sided t-tests, Holm's procedure over the method's comparisons at level "
+                 f"{stats.ALPHA}, effect = outside minus variant signed so that positive is better for the outside "
+                 "method, P(improvement) = the probability that one of its runs beats one of the variant's. The "
+                 "thesis's claims above are about the thesis's methods only.")
+        section = comparisons_section(outside_comparisons(table))
+        md += ["## Outside methods against the thesis's", "", intro, "", section.markdown]
+        body += ["<h2>Outside methods against the thesis's</h2>", f"<p>{html.escape(intro)}</p>", section.html]
     section = seeds_table(table)
     md += ["## Seeds: planned, finished, lost", "", section.markdown]
     body += ["<h2>Seeds: planned, finished, lost</h2>", section.html]
@@ -514,7 +681,7 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
                             f"{base64.b64encode(png).decode()}\"><figcaption>{html.escape(source)}</figcaption></figure>")
             continue
         if figure["kind"] == "curve":
-            svg = curve_figure(table, figure)
+            svg = curve_figure(table, figure, reference)
             sources = [f"{BAND_TEXT[figure.get('band', 'std')]} of {figure['metric']} from the runs listed under "
                        "Provenance"]
         elif figure["kind"] == "trace":
@@ -548,9 +715,18 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     return "\n".join(md), "\n".join(body), claims
 
 
-_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-          "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #ccc;padding:3px 6px}"
-          "figure{margin:1em 0}figcaption{font-size:0.8em;color:#555}")
+_STYLE = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;line-height:1.4}"
+          "table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 6px;"
+          "vertical-align:top}th{background:#f3f3f3}figure{margin:1em 0}figure svg{max-width:100%;height:auto}"
+          "figcaption{font-size:0.8em;color:#555}details{margin:0.3em 0}summary{cursor:pointer}"
+          ".note{font-size:0.85em;color:#444}.verdict{padding:1px 6px;border-radius:3px;white-space:nowrap}"
+          ".reproduced{background:#d7f5dd}.not-reproduced{background:#f9d6d5}.inconclusive,.too-few-seeds"
+          "{background:#fdf1c7}.not-evaluated{background:#e4e4e4}.partial{background:#fdf1c7;padding:0.5em}")
+
+
+def _page(title: str, body: str) -> str:
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{_STYLE}</style></head><body>{body}</body></html>")
 
 
 def _arms_text(claim: ClaimResult) -> str:
@@ -563,20 +739,20 @@ def _arms_text(claim: ClaimResult) -> str:
     return spread + (f" ({lost} lost over the checks)" if lost else "")
 
 
-def write_report(store_root: str | Path) -> Path:
-    """Write ``report/index.md``, ``report/index.html`` and one pair per spec and scale; return the folder."""
-    store = Store(store_root, create=False)
+def write_report(store_root: str | Path, report_dir: str | Path | None = None) -> Path:
+    """Write ``index.md``, ``index.html`` and one pair per spec and scale into ``report_dir`` (default: the store's
+    ``report/``); return the folder."""
+    store = Store(store_root, read_only=True)
     try:
         specs = load_specs()
-        folder = Path(store_root) / "report"
-        folder.mkdir(exist_ok=True)
-        index_md = ["# goalbench replication report", "", "| result | scale | claim | verdict | seeds per arm (lost) |",
-                    "|---|---|---|---|---|"]
-        index_html = []
+        folder = Path(report_dir) if report_dir is not None else Path(store_root) / "report"
+        folder.mkdir(parents=True, exist_ok=True)
+        header = ["result", "scale", "claim", "verdict", "seeds per arm (lost)"]
+        rows: list[tuple[str, str, list[str], str]] = []  # (page stem, verdict, cells, claim text)
         lost = []
         for spec_id in store.spec_ids():
             if spec_id not in specs:
-                index_md.append(f"| {spec_id} | | stored by another goalbench version; not reported | |")
+                rows.append(("", "", [spec_id, "", "", "stored by another goalbench version; not reported", ""], ""))
                 continue
             scales = sorted({run.scale for run in store.runs(spec_id)})
             for scale in scales:
@@ -584,32 +760,41 @@ def write_report(store_root: str | Path) -> Path:
                 lost += lost_rows(ResultTable(store, specs[spec_id], scale))
                 stem = f"{spec_id}-{scale}"
                 (folder / f"{stem}.md").write_text(markdown)
-                (folder / f"{stem}.html").write_text(
-                    f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(stem)}</title>"
-                    f"<style>{_STYLE}</style></head><body>{body}</body></html>")
-                for claim in claims:
-                    index_md.append(f"| [{spec_id}]({stem}.md) | {scale} | {claim.id} | {VERDICT_MARK[claim.verdict]} | "
-                                    f"{_arms_text(claim)} |")
-                index_html.append(f"<li><a href='{stem}.html'>{html.escape(spec_id)} ({scale})</a>: "
-                                  + ", ".join(f"{c.id} {VERDICT_MARK[c.verdict]}" for c in claims) + "</li>")
+                (folder / f"{stem}.html").write_text(_page(stem, body))
+                rows += [(stem, claim.verdict, [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict],
+                                                _arms_text(claim)], claim.text) for claim in claims]
+        index_md = ["# goalbench replication report", ""]
+        index_html = []
+        running = store.runs_in_progress()
+        if running:  # another replicate process is training runs of this folder right now
+            note = (f"PARTIAL: {len(running)} run{'s are' if len(running) > 1 else ' is'} still running in another "
+                    "process; these verdicts will change.")
+            index_md += [f"> **{note}**", ""]
+            index_html.append(f"<p class='partial'><b>{html.escape(note)}</b></p>")
+        index_md += ["| " + " | ".join(header) + " |", "|---|---|---|---|---|"]
+        index_md += ["| " + " | ".join([f"[{cells[0]}]({stem}.md)" if stem else cells[0], *cells[1:]]) + " |"
+                     for stem, _, cells, _ in rows]
+        table_rows = "".join(
+            "<tr>" + (f"<td><a href='{stem}.html'>{html.escape(cells[0])}</a></td>" if stem else
+                      f"<td>{html.escape(cells[0])}</td>")
+            + f"<td>{html.escape(cells[1])}</td><td title='{html.escape(text)}'>{html.escape(cells[2])}</td>"
+            + (f"<td>{verdict_badge(verdict)}</td>" if verdict else f"<td>{html.escape(cells[3])}</td>")
+            + f"<td>{html.escape(cells[4])}</td></tr>" for stem, verdict, cells, text in rows)
+        index_html.append(f"<table><thead><tr>{''.join(f'<th>{h}</th>' for h in header)}</tr></thead>"
+                          f"<tbody>{table_rows}</tbody></table>")
         if lost:
-            index_md += ["", "## Lost and pending seeds", "", "| result | scale | variant | task | seeds |",
-                         "|---|---|---|---|---|"]
-            index_md += [f"| {' | '.join(row)} |" for row in lost]
-            index_html.append("<li>Lost and pending seeds: " + "; ".join(html.escape(" ".join(row)) for row in lost)
-                              + "</li>")
+            section = _table(["result", "scale", "variant", "task", "seeds"], lost)
+            index_md += ["", "## Lost and pending seeds", "", section.markdown.rstrip("\n")]
+            index_html += ["<h2>Lost and pending seeds</h2>", section.html]
         robot = [result for result in load_planned().values() if result.not_reproducible]
         if robot:
-            index_md += ["", "## Not reproducible in simulation", "", "| result | why | simulated counterpart |",
-                         "|---|---|---|"]
-            index_md += [f"| {r.id}: {r.title} | {r.not_reproducible} | {r.counterpart} |" for r in robot]
-            index_html.append("<li>Not reproducible in simulation: " + "; ".join(
-                f"{html.escape(r.id)} ({html.escape(r.not_reproducible)}; counterpart {html.escape(r.counterpart)})"
-                for r in robot) + "</li>")
+            section = _table(["result", "why", "simulated counterpart"],
+                             [[f"{r.id}: {r.title}", r.not_reproducible, r.counterpart] for r in robot])
+            index_md += ["", "## Not reproducible in simulation", "", section.markdown.rstrip("\n")]
+            index_html += ["<h2>Not reproducible in simulation</h2>", section.html]
         (folder / "index.md").write_text("\n".join(index_md) + "\n")
-        (folder / "index.html").write_text(
-            f"<!doctype html><html><head><meta charset='utf-8'><title>goalbench report</title><style>{_STYLE}</style>"
-            f"</head><body><h1>goalbench replication report</h1><ul>{''.join(index_html)}</ul></body></html>")
+        (folder / "index.html").write_text(_page("goalbench report", "<h1>goalbench replication report</h1>"
+                                                 + "".join(index_html)))
         return folder
     finally:
         store.close()

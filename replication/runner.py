@@ -14,6 +14,7 @@ import json
 import platform
 import socket
 import subprocess
+import sys
 import time
 from dataclasses import dataclass, field, fields
 from importlib import metadata
@@ -23,7 +24,7 @@ from typing import Any, Literal
 import numpy as np
 
 from goalbench.benchmark.interfaces import config_to_dict, make_config
-from goalbench.benchmark.registry import load_method, method_path, protocol_for
+from goalbench.benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
 from goalbench.replication.recording import write_evaluation_recording
 from goalbench.replication.spec import Spec
 from goalbench.replication.store import Store
@@ -51,23 +52,25 @@ class RunUnit:
     checkpoint_every: int
     device: str = "cpu"
     record: bool = True
+    keep_final_state: bool = False  # keep the method's state at the budget in the store's final/ (result bundles)
     run_id: str = field(init=False)
 
     def __post_init__(self) -> None:
         # Recording or not does not change the numbers, so it is not part of the identity; the device does.
-        # Nor do the spec and variant that plan it: results that plan the same run share it.
+        # Nor does keeping the final state, nor the spec and variant that plan it: results that plan one run share it.
         identity = {f.name: getattr(self, f.name) for f in fields(self)
-                    if f.name not in ("run_id", "record", "spec_id", "variant")}
+                    if f.name not in ("run_id", "record", "keep_final_state", "spec_id", "variant")}
         digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
         object.__setattr__(self, "run_id", digest[:16])
 
 
-def plan_runs(spec: Spec, scale: str, seeds: int, *, extra_methods: tuple[str, ...] = (), device: str = "cpu",
-              record: bool = True) -> list[RunUnit]:
-    """Expand a spec into run units; ``extra_methods`` add outside methods as variants of their own."""
+def plan_runs(spec: Spec, scale: str, seeds: int, *, extra_methods: tuple[OutsideMethod, ...] = (),
+              device: str = "cpu", record: bool = True) -> list[RunUnit]:
+    """Expand a spec into run units; ``extra_methods`` add outside methods (with their configs) as variants of their
+    own, keyed by :attr:`OutsideMethod.key`."""
     settings = spec.scales[scale]
     variants = [(v.key, v.method, v.config) for v in spec.variants]
-    variants += [(path, path, {}) for path in extra_methods]
+    variants += [(outside.key, outside.path, outside.config) for outside in extra_methods]
     units = []
     for key, method, overrides in variants:
         cls = load_method(method)
@@ -187,14 +190,21 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
             started = time.perf_counter()
             diagnostics = method.train(min(unit.eval_every, unit.budget - method.progress))
             _check_finite(diagnostics, method.progress)
+            if unit.keep_final_state and method.progress >= unit.budget:  # the state the last evaluation sees
+                store.save_final_state(unit.run_id, method.state_dict())
             elapsed = _evaluate_and_record(store, unit, method, protocol, diagnostics, started, elapsed)
             if method.progress % unit.checkpoint_every == 0 or method.progress >= unit.budget:
                 store.save_checkpoint(unit.run_id, {"method": method.state_dict(), "wall_time_s": elapsed})
                 last_checkpoint = method.progress
+        if unit.keep_final_state and not store.final_state_path(unit.run_id).exists():  # resumed at the budget
+            store.save_final_state(unit.run_id, method.state_dict())
     except Exception as error:
         kept = "no checkpoint yet" if last_checkpoint is None else f"last good checkpoint at step {last_checkpoint}"
-        store.mark_failed(unit.run_id, f"{type(error).__name__}: {error} ({kept}; results up to it are kept)")
-        raise
+        message = f"{type(error).__name__}: {error} ({kept}; results up to it are kept)"
+        store.mark_failed(unit.run_id, message)
+        # A lost seed is a result (the report counts it); the other runs go on.
+        print(f"run {unit.run_id} ({unit.variant}, {unit.task}, seed {unit.seed}) failed: {message}", file=sys.stderr)
+        return "failed"
     finally:
         method.close()
     store.mark_finished(unit.run_id)

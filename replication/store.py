@@ -250,7 +250,8 @@ def report_folder(store_root: str | os.PathLike[str], report_dir: str | os.PathL
 
 
 class Store:
-    """A results folder: ``results.sqlite``, ``checkpoints/``, ``locks/``, ``recordings/``, ``report/``."""
+    """A results folder: ``results.sqlite``, ``checkpoints/``, ``locks/``, ``recordings/``, ``report/`` and, for
+    runs that keep it, ``final/``."""
 
     def __init__(self, root: str | os.PathLike[str], *, create: bool = True, read_only: bool = False) -> None:
         """Open the results folder ``root``; with ``create`` (and not ``read_only``) start a store there if the
@@ -511,6 +512,15 @@ class Store:
             ).fetchone()
         return None if row is None else (row[0], _decode_array(row[1]))
 
+    def artifact_steps(self, run_id: str, name: str) -> list[int]:
+        """The steps at which the run stored artifact ``name``."""
+        return [row[0] for row in self._connection.execute(
+            "SELECT step FROM artifacts WHERE run_id=? AND name=? ORDER BY step", (run_id, name))]
+
+    def artifact_names(self, run_id: str) -> list[str]:
+        return [row[0] for row in self._connection.execute(
+            "SELECT DISTINCT name FROM artifacts WHERE run_id=? ORDER BY name", (run_id,))]
+
     def export_run(self, run_id: str) -> dict[str, Any]:
         """A finished run as a text record: its identity, config, provenance, memberships and every scalar curve
         (arrays are left out and counted), so reference runs can live in the repository as JSON."""
@@ -537,13 +547,7 @@ class Store:
 
     def save_checkpoint(self, run_id: str, payload: dict[str, Any]) -> None:
         """Write atomically: a reader (or a crash) sees the previous checkpoint or the new one, whole."""
-        path = self.checkpoint_path(run_id)
-        temporary = path.with_suffix(".tmp")
-        with open(temporary, "wb") as handle:
-            pickle.dump(payload, handle, protocol=pickle.HIGHEST_PROTOCOL)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
+        _write_pickle(self.checkpoint_path(run_id), payload)
 
     def load_checkpoint(self, run_id: str) -> dict[str, Any] | None:
         path = self.checkpoint_path(run_id)
@@ -554,6 +558,16 @@ class Store:
 
     def remove_checkpoint(self, run_id: str) -> None:
         self.checkpoint_path(run_id).unlink(missing_ok=True)
+
+    def final_state_path(self, run_id: str) -> Path:
+        """Where a run planned with ``keep_final_state`` keeps its method's state at the end of training (the state
+        its last evaluation was made from), for result bundles; other runs keep none."""
+        return self.root / "final" / f"{run_id}.pkl"
+
+    def save_final_state(self, run_id: str, state: dict[str, Any]) -> None:
+        path = self.final_state_path(run_id)
+        path.parent.mkdir(exist_ok=True)
+        _write_pickle(path, state)
 
     @contextlib.contextmanager
     def run_lock(self, run_id: str) -> Iterator[bool]:
@@ -593,3 +607,13 @@ class Store:
         path = self.root / "recordings" / run_id
         path.mkdir(parents=True, exist_ok=True)
         return path
+
+
+def _write_pickle(path: Path, payload: Any) -> None:
+    """Write atomically: a reader (or a crash) sees the previous file or the new one, whole."""
+    temporary = path.with_suffix(".tmp")
+    with open(temporary, "wb") as handle:
+        pickle.dump(payload, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path)

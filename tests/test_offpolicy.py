@@ -107,11 +107,11 @@ def test_a_non_finite_update_fails_the_run_and_keeps_what_was_stored(tmp_path, m
         return original(self, batch)
 
     monkeypatch.setattr(SAC, "update", poisoned)
-    with pytest.raises(FloatingPointError, match="at env step"):
-        execute_run(unit, str(tmp_path / "o"))
+    assert execute_run(unit, str(tmp_path / "o")) == "failed"  # the other runs of a command go on
     store = Store(tmp_path / "o", create=False)
     run = store.run(unit.run_id)
     assert run.status == "failed"
+    assert run.error.startswith("FloatingPointError") and "at env step" in run.error
     assert "critic_loss is nan" in run.error and "last good checkpoint at step 60" in run.error
     assert store.curve(unit.run_id, "eval/final_distance")[0].tolist() == [0, 30, 60]
 
@@ -216,3 +216,26 @@ def test_ddpg_with_input_normalisation_resumes_exactly():
         np.testing.assert_array_equal(resumed_state["sum"], straight_state["sum"])
     protocol = protocol_for(TASK)
     assert protocol.evaluate(resumed).metrics == protocol.evaluate(straight).metrics
+
+
+@pytest.mark.parametrize("task, carries_over", [("goalbench/SawyerDoorResetFree-smoke-v1", True),
+                                                ("goalbench/SawyerDoor-smoke-v1", False)])
+def test_the_training_loop_keeps_a_reset_free_task_reset_free(monkeypatch, task, carries_over):
+    """Each episode of the loop draws a seed, and a seeded reset starts a task over (Gymnasium's contract); the loop
+    resets through envs.core.reset_for_next_episode so Skew-Fit's reset-free door carries hand and door over."""
+    method = HER(task, make_config(HERConfig, {**SMALL, "warmup_steps": 1_000}), seed=0)
+    horizon = method.horizon
+    method.train(horizon)
+    end_of_first = method.env.unwrapped.evaluation_state()["achieved_goal"].copy()
+    starts = []
+    reset = method.env.reset
+
+    def recording_reset(**kwargs):
+        observation, info = reset(**kwargs)
+        starts.append(method.env.unwrapped.evaluation_state()["achieved_goal"].copy())
+        return observation, info
+
+    monkeypatch.setattr(method.env, "reset", recording_reset)
+    method.train(horizon)
+    # The hand settles a little under mocap at a reset; a start over moves it centimetres (and the door)
+    assert (np.abs(starts[0] - end_of_first).max() < 2e-3) == carries_over, (starts[0] - end_of_first)

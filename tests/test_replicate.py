@@ -288,6 +288,18 @@ def test_readme_example_method_runs_through_the_public_interface(tmp_path, monke
                      "--method", "mymethods:UniformGoals", "--out", str(out)) == 0
     entropy = curves(out, "eval/goal_entropy_fraction")
     assert entropy[("mymethods:UniformGoals", 0)][-1] > 0.99  # uniform over valid cells is the maximum
+    # Beside the thesis's variants in every table and figure of the page, and compared with each of them.
+    page = (out / "report" / "fig-3.11-smoke.md").read_text()
+    label = "mymethods:UniformGoals (outside)"
+    assert f"| {label} | FourRooms-smoke-v1 | 1 | 1 |" in page
+    assert f"| {label} | eval/goal_entropy | 1 |" in page and "— (outside method)" in page
+    assert "## Outside methods against the thesis's" in page and "| mymethods:UniformGoals |  | n/a:" in page
+    figures = load_specs()["fig-3.11"].figures
+    assert len(list((out / "report").glob("fig-3.11-smoke-figure-*.svg"))) == len(figures)
+    for number, figure in enumerate(figures, start=1):
+        # Every figure of the evaluator's outputs; a method's own training diagnostics (train/...) are its own.
+        if not figure.get("metric", "").startswith("train/"):
+            assert label in (out / "report" / f"fig-3.11-smoke-figure-{number}.svg").read_text(), figure["title"]
 
 
 def test_plan_ids_are_stable_and_distinct():

@@ -390,8 +390,10 @@ def test_verdicts_say_they_are_partial_while_another_process_runs(tmp_path):
     lines = out.splitlines()
     partial = lines.index("PARTIAL: 1 run is still running in another process; these verdicts will change")
     assert partial < min(number for number, line in enumerate(lines) if "C-2.1a" in line)
+    assert "PARTIAL: 1 run is still running in another process" in (Path(root) / "report" / "index.md").read_text()
     code, out, _ = run_cli(*command)
     assert code == 0 and "1 finished, 1 skipped" in out and "PARTIAL" not in out
+    assert "PARTIAL" not in (Path(root) / "report" / "index.md").read_text()
 
 
 # -- exports -------------------------------------------------------------------------------------------

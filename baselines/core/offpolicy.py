@@ -29,7 +29,7 @@ from goalbench.baselines.core.replay import EpisodeReplayBuffer, RelabelConfig
 from goalbench.baselines.core.sac import SAC, SACConfig
 from goalbench.baselines.core.td3 import TD3, TD3Config
 from goalbench.benchmark.interfaces import Method, make_config
-from goalbench.envs.core import GoalTask
+from goalbench.envs.core import GoalTask, reset_for_next_episode
 
 Learner = SAC | TD3 | DDPG
 # learner name -> (class, config class); each learner's own config holds its batch size.
@@ -105,6 +105,7 @@ class OffPolicyGoalMethod(Method):
     name = "off-policy-goal"
     config_class = OffPolicyConfig
     budget_unit = "env_steps"
+    task_kinds = frozenset({"state"})
 
     def __init__(self, task_id: str, config: OffPolicyConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -165,7 +166,7 @@ class OffPolicyGoalMethod(Method):
                 **self.last_diagnostics}
 
     def _run_episode(self) -> float:
-        observation, _ = self.env.reset(seed=int(self.rng.integers(2**31)))
+        observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
         keys = ("observation", "achieved_goal", "desired_goal")
         rows = {key: [observation[key]] for key in keys}
         actions, infos, total = [], [], 0.0
