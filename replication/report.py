@@ -1,9 +1,12 @@
 """Markdown and self-contained HTML reports, with SVG charts (altair + vl-convert; no matplotlib).
 
-For each spec in a store and each scale it was run at: one verdict line per claim with its effect and
-confidence interval, tables of final metrics beside the thesis's reference numbers, the spec's figures
-(curves as mean ± std over seeds, heat maps of stored arrays), the deviations from the thesis and the
-choices made where it is silent, and a provenance table tracing every number to its stored run.
+For each spec in a store and each scale it was run at: a summary table of its claims (the thesis's sentence, the
+verdict, the deciding check's effect with its t-interval, seeds per arm) with every check folded under it, the
+outside methods' comparisons with the spec's variants (``replication/outside.py``), tables of final metrics beside
+the thesis's reference numbers, the spec's figures (curves with their band over seeds and the thesis's final values,
+heat maps and image panels of stored arrays), the deviations from the thesis and the choices made where it is
+silent, and a provenance table tracing every number to its stored run. Outside methods (``--method``) appear in
+every table and figure beside the spec's variants, marked "(outside)". The store is only read.
 """
 
 from __future__ import annotations
@@ -374,7 +377,7 @@ def _heatmap(array: np.ndarray, title: str, markers: list[tuple[str, np.ndarray]
 
 def _panels(table: ResultTable, figure: dict[str, Any]) -> list[dict[str, Any]]:
     """The figure's panels, then the same panels for each outside method: one per distinct (task, artifact, step,
-    seed) of the spec's panels, labelled with the method."""
+    seed) of the spec's panels, labelled with the method and what sets the panel apart (the step is in its title)."""
     panels = list(figure["panels"])
     for outside in table.outside:
         seen = set()
@@ -382,7 +385,10 @@ def _panels(table: ResultTable, figure: dict[str, Any]) -> list[dict[str, Any]]:
             where = tuple(panel.get(key) for key in ("task", "artifact", "at", "seed"))
             if where not in seen:
                 seen.add(where)
-                panels.append({**panel, "variant": outside, "label": f"{outside} (outside): {panel['label']}"})
+                varying = [key for key in ("task", "artifact", "seed")
+                           if len({other.get(key) for other in figure["panels"]}) > 1]
+                apart = "".join(f", {key} {str(panel.get(key)).removeprefix('goalbench/')}" for key in varying)
+                panels.append({**panel, "variant": outside, "label": f"{outside} (outside){apart}"})
     return panels
 
 
