@@ -17,7 +17,9 @@ with its 95% t-interval (:func:`goalbench.replication.stats.mean_interval`), the
 and where the numbers come from: a bundle's row links to its provenance page (``provenance/<bundle>.html``: the
 whole manifest), a store's names the folder and its run ids. A result with several tasks also gets a table over
 all of them, for the rows that ran every task (each seed's mean over the tasks first, as the claims average).
-Rows are not ranked: a spec does not say for every metric which side is better. No JavaScript, no charts.
+Rows are ranked on the spec's first table metric that has a better side (``benchmark.protocol.metric_direction``:
+normalised distance on Fig 2.4, goal entropy on Fig 3.11), best mean first; a rank is an ordering of means, not a
+test (the report's comparisons test). No JavaScript, no charts.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from goalbench.benchmark.protocol import metric_direction
 from goalbench.replication import stats
 from goalbench.replication.bundles import MANIFEST, BundleError, load_bundle
 from goalbench.replication.claims import ResultTable
@@ -200,9 +203,35 @@ def _metric_header(spec: Spec) -> list[str]:
             for metric in spec.table_metrics]
 
 
+def _headline(spec: Spec) -> tuple[str, str] | None:
+    """(metric, better side) that orders a table: the spec's first table metric with a better side."""
+    return next(((metric, side) for metric in spec.table_metrics for side in [metric_direction(metric)] if side), None)
+
+
+def _ranked(spec: Spec, lines: list[list[Cell]], means: list[float | None]) -> list[list[Cell]]:
+    """The lines best first on the headline metric's mean (lines without one last), each with its rank."""
+    headline = _headline(spec)
+    if headline is None:
+        return [["–", *line] for line in lines]
+    sign = 1.0 if headline[1] == "lower" else -1.0
+    order = sorted(range(len(lines)), key=lambda i: (means[i] is None, sign * (means[i] or 0.0)))
+    return [[str(rank) if means[i] is not None else "–", *lines[i]] for rank, i in enumerate(order, start=1)]
+
+
+def _rank_header(spec: Spec) -> str:
+    headline = _headline(spec)
+    return "rank" if headline is None else f"rank ({headline[0]}, {headline[1]} is better)"
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
 def task_table(spec: Spec, rows: list[Row], task: str) -> tuple[str, str] | None:
-    """One row per (method, variant, scale, source) that ran ``task``: each table metric's mean and interval."""
-    lines = []
+    """One row per (method, variant, scale, source) that ran ``task``: each table metric's mean and interval, ranked
+    on the headline metric (:func:`_headline`)."""
+    lines, means = [], []
+    headline = _headline(spec)
     for row in rows:
         runs = [run for run in row.runs if run.spec_task == task]
         if not runs:
@@ -213,14 +242,18 @@ def task_table(spec: Spec, rows: list[Row], task: str) -> tuple[str, str] | None
         budgets = ", ".join(str(budget) for budget in sorted({run.budget for run in runs}))
         lines.append([row.method, row.variant, row.scale, _seeds_text(runs, len(observed)), *metrics, budgets,
                       _source_cell(row, runs)])
+        means.append(None if headline is None else
+                     _mean([run.values[headline[0]] for run in observed if run.values[headline[0]] is not None]))
     if not lines:
         return None
-    return _table(["method", "variant / config", "scale", "seeds", *_metric_header(spec), "budget", "source"], lines)
+    return _table([_rank_header(spec), "method", "variant / config", "scale", "seeds", *_metric_header(spec), "budget",
+                   "source"], _ranked(spec, lines, means))
 
 
 def suite_table(spec: Spec, rows: list[Row]) -> tuple[str, str] | None:
     """The rows that ran every task of the spec: per seed the mean over the tasks, then the mean over seeds."""
-    lines = []
+    lines, means = [], []
+    headline = _headline(spec)
     for row in rows:
         by_seed: dict[int, dict[str, RunValues]] = {}
         for run in row.runs:
@@ -231,28 +264,34 @@ def suite_table(spec: Spec, rows: list[Row]) -> tuple[str, str] | None:
         cells: list[Cell] = []
         for metric in spec.table_metrics:
             scale = spec.table_scale.get(metric, 1.0)
-            means = [float(np.mean([run.values[metric] for run in runs.values()])) * scale
-                     for runs in complete.values()
-                     if all(run.finished and run.values[metric] is not None for run in runs.values())]
-            cells.append(_summary(means))
+            seed_means = [float(np.mean([run.values[metric] for run in runs.values()])) * scale
+                          for runs in complete.values()
+                          if all(run.finished and run.values[metric] is not None for run in runs.values())]
+            cells.append(_summary(seed_means))
+            if headline is not None and metric == headline[0]:
+                means.append(_mean(seed_means))
         runs = [run for runs in complete.values() for run in runs.values()]
         observed = sum(all(run.finished for run in runs.values()) for runs in complete.values())
         lines.append([row.method, row.variant, row.scale, _seeds_text(runs, observed), *cells,
                       _source_cell(row, runs)])
+        if headline is None:
+            means.append(None)
     if not lines:
         return None
-    return _table(["method", "variant / config", "scale", "seeds (all tasks)", *_metric_header(spec), "source"],
-                  lines)
+    return _table([_rank_header(spec), "method", "variant / config", "scale", "seeds (all tasks)",
+                   *_metric_header(spec), "source"], _ranked(spec, lines, means))
 
 
 def result_page(spec: Spec, rows: list[Row]) -> tuple[str, str]:
     title = f"{spec.id}: {spec.title}"
     md = [f"# Leaderboard {title}", "", f"Source: {spec.source}. Budgets in {spec.budget_unit}. Each metric: the mean "
-          "over seeds of the final value with its 95% t-interval (the interval the claims use); rows are not ranked.",
+          "over seeds of the final value with its 95% t-interval (the interval the claims use); rows ranked by the mean "
+          "of the first table metric with a better side (an ordering, not a test).",
           "", "[All results](index.md)", ""]
     body = [f"<h1>Leaderboard {html.escape(title)}</h1>", f"<p>Source: {html.escape(spec.source)}. Budgets in "
             f"{html.escape(spec.budget_unit)}. Each metric: the mean over seeds of the final value with its 95% "
-            "t-interval (the interval the claims use); rows are not ranked.</p>",
+            "t-interval (the interval the claims use); rows ranked by the mean of the first table metric with a better "
+            "side (an ordering, not a test).</p>",
             "<p><a href=\"index.html\">All results</a></p>"]
     order = sorted(rows, key=lambda row: (SCALES.index(row.scale), row.method, row.variant, row.source))
     for track in TRACKS:

@@ -276,6 +276,9 @@ def test_the_leaderboard_puts_each_row_in_its_budgets_track_with_its_provenance(
     greedy_row, = open_rows
     assert "GreedyToGoal" in greedy_row and "<td>180</td>" in greedy_row and "<td>1</td>" in greedy_row
     assert not any("RandomActions" in row for row in open_rows)
+    # Ranked on the normalised distance, lower first: straight at the goal (0.74) beats random actions (about 1).
+    assert [re.match(r"<tr><td>(\d+)</td>", row).group(1) for row in (store_row, random_row)] == ["1", "2"]
+    assert spec_rows.index(store_row) < spec_rows.index(random_row)
     # The row's numbers: the mean and 95% t-interval over the two seeds' final values (×100 for the normalised one).
     finals = [run["final_metrics"]["eval/normalised_final_distance"] * 100 for run in manifest_of(bundle)["runs"]]
     assert f"<td>{sum(finals) / 2:.4g} [" in random_row
