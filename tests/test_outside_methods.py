@@ -63,6 +63,20 @@ def test_outside_methods_are_in_every_table_and_figure_of_the_report(box2d_trial
         assert f"{GREEDY} (outside)" in figure.read_text() and f"{RANDOM} (outside)" in figure.read_text()
 
 
+def test_a_result_page_opens_with_its_claims_and_says_verdicts_in_words(box2d_trial):
+    page = (box2d_trial / "report" / "fig-2.4-smoke.html").read_text()
+    summary = page.index("<h2>Claims</h2>")
+    assert page.index("<th>the thesis says</th>") > summary and page.index("<details>") > summary
+    # Words in a coloured box: no page depends on an emoji font.
+    assert "<span class='verdict not-evaluated'>not evaluated (smoke scale)</span>" in page
+    assert "24 more checks wait for finished runs on AntFullState-v1" in page  # not one line per waiting check
+    # Fig 2.4's Box 2D panel carries the thesis's final value of ODAC (Table 2.1's 1.7 ×100), as a diamond.
+    curve = (box2d_trial / "report" / "fig-2.4-smoke-figure-1.svg").read_text()
+    assert "the thesis's final value" in curve and "thesis: 0.017" in curve
+    index = (box2d_trial / "report" / "index.html").read_text()
+    assert "<table>" in index and ">C-2.4a</td>" in index and "<a href='fig-2.4-smoke.html'>fig-2.4</a>" in index
+
+
 def test_the_greedy_method_is_compared_with_numbers_on_the_same_evaluator(box2d_trial):
     store = Store(box2d_trial, create=False)
     try:
