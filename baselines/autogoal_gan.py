@@ -95,6 +95,7 @@ Diagnostics: the image version's ``gan_*`` keys (``gan_success_radius`` is ε in
 ``SkewFitState``'s ``goal_coverage_entropy`` (of G's samples once the GAN exists) and ``buffer_coverage_entropy``.
 ``recording()`` adds the replayed good goals (``goal_replay_goals``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -103,12 +104,12 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from goalbench.baselines.core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
-from goalbench.baselines.rig import _as_uint8
-from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
-from goalbench.baselines.skewfit_state import SkewFitState, SkewFitStateConfig
-from goalbench.benchmark.interfaces import make_config
-from goalbench.envs.ant_maze import SUCCESS_DISTANCE
+from ..benchmark.interfaces import make_config
+from ..envs.ant_maze import SUCCESS_DISTANCE
+from .core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
+from .rig import _as_uint8
+from .skewfit import SkewFit, SkewFitConfig
+from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 SUCCESS_CRITERIA: tuple[str, ...] = ("final", "any")
 
@@ -132,20 +133,32 @@ class _GoalGANSettings:
             self.gan = make_config(GoalGANConfig, self.gan)
 
     def _check_goal_gan_loop(self, positive: tuple[str, ...]) -> None:
-        for name in ("goals_per_iteration", "episodes_per_goal", "gan_training_goals", "goal_replay_capacity",
-                     "gan_init_iterations", "gan_iterations", *positive):
+        for name in (
+            "goals_per_iteration",
+            "episodes_per_goal",
+            "gan_training_goals",
+            "goal_replay_capacity",
+            "gan_init_iterations",
+            "gan_iterations",
+            *positive,
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
         if min(self.gan_training_goals, self.goal_replay_capacity) < self.goals_per_iteration:
-            raise ValueError(f"gan_training_goals and goal_replay_capacity must hold one iteration's "
-                             f"{self.goals_per_iteration} goals, got {self.gan_training_goals} and "
-                             f"{self.goal_replay_capacity}")
+            raise ValueError(
+                f"gan_training_goals and goal_replay_capacity must hold one iteration's "
+                f"{self.goals_per_iteration} goals, got {self.gan_training_goals} and "
+                f"{self.goal_replay_capacity}"
+            )
         if not 0.0 <= self.old_goal_fraction < 1.0 or self.old_goals >= self.goals_per_iteration:
-            raise ValueError(f"old_goal_fraction must be in [0, 1) and leave at least one new goal of the "
-                             f"{self.goals_per_iteration} per iteration, got {self.old_goal_fraction}")
+            raise ValueError(
+                f"old_goal_fraction must be in [0, 1) and leave at least one new goal of the "
+                f"{self.goals_per_iteration} per iteration, got {self.old_goal_fraction}"
+            )
         if not 0.0 <= self.success_min <= self.success_max <= 1.0:
-            raise ValueError(f"need 0 <= success_min <= success_max <= 1, got {self.success_min} and "
-                             f"{self.success_max}")
+            raise ValueError(
+                f"need 0 <= success_min <= success_max <= 1, got {self.success_min} and {self.success_max}"
+            )
         if self.success_at not in SUCCESS_CRITERIA:
             raise ValueError(f"unknown success_at {self.success_at!r}; valid: {list(SUCCESS_CRITERIA)}")
 
@@ -178,12 +191,16 @@ class AutoGoalGANConfig(SkewFitConfig, _GoalGANSettings):
         self._coerce_gan()
         super().__post_init__()
         if self.goal_source != "skewed":
-            raise ValueError(f"AutoGoal GAN replaces q_G by its GAN through goal_source 'skewed' (the relabelling's "
-                             f"env goals come from the GAN); got goal_source {self.goal_source!r}")
+            raise ValueError(
+                f"AutoGoal GAN replaces q_G by its GAN through goal_source 'skewed' (the relabelling's "
+                f"env goals come from the GAN); got goal_source {self.goal_source!r}"
+            )
         self._check_goal_gan_loop(positive=("gan_refit_iterations",))
         if not (self.success_radius > 0 and self.goal_box_stds > 0 and self.proposal_noise >= 0):
-            raise ValueError(f"success_radius and goal_box_stds must be positive and proposal_noise >= 0, got "
-                             f"{self.success_radius}, {self.goal_box_stds} and {self.proposal_noise}")
+            raise ValueError(
+                f"success_radius and goal_box_stds must be positive and proposal_noise >= 0, got "
+                f"{self.success_radius}, {self.goal_box_stds} and {self.proposal_noise}"
+            )
 
 
 @dataclass
@@ -207,12 +224,14 @@ class AutoGoalGANStateConfig(SkewFitStateConfig, _GoalGANSettings):
         self._coerce_gan()
         super().__post_init__()
         if self.alpha != 0.0:
-            raise ValueError(f"AutoGoal GAN (state) has no density model, so alpha has no effect: it must be 0, "
-                             f"got {self.alpha!r}")
+            raise ValueError(
+                f"AutoGoal GAN (state) has no density model, so alpha has no effect: it must be 0, got {self.alpha!r}"
+            )
         self._check_goal_gan_loop(positive=())
         if not (np.isfinite(self.success_radius) and self.success_radius > 0):
-            raise ValueError(f"success_radius (ε, in goal units) must be a finite positive number, got "
-                             f"{self.success_radius!r}")
+            raise ValueError(
+                f"success_radius (ε, in goal units) must be a finite positive number, got {self.success_radius!r}"
+            )
         if not (np.isfinite(self.proposal_noise) and self.proposal_noise >= 0):
             raise ValueError(f"proposal_noise must be a finite number >= 0, got {self.proposal_noise!r}")
 
@@ -228,12 +247,12 @@ class _GoalGANIterations:
     rng: np.random.Generator
     device: torch.device
 
-    def _init_goal_gan(self, goal_dim: int, centre: np.ndarray | None = None,
-                       scale: np.ndarray | None = None) -> None:
+    def _init_goal_gan(self, goal_dim: int, centre: np.ndarray | None = None, scale: np.ndarray | None = None) -> None:
         config = self.config
         gan_generator = torch.Generator().manual_seed(int(self.rng.integers(2**31)))
-        self.gan = GoalGAN(goal_dim, config.gan, generator=gan_generator, centre=centre, scale=scale,
-                           device=self.device)
+        self.gan = GoalGAN(
+            goal_dim, config.gan, generator=gan_generator, centre=centre, scale=scale, device=self.device
+        )
         self.gan_ready = False
         # The labelled window the GAN trains on (with its labels by slot), and the replay of good goals.
         self.labelled = GoalReplay(config.gan_training_goals, goal_dim)
@@ -315,16 +334,27 @@ class _GoalGANIterations:
         self._clear_iteration()
 
     def _goal_gan_diagnostics(self) -> dict[str, float]:
-        return {**self.gan_diagnostics, "gan_iterations": float(self.gan_iterations_done),
-                "goal_replay_size": float(len(self.goal_replay)), "gan_success_radius": self.success_radius()}
+        return {
+            **self.gan_diagnostics,
+            "gan_iterations": float(self.gan_iterations_done),
+            "goal_replay_size": float(len(self.goal_replay)),
+            "gan_success_radius": self.success_radius(),
+        }
 
     def _goal_gan_state(self) -> dict[str, Any]:
-        return {"gan": self.gan.state_dict(), "gan_ready": self.gan_ready, "labelled": self.labelled.state_dict(),
-                "labelled_good": self.labelled_good.copy(), "goal_replay": self.goal_replay.state_dict(),
-                "iteration_goals": self.iteration_goals.copy(),
-                "iteration_successes": self.iteration_successes.copy(), "iteration_episodes": self.iteration_episodes,
-                "episode_goal": self.episode_goal, "gan_iterations_done": self.gan_iterations_done,
-                "gan_diagnostics": dict(self.gan_diagnostics)}
+        return {
+            "gan": self.gan.state_dict(),
+            "gan_ready": self.gan_ready,
+            "labelled": self.labelled.state_dict(),
+            "labelled_good": self.labelled_good.copy(),
+            "goal_replay": self.goal_replay.state_dict(),
+            "iteration_goals": self.iteration_goals.copy(),
+            "iteration_successes": self.iteration_successes.copy(),
+            "iteration_episodes": self.iteration_episodes,
+            "episode_goal": self.episode_goal,
+            "gan_iterations_done": self.gan_iterations_done,
+            "gan_diagnostics": dict(self.gan_diagnostics),
+        }
 
     def _load_goal_gan_state(self, state: dict[str, Any]) -> None:
         self.gan.load_state_dict(state["gan"])
@@ -407,7 +437,7 @@ class AutoGoalGAN(_GoalGANIterations, SkewFit):
         """Move G's box to the current prior and train on the labelled window."""
         prior = self.goal_reward
         self.gan.set_goal_box(prior.prior_mean, self.config.goal_box_stds * prior.prior_std)
-        losses = self.gan.train(self.labelled.goals, self.labelled_good[:len(self.labelled)], iterations)
+        losses = self.gan.train(self.labelled.goals, self.labelled_good[: len(self.labelled)], iterations)
         self.gan_diagnostics.update(losses)
 
     def _initialise_gan(self) -> None:
@@ -420,8 +450,11 @@ class AutoGoalGAN(_GoalGANIterations, SkewFit):
         self.gan_ready = True
 
     def _reencode(self, images: np.ndarray) -> np.ndarray:
-        return self.encode(images)[0].astype(np.float32) if len(images) else np.zeros((0, self.config.latent_dim),
-                                                                                      np.float32)
+        return (
+            self.encode(images)[0].astype(np.float32)
+            if len(images)
+            else np.zeros((0, self.config.latent_dim), np.float32)
+        )
 
     def _train_vae(self) -> None:
         """Score the episode before the VAE moves its latents; afterwards bring every goal into the new latent
@@ -430,8 +463,8 @@ class AutoGoalGAN(_GoalGANIterations, SkewFit):
         super()._train_vae()
         if not self.gan_ready:
             return
-        self.labelled.replace_goals(self._reencode(self.labelled_images[:len(self.labelled)]))
-        self.goal_replay.replace_goals(self._reencode(self.replay_images[:len(self.goal_replay)]))
+        self.labelled.replace_goals(self._reencode(self.labelled_images[: len(self.labelled)]))
+        self.goal_replay.replace_goals(self._reencode(self.replay_images[: len(self.goal_replay)]))
         self.iteration_goals = self._reencode(self.iteration_images)
         self._train_gan(self.config.gan_refit_iterations)
 
@@ -452,12 +485,17 @@ class AutoGoalGAN(_GoalGANIterations, SkewFit):
         of replayed good goals."""
         arrays = super().recording()
         if len(self.goal_replay):
-            arrays["goal_replay_images"] = self.replay_images[:min(8, len(self.goal_replay))].copy()
+            arrays["goal_replay_images"] = self.replay_images[: min(8, len(self.goal_replay))].copy()
         return arrays
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), **self._goal_gan_state(), "labelled_images": self.labelled_images.copy(),
-                "replay_images": self.replay_images.copy(), "iteration_images": self.iteration_images.copy()}
+        return {
+            **super().state_dict(),
+            **self._goal_gan_state(),
+            "labelled_images": self.labelled_images.copy(),
+            "replay_images": self.replay_images.copy(),
+            "iteration_images": self.iteration_images.copy(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
@@ -478,8 +516,9 @@ class AutoGoalGANState(_GoalGANIterations, SkewFitState):
     def __init__(self, task_id: str, config: AutoGoalGANStateConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
         # G's tanh output spans the goal-space box (the paper's scaling to the known goal bounds).
-        self._init_goal_gan(len(self.goal_low), centre=(self.goal_high + self.goal_low) / 2,
-                            scale=(self.goal_high - self.goal_low) / 2)
+        self._init_goal_gan(
+            len(self.goal_low), centre=(self.goal_high + self.goal_low) / 2, scale=(self.goal_high - self.goal_low) / 2
+        )
 
     # --- goals ---------------------------------------------------------------------------------------------
 
@@ -506,8 +545,9 @@ class AutoGoalGANState(_GoalGANIterations, SkewFitState):
         """ε in goal units (metres for the labyrinth)."""
         return float(self.config.success_radius)
 
-    def observe_episode(self, achieved_goals: np.ndarray, desired_goal: np.ndarray,
-                        infos: list[dict[str, Any]]) -> None:
+    def observe_episode(
+        self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
         """Score the episode for its iteration goal from its achieved XY; initialise the GAN after the warm-up."""
         if self.episode_goal >= 0:
             goal = self.iteration_goals[self.episode_goal]
@@ -518,7 +558,7 @@ class AutoGoalGANState(_GoalGANIterations, SkewFitState):
     # --- the GAN -------------------------------------------------------------------------------------------
 
     def _train_gan(self, iterations: int) -> None:
-        losses = self.gan.train(self.labelled.goals, self.labelled_good[:len(self.labelled)], iterations)
+        losses = self.gan.train(self.labelled.goals, self.labelled_good[: len(self.labelled)], iterations)
         self.gan_diagnostics.update(losses)
 
     def _initialise_gan(self) -> None:

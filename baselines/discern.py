@@ -67,12 +67,13 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from goalbench.baselines.core.networks import adam, materialise, mlp
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.replay import Strategy, TensorBatch
-from goalbench.baselines.core.rewards import DistanceReward
-from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.baselines.discern_g import DISCERNGoals, DISCERNGoalsConfig
+
+from .core.networks import adam, materialise, mlp
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import Strategy, TensorBatch
+from .core.rewards import DistanceReward
+from .core.sac import SAC, SACConfig
+from .discern_g import DISCERNGoals, DISCERNGoalsConfig
 
 # Goal sources whose goal is a state achieved later in (or anywhere in) the row's own episode.
 HINDSIGHT_STRATEGIES = (Strategy.FUTURE, Strategy.FINAL, Strategy.EPISODE)
@@ -92,16 +93,23 @@ class DISCERNConfig(OffPolicyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.learner != "sac":
-            raise ValueError(f"DISCERN here uses the thesis's shared SAC base: learner must be 'sac', "
-                             f"got {self.learner!r}")
+            raise ValueError(
+                f"DISCERN here uses the thesis's shared SAC base: learner must be 'sac', got {self.learner!r}"
+            )
         batch_size = self.sac.batch_size
-        if isinstance(self.num_decoys, bool) or not isinstance(self.num_decoys, int) \
-                or not 1 <= self.num_decoys < batch_size:
-            raise ValueError(f"num_decoys must be an integer in [1, {batch_size - 1}] (decoys are other rows of "
-                             f"the batch of {batch_size}), got {self.num_decoys!r}")
+        if (
+            isinstance(self.num_decoys, bool)
+            or not isinstance(self.num_decoys, int)
+            or not 1 <= self.num_decoys < batch_size
+        ):
+            raise ValueError(
+                f"num_decoys must be an integer in [1, {batch_size - 1}] (decoys are other rows of "
+                f"the batch of {batch_size}), got {self.num_decoys!r}"
+            )
         if self.inverse_temperature is not None and not self.inverse_temperature > 0:
-            raise ValueError(f"inverse_temperature must be positive or None (meaning num_decoys + 1), "
-                             f"got {self.inverse_temperature}")
+            raise ValueError(
+                f"inverse_temperature must be positive or None (meaning num_decoys + 1), got {self.inverse_temperature}"
+            )
         if not self.discriminator_lr > 0:
             raise ValueError(f"discriminator_lr must be positive, got {self.discriminator_lr}")
         if isinstance(self.embedding_dim, bool) or not isinstance(self.embedding_dim, int) or self.embedding_dim < 1:
@@ -109,8 +117,10 @@ class DISCERNConfig(OffPolicyConfig):
         self.embedding_hidden_sizes = tuple(int(size) for size in self.embedding_hidden_sizes)
         hindsight = {name: getattr(self.relabel, name) for name in ("future", "final", "episode")}
         if not sum(hindsight.values()) > 0:
-            raise ValueError(f"DISCERN trains its discriminator on hindsight goals: one of relabel.future, "
-                             f"relabel.final, relabel.episode must be positive, got {hindsight}")
+            raise ValueError(
+                f"DISCERN trains its discriminator on hindsight goals: one of relabel.future, "
+                f"relabel.final, relabel.episode must be positive, got {hindsight}"
+            )
 
     @property
     def beta(self) -> float:
@@ -120,8 +130,15 @@ class DISCERNConfig(OffPolicyConfig):
 class GoalEmbedding(torch.nn.Module):
     """ξ(x) = e_φ(x) / ‖e_φ(x)‖ on achieved goals (and desired goals, which live in the same space)."""
 
-    def __init__(self, goal_dim: int, hidden_sizes: tuple[int, ...], embedding_dim: int, *,
-                 generator: torch.Generator, device: torch.device | str) -> None:
+    def __init__(
+        self,
+        goal_dim: int,
+        hidden_sizes: tuple[int, ...],
+        embedding_dim: int,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         super().__init__()
         self.net = mlp([goal_dim, *hidden_sizes, embedding_dim])
         materialise(self.net, generator, torch.device(device))
@@ -130,15 +147,17 @@ class GoalEmbedding(torch.nn.Module):
         return F.normalize(self.net(goal), dim=-1)
 
 
-def goal_logits(embedding: GoalEmbedding, state: torch.Tensor, goal: torch.Tensor, num_decoys: int,
-                beta: float) -> torch.Tensor:
+def goal_logits(
+    embedding: GoalEmbedding, state: torch.Tensor, goal: torch.Tensor, num_decoys: int, beta: float
+) -> torch.Tensor:
     """β ξ(s)ᵀξ(candidate) for the true goal (column 0) and the K decoys (columns 1..K), shape (B, K + 1).
 
     Row i's decoys are the states of rows i+1..i+K (mod B): independent buffer draws other than row i."""
     state_and_goal = embedding(torch.cat([state, goal]))
     state_embedding, goal_embedding = state_and_goal.split(len(state))
-    decoy_rows = (torch.arange(len(state), device=state.device)[:, None]
-                  + torch.arange(1, num_decoys + 1, device=state.device)) % len(state)
+    decoy_rows = (
+        torch.arange(len(state), device=state.device)[:, None] + torch.arange(1, num_decoys + 1, device=state.device)
+    ) % len(state)
     true_goal = (state_embedding * goal_embedding).sum(dim=-1, keepdim=True)
     # All state pairs at once, then the decoys picked out: measured 1.7 against 2.7 ms (forward, backward and
     # step, batch 256, K = 15) for gathering the (B, K, d) decoy embeddings first.
@@ -155,20 +174,31 @@ def clipped_log_likelihood_reward(logits: torch.Tensor) -> torch.Tensor:
 class DISCERNLearner(SAC):
     """SAC on the discriminator's clipped log-likelihood reward, with the discriminator trained alongside."""
 
-    def __init__(self, observation_dim: int, goal_dim: int, action_low: Any, action_high: Any, config: SACConfig,
-                 discern: DISCERNConfig, *, generator: torch.Generator, device: torch.device | str = "cpu") -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator,
-                         device=device)
+    def __init__(
+        self,
+        observation_dim: int,
+        goal_dim: int,
+        action_low: Any,
+        action_high: Any,
+        config: SACConfig,
+        discern: DISCERNConfig,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
         self.discern = discern
-        self.embedding = GoalEmbedding(goal_dim, discern.embedding_hidden_sizes, discern.embedding_dim,
-                                       generator=generator, device=device)
+        self.embedding = GoalEmbedding(
+            goal_dim, discern.embedding_hidden_sizes, discern.embedding_dim, generator=generator, device=device
+        )
         self.embedding_optimizer = adam(self.embedding.parameters(), discern.discriminator_lr)
         self._hindsight_codes = torch.tensor([int(code) for code in HINDSIGHT_STRATEGIES], device=self.device)
 
     def logits(self, batch: TensorBatch) -> torch.Tensor:
         """Discriminator logits of each row's next achieved goal against its goal and K decoys."""
-        return goal_logits(self.embedding, batch.next_achieved_goal, batch.desired_goal, self.discern.num_decoys,
-                           self.discern.beta)
+        return goal_logits(
+            self.embedding, batch.next_achieved_goal, batch.desired_goal, self.discern.num_decoys, self.discern.beta
+        )
 
     def hindsight_rows(self, batch: TensorBatch) -> torch.Tensor:
         """1.0 for rows whose goal was achieved in their own episode (the discriminator's training pairs)."""
@@ -195,8 +225,9 @@ class DISCERNLearner(SAC):
             self.embedding_optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.embedding_optimizer.step()
-        diagnostics.update(discriminator_loss=value, discriminator_accuracy=float(accuracy),
-                           discern_reward=float(reward.mean()))
+        diagnostics.update(
+            discriminator_loss=value, discriminator_accuracy=float(accuracy), discern_reward=float(reward.mean())
+        )
         return diagnostics
 
     def _parts(self) -> dict[str, Any]:
@@ -209,7 +240,6 @@ class DISCERN(OffPolicyGoalMethod):
     name = "discern"
     config_class = DISCERNConfig
     sac_learner = DISCERNLearner
-
 
     def relabelling_task(self) -> Any:
         # The learner computes every reward from its discriminator; zeros keep the task's reward out of it.
@@ -228,16 +258,22 @@ class DISCERNImagesConfig(DISCERNGoalsConfig):
     def discriminator(self) -> DISCERNConfig:
         """The discriminator's settings as ``DISCERNLearner`` reads them (its own validation included); ``beta``
         there is DISCERN's inverse temperature, not the VAE's β."""
-        return DISCERNConfig(sac=self.sac, relabel=self.relabel, num_decoys=self.num_decoys,
-                             inverse_temperature=self.inverse_temperature,
-                             embedding_hidden_sizes=self.embedding_hidden_sizes, embedding_dim=self.embedding_dim,
-                             discriminator_lr=self.discriminator_lr)
+        return DISCERNConfig(
+            sac=self.sac,
+            relabel=self.relabel,
+            num_decoys=self.num_decoys,
+            inverse_temperature=self.inverse_temperature,
+            embedding_hidden_sizes=self.embedding_hidden_sizes,
+            embedding_dim=self.embedding_dim,
+            discriminator_lr=self.discriminator_lr,
+        )
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.learner != "sac":
-            raise ValueError(f"DISCERN's reward is learned inside SAC's update: learner must be 'sac', got "
-                             f"{self.learner!r}")
+            raise ValueError(
+                f"DISCERN's reward is learned inside SAC's update: learner must be 'sac', got {self.learner!r}"
+            )
         self.discriminator()  # its checks (decoys fewer than the batch, a positive future fraction)
 
 
@@ -250,5 +286,13 @@ class DISCERNImages(DISCERNGoals):
     def build_learner(self, observation_dim: int, goal_dim: int) -> DISCERNLearner:
         low, high = self.env.action_space.low, self.env.action_space.high
         latent_dim = self.config.latent_dim  # policy, Q and ξ all on latents, as RIG's
-        return DISCERNLearner(latent_dim, latent_dim, low, high, self.config.sac, self.config.discriminator(),
-                              generator=self.generator, device=self.device)
+        return DISCERNLearner(
+            latent_dim,
+            latent_dim,
+            low,
+            high,
+            self.config.sac,
+            self.config.discriminator(),
+            generator=self.generator,
+            device=self.device,
+        )

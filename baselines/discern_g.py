@@ -35,8 +35,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
-from goalbench.baselines.skewfit_state import SkewFitState, SkewFitStateConfig
+from .skewfit import SkewFit, SkewFitConfig
+from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 
 def check_goal_buffer_settings(size: Any, submit_probability: Any) -> None:
@@ -63,8 +63,9 @@ class GoalBuffer:
         """Offer candidates (one array per entry name, rows aligned): each enters with ``submit_probability``,
         appended while there is room, else over an entry drawn uniformly."""
         if set(candidates) != set(self.entries):
-            raise ValueError(f"candidates must have exactly the entries {sorted(self.entries)}, got "
-                             f"{sorted(candidates)}")
+            raise ValueError(
+                f"candidates must have exactly the entries {sorted(self.entries)}, got {sorted(candidates)}"
+            )
         count = len(next(iter(candidates.values())))
         admitted = rng.random(count) < self.submit_probability
         room = self.size - len(self)
@@ -90,8 +91,7 @@ class GoalBuffer:
         lengths = {len(np.asarray(array)) for array in state.values()}
         if len(lengths) != 1 or lengths.pop() > self.size:
             raise ValueError(f"goal-buffer state must hold at most {self.size} entries of equal length in each array")
-        self.entries = {name: np.asarray(state[name], dtype=array.dtype).copy()
-                        for name, array in self.entries.items()}
+        self.entries = {name: np.asarray(state[name], dtype=array.dtype).copy() for name, array in self.entries.items()}
 
 
 @dataclass
@@ -115,9 +115,14 @@ class DISCERNGoals(SkewFit):
     def __init__(self, task_id: str, config: DISCERNGoalsConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
         image_shape = self.env.observation_space["observation"].shape
-        self.goal_buffer = GoalBuffer(config.goal_buffer_size, config.goal_submit_probability,
-                                      {"images": np.zeros((0, *image_shape), dtype=np.uint8),
-                                       "latents": np.zeros((0, config.latent_dim), dtype=np.float32)})
+        self.goal_buffer = GoalBuffer(
+            config.goal_buffer_size,
+            config.goal_submit_probability,
+            {
+                "images": np.zeros((0, *image_shape), dtype=np.uint8),
+                "latents": np.zeros((0, config.latent_dim), dtype=np.float32),
+            },
+        )
 
     @property
     def goal_images(self) -> np.ndarray:
@@ -140,8 +145,9 @@ class DISCERNGoals(SkewFit):
         slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
         rows = self.buffer.state_rows()
         rows = rows[(rows >= slot * rows_per_slot) & (rows < (slot + 1) * rows_per_slot)]
-        self.goal_buffer.submit(self.rng, images=self.buffer.stored_images()[rows],
-                                latents=self.buffer.latents_at(rows).astype(np.float32))
+        self.goal_buffer.submit(
+            self.rng, images=self.buffer.stored_images()[rows], latents=self.buffer.latents_at(rows).astype(np.float32)
+        )
 
     def _run_episode(self) -> float:
         total = super()._run_episode()
@@ -171,8 +177,9 @@ class DISCERNGoalsStateConfig(SkewFitStateConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.alpha != 0.0:
-            raise ValueError(f"DISCERN-g has no density model, so alpha has no effect: it must be 0, got "
-                             f"{self.alpha!r}")
+            raise ValueError(
+                f"DISCERN-g has no density model, so alpha has no effect: it must be 0, got {self.alpha!r}"
+            )
         check_goal_buffer_settings(self.goal_buffer_size, self.goal_submit_probability)
 
 
@@ -185,8 +192,11 @@ class DISCERNGoalsState(SkewFitState):
 
     def __init__(self, task_id: str, config: DISCERNGoalsStateConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.goal_buffer = GoalBuffer(config.goal_buffer_size, config.goal_submit_probability,
-                                      {"goals": np.zeros((0, len(self.goal_low)), dtype=np.float32)})
+        self.goal_buffer = GoalBuffer(
+            config.goal_buffer_size,
+            config.goal_submit_probability,
+            {"goals": np.zeros((0, len(self.goal_low)), dtype=np.float32)},
+        )
 
     def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Goal-buffer entries drawn uniformly; stored achieved goals, uniformly, until one is admitted."""
@@ -194,8 +204,9 @@ class DISCERNGoalsState(SkewFitState):
             return self.buffer.sample_achieved_goals(n, rng)
         return self.goal_buffer.sample("goals", n, rng)
 
-    def observe_episode(self, achieved_goals: np.ndarray, desired_goal: np.ndarray,
-                        infos: list[dict[str, Any]]) -> None:
+    def observe_episode(
+        self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
         """The episode's achieved goals s_0 .. s_T are the goal buffer's candidates."""
         self.goal_buffer.submit(self.rng, goals=np.asarray(achieved_goals, dtype=np.float32))
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from goalbench.baselines.core.vae import SpatialAutoencoder
-from goalbench.baselines.lange_riedmiller import LangeRiedmiller, LangeRiedmillerConfig
+from .core.vae import SpatialAutoencoder
+from .lange_riedmiller import LangeRiedmiller, LangeRiedmillerConfig
 
 
 @dataclass

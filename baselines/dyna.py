@@ -27,9 +27,10 @@ import dataclasses
 from dataclasses import dataclass
 
 import torch
-from goalbench.baselines.core.networks import materialise, mlp
-from goalbench.baselines.core.replay import TensorBatch
-from goalbench.baselines.odac import ODAC, ODACConfig, ODACLearner, factorised_log_prob
+
+from .core.networks import materialise, mlp
+from .core.replay import TensorBatch
+from .odac import ODAC, ODACConfig, ODACLearner, factorised_log_prob
 
 
 @dataclass
@@ -42,8 +43,7 @@ class DynaConfig(ODACConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.dynamics != "learned":
-            raise ValueError("Dyna plans with its learned model: dynamics must be 'learned', got "
-                             f"{self.dynamics!r}")
+            raise ValueError(f"Dyna plans with its learned model: dynamics must be 'learned', got {self.dynamics!r}")
         if not 0.0 <= self.real_ratio <= 1.0:
             raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
 
@@ -52,24 +52,35 @@ class TransitionModel(torch.nn.Module):
     """p_ψ(s′, g′ | s, a): a factorised Laplace (or Gaussian, as ODAC's model on the task) over the next observation
     and the next achieved goal, each centred at the current one plus a learned offset."""
 
-    def __init__(self, observation_dim: int, action_dim: int, goal_dim: int, hidden_sizes: tuple[int, ...],
-                 log_scale_bound: float, distribution: str, *, generator: torch.Generator,
-                 device: torch.device | str) -> None:
+    def __init__(
+        self,
+        observation_dim: int,
+        action_dim: int,
+        goal_dim: int,
+        hidden_sizes: tuple[int, ...],
+        log_scale_bound: float,
+        distribution: str,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         super().__init__()
         self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * (observation_dim + goal_dim)])
         materialise(self.net, generator, torch.device(device))
         self.observation_dim, self.goal_dim = observation_dim, goal_dim
         self.log_scale_bound, self.distribution = log_scale_bound, distribution
 
-    def _location_and_log_scale(self, observation: torch.Tensor, action: torch.Tensor,
-                                achieved_goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _location_and_log_scale(
+        self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Location and log scale over [next observation, next achieved goal], each (B, obs_dim + goal_dim)."""
         delta, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).chunk(2, dim=-1)
         location = torch.cat([observation, achieved_goal], dim=-1) + delta
         return location, self.log_scale_bound * torch.tanh(raw_log_scale)
 
-    def log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
-                 goal: torch.Tensor) -> torch.Tensor:
+    def log_prob(
+        self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor
+    ) -> torch.Tensor:
         """log p_ψ(g | s, a): the goal marginal (the factorised model's goal dimensions), ODAC's reward term."""
         location, log_scale = self._location_and_log_scale(observation, action, achieved_goal)
         goal_part = slice(self.observation_dim, None)
@@ -77,37 +88,49 @@ class TransitionModel(torch.nn.Module):
 
     def mean_next(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor) -> torch.Tensor:
         """The predicted next achieved goal (the model's location), as ODAC's reward probe needs."""
-        return self._location_and_log_scale(observation, action, achieved_goal)[0][:, self.observation_dim:]
+        return self._location_and_log_scale(observation, action, achieved_goal)[0][:, self.observation_dim :]
 
     def transition_log_prob(self, batch: TensorBatch) -> torch.Tensor:
         """log p_ψ(s′, g′ | s, a) of the batch's real next observation and achieved goal, shape (B,)."""
         location, log_scale = self._location_and_log_scale(batch.observation, batch.action, batch.achieved_goal)
-        return factorised_log_prob(self.distribution, torch.cat([batch.next_observation, batch.next_achieved_goal],
-                                                                dim=-1), location, log_scale)
+        return factorised_log_prob(
+            self.distribution,
+            torch.cat([batch.next_observation, batch.next_achieved_goal], dim=-1),
+            location,
+            log_scale,
+        )
 
-    def sample(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
-               generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    def sample(
+        self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, generator: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(s̃′, g̃′) ~ p_ψ(· | s, a): a Laplace by inverse CDF, location − b·sign(u)·log(1 − 2|u|), u ~ U(−½, ½);
         a Gaussian as location + σ·ε, ε ~ N(0, I)."""
         location, log_scale = self._location_and_log_scale(observation, action, achieved_goal)
         if self.distribution == "gaussian":
             noise = torch.randn(location.shape, generator=generator, device=location.device)
             next_state = location + log_scale.exp() * noise
-            return next_state[:, :self.observation_dim], next_state[:, self.observation_dim:]
+            return next_state[:, : self.observation_dim], next_state[:, self.observation_dim :]
         uniform = torch.rand(location.shape, generator=generator, device=location.device) - 0.5
         # 1 − 2|u| > 0 except at u = −½ exactly, which rand's [0, 1) can produce: keep it off log(0).
         magnitude = torch.log1p(-2.0 * uniform.abs()).clamp(min=-50.0)
         next_state = location - log_scale.exp() * uniform.sign() * magnitude
-        return next_state[:, :self.observation_dim], next_state[:, self.observation_dim:]
+        return next_state[:, : self.observation_dim], next_state[:, self.observation_dim :]
 
 
 class DynaLearner(ODACLearner):
     """ODAC's learner with a whole-state model whose k = 1 rollouts fill most of each batch."""
 
     def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> TransitionModel:
-        return TransitionModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
-                               self.odac.log_scale_bound, self.odac.model_distribution, generator=generator,
-                               device=self.device)
+        return TransitionModel(
+            observation_dim,
+            self.action_dim,
+            goal_dim,
+            self.odac.model_hidden_sizes,
+            self.odac.log_scale_bound,
+            self.odac.model_distribution,
+            generator=generator,
+            device=self.device,
+        )
 
     def model_loss(self, batch: TensorBatch) -> torch.Tensor:
         return -self.model.transition_log_prob(batch).mean()
@@ -116,17 +139,21 @@ class DynaLearner(ODACLearner):
     def critic_batch(self, batch: TensorBatch) -> TensorBatch:
         """The first ``real_ratio`` of the rows as sampled; the rest a fresh policy action and a model next state."""
         real = round(self.odac.real_ratio * batch.observation.shape[0])
-        observation, achieved, goal = (batch.observation[real:], batch.achieved_goal[real:],
-                                       batch.desired_goal[real:])
+        observation, achieved, goal = (batch.observation[real:], batch.achieved_goal[real:], batch.desired_goal[real:])
         action, _ = self.actor.sample(observation, goal, self.generator)
         next_observation, next_achieved = self.model.sample(observation, action, achieved, self.generator)
-        imagined = {"action": action, "next_observation": next_observation, "next_achieved_goal": next_achieved,
-                    "terminal": torch.zeros_like(batch.terminal[real:])}
+        imagined = {
+            "action": action,
+            "next_observation": next_observation,
+            "next_achieved_goal": next_achieved,
+            "terminal": torch.zeros_like(batch.terminal[real:]),
+        }
         # ODAC's target recomputes the reward from the model, so the reward column is not read; it is zeroed
         # for the imagined rows rather than left describing another transition.
         imagined["reward"] = torch.zeros_like(batch.reward[real:])
-        return dataclasses.replace(batch, **{name: torch.cat([getattr(batch, name)[:real], value])
-                                             for name, value in imagined.items()})
+        return dataclasses.replace(
+            batch, **{name: torch.cat([getattr(batch, name)[:real], value]) for name, value in imagined.items()}
+        )
 
 
 class Dyna(ODAC):

@@ -86,10 +86,10 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.baselines.core.hash_count import SimHashCounter, count_bonus
-from goalbench.baselines.core.latent_buffer import NextStates
-from goalbench.baselines.skewfit import ProposedGoalReward, SkewFit, SkewFitConfig
-from goalbench.baselines.skewfit_state import GoalProposalReplayBuffer, SkewFitState, SkewFitStateConfig
+from .core.hash_count import SimHashCounter, count_bonus
+from .core.latent_buffer import NextStates
+from .skewfit import ProposedGoalReward, SkewFit, SkewFitConfig
+from .skewfit_state import GoalProposalReplayBuffer, SkewFitState, SkewFitStateConfig
 
 _LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114])  # ITU-R 601: RGB -> grayscale
 HASH_SCALE_FLOOR = 1e-3  # state version: the least per-dimension scale of g(s) (a dimension constant at the start)
@@ -104,8 +104,9 @@ class HashExplorationConfig(SkewFitConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.goal_source != "prior":
-            raise ValueError(f"#-Exploration proposes goals as RIG does: goal_source must be 'prior', got "
-                             f"{self.goal_source!r}")
+            raise ValueError(
+                f"#-Exploration proposes goals as RIG does: goal_source must be 'prior', got {self.goal_source!r}"
+            )
         check_hash_settings(self.hash_bits, self.bonus_scale)
 
 
@@ -138,24 +139,34 @@ class BonusStatistics:
         bonus_mean, bonus_magnitude, bonus_square = self.bonus_sums / self.rows
         goal_std = np.sqrt(max(goal_square - goal_mean**2, 0.0))
         bonus_std = np.sqrt(max(bonus_square - bonus_mean**2, 0.0))
-        return {"goal_reward_mean": float(goal_mean), "bonus_mean": float(bonus_mean),
-                "bonus_to_goal_reward_ratio": float(bonus_magnitude / goal_magnitude) if goal_magnitude else np.inf,
-                "bonus_to_goal_reward_std_ratio": float(bonus_std / goal_std) if goal_std else np.inf}
+        return {
+            "goal_reward_mean": float(goal_mean),
+            "bonus_mean": float(bonus_mean),
+            "bonus_to_goal_reward_ratio": float(bonus_magnitude / goal_magnitude) if goal_magnitude else np.inf,
+            "bonus_to_goal_reward_std_ratio": float(bonus_std / goal_std) if goal_std else np.inf,
+        }
 
 
 class BonusGoalReward(ProposedGoalReward):
     """RIG's relabelling reward plus a per-state bonus looked up by the next states' buffer rows."""
 
-    def __init__(self, kind: str, latent_dim: int, decode_goals: Any, proposed_goals: Any | None,
-                 bonus: Callable[[np.ndarray], np.ndarray]) -> None:
+    def __init__(
+        self,
+        kind: str,
+        latent_dim: int,
+        decode_goals: Any,
+        proposed_goals: Any | None,
+        bonus: Callable[[np.ndarray], np.ndarray],
+    ) -> None:
         super().__init__(kind, latent_dim, decode_goals, proposed_goals)
         self._bonus = bonus  # rows of the buffer's stored_images (n,) -> the bonus of each, already weighted
         self.statistics = BonusStatistics()
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         if not isinstance(info, NextStates) or info.rows is None:
-            raise ValueError("a bonus reward needs the next states' buffer rows (a NextStates info from the latent "
-                             "buffer)")
+            raise ValueError(
+                "a bonus reward needs the next states' buffer rows (a NextStates info from the latent buffer)"
+            )
         goal_reward = np.asarray(super().compute_reward(achieved_goal, desired_goal, info), dtype=np.float64)
         bonus = np.asarray(self._bonus(info.rows), dtype=np.float64)
         self.statistics.add(goal_reward, bonus)
@@ -182,8 +193,9 @@ class HashExploration(SkewFit):
         self.counted_episodes = 0  # buffer episodes whose states have been counted
 
     def relabelling_task(self) -> BonusGoalReward:
-        self.goal_reward = BonusGoalReward(self.config.reward, self.config.latent_dim, self._decode, None,
-                                           self.bonus_of_rows)
+        self.goal_reward = BonusGoalReward(
+            self.config.reward, self.config.latent_dim, self._decode, None, self.bonus_of_rows
+        )
         return self.goal_reward
 
     def bonus_of_rows(self, rows: np.ndarray) -> np.ndarray:
@@ -200,7 +212,7 @@ class HashExploration(SkewFit):
         rows_per_slot = self.buffer.max_episode_steps + 1
         slots = np.arange(self.counted_episodes, self.buffer.episodes_added) % self.buffer.num_slots
         for slot in slots:  # an overwritten slot's old cells (a longer episode's tail included) are gone
-            self.row_cells[slot * rows_per_slot:(slot + 1) * rows_per_slot] = -1
+            self.row_cells[slot * rows_per_slot : (slot + 1) * rows_per_slot] = -1
         rows = self.buffer.state_rows()
         rows = rows[np.isin(rows // rows_per_slot, slots)]
         self.row_cells[rows] = self.counter.observe(grayscale_vectors(self.buffer.stored_images()[rows]))
@@ -214,12 +226,20 @@ class HashExploration(SkewFit):
     def train(self, units: int) -> dict[str, float]:
         self.goal_reward.statistics = BonusStatistics()
         result = super().train(units)
-        return {**result, **self.goal_reward.statistics.summary(), "hash_cells": float(self.counter.num_cells),
-                "hash_visits": float(self.counter.total_visits)}
+        return {
+            **result,
+            **self.goal_reward.statistics.summary(),
+            "hash_cells": float(self.counter.num_cells),
+            "hash_visits": float(self.counter.total_visits),
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "hash_counter": self.counter.state_dict(), "row_cells": self.row_cells.copy(),
-                "counted_episodes": self.counted_episodes}
+        return {
+            **super().state_dict(),
+            "hash_counter": self.counter.state_dict(),
+            "row_cells": self.row_cells.copy(),
+            "counted_episodes": self.counted_episodes,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
@@ -240,8 +260,10 @@ class HashExplorationStateConfig(SkewFitStateConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.alpha != 0.0:
-            raise ValueError(f"#-Exploration proposes HER's uniform buffer goals and has no density model, so "
-                             f"alpha has no effect: it must be 0, got {self.alpha!r}")
+            raise ValueError(
+                f"#-Exploration proposes HER's uniform buffer goals and has no density model, so "
+                f"alpha has no effect: it must be 0, got {self.alpha!r}"
+            )
         check_hash_settings(self.hash_bits, self.bonus_scale)
 
 
@@ -283,8 +305,9 @@ class HashExplorationState(SkewFitState):
         self.hash_scale: np.ndarray | None = None
 
     def build_buffer(self) -> HashBonusReplayBuffer:
-        buffer = HashBonusReplayBuffer.for_task(self.task, capacity=self.config.buffer_capacity,
-                                                relabel=self.config.relabel)
+        buffer = HashBonusReplayBuffer.for_task(
+            self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
+        )
         buffer.proposal = self.propose_goals
         buffer.bonus_of_states = self.bonus_of_rows
         return buffer
@@ -311,19 +334,27 @@ class HashExplorationState(SkewFitState):
             self.hash_centre = states.mean(axis=0)
             self.hash_scale = np.maximum(states.std(axis=0), HASH_SCALE_FLOOR)
         first_row = slot * (self.buffer.max_episode_steps + 1)
-        self.row_cells[first_row:first_row + self.buffer.max_episode_steps + 1] = -1  # a longer old episode's tail
-        self.row_cells[first_row:first_row + len(states)] = self.counter.observe(self.hash_inputs(states))
+        self.row_cells[first_row : first_row + self.buffer.max_episode_steps + 1] = -1  # a longer old episode's tail
+        self.row_cells[first_row : first_row + len(states)] = self.counter.observe(self.hash_inputs(states))
 
     def train(self, units: int) -> dict[str, float]:
         self.buffer.statistics = BonusStatistics()
         result = super().train(units)
-        return {**result, **self.buffer.statistics.summary(), "hash_cells": float(self.counter.num_cells),
-                "hash_visits": float(self.counter.total_visits)}
+        return {
+            **result,
+            **self.buffer.statistics.summary(),
+            "hash_cells": float(self.counter.num_cells),
+            "hash_visits": float(self.counter.total_visits),
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "hash_counter": self.counter.state_dict(), "row_cells": self.row_cells.copy(),
-                "hash_centre": None if self.hash_centre is None else self.hash_centre.copy(),
-                "hash_scale": None if self.hash_scale is None else self.hash_scale.copy()}
+        return {
+            **super().state_dict(),
+            "hash_counter": self.counter.state_dict(),
+            "row_cells": self.row_cells.copy(),
+            "hash_centre": None if self.hash_centre is None else self.hash_centre.copy(),
+            "hash_scale": None if self.hash_scale is None else self.hash_scale.copy(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)

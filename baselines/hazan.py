@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.baselines.hash_exploration import BonusGoalReward, BonusStatistics
-from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
+from .hash_exploration import BonusGoalReward, BonusStatistics
+from .skewfit import SkewFit, SkewFitConfig
 
 
 @dataclass
@@ -52,8 +52,10 @@ class HazanConfig(SkewFitConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not (np.isfinite(self.bonus_weight) and self.bonus_weight >= 0):
-            raise ValueError(f"bonus_weight must be a finite number >= 0 (the thesis tunes it in [0.0001, 100]), got "
-                             f"{self.bonus_weight!r}")
+            raise ValueError(
+                f"bonus_weight must be a finite number >= 0 (the thesis tunes it in [0.0001, 100]), got "
+                f"{self.bonus_weight!r}"
+            )
 
 
 class Hazan(SkewFit):
@@ -66,8 +68,9 @@ class Hazan(SkewFit):
 
     def relabelling_task(self) -> BonusGoalReward:
         proposed = self.propose_goals if self.config.goal_source == "skewed" else None
-        self.goal_reward = BonusGoalReward(self.config.reward, self.config.latent_dim, self._decode, proposed,
-                                           self.weighted_hazan_reward)
+        self.goal_reward = BonusGoalReward(
+            self.config.reward, self.config.latent_dim, self._decode, proposed, self.weighted_hazan_reward
+        )
         return self.goal_reward
 
     def hazan_reward(self, rows: np.ndarray) -> np.ndarray:
@@ -96,8 +99,12 @@ class Hazan(SkewFit):
     def train(self, units: int) -> dict[str, float]:
         self.goal_reward.statistics = BonusStatistics()
         result = super().train(units)
-        return {**result, **self.goal_reward.statistics.summary(), "hazan_log_density_mean": self.log_density_mean,
-                "hazan_log_density_std": self.log_density_std}
+        return {
+            **result,
+            **self.goal_reward.statistics.summary(),
+            "hazan_log_density_mean": self.log_density_mean,
+            "hazan_log_density_std": self.log_density_std,
+        }
 
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "log_density_statistics": (self.log_density_mean, self.log_density_std)}

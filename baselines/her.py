@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.rewards import DistanceReward, negative_distance, sparse_reward
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.rewards import DistanceReward, negative_distance, sparse_reward
 
 
 @dataclass

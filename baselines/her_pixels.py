@@ -34,13 +34,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from goalbench.baselines.core.images import OrnsteinUhlenbeckNoise
-from goalbench.baselines.core.networks import DeterministicActor, TwinQ, materialise
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
-from goalbench.baselines.core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
-from goalbench.baselines.core.td3 import TD3
-from goalbench.baselines.core.vae import CONV_CHANNELS, CONV_KERNELS, CONV_STRIDES, conv_layers, conv_output_size
-from goalbench.baselines.rig import RIGConfig
+from .core.images import OrnsteinUhlenbeckNoise
+from .core.networks import DeterministicActor, TwinQ, materialise
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
+from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
+from .core.td3 import TD3
+from .core.vae import CONV_CHANNELS, CONV_KERNELS, CONV_STRIDES, conv_layers, conv_output_size
+from .rig import RIGConfig
 
 # float32 rows hold the image ids exactly up to 2**24
 _MAX_IMAGE_ROWS = 2**24
@@ -68,18 +68,24 @@ class HERPixelsConfig(OffPolicyConfig):
         if self.learner != "td3":
             raise ValueError(f"HER on pixels is TD3-based like RIG (Table C.1); got learner {self.learner!r}")
         if self.relabel.env or self.relabel.sampler:
-            raise ValueError("HER on pixels relabels with stored images only (future, final, episode, buffer); env "
-                             "and sampler fractions must be 0")
+            raise ValueError(
+                "HER on pixels relabels with stored images only (future, final, episode, buffer); env "
+                "and sampler fractions must be 0"
+            )
         if self.random_action_probability or self.repeat_action_probability:
             raise ValueError("HER on pixels explores with OU noise as RIG does; random and repeated actions must be 0")
         if self.ou_theta < 0 or self.ou_sigma < 0:
             raise ValueError(f"ou_theta and ou_sigma must be >= 0, got {self.ou_theta}, {self.ou_sigma}")
-        layers = tuple(tuple(int(value) for value in values)  # TOML/JSON configs give lists
-                       for values in (self.conv_channels, self.conv_kernels, self.conv_strides))
+        layers = tuple(
+            tuple(int(value) for value in values)  # TOML/JSON configs give lists
+            for values in (self.conv_channels, self.conv_kernels, self.conv_strides)
+        )
         self.conv_channels, self.conv_kernels, self.conv_strides = layers
         if len({len(values) for values in layers}) != 1 or not layers[0] or min(map(min, layers)) < 1:
-            raise ValueError(f"conv_channels, conv_kernels and conv_strides need one positive entry per layer, got "
-                             f"{list(self.conv_channels)}, {list(self.conv_kernels)}, {list(self.conv_strides)}")
+            raise ValueError(
+                f"conv_channels, conv_kernels and conv_strides need one positive entry per layer, got "
+                f"{list(self.conv_channels)}, {list(self.conv_kernels)}, {list(self.conv_strides)}"
+            )
 
 
 # --- networks -------------------------------------------------------------------------------------------------
@@ -93,13 +99,22 @@ class StackedImageEncoder(nn.Module):
     embeddings can only compare what each embedding happened to keep.
     """
 
-    def __init__(self, image_size: int, channels: Sequence[int], kernels: Sequence[int], strides: Sequence[int], *,
-                 generator: torch.Generator, device: torch.device | str) -> None:
+    def __init__(
+        self,
+        image_size: int,
+        channels: Sequence[int],
+        kernels: Sequence[int],
+        strides: Sequence[int],
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         super().__init__()
         side = conv_output_size(image_size, kernels, strides)
         if side < 1:
-            raise ValueError(f"{image_size} px images are too small for kernels {list(kernels)}, strides "
-                             f"{list(strides)}")
+            raise ValueError(
+                f"{image_size} px images are too small for kernels {list(kernels)}, strides {list(strides)}"
+            )
         self.image_shape = (image_size, image_size, 3)
         self.feature_dim = channels[-1] * side**2
         self.trunk = nn.Sequential(*conv_layers(6, channels, kernels, strides), nn.Flatten())
@@ -114,11 +129,20 @@ class StackedImageEncoder(nn.Module):
 class PixelActor(DeterministicActor):
     """μ(s, g) = centre + half_range · tanh(MLP(encoder(s, g))): TD3's actor on the stacked images' features."""
 
-    def __init__(self, encoder: StackedImageEncoder, action_low: np.ndarray, action_high: np.ndarray,
-                 hidden_sizes: Sequence[int], *, generator: torch.Generator, device: torch.device | str) -> None:
+    def __init__(
+        self,
+        encoder: StackedImageEncoder,
+        action_low: np.ndarray,
+        action_high: np.ndarray,
+        hidden_sizes: Sequence[int],
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         # The head's input is the features alone: the goal is already in them (goal_dim 0).
-        super().__init__(encoder.feature_dim, 0, action_low, action_high, hidden_sizes, generator=generator,
-                         device=device)
+        super().__init__(
+            encoder.feature_dim, 0, action_low, action_high, hidden_sizes, generator=generator, device=device
+        )
         self.encoder = encoder
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
@@ -129,10 +153,24 @@ class PixelTwinQ(TwinQ):
     """Q_i(s, g, a) = MLP_i(encoder_i(s, g), a): TD3's twin critics, each with its own encoder (they share
     nothing, as TD3's MLP critics)."""
 
-    def __init__(self, encoders: Sequence[StackedImageEncoder], action_dim: int, hidden_sizes: Sequence[int], *,
-                 generator: torch.Generator, device: torch.device | str) -> None:
-        super().__init__(encoders[0].feature_dim, 0, action_dim, hidden_sizes, generator=generator, device=device,
-                         num_q=len(encoders))
+    def __init__(
+        self,
+        encoders: Sequence[StackedImageEncoder],
+        action_dim: int,
+        hidden_sizes: Sequence[int],
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
+        super().__init__(
+            encoders[0].feature_dim,
+            0,
+            action_dim,
+            hidden_sizes,
+            generator=generator,
+            device=device,
+            num_q=len(encoders),
+        )
         self.encoders = nn.ModuleList(encoders)
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -161,16 +199,32 @@ class ImageReplayBuffer(EpisodeReplayBuffer):
     Memory: (T + 2)/T · H·W·3 bytes per transition (7.2 kB at 48 px and T = 50, 21.6 kB at 84 px and T = 100).
     """
 
-    def __init__(self, *, capacity: int, max_episode_steps: int, action_dim: int, relabel: RelabelConfig,
-                 image_shape: tuple[int, int, int]) -> None:
-        super().__init__(None, capacity=capacity, max_episode_steps=max_episode_steps, observation_dim=1,
-                         goal_dim=1, action_dim=action_dim, relabel=relabel)
+    def __init__(
+        self,
+        *,
+        capacity: int,
+        max_episode_steps: int,
+        action_dim: int,
+        relabel: RelabelConfig,
+        image_shape: tuple[int, int, int],
+    ) -> None:
+        super().__init__(
+            None,
+            capacity=capacity,
+            max_episode_steps=max_episode_steps,
+            observation_dim=1,
+            goal_dim=1,
+            action_dim=action_dim,
+            relabel=relabel,
+        )
         self.image_shape = tuple(int(size) for size in image_shape)
         self._images = np.zeros((self.num_slots, self.max_episode_steps + 2, *self.image_shape), dtype=np.uint8)
         self._image_rows = self._images.reshape(-1, *self.image_shape)
         if len(self._image_rows) > _MAX_IMAGE_ROWS:
-            raise ValueError(f"{len(self._image_rows)} stored images exceed the {_MAX_IMAGE_ROWS} that float32 ids "
-                             "address exactly: lower buffer_capacity")
+            raise ValueError(
+                f"{len(self._image_rows)} stored images exceed the {_MAX_IMAGE_ROWS} that float32 ids "
+                "address exactly: lower buffer_capacity"
+            )
 
     @property
     def nbytes(self) -> int:
@@ -186,9 +240,11 @@ class ImageReplayBuffer(EpisodeReplayBuffer):
         images, goals = np.asarray(observations["observation"]), np.asarray(observations["desired_goal"])
         steps = len(np.asarray(actions))
         if images.dtype != np.uint8 or images.shape != (steps + 1, *self.image_shape) or goals.shape != images.shape:
-            raise ValueError(f"observations must be uint8 images of shape ({steps + 1}, "
-                             f"{', '.join(map(str, self.image_shape))}) for {steps} actions, got {images.dtype} "
-                             f"{images.shape} and goals {goals.shape}")
+            raise ValueError(
+                f"observations must be uint8 images of shape ({steps + 1}, "
+                f"{', '.join(map(str, self.image_shape))}) for {steps} actions, got {images.dtype} "
+                f"{images.shape} and goals {goals.shape}"
+            )
         if not np.array_equal(observations["achieved_goal"], images) or not np.all(goals == goals[0]):
             raise ValueError("an image episode's achieved goals must be its observations, and its goal image fixed")
         slot = self._next_slot
@@ -197,7 +253,7 @@ class ImageReplayBuffer(EpisodeReplayBuffer):
         goal_ids = np.full_like(state_ids, first + self.max_episode_steps + 1)
         super().add_episode({"observation": state_ids, "achieved_goal": state_ids, "desired_goal": goal_ids}, actions)
         self._images[slot] = 0  # as the base buffer: the arrays are a function of the stored episodes alone
-        self._images[slot, :steps + 1] = images
+        self._images[slot, : steps + 1] = images
         self._images[slot, -1] = goals[0]
 
     def sample(self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None) -> Batch:
@@ -205,18 +261,25 @@ class ImageReplayBuffer(EpisodeReplayBuffer):
         rows = super().sample(batch_size, rng, goal_sampler)
         flat = lambda ids: self.images(ids).reshape(batch_size, -1)
         observation, next_observation = flat(rows.observation), flat(rows.next_observation)
-        return dataclasses.replace(rows, observation=observation, achieved_goal=observation,
-                                   desired_goal=flat(rows.desired_goal), next_observation=next_observation,
-                                   next_achieved_goal=next_observation)
+        return dataclasses.replace(
+            rows,
+            observation=observation,
+            achieved_goal=observation,
+            desired_goal=flat(rows.desired_goal),
+            next_observation=next_observation,
+            next_achieved_goal=next_observation,
+        )
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "images": self._images[:self.num_episodes].copy()}
+        return {**super().state_dict(), "images": self._images[: self.num_episodes].copy()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled = min(int(state["episodes_added"]), self.num_slots)
         if np.shape(state["images"]) != (filled, *self._images.shape[1:]):
-            raise ValueError(f"replay state 'images' has shape {np.shape(state['images'])}, expected "
-                             f"{(filled, *self._images.shape[1:])}")
+            raise ValueError(
+                f"replay state 'images' has shape {np.shape(state['images'])}, expected "
+                f"{(filled, *self._images.shape[1:])}"
+            )
         super().load_state_dict(state)
         self._images[:filled] = state["images"]
         self._images[filled:] = 0
@@ -252,11 +315,17 @@ class HERPixels(OffPolicyGoalMethod):
 
     def build_buffer(self) -> ImageReplayBuffer:
         if not hasattr(self.task, "state_task"):
-            raise ValueError(f"HER on pixels learns from images: {self.task_id!r} is not an image task (e.g. "
-                             "goalbench/VisualPusher-v1)")
-        return ImageReplayBuffer(capacity=self.config.buffer_capacity, max_episode_steps=self.horizon,
-                                 action_dim=self.env.action_space.shape[0], relabel=self.config.relabel,
-                                 image_shape=self.env.observation_space["observation"].shape)
+            raise ValueError(
+                f"HER on pixels learns from images: {self.task_id!r} is not an image task (e.g. "
+                "goalbench/VisualPusher-v1)"
+            )
+        return ImageReplayBuffer(
+            capacity=self.config.buffer_capacity,
+            max_episode_steps=self.horizon,
+            action_dim=self.env.action_space.shape[0],
+            relabel=self.config.relabel,
+            image_shape=self.env.observation_space["observation"].shape,
+        )
 
     def relabelling_task(self) -> StoredImageTask:
         return StoredImageTask(self.task, self.buffer.images)
@@ -266,15 +335,30 @@ class HERPixels(OffPolicyGoalMethod):
         first axis, so they are recomputed here)."""
         config, low, high = self.config, self.env.action_space.low, self.env.action_space.high
         image_shape = self.env.observation_space["observation"].shape
-        encoder = lambda: StackedImageEncoder(image_shape[0], config.conv_channels, config.conv_kernels,
-                                              config.conv_strides, generator=self.generator, device=self.device)
+        encoder = lambda: StackedImageEncoder(
+            image_shape[0],
+            config.conv_channels,
+            config.conv_kernels,
+            config.conv_strides,
+            generator=self.generator,
+            device=self.device,
+        )
         hidden_sizes = config.td3.hidden_sizes
         actor = PixelActor(encoder(), low, high, hidden_sizes, generator=self.generator, device=self.device)
-        critic = PixelTwinQ([encoder(), encoder()], actor.action_dim, hidden_sizes, generator=self.generator,
-                            device=self.device)
+        critic = PixelTwinQ(
+            [encoder(), encoder()], actor.action_dim, hidden_sizes, generator=self.generator, device=self.device
+        )
         flat_dim = int(np.prod(image_shape))
-        return TD3(flat_dim, flat_dim, low, high, config.td3, generator=self.generator, device=self.device,
-                   networks=(actor, critic))
+        return TD3(
+            flat_dim,
+            flat_dim,
+            low,
+            high,
+            config.td3,
+            generator=self.generator,
+            device=self.device,
+            networks=(actor, critic),
+        )
 
     def _run_episode(self) -> float:
         self.noise.reset()  # OU noise starts from 0 every episode, as RIG's
@@ -282,10 +366,14 @@ class HERPixels(OffPolicyGoalMethod):
 
     def _exploration_action(self, observation: dict[str, np.ndarray], previous: np.ndarray | None) -> np.ndarray:
         """RIG's exploration: μ(s, g) plus Ornstein-Uhlenbeck noise, clipped into the action bounds."""
-        mean_action = evaluation_action(self.learner, observation["observation"][None],
-                                        observation["desired_goal"][None])[0].cpu().numpy()
-        return np.clip(mean_action + self.noise.sample(self.rng), self.env.action_space.low,
-                       self.env.action_space.high).astype(np.float32)
+        mean_action = (
+            evaluation_action(self.learner, observation["observation"][None], observation["desired_goal"][None])[0]
+            .cpu()
+            .numpy()
+        )
+        return np.clip(
+            mean_action + self.noise.sample(self.rng), self.env.action_space.low, self.env.action_space.high
+        ).astype(np.float32)
 
     def state_dict(self) -> dict[str, Any]:
         return {**super().state_dict(), "noise": self.noise.state.copy()}

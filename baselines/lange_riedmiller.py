@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from goalbench.baselines.core.replay import RelabelConfig
-from goalbench.baselines.core.vae import ConvAutoencoder
-from goalbench.baselines.rig import RIG, RIGConfig
+from .core.replay import RelabelConfig
+from .core.vae import ConvAutoencoder
+from .rig import RIG, RIGConfig
 
 
 @dataclass

@@ -42,12 +42,13 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
-from goalbench.baselines.core.networks import adam, materialise, mlp
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.replay import TensorBatch
-from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.benchmark.interfaces import CapabilityMissing, DiscountFunction, RewardFunction
-from goalbench.envs.core import PointGoalTask
+
+from ..benchmark.interfaces import CapabilityMissing, DiscountFunction, RewardFunction
+from ..envs.core import PointGoalTask
+from .core.networks import adam, materialise, mlp
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import TensorBatch
+from .core.sac import SAC, SACConfig
 
 _LOG_2 = math.log(2.0)
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -89,11 +90,13 @@ class ODACConfig(OffPolicyConfig):
         if self.posterior not in ("inferred", "prior"):
             raise ValueError(f"posterior must be 'inferred' or 'prior', got {self.posterior!r}")
         if self.model_distribution not in MODEL_DISTRIBUTIONS:
-            raise ValueError(f"model_distribution must be one of {list(MODEL_DISTRIBUTIONS)}, got "
-                             f"{self.model_distribution!r}")
+            raise ValueError(
+                f"model_distribution must be one of {list(MODEL_DISTRIBUTIONS)}, got {self.model_distribution!r}"
+            )
         if self.reward_normalisation not in ("log_likelihood", "derived_reward"):
-            raise ValueError("reward_normalisation must be 'log_likelihood' or 'derived_reward', "
-                             f"got {self.reward_normalisation!r}")
+            raise ValueError(
+                f"reward_normalisation must be 'log_likelihood' or 'derived_reward', got {self.reward_normalisation!r}"
+            )
         for name in ("model_lr", "log_scale_bound", "fixed_scale"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -106,17 +109,27 @@ class GoalModel(torch.nn.Module):
     """p_ψ(g′ | s, a) = Π_d D(g′_d; f(s)_d + μ_d(s, a), b_d(s, a)), D a Laplace or a Gaussian of std b: the next
     achieved goal."""
 
-    def __init__(self, observation_dim: int, action_dim: int, goal_dim: int, hidden_sizes: tuple[int, ...],
-                 log_scale_bound: float, distribution: str, *, generator: torch.Generator,
-                 device: torch.device | str) -> None:
+    def __init__(
+        self,
+        observation_dim: int,
+        action_dim: int,
+        goal_dim: int,
+        hidden_sizes: tuple[int, ...],
+        log_scale_bound: float,
+        distribution: str,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         super().__init__()
         self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * goal_dim])
         materialise(self.net, generator, torch.device(device))
         self.goal_dim = goal_dim
         self.log_scale_bound, self.distribution = log_scale_bound, distribution
 
-    def log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
-                 goal: torch.Tensor) -> torch.Tensor:
+    def log_prob(
+        self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor
+    ) -> torch.Tensor:
         """log p_ψ(goal | s, a) summed over goal dimensions, shape (B,); ``achieved_goal`` is f(s)."""
         mean_delta, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).split(self.goal_dim, dim=-1)
         log_scale = self.log_scale_bound * torch.tanh(raw_log_scale)
@@ -124,7 +137,7 @@ class GoalModel(torch.nn.Module):
 
     def mean_next(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor) -> torch.Tensor:
         """The predicted next achieved goal f(s) + μ(s, a) (the model's location)."""
-        mean_delta = self.net(torch.cat([observation, action], dim=-1))[..., :self.goal_dim]
+        mean_delta = self.net(torch.cat([observation, action], dim=-1))[..., : self.goal_dim]
         return achieved_goal + mean_delta
 
 
@@ -143,8 +156,9 @@ def gaussian_log_prob(value: torch.Tensor, location: torch.Tensor, log_scale: to
 MODEL_DISTRIBUTIONS = {"laplace": laplace_log_prob, "gaussian": gaussian_log_prob}
 
 
-def factorised_log_prob(distribution: str, value: torch.Tensor, location: torch.Tensor,
-                        log_scale: torch.Tensor | float) -> torch.Tensor:
+def factorised_log_prob(
+    distribution: str, value: torch.Tensor, location: torch.Tensor, log_scale: torch.Tensor | float
+) -> torch.Tensor:
     """Σ_d log D(value_d; location_d, scale_d) for D the named distribution (``MODEL_DISTRIBUTIONS``)."""
     return MODEL_DISTRIBUTIONS[distribution](value, location, log_scale)
 
@@ -157,10 +171,19 @@ def bernoulli_kl(q: torch.Tensor, p: float) -> torch.Tensor:
 class ODACLearner(SAC):
     """SAC with ODAC's derived reward and learned discount (module docstring) and its dynamics model."""
 
-    def __init__(self, observation_dim: int, goal_dim: int, action_low: Any, action_high: Any, config: SACConfig,
-                 odac: ODACConfig, *, generator: torch.Generator, device: torch.device | str = "cpu") -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator,
-                         device=device)
+    def __init__(
+        self,
+        observation_dim: int,
+        goal_dim: int,
+        action_low: Any,
+        action_high: Any,
+        config: SACConfig,
+        odac: ODACConfig,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
         self.odac = odac
         self.logit_prior = math.log(odac.prior_continue / (1.0 - odac.prior_continue))
         if odac.dynamics == "learned":
@@ -171,12 +194,20 @@ class ODACLearner(SAC):
         self.reward_normaliser = torch.ones((), device=self.device)  # C_i of App. B.4.3
 
     def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> GoalModel:
-        return GoalModel(observation_dim, self.action_dim, goal_dim, self.odac.model_hidden_sizes,
-                         self.odac.log_scale_bound, self.odac.model_distribution, generator=generator,
-                         device=self.device)
+        return GoalModel(
+            observation_dim,
+            self.action_dim,
+            goal_dim,
+            self.odac.model_hidden_sizes,
+            self.odac.log_scale_bound,
+            self.odac.model_distribution,
+            generator=generator,
+            device=self.device,
+        )
 
-    def goal_log_prob(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor,
-                      goal: torch.Tensor) -> torch.Tensor:
+    def goal_log_prob(
+        self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor
+    ) -> torch.Tensor:
         """log p̂_d(goal | s, a) under the learned model, or the fixed Laplace at f(s) (fix p̂d)."""
         if self.model is None:
             return laplace_log_prob(goal, achieved_goal, math.log(self.odac.fixed_scale))
@@ -210,12 +241,17 @@ class ODACLearner(SAC):
         self.reward_normaliser = (1.0 - momentum) * self.reward_normaliser + momentum * tracked.abs().max()
         next_value = next_q - alpha * next_log_prob
         target = reward + continue_probability * (1.0 - batch.terminal) * next_value
-        return target, {"continue_probability": continue_probability.mean(), "derived_reward": reward.mean(),
-                        "goal_log_prob": log_prob_goal.mean(), "reward_normaliser": self.reward_normaliser}
+        return target, {
+            "continue_probability": continue_probability.mean(),
+            "derived_reward": reward.mean(),
+            "goal_log_prob": log_prob_goal.mean(),
+            "reward_normaliser": self.reward_normaliser,
+        }
 
     @torch.no_grad()
-    def probe_reward(self, observation: torch.Tensor, achieved_goal: torch.Tensor, action: torch.Tensor,
-                     goal: torch.Tensor) -> torch.Tensor:
+    def probe_reward(
+        self, observation: torch.Tensor, achieved_goal: torch.Tensor, action: torch.Tensor, goal: torch.Tensor
+    ) -> torch.Tensor:
         """r̂(s, a, g; q̂0) as the critic is trained on it, for states that are not in a replay batch (Fig B.4).
 
         The next state is the model's mean prediction (or s itself under the fixed model) and a′ the policy's
@@ -229,17 +265,23 @@ class ODACLearner(SAC):
 
     def model_loss(self, batch: TensorBatch) -> torch.Tensor:
         """Eq. 2.21 on the real transition: −log p_ψ of the next achieved goal (independent of the relabelled goal)."""
-        return -self.model.log_prob(batch.observation, batch.action, batch.achieved_goal,
-                                    batch.next_achieved_goal).mean()
+        return -self.model.log_prob(
+            batch.observation, batch.action, batch.achieved_goal, batch.next_achieved_goal
+        ).mean()
 
     def critic_batch(self, batch: TensorBatch) -> TensorBatch:
         """The batch SAC's step trains on: the real one (Dyna mixes in model transitions)."""
         return batch
 
     @torch.no_grad()
-    def probe_continue_probability(self, observation: torch.Tensor, achieved_goal: torch.Tensor,
-                                   action: torch.Tensor, next_observation: torch.Tensor,
-                                   goal: torch.Tensor) -> torch.Tensor:
+    def probe_continue_probability(
+        self,
+        observation: torch.Tensor,
+        achieved_goal: torch.Tensor,
+        action: torch.Tensor,
+        next_observation: torch.Tensor,
+        goal: torch.Tensor,
+    ) -> torch.Tensor:
         """q̂0(Δ=0) of Eq. 2.15 for observed transitions (Fig B.3), with a′ the policy's mean action at s′ so
         the probe is deterministic."""
         log_prob_goal = self.goal_log_prob(observation, action, achieved_goal, goal)
@@ -255,7 +297,9 @@ class ODACLearner(SAC):
         model_loss = self.model_loss(batch)
         value = float(model_loss.detach())
         if not math.isfinite(value):
-            raise FloatingPointError(f"{type(self).__name__} model_loss is {value}; the learner's state is unchanged by it")
+            raise FloatingPointError(
+                f"{type(self).__name__} model_loss is {value}; the learner's state is unchanged by it"
+            )
         diagnostics = super().update(self.critic_batch(batch))
         self.model_optimizer.zero_grad(set_to_none=True)
         model_loss.backward()
@@ -264,8 +308,12 @@ class ODACLearner(SAC):
         return diagnostics
 
     def _parts(self) -> dict[str, Any]:
-        return {**super()._parts(), "model": self.model, "model_optimizer": self.model_optimizer,
-                "reward_normaliser": self.reward_normaliser}
+        return {
+            **super()._parts(),
+            "model": self.model,
+            "model_optimizer": self.model_optimizer,
+            "reward_normaliser": self.reward_normaliser,
+        }
 
 
 class ODAC(OffPolicyGoalMethod):
@@ -278,8 +326,10 @@ class ODAC(OffPolicyGoalMethod):
     def reward_function(self) -> RewardFunction:
         """ODAC's derived reward r̂(s, a, g) now (thesis Fig B.4), on tasks whose observation is the achieved goal."""
         if not isinstance(self.task, PointGoalTask):
-            raise CapabilityMissing(f"ODAC's reward probe needs a task whose observation is its achieved goal "
-                                    f"(a PointGoalTask such as Box 2D); {self.task_id} is not one")
+            raise CapabilityMissing(
+                f"ODAC's reward probe needs a task whose observation is its achieved goal "
+                f"(a PointGoalTask such as Box 2D); {self.task_id} is not one"
+            )
         learner = self.learner
 
         def reward(states: np.ndarray, actions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -293,11 +343,25 @@ class ODAC(OffPolicyGoalMethod):
         """ODAC's inferred q̂0(Δ=0) per transition (thesis Fig B.3): its learned, state-dependent discount."""
         learner = self.learner
 
-        def discount(observations: np.ndarray, achieved_goals: np.ndarray, actions: np.ndarray,
-                     next_observations: np.ndarray, next_achieved_goals: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        def discount(
+            observations: np.ndarray,
+            achieved_goals: np.ndarray,
+            actions: np.ndarray,
+            next_observations: np.ndarray,
+            next_achieved_goals: np.ndarray,
+            goals: np.ndarray,
+        ) -> np.ndarray:
             as_tensor = lambda array: torch.as_tensor(np.asarray(array), dtype=torch.float32, device=learner.device)
-            return learner.probe_continue_probability(as_tensor(observations), as_tensor(achieved_goals),
-                                                      as_tensor(actions), as_tensor(next_observations),
-                                                      as_tensor(goals)).cpu().numpy()
+            return (
+                learner.probe_continue_probability(
+                    as_tensor(observations),
+                    as_tensor(achieved_goals),
+                    as_tensor(actions),
+                    as_tensor(next_observations),
+                    as_tensor(goals),
+                )
+                .cpu()
+                .numpy()
+            )
 
         return discount

@@ -49,8 +49,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import rankdata
 
-from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
-from goalbench.baselines.skewfit_state import SkewFitState, SkewFitStateConfig
+from .skewfit import SkewFit, SkewFitConfig
+from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 
 @dataclass
@@ -65,15 +65,17 @@ def rank_probabilities(log_densities: np.ndarray, weights: np.ndarray | None = N
     among all Σ w rows and its probability their total, p(i) ∝ w_i · rank(i) (the module docstring's formula)."""
     log_densities = np.asarray(log_densities, dtype=np.float64)
     if log_densities.ndim != 1 or len(log_densities) == 0 or not np.all(np.isfinite(log_densities)):
-        raise ValueError(f"log_densities must be a non-empty 1-D array of finite values, got shape "
-                         f"{log_densities.shape}")
+        raise ValueError(
+            f"log_densities must be a non-empty 1-D array of finite values, got shape {log_densities.shape}"
+        )
     if weights is None:
         ranks = rankdata(-log_densities)  # ascending novelty: the densest row gets rank 1
         return ranks / ranks.sum()
     weights = np.asarray(weights, dtype=np.float64)
     if weights.shape != log_densities.shape or not np.all(np.isfinite(weights) & (weights > 0)):
-        raise ValueError(f"weights must be finite positive values, one per row ({log_densities.shape}), got shape "
-                         f"{weights.shape}")
+        raise ValueError(
+            f"weights must be finite positive values, one per row ({log_densities.shape}), got shape {weights.shape}"
+        )
     # Groups of equal density, densest first: a group's rows hold the ranks after the weight of denser groups.
     levels, group = np.unique(-log_densities, return_inverse=True)  # levels ascend in novelty
     group_weight = np.bincount(group, weights=weights, minlength=len(levels))
@@ -115,8 +117,7 @@ class RankPriorityState(SkewFitState):
     def _update_skewed_probabilities(self) -> None:
         """p_skewed (the VAE's skewed rounds use it when alpha < 0) and the weighted rank probabilities."""
         super()._update_skewed_probabilities()
-        self.goal_probabilities = rank_probabilities(self.candidate_log_densities,
-                                                     np.exp(self.candidate_log_weights))
+        self.goal_probabilities = rank_probabilities(self.candidate_log_densities, np.exp(self.candidate_log_weights))
 
     def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Candidate goals drawn with probability ∝ weight · novelty rank; uniform stored goals before densities."""

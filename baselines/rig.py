@@ -48,19 +48,18 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 import torch
 
-from goalbench.baselines.core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
-from goalbench.baselines.core.images import (
+from ..envs.core import reset_for_next_episode
+from .core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
+from .core.images import (
     OrnsteinUhlenbeckNoise,
     collect_random_images,
     fit_latent_prior,
     pretrain_vae,
 )
-from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
-from goalbench.baselines.core.replay import RelabelConfig
-from goalbench.baselines.core.td3 import TD3Config
-from goalbench.baselines.core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
-from goalbench.envs.core import reset_for_next_episode
+from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
+from .core.replay import RelabelConfig
+from .core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
 
 RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
 REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
@@ -97,13 +96,16 @@ class RIGConfig(OffPolicyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.learner not in self.learners:
-            raise ValueError(f"RIG is TD3-based (Table C.1); {type(self).__name__} supports learners "
-                             f"{list(self.learners)}, got learner {self.learner!r}")
+            raise ValueError(
+                f"RIG is TD3-based (Table C.1); {type(self).__name__} supports learners "
+                f"{list(self.learners)}, got learner {self.learner!r}"
+            )
         if self.reward not in REWARD_KINDS:
             raise ValueError(f"unknown RIG reward {self.reward!r}; valid rewards: {list(REWARD_KINDS)}")
         if self.relabel.sampler or self.relabel.buffer:
-            raise ValueError("RIG relabels with future and prior (env) goals only; sampler and buffer fractions must "
-                             "be 0")
+            raise ValueError(
+                "RIG relabels with future and prior (env) goals only; sampler and buffer fractions must be 0"
+            )
         for name in ("latent_dim", "vae_batch_size", "pretrain_batches", "vae_train_batches", "prior_images"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
@@ -111,8 +113,9 @@ class RIGConfig(OffPolicyConfig):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not (self.beta >= 0 and self.decoder_std > 0 and self.vae_lr > 0):
-            raise ValueError(f"need beta >= 0, decoder_std > 0 and vae_lr > 0, got {self.beta}, {self.decoder_std}, "
-                             f"{self.vae_lr}")
+            raise ValueError(
+                f"need beta >= 0, decoder_std > 0 and vae_lr > 0, got {self.beta}, {self.decoder_std}, {self.vae_lr}"
+            )
         if not 0.0 <= self.vae_dataset_fraction <= 1.0:
             raise ValueError(f"vae_dataset_fraction must be in [0, 1], got {self.vae_dataset_fraction}")
         if self.ou_theta < 0 or self.ou_sigma < 0:
@@ -175,8 +178,9 @@ class RIG(OffPolicyGoalMethod):
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
         image_shape = self.env.observation_space["observation"].shape
-        self.vae: Representation = self.representation(image_shape[0], config.latent_dim,
-                                                       decoder_std=config.decoder_std, generator=self.generator)
+        self.vae: Representation = self.representation(
+            image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
+        )
         self.vae.to(self.device)
         self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
         self.noise = OrnsteinUhlenbeckNoise(self.env.action_space.shape[0], config.ou_theta, config.ou_sigma)
@@ -194,12 +198,19 @@ class RIG(OffPolicyGoalMethod):
 
     def build_buffer(self) -> LatentReplayBuffer:
         if not hasattr(self.task, "state_task"):
-            raise ValueError(f"RIG learns from images: {self.task_id!r} is not an image task (e.g. "
-                             "goalbench/VisualPusher-v1)")
+            raise ValueError(
+                f"RIG learns from images: {self.task_id!r} is not an image task (e.g. goalbench/VisualPusher-v1)"
+            )
         config = self.config
-        return LatentReplayBuffer(None, capacity=config.buffer_capacity, max_episode_steps=self.horizon,
-                                  latent_dim=config.latent_dim, action_dim=self.env.action_space.shape[0],
-                                  relabel=config.relabel, image_shape=self.env.observation_space["observation"].shape)
+        return LatentReplayBuffer(
+            None,
+            capacity=config.buffer_capacity,
+            max_episode_steps=self.horizon,
+            latent_dim=config.latent_dim,
+            action_dim=self.env.action_space.shape[0],
+            relabel=config.relabel,
+            image_shape=self.env.observation_space["observation"].shape,
+        )
 
     def relabelling_task(self) -> LatentGoalReward:
         self.goal_reward = LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode)
@@ -226,9 +237,16 @@ class RIG(OffPolicyGoalMethod):
         config = self.config
         if config.pretrain_images:
             self.dataset = collect_random_images(self.task_id, config.pretrain_images, int(self.rng.integers(2**31)))
-            result = pretrain_vae(self.vae, self.dataset, beta=config.beta, batches=config.pretrain_batches,
-                                  batch_size=config.vae_batch_size, lr=config.vae_lr, generator=self.generator,
-                                  device=self.device)
+            result = pretrain_vae(
+                self.vae,
+                self.dataset,
+                beta=config.beta,
+                batches=config.pretrain_batches,
+                batch_size=config.vae_batch_size,
+                lr=config.vae_lr,
+                generator=self.generator,
+                device=self.device,
+            )
             self.pretraining_losses = result.losses
             self.vae_diagnostics = {"vae_loss": float(result.losses[-50:].mean())}
             if np.isfinite(result.test_loss):  # a held-out tenth of D (none in a tiny dataset)
@@ -239,7 +257,8 @@ class RIG(OffPolicyGoalMethod):
 
     def _fit_prior(self, images: np.ndarray) -> None:
         self.goal_reward.prior_mean, self.goal_reward.prior_std = (
-            part.astype(np.float64) for part in fit_latent_prior(self.vae, images, self.device))
+            part.astype(np.float64) for part in fit_latent_prior(self.vae, images, self.device)
+        )
         self.prior_fitted = True
 
     def _vae_training_due(self) -> bool:
@@ -255,8 +274,12 @@ class RIG(OffPolicyGoalMethod):
         """One fine-tuning minibatch: D and the buffer's images mixed by ``vae_dataset_fraction``."""
         from_dataset = self.config.vae_dataset_fraction if len(self.dataset) else 0.0
         n_dataset = int(self.rng.binomial(n, from_dataset))
-        return np.concatenate([self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
-                               self.buffer.sample_images(n - n_dataset, self.rng)])
+        return np.concatenate(
+            [
+                self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
+                self.buffer.sample_images(n - n_dataset, self.rng),
+            ]
+        )
 
     def _train_vae(self) -> None:
         """Alg. 2's fine-tuning: minibatches mixing D and the buffer's images, then re-encode and refit the prior."""
@@ -272,7 +295,7 @@ class RIG(OffPolicyGoalMethod):
         self.buffer.refresh(self.encode)
         prior_images = self.buffer.sample_images(config.prior_images, self.rng)
         if len(self.dataset):
-            prior_images = np.concatenate([prior_images, self.dataset[:config.prior_images]])
+            prior_images = np.concatenate([prior_images, self.dataset[: config.prior_images]])
         self._fit_prior(prior_images)
         self.vae_diagnostics = {**self.vae_diagnostics, "vae_loss": float(np.mean(losses))}
 
@@ -295,8 +318,9 @@ class RIG(OffPolicyGoalMethod):
         if self.coverage is not None and len(self.buffer):
             rows = self.buffer.state_rows()
             goals = self._diagnostic_goal_sample(COVERAGE_SAMPLES)
-            diagnostics["goal_coverage_entropy"] = self.coverage.entropy_of_latents(goals, rows,
-                                                                                    self.buffer.latents_at(rows))
+            diagnostics["goal_coverage_entropy"] = self.coverage.entropy_of_latents(
+                goals, rows, self.buffer.latents_at(rows)
+            )
             diagnostics["buffer_coverage_entropy"] = self.coverage.entropy(self.coverage.states[rows])
         if self.reports_pickups:
             diagnostics["cumulative_pickups"] = float(self.pickups)
@@ -331,12 +355,15 @@ class RIG(OffPolicyGoalMethod):
     def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
         """Table C.1's exploration: μ(e(s), z_g) plus OU noise, clipped to the action box."""
         mean_action = evaluation_action(self.learner, latent[None], goal_latent[None])[0].cpu().numpy()
-        return np.clip(mean_action + self.noise.sample(self.rng), self.env.action_space.low,
-                       self.env.action_space.high).astype(np.float32)
+        return np.clip(
+            mean_action + self.noise.sample(self.rng), self.env.action_space.low, self.env.action_space.high
+        ).astype(np.float32)
 
     def _run_episode(self) -> float:
         config = self.config
-        observation, info = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
+        observation, info = reset_for_next_episode(
+            self.env, int(self.rng.integers(2**31))
+        )  # reset-free tasks carry over
         infos = [info]
         goal_latent = self.exploration_goal(observation)
         self.noise.reset()
@@ -363,10 +390,14 @@ class RIG(OffPolicyGoalMethod):
             if terminated or truncated:
                 break
         latents_array = np.asarray(latents)
-        rows = {"observation": latents_array, "achieved_goal": latents_array,
-                "desired_goal": np.tile(goal_latent, (len(latents), 1))}
-        self.buffer.add_episode(rows, np.asarray(actions), images=np.asarray(images),
-                                log_variances=np.asarray(variances))
+        rows = {
+            "observation": latents_array,
+            "achieved_goal": latents_array,
+            "desired_goal": np.tile(goal_latent, (len(latents), 1)),
+        }
+        self.buffer.add_episode(
+            rows, np.asarray(actions), images=np.asarray(images), log_variances=np.asarray(variances)
+        )
         self._record_ground_truth(infos)
         if not self.prior_fitted:
             self._fit_prior(np.asarray(images))
@@ -387,8 +418,12 @@ class RIG(OffPolicyGoalMethod):
         rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
         images = self.buffer.sample_images(8, rng)
         imagined = _as_uint8(self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32)))
-        return {"vae_images": images, "vae_reconstructions": self.reconstruct(images), "vae_imagined_goals": imagined,
-                "vae_pretraining_losses": self.pretraining_losses.copy()}
+        return {
+            "vae_images": images,
+            "vae_reconstructions": self.reconstruct(images),
+            "vae_imagined_goals": imagined,
+            "vae_pretraining_losses": self.pretraining_losses.copy(),
+        }
 
     def proposed_goal_images(self, n: int) -> np.ndarray | None:
         """``n`` exploration goals decoded (the images the policy is asked to reach; none before the first episode)."""
@@ -401,14 +436,21 @@ class RIG(OffPolicyGoalMethod):
         return _as_uint8(self._decode(self.encode(images)[0]))
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "vae": copy.deepcopy(self.vae.state_dict()),
-                "vae_optimizer": copy.deepcopy(self.vae_optimizer.state_dict()), "dataset": self.dataset.copy(),
-                "prior": (self.goal_reward.prior_mean.copy(), self.goal_reward.prior_std.copy()),
-                "noise": self.noise.state.copy(), "started": self.started, "prior_fitted": self.prior_fitted,
-                "pretraining_losses": self.pretraining_losses.copy(),
-                "vae_diagnostics": dict(self.vae_diagnostics), "pickups": self.pickups,
-                "reports_pickups": self.reports_pickups,
-                "coverage": None if self.coverage is None else self.coverage.state_dict()}
+        return {
+            **super().state_dict(),
+            "vae": copy.deepcopy(self.vae.state_dict()),
+            "vae_optimizer": copy.deepcopy(self.vae_optimizer.state_dict()),
+            "dataset": self.dataset.copy(),
+            "prior": (self.goal_reward.prior_mean.copy(), self.goal_reward.prior_std.copy()),
+            "noise": self.noise.state.copy(),
+            "started": self.started,
+            "prior_fitted": self.prior_fitted,
+            "pretraining_losses": self.pretraining_losses.copy(),
+            "vae_diagnostics": dict(self.vae_diagnostics),
+            "pickups": self.pickups,
+            "reports_pickups": self.reports_pickups,
+            "coverage": None if self.coverage is None else self.coverage.state_dict(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.replay import EpisodeReplayBuffer, RelabelConfig, StoredRewardReplayBuffer
-from goalbench.baselines.core.rewards import DistanceReward, negative_distance
+
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import EpisodeReplayBuffer, RelabelConfig, StoredRewardReplayBuffer
+from .core.rewards import DistanceReward, negative_distance
 
 
 @dataclass
@@ -44,8 +45,9 @@ class SACOracle(OffPolicyGoalMethod):
 
     def build_buffer(self) -> EpisodeReplayBuffer:
         if self.uses_benchmark_reward:
-            return StoredRewardReplayBuffer.for_task(self.task, capacity=self.config.buffer_capacity,
-                                                     relabel=RelabelConfig())
+            return StoredRewardReplayBuffer.for_task(
+                self.task, capacity=self.config.buffer_capacity, relabel=RelabelConfig()
+            )
         return super().build_buffer()
 
     def relabelling_task(self) -> Any:

@@ -50,10 +50,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from goalbench.baselines.core.replay import RelabelConfig
-from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.baselines.core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
-from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
+from .core.replay import RelabelConfig
+from .core.sac import SAC, SACConfig
+from .core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
+from .rig import RIG, LatentGoalReward, RIGConfig
 
 GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
 
@@ -89,8 +89,9 @@ class SkewFitConfig(RIGConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not (np.isfinite(self.alpha) and self.alpha <= 0):
-            raise ValueError(f"alpha must be a finite number <= 0 (0: no skew; Table C.4 uses -1 and -1/2), got "
-                             f"{self.alpha!r}")
+            raise ValueError(
+                f"alpha must be a finite number <= 0 (0: no skew; Table C.4 uses -1 and -1/2), got {self.alpha!r}"
+            )
         if self.goal_source not in GOAL_SOURCES:
             raise ValueError(f"unknown Skew-Fit goal_source {self.goal_source!r}; valid sources: {list(GOAL_SOURCES)}")
         if self.start_skew_steps < 0:
@@ -131,10 +132,15 @@ class SkewFit(RIG):
 
     def __init__(self, task_id: str, config: SkewFitConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.sampler = SkewedSampler(self.vae, alpha=config.alpha, num_latents=config.num_latents,
-                                     posterior_std=config.posterior_std,
-                                     refresh_fraction=config.density_refresh_fraction,
-                                     batch_size=config.density_batch_size, device=self.device)
+        self.sampler = SkewedSampler(
+            self.vae,
+            alpha=config.alpha,
+            num_latents=config.num_latents,
+            posterior_std=config.posterior_std,
+            refresh_fraction=config.density_refresh_fraction,
+            batch_size=config.density_batch_size,
+            device=self.device,
+        )
         self.densities_seen = 0  # buffer episodes the sampler has been told about (to mark overwritten rows)
         self.skew_started = False  # set at start_skew_steps: from then on the density cache covers the buffer
         self.density_seconds = 0.0  # wall time in density estimation during the current train() call
@@ -243,8 +249,12 @@ class SkewFit(RIG):
         return arrays
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "sampler": self.sampler.state_dict(), "densities_seen": self.densities_seen,
-                "skew_started": self.skew_started}
+        return {
+            **super().state_dict(),
+            "sampler": self.sampler.state_dict(),
+            "densities_seen": self.densities_seen,
+            "skew_started": self.skew_started,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)

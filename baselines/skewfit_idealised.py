@@ -43,10 +43,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.baselines.core.vae import VAE
-from goalbench.benchmark.interfaces import Method
-from goalbench.envs.four_rooms import MAIN_TEXT_SIZE, FourRoomsEnv
+from .. import envs  # noqa: F401  (registers the task ids)
+from ..benchmark.interfaces import Method
+from ..envs.four_rooms import MAIN_TEXT_SIZE, FourRoomsEnv
+from .core.vae import VAE
 
 _DENSITY_CHUNK = 4096  # points per log-density forward pass (memory bound only)
 _MAX_RECORDED = 5000  # recording(): at most this many visited states
@@ -63,7 +63,9 @@ class IdealisedSkewFitConfig:
     batch_size: int = 256  # App. C.2.3.2
     vae_batches_per_iteration: int = 1000  # App. C.2.3.2: "1000 batches at each iteration"
     rollouts_per_iteration: int = 1000  # App. C.2.3.2: "trained on the exploration data buffer every 1000 rollouts"
-    goal_noise_std: float = 0.0605  # App. C.2.4 (main text: 0.06), units of the 11-unit arena; scaled with the task's size
+    goal_noise_std: float = (
+        0.0605  # App. C.2.4 (main text: 0.06), units of the 11-unit arena; scaled with the task's size
+    )
     # [NS] β = 1: the plain ELBO, so log_density estimates the VAE's actual marginal likelihood, which is what
     # the skew weights need; the thesis's β values (10-60) are for image VAEs whose reconstruction term sums
     # over thousands of pixels, a scale a 2-D input does not have.
@@ -86,11 +88,14 @@ class IdealisedSkewFitConfig:
     initial_states: str = "start_room"
 
     def __post_init__(self) -> None:
-        positive = {"latent_dim": self.latent_dim, "batch_size": self.batch_size,
-                    "vae_batches_per_iteration": self.vae_batches_per_iteration,
-                    "rollouts_per_iteration": self.rollouts_per_iteration,
-                    "num_latents_density": self.num_latents_density,
-                    "density_subset": self.density_subset}
+        positive = {
+            "latent_dim": self.latent_dim,
+            "batch_size": self.batch_size,
+            "vae_batches_per_iteration": self.vae_batches_per_iteration,
+            "rollouts_per_iteration": self.rollouts_per_iteration,
+            "num_latents_density": self.num_latents_density,
+            "density_subset": self.density_subset,
+        }
         for name, value in positive.items():
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -101,7 +106,8 @@ class IdealisedSkewFitConfig:
             raise ValueError(f"beta must be non-negative, got {self.beta!r}")
         if not np.isfinite(self.alpha) or self.alpha > 0:
             raise ValueError(
-                f"alpha must be a finite number <= 0 (0 = no skew, Skew-Fit uses [-1, 0)), got {self.alpha!r}")
+                f"alpha must be a finite number <= 0 (0 = no skew, Skew-Fit uses [-1, 0)), got {self.alpha!r}"
+            )
         if self.initial_states not in ("start_room", "start_state"):
             raise ValueError(f"initial_states must be 'start_room' or 'start_state', got {self.initial_states!r}")
         if not self.hidden_sizes or any(int(size) != size or size < 1 for size in self.hidden_sizes):
@@ -148,8 +154,13 @@ class IdealisedSkewFit(Method):
         self.rng = np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)
         # Noise is drawn from a CPU generator and moved to the device, so every device sees the same draws.
-        self.vae = VAE(2, config.latent_dim, hidden_sizes=config.hidden_sizes, decoder_std=config.decoder_std,
-                       generator=self.generator).to(device)
+        self.vae = VAE(
+            2,
+            config.latent_dim,
+            hidden_sizes=config.hidden_sizes,
+            decoder_std=config.decoder_std,
+            generator=self.generator,
+        ).to(device)
         self.optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.learning_rate)
         self.iteration = 0
         if config.initial_states == "start_room":
@@ -193,17 +204,25 @@ class IdealisedSkewFit(Method):
         if len(subset) > config.density_subset:
             subset = subset[self.rng.choice(len(subset), size=config.density_subset, replace=False)]
         states = torch.as_tensor(_to_unit(subset, self.env.size), dtype=torch.float32, device=self.device)
-        log_density = torch.cat([
-            self.vae.log_density(chunk, self.generator, config.num_latents_density)
-            for chunk in states.split(_DENSITY_CHUNK)
-        ]).double().cpu().numpy()
+        log_density = (
+            torch.cat(
+                [
+                    self.vae.log_density(chunk, self.generator, config.num_latents_density)
+                    for chunk in states.split(_DENSITY_CHUNK)
+                ]
+            )
+            .double()
+            .cpu()
+            .numpy()
+        )
         logits = alpha * log_density
         weights = np.exp(logits - logits.max())
         probabilities = weights / weights.sum()
         effective_sample_size = 1.0 / np.sum(probabilities**2)
 
-        indices = self.rng.choice(len(subset), size=(config.vae_batches_per_iteration, config.batch_size),
-                                  p=probabilities)
+        indices = self.rng.choice(
+            len(subset), size=(config.vae_batches_per_iteration, config.batch_size), p=probabilities
+        )
         self.skewed_samples = subset[indices.ravel()[:_MAX_SKEWED_RECORDED]]
         losses = []
         for batch in indices:

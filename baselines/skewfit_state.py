@@ -98,12 +98,12 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
-from goalbench.baselines.core.sac import SACConfig
-from goalbench.baselines.core.skew import grid_entropy, skew_log_probabilities
-from goalbench.baselines.core.vae import VAE
-from goalbench.envs.core import reset_for_next_episode
+from ..envs.core import reset_for_next_episode
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
+from .core.sac import SACConfig
+from .core.skew import grid_entropy, skew_log_probabilities
+from .core.vae import VAE
 
 ENTROPY_SEED = 312  # the goal-entropy draw's fixed seed (any constant; "312" for Fig 3.12)
 _RECORDED_BUFFER_GOALS = 2000  # recording(): this many uniform buffer goals beside the proposed ones
@@ -113,8 +113,9 @@ _RECORDED_BUFFER_GOALS = 2000  # recording(): this many uniform buffer goals bes
 class SkewFitStateConfig(OffPolicyConfig):
     # Table C.5: SAC ("Exploration Noise: None (SAC policy is stochastic)"), RL batch 512, discount 299/300,
     # reward scaling 10, policy and Q-function hidden sizes [400, 300] with ReLU.
-    sac: SACConfig = field(default_factory=lambda: SACConfig(hidden_sizes=(400, 300), batch_size=512,
-                                                             gamma=299 / 300, reward_scale=10.0))
+    sac: SACConfig = field(
+        default_factory=lambda: SACConfig(hidden_sizes=(400, 300), batch_size=512, gamma=299 / 300, reward_scale=10.0)
+    )
     updates_per_step: float = 0.25  # Table C.5: 0.25 training batches per time step
     buffer_capacity: int = 1_000_000  # Table C.5
     warmup_steps: int = 10_000  # [NS] App. C.2.3.3: network training delayed for the first 10,000 steps
@@ -140,20 +141,35 @@ class SkewFitStateConfig(OffPolicyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.learner != "sac":
-            raise ValueError(f"{type(self).__name__} runs SAC only (Table C.5; all Fig 3.12 methods use SAC); "
-                             f"set learner = 'sac', got {self.learner!r}")
+            raise ValueError(
+                f"{type(self).__name__} runs SAC only (Table C.5; all Fig 3.12 methods use SAC); "
+                f"set learner = 'sac', got {self.learner!r}"
+            )
         if not (np.isfinite(self.alpha) and self.alpha <= 0):
-            raise ValueError(f"alpha must be a finite number <= 0 (0: no skew; Table C.5 uses -2.5), got "
-                             f"{self.alpha!r}")
-        positive = ("latent_dim", "vae_batch_size", "num_latents", "vae_train_every", "vae_initial_train_batches",
-                    "vae_train_batches", "density_candidates", "density_batch_size", "entropy_bins",
-                    "entropy_samples")
+            raise ValueError(
+                f"alpha must be a finite number <= 0 (0: no skew; Table C.5 uses -2.5), got {self.alpha!r}"
+            )
+        positive = (
+            "latent_dim",
+            "vae_batch_size",
+            "num_latents",
+            "vae_train_every",
+            "vae_initial_train_batches",
+            "vae_train_batches",
+            "density_candidates",
+            "density_batch_size",
+            "entropy_bins",
+            "entropy_samples",
+        )
         for name in positive:
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(self.start_skew_steps, bool) or int(self.start_skew_steps) != self.start_skew_steps \
-                or self.start_skew_steps < 0:
+        if (
+            isinstance(self.start_skew_steps, bool)
+            or int(self.start_skew_steps) != self.start_skew_steps
+            or self.start_skew_steps < 0
+        ):
             raise ValueError(f"start_skew_steps must be a non-negative integer, got {self.start_skew_steps!r}")
         for name in ("decoder_std", "vae_lr"):
             if not getattr(self, name) > 0:
@@ -161,10 +177,12 @@ class SkewFitStateConfig(OffPolicyConfig):
         if not self.beta >= 0:
             raise ValueError(f"beta must be >= 0 (Table C.5 uses 10), got {self.beta!r}")
         self.vae_hidden_sizes = tuple(self.vae_hidden_sizes)  # configs arrive from TOML/JSON as lists
-        if not self.vae_hidden_sizes or any(isinstance(size, bool) or int(size) != size or size < 1
-                                            for size in self.vae_hidden_sizes):
-            raise ValueError(f"vae_hidden_sizes must be a non-empty list of positive integers, got "
-                             f"{list(self.vae_hidden_sizes)!r}")
+        if not self.vae_hidden_sizes or any(
+            isinstance(size, bool) or int(size) != size or size < 1 for size in self.vae_hidden_sizes
+        ):
+            raise ValueError(
+                f"vae_hidden_sizes must be a non-empty list of positive integers, got {list(self.vae_hidden_sizes)!r}"
+            )
 
 
 class GoalProposalReplayBuffer(EpisodeReplayBuffer):
@@ -173,8 +191,14 @@ class GoalProposalReplayBuffer(EpisodeReplayBuffer):
 
     proposal: GoalSource | None = None  # set by the method: its propose_goals
 
-    def sample(self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None, *,
-               latest_episode: bool = False) -> Batch:
+    def sample(
+        self,
+        batch_size: int,
+        rng: np.random.Generator,
+        goal_sampler: GoalSource | None = None,
+        *,
+        latest_episode: bool = False,
+    ) -> Batch:
         goal_sampler = self.proposal if goal_sampler is None else goal_sampler
         return super().sample(batch_size, rng, goal_sampler, latest_episode=latest_episode)
 
@@ -201,18 +225,28 @@ class SkewFitState(OffPolicyGoalMethod):
         super().__init__(task_id, config, seed=seed, device=device)
         space = self.env.observation_space["achieved_goal"]
         self.goal_low, self.goal_high = (np.asarray(bound, dtype=np.float64) for bound in (space.low, space.high))
-        if not (np.all(np.isfinite(self.goal_low)) and np.all(np.isfinite(self.goal_high))
-                and np.all(self.goal_high > self.goal_low)):
-            raise ValueError(f"{self.name} normalises goals by the task's goal-space box, but {task_id!r} has "
-                             f"bounds {self.goal_low.tolist()} .. {self.goal_high.tolist()}; it needs finite ones")
+        if not (
+            np.all(np.isfinite(self.goal_low))
+            and np.all(np.isfinite(self.goal_high))
+            and np.all(self.goal_high > self.goal_low)
+        ):
+            raise ValueError(
+                f"{self.name} normalises goals by the task's goal-space box, but {task_id!r} has "
+                f"bounds {self.goal_low.tolist()} .. {self.goal_high.tolist()}; it needs finite ones"
+            )
         goal_dim = len(self.goal_low)
         # The VAE's own torch stream (initialisation, ELBO noise, importance samples), seeded from the method's seed.
         self.vae_generator = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
         self.vae: VAE | None = None
         self.vae_optimizer: torch.optim.Optimizer | None = None
         if self.estimates_densities:
-            self.vae = VAE(goal_dim, config.latent_dim, hidden_sizes=config.vae_hidden_sizes,
-                           decoder_std=config.decoder_std, generator=self.vae_generator).to(self.device)
+            self.vae = VAE(
+                goal_dim,
+                config.latent_dim,
+                hidden_sizes=config.vae_hidden_sizes,
+                decoder_std=config.decoder_std,
+                generator=self.vae_generator,
+            ).to(self.device)
             self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
         self.vae_rounds = 0
         # p_skewed's support: candidate goals, their log q̂ and their log importance weights (module docstring).
@@ -225,8 +259,9 @@ class SkewFitState(OffPolicyGoalMethod):
         self.vae_seconds = 0.0  # wall time training the VAE in the current train() call
 
     def build_buffer(self) -> GoalProposalReplayBuffer:
-        buffer = GoalProposalReplayBuffer.for_task(self.task, capacity=self.config.buffer_capacity,
-                                                   relabel=self.config.relabel)
+        buffer = GoalProposalReplayBuffer.for_task(
+            self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
+        )
         buffer.proposal = self.propose_goals
         return buffer
 
@@ -249,8 +284,9 @@ class SkewFitState(OffPolicyGoalMethod):
         ``rng``: the hook the goal-proposal baselines override. Skew-Fit's is p_skewed."""
         return self.sample_skewed_goals(n, rng)
 
-    def observe_episode(self, achieved_goals: np.ndarray, desired_goal: np.ndarray,
-                        infos: list[dict[str, Any]]) -> None:
+    def observe_episode(
+        self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
         """Called after each stored episode with its achieved goals s_0 .. s_T (T + 1, goal_dim), its exploration goal
         and the env's step infos; Skew-Fit needs nothing from it."""
 
@@ -263,13 +299,13 @@ class SkewFitState(OffPolicyGoalMethod):
     def goal_coverage_entropy(self) -> float:
         """Entropy (nats) of ``entropy_samples`` goals of ``propose_goals`` on the fixed grid (module docstring); the
         draw uses its own fixed-seed generator, so training's generators are untouched."""
-        return self._grid_entropy(self.propose_goals(self.config.entropy_samples,
-                                                     np.random.default_rng(ENTROPY_SEED)))
+        return self._grid_entropy(self.propose_goals(self.config.entropy_samples, np.random.default_rng(ENTROPY_SEED)))
 
     def buffer_coverage_entropy(self) -> float:
         """The same entropy of ``entropy_samples`` achieved goals drawn uniformly from the buffer (what was visited)."""
-        return self._grid_entropy(self.buffer.sample_achieved_goals(self.config.entropy_samples,
-                                                                    np.random.default_rng(ENTROPY_SEED)))
+        return self._grid_entropy(
+            self.buffer.sample_achieved_goals(self.config.entropy_samples, np.random.default_rng(ENTROPY_SEED))
+        )
 
     def _grid_entropy(self, goals: np.ndarray) -> float:
         goals = np.clip(np.asarray(goals, dtype=np.float64), self.goal_low, self.goal_high)
@@ -285,9 +321,15 @@ class SkewFitState(OffPolicyGoalMethod):
         """log q̂ of goals (n, goal_dim), float64 (n,), timed into ``density_seconds``."""
         started = time.perf_counter()
         size = self.config.density_batch_size
-        values = [self.vae.log_density(self._to_unit(goals[start:start + size]), self.vae_generator,
-                                       self.config.num_latents).double().cpu().numpy()
-                  for start in range(0, len(goals), size)]
+        values = [
+            self.vae.log_density(
+                self._to_unit(goals[start : start + size]), self.vae_generator, self.config.num_latents
+            )
+            .double()
+            .cpu()
+            .numpy()
+            for start in range(0, len(goals), size)
+        ]
         self.density_seconds += time.perf_counter() - started
         return np.concatenate(values) if values else np.zeros(0)
 
@@ -321,8 +363,11 @@ class SkewFitState(OffPolicyGoalMethod):
         skewed = round_step >= config.start_skew_steps
         losses = []
         for _ in range(config.vae_train_batches if skewed else config.vae_initial_train_batches):
-            goals = (self.sample_skewed_goals(config.vae_batch_size, self.rng) if skewed
-                     else self.buffer.sample_achieved_goals(config.vae_batch_size, self.rng))
+            goals = (
+                self.sample_skewed_goals(config.vae_batch_size, self.rng)
+                if skewed
+                else self.buffer.sample_achieved_goals(config.vae_batch_size, self.rng)
+            )
             loss = self.vae.loss(self._to_unit(goals), config.beta, self.vae_generator)
             self.vae_optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -332,9 +377,12 @@ class SkewFitState(OffPolicyGoalMethod):
         self.vae_seconds += time.perf_counter() - started
         self._rebuild_candidates()
         effective_sample_size = 1.0 / np.sum(self.skewed_probabilities**2)
-        self.vae_diagnostics = {"vae_loss": float(np.mean(losses)), "vae_skewed_round": float(skewed),
-                                "mean_log_density": float(np.mean(self.candidate_log_densities)),
-                                "skew_weight_ess_fraction": float(effective_sample_size / len(self.candidate_goals))}
+        self.vae_diagnostics = {
+            "vae_loss": float(np.mean(losses)),
+            "vae_skewed_round": float(skewed),
+            "mean_log_density": float(np.mean(self.candidate_log_densities)),
+            "skew_weight_ess_fraction": float(effective_sample_size / len(self.candidate_goals)),
+        }
 
     # --- the episode loop ------------------------------------------------------------------------------------
 
@@ -349,8 +397,9 @@ class SkewFitState(OffPolicyGoalMethod):
             if self.env_steps < config.warmup_steps:
                 action = self.env.action_space.sample()
             else:  # the policy pursues the method's goal, not the task's
-                action = self._exploration_action({**observation, "desired_goal": goal},
-                                                  actions[-1] if actions else None)
+                action = self._exploration_action(
+                    {**observation, "desired_goal": goal}, actions[-1] if actions else None
+                )
             observation, _, terminated, truncated, info = self.env.step(action)
             observations.append(observation["observation"])
             achieved.append(observation["achieved_goal"])
@@ -363,8 +412,11 @@ class SkewFitState(OffPolicyGoalMethod):
             if terminated or truncated:
                 break
         achieved_goals = np.asarray(achieved)
-        rows = {"observation": np.asarray(observations), "achieved_goal": achieved_goals,
-                "desired_goal": np.tile(goal, (len(achieved_goals), 1))}
+        rows = {
+            "observation": np.asarray(observations),
+            "achieved_goal": achieved_goals,
+            "desired_goal": np.tile(goal, (len(achieved_goals), 1)),
+        }
         self.add_episode(rows, np.asarray(actions), infos)
         if self.skew_ready:  # before a round, so that its skewed batches see this episode
             self._add_candidates(achieved_goals[1:])
@@ -378,10 +430,15 @@ class SkewFitState(OffPolicyGoalMethod):
         self.density_seconds = self.vae_seconds = 0.0
         result = super().train(units)
         elapsed = time.perf_counter() - started
-        return {**result, **self.vae_diagnostics, "skew_time_share": self.density_seconds / elapsed,
-                "vae_time_share": self.vae_seconds / elapsed, "density_candidates": float(len(self.candidate_goals)),
-                "goal_coverage_entropy": self.goal_coverage_entropy(),
-                "buffer_coverage_entropy": self.buffer_coverage_entropy()}
+        return {
+            **result,
+            **self.vae_diagnostics,
+            "skew_time_share": self.density_seconds / elapsed,
+            "vae_time_share": self.vae_seconds / elapsed,
+            "density_candidates": float(len(self.candidate_goals)),
+            "goal_coverage_entropy": self.goal_coverage_entropy(),
+            "buffer_coverage_entropy": self.buffer_coverage_entropy(),
+        }
 
     # --- recordings and checkpoints --------------------------------------------------------------------------
 
@@ -391,24 +448,31 @@ class SkewFitState(OffPolicyGoalMethod):
             return {}
         rng = np.random.default_rng(ENTROPY_SEED)  # fixed draws: recordings never disturb training's generators
         proposed = self.propose_goals(self.config.entropy_samples, rng)
-        return {"proposed_goals": np.asarray(proposed, dtype=np.float32),
-                "buffer_goals": self.buffer.sample_achieved_goals(_RECORDED_BUFFER_GOALS, rng)}
+        return {
+            "proposed_goals": np.asarray(proposed, dtype=np.float32),
+            "buffer_goals": self.buffer.sample_achieved_goals(_RECORDED_BUFFER_GOALS, rng),
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(),
-                "vae": None if self.vae is None else copy.deepcopy(self.vae.state_dict()),
-                "vae_optimizer": None if self.vae_optimizer is None else copy.deepcopy(self.vae_optimizer.state_dict()),
-                "vae_generator": self.vae_generator.get_state(), "vae_rounds": self.vae_rounds,
-                "candidate_goals": self.candidate_goals.copy(),
-                "candidate_log_densities": self.candidate_log_densities.copy(),
-                "candidate_log_weights": self.candidate_log_weights.copy(),
-                "vae_diagnostics": dict(self.vae_diagnostics)}
+        return {
+            **super().state_dict(),
+            "vae": None if self.vae is None else copy.deepcopy(self.vae.state_dict()),
+            "vae_optimizer": None if self.vae_optimizer is None else copy.deepcopy(self.vae_optimizer.state_dict()),
+            "vae_generator": self.vae_generator.get_state(),
+            "vae_rounds": self.vae_rounds,
+            "candidate_goals": self.candidate_goals.copy(),
+            "candidate_log_densities": self.candidate_log_densities.copy(),
+            "candidate_log_weights": self.candidate_log_weights.copy(),
+            "vae_diagnostics": dict(self.vae_diagnostics),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         if (state["vae"] is None) != (self.vae is None):
-            raise ValueError(f"the checkpoint {'lacks' if state['vae'] is None else 'has'} a VAE, but "
-                             f"{type(self).__name__}.estimates_densities is {self.estimates_densities}")
+            raise ValueError(
+                f"the checkpoint {'lacks' if state['vae'] is None else 'has'} a VAE, but "
+                f"{type(self).__name__}.estimates_densities is {self.estimates_densities}"
+            )
         if self.vae is not None:
             self.vae.load_state_dict(state["vae"])
             self.vae_optimizer.load_state_dict(state["vae_optimizer"])

@@ -84,14 +84,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.baselines.core.images import OrnsteinUhlenbeckNoise
-from goalbench.baselines.core.skew import image_log_densities, skew_log_probabilities
-from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
-from goalbench.benchmark.interfaces import Method
-from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
-from goalbench.envs.image_goal import ImageGoalEnv
-from goalbench.envs.sawyer_door import START_STATE, SawyerDoorEnv
+from .. import envs  # noqa: F401  (registers the task ids)
+from ..benchmark.interfaces import Method
+from ..envs.goal_sets import GOAL_SETS, load_goal_set
+from ..envs.image_goal import ImageGoalEnv
+from ..envs.sawyer_door import START_STATE, SawyerDoorEnv
+from .core.images import OrnsteinUhlenbeckNoise
+from .core.skew import image_log_densities, skew_log_probabilities
+from .core.vae import ConvVAE, images_to_tensor
 
 ESTIMATORS = ("mle", "sir", "is")
 TRAINING_SETS = ("unbalanced", "uniform")
@@ -128,38 +128,59 @@ class SkewFitVAEStudyConfig:
         if not (np.isfinite(self.alpha) and self.alpha <= 0):
             raise ValueError(f"alpha must be a finite number <= 0 (0: no skew), got {self.alpha!r}")
         if self.estimator == "mle" and self.alpha != 0:
-            raise ValueError(f"estimator 'mle' trains on uniform minibatches, so alpha must be 0, got {self.alpha!r}; "
-                             "use estimator 'sir' or 'is' to skew")
-        for name in ("dataset_size", "random_episode_steps", "latent_dim", "batch_size", "num_latents",
-                     "density_batch_size"):
+            raise ValueError(
+                f"estimator 'mle' trains on uniform minibatches, so alpha must be 0, got {self.alpha!r}; "
+                "use estimator 'sir' or 'is' to skew"
+            )
+        for name in (
+            "dataset_size",
+            "random_episode_steps",
+            "latent_dim",
+            "batch_size",
+            "num_latents",
+            "density_batch_size",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(self.mle_warmup_epochs, bool) or int(self.mle_warmup_epochs) != self.mle_warmup_epochs or (
-                self.mle_warmup_epochs < 0):
+        if (
+            isinstance(self.mle_warmup_epochs, bool)
+            or int(self.mle_warmup_epochs) != self.mle_warmup_epochs
+            or (self.mle_warmup_epochs < 0)
+        ):
             raise ValueError(f"mle_warmup_epochs must be a non-negative integer, got {self.mle_warmup_epochs!r}")
         if self.dataset_size < 2 * self.batch_size:
-            raise ValueError(f"dataset_size ({self.dataset_size}) must be at least 2 * batch_size ({self.batch_size}): "
-                             "an epoch needs two minibatch gradients for their variance")
+            raise ValueError(
+                f"dataset_size ({self.dataset_size}) must be at least 2 * batch_size ({self.batch_size}): "
+                "an epoch needs two minibatch gradients for their variance"
+            )
         uniform_size = GOAL_SETS[UNIFORM_GOAL_SET].size
         if self.training_set == "uniform" and self.dataset_size > uniform_size:
-            raise ValueError(f"the uniform training set has at most {uniform_size} images (the {UNIFORM_GOAL_SET} "
-                             f"goal states), got dataset_size {self.dataset_size}")
+            raise ValueError(
+                f"the uniform training set has at most {uniform_size} images (the {UNIFORM_GOAL_SET} "
+                f"goal states), got dataset_size {self.dataset_size}"
+            )
         if not (self.beta >= 0 and self.decoder_std > 0 and self.learning_rate > 0):
-            raise ValueError(f"need beta >= 0, decoder_std > 0 and learning_rate > 0, got {self.beta!r}, "
-                             f"{self.decoder_std!r}, {self.learning_rate!r}")
+            raise ValueError(
+                f"need beta >= 0, decoder_std > 0 and learning_rate > 0, got {self.beta!r}, "
+                f"{self.decoder_std!r}, {self.learning_rate!r}"
+            )
 
 
 # --- data ---------------------------------------------------------------------------------------------------
 
+
 def door_task(task_id: str) -> ImageGoalEnv:
     """The (non-reset-free) Visual Door image task ``task_id`` as an unwrapped env; other tasks are an error."""
     kwargs = gym.spec(task_id).kwargs
-    if (gym.spec(task_id).entry_point != f"{ImageGoalEnv.__module__}:{ImageGoalEnv.__name__}"
-            or kwargs.get("state_task") != f"{SawyerDoorEnv.__module__}:{SawyerDoorEnv.__name__}"
-            or kwargs.get("state_kwargs", {}).get("reset_free")):
-        raise ValueError(f"{task_id!r} is not a Visual Door image task; use goalbench/VisualDoorDensity-v1 (or its "
-                         "-smoke-v1)")
+    if (
+        gym.spec(task_id).entry_point != f"{ImageGoalEnv.__module__}:{ImageGoalEnv.__name__}"
+        or kwargs.get("state_task") != f"{SawyerDoorEnv.__module__}:{SawyerDoorEnv.__name__}"
+        or kwargs.get("state_kwargs", {}).get("reset_free")
+    ):
+        raise ValueError(
+            f"{task_id!r} is not a Visual Door image task; use goalbench/VisualDoorDensity-v1 (or its -smoke-v1)"
+        )
     return gym.make(task_id).unwrapped
 
 
@@ -171,8 +192,9 @@ def random_policy_images(task: ImageGoalEnv, n: int, episode_steps: int, seed: i
     low, high = task.action_space.low, task.action_space.high
     images, states = [], []
     while len(images) < n:
-        observation, info = task.reset(seed=int(rng.integers(2**31)),
-                                       options={"goal": START_STATE, "start_state": START_STATE})
+        observation, info = task.reset(
+            seed=int(rng.integers(2**31)), options={"goal": START_STATE, "start_state": START_STATE}
+        )
         noise.reset()
         for step in range(min(episode_steps, n - len(images))):
             if step:
@@ -194,6 +216,7 @@ def uniform_images(task: ImageGoalEnv, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --- losses and gradient statistics ----------------------------------------------------------------------------
+
 
 def per_image_negative_elbo(vae: ConvVAE, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
     """The negative β-ELBO of each image of x (batch, 3, H, W), (batch,): ``ConvVAE.loss`` before its batch mean
@@ -235,8 +258,9 @@ class GradientMoments:
         return float(torch.mean(self._squared_deviations / (self.count - 1)))
 
 
-def draw_minibatches(estimator: str, probabilities: np.ndarray, batches: int, batch_size: int,
-                     rng: np.random.Generator) -> np.ndarray:
+def draw_minibatches(
+    estimator: str, probabilities: np.ndarray, batches: int, batch_size: int, rng: np.random.Generator
+) -> np.ndarray:
     """Training-set indices (batches, batch_size), drawn with replacement: from p_skewed ``probabilities`` for SIR,
     uniformly for MLE and IS."""
     if estimator not in ESTIMATORS:
@@ -262,6 +286,7 @@ def _flat_gradient(parameters: list[torch.nn.Parameter]) -> torch.Tensor:
 
 # --- the method -------------------------------------------------------------------------------------------------
 
+
 class SkewFitVAEStudy(Method):
     """A ConvVAE fitted to Visual Door images by MLE, Skew-Fit's SIR or its IS form (Fig C.7, Table C.2)."""
 
@@ -275,8 +300,9 @@ class SkewFitVAEStudy(Method):
         task = door_task(task_id)
         try:
             if config.training_set == "unbalanced":
-                images, states = random_policy_images(task, config.dataset_size, config.random_episode_steps,
-                                                      config.dataset_seed)
+                images, states = random_policy_images(
+                    task, config.dataset_size, config.random_episode_steps, config.dataset_seed
+                )
             else:
                 images, states = uniform_images(task, config.dataset_size)
         finally:
@@ -286,8 +312,9 @@ class SkewFitVAEStudy(Method):
         self.rng = np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)
         # Latent and ELBO noise is drawn on this CPU generator and moved, so every device sees the same draws.
-        self.vae = ConvVAE(images.shape[1], config.latent_dim, decoder_std=config.decoder_std,
-                           generator=self.generator).to(device)
+        self.vae = ConvVAE(
+            images.shape[1], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
+        ).to(device)
         self.optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.learning_rate)
         self.epoch = 0
         self.skew_log_probabilities = np.full(len(images), -math.log(len(images)))  # of the last epoch
@@ -323,9 +350,14 @@ class SkewFitVAEStudy(Method):
             self.skew_log_probabilities = np.full(n, -math.log(n))
             return {"mean_log_density": 0.0}
         self.vae.eval()
-        log_densities = image_log_densities(self.vae, self.training_images, self.generator,
-                                            num_latents=self.config.num_latents,
-                                            batch_size=self.config.density_batch_size, device=self.device)
+        log_densities = image_log_densities(
+            self.vae,
+            self.training_images,
+            self.generator,
+            num_latents=self.config.num_latents,
+            batch_size=self.config.density_batch_size,
+            device=self.device,
+        )
         self.skew_log_probabilities = skew_log_probabilities(log_densities, self.config.alpha)
         return {"mean_log_density": float(np.mean(log_densities))}
 
@@ -342,8 +374,9 @@ class SkewFitVAEStudy(Method):
         losses, elbos, nonfinite = [], [], 0
         self.vae.train()
         for batch in indices:
-            per_image = per_image_negative_elbo(self.vae, self._data[torch.as_tensor(batch, device=self.device)],
-                                                config.beta, self.generator)
+            per_image = per_image_negative_elbo(
+                self.vae, self._data[torch.as_tensor(batch, device=self.device)], config.beta, self.generator
+            )
             weights = torch.as_tensor(importance[batch], dtype=per_image.dtype, device=per_image.device)
             loss = torch.mean(weights * per_image)
             self.optimizer.zero_grad(set_to_none=True)
@@ -357,12 +390,19 @@ class SkewFitVAEStudy(Method):
             losses.append(float(loss.detach()))
             elbos.append(float(per_image.detach().mean()))
         if moments.count < 2:
-            raise FloatingPointError(f"epoch {self.epoch + 1}: {nonfinite} of {len(indices)} minibatches had a "
-                                     "non-finite loss or gradient, too few finite gradients for their variance")
-        return {**diagnostics, "gradient_variance": moments.mean_variance(), "loss": float(np.mean(losses)),
-                "negative_elbo": float(np.mean(elbos)),
-                "skew_weight_ess_fraction": float(1.0 / np.sum(probabilities**2) / n),
-                "max_normalised_weight": float(n * np.max(probabilities)), "nonfinite_batches": float(nonfinite)}
+            raise FloatingPointError(
+                f"epoch {self.epoch + 1}: {nonfinite} of {len(indices)} minibatches had a "
+                "non-finite loss or gradient, too few finite gradients for their variance"
+            )
+        return {
+            **diagnostics,
+            "gradient_variance": moments.mean_variance(),
+            "loss": float(np.mean(losses)),
+            "negative_elbo": float(np.mean(elbos)),
+            "skew_weight_ess_fraction": float(1.0 / np.sum(probabilities**2) / n),
+            "max_normalised_weight": float(n * np.max(probabilities)),
+            "nonfinite_batches": float(nonfinite),
+        }
 
     # --- capabilities ---------------------------------------------------------------------------------------
 
@@ -371,16 +411,22 @@ class SkewFitVAEStudy(Method):
         return copy.deepcopy(self.vae).eval()
 
     def recording(self) -> dict[str, np.ndarray]:
-        return {"training_door_angles": self.training_states[:, 3].copy(),
-                "skew_probabilities": np.exp(self.skew_log_probabilities)}
+        return {
+            "training_door_angles": self.training_states[:, 3].copy(),
+            "skew_probabilities": np.exp(self.skew_log_probabilities),
+        }
 
     # --- checkpointing --------------------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        return {"epoch": self.epoch, "vae": copy.deepcopy(self.vae.state_dict()),
-                "optimizer": copy.deepcopy(self.optimizer.state_dict()),
-                "skew_log_probabilities": self.skew_log_probabilities.copy(),
-                "numpy_rng": copy.deepcopy(self.rng.bit_generator.state), "torch_generator": self.generator.get_state()}
+        return {
+            "epoch": self.epoch,
+            "vae": copy.deepcopy(self.vae.state_dict()),
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "skew_log_probabilities": self.skew_log_probabilities.copy(),
+            "numpy_rng": copy.deepcopy(self.rng.bit_generator.state),
+            "torch_generator": self.generator.get_state(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.epoch = int(state["epoch"])

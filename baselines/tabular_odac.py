@@ -35,9 +35,9 @@ import gymnasium as gym
 import numpy as np
 from scipy.special import log_softmax
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.envs.box2d_grid import Box2DGridEnv
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..benchmark.interfaces import Method
+from ..envs.box2d_grid import Box2DGridEnv
 
 _STATE_KEYS = ("q", "log_policy", "model", "model_true_weight", "iteration", "rng")
 
@@ -159,8 +159,7 @@ class TabularODAC(Method):
         # Log-space Bernoulli terms so q0 ≈ 1 (large logits) stays finite.
         log_q0, log_q1 = -np.logaddexp(0.0, -logit_q0), -np.logaddexp(0.0, logit_q0)
         q0, q1 = np.exp(log_q0), np.exp(log_q1)
-        kl_bernoulli = (q0 * (log_q0 - np.log(self._continue_prior))
-                        + q1 * (log_q1 - np.log1p(-self._continue_prior)))
+        kl_bernoulli = q0 * (log_q0 - np.log(self._continue_prior)) + q1 * (log_q1 - np.log1p(-self._continue_prior))
         return q0, q1 * log_likelihood - kl_bernoulli
 
     def _soft_value(self) -> np.ndarray:

@@ -64,10 +64,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from goalbench.baselines.core.networks import adam, materialise, mlp
-from goalbench.baselines.core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
-from goalbench.baselines.core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig, TensorBatch
-from goalbench.baselines.core.sac import SAC, SACConfig
+
+from .core.networks import adam, materialise, mlp
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig, TensorBatch
+from .core.sac import SAC, SACConfig
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -103,8 +104,9 @@ class UVDConfig(OffPolicyConfig):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not self.log_scale_min < self.log_scale_max:
-            raise ValueError(f"log_scale_min must be below log_scale_max, got {self.log_scale_min} and "
-                             f"{self.log_scale_max}")
+            raise ValueError(
+                f"log_scale_min must be below log_scale_max, got {self.log_scale_min} and {self.log_scale_max}"
+            )
         self.model_hidden_sizes = tuple(int(size) for size in self.model_hidden_sizes)
 
 
@@ -120,8 +122,9 @@ class UVDBatch(Batch):
     density_offset: np.ndarray  # (N,) int64 j
 
     def to_torch(self, device: torch.device | str = "cpu") -> UVDTensorBatch:
-        return UVDTensorBatch(**{item.name: torch.as_tensor(getattr(self, item.name), device=device)
-                                 for item in dataclasses.fields(self)})
+        return UVDTensorBatch(
+            **{item.name: torch.as_tensor(getattr(self, item.name), device=device) for item in dataclasses.fields(self)}
+        )
 
 
 @dataclass(frozen=True)
@@ -140,8 +143,7 @@ class FutureReplayBuffer(EpisodeReplayBuffer):
     """The shared episode buffer whose ``sample`` also draws the density model's future pairs (same generator),
     so the training loop hands the learner both batches at once."""
 
-    def __init__(self, *args: Any, future_window: int, discount: float, recent_transitions: int,
-                 **kwargs: Any) -> None:
+    def __init__(self, *args: Any, future_window: int, discount: float, recent_transitions: int, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.future_window = future_window
         offsets = discount ** np.arange(future_window, dtype=np.float64)
@@ -160,8 +162,9 @@ class FutureReplayBuffer(EpisodeReplayBuffer):
         slots = (self._next_slot - 1 - np.arange(recent)) % self.num_slots  # newest first
         usable = np.maximum(self._lengths[slots] - (window - 1), 0)  # starts t with t + K <= T
         if usable.sum() == 0:
-            raise ValueError(f"no stored episode among the {recent} most recent has {window} steps "
-                             f"(future_window) to predict")
+            raise ValueError(
+                f"no stored episode among the {recent} most recent has {window} steps (future_window) to predict"
+            )
         cumulative = np.cumsum(usable)
         flat = rng.integers(cumulative[-1], size=n)
         pick = np.searchsorted(cumulative, flat, side="right")
@@ -182,8 +185,16 @@ class FutureReplayBuffer(EpisodeReplayBuffer):
 class MixtureGoalDensity(torch.nn.Module):
     """p_ψ(g⁺ | s, g, a) = Σ_k w_k Π_d N(g⁺_d; f(s)_d + μ_kd, σ_kd²); w, μ, σ from one MLP on (s, g, a)."""
 
-    def __init__(self, observation_dim: int, goal_dim: int, action_dim: int, config: UVDConfig, *,
-                 generator: torch.Generator, device: torch.device | str) -> None:
+    def __init__(
+        self,
+        observation_dim: int,
+        goal_dim: int,
+        action_dim: int,
+        config: UVDConfig,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str,
+    ) -> None:
         super().__init__()
         self.components, self.goal_dim = config.mixture_components, goal_dim
         outputs = self.components * (1 + 2 * goal_dim)  # a logit, a mean and a log σ per dimension
@@ -191,18 +202,26 @@ class MixtureGoalDensity(torch.nn.Module):
         materialise(self.net, generator, torch.device(device))
         self.log_scale_min, self.log_scale_max = config.log_scale_min, config.log_scale_max
 
-    def mixture(self, observation: torch.Tensor, goal: torch.Tensor,
-                action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def mixture(
+        self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Log mixture weights (B, K), mean offsets from f(s) (B, K, D) and log σ (B, K, D)."""
         k, d = self.components, self.goal_dim
         logits, means, raw_log_scales = self.net(torch.cat([observation, goal, action], dim=-1)).split(
-            [k, k * d, k * d], dim=-1)
+            [k, k * d, k * d], dim=-1
+        )
         span = self.log_scale_max - self.log_scale_min
         log_scales = self.log_scale_min + span * torch.sigmoid(raw_log_scales)
         return (torch.log_softmax(logits, dim=-1), means.unflatten(-1, (k, d)), log_scales.unflatten(-1, (k, d)))
 
-    def log_prob(self, observation: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor,
-                 action: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    def log_prob(
+        self,
+        observation: torch.Tensor,
+        achieved_goal: torch.Tensor,
+        goal: torch.Tensor,
+        action: torch.Tensor,
+        value: torch.Tensor,
+    ) -> torch.Tensor:
         """log p_ψ(value | s, g, a), shape (B,); ``achieved_goal`` is f(s)."""
         log_weights, means, log_scales = self.mixture(observation, goal, action)
         standardised = ((value - achieved_goal).unsqueeze(-2) - means) * torch.exp(-log_scales)
@@ -213,13 +232,23 @@ class MixtureGoalDensity(torch.nn.Module):
 class UVDLearner(SAC):
     """SAC whose target is UVD's max of the bootstrapped value and the density model's short-horizon value."""
 
-    def __init__(self, observation_dim: int, goal_dim: int, action_low: Any, action_high: Any, config: SACConfig,
-                 uvd: UVDConfig, *, generator: torch.Generator, device: torch.device | str = "cpu") -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator,
-                         device=device)
+    def __init__(
+        self,
+        observation_dim: int,
+        goal_dim: int,
+        action_low: Any,
+        action_high: Any,
+        config: SACConfig,
+        uvd: UVDConfig,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
         self.density_scale = uvd.density_scale
-        self.model = MixtureGoalDensity(observation_dim, goal_dim, self.action_dim, uvd, generator=generator,
-                                        device=device)
+        self.model = MixtureGoalDensity(
+            observation_dim, goal_dim, self.action_dim, uvd, generator=generator, device=device
+        )
         self.model_optimizer = adam(self.model.parameters(), uvd.model_lr)
 
     def td_target(self, batch: TensorBatch, alpha: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -228,15 +257,24 @@ class UVDLearner(SAC):
         # No entropy bonus: Q is a density of reaching g, and α only regularises the actor (module docstring).
         bootstrap = self.config.gamma * (1.0 - batch.terminal) * next_q
         # The value of reaching g within K steps of s′: the model's density at g, from s′ and the policy's a′.
-        density = self.density_scale * self.model.log_prob(batch.next_observation, batch.next_achieved_goal,
-                                                           batch.desired_goal, next_action, batch.desired_goal).exp()
+        density = (
+            self.density_scale
+            * self.model.log_prob(
+                batch.next_observation, batch.next_achieved_goal, batch.desired_goal, next_action, batch.desired_goal
+            ).exp()
+        )
         target = torch.maximum(bootstrap, density)
         return target, {"density_value": density.mean(), "density_fraction": (density > bootstrap).float().mean()}
 
     def density_loss(self, batch: UVDTensorBatch) -> torch.Tensor:
         """−mean log p_ψ(f(s_{t+1+j}) | s_t, g_t, a_t) on the batch's future pairs."""
-        return -self.model.log_prob(batch.density_observation, batch.density_achieved_goal, batch.density_goal,
-                                    batch.density_action, batch.density_future_goal).mean()
+        return -self.model.log_prob(
+            batch.density_observation,
+            batch.density_achieved_goal,
+            batch.density_goal,
+            batch.density_action,
+            batch.density_future_goal,
+        ).mean()
 
     def update(self, batch: UVDTensorBatch) -> dict[str, float]:
         model_loss = self.density_loss(batch)
@@ -265,11 +303,17 @@ class UVD(OffPolicyGoalMethod):
         """The shared buffer whose ``sample`` also draws the density model's future pairs."""
         config = self.config
         if config.density_replay_size < self.horizon:
-            raise ValueError(f"density_replay_size must hold at least one episode of {self.horizon} steps, "
-                             f"got {config.density_replay_size}")
+            raise ValueError(
+                f"density_replay_size must hold at least one episode of {self.horizon} steps, "
+                f"got {config.density_replay_size}"
+            )
         if config.future_window > self.horizon:
             raise ValueError(f"future_window must be at most the horizon {self.horizon}, got {config.future_window}")
-        return FutureReplayBuffer.for_task(self.task, capacity=config.buffer_capacity, relabel=config.relabel,
-                                           future_window=config.future_window, discount=config.sac.gamma,
-                                           recent_transitions=config.density_replay_size)
-
+        return FutureReplayBuffer.for_task(
+            self.task,
+            capacity=config.buffer_capacity,
+            relabel=config.relabel,
+            future_window=config.future_window,
+            discount=config.sac.gamma,
+            recent_transitions=config.density_replay_size,
+        )

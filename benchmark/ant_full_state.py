@@ -39,10 +39,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import CapabilityMissing, Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
-from goalbench.envs.ant_full_state import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.ant_full_state import (
     FRAME_SKIP,
     GEAR,
     GOAL_OFFSET,
@@ -52,6 +50,8 @@ from goalbench.envs.ant_full_state import (
     AntFullStateEnv,
     torso_up,
 )
+from .interfaces import CapabilityMissing, Method
+from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
 
 # task id -> number of episodes ([NS] in the thesis). Only the reset noise varies, but the ant's contacts make
 # rollouts sensitive to it, so 50 episodes (about a second of simulation at 5,000 steps/s); 5 for the smoke id.
@@ -61,20 +61,36 @@ EPISODES = {"goalbench/AntFullState-v1": 50, "goalbench/AntFullState-smoke-v1": 
 class AntFullStateProtocol(EvaluationProtocol):
     version = 2
     seed = 2411  # fixed protocol seed (any constant; "24" for Fig 2.4)
-    probes = {"discount_function": ("continue_probability_mean", "continue_probability_upright",  # Fig B.3
-                                    "continue_probability_flipped", "fig_b3_episode", "fig_b3/continue_probability",
-                                    "fig_b3/torso_up")}
+    probes = {
+        "discount_function": (
+            "continue_probability_mean",
+            "continue_probability_upright",  # Fig B.3
+            "continue_probability_flipped",
+            "fig_b3_episode",
+            "fig_b3/continue_probability",
+            "fig_b3/torso_up",
+        )
+    }
 
     def __init__(self, task_id: str) -> None:
         self._set_episodic_task(task_id, EPISODES, "AntFullState")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": True, "goal_offset": list(GOAL_OFFSET), "reset_noise_scale": RESET_NOISE_SCALE,
-                "gear": GEAR, "timestep": TIMESTEP, "frame_skip": FRAME_SKIP,
-                "start": "task reset (nominal pose + noise)", "goal": "task desired pose (rest pose at the offset)",
-                "discount_probe": "every transition; example episode: the first that flips, else the first",
-                "flipped": "torso up axis world z < 0"}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": True,
+            "goal_offset": list(GOAL_OFFSET),
+            "reset_noise_scale": RESET_NOISE_SCALE,
+            "gear": GEAR,
+            "timestep": TIMESTEP,
+            "frame_skip": FRAME_SKIP,
+            "start": "task reset (nominal pose + noise)",
+            "goal": "task desired pose (rest pose at the offset)",
+            "discount_probe": "every transition; example episode: the first that flips, else the first",
+            "flipped": "torso up axis world z < 0",
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
@@ -115,8 +131,12 @@ class AntFullStateProtocol(EvaluationProtocol):
         for rollout in result.rollouts:
             observation, achieved = rollout["observation"], rollout["achieved_goal"]
             goals = np.tile(rollout["desired_goal"], (len(achieved) - 1, 1))
-            per_episode.append(np.asarray(discount(observation[:-1], achieved[:-1], rollout["action"],
-                                                   observation[1:], achieved[1:], goals), dtype=np.float64))
+            per_episode.append(
+                np.asarray(
+                    discount(observation[:-1], achieved[:-1], rollout["action"], observation[1:], achieved[1:], goals),
+                    dtype=np.float64,
+                )
+            )
         values, next_up = np.concatenate(per_episode), np.concatenate([episode_up[1:] for episode_up in up])
         flipped = next_up < 0.0
         example = next((index for index, episode_up in enumerate(up) if (episode_up < 0.0).any()), 0)
@@ -124,6 +144,8 @@ class AntFullStateProtocol(EvaluationProtocol):
             continue_probability_mean=float(values.mean()),
             continue_probability_upright=float(values[~flipped].mean()) if (~flipped).any() else float("nan"),
             continue_probability_flipped=float(values[flipped].mean()) if flipped.any() else float("nan"),
-            fig_b3_episode=float(example))
-        result.artifacts.update({"fig_b3/continue_probability": per_episode[example],
-                                 "fig_b3/torso_up": up[example][1:]})
+            fig_b3_episode=float(example),
+        )
+        result.artifacts.update(
+            {"fig_b3/continue_probability": per_episode[example], "fig_b3/torso_up": up[example][1:]}
+        )

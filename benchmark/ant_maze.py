@@ -21,10 +21,8 @@ from typing import Any
 
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
-from goalbench.envs.ant_maze import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.ant_maze import (
     CELL_SIZE,
     FRAME_SKIP,
     GEAR,
@@ -36,6 +34,8 @@ from goalbench.envs.ant_maze import (
     WALL_HEIGHT,
     AntMazeEnv,
 )
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
 
 # task id -> test goals ([NS] in the thesis); 50 goals are 15,000 steps, a few seconds; 5 for the smoke id.
 EPISODES = {"goalbench/AntLabyrinth-v1": 50, "goalbench/AntLabyrinth-smoke-v1": 5}
@@ -49,12 +49,22 @@ class AntMazeProtocol(EvaluationProtocol):
         self._set_episodic_task(task_id, EPISODES, "AntLabyrinth")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": True, "maze": [list(row) for row in MAZE], "cell_size": CELL_SIZE,
-                "wall_height": WALL_HEIGHT, "start_cell": list(START_CELL), "wall_clearance": WALL_CLEARANCE,
-                "gear": GEAR, "timestep": TIMESTEP, "frame_skip": FRAME_SKIP,
-                "start": "nominal pose at rest at the start cell's centre, no reset noise",
-                "goals": "task sample_goals from the protocol seed"}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": True,
+            "maze": [list(row) for row in MAZE],
+            "cell_size": CELL_SIZE,
+            "wall_height": WALL_HEIGHT,
+            "start_cell": list(START_CELL),
+            "wall_clearance": WALL_CLEARANCE,
+            "gear": GEAR,
+            "timestep": TIMESTEP,
+            "frame_skip": FRAME_SKIP,
+            "start": "nominal pose at rest at the start cell's centre, no reset noise",
+            "goals": "task sample_goals from the protocol seed",
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
@@ -64,5 +74,6 @@ class AntMazeProtocol(EvaluationProtocol):
         return sampled_goal_cases(rng, task.sample_goals(self.episodes, rng), start)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                              success_threshold=SUCCESS_DISTANCE, normalise=True)
+        return evaluate_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE, normalise=True
+        )

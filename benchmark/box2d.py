@@ -31,15 +31,15 @@ from typing import Any
 
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import CapabilityMissing, Method
-from goalbench.benchmark.protocol import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.box2d import DESIRED_GOAL, MAX_VELOCITY, NOISE_STD, START, SUCCESS_DISTANCE, in_blocked_square
+from .interfaces import CapabilityMissing, Method
+from .protocol import (
     EvaluationProtocol,
     EvaluationResult,
     evaluate_cases,
     fixed_start_and_goal_cases,
 )
-from goalbench.envs.box2d import DESIRED_GOAL, MAX_VELOCITY, NOISE_STD, START, SUCCESS_DISTANCE, in_blocked_square
 
 # task id -> number of episodes ([NS] in the thesis). The start and goal are fixed and the noise is small, so
 # episodes of a deterministic policy differ little: 20 suffice; the smoke variant keeps CI fast.
@@ -53,24 +53,40 @@ NEAR_GOAL, FAR_FROM_GOAL = 2.0, 5.0
 class Box2DProtocol(EvaluationProtocol):
     version = 2
     seed = 2402  # fixed protocol seed (any constant; "24" for Fig 2.4)
-    probes = {"reward_function": ("reward_map", "reward_map_min", "reward_map_max", "reward_far_corner",
-                                  "reward_slope_near_goal", "reward_slope_far")}  # Fig B.4
+    probes = {
+        "reward_function": (
+            "reward_map",
+            "reward_map_min",
+            "reward_map_max",
+            "reward_far_corner",
+            "reward_slope_near_goal",
+            "reward_slope_far",
+        )
+    }  # Fig B.4
 
     def __init__(self, task_id: str) -> None:
         self._set_episodic_task(task_id, EPISODES, "Box2D")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": True, "max_velocity": MAX_VELOCITY, "noise_std": NOISE_STD,
-                "reward_grid": REWARD_GRID.tolist(), "reward_probe_action": [0.0, 0.0],
-                "reward_slope_regions": {"near_goal": NEAR_GOAL, "far_from_goal": FAR_FROM_GOAL}}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": True,
+            "max_velocity": MAX_VELOCITY,
+            "noise_std": NOISE_STD,
+            "reward_grid": REWARD_GRID.tolist(),
+            "reward_probe_action": [0.0, 0.0],
+            "reward_slope_regions": {"near_goal": NEAR_GOAL, "far_from_goal": FAR_FROM_GOAL},
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         return fixed_start_and_goal_cases(self.seed, self.episodes, np.array(START), np.array(DESIRED_GOAL))
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        result = evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                                success_threshold=SUCCESS_DISTANCE)
+        result = evaluate_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
+        )
         if not hasattr(method, "reward_function"):  # a stand-in with only ``agent()``
             return result
         try:
@@ -80,12 +96,17 @@ class Box2DProtocol(EvaluationProtocol):
         points = np.stack(np.meshgrid(REWARD_GRID, REWARD_GRID), axis=-1).reshape(-1, 2)  # row-major, y rows
         free = ~in_blocked_square(points)
         values = np.full(len(points), np.nan)
-        values[free] = reward(points[free], np.zeros((int(free.sum()), 2)),
-                              np.tile(np.array(DESIRED_GOAL), (int(free.sum()), 1)))
+        values[free] = reward(
+            points[free], np.zeros((int(free.sum()), 2)), np.tile(np.array(DESIRED_GOAL), (int(free.sum()), 1))
+        )
         reward_map = values.reshape(len(REWARD_GRID), len(REWARD_GRID))
         result.artifacts["reward_map"] = reward_map
-        result.metrics.update(reward_map_min=float(np.nanmin(values)), reward_map_max=float(np.nanmax(values)),
-                              reward_far_corner=float(values[0]), **reward_slopes(reward_map))
+        result.metrics.update(
+            reward_map_min=float(np.nanmin(values)),
+            reward_map_max=float(np.nanmax(values)),
+            reward_far_corner=float(values[0]),
+            **reward_slopes(reward_map),
+        )
         return result
 
 

@@ -34,15 +34,15 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import shortest_path
 from scipy.stats import spearmanr
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.box2d_grid import ACTION_NAMES, GRID_SIZE, SUCCESS_DISTANCE, Box2DGridEnv
+from .interfaces import Method
+from .protocol import (
     EvaluationProtocol,
     EvaluationResult,
     evaluate_cases,
     fixed_start_and_goal_cases,
 )
-from goalbench.envs.box2d_grid import ACTION_NAMES, GRID_SIZE, SUCCESS_DISTANCE, Box2DGridEnv
 
 # task id -> number of goal-reaching episodes ([NS] in the thesis; 100 gives a ±0.05 standard error on success).
 EPISODES = {"goalbench/Box2DGrid-v1": 100, "goalbench/Box2DGrid-smoke-v1": 20}
@@ -79,16 +79,19 @@ class Box2DGridProtocol(EvaluationProtocol):
         return fixed_start_and_goal_cases(self.seed, self.episodes, self._start, self._goal)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        result = evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                                success_threshold=SUCCESS_DISTANCE)
+        result = evaluate_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
+        )
         task: Box2DGridEnv = gym.make(self.task_id).unwrapped
 
         centres = task.cell_centres()
         goals = np.tile(self._goal, (len(centres), 1))
         reward = method.reward_function()
         per_action = np.stack(
-            [np.asarray(reward(centres, np.full(len(centres), a, dtype=np.int64), goals), dtype=np.float64)
-             for a in range(len(ACTION_NAMES))],
+            [
+                np.asarray(reward(centres, np.full(len(centres), a, dtype=np.int64), goals), dtype=np.float64)
+                for a in range(len(ACTION_NAMES))
+            ],
             axis=1,
         )  # (S, A)
         derived = per_action.mean(axis=1)
@@ -102,15 +105,19 @@ class Box2DGridProtocol(EvaluationProtocol):
             result.metrics[f"{prefix}reward_distance_rank_correlation"] = _rank_correlation(values, -distance)
 
         cells = task.free_cells()
-        result.artifacts.update({
-            "reward_map": _to_grid(derived, cells),
-            "max_action_reward_map": _to_grid(best_action, cells),
-            "reward_map_per_action": np.stack([_to_grid(per_action[:, a], cells) for a in range(per_action.shape[1])]),
-            "sparse_reward_map": _to_grid(sparse, cells),
-            "wall_mask": task.wall_mask(),
-            "start_cell": cells[task.start_index].copy(),
-            "goal_cell": cells[task.goal_index].copy(),
-        })
+        result.artifacts.update(
+            {
+                "reward_map": _to_grid(derived, cells),
+                "max_action_reward_map": _to_grid(best_action, cells),
+                "reward_map_per_action": np.stack(
+                    [_to_grid(per_action[:, a], cells) for a in range(per_action.shape[1])]
+                ),
+                "sparse_reward_map": _to_grid(sparse, cells),
+                "wall_mask": task.wall_mask(),
+                "start_cell": cells[task.start_index].copy(),
+                "goal_cell": cells[task.goal_index].copy(),
+            }
+        )
         return result
 
 

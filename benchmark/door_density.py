@@ -35,12 +35,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.baselines.core.skew import image_log_densities
-from goalbench.benchmark.interfaces import CapabilityMissing, Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult
-from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
-from goalbench.envs.sawyer_door import MAX_GOAL_ANGLE
+from .. import envs  # noqa: F401  (registers the task ids)
+from ..baselines.core.skew import image_log_densities
+from ..envs.goal_sets import GOAL_SETS, load_goal_set
+from ..envs.sawyer_door import MAX_GOAL_ANGLE
+from .interfaces import CapabilityMissing, Method
+from .protocol import EvaluationProtocol, EvaluationResult
 
 NUM_IMAGES = {"goalbench/VisualDoorDensity-v1": 100, "goalbench/VisualDoorDensity-smoke-v1": 20}
 NUM_LATENTS = 100
@@ -65,13 +65,18 @@ class DoorDensityProtocol(EvaluationProtocol):
         self.num_images = self.cases_for(task_id, NUM_IMAGES, "Visual Door density")
         self.task_id = task_id
         self.image_size = int(gym.spec(task_id).kwargs["size"])
-        self.states = load_goal_set(TEST_GOAL_SET)[:self.num_images]
+        self.states = load_goal_set(TEST_GOAL_SET)[: self.num_images]
         self._images: np.ndarray | None = None  # rendered on first use
 
     def parameters(self) -> dict[str, Any]:
         spec = GOAL_SETS[TEST_GOAL_SET]
-        return {"num_images": self.num_images, "num_latents": NUM_LATENTS, "angle_bin_edges": list(ANGLE_BIN_EDGES),
-                "goal_set": f"{spec.name}-v{spec.version}", "image_size": self.image_size}
+        return {
+            "num_images": self.num_images,
+            "num_latents": NUM_LATENTS,
+            "angle_bin_edges": list(ANGLE_BIN_EDGES),
+            "goal_set": f"{spec.name}-v{spec.version}",
+            "image_size": self.image_size,
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         return {"states": self.states, "density_seed": np.array([self.seed], dtype=np.int64)}
@@ -91,8 +96,14 @@ class DoorDensityProtocol(EvaluationProtocol):
         if model is None:
             raise CapabilityMissing(f"method {method.name!r} provides no density model for density evaluation")
         device = next(model.parameters()).device if isinstance(model, torch.nn.Module) else "cpu"
-        log_densities = image_log_densities(model, self.images(), torch.Generator().manual_seed(self.seed),
-                                            num_latents=NUM_LATENTS, batch_size=_DENSITY_BATCH, device=device)
+        log_densities = image_log_densities(
+            model,
+            self.images(),
+            torch.Generator().manual_seed(self.seed),
+            num_latents=NUM_LATENTS,
+            batch_size=_DENSITY_BATCH,
+            device=device,
+        )
         nll = -log_densities
         angles = self.states[:, 3]
         bins = angle_bins(angles)

@@ -16,10 +16,8 @@ from typing import Any
 
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
-from goalbench.envs.fetch_pick_and_place import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.fetch_pick_and_place import (
     AIR_HEIGHT,
     AIR_PROBABILITY,
     INNER_ENV_ID,
@@ -27,6 +25,8 @@ from goalbench.envs.fetch_pick_and_place import (
     TARGET_RANGE,
     sample_goal_offsets,
 )
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
 
 # task id -> test episodes ([NS]; 100, as the other Fetch tasks' and the HER code's averaging window).
 EPISODES = {"goalbench/FetchPickAndPlace-v1": 100, "goalbench/FetchPickAndPlace-smoke-v1": 10}
@@ -40,16 +40,26 @@ class FetchPickAndPlaceProtocol(EvaluationProtocol):
         self._set_episodic_task(task_id, EPISODES, "FetchPickAndPlace")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": False, "inner_env": INNER_ENV_ID, "goal_offset_range": TARGET_RANGE,
-                "air_height": AIR_HEIGHT, "air_probability": AIR_PROBABILITY,
-                "offsets_from": "gripper initial XY, object resting height"}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": False,
+            "inner_env": INNER_ENV_ID,
+            "goal_offset_range": TARGET_RANGE,
+            "air_height": AIR_HEIGHT,
+            "air_probability": AIR_PROBABILITY,
+            "offsets_from": "gripper initial XY, object resting height",
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        return {"goal_offsets": sample_goal_offsets(self.episodes, rng),
-                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+        return {
+            "goal_offsets": sample_goal_offsets(self.episodes, rng),
+            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
+        }
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_goal_offset_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                                          success_threshold=SUCCESS_DISTANCE)
+        return evaluate_goal_offset_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
+        )

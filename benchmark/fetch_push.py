@@ -34,10 +34,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
-from goalbench.envs.fetch_push import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.fetch_push import (
     INNER_ENV_ID,
     MIN_START_DISTANCE,
     OBJECT_RANGE,
@@ -47,10 +45,16 @@ from goalbench.envs.fetch_push import (
     sample_goal_offsets,
     sample_start_offsets,
 )
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
 
 # task id -> number of test episodes ([NS] in the thesis; 100 gives a ±0.05 standard error on success).
-EPISODES = {"goalbench/FetchPush-v1": 100, "goalbench/FetchPush-smoke-v1": 10,
-            "goalbench/FetchPushFixedGoal-v1": 100, "goalbench/FetchPushFixedGoal-smoke-v1": 10}
+EPISODES = {
+    "goalbench/FetchPush-v1": 100,
+    "goalbench/FetchPush-smoke-v1": 10,
+    "goalbench/FetchPushFixedGoal-v1": 100,
+    "goalbench/FetchPushFixedGoal-smoke-v1": 10,
+}
 
 
 class _GripperRecorder(gym.Wrapper):

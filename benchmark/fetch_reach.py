@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
-from goalbench.envs.fetch_reach import INNER_ENV_ID, SUCCESS_DISTANCE, TARGET_RANGE, sample_goal_offsets
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.fetch_reach import INNER_ENV_ID, SUCCESS_DISTANCE, TARGET_RANGE, sample_goal_offsets
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
 
 # task id -> test episodes ([NS]; 100, as Fetch Push's and the HER code's averaging window).
 EPISODES = {"goalbench/FetchReach-v1": 100, "goalbench/FetchReach-smoke-v1": 10}
@@ -31,15 +31,24 @@ class FetchReachProtocol(EvaluationProtocol):
         self._set_episodic_task(task_id, EPISODES, "FetchReach")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": False, "inner_env": INNER_ENV_ID, "goal_offset_range": TARGET_RANGE,
-                "offsets_from": "gripper initial position"}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": False,
+            "inner_env": INNER_ENV_ID,
+            "goal_offset_range": TARGET_RANGE,
+            "offsets_from": "gripper initial position",
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        return {"goal_offsets": sample_goal_offsets(self.episodes, rng),
-                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+        return {
+            "goal_offsets": sample_goal_offsets(self.episodes, rng),
+            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
+        }
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_goal_offset_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                                          success_threshold=SUCCESS_DISTANCE)
+        return evaluate_goal_offset_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
+        )

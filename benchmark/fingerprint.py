@@ -24,14 +24,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
+from .. import envs  # noqa: F401  (registers the goalbench ids)
 
 FINGERPRINT_VERSION = 1  # bump when the procedure changes: fingerprints of different versions never compare
 STEPS = 40
 TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
-PROCEDURE = (f"reset(seed=0, goal=sample_goals(1, default_rng(0))[0]); up to {STEPS} steps (the task's horizon if "
-             "shorter) of uniform actions from default_rng(first 8 bytes of sha256(task id)); evaluation_state()"
-             f"['achieved_goal'] after the reset and every step; sha256 of the states rounded to {TOLERANCE:g}")
+PROCEDURE = (
+    f"reset(seed=0, goal=sample_goals(1, default_rng(0))[0]); up to {STEPS} steps (the task's horizon if "
+    "shorter) of uniform actions from default_rng(first 8 bytes of sha256(task id)); evaluation_state()"
+    f"['achieved_goal'] after the reset and every step; sha256 of the states rounded to {TOLERANCE:g}"
+)
 
 
 def _action(space: gym.Space, rng: np.random.Generator) -> Any:
@@ -65,8 +67,15 @@ def fingerprint(task_id: str) -> dict[str, Any]:
     finally:
         outer.close()
     values = np.stack(states)
-    return {"task": task_id, "version": FINGERPRINT_VERSION, "steps": steps, "tolerance": TOLERANCE,
-            "procedure": PROCEDURE, "sha256": states_hash(values), "states": values.tolist()}
+    return {
+        "task": task_id,
+        "version": FINGERPRINT_VERSION,
+        "steps": steps,
+        "tolerance": TOLERANCE,
+        "procedure": PROCEDURE,
+        "sha256": states_hash(values),
+        "states": values.tolist(),
+    }
 
 
 def compare(stored: dict[str, Any], current: dict[str, Any]) -> str | None:
@@ -80,19 +89,25 @@ def compare(stored: dict[str, Any], current: dict[str, Any]) -> str | None:
     except (KeyError, TypeError, ValueError) as error:
         return f"{task}: the stored fingerprint is incomplete or malformed ({type(error).__name__}: {error})"
     if version != current["version"] or steps != current["steps"] or tolerance != current["tolerance"]:
-        return (f"{task}: the stored fingerprint was taken another way (version {version}, {steps} steps, tolerance "
-                f"{tolerance:g}); this installation takes version {current['version']}, {current['steps']} steps, "
-                f"tolerance {current['tolerance']:g}")
+        return (
+            f"{task}: the stored fingerprint was taken another way (version {version}, {steps} steps, tolerance "
+            f"{tolerance:g}); this installation takes version {current['version']}, {current['steps']} steps, "
+            f"tolerance {current['tolerance']:g}"
+        )
     if states_hash(states, tolerance) != claimed:
-        return (f"{task}: the stored fingerprint's sha256 {str(claimed)[:12]} is not the hash of its own states "
-                f"({states_hash(states, tolerance)[:12]}): the fingerprint was edited")
+        return (
+            f"{task}: the stored fingerprint's sha256 {str(claimed)[:12]} is not the hash of its own states "
+            f"({states_hash(states, tolerance)[:12]}): the fingerprint was edited"
+        )
     reached = np.asarray(current["states"], dtype=np.float64)
     if states.shape != reached.shape:
         return f"{task}: the stored fingerprint has states of shape {states.shape}, this installation {reached.shape}"
     deviation = np.abs(states - reached)
     if not np.all(deviation <= tolerance):
         step = int(np.unravel_index(np.argmax(deviation), deviation.shape)[0])
-        return (f"{task}: the physics differs: the states reached deviate by up to {deviation.max():.3g} (first "
-                f"largest at step {step}), beyond the tolerance {tolerance:g}; stored sha256 {str(claimed)[:12]}, "
-                f"this installation's {current['sha256'][:12]}")
+        return (
+            f"{task}: the physics differs: the states reached deviate by up to {deviation.max():.3g} (first "
+            f"largest at step {step}), beyond the tolerance {tolerance:g}; stored sha256 {str(claimed)[:12]}, "
+            f"this installation's {current['sha256'][:12]}"
+        )
     return None

@@ -21,10 +21,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult
-from goalbench.envs.four_rooms import GRID_SIZE, FourRoomsEnv
+from .. import envs  # noqa: F401  (registers the task ids)
+from ..envs.four_rooms import GRID_SIZE, FourRoomsEnv
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult
 
 # task id -> goal samples per evaluation (full: the estimate's bias is < 0.01 nats at 104 cells; smoke: CI)
 NUM_SAMPLES = {"goalbench/FourRooms-v1": 10_000, "goalbench/FourRooms-smoke-v1": 2_000}

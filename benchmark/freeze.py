@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from goalbench.benchmark.registry import PROTOCOLS, protocol_for
+from .registry import PROTOCOLS, protocol_for
 
 FROZEN = Path(__file__).resolve().parent / "frozen"
 
@@ -18,8 +18,12 @@ FROZEN = Path(__file__).resolve().parent / "frozen"
 def frozen_record(task_id: str) -> tuple[Path, dict]:
     protocol = protocol_for(task_id)
     name = protocol.protocol_id.replace("goalbench/", "").replace("/", "_") + ".json"
-    record = {"protocol": protocol.protocol_id, "seed": protocol.seed, "parameters": protocol.parameters(),
-              "content_hash": protocol.content_hash()}
+    record = {
+        "protocol": protocol.protocol_id,
+        "seed": protocol.seed,
+        "parameters": protocol.parameters(),
+        "content_hash": protocol.content_hash(),
+    }
     return FROZEN / name, record
 
 

@@ -63,8 +63,15 @@ class RewardFunction(Protocol):
 class DiscountFunction(Protocol):
     """The per-transition discount (probability of continuing) a method learned, on batches of transitions."""
 
-    def __call__(self, observations: np.ndarray, achieved_goals: np.ndarray, actions: np.ndarray,
-                 next_observations: np.ndarray, next_achieved_goals: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    def __call__(
+        self,
+        observations: np.ndarray,
+        achieved_goals: np.ndarray,
+        actions: np.ndarray,
+        next_observations: np.ndarray,
+        next_achieved_goals: np.ndarray,
+        goals: np.ndarray,
+    ) -> np.ndarray:
         """Discounts of shape ``(batch,)``, in [0, 1]."""
 
 
@@ -97,7 +104,9 @@ class Method(ABC):
 
     def __init__(self, task_id: str, config: Any, *, seed: int, device: str = "cpu") -> None:
         if not isinstance(config, self.config_class):
-            raise TypeError(f"{type(self).__name__} expects a {self.config_class.__name__}, got {type(config).__name__}")
+            raise TypeError(
+                f"{type(self).__name__} expects a {self.config_class.__name__}, got {type(config).__name__}"
+            )
         self.task_id = task_id
         self.config = config
         self.seed = seed
@@ -132,7 +141,7 @@ class Method(ABC):
     def discount_function(self) -> DiscountFunction:
         raise CapabilityMissing(f"method {self.name!r} provides no learned discount for discount probes")
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (an optional hook: most methods hold nothing)
         """Release what the method holds outside Python (simulators, renderers); the harness calls it at the end."""
 
     def recording(self) -> dict[str, np.ndarray]:
@@ -164,9 +173,7 @@ def make_config(config_class: type, overrides: dict[str, Any]) -> Any:
     fields = {f.name: f for f in dataclasses.fields(config_class)}
     unknown = sorted(set(overrides) - set(fields))
     if unknown:
-        raise ValueError(
-            f"unknown config key(s) {unknown} for {config_class.__name__}; valid keys: {sorted(fields)}"
-        )
+        raise ValueError(f"unknown config key(s) {unknown} for {config_class.__name__}; valid keys: {sorted(fields)}")
     return config_class(**overrides)
 
 

@@ -31,10 +31,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
-from goalbench.envs.metaworld_articulated import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.metaworld_articulated import (
     ACTION_SCALE,
     FAUCET,
     GRIPPER_COMMAND,
@@ -46,6 +44,8 @@ from goalbench.envs.metaworld_articulated import (
     MetaWorldArticulatedTask,
     sample_hand_starts,
 )
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
 
 # task id -> (scene, number of episodes, protocol seed). Episodes [NS]: the goal and object start are fixed
 # and the hand start varies little, so 20 suffice; the smoke variants keep CI fast. Seeds: any constants

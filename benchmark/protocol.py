@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from goalbench.benchmark.interfaces import Agent, Method
+from .interfaces import Agent, Method
 
 
 @dataclass
@@ -51,7 +51,7 @@ HIGHER_IS_BETTER_PARTS = ("success", "entropy", "coverage", "pickup", "return")
 
 
 def metric_direction(metric: str) -> str | None:
-    """"lower", "higher" or None (no better side) for a stored metric name such as ``eval/final_distance``."""
+    """ "lower", "higher" or None (no better side) for a stored metric name such as ``eval/final_distance``."""
     name = metric.rsplit("/", 1)[-1]
     if name == "nll" or name.startswith("nll_") or name.endswith(LOWER_IS_BETTER_ENDINGS):
         return "lower"
@@ -136,7 +136,9 @@ class EvaluationProtocol(ABC):
         """Refuse to evaluate when the cases drifted from the stored, versioned ones."""
         stored, current = self.stored_hash(), self.content_hash()
         if stored is None:
-            raise ProtocolHashMismatch(f"no stored hash for {self.protocol_id}; run `python -m goalbench.benchmark.freeze`")
+            raise ProtocolHashMismatch(
+                f"no stored hash for {self.protocol_id}; run `python -m goalbench.benchmark.freeze`"
+            )
         if stored != current:
             raise ProtocolHashMismatch(
                 f"{self.protocol_id}: cases hash {current[:12]} differs from the stored {stored[:12]}; "
@@ -187,8 +189,10 @@ def rollout_goal_reaching(
         desired = np.broadcast_to(task.evaluation_state()["desired_goal"], trajectory.shape)
         components = task.goal_distance(trajectory, desired)
         distance = components["distance"]
-        values = {f"{name}_distance" if name != "distance" else "final_distance": float(d[-1])
-                  for name, d in components.items()}
+        values = {
+            f"{name}_distance" if name != "distance" else "final_distance": float(d[-1])
+            for name, d in components.items()
+        }
         values["min_distance"] = float(distance.min())
         values["success_final"] = float(distance[-1] < success_threshold)
         values["success_any"] = float((distance < success_threshold).any())
@@ -197,9 +201,12 @@ def rollout_goal_reaching(
             values["normalised_final_distance"] = float(distance[-1] / max(distance[0], 1e-12))
         for name, value in values.items():
             per_episode.setdefault(name, []).append(value)
-        rollout = {"achieved_goal": trajectory, "desired_goal": np.asarray(goal, dtype=np.float64),
-                   "observation": np.asarray(observations),  # its own dtype: images stay uint8
-                   "action": np.asarray(actions, dtype=np.float64)}
+        rollout = {
+            "achieved_goal": trajectory,
+            "desired_goal": np.asarray(goal, dtype=np.float64),
+            "observation": np.asarray(observations),  # its own dtype: images stay uint8
+            "action": np.asarray(actions, dtype=np.float64),
+        }
         if np.ndim(goal_seen) == 3:
             rollout["goal_image"] = np.asarray(goal_seen)
         rollouts.append(rollout)
@@ -226,37 +233,61 @@ def sampled_goal_cases(rng: np.random.Generator, goals: np.ndarray, start: np.nd
     """Cases of a task with test goals drawn from its distribution (RIG's tasks): each goal from the one fixed
     start, and per-episode env seeds drawn after the goals from the same protocol generator."""
     episodes = len(goals)
-    return {"goals": np.asarray(goals, dtype=np.float64),
-            "start_states": np.tile(np.asarray(start, dtype=np.float64), (episodes, 1)),
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=episodes, dtype=np.int64)}
+    return {
+        "goals": np.asarray(goals, dtype=np.float64),
+        "start_states": np.tile(np.asarray(start, dtype=np.float64), (episodes, 1)),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=episodes, dtype=np.int64),
+    }
 
 
-def evaluate_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int,
-                   success_threshold: float, normalise: bool = True,
-                   reset_options: tuple[str, ...] = ()) -> EvaluationResult:
+def evaluate_cases(
+    task_id: str,
+    method: Method,
+    cases: dict[str, np.ndarray],
+    *,
+    horizon: int,
+    success_threshold: float,
+    normalise: bool = True,
+    reset_options: tuple[str, ...] = (),
+) -> EvaluationResult:
     """:func:`rollout_goal_reaching` of the method's agent over ``goals``/``start_states``/``episode_seeds``
     cases on a fresh env; ``normalise`` adds the distance normalised by the initial one (ODAC's);
     ``reset_options`` names further case arrays passed to each reset under their own names."""
     env = gym.make(task_id)
     try:
-        return rollout_goal_reaching(env, method.agent(), goals=cases["goals"], start_states=cases["start_states"],
-                                     episode_seeds=cases["episode_seeds"], horizon=horizon,
-                                     success_threshold=success_threshold, normalise=normalise,
-                                     reset_options={key: cases[key] for key in reset_options})
+        return rollout_goal_reaching(
+            env,
+            method.agent(),
+            goals=cases["goals"],
+            start_states=cases["start_states"],
+            episode_seeds=cases["episode_seeds"],
+            horizon=horizon,
+            success_threshold=success_threshold,
+            normalise=normalise,
+            reset_options={key: cases[key] for key in reset_options},
+        )
     finally:
         env.close()
 
 
-def evaluate_goal_offset_cases(task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int,
-                               success_threshold: float) -> EvaluationResult:
+def evaluate_goal_offset_cases(
+    task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int, success_threshold: float
+) -> EvaluationResult:
     """:func:`rollout_goal_reaching` over ``goal_offsets``/``episode_seeds`` cases, the goals placed by the env's
     own ``goals_from_offsets`` (the Fetch tasks: their goal region's centre comes from the inner env's setup) and
     each episode starting from the env's own start."""
     env = gym.make(task_id)
     try:
         goals = env.unwrapped.goals_from_offsets(cases["goal_offsets"])
-        return rollout_goal_reaching(env, method.agent(), goals=goals, start_states=None,
-                                     episode_seeds=cases["episode_seeds"], horizon=horizon,
-                                     success_threshold=success_threshold, normalise=False)
+        return rollout_goal_reaching(
+            env,
+            method.agent(),
+            goals=goals,
+            start_states=None,
+            episode_seeds=cases["episode_seeds"],
+            horizon=horizon,
+            success_threshold=success_threshold,
+            normalise=False,
+        )
     finally:
         env.close()

@@ -15,9 +15,9 @@ from typing import Any
 
 import gymnasium as gym
 
-import goalbench.envs  # noqa: F401  (registers the task ids that task_kind looks up)
-from goalbench.benchmark.interfaces import Method, TaskKind, make_config
-from goalbench.benchmark.protocol import EvaluationProtocol
+from .. import envs  # noqa: F401  (registers the task ids that task_kind looks up)
+from .interfaces import Method, TaskKind, make_config
+from .protocol import EvaluationProtocol
 
 BUILTIN_METHODS: dict[str, str] = {
     "skewfit-idealised": "goalbench.baselines.skewfit_idealised:IdealisedSkewFit",
@@ -73,22 +73,39 @@ PROTOCOLS: dict[str, str] = {
     "goalbench/SawyerFaucet-smoke-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
     "goalbench/SawyerPush-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
     "goalbench/SawyerPush-smoke-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
-    **{f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
-       for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")},
-    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
-       for name in ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy")
-       for variant in ("-v1", "-smoke-v1")},
-    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol"
-       for name in ("SawyerPushSkewFit", "VisualPusherSkewFit") for variant in ("-v1", "-smoke-v1")},
-    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
-       for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher") for variant in ("-v1", "-smoke-v1")},
-    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol"
-       for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
-       for variant in ("-v1", "-smoke-v1")},
-    **{f"goalbench/VisualDoorDensity{variant}": "goalbench.benchmark.door_density:DoorDensityProtocol"
-       for variant in ("-v1", "-smoke-v1")},
-    **{f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol"
-       for name in ("SawyerPickup", "VisualPickup") for variant in ("-v1", "-smoke-v1")},
+    **{
+        f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
+        for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")
+    },
+    **{
+        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
+        for name in ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy")
+        for variant in ("-v1", "-smoke-v1")
+    },
+    **{
+        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol"
+        for name in ("SawyerPushSkewFit", "VisualPusherSkewFit")
+        for variant in ("-v1", "-smoke-v1")
+    },
+    **{
+        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
+        for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher")
+        for variant in ("-v1", "-smoke-v1")
+    },
+    **{
+        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol"
+        for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
+        for variant in ("-v1", "-smoke-v1")
+    },
+    **{
+        f"goalbench/VisualDoorDensity{variant}": "goalbench.benchmark.door_density:DoorDensityProtocol"
+        for variant in ("-v1", "-smoke-v1")
+    },
+    **{
+        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol"
+        for name in ("SawyerPickup", "VisualPickup")
+        for variant in ("-v1", "-smoke-v1")
+    },
 }
 
 
@@ -104,10 +121,15 @@ def _import(reference: str) -> object:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as error:
         # The module itself is missing (not a package it imports): say where Python looks for it.
-        missing_itself = error.name is not None and (module_name == error.name or module_name.startswith(error.name + "."))
-        hint = (f"; if {module_name!r} is a file of yours, run from its folder with PYTHONPATH set to that folder "
-                "(e.g. `PYTHONPATH=. replicate ...`), or install the package that provides it (`pip install -e .`)"
-                if missing_itself else "")
+        missing_itself = error.name is not None and (
+            module_name == error.name or module_name.startswith(error.name + ".")
+        )
+        hint = (
+            f"; if {module_name!r} is a file of yours, run from its folder with PYTHONPATH set to that folder "
+            "(e.g. `PYTHONPATH=. replicate ...`), or install the package that provides it (`pip install -e .`)"
+            if missing_itself
+            else ""
+        )
         raise MethodNotFound(f"could not import module {module_name!r} (from {reference!r}): {error}{hint}") from error
     except ImportError as error:
         raise MethodNotFound(f"could not import module {module_name!r} (from {reference!r}): {error}") from error
@@ -162,8 +184,9 @@ def parse_outside_method(argument: str) -> OutsideMethod:
         try:
             overrides = tomllib.loads(Path(config_file).read_text())
         except OSError as error:
-            raise MethodNotFound(f"--method {argument}: cannot read the config file {config_file!r}: "
-                                 f"{error.strerror}") from error
+            raise MethodNotFound(
+                f"--method {argument}: cannot read the config file {config_file!r}: {error.strerror}"
+            ) from error
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
             raise MethodNotFound(f"--method {argument}: {config_file} is not valid TOML: {error}") from error
     try:
@@ -188,7 +211,7 @@ TABULAR_TASKS = ("goalbench/FourRooms-", "goalbench/Box2DGrid-")  # the grids of
 
 
 def task_kind(task_id: str) -> TaskKind:
-    """"image" for the camera-image tasks, "tabular" for the small grids, "state" for the others."""
+    """ "image" for the camera-image tasks, "tabular" for the small grids, "state" for the others."""
     if task_id.startswith(TABULAR_TASKS):
         return "tabular"
     entry_point = gym.spec(task_id).entry_point

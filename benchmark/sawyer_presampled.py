@@ -23,19 +23,25 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
-from goalbench.envs import sawyer_door, sawyer_pickup
-from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs import sawyer_door, sawyer_pickup
+from ..envs.goal_sets import GOAL_SETS, load_goal_set
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
 
 # task id -> test episodes ([NS]): 50 door goals (RIG's other tasks use 50); 100 pickup goals, so that the 75/25
 # split is exact; 5 and 4 for the smoke ids.
-DOOR_EPISODES = {f"goalbench/{name}{variant}": episodes
-                 for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
-                 for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
-PICKUP_EPISODES = {"goalbench/SawyerPickup-v1": 100, "goalbench/VisualPickup-v1": 100,
-                   "goalbench/SawyerPickup-smoke-v1": 4, "goalbench/VisualPickup-smoke-v1": 4}
+DOOR_EPISODES = {
+    f"goalbench/{name}{variant}": episodes
+    for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
+    for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))
+}
+PICKUP_EPISODES = {
+    "goalbench/SawyerPickup-v1": 100,
+    "goalbench/VisualPickup-v1": 100,
+    "goalbench/SawyerPickup-smoke-v1": 4,
+    "goalbench/VisualPickup-smoke-v1": 4,
+}
 
 
 class _PresampledGoalProtocol(EvaluationProtocol):
@@ -50,17 +56,29 @@ class _PresampledGoalProtocol(EvaluationProtocol):
 
     def parameters(self) -> dict[str, Any]:
         spec = GOAL_SETS[self.goal_set]
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": self.success_threshold,
-                "normalise": False, "goal_set": f"{spec.name}-v{spec.version}", "goal_set_sha256": spec.sha256,
-                "image_size": gym.spec(self.task_id).kwargs.get("size")}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": self.success_threshold,
+            "normalise": False,
+            "goal_set": f"{spec.name}-v{spec.version}",
+            "goal_set_sha256": spec.sha256,
+            "image_size": gym.spec(self.task_id).kwargs.get("size"),
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
-        return sampled_goal_cases(rng, load_goal_set(self.goal_set)[:self.episodes], self.start_state)
+        return sampled_goal_cases(rng, load_goal_set(self.goal_set)[: self.episodes], self.start_state)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                              success_threshold=self.success_threshold, normalise=False)
+        return evaluate_cases(
+            self.task_id,
+            method,
+            self.cases(),
+            horizon=self.horizon,
+            success_threshold=self.success_threshold,
+            normalise=False,
+        )
 
 
 class SawyerDoorProtocol(_PresampledGoalProtocol):

@@ -26,18 +26,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import (
-    EvaluationProtocol,
-    EvaluationResult,
-    evaluate_cases,
-    fixed_start_and_goal_cases,
-    sampled_goal_cases,
-)
-from goalbench.envs.sawyer_push import (
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.sawyer_push import (
     ACTION_SCALE,
-    separated,
     DESIRED_GOAL,
     HAND_HEIGHT,
     LAYOUTS,
@@ -45,8 +36,17 @@ from goalbench.envs.sawyer_push import (
     SUCCESS_DISTANCE,
     sample_layout_goals,
     sample_puck_starts,
+    separated,
 )
-from goalbench.envs.sawyer_scene import FRAME_SKIP, TIMESTEP
+from ..envs.sawyer_scene import FRAME_SKIP, TIMESTEP
+from .interfaces import Method
+from .protocol import (
+    EvaluationProtocol,
+    EvaluationResult,
+    evaluate_cases,
+    fixed_start_and_goal_cases,
+    sampled_goal_cases,
+)
 
 # task id -> number of episodes ([NS] in the thesis; see the module docstring). The smoke variant keeps CI fast.
 EPISODES = {"goalbench/SawyerPush-v1": 5, "goalbench/SawyerPush-smoke-v1": 2}
@@ -60,23 +60,40 @@ class SawyerPushProtocol(EvaluationProtocol):
         self._set_episodic_task(task_id, EPISODES, "SawyerPush")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": True, "action_scale": ACTION_SCALE, "frame_skip": FRAME_SKIP, "timestep": TIMESTEP,
-                "hand_height": HAND_HEIGHT}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": True,
+            "action_scale": ACTION_SCALE,
+            "frame_skip": FRAME_SKIP,
+            "timestep": TIMESTEP,
+            "hand_height": HAND_HEIGHT,
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         return fixed_start_and_goal_cases(self.seed, self.episodes, START_STATE, DESIRED_GOAL)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                              success_threshold=SUCCESS_DISTANCE)
+        return evaluate_cases(
+            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
+        )
 
 
 # RIG's pushers and their state versions: 50 test goals ([NS]); 5 for the smoke ids.
-RIG_TASKS = ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy", "SawyerPushTwoPucks",
-             "VisualMultiObjectPusher")
-RIG_EPISODES = {f"goalbench/{name}{variant}": episodes for name in RIG_TASKS
-                for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
+RIG_TASKS = (
+    "SawyerPushRIG",
+    "VisualPusher",
+    "SawyerPushRIGEasy",
+    "VisualPusherEasy",
+    "SawyerPushTwoPucks",
+    "VisualMultiObjectPusher",
+)
+RIG_EPISODES = {
+    f"goalbench/{name}{variant}": episodes
+    for name in RIG_TASKS
+    for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))
+}
 
 
 def _layout_of(task_id: str) -> str:
@@ -106,14 +123,27 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
         self.layout = LAYOUTS[_layout_of(task_id)]
 
     def parameters(self) -> dict[str, Any]:
-        boxes = {"hand_box": self.layout.hand_box, "hand_goal_box": self.layout.hand_goal_box,
-                 **({"puck_goal_box": self.layout.puck_goal_boxes[0]} if self.layout.pucks == 1 else
-                    {f"puck_{index + 1}_goal_box": box for index, box in enumerate(self.layout.puck_goal_boxes)})}
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": False, "action_scale": self.layout.action_scale, "frame_skip": FRAME_SKIP,
-                "timestep": TIMESTEP, "hand_height": HAND_HEIGHT,
-                **{name: [box[0].tolist(), box[1].tolist()] for name, box in boxes.items()},
-                "image_size": gym.spec(self.task_id).kwargs.get("size")}
+        boxes = {
+            "hand_box": self.layout.hand_box,
+            "hand_goal_box": self.layout.hand_goal_box,
+            **(
+                {"puck_goal_box": self.layout.puck_goal_boxes[0]}
+                if self.layout.pucks == 1
+                else {f"puck_{index + 1}_goal_box": box for index, box in enumerate(self.layout.puck_goal_boxes)}
+            ),
+        }
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": False,
+            "action_scale": self.layout.action_scale,
+            "frame_skip": FRAME_SKIP,
+            "timestep": TIMESTEP,
+            "hand_height": HAND_HEIGHT,
+            **{name: [box[0].tolist(), box[1].tolist()] for name, box in boxes.items()},
+            "image_size": gym.spec(self.task_id).kwargs.get("size"),
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
@@ -123,8 +153,14 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
         return cases
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                              success_threshold=SUCCESS_DISTANCE, normalise=False)
+        return evaluate_cases(
+            self.task_id,
+            method,
+            self.cases(),
+            horizon=self.horizon,
+            success_threshold=SUCCESS_DISTANCE,
+            normalise=False,
+        )
 
 
 class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
@@ -155,14 +191,18 @@ class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
                 shown[rng.choice(self.layout.pucks, size=count, replace=False)] = True
                 shown_goal = goal.copy()
                 for index in np.flatnonzero(~shown):  # an absent puck stays at its start
-                    shown_goal[2 + 2 * index:4 + 2 * index] = start[2 + 2 * index:4 + 2 * index]
+                    shown_goal[2 + 2 * index : 4 + 2 * index] = start[2 + 2 * index : 4 + 2 * index]
                 if separated(shown_goal):
                     break
             goals.append(goal)
             starts.append(start)
             present.append(shown)
-        return {"goals": np.array(goals), "start_states": np.array(starts), "present_pucks": np.array(present),
-                "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
+        return {
+            "goals": np.array(goals),
+            "start_states": np.array(starts),
+            "present_pucks": np.array(present),
+            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         return {**super().cases(), **{self.VARIABLE + key: value for key, value in self.variable_cases().items()}}
@@ -170,14 +210,26 @@ class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
     def evaluate(self, method: Method) -> EvaluationResult:
         cases = self.cases()
         base = {key: value for key, value in cases.items() if not key.startswith(self.VARIABLE)}
-        variable = {key.removeprefix(self.VARIABLE): value for key, value in cases.items()
-                    if key.startswith(self.VARIABLE)}
-        both = evaluate_cases(self.task_id, method, base, horizon=self.horizon, success_threshold=SUCCESS_DISTANCE,
-                              normalise=False)
-        mixed = evaluate_cases(self.task_id, method, variable, horizon=self.horizon,
-                               success_threshold=SUCCESS_DISTANCE, normalise=False, reset_options=("present_pucks",))
+        variable = {
+            key.removeprefix(self.VARIABLE): value for key, value in cases.items() if key.startswith(self.VARIABLE)
+        }
+        both = evaluate_cases(
+            self.task_id, method, base, horizon=self.horizon, success_threshold=SUCCESS_DISTANCE, normalise=False
+        )
+        mixed = evaluate_cases(
+            self.task_id,
+            method,
+            variable,
+            horizon=self.horizon,
+            success_threshold=SUCCESS_DISTANCE,
+            normalise=False,
+            reset_options=("present_pucks",),
+        )
         puck_keys = [f"puck_{index + 1}_distance" for index in range(self.layout.pucks)]
-        present = {"base": np.ones((self.episodes, self.layout.pucks), dtype=bool), "variable": variable["present_pucks"]}
+        present = {
+            "base": np.ones((self.episodes, self.layout.pucks), dtype=bool),
+            "variable": variable["present_pucks"],
+        }
         metrics, artifacts = dict(both.metrics), dict(both.artifacts)
         for name, result, prefix in (("base", both, ""), ("variable", mixed, self.VARIABLE)):
             hand = result.artifacts["per_episode/hand_distance"]
@@ -195,8 +247,11 @@ class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
 
 # Skew-Fit's Visual Pusher and its state version: 50 test goals ([NS]; the authors evaluate 10 episodes of fresh
 # goals per epoch), 5 for the smoke ids.
-SKEWFIT_EPISODES = {f"goalbench/{name}{variant}": episodes for name in ("SawyerPushSkewFit", "VisualPusherSkewFit")
-                    for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))}
+SKEWFIT_EPISODES = {
+    f"goalbench/{name}{variant}": episodes
+    for name in ("SawyerPushSkewFit", "VisualPusherSkewFit")
+    for variant, episodes in (("-v1", 50), ("-smoke-v1", 5))
+}
 
 
 class SawyerPushSkewFitProtocol(SawyerPushRIGProtocol):

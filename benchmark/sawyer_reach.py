@@ -20,15 +20,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
-from goalbench.envs.sawyer_reach import ACTION_SCALE, HAND_HEIGHT, HAND_HIGH, HAND_LOW, START, SUCCESS_DISTANCE
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.sawyer_reach import ACTION_SCALE, HAND_HEIGHT, HAND_HIGH, HAND_LOW, START, SUCCESS_DISTANCE
+from .interfaces import Method
+from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
 
 # task id -> number of episodes ([NS] in the thesis): 50 test goals over the box; 5 for the smoke ids.
-EPISODES = {f"goalbench/{name}": episodes for names, episodes in (
-    (("SawyerReachXY-v1", "VisualReacher-v1"), 50), (("SawyerReachXY-smoke-v1", "VisualReacher-smoke-v1"), 5))
-    for name in names}
+EPISODES = {
+    f"goalbench/{name}": episodes
+    for names, episodes in (
+        (("SawyerReachXY-v1", "VisualReacher-v1"), 50),
+        (("SawyerReachXY-smoke-v1", "VisualReacher-smoke-v1"), 5),
+    )
+    for name in names
+}
 
 
 class SawyerReachProtocol(EvaluationProtocol):
@@ -39,14 +44,27 @@ class SawyerReachProtocol(EvaluationProtocol):
         self._set_episodic_task(task_id, EPISODES, "SawyerReach")
 
     def parameters(self) -> dict[str, Any]:
-        return {"episodes": self.episodes, "horizon": self.horizon, "success_threshold": SUCCESS_DISTANCE,
-                "normalise": False, "action_scale": ACTION_SCALE, "hand_height": HAND_HEIGHT,
-                "hand_box": [HAND_LOW.tolist(), HAND_HIGH.tolist()], "image_size": gym.spec(self.task_id).kwargs.get("size")}
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": SUCCESS_DISTANCE,
+            "normalise": False,
+            "action_scale": ACTION_SCALE,
+            "hand_height": HAND_HEIGHT,
+            "hand_box": [HAND_LOW.tolist(), HAND_HIGH.tolist()],
+            "image_size": gym.spec(self.task_id).kwargs.get("size"),
+        }
 
     def cases(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
         return sampled_goal_cases(rng, rng.uniform(HAND_LOW, HAND_HIGH, size=(self.episodes, 2)), START)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(self.task_id, method, self.cases(), horizon=self.horizon,
-                              success_threshold=SUCCESS_DISTANCE, normalise=False)
+        return evaluate_cases(
+            self.task_id,
+            method,
+            self.cases(),
+            horizon=self.horizon,
+            success_threshold=SUCCESS_DISTANCE,
+            normalise=False,
+        )

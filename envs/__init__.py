@@ -49,43 +49,91 @@ TASKS = (
     # RIG's Visual Reacher: the state task and its 48 px image version (smoke horizon 15: enough for the hand
     # to cover two thirds of its box).
     ("SawyerReachXY-v1", "goalbench.envs.sawyer_reach:SawyerReachXYEnv", 50, 15, {}),
-    ("VisualReacher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,
-     {"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48}),
+    (
+        "VisualReacher-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        50,
+        15,
+        {"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48},
+    ),
     # RIG's Visual Pusher: the state task (the authors' SawyerPushNIPS-v0 layout) and its 84 px image version,
     # RIG's resolution; horizon 100, the authors' RIG path length (smoke 20).
     ("SawyerPushRIG-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig"}),
-    ("VisualPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig"}, "size": 84}),
+    (
+        "VisualPusher-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig"}, "size": 84},
+    ),
     # Fig C.3's easier Visual Pusher: the goal space three quarters as wide.
     ("SawyerPushRIGEasy-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_easy"}),
-    ("VisualPusherEasy-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_easy"}, "size": 84}),
+    (
+        "VisualPusherEasy-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_easy"}, "size": 84},
+    ),
     # Skew-Fit's Visual Pusher (App. C.2.4): its goal boxes, path length 50 (Table C.4), 48 px (App. C.2.3.5);
     # smoke 20, as RIG's pushers (enough to get behind the puck and start a push).
     ("SawyerPushSkewFit-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 50, 20, {"layout": "skewfit"}),
-    ("VisualPusherSkewFit-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 20,
-     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "skewfit"}, "size": 48}),
+    (
+        "VisualPusherSkewFit-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        50,
+        20,
+        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "skewfit"}, "size": 48},
+    ),
     # RIG's Visual Multi-Object Pusher: two pucks, each with its goal in its own half (same horizon and size).
     ("SawyerPushTwoPucks-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_two_pucks"}),
-    ("VisualMultiObjectPusher-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_two_pucks"},
-      "size": 84}),
+    (
+        "VisualMultiObjectPusher-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {
+            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
+            "state_kwargs": {"layout": "rig_two_pucks"},
+            "size": 84,
+        },
+    ),
     # Visual Door (RIG, Skew-Fit): horizon 100 (Skew-Fit's), 48 px; smoke 20: enough to hook the handle and pull.
     ("SawyerDoor-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {}),
-    ("VisualDoor-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48}),
+    (
+        "VisualDoor-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
+    ),
     # Fig C.7 / Table C.2's VAE-only study: Visual Door's image env under its own id, so that its fixed evaluator is
     # the density protocol (benchmark/door_density.py) and the method renders its training images through it.
-    ("VisualDoorDensity-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48}),
+    (
+        "VisualDoorDensity-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
+    ),
     # Skew-Fit's door: the hand and the door are never reset between episodes (only the goal changes).
     ("SawyerDoorResetFree-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {"reset_free": True}),
-    ("VisualDoorResetFree-v1", "goalbench.envs.image_goal:ImageGoalEnv", 100, 20,
-     {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "state_kwargs": {"reset_free": True}, "size": 48}),
+    (
+        "VisualDoorResetFree-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        100,
+        20,
+        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "state_kwargs": {"reset_free": True}, "size": 48},
+    ),
     # Visual Pick and Place / Pickup: horizon 50 (Skew-Fit's), 48 px; smoke 15: enough to grasp and lift.
     ("SawyerPickup-v1", "goalbench.envs.sawyer_pickup:SawyerPickupEnv", 50, 15, {}),
-    ("VisualPickup-v1", "goalbench.envs.image_goal:ImageGoalEnv", 50, 15,
-     {"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48}),
+    (
+        "VisualPickup-v1",
+        "goalbench.envs.image_goal:ImageGoalEnv",
+        50,
+        15,
+        {"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48},
+    ),
 )
 
 
@@ -94,8 +142,12 @@ def _register_all() -> None:
         name, version = task_id.rsplit("-", 1)
         for full_id, steps in ((f"goalbench/{task_id}", horizon), (f"goalbench/{name}-smoke-{version}", smoke_horizon)):
             if full_id not in registry:
-                register(id=full_id, entry_point=entry_point, max_episode_steps=steps,
-                         kwargs={**kwargs, "max_episode_steps": steps})
+                register(
+                    id=full_id,
+                    entry_point=entry_point,
+                    max_episode_steps=steps,
+                    kwargs={**kwargs, "max_episode_steps": steps},
+                )
 
 
 _register_all()

@@ -71,8 +71,8 @@ import gymnasium.envs.mujoco  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from goalbench.envs.core import GoalTask  # noqa: E402
-from goalbench.envs.renderers import open_renderer  # noqa: E402
+from .core import GoalTask  # noqa: E402
+from .renderers import open_renderer  # noqa: E402
 
 ASSET = Path(gymnasium.envs.mujoco.__file__).parent / "assets" / "ant.xml"  # Gym's Ant-v3/v5 model
 GEAR = 120.0  # thesis: reduced from Ant-v3's 150
@@ -112,8 +112,9 @@ def rest_placement(model: mujoco.MjModel, xy: np.ndarray, hips: np.ndarray) -> n
     qpos = model.qpos0.copy()
     qpos[:2], qpos[2], qpos[_QUATERNION], qpos[_HIPS] = xy, DROP_HEIGHT, (1.0, 0.0, 0.0, 0.0), hips
     ankle_ranges = model.jnt_range[[model.joint(f"ankle_{leg}").id for leg in range(1, 5)]]
-    qpos[_ANKLES] = np.where(np.abs(ankle_ranges[:, 0]) < np.abs(ankle_ranges[:, 1]), ankle_ranges[:, 0],
-                             ankle_ranges[:, 1])
+    qpos[_ANKLES] = np.where(
+        np.abs(ankle_ranges[:, 0]) < np.abs(ankle_ranges[:, 1]), ankle_ranges[:, 0], ankle_ranges[:, 1]
+    )
     return qpos
 
 
@@ -128,8 +129,9 @@ def settle(model: mujoco.MjModel, data: mujoco.MjData, qpos: np.ndarray) -> np.n
         calm = calm + 1 if np.abs(data.qvel).max() < REST_SPEED else 0
         if calm >= REST_STEPS:
             return data.qpos.copy()
-    raise RuntimeError(f"the ant dropped at {np.round(qpos, 3).tolist()} did not come to rest in "
-                       f"{MAX_SETTLE_STEPS} steps")
+    raise RuntimeError(
+        f"the ant dropped at {np.round(qpos, 3).tolist()} did not come to rest in {MAX_SETTLE_STEPS} steps"
+    )
 
 
 def turn_and_place(poses: np.ndarray, yaw: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -183,8 +185,10 @@ class AntTask(GoalTask):
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape {self.action_space.shape} (motor commands "
-                             f"in [-1, 1], clamped by MuJoCo), got {action!r}")
+            raise ValueError(
+                f"action must be a finite array of shape {self.action_space.shape} (motor commands "
+                f"in [-1, 1], clamped by MuJoCo), got {action!r}"
+            )
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
         return self._step_result()
@@ -209,8 +213,9 @@ class AntFullStateEnv(AntTask):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / (TIMESTEP * FRAME_SKIP)))}
     render_camera = "track"  # the asset's camera that follows the torso
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
-                 height: int = 480) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         if width < 1 or height < 1:
             raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
@@ -218,11 +223,13 @@ class AntFullStateEnv(AntTask):
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         pose = gym.spaces.Box(-np.inf, np.inf, shape=(POSE_DIM,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict({
-            "observation": gym.spaces.Box(-np.inf, np.inf, shape=(OBSERVATION_DIM,), dtype=np.float64),
-            "achieved_goal": pose,
-            "desired_goal": pose,
-        })
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": gym.spaces.Box(-np.inf, np.inf, shape=(OBSERVATION_DIM,), dtype=np.float64),
+                "achieved_goal": pose,
+                "desired_goal": pose,
+            }
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self.nominal_start = self.model.qpos0.copy()  # Ant-v3's init_qpos, before the reset noise
         goal_drop = rest_placement(self.model, np.array(GOAL_OFFSET), np.zeros(4))
@@ -243,10 +250,12 @@ class AntFullStateEnv(AntTask):
             rng = np.random.default_rng(REST_POSTURE_SEED)
             hip_ranges = self.model.jnt_range[[self.model.joint(f"hip_{leg}").id for leg in range(1, 5)]]
             data = mujoco.MjData(self.model)  # not the episode's data: sampling must not disturb an episode
-            self._rest_postures = np.array([
-                settle(self.model, data, rest_placement(self.model, np.zeros(2), rng.uniform(*hip_ranges.T)))
-                for _ in range(REST_POSTURES)
-            ])
+            self._rest_postures = np.array(
+                [
+                    settle(self.model, data, rest_placement(self.model, np.zeros(2), rng.uniform(*hip_ranges.T)))
+                    for _ in range(REST_POSTURES)
+                ]
+            )
         return self._rest_postures.copy()
 
     # --- GoalTask contract ----------------------------------------------------------------------------
@@ -257,10 +266,14 @@ class AntFullStateEnv(AntTask):
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         difference = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
         if difference.shape[-1:] != (POSE_DIM,):
-            raise ValueError(f"goals must have a last axis of size {POSE_DIM} (the ant's qpos: torso XYZ, "
-                             f"quaternion, 8 joint angles), got shape {difference.shape}")
-        return {"distance": np.linalg.norm(difference, axis=-1),
-                "position": np.linalg.norm(difference[..., :2], axis=-1)}  # torso XY, a diagnostic
+            raise ValueError(
+                f"goals must have a last axis of size {POSE_DIM} (the ant's qpos: torso XYZ, "
+                f"quaternion, 8 joint angles), got shape {difference.shape}"
+            )
+        return {
+            "distance": np.linalg.norm(difference, axis=-1),
+            "position": np.linalg.norm(difference[..., :2], axis=-1),
+        }  # torso XY, a diagnostic
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` rest poses uniform in torso XY over [−6, 6]² and in yaw (see the module docstring), (n, 15)."""
@@ -286,18 +299,24 @@ class AntFullStateEnv(AntTask):
     def _checked_pose(self, value: Any, name: str) -> np.ndarray:
         pose = np.asarray(value, dtype=np.float64)
         if pose.shape != (POSE_DIM,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"reset option {name!r} must be a finite {POSE_DIM}-D pose (torso XYZ, quaternion "
-                             f"w, x, y, z, 8 joint angles), got {value!r}")
+            raise ValueError(
+                f"reset option {name!r} must be a finite {POSE_DIM}-D pose (torso XYZ, quaternion "
+                f"w, x, y, z, 8 joint angles), got {value!r}"
+            )
         if abs(np.linalg.norm(pose[_QUATERNION]) - 1.0) > _UNIT_TOLERANCE:
-            raise ValueError(f"reset option {name!r} must hold a unit quaternion at indices 3-6, got "
-                             f"{pose[_QUATERNION].tolist()} (norm {np.linalg.norm(pose[_QUATERNION]):.6g})")
+            raise ValueError(
+                f"reset option {name!r} must hold a unit quaternion at indices 3-6, got "
+                f"{pose[_QUATERNION].tolist()} (norm {np.linalg.norm(pose[_QUATERNION]):.6g})"
+            )
         return pose.copy()
 
     def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
         state = np.asarray(value, dtype=np.float64)
         if state.shape not in ((POSE_DIM,), (STATE_DIM,)):
-            raise ValueError(f"reset option 'start_state' must be a {POSE_DIM}-D pose (qpos, started at rest) or a "
-                             f"{STATE_DIM}-D qpos + qvel, got shape {state.shape}")
+            raise ValueError(
+                f"reset option 'start_state' must be a {POSE_DIM}-D pose (qpos, started at rest) or a "
+                f"{STATE_DIM}-D qpos + qvel, got shape {state.shape}"
+            )
         pose = self._checked_pose(state[:POSE_DIM], "start_state")
         velocity = state[POSE_DIM:] if state.shape == (STATE_DIM,) else np.zeros(self.model.nv)
         if not np.all(np.isfinite(velocity)):
@@ -306,8 +325,11 @@ class AntFullStateEnv(AntTask):
 
     def _observation(self) -> dict[str, np.ndarray]:
         qpos = self.data.qpos.copy()
-        return {"observation": np.concatenate([qpos, self.data.qvel[6:]]), "achieved_goal": qpos,
-                "desired_goal": self._goal.copy()}
+        return {
+            "observation": np.concatenate([qpos, self.data.qvel[6:]]),
+            "achieved_goal": qpos,
+            "desired_goal": self._goal.copy(),
+        }
 
     def _info(self) -> dict[str, Any]:
         distance = self.goal_distance(self.data.qpos, self._goal)["distance"]

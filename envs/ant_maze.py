@@ -55,10 +55,9 @@ from typing import Any  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE  # noqa: E402
 
-from goalbench.envs.ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask  # noqa: E402
+from .ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask  # noqa: E402
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
 MAZE = tuple(tuple(int(cell) for cell in row) for row in MEDIUM_MAZE)
@@ -100,11 +99,20 @@ def build_model() -> mujoco.MjModel:
     world = root.find("worldbody")
     for index, (x, y) in enumerate(WALL_CENTERS):
         # conaffinity 1: the ant's geoms (contype 1, conaffinity 0) collide with it, as with the floor.
-        ElementTree.SubElement(world, "geom", name=f"wall_{index}", type="box", conaffinity="1", contype="1",
-                               pos=f"{x} {y} {WALL_HEIGHT / 2}",
-                               size=f"{CELL_SIZE / 2} {CELL_SIZE / 2} {WALL_HEIGHT / 2}", rgba="0.7 0.5 0.3 1")
-    ElementTree.SubElement(world, "camera", name="maze", mode="fixed", pos=f"0 0 {2.6 * _HALF_EXTENT}",
-                           xyaxes="1 0 0 0 1 0")  # looking straight down, +y up in the image
+        ElementTree.SubElement(
+            world,
+            "geom",
+            name=f"wall_{index}",
+            type="box",
+            conaffinity="1",
+            contype="1",
+            pos=f"{x} {y} {WALL_HEIGHT / 2}",
+            size=f"{CELL_SIZE / 2} {CELL_SIZE / 2} {WALL_HEIGHT / 2}",
+            rgba="0.7 0.5 0.3 1",
+        )
+    ElementTree.SubElement(
+        world, "camera", name="maze", mode="fixed", pos=f"0 0 {2.6 * _HALF_EXTENT}", xyaxes="1 0 0 0 1 0"
+    )  # looking straight down, +y up in the image
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
 
 
@@ -115,8 +123,9 @@ class AntMazeEnv(AntTask):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / (TIMESTEP * FRAME_SKIP)))}
     render_camera = "maze"  # straight down on the whole labyrinth
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
-                 height: int = 480) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         if width < 1 or height < 1:
             raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
@@ -124,11 +133,13 @@ class AntMazeEnv(AntTask):
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         xy = gym.spaces.Box(-_HALF_EXTENT, _HALF_EXTENT, shape=(GOAL_DIM,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict({
-            "observation": gym.spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float64),
-            "achieved_goal": xy,
-            "desired_goal": xy,
-        })
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": gym.spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float64),
+                "achieved_goal": xy,
+                "desired_goal": xy,
+            }
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self.nominal_start = self.model.qpos0.copy()  # the asset's pose, moved to the start cell
         self.nominal_start[:2] = START_XY
@@ -167,8 +178,9 @@ class AntMazeEnv(AntTask):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = self._reset_options(options)
-        self._goal = (self._checked_goal(options["goal"]) if "goal" in options
-                      else self.sample_goals(1, self.np_random)[0])
+        self._goal = (
+            self._checked_goal(options["goal"]) if "goal" in options else self.sample_goals(1, self.np_random)[0]
+        )
         self._start(options)
         return self._observation(), self._info()
 
@@ -177,28 +189,39 @@ class AntMazeEnv(AntTask):
         if goal.shape != (GOAL_DIM,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"reset option 'goal' must be a finite 2-D torso XY, got {value!r}")
         if np.abs(goal).max() > _HALF_EXTENT or wall_clearance(goal) <= 0.0:
-            raise ValueError(f"reset option 'goal' {goal.tolist()} is inside a wall or outside the maze "
-                             f"[-{_HALF_EXTENT:g}, {_HALF_EXTENT:g}]^2; goals must lie in its free cells")
+            raise ValueError(
+                f"reset option 'goal' {goal.tolist()} is inside a wall or outside the maze "
+                f"[-{_HALF_EXTENT:g}, {_HALF_EXTENT:g}]^2; goals must lie in its free cells"
+            )
         return goal.copy()
 
     def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
         state = np.asarray(value, dtype=np.float64)
         if state.shape not in ((POSE_DIM,), (STATE_DIM,)) or not np.all(np.isfinite(state)):
-            raise ValueError(f"reset option 'start_state' must be a finite {POSE_DIM}-D pose (qpos, started at rest) "
-                             f"or a {STATE_DIM}-D qpos + qvel, got {value!r}")
+            raise ValueError(
+                f"reset option 'start_state' must be a finite {POSE_DIM}-D pose (qpos, started at rest) "
+                f"or a {STATE_DIM}-D qpos + qvel, got {value!r}"
+            )
         pose = state[:POSE_DIM]
         if abs(np.linalg.norm(pose[_QUATERNION]) - 1.0) > _UNIT_TOLERANCE:
-            raise ValueError(f"reset option 'start_state' must hold a unit quaternion at indices 3-6, got "
-                             f"{pose[_QUATERNION].tolist()}")
+            raise ValueError(
+                f"reset option 'start_state' must hold a unit quaternion at indices 3-6, got "
+                f"{pose[_QUATERNION].tolist()}"
+            )
         if np.abs(pose[:2]).max() > _HALF_EXTENT or wall_clearance(pose[:2]) < TORSO_RADIUS:
-            raise ValueError(f"reset option 'start_state' puts the torso at {pose[:2].tolist()}, within "
-                             f"{TORSO_RADIUS} m of a wall or outside the maze; start it in a free cell")
+            raise ValueError(
+                f"reset option 'start_state' puts the torso at {pose[:2].tolist()}, within "
+                f"{TORSO_RADIUS} m of a wall or outside the maze; start it in a free cell"
+            )
         velocity = state[POSE_DIM:] if state.shape == (STATE_DIM,) else np.zeros(self.model.nv)
         return pose.copy(), velocity.copy()
 
     def _observation(self) -> dict[str, np.ndarray]:
-        return {"observation": np.concatenate([self.data.qpos, self.data.qvel]),
-                "achieved_goal": self.data.qpos[:2].copy(), "desired_goal": self._goal.copy()}
+        return {
+            "observation": np.concatenate([self.data.qpos, self.data.qvel]),
+            "achieved_goal": self.data.qpos[:2].copy(),
+            "desired_goal": self._goal.copy(),
+        }
 
     def _info(self) -> dict[str, Any]:
         distance = self.goal_distance(self.data.qpos[:2], self._goal)["distance"]

@@ -34,7 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import PointGoalTask
+from .core import PointGoalTask
 
 ARENA_HALF_EXTENT = 4.0  # authors' boundary_dist: the centre stays in [−4, 4]²
 BOX_HALF_EXTENT = 2.0  # authors' box wall half-extent (wall_thickness 2.0)
@@ -109,8 +109,9 @@ class Box2DEnv(PointGoalTask):
         super().reset(seed=seed)
         options = self._reset_options(options)
         self._goal = self._free_point(options["goal"], "goal") if "goal" in options else self.desired_goal.copy()
-        self._position = (self._free_point(options["start_state"], "start_state") if "start_state" in options
-                          else self.start.copy())
+        self._position = (
+            self._free_point(options["start_state"], "start_state") if "start_state" in options else self.start.copy()
+        )
         self._steps = 0
         return self._observation(), self._info()
 

@@ -37,7 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import GoalTask, euclidean_goal_distance
+from .core import GoalTask, euclidean_goal_distance
 
 GRID_SIZE = 8  # App. B.3: "an 8 × 8 grid of states"
 ARENA_HALF_EXTENT = 4.0  # [−4, 4]², lead's decision (fits start (−3.5, −2) and goal (3.5, 2))
@@ -79,9 +79,7 @@ class Box2DGridEnv(GoalTask):
         self.goal_index = int(self._index_of[GOAL_CELL[1], GOAL_CELL[0]])
 
         point = gym.spaces.Box(-ARENA_HALF_EXTENT, ARENA_HALF_EXTENT, shape=(2,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict(
-            {"observation": point, "achieved_goal": point, "desired_goal": point}
-        )
+        self.observation_space = gym.spaces.Dict({"observation": point, "achieved_goal": point, "desired_goal": point})
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
 
         self._state = self.start_index
@@ -129,7 +127,9 @@ class Box2DGridEnv(GoalTask):
             cells = np.minimum(np.floor(points + ARENA_HALF_EXTENT), GRID_SIZE - 1).astype(np.int64)
         indices = self._index_of[cells[..., 1], cells[..., 0]]
         if np.any(indices < 0):
-            raise ValueError(f"{values.tolist()} falls in a wall cell of the box [-{BOX_HALF_EXTENT}, {BOX_HALF_EXTENT}]²")
+            raise ValueError(
+                f"{values.tolist()} falls in a wall cell of the box [-{BOX_HALF_EXTENT}, {BOX_HALF_EXTENT}]²"
+            )
         return indices
 
     def transition_matrix(self) -> np.ndarray:
@@ -185,7 +185,9 @@ class Box2DGridEnv(GoalTask):
 
     def step(self, action: Any):
         if not self.action_space.contains(action):
-            raise ValueError(f"action must be an integer in [0, {len(ACTION_NAMES) - 1}] ({ACTION_NAMES}), got {action!r}")
+            raise ValueError(
+                f"action must be an integer in [0, {len(ACTION_NAMES) - 1}] ({ACTION_NAMES}), got {action!r}"
+            )
         if self.np_random.random() < SLIP_PROBABILITY:
             offset = int(self.np_random.integers(len(_OFFSETS)))  # the action is ignored
         else:
@@ -215,7 +217,11 @@ class Box2DGridEnv(GoalTask):
 
     def _observation(self) -> dict[str, np.ndarray]:
         position = self._centres[self._state].copy()
-        return {"observation": position, "achieved_goal": position.copy(), "desired_goal": self._centres[self._goal].copy()}
+        return {
+            "observation": position,
+            "achieved_goal": position.copy(),
+            "desired_goal": self._centres[self._goal].copy(),
+        }
 
     def _info(self) -> dict[str, Any]:
         return {"is_success": bool(self._state == self._goal), "cell": self._free_cells[self._state].copy()}

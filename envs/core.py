@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from goalbench.envs.renderers import close_at_exit
+from .renderers import close_at_exit
 
 OBSERVATION_KEYS = ("observation", "achieved_goal", "desired_goal")
 
@@ -145,8 +145,11 @@ class PointGoalTask(GoalTask):
 
     def _observation(self) -> dict[str, np.ndarray]:
         """The point is both the observation and the achieved goal."""
-        return {"observation": self._position.copy(), "achieved_goal": self._position.copy(),
-                "desired_goal": self._goal.copy()}
+        return {
+            "observation": self._position.copy(),
+            "achieved_goal": self._position.copy(),
+            "desired_goal": self._goal.copy(),
+        }
 
 
 class WrappedGoalTask(GoalTask):

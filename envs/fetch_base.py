@@ -32,7 +32,7 @@ import gymnasium as gym  # noqa: E402
 import gymnasium_robotics  # noqa: E402
 import numpy as np  # noqa: E402
 
-from goalbench.envs.core import WrappedGoalTask  # noqa: E402
+from .core import WrappedGoalTask  # noqa: E402
 
 gym.register_envs(gymnasium_robotics)
 
@@ -59,16 +59,18 @@ class FetchGoalTask(WrappedGoalTask):
     #: The body whose position is the goal ("object", "gripper"): ``goal_distance`` reports it by this name.
     goal_body: ClassVar[str]
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
-                 height: int = 480) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         # Unwrapped: this class does the time limit and the checks itself.
         self._inner = gym.make(self.inner_env_id, render_mode=render_mode, width=width, height=height).unwrapped
         expected = {"reward_type": "sparse", "distance_threshold": self.success_distance, **self.inner_arguments}
         found = {name: getattr(self._inner, name) for name in expected}
         if found != expected:
-            raise RuntimeError(f"{self.inner_env_id} no longer has the arguments this task documents: {found} != "
-                               f"{expected}")
+            raise RuntimeError(
+                f"{self.inner_env_id} no longer has the arguments this task documents: {found} != {expected}"
+            )
         self.observation_space = self._inner.observation_space
         self.action_space = self._inner.action_space
         self._last_observation: dict[str, np.ndarray] | None = None  # the inner env has no goal before reset
@@ -77,11 +79,13 @@ class FetchGoalTask(WrappedGoalTask):
     # --- GoalTask contract ----------------------------------------------------------------------------
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
+        achieved, desired = np.broadcast_arrays(
+            np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        )
         if achieved.shape[-1:] != (3,):
-            raise ValueError(f"goals must have a last axis of size 3 ({self.goal_body} XYZ), got shape "
-                             f"{achieved.shape}")
+            raise ValueError(
+                f"goals must have a last axis of size 3 ({self.goal_body} XYZ), got shape {achieved.shape}"
+            )
         # The inner env's reward (float32, as it returns), vectorised over leading axes; it needs equal shapes.
         return self._inner.compute_reward(achieved, desired, info)
 
@@ -93,8 +97,10 @@ class FetchGoalTask(WrappedGoalTask):
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
         observation = self._current()
-        return {"achieved_goal": observation["achieved_goal"].copy(),
-                "desired_goal": observation["desired_goal"].copy()}
+        return {
+            "achieved_goal": observation["achieved_goal"].copy(),
+            "desired_goal": observation["desired_goal"].copy(),
+        }
 
     # --- Gymnasium API --------------------------------------------------------------------------------
 

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.envs.fetch_base import FetchGoalTask, check_count
+from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchPickAndPlace-v4"  # gymnasium-robotics 1.4 MuJoCo Fetch Pick and Place
 SUCCESS_DISTANCE = 0.05  # Gymnasium-Robotics' distance_threshold; the thesis gives none ([NS])
@@ -63,8 +63,14 @@ class FetchPickAndPlaceTask(FetchGoalTask):
     """Gymnasium-Robotics' FetchPickAndPlace-v4 with goalbench's batched goal utilities and pinned goals."""
 
     inner_env_id = INNER_ENV_ID
-    inner_arguments = {"target_range": TARGET_RANGE, "obj_range": OBJECT_RANGE, "target_in_the_air": True,
-                       "target_offset": 0.0, "has_object": True, "block_gripper": False}
+    inner_arguments = {
+        "target_range": TARGET_RANGE,
+        "obj_range": OBJECT_RANGE,
+        "target_in_the_air": True,
+        "target_offset": 0.0,
+        "has_object": True,
+        "block_gripper": False,
+    }
     success_distance = SUCCESS_DISTANCE
     goal_body = "object"
     finger_action = "finger command (+1 opens, -1 closes)"
@@ -92,8 +98,10 @@ class FetchPickAndPlaceTask(FetchGoalTask):
         super().reset(seed=seed)
         options = self._reset_options(options)
         if "start_state" in options:
-            raise ValueError("FetchPickAndPlace's object start is the inner env's own draw (seeded by reset's seed): "
-                             "no 'start_state' option")
+            raise ValueError(
+                "FetchPickAndPlace's object start is the inner env's own draw (seeded by reset's seed): "
+                "no 'start_state' option"
+            )
         goal = self._checked_goal(options["goal"]) if "goal" in options else None
         observation, _ = self._inner.reset(seed=seed)
         if goal is not None:
@@ -106,8 +114,11 @@ class FetchPickAndPlaceTask(FetchGoalTask):
     def _checked_goal(self, value: Any) -> np.ndarray:
         goal = super()._checked_goal(value)
         offset = goal - self.region_centre
-        if (np.any(np.abs(offset[:2]) > TARGET_RANGE + _TOLERANCE) or offset[2] < -_TOLERANCE
-                or offset[2] > AIR_HEIGHT + _TOLERANCE):
+        if (
+            np.any(np.abs(offset[:2]) > TARGET_RANGE + _TOLERANCE)
+            or offset[2] < -_TOLERANCE
+            or offset[2] > AIR_HEIGHT + _TOLERANCE
+        ):
             raise ValueError(
                 f"reset option 'goal' {goal.tolist()} is outside the goal region: within ±{TARGET_RANGE} m in XY of "
                 f"{self.region_centre[:2].tolist()} and between the table height {self.region_centre[2]} and "

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.envs.fetch_base import FetchGoalTask, check_count
+from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchPush-v4"  # gymnasium-robotics 1.4 MuJoCo Fetch Push
 SUCCESS_DISTANCE = 0.05  # Gymnasium-Robotics' distance_threshold for Push; the thesis gives none ([NS])
@@ -77,19 +77,32 @@ class FetchPushTask(FetchGoalTask):
     """Gymnasium-Robotics' FetchPush-v4 with goalbench's batched goal utilities and pinned resets."""
 
     inner_env_id = INNER_ENV_ID
-    inner_arguments = {"target_range": TARGET_RANGE, "obj_range": OBJECT_RANGE, "target_in_the_air": False,
-                       "target_offset": 0.0, "block_gripper": True}
+    inner_arguments = {
+        "target_range": TARGET_RANGE,
+        "obj_range": OBJECT_RANGE,
+        "target_in_the_air": False,
+        "target_offset": 0.0,
+        "block_gripper": True,
+    }
     success_distance = SUCCESS_DISTANCE
     goal_body = "object"  # the thesis reports the "final distance of the object to the goal"
     finger_action = "unused finger command"  # the inner env blocks the gripper
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
-                 height: int = 480, fixed_goal_offset: tuple[float, float] | None = None) -> None:
+    def __init__(
+        self,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        fixed_goal_offset: tuple[float, float] | None = None,
+    ) -> None:
         if fixed_goal_offset is not None:
             offset = np.asarray(fixed_goal_offset, dtype=np.float64)
             if offset.shape != (2,) or np.any(np.abs(offset) > TARGET_RANGE + _TOLERANCE):
-                raise ValueError(f"fixed_goal_offset must be an XY offset within ±{TARGET_RANGE} m of the gripper's "
-                                 f"start (the inner env's goal square), got {fixed_goal_offset!r}")
+                raise ValueError(
+                    f"fixed_goal_offset must be an XY offset within ±{TARGET_RANGE} m of the gripper's "
+                    f"start (the inner env's goal square), got {fixed_goal_offset!r}"
+                )
         self.fixed_goal_offset = None if fixed_goal_offset is None else tuple(float(v) for v in fixed_goal_offset)
         super().__init__(max_episode_steps, render_mode, width, height)
 
@@ -163,7 +176,10 @@ class FetchPushTask(FetchGoalTask):
         if start.shape != (2,) or not np.all(np.isfinite(start)):
             raise ValueError(f"reset option 'start_state' must be a finite object XY position (2-D), got {value!r}")
         offset = start - self.region_centre
-        if np.any(np.abs(offset) > OBJECT_RANGE + _TOLERANCE) or np.linalg.norm(offset) < MIN_START_DISTANCE - _TOLERANCE:
+        if (
+            np.any(np.abs(offset) > OBJECT_RANGE + _TOLERANCE)
+            or np.linalg.norm(offset) < MIN_START_DISTANCE - _TOLERANCE
+        ):
             raise ValueError(
                 f"reset option 'start_state' {start.tolist()} is outside the object start region: within "
                 f"±{OBJECT_RANGE} m per axis of {self.region_centre.tolist()} and at least {MIN_START_DISTANCE} m from it"

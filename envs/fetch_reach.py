@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.envs.fetch_base import FetchGoalTask, check_count
+from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchReach-v4"
 SUCCESS_DISTANCE = 0.05  # Gymnasium-Robotics' distance_threshold
@@ -40,8 +40,13 @@ class FetchReachTask(FetchGoalTask):
     """Gymnasium-Robotics' FetchReach-v4 with goalbench's batched goal utilities and pinned goals."""
 
     inner_env_id = INNER_ENV_ID
-    inner_arguments = {"target_range": TARGET_RANGE, "target_offset": 0.0, "target_in_the_air": True,
-                       "has_object": False, "block_gripper": True}
+    inner_arguments = {
+        "target_range": TARGET_RANGE,
+        "target_offset": 0.0,
+        "target_in_the_air": True,
+        "has_object": False,
+        "block_gripper": True,
+    }
     success_distance = SUCCESS_DISTANCE
     goal_body = "gripper"
     finger_action = "unused finger command"  # the inner env blocks the gripper
@@ -75,6 +80,8 @@ class FetchReachTask(FetchGoalTask):
     def _checked_goal(self, value: Any) -> np.ndarray:
         goal = super()._checked_goal(value)
         if np.any(np.abs(goal - self.region_centre) > TARGET_RANGE + _TOLERANCE):
-            raise ValueError(f"reset option 'goal' {goal.tolist()} is outside the goal cube: within ±{TARGET_RANGE} m "
-                             f"per axis of {self.region_centre.tolist()}")
+            raise ValueError(
+                f"reset option 'goal' {goal.tolist()} is outside the goal cube: within ±{TARGET_RANGE} m "
+                f"per axis of {self.region_centre.tolist()}"
+            )
         return goal

@@ -43,7 +43,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import PointGoalTask
+from .core import PointGoalTask
 
 GRID_SIZE = 11  # §3.2.4: the 11×11 layout and "discretization onto an 11x11 grid"
 MAIN_TEXT_SIZE = 11.0  # §3.2.4: "the entire environment is 11 × 11 units"
@@ -89,9 +89,14 @@ def _wall_boxes(walls: np.ndarray) -> np.ndarray:
                 else:  # a horizontal run in row line_index, columns start..stop-1
                     boxes.add((start, line_index, stop, line_index + 1))
     # Drop runs that lie inside a longer one (a wall cell's one-cell run across a wall).
-    maximal = [box for box in boxes if not any(
-        other != box and other[0] <= box[0] and other[1] <= box[1] and other[2] >= box[2] and other[3] >= box[3]
-        for other in boxes)]
+    maximal = [
+        box
+        for box in boxes
+        if not any(
+            other != box and other[0] <= box[0] and other[1] <= box[1] and other[2] >= box[2] and other[3] >= box[3]
+            for other in boxes
+        )
+    ]
     return np.array(sorted(maximal), dtype=np.float64)
 
 
@@ -116,9 +121,7 @@ class FourRoomsEnv(PointGoalTask):
         self.start_position = (np.array(START_CELL, dtype=np.float64) + 0.5) * self.block
 
         point = gym.spaces.Box(0.0, self.size, shape=(2,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict(
-            {"observation": point, "achieved_goal": point, "desired_goal": point}
-        )
+        self.observation_space = gym.spaces.Dict({"observation": point, "achieved_goal": point, "desired_goal": point})
         self.action_space = gym.spaces.Box(0.0, self.size, shape=(2,), dtype=np.float64)
 
         self._position = self.start_position.copy()
@@ -147,8 +150,11 @@ class FourRoomsEnv(PointGoalTask):
         below = np.clip(np.floor(scaled - _FACE_TOLERANCE), 0, GRID_SIZE - 1).astype(np.int64)
         column, row = floor[..., 0], floor[..., 1]
         # Prefer the floor cell; otherwise the first valid neighbour across a face the point lies on.
-        for candidate_column, candidate_row in ((below[..., 0], floor[..., 1]), (floor[..., 0], below[..., 1]),
-                                                (below[..., 0], below[..., 1])):
+        for candidate_column, candidate_row in (
+            (below[..., 0], floor[..., 1]),
+            (floor[..., 0], below[..., 1]),
+            (below[..., 0], below[..., 1]),
+        ):
             in_wall = self._walls[row, column]
             use = in_wall & ~self._walls[candidate_row, candidate_column]
             column, row = np.where(use, candidate_column, column), np.where(use, candidate_row, row)
@@ -195,11 +201,11 @@ class FourRoomsEnv(PointGoalTask):
         projected = np.empty_like(flat)
         lows, highs = self._valid_lows, self._valid_lows + self.block
         for start in range(0, len(flat), 4096):  # chunks keep the (chunk, 104, 2) temporary small
-            chunk = flat[start:start + 4096]
+            chunk = flat[start : start + 4096]
             candidates = np.clip(chunk[:, None, :], lows[None], highs[None])  # nearest point of each valid cell
             squared = np.sum((candidates - chunk[:, None, :]) ** 2, axis=-1)
             nearest = np.argmin(squared, axis=1)
-            projected[start:start + 4096] = candidates[np.arange(len(chunk)), nearest]
+            projected[start : start + 4096] = candidates[np.arange(len(chunk)), nearest]
         return projected.reshape(points.shape)
 
     def move(self, positions: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -250,11 +256,13 @@ class FourRoomsEnv(PointGoalTask):
         super().reset(seed=seed)
         options = self._reset_options(options)
         self._position = (
-            self._single_point(options["start_state"], "start_state") if "start_state" in options
+            self._single_point(options["start_state"], "start_state")
+            if "start_state" in options
             else self.start_position.copy()
         )
         self._goal = (
-            self._single_point(options["goal"], "goal") if "goal" in options
+            self._single_point(options["goal"], "goal")
+            if "goal" in options
             else self.sample_goals(1, self.np_random)[0]
         )
         self._steps = 0
@@ -278,7 +286,7 @@ class FourRoomsEnv(PointGoalTask):
         image = np.repeat(np.repeat(image, pixels_per_block, axis=0), pixels_per_block, axis=1)
         for point, colour in ((self._goal, (40, 180, 40)), (self._position, (200, 40, 40))):
             column, row = np.minimum((point / self.block * pixels_per_block).astype(int), image.shape[0] - 1)
-            image[max(row - 3, 0):row + 4, max(column - 3, 0):column + 4] = colour
+            image[max(row - 3, 0) : row + 4, max(column - 3, 0) : column + 4] = colour
         # Row 0 is the bottom of the arena; images are drawn top row first.
         return image[::-1].copy()
 

@@ -42,16 +42,43 @@ class GoalSetSpec:
         return f"{self.name}-v{self.version}.npz"
 
 
-GOAL_SETS = {spec.name: spec for spec in (
-    GoalSetSpec("sawyer_door_train", 1, 1000, 3301, "goalbench.envs.sawyer_door:drive_to_goals",
-                "7d5730191506b9e5db213634aca41effd2575e89a4caa6be3323477c57b3ea85"),
-    GoalSetSpec("sawyer_door_test", 1, 100, 3302, "goalbench.envs.sawyer_door:drive_to_goals",
-                "1a3f22aa50555271553043c978ac9f5bcb4b22a37c11fdaed2ec93c890e39ef5"),
-    GoalSetSpec("sawyer_pickup_train", 1, 1000, 3311, "goalbench.envs.sawyer_pickup:drive_to_goals",
-                "0c29c62c14b8f3899fd7e4e185aa43789d3ecd69d00ecd65566151d7d834b3c2"),
-    GoalSetSpec("sawyer_pickup_test", 1, 100, 3312, "goalbench.envs.sawyer_pickup:drive_to_test_goals",
-                "eada574b181e77bf9222799fa2ff076e06447c9f9e185721d848a3ace5a3c781"),
-)}
+GOAL_SETS = {
+    spec.name: spec
+    for spec in (
+        GoalSetSpec(
+            "sawyer_door_train",
+            1,
+            1000,
+            3301,
+            "goalbench.envs.sawyer_door:drive_to_goals",
+            "7d5730191506b9e5db213634aca41effd2575e89a4caa6be3323477c57b3ea85",
+        ),
+        GoalSetSpec(
+            "sawyer_door_test",
+            1,
+            100,
+            3302,
+            "goalbench.envs.sawyer_door:drive_to_goals",
+            "1a3f22aa50555271553043c978ac9f5bcb4b22a37c11fdaed2ec93c890e39ef5",
+        ),
+        GoalSetSpec(
+            "sawyer_pickup_train",
+            1,
+            1000,
+            3311,
+            "goalbench.envs.sawyer_pickup:drive_to_goals",
+            "0c29c62c14b8f3899fd7e4e185aa43789d3ecd69d00ecd65566151d7d834b3c2",
+        ),
+        GoalSetSpec(
+            "sawyer_pickup_test",
+            1,
+            100,
+            3312,
+            "goalbench.envs.sawyer_pickup:drive_to_test_goals",
+            "eada574b181e77bf9222799fa2ff076e06447c9f9e185721d848a3ace5a3c781",
+        ),
+    )
+}
 
 
 def states_hash(states: np.ndarray) -> str:
@@ -77,13 +104,17 @@ def load_goal_set(name: str) -> np.ndarray:
     spec = _spec(name)
     path = _stored_path(spec)
     if not path.is_file():
-        raise FileNotFoundError(f"goal set {name!r} has no stored file {path}; make it with "
-                                f"`python -m goalbench.envs.goal_sets generate {name}`")
+        raise FileNotFoundError(
+            f"goal set {name!r} has no stored file {path}; make it with "
+            f"`python -m goalbench.envs.goal_sets generate {name}`"
+        )
     with np.load(path) as stored:
         states = stored["states"]
     if states.shape[0] != spec.size or states_hash(states) != spec.sha256:
-        raise ValueError(f"{path} does not match goal set {name!r} v{spec.version} (size {spec.size}, sha256 "
-                         f"{spec.sha256[:12]}); a changed goal set needs a new version")
+        raise ValueError(
+            f"{path} does not match goal set {name!r} v{spec.version} (size {spec.size}, sha256 "
+            f"{spec.sha256[:12]}); a changed goal set needs a new version"
+        )
     return states
 
 
@@ -101,14 +132,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m goalbench.envs.goal_sets", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("list", help="the goal sets, their sizes and hashes")
-    for command, text in (("generate", "write a set's file (refuses to overwrite one)"),
-                          ("check", "regenerate a set and compare it with its stored file")):
+    for command, text in (
+        ("generate", "write a set's file (refuses to overwrite one)"),
+        ("check", "regenerate a set and compare it with its stored file"),
+    ):
         commands.add_parser(command, help=text).add_argument("name", choices=sorted(GOAL_SETS))
     args = parser.parse_args(argv)
     if args.command == "list":
         for spec in GOAL_SETS.values():
-            print(f"{spec.name} v{spec.version}: {spec.size} states, seed {spec.seed}, {spec.generator}, "
-                  f"sha256 {spec.sha256}")
+            print(
+                f"{spec.name} v{spec.version}: {spec.size} states, seed {spec.seed}, {spec.generator}, "
+                f"sha256 {spec.sha256}"
+            )
         return 0
     spec = _spec(args.name)
     states = generate_goal_set(args.name)

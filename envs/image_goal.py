@@ -39,7 +39,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import GoalTask, reset_for_next_episode
+from .core import GoalTask, reset_for_next_episode
 
 
 def _state_task_class(entry_point: str) -> type[GoalTask]:
@@ -52,8 +52,15 @@ class ImageGoalEnv(GoalTask):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, max_episode_steps: int, state_task: str, size: int = 48, render_mode: str | None = None,
-                 state_kwargs: dict[str, Any] | None = None, privileged_info: bool = True) -> None:
+    def __init__(
+        self,
+        max_episode_steps: int,
+        state_task: str,
+        size: int = 48,
+        render_mode: str | None = None,
+        state_kwargs: dict[str, Any] | None = None,
+        privileged_info: bool = True,
+    ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         if isinstance(size, bool) or not isinstance(size, int) or size < 8:
             raise ValueError(f"size must be an integer number of pixels >= 8, got {size!r}")
@@ -80,8 +87,10 @@ class ImageGoalEnv(GoalTask):
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         """−‖achieved − desired‖ over the images' pixels scaled to [0, 1], batched over leading axes; images
         channel-last or channel-first (SB3's), each in either layout (module docstring)."""
-        achieved, desired = (self._channel_last(image, name) for image, name in
-                             ((achieved_goal, "achieved_goal"), (desired_goal, "desired_goal")))
+        achieved, desired = (
+            self._channel_last(image, name)
+            for image, name in ((achieved_goal, "achieved_goal"), (desired_goal, "desired_goal"))
+        )
         return -np.sqrt(np.square(achieved - desired).sum(axis=(-3, -2, -1)))
 
     def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
@@ -96,8 +105,11 @@ class ImageGoalEnv(GoalTask):
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Images of ``n`` goals from the state task's distribution, shape (n, size, size, 3) uint8."""
-        return np.stack([self.goal_image(goal) for goal in self.state_task.sample_goals(n, rng)]) if n else (
-            np.zeros((0, self.size, self.size, 3), dtype=np.uint8))
+        return (
+            np.stack([self.goal_image(goal) for goal in self.state_task.sample_goals(n, rng)])
+            if n
+            else (np.zeros((0, self.size, self.size, 3), dtype=np.uint8))
+        )
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
         return self.state_task.evaluation_state()
@@ -149,9 +161,11 @@ class ImageGoalEnv(GoalTask):
         if images.shape[-3:] == channel_first:
             images = np.moveaxis(images, -3, -1)
         elif images.shape[-3:] != channel_last:
-            raise ValueError(f"{name} images must end in shape {channel_last} (channel-last, as the task gives them) "
-                             f"or {channel_first} (channel-first, as Stable-Baselines3 stores them), got "
-                             f"{images.shape}")
+            raise ValueError(
+                f"{name} images must end in shape {channel_last} (channel-last, as the task gives them) "
+                f"or {channel_first} (channel-first, as Stable-Baselines3 stores them), got "
+                f"{images.shape}"
+            )
         return images.astype(np.float32) / 255.0
 
     def _view(self) -> np.ndarray:

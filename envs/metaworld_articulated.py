@@ -82,7 +82,7 @@ from gymnasium import spaces  # noqa: E402
 from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # noqa: E402
 from metaworld.types import Task  # noqa: E402
 
-from goalbench.envs.core import WrappedGoalTask  # noqa: E402
+from .core import WrappedGoalTask  # noqa: E402
 
 SUCCESS_DISTANCE = 0.05  # 6-D distance; Meta-World's window TARGET_RADIUS. The thesis gives none ([NS])
 ACTION_SCALE = 0.01  # Meta-World's action_scale: mocap displacement (m) per unit action per step
@@ -113,14 +113,28 @@ class ArticulatedScene:
 
 
 WINDOW = ArticulatedScene(
-    name="window", inner_env="window-close-v3", object_position=(0.0, 0.825, 0.2), joint="window_slide", unit="m",
-    start_articulation=0.2, goal_articulation=0.0, end_point_sites=("handleOpenStart", "handleCloseStart"),
-    hand_goal_low=(-0.1, 0.42, 0.05), hand_goal_high=(0.3, 0.75, 0.35),
+    name="window",
+    inner_env="window-close-v3",
+    object_position=(0.0, 0.825, 0.2),
+    joint="window_slide",
+    unit="m",
+    start_articulation=0.2,
+    goal_articulation=0.0,
+    end_point_sites=("handleOpenStart", "handleCloseStart"),
+    hand_goal_low=(-0.1, 0.42, 0.05),
+    hand_goal_high=(0.3, 0.75, 0.35),
 )
 FAUCET = ArticulatedScene(
-    name="faucet", inner_env="faucet-open-v3", object_position=(0.0, 0.825, 0.0), joint="knob_Joint_1", unit="rad",
-    start_articulation=0.0, goal_articulation=np.pi / 2, end_point_sites=("handleStartOpen", "handleStartClose"),
-    hand_goal_low=(-0.25, 0.42, 0.05), hand_goal_high=(0.25, 0.85, 0.3),
+    name="faucet",
+    inner_env="faucet-open-v3",
+    object_position=(0.0, 0.825, 0.0),
+    joint="knob_Joint_1",
+    unit="rad",
+    start_articulation=0.0,
+    goal_articulation=np.pi / 2,
+    end_point_sites=("handleStartOpen", "handleStartClose"),
+    hand_goal_low=(-0.25, 0.42, 0.05),
+    hand_goal_high=(0.25, 0.85, 0.3),
 )
 
 
@@ -138,8 +152,11 @@ def sample_hand_starts(n: int, rng: np.random.Generator) -> np.ndarray:
 def _rotate_about_axis(vectors: np.ndarray, axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """Rodrigues' rotation of ``vectors`` (3,) by ``angles`` (...,) about the unit ``axis``: (..., 3)."""
     angles = np.asarray(angles, dtype=np.float64)[..., None]
-    return (vectors * np.cos(angles) + np.cross(axis, vectors) * np.sin(angles)
-            + axis * (axis @ vectors) * (1.0 - np.cos(angles)))
+    return (
+        vectors * np.cos(angles)
+        + np.cross(axis, vectors) * np.sin(angles)
+        + axis * (axis @ vectors) * (1.0 - np.cos(angles))
+    )
 
 
 class MetaWorldArticulatedTask(WrappedGoalTask):
@@ -149,15 +166,22 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
     scene: ArticulatedScene
     provides_benchmark_reward = True
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 480,
-                 height: int = 480) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
         scene = self.scene
         inner_class = ALL_V3_ENVIRONMENTS[scene.inner_env]
         self._inner = inner_class(render_mode=render_mode, width=width, height=height)
         # Meta-World's public way to fix a task: freezing its placement draw makes the objects' positions fixed.
-        self._inner.set_task(Task(env_name=scene.inner_env, data=pickle.dumps({
-            "env_cls": inner_class, "rand_vec": np.array(scene.object_position), "partially_observable": True})))
+        self._inner.set_task(
+            Task(
+                env_name=scene.inner_env,
+                data=pickle.dumps(
+                    {"env_cls": inner_class, "rand_vec": np.array(scene.object_position), "partially_observable": True}
+                ),
+            )
+        )
         self._inner.max_path_length = self.max_episode_steps  # one horizon; Meta-World's default is 500
         self._model, self._data = self._inner.model, self._inner.data
         self._joint = self._model.joint(scene.joint)
@@ -173,10 +197,12 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
         self._is_hinge = int(self._model.jnt_type[self._joint.id]) == mujoco.mjtJoint.mjJNT_HINGE
 
         self.desired_outcome = np.concatenate(
-            [self.end_points(scene.start_articulation), self.end_points(scene.goal_articulation)])
+            [self.end_points(scene.start_articulation), self.end_points(scene.goal_articulation)]
+        )
         low, high = np.tile(WORKSPACE_LOW, 2), np.tile(WORKSPACE_HIGH, 2)
-        self.observation_space = spaces.Dict({key: spaces.Box(low, high, dtype=np.float64)
-                                              for key in ("observation", "achieved_goal", "desired_goal")})
+        self.observation_space = spaces.Dict(
+            {key: spaces.Box(low, high, dtype=np.float64) for key in ("observation", "achieved_goal", "desired_goal")}
+        )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self._goal = self.desired_outcome.copy()
         self._benchmark: tuple[float, bool] | None = None  # Meta-World's (reward, success); None before reset
@@ -203,15 +229,20 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
         return -self.goal_distance(achieved_goal, desired_goal)["distance"]
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
+        achieved, desired = np.broadcast_arrays(
+            np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        )
         if achieved.shape[-1:] != (6,):
-            raise ValueError(f"goals must have a last axis of size 6 (hand XYZ, {self.scene.name} end point XYZ), "
-                             f"got shape {achieved.shape}")
+            raise ValueError(
+                f"goals must have a last axis of size 6 (hand XYZ, {self.scene.name} end point XYZ), "
+                f"got shape {achieved.shape}"
+            )
         difference = achieved - desired
-        return {"distance": np.linalg.norm(difference, axis=-1),
-                "hand": np.linalg.norm(difference[..., :3], axis=-1),
-                "object": np.linalg.norm(difference[..., 3:], axis=-1)}
+        return {
+            "distance": np.linalg.norm(difference, axis=-1),
+            "hand": np.linalg.norm(difference[..., :3], axis=-1),
+            "object": np.linalg.norm(difference[..., 3:], axis=-1),
+        }
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` reachable outcomes, shape (n, 6): the hand uniform in the scene's hand goal box and the end
@@ -223,8 +254,12 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
         self._require_reset()
-        return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "articulation": np.array(self.articulation()), "hand_target": self._data.mocap_pos[0].copy()}
+        return {
+            "achieved_goal": self._state(),
+            "desired_goal": self._goal.copy(),
+            "articulation": np.array(self.articulation()),
+            "hand_target": self._data.mocap_pos[0].copy(),
+        }
 
     # --- Gymnasium API -------------------------------------------------------------------------------
 
@@ -249,8 +284,10 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
         self._require_reset()
         action = np.asarray(action, dtype=np.float32)
         if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape (3,) (hand dx, dy, dz, each in [-1, 1]; "
-                             f"larger values are clipped), got {action!r}")
+            raise ValueError(
+                f"action must be a finite array of shape (3,) (hand dx, dy, dz, each in [-1, 1]; "
+                f"larger values are clipped), got {action!r}"
+            )
         _, reward, _, _, info = self._inner.step(np.append(np.clip(action, -1.0, 1.0), np.float32(GRIPPER_COMMAND)))
         self._benchmark = (float(reward), bool(info["success"]))
         return self._step_result()
@@ -273,26 +310,36 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
     def _checked_goal(self, value: Any) -> np.ndarray:
         goal = np.asarray(value, dtype=np.float64)
         if goal.shape != (6,) or not np.all(np.isfinite(goal)):
-            raise ValueError(f"reset option 'goal' must be a finite 6-D point (hand XYZ, {self.scene.name} end "
-                             f"point XYZ), got {value!r}")
+            raise ValueError(
+                f"reset option 'goal' must be a finite 6-D point (hand XYZ, {self.scene.name} end "
+                f"point XYZ), got {value!r}"
+            )
         if not self.observation_space["desired_goal"].contains(goal):
-            raise ValueError(f"reset option 'goal' {goal.tolist()} is outside the workspace: each XYZ half must lie "
-                             f"in {WORKSPACE_LOW.tolist()} to {WORKSPACE_HIGH.tolist()}")
+            raise ValueError(
+                f"reset option 'goal' {goal.tolist()} is outside the workspace: each XYZ half must lie "
+                f"in {WORKSPACE_LOW.tolist()} to {WORKSPACE_HIGH.tolist()}"
+            )
         return goal.copy()
 
     def _checked_start(self, value: Any) -> tuple[np.ndarray, float]:
         start = np.asarray(value, dtype=np.float64)
         if start.shape != (4,) or not np.all(np.isfinite(start)):
-            raise ValueError(f"reset option 'start_state' must be finite and 4-D (hand start XYZ, {self.scene.name} "
-                             f"articulation in {self.scene.unit}), got {value!r}")
+            raise ValueError(
+                f"reset option 'start_state' must be finite and 4-D (hand start XYZ, {self.scene.name} "
+                f"articulation in {self.scene.unit}), got {value!r}"
+            )
         hand, articulation = start[:3], float(start[3])
         if np.any(hand < HAND_START_LOW) or np.any(hand > HAND_START_HIGH):
-            raise ValueError(f"reset option 'start_state': hand start {hand.tolist()} is outside the hand start box "
-                             f"{HAND_START_LOW.tolist()} to {HAND_START_HIGH.tolist()}")
+            raise ValueError(
+                f"reset option 'start_state': hand start {hand.tolist()} is outside the hand start box "
+                f"{HAND_START_LOW.tolist()} to {HAND_START_HIGH.tolist()}"
+            )
         low, high = self.articulation_range
         if not low <= articulation <= high:
-            raise ValueError(f"reset option 'start_state': {self.scene.name} articulation {articulation} "
-                             f"{self.scene.unit} is outside the joint range [{low}, {high}]")
+            raise ValueError(
+                f"reset option 'start_state': {self.scene.name} articulation {articulation} "
+                f"{self.scene.unit} is outside the joint range [{low}, {high}]"
+            )
         return hand, articulation
 
     def _require_reset(self) -> None:
@@ -306,8 +353,11 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
     def _info(self) -> dict[str, Any]:
         distance = self.goal_distance(self._state(), self._goal)["distance"]
         reward, success = self._benchmark
-        return {"is_success": bool(distance < SUCCESS_DISTANCE), "benchmark_reward": reward,
-                "benchmark_success": success}
+        return {
+            "is_success": bool(distance < SUCCESS_DISTANCE),
+            "benchmark_reward": reward,
+            "benchmark_success": success,
+        }
 
 
 class SawyerWindowEnv(MetaWorldArticulatedTask):

@@ -60,7 +60,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from goalbench.envs.sawyer_scene import FRAME_SKIP, HandBox, PresampledGoalTask, SawyerScene, ViewCamera
+from .sawyer_scene import FRAME_SKIP, HandBox, PresampledGoalTask, SawyerScene, ViewCamera
 
 TIMESTEP = 0.003  # the authors' door model: 0.15 s per control step
 WELD_SOLREF = "0.005 1"
@@ -77,8 +77,10 @@ ANGLE_SUCCESS = 0.02  # the authors' angle_success threshold, radians
 SUCCESS_DISTANCE = 0.06  # on the total distance ([NS])
 TABLE_TOP = -0.1
 VIEW_CAMERA = ViewCamera((-0.2, 0.55, 0.6), 0.25, -60.0, 360.0)  # the authors' sawyer_door_env_camera_v0
-HOOK = (HandBox("hook_bar", (0.0, 0.035, 0.0), (0.01, 0.035, 0.01)),
-        HandBox("hook_tip", (0.0, 0.065, -0.03), (0.01, 0.01, 0.03)))
+HOOK = (
+    HandBox("hook_bar", (0.0, 0.035, 0.0), (0.01, 0.035, 0.01)),
+    HandBox("hook_tip", (0.0, 0.065, -0.03), (0.01, 0.01, 0.03)),
+)
 _DOOR_JOINT = "door_hinge"
 _ANGLE_SLACK = 0.01  # the hinge's limit is soft: a door pushed shut rests a milliradian or so past it
 _PANEL_MASS = 3.2  # 0.4 × 0.02 × 0.4 m at 1,000 kg/m³
@@ -117,20 +119,40 @@ class SawyerDoorEnv(PresampledGoalTask):
     training_goal_set = "sawyer_door_train"
     start_state = START_STATE
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128, reset_free: bool = False) -> None:
+    def __init__(
+        self,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        width: int = 128,
+        height: int = 128,
+        reset_free: bool = False,
+    ) -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
         self.reset_free = bool(reset_free)
         self._placed = False  # reset-free: whether the scene has been put at a start yet
         self._keep_scene = False
         self.scene = SawyerScene(
-            _DOOR_XML, mocap_low=HAND_LOW, mocap_high=HAND_HIGH, rest_hand_position=HAND_START,
-            action_scale=ACTION_SCALE, finger_half_gap=0.05, table_centre=(0.0, 0.6), table_half_size=(0.45, 0.5),
-            table_top=TABLE_TOP, timestep=TIMESTEP, weld_solref=WELD_SOLREF, hand_boxes=HOOK, claws=False)
+            _DOOR_XML,
+            mocap_low=HAND_LOW,
+            mocap_high=HAND_HIGH,
+            rest_hand_position=HAND_START,
+            action_scale=ACTION_SCALE,
+            finger_half_gap=0.05,
+            table_centre=(0.0, 0.6),
+            table_half_size=(0.45, 0.5),
+            table_top=TABLE_TOP,
+            timestep=TIMESTEP,
+            weld_solref=WELD_SOLREF,
+            hand_boxes=HOOK,
+            claws=False,
+        )
         self._door_qpos = self.scene.model.joint(_DOOR_JOINT).qposadr[0]
         # The hand may sit a few millimetres outside its box under the soft weld (and be pushed by the door).
-        space = gym.spaces.Box(np.r_[HAND_LOW - 0.02, DOOR_RANGE[0] - _ANGLE_SLACK],
-                               np.r_[HAND_HIGH + 0.02, DOOR_RANGE[1] + _ANGLE_SLACK], dtype=np.float64)
+        space = gym.spaces.Box(
+            np.r_[HAND_LOW - 0.02, DOOR_RANGE[0] - _ANGLE_SLACK],
+            np.r_[HAND_HIGH + 0.02, DOOR_RANGE[1] + _ANGLE_SLACK],
+            dtype=np.float64,
+        )
         self.observation_space = gym.spaces.Dict({"observation": space, "achieved_goal": space, "desired_goal": space})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self._steps = 0
@@ -140,8 +162,9 @@ class SawyerDoorEnv(PresampledGoalTask):
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """|θ − θ_g| + ‖hand − hand_g‖ (the authors' total distance) and its two parts."""
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
+        achieved, desired = np.broadcast_arrays(
+            np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        )
         if achieved.shape[-1:] != (4,):
             raise ValueError(f"goals must have a last axis of size 4 (hand x, y, z, door angle), got {achieved.shape}")
         hand = np.linalg.norm(achieved[..., :3] - desired[..., :3], axis=-1)
@@ -149,16 +172,22 @@ class SawyerDoorEnv(PresampledGoalTask):
         return {"distance": hand + angle, "angle": angle, "hand": hand}
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
-        return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "hand_position": self.scene.hand_position(), "door_angle": np.array([self._angle()])}
+        return {
+            "achieved_goal": self._state(),
+            "desired_goal": self._goal.copy(),
+            "hand_position": self.scene.hand_position(),
+            "door_angle": np.array([self._angle()]),
+        }
 
     # --- Gymnasium API --------------------------------------------------------------------------------
 
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite hand XYZ displacement of shape (3,) in [-1, 1] "
-                             f"(units of {ACTION_SCALE} m), got {action!r}")
+            raise ValueError(
+                f"action must be a finite hand XYZ displacement of shape (3,) in [-1, 1] "
+                f"(units of {ACTION_SCALE} m), got {action!r}"
+            )
         self.scene.step(action)
         return self._step_result()
 
@@ -167,14 +196,19 @@ class SawyerDoorEnv(PresampledGoalTask):
     def _checked_state(self, value: Any, name: str) -> np.ndarray:
         state = np.asarray(value, dtype=np.float64)
         if state.shape != (4,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"reset option {name!r} must be a finite (hand x, y, z, door angle) of shape (4,), "
-                             f"got {value!r}")
+            raise ValueError(
+                f"reset option {name!r} must be a finite (hand x, y, z, door angle) of shape (4,), got {value!r}"
+            )
         if np.any(state[:3] < HAND_LOW - 0.02) or np.any(state[:3] > HAND_HIGH + 0.02):
-            raise ValueError(f"reset option {name!r}: hand {state[:3].tolist()} is outside the hand box "
-                             f"[{HAND_LOW.tolist()}, {HAND_HIGH.tolist()}] (2 cm of slack)")
+            raise ValueError(
+                f"reset option {name!r}: hand {state[:3].tolist()} is outside the hand box "
+                f"[{HAND_LOW.tolist()}, {HAND_HIGH.tolist()}] (2 cm of slack)"
+            )
         if not DOOR_RANGE[0] - _ANGLE_SLACK <= state[3] <= DOOR_RANGE[1] + _ANGLE_SLACK:
-            raise ValueError(f"reset option {name!r}: door angle {state[3]} is outside the hinge's range {DOOR_RANGE} "
-                             f"({_ANGLE_SLACK} rad of slack)")
+            raise ValueError(
+                f"reset option {name!r}: door angle {state[3]} is outside the hinge's range {DOOR_RANGE} "
+                f"({_ANGLE_SLACK} rad of slack)"
+            )
         return state
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -197,9 +231,13 @@ class SawyerDoorEnv(PresampledGoalTask):
 
     def _info(self) -> dict[str, Any]:
         parts = self.goal_distance(self._state(), self._goal)
-        return {"is_success": bool(parts["distance"] < SUCCESS_DISTANCE),
-                "angle_success": bool(parts["angle"] < ANGLE_SUCCESS), "angle_difference": float(parts["angle"]),
-                "hand_distance": float(parts["hand"]), "total_distance": float(parts["distance"])}
+        return {
+            "is_success": bool(parts["distance"] < SUCCESS_DISTANCE),
+            "angle_success": bool(parts["angle"] < ANGLE_SUCCESS),
+            "angle_difference": float(parts["angle"]),
+            "hand_distance": float(parts["hand"]),
+            "total_distance": float(parts["distance"]),
+        }
 
 
 def drive_to_goals(n: int, seed: int) -> np.ndarray:

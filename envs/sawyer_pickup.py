@@ -49,8 +49,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.sawyer_scene import (CLAW_OFFSET, FINGER_SERVO_GAIN, FRAME_SKIP, TIMESTEP, PresampledGoalTask,
-                                         SawyerScene, ViewCamera)
+from .sawyer_scene import (
+    CLAW_OFFSET,
+    FINGER_SERVO_GAIN,
+    FRAME_SKIP,
+    TIMESTEP,
+    PresampledGoalTask,
+    SawyerScene,
+    ViewCamera,
+)
 
 HAND_LOW = np.array([0.55, 0.05])  # (y, z); x is 0
 HAND_HIGH = np.array([0.65, 0.13])
@@ -78,7 +85,7 @@ _OBJECT_XML = f"""
   <joint name="object_y" type="slide" axis="0 1 0" limited="true" range="{OBJECT_Y_RANGE[0] - 0.6} {OBJECT_Y_RANGE[1] - 0.6}"/>
   <joint name="object_z" type="slide" axis="0 0 1"/>
   <inertial pos="0 0 0" mass="{OBJECT_MASS}" diaginertia="1e-4 1e-4 1e-4"/>
-  <geom name="object" type="box" size="{' '.join(map(str, OBJECT_HALF_SIZE))}" rgba=".1 .2 .9 1"
+  <geom name="object" type="box" size="{" ".join(map(str, OBJECT_HALF_SIZE))}" rgba=".1 .2 .9 1"
         friction="1 0.1 0.002" condim="4" solref="0.005 1"/>
   <geom name="object_sphere" type="sphere" size="0.035" rgba=".1 .2 .9 1" contype="0" conaffinity="0"/>
 </body>
@@ -90,8 +97,7 @@ _OBJECT_XML = f"""
 def held(state: np.ndarray) -> bool:
     """Whether a state (hand y, z, object y, z) has the object between the claws and off the table."""
     hand_y, hand_z, object_y, object_z = state
-    return bool(abs(object_y - hand_y) < 0.015 and 0.02 < hand_z - object_z < 0.06
-                and object_z > TABLE_OBJECT_Z + 0.01)
+    return bool(abs(object_y - hand_y) < 0.015 and 0.02 < hand_z - object_z < 0.06 and object_z > TABLE_OBJECT_Z + 0.01)
 
 
 class SawyerPickupEnv(PresampledGoalTask):
@@ -103,21 +109,33 @@ class SawyerPickupEnv(PresampledGoalTask):
     training_goal_set = "sawyer_pickup_train"
     start_state = START_STATE
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 128, height: int = 128
+    ) -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
         self.scene = SawyerScene(
-            _OBJECT_XML, mocap_low=np.r_[0.0, HAND_LOW], mocap_high=np.r_[0.0, HAND_HIGH],
-            rest_hand_position=np.r_[0.0, HAND_START], action_scale=ACTION_SCALE, finger_half_gap=CLAW_OFFSET,
-            table_centre=(0.0, 0.6), table_half_size=(0.3, 0.3))
+            _OBJECT_XML,
+            mocap_low=np.r_[0.0, HAND_LOW],
+            mocap_high=np.r_[0.0, HAND_HIGH],
+            rest_hand_position=np.r_[0.0, HAND_START],
+            action_scale=ACTION_SCALE,
+            finger_half_gap=CLAW_OFFSET,
+            table_centre=(0.0, 0.6),
+            table_half_size=(0.3, 0.3),
+        )
         # The hand may sit a few millimetres outside its box under the soft weld; the object stays on the table.
-        goal = gym.spaces.Box(np.r_[HAND_LOW - 0.02, OBJECT_Y_RANGE[0], 0.0],
-                              np.r_[HAND_HIGH + 0.02, OBJECT_Y_RANGE[1], 0.3], dtype=np.float64)
+        goal = gym.spaces.Box(
+            np.r_[HAND_LOW - 0.02, OBJECT_Y_RANGE[0], 0.0],
+            np.r_[HAND_HIGH + 0.02, OBJECT_Y_RANGE[1], 0.3],
+            dtype=np.float64,
+        )
         # The claws' half gap, with 5 mm of slack either way: opening presses them a little past their limit.
-        observation = gym.spaces.Box(np.r_[goal.low, CLAW_OFFSET - 0.035], np.r_[goal.high, CLAW_OFFSET + 0.005],
-                                     dtype=np.float64)
-        self.observation_space = gym.spaces.Dict({"observation": observation, "achieved_goal": goal,
-                                                  "desired_goal": goal})
+        observation = gym.spaces.Box(
+            np.r_[goal.low, CLAW_OFFSET - 0.035], np.r_[goal.high, CLAW_OFFSET + 0.005], dtype=np.float64
+        )
+        self.observation_space = gym.spaces.Dict(
+            {"observation": observation, "achieved_goal": goal, "desired_goal": goal}
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self._steps = 0
         self.reset(options={"goal": START_STATE})
@@ -126,8 +144,9 @@ class SawyerPickupEnv(PresampledGoalTask):
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """‖hand − hand_g‖ + ‖object − object_g‖ (the authors' hand_and_obj_distance) and its two parts."""
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
+        achieved, desired = np.broadcast_arrays(
+            np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        )
         if achieved.shape[-1:] != (4,):
             raise ValueError(f"goals must have a last axis of size 4 (hand y, z, object y, z), got {achieved.shape}")
         hand = np.linalg.norm(achieved[..., :2] - desired[..., :2], axis=-1)
@@ -135,16 +154,22 @@ class SawyerPickupEnv(PresampledGoalTask):
         return {"distance": hand + obj, "hand": hand, "object": obj}
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
-        return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "hand_position": self.scene.hand_position(), "object_position": self.scene.body_position("object")}
+        return {
+            "achieved_goal": self._state(),
+            "desired_goal": self._goal.copy(),
+            "hand_position": self.scene.hand_position(),
+            "object_position": self.scene.body_position("object"),
+        }
 
     # --- Gymnasium API --------------------------------------------------------------------------------
 
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite (dy, dz, gripper) of shape (3,) in [-1, 1] (hand in units of "
-                             f"{ACTION_SCALE} m; gripper > 0 squeezes), got {action!r}")
+            raise ValueError(
+                f"action must be a finite (dy, dz, gripper) of shape (3,) in [-1, 1] (hand in units of "
+                f"{ACTION_SCALE} m; gripper > 0 squeezes), got {action!r}"
+            )
         action = np.clip(action, -1.0, 1.0)
         self.scene.set_grip(action[2] * GRIP_FORCE / FINGER_SERVO_GAIN)
         self.scene.step(np.r_[0.0, action[:2]])
@@ -155,14 +180,19 @@ class SawyerPickupEnv(PresampledGoalTask):
     def _checked_state(self, value: Any, name: str) -> np.ndarray:
         state = np.asarray(value, dtype=np.float64)
         if state.shape != (4,) or not np.all(np.isfinite(state)):
-            raise ValueError(f"reset option {name!r} must be a finite (hand y, z, object y, z) of shape (4,), "
-                             f"got {value!r}")
+            raise ValueError(
+                f"reset option {name!r} must be a finite (hand y, z, object y, z) of shape (4,), got {value!r}"
+            )
         if np.any(state[:2] < HAND_LOW - 0.02) or np.any(state[:2] > HAND_HIGH + 0.02):
-            raise ValueError(f"reset option {name!r}: hand {state[:2].tolist()} is outside the hand box (y, z) "
-                             f"[{HAND_LOW.tolist()}, {HAND_HIGH.tolist()}] (2 cm of slack)")
+            raise ValueError(
+                f"reset option {name!r}: hand {state[:2].tolist()} is outside the hand box (y, z) "
+                f"[{HAND_LOW.tolist()}, {HAND_HIGH.tolist()}] (2 cm of slack)"
+            )
         if not OBJECT_Y_RANGE[0] <= state[2] <= OBJECT_Y_RANGE[1] or not TABLE_OBJECT_Z - 0.005 <= state[3] <= 0.3:
-            raise ValueError(f"reset option {name!r}: object (y, z) {state[2:].tolist()} must have y in "
-                             f"{OBJECT_Y_RANGE} and z in [{TABLE_OBJECT_Z - 0.005}, 0.3] (on or above the table)")
+            raise ValueError(
+                f"reset option {name!r}: object (y, z) {state[2:].tolist()} must have y in "
+                f"{OBJECT_Y_RANGE} and z in [{TABLE_OBJECT_Z - 0.005}, 0.3] (on or above the table)"
+            )
         return state
 
     def _place(self, start: np.ndarray) -> None:
@@ -183,9 +213,13 @@ class SawyerPickupEnv(PresampledGoalTask):
 
     def _info(self) -> dict[str, Any]:
         parts = self.goal_distance(self._state(), self._goal)
-        return {"is_success": bool(parts["distance"] < SUCCESS_DISTANCE), "hand_distance": float(parts["hand"]),
-                "object_distance": float(parts["object"]), "hand_and_object_distance": float(parts["distance"]),
-                "picked_up": bool(self.scene.body_position("object")[2] > PICKUP_HEIGHT)}
+        return {
+            "is_success": bool(parts["distance"] < SUCCESS_DISTANCE),
+            "hand_distance": float(parts["hand"]),
+            "object_distance": float(parts["object"]),
+            "hand_and_object_distance": float(parts["distance"]),
+            "picked_up": bool(self.scene.body_position("object")[2] > PICKUP_HEIGHT),
+        }
 
 
 def drive_to_goals(n: int, seed: int, *, every_fourth_on_ground: bool = False) -> np.ndarray:
@@ -224,8 +258,12 @@ def drive_to_test_goals(n: int, seed: int) -> np.ndarray:
 def _grasp_and_carry(env: SawyerPickupEnv, target_hand: np.ndarray) -> None:
     """Put the object on the table under the target's y, bring the open hand down over it, close the claws,
     and carry the object to ``target_hand``."""
-    env.reset(options={"goal": START_STATE, "start_state": np.r_[target_hand[0], HAND_HIGH[1], target_hand[0],
-                                                                 TABLE_OBJECT_Z]})
+    env.reset(
+        options={
+            "goal": START_STATE,
+            "start_state": np.r_[target_hand[0], HAND_HIGH[1], target_hand[0], TABLE_OBJECT_Z],
+        }
+    )
     _move_hand(env, np.array([target_hand[0], HAND_LOW[1]]), grip=-1.0)
     for _ in range(_GRIP_STEPS):
         env.step(np.array([0.0, 0.0, 1.0]))

@@ -114,7 +114,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.sawyer_scene import CAMERAS, PlanarHandTask, SawyerScene, ViewCamera
+from .sawyer_scene import CAMERAS, PlanarHandTask, SawyerScene, ViewCamera
 
 TABLE_CENTRE = (0.0, 0.6)
 TABLE_HALF_SIZE = (0.25, 0.20)  # the thesis's table: 50 cm side to side (x) × 40 cm deep (y)
@@ -176,39 +176,73 @@ _RIG_AREA = (np.array([-0.2, 0.5]), np.array([0.2, 0.7]))
 _LEFT_HALF, _RIGHT_HALF = (np.array([-0.2, 0.5]), np.array([0.0, 0.7])), (np.array([0.0, 0.5]), np.array([0.2, 0.7]))
 LAYOUTS = {
     # ODAC's Sawyer Push (module docstring): the thesis's table, start and goal.
-    "odac": PushLayout(hand_box=_TABLE, puck_boxes=(_TABLE,), hand_goal_box=_TABLE, puck_goal_boxes=(_TABLE,),
-                       start_state=START_STATE, fixed_goal=DESIRED_GOAL, action_scale=ACTION_SCALE,
-                       separated_goals=False, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    "odac": PushLayout(
+        hand_box=_TABLE,
+        puck_boxes=(_TABLE,),
+        hand_goal_box=_TABLE,
+        puck_goal_boxes=(_TABLE,),
+        start_state=START_STATE,
+        fixed_goal=DESIRED_GOAL,
+        action_scale=ACTION_SCALE,
+        separated_goals=False,
+        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+    ),
     # RIG's Visual Pusher under the pixels (multiworld SawyerPushNIPS-v0, original-code.md §2.1): mocap box
     # [−0.1, 0.1] × [0.5, 0.7], hand goals [−0.05, 0.05] × [0.55, 0.65], puck goals [−0.2, 0.2] × [0.5, 0.7],
     # the hand starting where the authors' reset clips to, (0, 0.5), the puck always at (0, 0.6), 2 cm per step.
-    "rig": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])), puck_boxes=(_RIG_AREA,),
-                      hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])), puck_goal_boxes=(_RIG_AREA,),
-                      start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
-                      separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    "rig": PushLayout(
+        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
+        puck_boxes=(_RIG_AREA,),
+        hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
+        puck_goal_boxes=(_RIG_AREA,),
+        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
+        fixed_goal=None,
+        action_scale=0.02,
+        separated_goals=True,
+        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+    ),
     # Fig C.3's "slightly easier" Visual Pusher: RIG's, with the goal space cut to three quarters laterally (x),
     # hand goals |x| <= 0.0375 and puck goals |x| <= 0.15 (App. C.1.1.3).
-    "rig_easy": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])), puck_boxes=(_RIG_AREA,),
-                           hand_goal_box=(np.array([-0.0375, 0.55]), np.array([0.0375, 0.65])),
-                           puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
-                           start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
-                           separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    "rig_easy": PushLayout(
+        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
+        puck_boxes=(_RIG_AREA,),
+        hand_goal_box=(np.array([-0.0375, 0.55]), np.array([0.0375, 0.65])),
+        puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
+        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
+        fixed_goal=None,
+        action_scale=0.02,
+        separated_goals=True,
+        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+    ),
     # Skew-Fit's Visual Pusher (thesis App. C.2.4; multiworld SawyerPushNIPSEasy-v0, original-code.md §2.1): the
     # thesis's 10 × 10 cm hand goals and 30 × 20 cm puck goals around the puck's start column, in RIG's mocap box
     # (module docstring: "skewfit"); the authors' start and 2 cm per unit action.
-    "skewfit": PushLayout(hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])), puck_boxes=(_RIG_AREA,),
-                          hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
-                          puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
-                          start_state=np.array([0.0, 0.5, 0.0, 0.6]), fixed_goal=None, action_scale=0.02,
-                          separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"]),
+    "skewfit": PushLayout(
+        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
+        puck_boxes=(_RIG_AREA,),
+        hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
+        puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
+        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
+        fixed_goal=None,
+        action_scale=0.02,
+        separated_goals=True,
+        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+    ),
     # RIG's Visual Multi-Object Pusher (multiworld SawyerMultiobjectEnv, original-code.md §2.6): hand and pucks in
     # [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace": puck 1 and its goal
     # in the left half (x ≤ 0), puck 2 and its goal in the right half; the pucks start anew at every reset.
     "rig_two_pucks": PushLayout(
-        hand_box=_RIG_AREA, puck_boxes=(_LEFT_HALF, _RIGHT_HALF), hand_goal_box=_RIG_AREA,
-        puck_goal_boxes=(_LEFT_HALF, _RIGHT_HALF), start_state=np.array([0.0, 0.5, -0.1, 0.65, 0.1, 0.65]),
-        fixed_goal=None, action_scale=0.02, separated_goals=True, view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
-        random_puck_starts=True),
+        hand_box=_RIG_AREA,
+        puck_boxes=(_LEFT_HALF, _RIGHT_HALF),
+        hand_goal_box=_RIG_AREA,
+        puck_goal_boxes=(_LEFT_HALF, _RIGHT_HALF),
+        start_state=np.array([0.0, 0.5, -0.1, 0.65, 0.1, 0.65]),
+        fixed_goal=None,
+        action_scale=0.02,
+        separated_goals=True,
+        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+        random_puck_starts=True,
+    ),
 }
 PUCK_COLOURS = (".15 .3 .85 1", ".9 .5 .1 1")  # blue, orange
 
@@ -219,14 +253,16 @@ def puck_names(pucks: int) -> list[str]:
 
 
 def _objects_xml(pucks: int) -> str:
-    bodies = "".join(f"""
+    bodies = "".join(
+        f"""
 <body name="{name}" pos="{TABLE_CENTRE[0] + 0.1 * index} {TABLE_CENTRE[1]} {PUCK_HALF_HEIGHT}">
   <freejoint name="{name}"/>
   <inertial pos="0 0 0" mass="{PUCK_MASS}" diaginertia="{PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA}"/>
   <geom name="{name}" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" rgba="{PUCK_COLOURS[index]}"/>
 </body>
 <site name="{name}_goal" type="cylinder" pos="0 0 0.001" size="{PUCK_RADIUS} 0.001" rgba=".2 .8 .2 .6"/>"""
-                     for index, name in enumerate(puck_names(pucks)))
+        for index, name in enumerate(puck_names(pucks))
+    )
     return bodies + f'\n<site name="hand_goal" pos="0 0 {HAND_HEIGHT}" size="0.015" rgba=".9 .2 .2 .6"/>\n'
 
 
@@ -250,8 +286,14 @@ class SawyerPushEnv(PlanarHandTask):
 
     RESET_OPTIONS = ("goal", "start_state", "present_pucks")
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128, layout: str = "odac") -> None:
+    def __init__(
+        self,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        width: int = 128,
+        height: int = 128,
+        layout: str = "odac",
+    ) -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
         if layout not in LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; layouts: {sorted(LAYOUTS)}")
@@ -272,8 +314,11 @@ class SawyerPushEnv(PlanarHandTask):
         self.coverage_dims = tuple(range(2, 2 + 2 * len(self.pucks)))  # the pucks' XY (goal coverage, GoalTask)
         # Hand and pucks stay on the physical table top: the hand by the mocap box, the pucks by their size.
         top, points = np.array(TABLE_HALF_SIZE) + TABLE_TOP_MARGIN, 1 + self.layout.pucks
-        state = gym.spaces.Box(np.tile(np.array(TABLE_CENTRE) - top, points),
-                               np.tile(np.array(TABLE_CENTRE) + top, points), dtype=np.float64)
+        state = gym.spaces.Box(
+            np.tile(np.array(TABLE_CENTRE) - top, points),
+            np.tile(np.array(TABLE_CENTRE) + top, points),
+            dtype=np.float64,
+        )
         self.observation_space = gym.spaces.Dict({"observation": state, "achieved_goal": state, "desired_goal": state})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.start_state = self.layout.start_state.copy()
@@ -286,16 +331,18 @@ class SawyerPushEnv(PlanarHandTask):
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """The whole state's distance and, as the authors log them, the hand's and each puck's XY distances."""
-        achieved, desired = np.broadcast_arrays(np.asarray(achieved_goal, dtype=np.float64),
-                                                np.asarray(desired_goal, dtype=np.float64))
+        achieved, desired = np.broadcast_arrays(
+            np.asarray(achieved_goal, dtype=np.float64), np.asarray(desired_goal, dtype=np.float64)
+        )
         dim = self.layout.state_dim
         if achieved.shape[-1:] != (dim,):
-            raise ValueError(f"goals must have a last axis of size {dim} (hand XY, then each puck's XY), got shape "
-                             f"{achieved.shape}")
+            raise ValueError(
+                f"goals must have a last axis of size {dim} (hand XY, then each puck's XY), got shape {achieved.shape}"
+            )
         difference = achieved - desired
         parts = {"distance": np.linalg.norm(difference, axis=-1), "hand": np.linalg.norm(difference[..., :2], axis=-1)}
         for index, name in enumerate(self.pucks):
-            parts[name] = np.linalg.norm(difference[..., 2 + 2 * index:4 + 2 * index], axis=-1)
+            parts[name] = np.linalg.norm(difference[..., 2 + 2 * index : 4 + 2 * index], axis=-1)
         return parts
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -303,9 +350,12 @@ class SawyerPushEnv(PlanarHandTask):
         return sample_layout_goals(self.layout, n, rng)
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
-        return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "hand_position": self.scene.hand_position(),
-                **{f"{name}_position": self.scene.body_position(name) for name in self.pucks}}
+        return {
+            "achieved_goal": self._state(),
+            "desired_goal": self._goal.copy(),
+            "hand_position": self.scene.hand_position(),
+            **{f"{name}_position": self.scene.body_position(name) for name in self.pucks},
+        }
 
     def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
         """The start state that shows ``goal`` achieved: hand and pucks at their goals (how goal images are made);
@@ -335,13 +385,13 @@ class SawyerPushEnv(PlanarHandTask):
             self.scene.set_object_shown(name, bool(present[index]))
             if not present[index]:  # an absent puck's goal is where it stays: no distance to cover
                 goal = goal.copy()
-                goal[2 + 2 * index:4 + 2 * index] = start[2 + 2 * index:4 + 2 * index]
+                goal[2 + 2 * index : 4 + 2 * index] = start[2 + 2 * index : 4 + 2 * index]
         self._goal = goal
         self.scene.set_site_position("hand_goal", np.r_[goal[:2], HAND_HEIGHT])
         placed = {}
         for index, name in enumerate(self.pucks):
-            self.scene.set_site_position(f"{name}_goal", np.r_[goal[2 + 2 * index:4 + 2 * index], 0.001])
-            placed[name] = np.r_[start[2 + 2 * index:4 + 2 * index], PUCK_HALF_HEIGHT, 1.0, 0.0, 0.0, 0.0]
+            self.scene.set_site_position(f"{name}_goal", np.r_[goal[2 + 2 * index : 4 + 2 * index], 0.001])
+            placed[name] = np.r_[start[2 + 2 * index : 4 + 2 * index], PUCK_HALF_HEIGHT, 1.0, 0.0, 0.0, 0.0]
         self.scene.reset(np.r_[start[:2], HAND_HEIGHT], placed)
         self._steps = 0
         return self._observation(), self._info()
@@ -354,7 +404,9 @@ class SawyerPushEnv(PlanarHandTask):
     # --- internals -----------------------------------------------------------------------------------
 
     def _state(self) -> np.ndarray:
-        return np.concatenate([self.scene.hand_position()[:2], *(self.scene.body_position(name)[:2] for name in self.pucks)])
+        return np.concatenate(
+            [self.scene.hand_position()[:2], *(self.scene.body_position(name)[:2] for name in self.pucks)]
+        )
 
     def _observation(self) -> dict[str, np.ndarray]:
         state = self._state()
@@ -362,8 +414,10 @@ class SawyerPushEnv(PlanarHandTask):
 
     def _info(self) -> dict[str, Any]:
         components = self.goal_distance(self._state(), self._goal)
-        return {"is_success": bool(components["distance"] < SUCCESS_DISTANCE),
-                **{f"{name}_distance": float(components[name]) for name in ("hand", *self.pucks)}}
+        return {
+            "is_success": bool(components["distance"] < SUCCESS_DISTANCE),
+            **{f"{name}_distance": float(components[name]) for name in ("hand", *self.pucks)},
+        }
 
     def _checked_point(self, value: Any, name: str, hand_box: Box, puck_boxes: tuple[Box, ...]) -> np.ndarray:
         point = np.asarray(value, dtype=np.float64)
@@ -372,11 +426,14 @@ class SawyerPushEnv(PlanarHandTask):
             layout = "hand x, hand y, puck x, puck y" if dim == 4 else "hand XY, then each puck's XY"
             raise ValueError(f"reset option {name!r} must be a finite {dim}-D point ({layout}), got {value!r}")
         inside = _inside(point[:2], *hand_box) and all(
-            _inside(point[2 + 2 * index:4 + 2 * index], *box) for index, box in enumerate(puck_boxes))
+            _inside(point[2 + 2 * index : 4 + 2 * index], *box) for index, box in enumerate(puck_boxes)
+        )
         if not inside:
             pucks = "; ".join(f"{puck} XY in {_box_text(box)}" for puck, box in zip(self.pucks, puck_boxes))
-            raise ValueError(f"reset option {name!r} {point.tolist()} is outside its region: the hand XY must lie in "
-                             f"{_box_text(hand_box)} and the {pucks}")
+            raise ValueError(
+                f"reset option {name!r} {point.tolist()} is outside its region: the hand XY must lie in "
+                f"{_box_text(hand_box)} and the {pucks}"
+            )
         return point.copy()
 
     def _checked_presence(self, value: Any) -> np.ndarray:
@@ -384,22 +441,29 @@ class SawyerPushEnv(PlanarHandTask):
             return np.ones(len(self.pucks), dtype=bool)
         present = np.asarray(value)
         if present.shape != (len(self.pucks),) or present.dtype != bool:
-            raise ValueError(f"reset option 'present_pucks' must be {len(self.pucks)} booleans (one per puck: "
-                             f"{self.pucks}), got {value!r}")
+            raise ValueError(
+                f"reset option 'present_pucks' must be {len(self.pucks)} booleans (one per puck: "
+                f"{self.pucks}), got {value!r}"
+            )
         return present
 
     def _checked_goal(self, value: Any) -> np.ndarray:
         return self._checked_point(value, "goal", self.layout.hand_goal_box, self.layout.puck_goal_boxes)
 
     def _checked_start(self, value: Any, name: str = "start_state") -> np.ndarray:
-        boxes = ((self.layout.hand_goal_box, self.layout.puck_goal_boxes) if name != "start_state"
-                 else (self.layout.hand_box, self.layout.puck_boxes))
+        boxes = (
+            (self.layout.hand_goal_box, self.layout.puck_goal_boxes)
+            if name != "start_state"
+            else (self.layout.hand_box, self.layout.puck_boxes)
+        )
         start = self._checked_point(value, name, *boxes)
         if not separated(start):
             gaps = np.linalg.norm(start[2:].reshape(-1, 2) - start[:2], axis=1)
-            raise ValueError(f"reset option {name!r} {start.tolist()} puts the hand {gaps.min():.3f} m from a puck; it "
-                             f"needs at least {MIN_START_SEPARATION} m so the fingers do not overlap it (and pucks "
-                             f"{MIN_PUCK_SEPARATION} m from each other)")
+            raise ValueError(
+                f"reset option {name!r} {start.tolist()} puts the hand {gaps.min():.3f} m from a puck; it "
+                f"needs at least {MIN_START_SEPARATION} m so the fingers do not overlap it (and pucks "
+                f"{MIN_PUCK_SEPARATION} m from each other)"
+            )
         return start
 
 

@@ -31,8 +31,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from goalbench.envs.core import euclidean_goal_distance
-from goalbench.envs.sawyer_scene import CAMERAS, PlanarHandTask, SawyerScene
+from .core import euclidean_goal_distance
+from .sawyer_scene import CAMERAS, PlanarHandTask, SawyerScene
 
 HAND_LOW = np.array([-0.2, 0.55])
 HAND_HIGH = np.array([0.2, 0.75])
@@ -53,13 +53,20 @@ class SawyerReachXYEnv(PlanarHandTask):
 
     view_camera = VIEW_CAMERA
 
-    def __init__(self, max_episode_steps: int, render_mode: str | None = None, width: int = 128,
-                 height: int = 128) -> None:
+    def __init__(
+        self, max_episode_steps: int, render_mode: str | None = None, width: int = 128, height: int = 128
+    ) -> None:
         self._set_view_settings(max_episode_steps, render_mode, width, height)
         self.scene = SawyerScene(
-            _GOAL_MARKER_XML, mocap_low=np.r_[HAND_LOW, HAND_HEIGHT], mocap_high=np.r_[HAND_HIGH, HAND_HEIGHT],
-            rest_hand_position=np.r_[START, HAND_HEIGHT], action_scale=ACTION_SCALE, finger_half_gap=FINGER_HALF_GAP,
-            table_centre=TABLE_CENTRE, table_half_size=TABLE_HALF_SIZE)
+            _GOAL_MARKER_XML,
+            mocap_low=np.r_[HAND_LOW, HAND_HEIGHT],
+            mocap_high=np.r_[HAND_HIGH, HAND_HEIGHT],
+            rest_hand_position=np.r_[START, HAND_HEIGHT],
+            action_scale=ACTION_SCALE,
+            finger_half_gap=FINGER_HALF_GAP,
+            table_centre=TABLE_CENTRE,
+            table_half_size=TABLE_HALF_SIZE,
+        )
         # The hand may sit a few millimetres outside its box under the soft weld: the space has 2 cm of slack.
         box = gym.spaces.Box(HAND_LOW - 0.02, HAND_HIGH + 0.02, dtype=np.float64)
         self.observation_space = gym.spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
@@ -82,8 +89,11 @@ class SawyerReachXYEnv(PlanarHandTask):
         return rng.uniform(HAND_LOW, HAND_HIGH, size=(int(n), 2))
 
     def evaluation_state(self) -> dict[str, np.ndarray]:
-        return {"achieved_goal": self._state(), "desired_goal": self._goal.copy(),
-                "hand_position": self.scene.hand_position()}
+        return {
+            "achieved_goal": self._state(),
+            "desired_goal": self._goal.copy(),
+            "hand_position": self.scene.hand_position(),
+        }
 
     def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
         """The start state that shows ``goal`` achieved: the hand at the goal (how goal images are made)."""
@@ -127,6 +137,8 @@ class SawyerReachXYEnv(PlanarHandTask):
         if point.shape != (2,) or not np.all(np.isfinite(point)):
             raise ValueError(f"reset option {name!r} must be a finite hand XY point of shape (2,), got {value!r}")
         if np.any(point < HAND_LOW - 1e-9) or np.any(point > HAND_HIGH + 1e-9):
-            raise ValueError(f"reset option {name!r} {point.tolist()} is outside the hand box x ∈ [{HAND_LOW[0]}, "
-                             f"{HAND_HIGH[0]}], y ∈ [{HAND_LOW[1]}, {HAND_HIGH[1]}]")
+            raise ValueError(
+                f"reset option {name!r} {point.tolist()} is outside the hand box x ∈ [{HAND_LOW[0]}, "
+                f"{HAND_HIGH[0]}], y ∈ [{HAND_LOW[1]}, {HAND_HIGH[1]}]"
+            )
         return point.copy()

@@ -69,15 +69,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede th
 from abc import abstractmethod  # noqa: E402
 from collections.abc import Mapping  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
-from typing import Any  # noqa: E402
 from importlib import resources  # noqa: E402
+from typing import Any  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from goalbench.envs.core import GoalTask  # noqa: E402
-from goalbench.envs.goal_sets import load_goal_set  # noqa: E402
-from goalbench.envs.renderers import open_renderer  # noqa: E402
+from .core import GoalTask  # noqa: E402
+from .goal_sets import load_goal_set  # noqa: E402
+from .renderers import open_renderer  # noqa: E402
 
 TIMESTEP = 0.002  # multiworld's pusher XMLs and shared_config
 FRAME_SKIP = 50  # physics steps per control step: 0.1 s per step
@@ -153,8 +153,8 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
         if faces <= max_faces:
             continue
         vertex_start, face_start = model.mesh_vertadr[mesh], model.mesh_faceadr[mesh]
-        vertices = model.mesh_vert[vertex_start:vertex_start + model.mesh_vertnum[mesh]].astype(np.float64)
-        triangles = model.mesh_face[face_start:face_start + faces]
+        vertices = model.mesh_vert[vertex_start : vertex_start + model.mesh_vertnum[mesh]].astype(np.float64)
+        triangles = model.mesh_face[face_start : face_start + faces]
         vertices, triangles = fast_simplification.simplify(vertices, triangles, 1.0 - max_faces / faces)
         corners = vertices[triangles]
         face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
@@ -163,10 +163,10 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
             np.add.at(normals, triangles[:, corner], face_normals)
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         normal_start = model.mesh_normaladr[mesh]
-        model.mesh_vert[vertex_start:vertex_start + len(vertices)] = vertices
-        model.mesh_normal[normal_start:normal_start + len(vertices)] = normals
-        model.mesh_face[face_start:face_start + len(triangles)] = triangles
-        model.mesh_facenormal[face_start:face_start + len(triangles)] = triangles
+        model.mesh_vert[vertex_start : vertex_start + len(vertices)] = vertices
+        model.mesh_normal[normal_start : normal_start + len(vertices)] = normals
+        model.mesh_face[face_start : face_start + len(triangles)] = triangles
+        model.mesh_facenormal[face_start : face_start + len(triangles)] = triangles
         model.mesh_vertnum[mesh] = model.mesh_normalnum[mesh] = len(vertices)
         model.mesh_facenum[mesh] = len(triangles)
 
@@ -175,8 +175,15 @@ def _metaworld_assets() -> str:
     return str(resources.files("metaworld") / "assets")
 
 
-def scene_xml(objects_xml: str, *, table_centre: tuple[float, float], table_half_size: tuple[float, float],
-              table_top: float = 0.0, timestep: float = TIMESTEP, weld_solref: str = WELD_SOLREF) -> str:
+def scene_xml(
+    objects_xml: str,
+    *,
+    table_centre: tuple[float, float],
+    table_half_size: tuple[float, float],
+    table_top: float = 0.0,
+    timestep: float = TIMESTEP,
+    weld_solref: str = WELD_SOLREF,
+) -> str:
     """The MJCF of the shared scene with ``objects_xml`` (worldbody elements of the task) added."""
     assets = _metaworld_assets()
     cx, cy = table_centre
@@ -218,8 +225,16 @@ def _compiled_with_hand_boxes(xml: str, hand_boxes: tuple[HandBox, ...]) -> mujo
     w, x, y, z = HAND_DOWN_QUATERNION
     frame = spec.body("hand").add_body(name="hand_attachment", quat=[w, -x, -y, -z])
     for box in hand_boxes:
-        frame.add_geom(name=box.name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(box.position),
-                       size=list(box.half_size), rgba=list(box.rgba), mass=0.01, contype=1, conaffinity=1)
+        frame.add_geom(
+            name=box.name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(box.position),
+            size=list(box.half_size),
+            rgba=list(box.rgba),
+            mass=0.01,
+            contype=1,
+            conaffinity=1,
+        )
     return spec.compile()
 
 
@@ -227,25 +242,47 @@ class SawyerScene:
     """Meta-World's Sawyer arm moved through a welded mocap body over a table, with a deterministic settling
     reset (see the module docstring). Tasks add their objects as MJCF and read positions from ``data``."""
 
-    def __init__(self, objects_xml: str, *, mocap_low: np.ndarray, mocap_high: np.ndarray,
-                 rest_hand_position: np.ndarray, action_scale: float, finger_half_gap: float,
-                 table_centre: tuple[float, float], table_half_size: tuple[float, float], table_top: float = 0.0,
-                 timestep: float = TIMESTEP, weld_solref: str = WELD_SOLREF, hand_boxes: tuple[HandBox, ...] = (),
-                 claws: bool = True) -> None:
+    def __init__(
+        self,
+        objects_xml: str,
+        *,
+        mocap_low: np.ndarray,
+        mocap_high: np.ndarray,
+        rest_hand_position: np.ndarray,
+        action_scale: float,
+        finger_half_gap: float,
+        table_centre: tuple[float, float],
+        table_half_size: tuple[float, float],
+        table_top: float = 0.0,
+        timestep: float = TIMESTEP,
+        weld_solref: str = WELD_SOLREF,
+        hand_boxes: tuple[HandBox, ...] = (),
+        claws: bool = True,
+    ) -> None:
         self.mocap_low = np.asarray(mocap_low, dtype=np.float64)
         self.mocap_high = np.asarray(mocap_high, dtype=np.float64)
         if self.mocap_low.shape != (3,) or self.mocap_high.shape != (3,) or np.any(self.mocap_low > self.mocap_high):
-            raise ValueError(f"mocap_low and mocap_high must be 3-D with low <= high, got {mocap_low!r}, {mocap_high!r}")
+            raise ValueError(
+                f"mocap_low and mocap_high must be 3-D with low <= high, got {mocap_low!r}, {mocap_high!r}"
+            )
         if action_scale <= 0:
             raise ValueError(f"action_scale must be positive (metres per full action), got {action_scale}")
         if not CLAW_OFFSET - 0.03 <= finger_half_gap <= CLAW_OFFSET:  # the left claw closes by at most 3 cm
-            raise ValueError(f"finger_half_gap must be in [{CLAW_OFFSET - 0.03}, {CLAW_OFFSET}] m, got {finger_half_gap}")
+            raise ValueError(
+                f"finger_half_gap must be in [{CLAW_OFFSET - 0.03}, {CLAW_OFFSET}] m, got {finger_half_gap}"
+            )
         if timestep <= 0:
             raise ValueError(f"timestep must be positive (seconds per physics step), got {timestep}")
         self.action_scale = float(action_scale)
         self.timestep = float(timestep)
-        xml = scene_xml(objects_xml, table_centre=table_centre, table_half_size=table_half_size, table_top=table_top,
-                        timestep=timestep, weld_solref=weld_solref)
+        xml = scene_xml(
+            objects_xml,
+            table_centre=table_centre,
+            table_half_size=table_half_size,
+            table_top=table_top,
+            timestep=timestep,
+            weld_solref=weld_solref,
+        )
         self.model = _compiled_with_hand_boxes(xml, hand_boxes) if hand_boxes else mujoco.MjModel.from_xml_string(xml)
         if not claws:
             self._remove_claws()
@@ -293,8 +330,12 @@ class SawyerScene:
         body_id = self.model.body(body).id
         geoms = np.flatnonzero(self.model.geom_bodyid == body_id)
         if body not in self._shown_defaults:
-            self._shown_defaults[body] = (self.model.geom_rgba[geoms, 3].copy(), self.model.geom_contype[geoms].copy(),
-                                          self.model.geom_conaffinity[geoms].copy(), float(self.model.body_gravcomp[body_id]))
+            self._shown_defaults[body] = (
+                self.model.geom_rgba[geoms, 3].copy(),
+                self.model.geom_contype[geoms].copy(),
+                self.model.geom_conaffinity[geoms].copy(),
+                float(self.model.body_gravcomp[body_id]),
+            )
         alpha, contype, conaffinity, gravcomp = self._shown_defaults[body]
         for model in (self.model, self._view_model):
             model.geom_rgba[geoms, 3] = alpha if shown else 0.0
@@ -317,7 +358,7 @@ class SawyerScene:
 
     def finger_half_gap(self) -> float:
         """The claws' mean distance from the hand's centre line now (the gripper's opening, halved)."""
-        right, left = self.data.qpos[self._arm_qpos[len(ARM_JOINTS):]]
+        right, left = self.data.qpos[self._arm_qpos[len(ARM_JOINTS) :]]
         return float(CLAW_OFFSET - (right - left) / 2.0)
 
     def snapshot(self) -> mujoco.MjData:
@@ -341,8 +382,13 @@ class SawyerScene:
         target = self.data.mocap_pos[0] + self.action_scale * np.clip(action, -1.0, 1.0)
         self._move_mocap_to(np.clip(target, self.mocap_low, self.mocap_high))
 
-    def reset(self, hand_position: np.ndarray, object_qpos: Mapping[str, np.ndarray],
-              finger_half_gap: float | None = None, grip: float | None = None) -> None:
+    def reset(
+        self,
+        hand_position: np.ndarray,
+        object_qpos: Mapping[str, np.ndarray],
+        finger_half_gap: float | None = None,
+        grip: float | None = None,
+    ) -> None:
         """Drive the arm from its rest configuration to ``hand_position`` and settle, then place the objects:
         joint name -> qpos for the joints given, the model default for every other non-arm joint. The claws
         are held at ``finger_half_gap`` (default: the scene's) throughout; with ``grip`` they squeeze (``set_grip``)
@@ -361,7 +407,7 @@ class SawyerScene:
         self.data.qpos[self._arm_qpos], self.data.qvel[self._arm_dofs] = arm_qpos, arm_qvel
         for joint, qpos in object_qpos.items():
             address = self.model.joint(joint).qposadr[0]
-            self.data.qpos[address:address + len(qpos)] = qpos
+            self.data.qpos[address : address + len(qpos)] = qpos
         mujoco.mj_forward(self.model, self.data)
         if grip is not None:
             self.set_grip(grip)
@@ -401,8 +447,10 @@ class SawyerScene:
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise ValueError(f"{name} must be a finite 3-D hand position, got {value!r}")
         if np.any(position < self.mocap_low - 1e-9) or np.any(position > self.mocap_high + 1e-9):
-            raise ValueError(f"{name} {position.tolist()} is outside the mocap box "
-                             f"[{self.mocap_low.tolist()}, {self.mocap_high.tolist()}]")
+            raise ValueError(
+                f"{name} {position.tolist()} is outside the mocap box "
+                f"[{self.mocap_low.tolist()}, {self.mocap_high.tolist()}]"
+            )
         return position
 
     def _remove_claws(self) -> None:
@@ -424,7 +472,7 @@ class SawyerScene:
 
     def _hold_fingers(self, finger_half_gap: float | None = None) -> None:
         positions = self._finger_positions if finger_half_gap is None else _finger_positions(finger_half_gap)
-        self.data.qpos[self._arm_qpos[len(ARM_JOINTS):]] = positions
+        self.data.qpos[self._arm_qpos[len(ARM_JOINTS) :]] = positions
         self.data.ctrl[:] = positions
 
     def _drive_without_contacts(self, target: np.ndarray, settle_steps: int) -> None:
@@ -479,8 +527,10 @@ class PlanarHandTask(SawyerTask):
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite hand XY displacement of shape (2,) in [-1, 1] "
-                             f"(units of {self.scene.action_scale} m), got {action!r}")
+            raise ValueError(
+                f"action must be a finite hand XY displacement of shape (2,) in [-1, 1] "
+                f"(units of {self.scene.action_scale} m), got {action!r}"
+            )
         self.scene.step(np.r_[action, 0.0])
         return self._step_result()
 
@@ -516,8 +566,9 @@ class PresampledGoalTask(SawyerTask):
             self._goal = self._checked_state(options["goal"], "goal")
         else:
             self._goal = self.sample_goals(1, self.np_random)[0]
-        start = (self._checked_state(options["start_state"], "start_state") if "start_state" in options
-                 else self.start_state)
+        start = (
+            self._checked_state(options["start_state"], "start_state") if "start_state" in options else self.start_state
+        )
         self._place(start)
         self._steps = 0
         return self._observation(), self._info()

@@ -21,23 +21,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import multiprocessing
+import platform
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
-import goalbench.envs  # registers the task ids
 import gymnasium as gym
 import numpy as np
 import torch
-from goalbench.baselines.her import HER, HERConfig
-from goalbench.benchmark.interfaces import config_to_dict, make_config
-from goalbench.benchmark.registry import protocol_for
-from goalbench.replication.runner import git_commit, package_versions
-from goalbench.replication.stats import Interval, stratified_bootstrap_ci
+
+from .. import envs
+from ..baselines.her import HER, HERConfig
+from ..benchmark.interfaces import config_to_dict, make_config
+from ..benchmark.registry import protocol_for
+from .runner import git_commit, package_versions
+from .stats import Interval, stratified_bootstrap_ci
 
 TASK = "goalbench/FetchPush-v1"
 HIDDEN = (256, 256)
@@ -47,11 +48,23 @@ WARMUP = 1_000
 
 def goalbench_config() -> HERConfig:
     """HER+SAC with the hyperparameters both implementations share in this benchmark."""
-    return make_config(HERConfig, {
-        "buffer_capacity": 1_000_000, "warmup_steps": WARMUP, "updates_per_step": 1.0,
-        "sac": {"hidden_sizes": list(HIDDEN), "batch_size": BATCH, "actor_lr": 1e-3, "critic_lr": 1e-3,
-                "alpha_lr": 1e-3, "gamma": 0.95, "tau": 0.05},
-    })
+    return make_config(
+        HERConfig,
+        {
+            "buffer_capacity": 1_000_000,
+            "warmup_steps": WARMUP,
+            "updates_per_step": 1.0,
+            "sac": {
+                "hidden_sizes": list(HIDDEN),
+                "batch_size": BATCH,
+                "actor_lr": 1e-3,
+                "critic_lr": 1e-3,
+                "alpha_lr": 1e-3,
+                "gamma": 0.95,
+                "tau": 0.05,
+            },
+        },
+    )
 
 
 class _SB3Agent:
@@ -88,11 +101,24 @@ def sb3_model(seed: int) -> Any:
     import gymnasium as gym
 
     env = gym.make(TASK)
-    return SAC("MultiInputPolicy", env, learning_rate=1e-3, buffer_size=1_000_000, learning_starts=WARMUP,
-               batch_size=BATCH, tau=0.05, gamma=0.95, train_freq=1, gradient_steps=1,
-               replay_buffer_class=HerReplayBuffer,
-               replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
-               policy_kwargs={"net_arch": list(HIDDEN)}, seed=seed, device="cpu", verbose=0)
+    return SAC(
+        "MultiInputPolicy",
+        env,
+        learning_rate=1e-3,
+        buffer_size=1_000_000,
+        learning_starts=WARMUP,
+        batch_size=BATCH,
+        tau=0.05,
+        gamma=0.95,
+        train_freq=1,
+        gradient_steps=1,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        policy_kwargs={"net_arch": list(HIDDEN)},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
 
 
 def _timed(function: Callable[..., Any], *args: Any) -> float:
@@ -129,7 +155,8 @@ def _success_pair(steps: int, seed: int) -> tuple[float, float]:
     model = sb3_model(seed)
     model.learn(steps)
     return protocol.evaluate(method).metrics["success_final"], protocol.evaluate(_Evaluated(model)).metrics[
-        "success_final"]
+        "success_final"
+    ]
 
 
 def success_after(steps: int, seeds: int, workers: int) -> list[tuple[float, float]]:
@@ -145,8 +172,11 @@ def update_gflops(repeats: int = 200) -> dict[str, float]:
     """GFLOP/s of one goalbench SAC update vs the same layers' forward matmuls run alone."""
     from torch.utils.flop_counter import FlopCounterMode
 
-    method = HER(TASK, make_config(HERConfig, {**config_to_dict(goalbench_config()), "warmup_steps": 0,
-                                               "buffer_capacity": 10_000}), seed=0)
+    method = HER(
+        TASK,
+        make_config(HERConfig, {**config_to_dict(goalbench_config()), "warmup_steps": 0, "buffer_capacity": 10_000}),
+        seed=0,
+    )
     method.train(300)  # fills the buffer enough to sample batches
     batches = [method.buffer.sample(BATCH, method.rng).to_torch("cpu") for _ in range(8)]
     with FlopCounterMode(display=False) as counter:
@@ -165,8 +195,12 @@ def update_gflops(repeats: int = 200) -> dict[str, float]:
             left @ right
     matmul_seconds = (time.perf_counter() - started) / repeats
     matmul_flops = sum(2 * m * k * n for m, k, n in shapes)
-    return {"update_ms": 1e3 * update_seconds, "update_gflop": flops / 1e9,
-            "update_gflops_per_s": flops / update_seconds / 1e9, "matmul_gflops_per_s": matmul_flops / matmul_seconds / 1e9}
+    return {
+        "update_ms": 1e3 * update_seconds,
+        "update_gflop": flops / 1e9,
+        "update_gflops_per_s": flops / update_seconds / 1e9,
+        "matmul_gflops_per_s": matmul_flops / matmul_seconds / 1e9,
+    }
 
 
 def _interval_text(interval: Interval | None, values: list[float]) -> str:
@@ -180,49 +214,73 @@ def _throughput_summary(args: argparse.Namespace) -> dict[str, Any]:
     pooled = {key: [value for seed in timings for value in seed[key]] for key in timings[0]}
     medians = {key: statistics.median(values) for key, values in pooled.items()}
     round_ratios = [ours / theirs for ours, theirs in zip(pooled["goalbench"], pooled["sb3"])]
-    result = {"goalbench_steps_per_s": medians["goalbench"], "sb3_steps_per_s": medians["sb3"],
-              "speed_ratio": medians["goalbench"] / medians["sb3"], "round_ratios": round_ratios,
-              "goalbench_update_ms": medians["goalbench_update_ms"], "sb3_update_ms": medians["sb3_update_ms"]}
-    print(f"env steps/s while training (median of {len(round_ratios)} alternating rounds of "
-          f"{args.steps // args.rounds} steps, after {WARMUP} warm-up): goalbench {medians['goalbench']:.1f}, "
-          f"SB3 {medians['sb3']:.1f}, ratio {result['speed_ratio']:.2f}x (per round {min(round_ratios):.2f}-"
-          f"{max(round_ratios):.2f}x)")
+    result = {
+        "goalbench_steps_per_s": medians["goalbench"],
+        "sb3_steps_per_s": medians["sb3"],
+        "speed_ratio": medians["goalbench"] / medians["sb3"],
+        "round_ratios": round_ratios,
+        "goalbench_update_ms": medians["goalbench_update_ms"],
+        "sb3_update_ms": medians["sb3_update_ms"],
+    }
+    print(
+        f"env steps/s while training (median of {len(round_ratios)} alternating rounds of "
+        f"{args.steps // args.rounds} steps, after {WARMUP} warm-up): goalbench {medians['goalbench']:.1f}, "
+        f"SB3 {medians['sb3']:.1f}, ratio {result['speed_ratio']:.2f}x (per round {min(round_ratios):.2f}-"
+        f"{max(round_ratios):.2f}x)"
+    )
     for name in ("goalbench", "sb3"):
         per_step_ms = 1e3 / medians[name]
         update_ms = medians[f"{name}_update_ms"]
-        print(f"  {name}: {per_step_ms:.2f} ms per env step = {update_ms:.2f} ms gradient step + "
-              f"{per_step_ms - update_ms:.2f} ms env step, action, replay sampling and bookkeeping")
+        print(
+            f"  {name}: {per_step_ms:.2f} ms per env step = {update_ms:.2f} ms gradient step + "
+            f"{per_step_ms - update_ms:.2f} ms env step, action, replay sampling and bookkeeping"
+        )
     return result
 
 
 def her_fetchpush(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(1)
-    result: dict[str, Any] = {"task": TASK, "steps": args.steps, "seeds": args.seeds, "rounds": args.rounds,
-                              "commit": git_commit(), "packages": package_versions(), "machine": platform.processor()
-                              or platform.machine()}
+    result: dict[str, Any] = {
+        "task": TASK,
+        "steps": args.steps,
+        "seeds": args.seeds,
+        "rounds": args.rounds,
+        "commit": git_commit(),
+        "packages": package_versions(),
+        "machine": platform.processor() or platform.machine(),
+    }
     if args.steps:
         result.update(_throughput_summary(args))
     if args.success_steps:
         pairs = success_after(args.success_steps, args.seeds, args.workers)
         ours_success, theirs_success = [p[0] for p in pairs], [p[1] for p in pairs]
         rng = np.random.default_rng(0)
-        ci = (lambda v: stratified_bootstrap_ci(np.array(v), "mean", rng=rng, reps=10_000) if len(v) > 1 else None)
+        ci = lambda v: stratified_bootstrap_ci(np.array(v), "mean", rng=rng, reps=10_000) if len(v) > 1 else None
         result.update(goalbench_success=ours_success, sb3_success=theirs_success)
-        print(f"success_final after {args.success_steps} steps: goalbench {_interval_text(ci(ours_success), ours_success)}"
-              f", SB3 {_interval_text(ci(theirs_success), theirs_success)}")
+        print(
+            f"success_final after {args.success_steps} steps: goalbench {_interval_text(ci(ours_success), ours_success)}"
+            f", SB3 {_interval_text(ci(theirs_success), theirs_success)}"
+        )
     flops = update_gflops()
     result.update(flops)
-    print(f"SAC update: {flops['update_ms']:.2f} ms, {flops['update_gflop']:.3f} GFLOP, "
-          f"{flops['update_gflops_per_s']:.1f} GFLOP/s vs {flops['matmul_gflops_per_s']:.1f} GFLOP/s for the "
-          "network's layer matmuls alone")
+    print(
+        f"SAC update: {flops['update_ms']:.2f} ms, {flops['update_gflop']:.3f} GFLOP, "
+        f"{flops['update_gflops_per_s']:.1f} GFLOP/s vs {flops['matmul_gflops_per_s']:.1f} GFLOP/s for the "
+        "network's layer matmuls alone"
+    )
     return result
 
 
 def render(args: argparse.Namespace) -> dict[str, Any]:
     """Frames/s of every image task's agent view, against MuJoCo's default rendering of the same scene and camera
     (multisampling, shadows, reflections and skybox on) measured in the same run."""
-    result: dict[str, Any] = {"size": args.size, "frames": args.frames, "commit": git_commit(),
-                              "packages": package_versions(), "tasks": {}}
+    result: dict[str, Any] = {
+        "size": args.size,
+        "frames": args.frames,
+        "commit": git_commit(),
+        "packages": package_versions(),
+        "tasks": {},
+    }
     for task_id in image_task_ids():
         env = gym.make(task_id).unwrapped
         try:
@@ -230,26 +288,34 @@ def render(args: argparse.Namespace) -> dict[str, Any]:
             scene, camera = env.state_task.scene, env.camera
             import mujoco  # here: the task modules choose MuJoCo's headless GL backend before it is imported
 
-            fast = _frames_per_second(lambda: scene.render_view(args.size, args.size, camera), args.frames)
+            fast = _frames_per_second(lambda: scene.render_view(args.size, args.size, camera), args.frames)  # noqa: B023 (called here)
             default_renderer = mujoco.Renderer(scene.model, height=args.size, width=args.size)
             try:
-                default = _frames_per_second(
-                    lambda: (default_renderer.update_scene(scene.data, camera=camera.mjv_camera()),
-                             default_renderer.render()), args.frames)
+
+                def render_default(renderer=default_renderer, data=scene.data, view=camera):
+                    renderer.update_scene(data, camera=view.mjv_camera())
+                    return renderer.render()
+
+                default = _frames_per_second(render_default, args.frames)
             finally:
                 default_renderer.close()
         finally:
             env.close()
         result["tasks"][task_id] = {"frames_per_s": fast, "default_frames_per_s": default, "speedup": fast / default}
-        print(f"{task_id}: {fast:.0f} frames/s at {args.size} px (MuJoCo's default settings: {default:.0f} frames/s, "
-              f"{fast / default:.1f}x)")
+        print(
+            f"{task_id}: {fast:.0f} frames/s at {args.size} px (MuJoCo's default settings: {default:.0f} frames/s, "
+            f"{fast / default:.1f}x)"
+        )
     return result
 
 
 def image_task_ids() -> list[str]:
     """The registered image tasks (full ids; their smoke variants render the same scenes)."""
-    return [task_id for task_id in goalbench.envs.task_ids(include_smoke=False)
-            if gym.spec(task_id).entry_point == "goalbench.envs.image_goal:ImageGoalEnv"]
+    return [
+        task_id
+        for task_id in envs.task_ids(include_smoke=False)
+        if gym.spec(task_id).entry_point == "goalbench.envs.image_goal:ImageGoalEnv"
+    ]
 
 
 def _frames_per_second(render_frame: Callable[[], Any], frames: int) -> float:
@@ -264,22 +330,36 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     if args.rounds < 1 or args.workers < 1 or args.seeds < 1:
         parser.error("--rounds, --workers and --seeds must be >= 1")
     if args.steps % (50 * args.rounds) or args.steps < 0 or args.success_steps % 50 or args.success_steps < 0:
-        parser.error("--steps must be a multiple of 50 x --rounds (whole 50-step episodes per round) and "
-                     "--success-steps a multiple of 50")
+        parser.error(
+            "--steps must be a multiple of 50 x --rounds (whole 50-step episodes per round) and "
+            "--success-steps a multiple of 50"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="goalbench-bench", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
-    her.add_argument("--steps", type=int, default=3_000,
-                     help="timed env steps per implementation and seed (0 = skip the throughput measurement)")
+    her.add_argument(
+        "--steps",
+        type=int,
+        default=3_000,
+        help="timed env steps per implementation and seed (0 = skip the throughput measurement)",
+    )
     her.add_argument("--seeds", type=int, default=1, help="seeds (default 1)")
-    her.add_argument("--success-steps", type=int, default=0,
-                     help="also train this many steps per seed and compare success (0 = skip; the issue asks 50000)")
+    her.add_argument(
+        "--success-steps",
+        type=int,
+        default=0,
+        help="also train this many steps per seed and compare success (0 = skip; the issue asks 50000)",
+    )
     her.add_argument("--rounds", type=int, default=5, help="alternating timing rounds per seed (default 5)")
-    her.add_argument("--workers", type=int, default=1,
-                     help="processes for the --success-steps runs, one seed each (one per core; default 1)")
+    her.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes for the --success-steps runs, one seed each (one per core; default 1)",
+    )
     views = sub.add_parser("render", help="frames/s of every image task's agent view")
     views.add_argument("--size", type=int, default=48, help="image width and height in pixels (default 48)")
     views.add_argument("--frames", type=int, default=300, help="timed frames per task and setting (default 300)")

@@ -39,29 +39,43 @@ import shlex
 import shutil
 import sys
 from dataclasses import replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from goalbench.benchmark.fingerprint import compare as compare_fingerprints
-from goalbench.benchmark.fingerprint import fingerprint
-from goalbench.benchmark.interfaces import make_config
-from goalbench.benchmark.protocol import ProtocolHashMismatch
-from goalbench.benchmark.registry import PROTOCOLS, OutsideMethod, load_method, parse_outside_method, protocol_for
-from goalbench.replication.executors import progress_display, run_local
-from goalbench.replication.preflight import plan_mismatches
-from goalbench.replication.runner import RunUnit, git_commit, package_versions, plan_runs
-from goalbench.replication.spec import Spec
-from goalbench.replication.store import Store, StoreError
+from ..benchmark.fingerprint import compare as compare_fingerprints
+from ..benchmark.fingerprint import fingerprint
+from ..benchmark.interfaces import make_config
+from ..benchmark.protocol import ProtocolHashMismatch
+from ..benchmark.registry import PROTOCOLS, OutsideMethod, load_method, parse_outside_method, protocol_for
+from .executors import progress_display, run_local
+from .preflight import plan_mismatches
+from .runner import RunUnit, git_commit, package_versions, plan_runs
+from .spec import Spec
+from .store import Store, StoreError
 
 BUNDLE_FORMAT = 1
 MANIFEST = "manifest.json"
 WORK = ".submit-work"  # the store submit trains into, inside the bundle folder until the bundle is written
 RELATIVE_TOLERANCE = 1e-6  # re-evaluated metrics against the bundle's (the evaluators are deterministic)
 ABSOLUTE_TOLERANCE = 1e-12  # for metrics that are 0
-MANIFEST_KEYS = ("bundle_format", "result", "scale", "budget_unit", "budgets", "method", "code", "goalbench",
-                 "packages", "fingerprints", "protocols", "seeds", "runs", "files")
+MANIFEST_KEYS = (
+    "bundle_format",
+    "result",
+    "scale",
+    "budget_unit",
+    "budgets",
+    "method",
+    "code",
+    "goalbench",
+    "packages",
+    "fingerprints",
+    "protocols",
+    "seeds",
+    "runs",
+    "files",
+)
 
 
 class BundleError(StoreError):
@@ -86,21 +100,31 @@ def method_code(cls: type) -> dict[str, Any]:
         package_file = getattr(sys.modules.get(package), "__file__", None)
         root = Path(package_file).resolve().parent if package_file else path.parent
         files = sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts)
-        what = (f"every .py file of package {package} (its folder {root.name}/ and subfolders), which holds "
-                f"{cls.__module__}")
+        what = (
+            f"every .py file of package {package} (its folder {root.name}/ and subfolders), which holds "
+            f"{cls.__module__}"
+        )
     else:
         root, files = path.parent, [path]
         what = f"the file of the top-level module {cls.__module__} ({path.name})"
     entries = {p.relative_to(root).as_posix(): sha256_file(p) for p in files}
     listing = "".join(f"{digest}  {name}\n" for name, digest in sorted(entries.items()))
-    return {"sha256": hashlib.sha256(listing.encode()).hexdigest(), "what": what, "module": cls.__module__,
-            "files": entries}
+    return {
+        "sha256": hashlib.sha256(listing.encode()).hexdigest(),
+        "what": what,
+        "module": cls.__module__,
+        "files": entries,
+    }
 
 
 def protocol_record(task_id: str) -> dict[str, Any]:
     protocol = protocol_for(task_id)
-    return {"id": protocol.protocol_id, "version": protocol.version, "class": PROTOCOLS[task_id],
-            "content_hash": protocol.content_hash()}
+    return {
+        "id": protocol.protocol_id,
+        "version": protocol.version,
+        "class": PROTOCOLS[task_id],
+        "content_hash": protocol.content_hash(),
+    }
 
 
 def _json_number(value: float) -> float | None:
@@ -116,8 +140,9 @@ def _write_json(path: Path, payload: Any) -> None:
 
 def _result(result_id: str, specs: dict[str, Spec]) -> Spec:
     if result_id not in specs:
-        raise BundleError(f"unknown result {result_id!r}: a bundle is of one implemented result; implemented "
-                          f"results: {sorted(specs)}")
+        raise BundleError(
+            f"unknown result {result_id!r}: a bundle is of one implemented result; implemented results: {sorted(specs)}"
+        )
     return specs[result_id]
 
 
@@ -126,12 +151,15 @@ def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise BundleError(f"--out {out} is a file; give a new or empty folder for the bundle")
     if (out / MANIFEST).exists():
-        raise BundleError(f"--out {out} already holds a bundle ({MANIFEST}); a bundle is never overwritten: choose "
-                          "another --out")
+        raise BundleError(
+            f"--out {out} already holds a bundle ({MANIFEST}); a bundle is never overwritten: choose another --out"
+        )
     entries = {entry.name for entry in out.iterdir()} if out.exists() else set()
     if entries and not (WORK in entries and entries <= {WORK, "runs"}):
-        raise BundleError(f"--out {out} is not empty ({len(entries)} entries); refusing to write a bundle into it "
-                          "(choose a new or empty folder)")
+        raise BundleError(
+            f"--out {out} is not empty ({len(entries)} entries); refusing to write a bundle into it "
+            "(choose a new or empty folder)"
+        )
 
 
 def _only_tasks(units: list[RunUnit], spec: Spec, scale: str, key: str, tasks: list[str]) -> list[RunUnit]:
@@ -148,8 +176,10 @@ def _with_budget(units: list[RunUnit], budget: int | None) -> list[RunUnit]:
         return units
     misfits = sorted({f"{unit.task} evaluates every {unit.eval_every}" for unit in units if budget % unit.eval_every})
     if misfits:
-        raise BundleError(f"--budget {budget} must be a multiple of every task's evaluation interval at this scale "
-                          f"({'; '.join(misfits)})")
+        raise BundleError(
+            f"--budget {budget} must be a multiple of every task's evaluation interval at this scale "
+            f"({'; '.join(misfits)})"
+        )
     return [replace(unit, budget=budget) for unit in units]
 
 
@@ -162,8 +192,11 @@ def command_submit(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     if problems:
         raise BundleError("nothing was run: the method does not fit this result: " + "; ".join(problems))
     seeds = args.seeds or spec.default_seeds(args.scale)
-    units = [unit for unit in plan_runs(spec, args.scale, seeds, extra_methods=(outside,), device=args.device,
-                                        record=False) if unit.variant == outside.key]
+    units = [
+        unit
+        for unit in plan_runs(spec, args.scale, seeds, extra_methods=(outside,), device=args.device, record=False)
+        if unit.variant == outside.key
+    ]
     units = _with_budget(_only_tasks(units, spec, args.scale, outside.key, args.task), args.budget)
     units = [replace(unit, keep_final_state=True) for unit in units]
     work = out / WORK
@@ -171,20 +204,26 @@ def command_submit(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     with progress_display(len(units)) as progress:
         bar = progress.add_task(f"submit {spec.id} ({args.scale}, {outside.key})", total=len(units))
         try:
-            run_local(units, str(work), args.jobs,
-                      lambda unit, outcome: (outcomes.append(outcome), progress.advance(bar)))
+            run_local(
+                units, str(work), args.jobs, lambda unit, outcome: (outcomes.append(outcome), progress.advance(bar))
+            )
         except KeyboardInterrupt:
-            print(f"\nInterrupted: finished runs and checkpoints are kept in {work}; rerun the same command to resume.",
-                  file=sys.stderr)
+            print(
+                f"\nInterrupted: finished runs and checkpoints are kept in {work}; rerun the same command to resume.",
+                file=sys.stderr,
+            )
             return 130
     if "busy" in outcomes:
         raise BundleError(f"another process is training runs of {work}; rerun when it is done")
-    manifest = write_bundle(out, work, spec, args.scale, outside, units, command=_command_line(args),
-                            device=args.device)
+    manifest = write_bundle(
+        out, work, spec, args.scale, outside, units, command=_command_line(args), device=args.device
+    )
     shutil.rmtree(work)
     failed = [run for run in manifest["runs"] if run["status"] != "finished"]
-    print(f"submit: {len(manifest['runs']) - len(failed)} runs finished, {len(failed)} failed; bundle {out} "
-          f"({len(manifest['files'])} files, manifest {MANIFEST})")
+    print(
+        f"submit: {len(manifest['runs']) - len(failed)} runs finished, {len(failed)} failed; bundle {out} "
+        f"({len(manifest['files'])} files, manifest {MANIFEST})"
+    )
     for run in failed:
         print(f"  lost: run {run['run_id']} ({run['task']}, seed {run['seed']}): {run['error']}")
     print(f"check it with: replicate verify {shlex.quote(str(out))}")
@@ -218,13 +257,26 @@ def _per_episode(store: Store, run_id: str) -> dict[str, Any]:
         for step in store.artifact_steps(run_id, name):
             _, array = store.artifact(run_id, name, step)
             evaluations.setdefault(step, {})[name.removeprefix("per_episode/")] = [
-                _json_number(value) for value in array.astype(float).ravel()]
-    return {"run_id": run_id, "what": "per evaluation step, each metric's value in every test episode (None: NaN)",
-            "evaluations": [{"step": step, "per_episode": evaluations[step]} for step in sorted(evaluations)]}
+                _json_number(value) for value in array.astype(float).ravel()
+            ]
+    return {
+        "run_id": run_id,
+        "what": "per evaluation step, each metric's value in every test episode (None: NaN)",
+        "evaluations": [{"step": step, "per_episode": evaluations[step]} for step in sorted(evaluations)],
+    }
 
 
-def write_bundle(out: Path, work: str | Path, spec: Spec, scale: str, outside: OutsideMethod, units: list[RunUnit],
-                 *, command: str, device: str) -> dict[str, Any]:
+def write_bundle(
+    out: Path,
+    work: str | Path,
+    spec: Spec,
+    scale: str,
+    outside: OutsideMethod,
+    units: list[RunUnit],
+    *,
+    command: str,
+    device: str,
+) -> dict[str, Any]:
     """Write the bundle of ``units`` (trained in the store ``work``) into ``out``; the manifest last, so a folder
     without one is an unfinished bundle."""
     cls = load_method(outside.path)
@@ -242,13 +294,27 @@ def write_bundle(out: Path, work: str | Path, spec: Spec, scale: str, outside: O
             record = store.run(unit.run_id)
             settings = spec.scales[scale].budget_for(spec_task[unit.task])
             track = "spec budget" if unit.budget == settings.budget else "open budget"
-            budgets[spec_task[unit.task]] = {"task": unit.task, "budget": unit.budget, "eval_every": unit.eval_every,
-                                             "checkpoint_every": unit.checkpoint_every, "spec_budget": settings.budget,
-                                             "track": track}
+            budgets[spec_task[unit.task]] = {
+                "task": unit.task,
+                "budget": unit.budget,
+                "eval_every": unit.eval_every,
+                "checkpoint_every": unit.checkpoint_every,
+                "spec_budget": settings.budget,
+                "track": track,
+            }
             configs[unit.task] = unit.config
-            entry = {"run_id": unit.run_id, "task": unit.task, "spec_task": spec_task[unit.task], "seed": unit.seed,
-                     "budget": unit.budget, "config": unit.config, "status": record.status, "error": record.error,
-                     "wall_time_s": record.wall_time_s, "protocol": record.protocol}
+            entry = {
+                "run_id": unit.run_id,
+                "task": unit.task,
+                "spec_task": spec_task[unit.task],
+                "seed": unit.seed,
+                "budget": unit.budget,
+                "config": unit.config,
+                "status": record.status,
+                "error": record.error,
+                "wall_time_s": record.wall_time_s,
+                "protocol": record.protocol,
+            }
             if record.status == "finished":
                 final = store.final_state_path(unit.run_id)
                 if not final.exists():
@@ -258,28 +324,40 @@ def write_bundle(out: Path, work: str | Path, spec: Spec, scale: str, outside: O
                 _write_json(folder / "run.json", store.export_run(unit.run_id))
                 _write_json(folder / "evaluations.json", _per_episode(store, unit.run_id))
                 shutil.copyfile(final, folder / "final_state.pkl")
-                entry["files"] = {kind: f"runs/{unit.run_id}/{name}" for kind, name in
-                                  (("record", "run.json"), ("evaluations", "evaluations.json"),
-                                   ("final_state", "final_state.pkl"))}
+                entry["files"] = {
+                    kind: f"runs/{unit.run_id}/{name}"
+                    for kind, name in (
+                        ("record", "run.json"),
+                        ("evaluations", "evaluations.json"),
+                        ("final_state", "final_state.pkl"),
+                    )
+                }
                 files.update({name: sha256_file(out / name) for name in entry["files"].values()})
                 entry["final_metrics"] = _final_metrics(store, unit.run_id, unit.budget)
-                left_out.update(name for name in store.artifact_names(unit.run_id)
-                                if not name.startswith("per_episode/"))
+                left_out.update(
+                    name for name in store.artifact_names(unit.run_id) if not name.startswith("per_episode/")
+                )
             runs.append(entry)
     finally:
         store.close()
     tasks = sorted(configs)
     manifest = {
         "bundle_format": BUNDLE_FORMAT,
-        "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "created_at": datetime.now(UTC).isoformat(timespec="seconds"),
         "command": command,
         "result": {"id": spec.id, "title": spec.title, "source": spec.source},
         "scale": scale,
         "budget_unit": spec.budget_unit,
         "budgets": budgets,
-        "method": {"path": outside.path, "key": outside.key, "class": cls.__qualname__, "name": cls.name,
-                   "config_file": Path(outside.config_file).name if outside.config_file else None,
-                   "config_overrides": outside.config, "config_resolved": configs},
+        "method": {
+            "path": outside.path,
+            "key": outside.key,
+            "class": cls.__qualname__,
+            "name": cls.name,
+            "config_file": Path(outside.config_file).name if outside.config_file else None,
+            "config_overrides": outside.config,
+            "config_resolved": configs,
+        },
         "code": method_code(cls),
         "goalbench": {"version": metadata.version("goalbench"), "git_commit": git_commit()},
         "packages": package_versions(),
@@ -317,18 +395,33 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     missing = [key for key in MANIFEST_KEYS if key not in manifest]
     if missing:
         raise BundleError(f"{path}: damaged manifest, missing {', '.join(missing)}")
-    shapes = {"result": dict, "budgets": dict, "method": dict, "code": dict, "goalbench": dict, "packages": dict,
-              "fingerprints": dict, "protocols": dict, "seeds": list, "runs": list, "files": dict}
+    shapes = {
+        "result": dict,
+        "budgets": dict,
+        "method": dict,
+        "code": dict,
+        "goalbench": dict,
+        "packages": dict,
+        "fingerprints": dict,
+        "protocols": dict,
+        "seeds": list,
+        "runs": list,
+        "files": dict,
+    }
     malformed = [key for key, kind in shapes.items() if not isinstance(manifest[key], kind)]
     if malformed or not all(isinstance(record, dict) for record in manifest["protocols"].values()):
         raise BundleError(f"{path}: damaged manifest, malformed {', '.join(malformed) or 'protocols'}")
-    absent = [f"{outer}.{inner}" for outer, inner in (("result", "id"), ("method", "path"), ("method", "key"),
-                                                      ("code", "sha256")) if inner not in manifest[outer]]
+    absent = [
+        f"{outer}.{inner}"
+        for outer, inner in (("result", "id"), ("method", "path"), ("method", "key"), ("code", "sha256"))
+        if inner not in manifest[outer]
+    ]
     if absent:
         raise BundleError(f"{path}: damaged manifest, missing {', '.join(absent)}")
     if manifest["bundle_format"] != BUNDLE_FORMAT:
-        raise BundleError(f"{path}: bundle format {manifest['bundle_format']!r}; this goalbench reads format "
-                          f"{BUNDLE_FORMAT}")
+        raise BundleError(
+            f"{path}: bundle format {manifest['bundle_format']!r}; this goalbench reads format {BUNDLE_FORMAT}"
+        )
     try:
         for run in manifest["runs"]:
             for name in run.get("files", {}).values():
@@ -352,8 +445,10 @@ def check_files(folder: str | Path, manifest: dict[str, Any]) -> None:
             continue
         found = sha256_file(folder / relative)
         if found != expected:
-            problems.append(f"file {name} has sha256 {found[:16]}, the manifest expects {str(expected)[:16]} (it "
-                            "changed after the bundle was written)")
+            problems.append(
+                f"file {name} has sha256 {found[:16]}, the manifest expects {str(expected)[:16]} (it "
+                "changed after the bundle was written)"
+            )
     if problems:
         raise BundleError(f"bundle {folder} is damaged: " + "; ".join(problems))
 
@@ -366,11 +461,17 @@ def installation_problems(manifest: dict[str, Any]) -> list[str]:
             problems.append(f"{task}: this installation has no evaluator for the task")
             continue
         current = protocol_record(task)
-        for field, label in (("id", "protocol id"), ("version", "protocol version"), ("class", "evaluator class"),
-                             ("content_hash", "protocol content hash")):
+        for field, label in (
+            ("id", "protocol id"),
+            ("version", "protocol version"),
+            ("class", "evaluator class"),
+            ("content_hash", "protocol content hash"),
+        ):
             if recorded.get(field) != current[field]:
-                problems.append(f"{task}: the bundle's {label} is {recorded.get(field)!r}, this installation expects "
-                                f"{current[field]!r}")
+                problems.append(
+                    f"{task}: the bundle's {label} is {recorded.get(field)!r}, this installation expects "
+                    f"{current[field]!r}"
+                )
         try:
             protocol_for(task).verify()
         except ProtocolHashMismatch as error:
@@ -401,11 +502,16 @@ def _notes(manifest: dict[str, Any], cls: type) -> list[str]:
     notes = []
     code = method_code(cls)
     if code["sha256"] != manifest["code"].get("sha256"):
-        notes.append(f"the method's code here ({code['what']}) has sha256 {code['sha256'][:16]}, the bundle's "
-                     f"{str(manifest['code'].get('sha256'))[:16]}: the re-evaluation uses the code installed here")
+        notes.append(
+            f"the method's code here ({code['what']}) has sha256 {code['sha256'][:16]}, the bundle's "
+            f"{str(manifest['code'].get('sha256'))[:16]}: the re-evaluation uses the code installed here"
+        )
     here = package_versions()
-    changed = [f"{name} {version} (bundle {manifest['packages'].get(name)})" for name, version in sorted(here.items())
-               if manifest["packages"].get(name) != version]
+    changed = [
+        f"{name} {version} (bundle {manifest['packages'].get(name)})"
+        for name, version in sorted(here.items())
+        if manifest["packages"].get(name) != version
+    ]
     if changed:
         notes.append("package versions differ from the bundle's: " + ", ".join(changed))
     return notes
@@ -449,39 +555,65 @@ def command_verify(bundle: str, which: str = "first") -> int:
     manifest = load_bundle(folder)
     problems = installation_problems(manifest)
     if problems:
-        raise BundleError(f"bundle {folder} does not match this installation, so it was not re-evaluated: "
-                          + "; ".join(problems))
+        raise BundleError(
+            f"bundle {folder} does not match this installation, so it was not re-evaluated: " + "; ".join(problems)
+        )
     cls = load_method(manifest["method"]["path"])
     for note in _notes(manifest, cls):
         print(f"note: {note}")
     runs = select_runs(manifest, which)
     lost = [run for run in manifest["runs"] if run["status"] != "finished"]
-    print(f"verify: {manifest['result']['id']} ({manifest['scale']}), {manifest['method']['key']}: re-evaluating "
-          f"{len(runs)} of {len(manifest['runs'])} runs" + (f" ({len(lost)} lost in training)" if lost else ""))
+    print(
+        f"verify: {manifest['result']['id']} ({manifest['scale']}), {manifest['method']['key']}: re-evaluating "
+        f"{len(runs)} of {len(manifest['runs'])} runs" + (f" ({len(lost)} lost in training)" if lost else "")
+    )
     header = ("run", "task", "seed", "metrics", "largest rel. diff", "verdict")
     rows, mismatches = [], []
     for run in runs:
         metrics = reevaluate(folder, manifest, run, cls)
         recorded = run.get("final_metrics", {})
         names = sorted(set(recorded) | set(metrics))
-        differing = [name for name in names if name not in recorded or name not in metrics
-                     or not _same(recorded[name], metrics[name])]
-        largest = max((abs(metrics[name] - recorded[name]) / max(abs(recorded[name]), ABSOLUTE_TOLERANCE)
-                       for name in names if name in metrics and recorded.get(name) is not None
-                       and math.isfinite(metrics[name])), default=0.0)
-        rows.append((run["run_id"], run["task"], str(run["seed"]), str(len(names)), f"{largest:.2g}",
-                     "MISMATCH" if differing else "match"))
-        mismatches += [f"run {run['run_id']} {name}: bundle {recorded.get(name, 'absent')}, re-evaluated "
-                       f"{metrics.get(name, 'absent')}" for name in differing]
+        differing = [
+            name
+            for name in names
+            if name not in recorded or name not in metrics or not _same(recorded[name], metrics[name])
+        ]
+        largest = max(
+            (
+                abs(metrics[name] - recorded[name]) / max(abs(recorded[name]), ABSOLUTE_TOLERANCE)
+                for name in names
+                if name in metrics and recorded.get(name) is not None and math.isfinite(metrics[name])
+            ),
+            default=0.0,
+        )
+        rows.append(
+            (
+                run["run_id"],
+                run["task"],
+                str(run["seed"]),
+                str(len(names)),
+                f"{largest:.2g}",
+                "MISMATCH" if differing else "match",
+            )
+        )
+        mismatches += [
+            f"run {run['run_id']} {name}: bundle {recorded.get(name, 'absent')}, re-evaluated "
+            f"{metrics.get(name, 'absent')}"
+            for name in differing
+        ]
     widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
     for row in [header, *rows]:
         print("  " + "  ".join(cell.ljust(width) for cell, width in zip(row, widths)))
     if mismatches:
-        print(f"verify: {len(mismatches)} metric(s) differ from the bundle's beyond relative {RELATIVE_TOLERANCE:g}:",
-              file=sys.stderr)
+        print(
+            f"verify: {len(mismatches)} metric(s) differ from the bundle's beyond relative {RELATIVE_TOLERANCE:g}:",
+            file=sys.stderr,
+        )
         for line in mismatches:
             print(f"  {line}", file=sys.stderr)
         return 1
-    print(f"verify: every re-evaluated metric equals the bundle's within relative {RELATIVE_TOLERANCE:g} (the "
-          "evaluators are deterministic given the state)")
+    print(
+        f"verify: every re-evaluated metric equals the bundle's within relative {RELATIVE_TOLERANCE:g} (the "
+        "evaluators are deterministic given the state)"
+    )
     return 0

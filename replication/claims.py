@@ -38,10 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.replication import stats
-from goalbench.replication.spec import Spec, expand_learned, load_specs
-from goalbench.replication.store import RunRecord, Store
-
+from . import stats
+from .spec import Spec, expand_learned, load_specs
+from .store import RunRecord, Store
 
 IMPROVEMENT_SEED = 20_240_101  # the bootstrap of P(a better than b), fixed so a report is reproducible
 
@@ -113,8 +112,10 @@ class ResultTable:
         if spec_id not in self._others:
             specs = load_specs()
             if spec_id not in specs:
-                raise ValueError(f"{self.spec.id}: a claim operand names spec {spec_id!r}, which does not exist; "
-                                 f"specs: {sorted(specs)}")
+                raise ValueError(
+                    f"{self.spec.id}: a claim operand names spec {spec_id!r}, which does not exist; "
+                    f"specs: {sorted(specs)}"
+                )
             self._others[spec_id] = ResultTable(self.store, specs[spec_id], self.scale)
         return self._others[spec_id]
 
@@ -160,7 +161,8 @@ class ResultTable:
             return [], np.empty((0, 0))
         seeds = sorted(set.intersection(*(set(v) for v in by_task.values())))
         return seeds, np.array([[by_task[task][seed] for task in sorted(by_task)] for seed in seeds]).reshape(
-            len(seeds), len(by_task))
+            len(seeds), len(by_task)
+        )
 
     def arm(self, operand: dict[str, Any]) -> Arm:
         """The operand's per-seed values over its tasks (each seed's mean over them), its lost and pending seeds."""
@@ -185,8 +187,11 @@ class ResultTable:
                 else:
                     observed.setdefault(run.seed, []).append(value)
         pending -= set(lost)
-        seeds = sorted(seed for seed, values in observed.items()
-                       if len(values) == len(wanted) and seed not in lost and seed not in pending)
+        seeds = sorted(
+            seed
+            for seed, values in observed.items()
+            if len(values) == len(wanted) and seed not in lost and seed not in pending
+        )
         factor = float(operand.get("times", 1.0))
         return Arm(seeds, np.array([factor * np.mean(observed[seed]) for seed in seeds]), lost, sorted(pending))
 
@@ -202,7 +207,9 @@ def _missing(table: ResultTable, operands: list[dict[str, Any]]) -> list[str]:
     missing: list[str] = []
     for operand in operands:
         source = table.of_spec(operand.get("spec", table.spec.id))
-        missing += [task for task in source.missing_tasks(operand["variant"], operand.get("task")) if task not in missing]
+        missing += [
+            task for task in source.missing_tasks(operand["variant"], operand.get("task")) if task not in missing
+        ]
     return missing
 
 
@@ -236,8 +243,9 @@ def one_sample_tests(differences: np.ndarray, lost: int) -> tuple[stats.TestResu
     return holds, fails
 
 
-def two_sample_tests(x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int,
-                     margin: float) -> tuple[stats.TestResult, stats.TestResult]:
+def two_sample_tests(
+    x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int, margin: float
+) -> tuple[stats.TestResult, stats.TestResult]:
     """Welch's tests of mean(x) - mean(y) > margin (x, y oriented so that higher is the claim's better)."""
     low, high = min(x.min(), y.min()), max(x.max(), y.max())
     holds = stats.welch_test(_impute(x, lost_x, low) - margin, _impute(y, lost_y, high))
@@ -245,15 +253,23 @@ def two_sample_tests(x: np.ndarray, lost_x: int, y: np.ndarray, lost_y: int,
     return holds, fails
 
 
-def check_result(description: str, holds: stats.TestResult, fails: stats.TestResult, n: tuple[int, ...],
-                 lost: tuple[int, ...], note: str) -> CheckResult:
+def check_result(
+    description: str,
+    holds: stats.TestResult,
+    fails: stats.TestResult,
+    n: tuple[int, ...],
+    lost: tuple[int, ...],
+    note: str,
+) -> CheckResult:
     # The effect shown is the one with lost seeds imputed against the claim, the interval the verdict rests on.
-    return CheckResult(description, holds.effect, "inconclusive", note, n=n, lost=lost, p_holds=holds.p_holds,
-                       p_fails=fails.p_fails)
+    return CheckResult(
+        description, holds.effect, "inconclusive", note, n=n, lost=lost, p_holds=holds.p_holds, p_fails=fails.p_fails
+    )
 
 
-def _undecided(description: str, verdict: stats.Verdict, note: str, n: tuple[int, ...] = (),
-               lost: tuple[int, ...] = ()) -> CheckResult:
+def _undecided(
+    description: str, verdict: stats.Verdict, note: str, n: tuple[int, ...] = (), lost: tuple[int, ...] = ()
+) -> CheckResult:
     return CheckResult(description, None, verdict, note, n=n, lost=lost)
 
 
@@ -270,8 +286,10 @@ def _describe(check: dict[str, Any]) -> str:
             return f"mean {_operand_text(a)} {relation} mean {_operand_text(b)} {slack} {-margin:g} (tolerance)"
         return f"mean {_operand_text(a)} {relation} mean {_operand_text(b)}" + (f" by {margin:g}" if margin else "")
     if kind == "increase":
-        return (f"{check['metric']}[{check['variant']}] rises from {check.get('from', 'start')} to "
-                f"{check.get('to', 'final')}" + (f" by {check['margin']:g}" if check.get("margin") else ""))
+        return (
+            f"{check['metric']}[{check['variant']}] rises from {check.get('from', 'start')} to "
+            f"{check.get('to', 'final')}" + (f" by {check['margin']:g}" if check.get("margin") else "")
+        )
     raise ValueError(f"unknown check kind {kind!r}; valid kinds: threshold, comparison, increase")
 
 
@@ -290,8 +308,11 @@ def _test(table: ResultTable, check: dict[str, Any]) -> CheckResult:
     operands = check_operands(check)
     missing = _missing(table, operands)
     if missing:
-        return _undecided(description, "inconclusive",
-                          f"no finished runs yet on {', '.join(task.removeprefix('goalbench/') for task in missing)}")
+        return _undecided(
+            description,
+            "inconclusive",
+            f"no finished runs yet on {', '.join(task.removeprefix('goalbench/') for task in missing)}",
+        )
     arms = [table.arm(operand) for operand in operands]
     names = ["a", "b"] if check["kind"] == "comparison" else ["to", "from"] if check["kind"] == "increase" else [""]
     note = _lost_text(arms, names)
@@ -302,11 +323,14 @@ def _test(table: ResultTable, check: dict[str, Any]) -> CheckResult:
             return _undecided(description, "too few seeds", note, n, lost)
         sign = 1.0 if check["op"] == ">=" else -1.0
         holds, fails = one_sample_tests(sign * (arm.values - float(check["value"])), len(arm.lost))
-        return check_result(description, holds, fails, n, lost, f"mean {arm.values.mean():.4g}" + (f"; {note}" * bool(note)))
+        return check_result(
+            description, holds, fails, n, lost, f"mean {arm.values.mean():.4g}" + (f"; {note}" * bool(note))
+        )
     sign = -1.0 if check.get("better", "higher") == "lower" else 1.0
     margin = float(check.get("margin", 0.0))
     paired = check["kind"] == "increase" or (
-        (operands[0]["variant"], operands[0].get("spec")) == (operands[1]["variant"], operands[1].get("spec")))
+        (operands[0]["variant"], operands[0].get("spec")) == (operands[1]["variant"], operands[1].get("spec"))
+    )
     if paired:  # the same runs: seed by seed
         values_a, values_b, lost_pairs = _paired(*arms)
         n, lost = (len(values_a),), (lost_pairs,)
@@ -319,11 +343,18 @@ def _test(table: ResultTable, check: dict[str, Any]) -> CheckResult:
         return _undecided(description, "too few seeds", note, n, lost)
     holds, fails = two_sample_tests(sign * arms[0].values, lost[0], sign * arms[1].values, lost[1], margin)
     # An effect size that ignores magnitudes (Agarwal et al. 2021), from a fixed bootstrap seed: shown, not judged.
-    improvement = stats.probability_of_improvement(sign * arms[0].values, sign * arms[1].values,
-                                                   rng=np.random.default_rng(IMPROVEMENT_SEED))
-    return check_result(description, holds, fails, n, lost,
-                        f"Welch; P(a better than b) {improvement.point:.2f} [{improvement.low:.2f}, "
-                        f"{improvement.high:.2f}]" + (f"; {note}" * bool(note)))
+    improvement = stats.probability_of_improvement(
+        sign * arms[0].values, sign * arms[1].values, rng=np.random.default_rng(IMPROVEMENT_SEED)
+    )
+    return check_result(
+        description,
+        holds,
+        fails,
+        n,
+        lost,
+        f"Welch; P(a better than b) {improvement.point:.2f} [{improvement.low:.2f}, "
+        f"{improvement.high:.2f}]" + (f"; {note}" * bool(note)),
+    )
 
 
 def evaluate_check(table: ResultTable, check: dict[str, Any]) -> CheckResult:
@@ -334,8 +365,13 @@ def evaluate_check(table: ResultTable, check: dict[str, Any]) -> CheckResult:
         learned = _decided(learned, learned.p_holds, learned.p_fails)
         undecided = next((r.verdict for r in (result, learned) if r.effect is None), "inconclusive")
         # Both must hold (intersection-union); either refuting refutes (Bonferroni over the two).
-        result = replace(result, verdict=undecided, p_holds=max(result.p_holds, learned.p_holds),
-                         p_fails=min(1.0, 2.0 * min(result.p_fails, learned.p_fails)), learned=learned)
+        result = replace(
+            result,
+            verdict=undecided,
+            p_holds=max(result.p_holds, learned.p_holds),
+            p_fails=min(1.0, 2.0 * min(result.p_fails, learned.p_fails)),
+            learned=learned,
+        )
     return _decided(result, result.p_holds, result.p_fails)
 
 
@@ -345,8 +381,9 @@ def _decided(result: CheckResult, p_holds: float, p_fails: float) -> CheckResult
         return replace(result, verdict="reproduced")
     if p_fails <= stats.ALPHA:
         return replace(result, verdict="not reproduced")
-    return replace(result, verdict="inconclusive" if result.verdict in ("reproduced", "not reproduced")
-                         else result.verdict)
+    return replace(
+        result, verdict="inconclusive" if result.verdict in ("reproduced", "not reproduced") else result.verdict
+    )
 
 
 def combine(checks: list[CheckResult], mode: str = "all") -> tuple[stats.Verdict, list[CheckResult]]:
@@ -377,8 +414,14 @@ def evaluate_claim(table: ResultTable, claim: dict[str, Any]) -> ClaimResult:
     verdict, checks = combine([evaluate_check(table, check) for check in claim["checks"]], mode)
     if table.scale == "smoke":  # shown for the effects, never as a verdict
         verdict = "not evaluated"
-        checks = [replace(check, verdict="not evaluated",
-                          learned=check.learned and replace(check.learned, verdict="not evaluated")) for check in checks]
+        checks = [
+            replace(
+                check,
+                verdict="not evaluated",
+                learned=check.learned and replace(check.learned, verdict="not evaluated"),
+            )
+            for check in checks
+        ]
     return ClaimResult(id=claim["id"], text=claim["text"], verdict=verdict, checks=tuple(checks), combine=mode)
 
 

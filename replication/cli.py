@@ -1,14 +1,14 @@
 """``replicate``: run thesis results, list them, and write reports.
 
-    replicate list
-    replicate fig-3.11 --seeds 9 --scale quick          (same as: replicate run fig-3.11 ...)
-    replicate chapter3 --seeds 5 --out results/ch3 --jobs 2 --backend ray
-    replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
-    replicate report results/ch3
-    replicate export results/ch3 --to results/runs   (finished runs as JSON records, one per run)
-    replicate export results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
-    replicate report results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
-    replicate check results/ch3                      (integrity and runs; changes nothing)
+replicate list
+replicate fig-3.11 --seeds 9 --scale quick          (same as: replicate run fig-3.11 ...)
+replicate chapter3 --seeds 5 --out results/ch3 --jobs 2 --backend ray
+replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
+replicate report results/ch3
+replicate export results/ch3 --to results/runs   (finished runs as JSON records, one per run)
+replicate export results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
+replicate report results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
+replicate check results/ch3                      (integrity and runs; changes nothing)
 """
 
 from __future__ import annotations
@@ -18,15 +18,15 @@ import os
 import sys
 from collections import Counter
 
-from goalbench.benchmark.registry import MethodNotFound, parse_outside_method, task_kind
-from goalbench.replication.executors import BACKENDS, progress_display, run_local, run_ray
-from goalbench.replication.exports import export_store
-from goalbench.replication.preflight import needed_capabilities, plan_mismatches
-from goalbench.replication.report import VERDICT_MARK, write_report
-from goalbench.replication.runner import RunUnit, plan_runs
-from goalbench.replication.spec import SCALES, Spec, chapters, load_planned, load_specs
-from goalbench.replication.store import Store, StoreError, report_folder
-from goalbench.replication.store_check import command_check, in_progress_note
+from ..benchmark.registry import MethodNotFound, parse_outside_method, task_kind
+from .executors import BACKENDS, progress_display, run_local, run_ray
+from .exports import export_store
+from .preflight import needed_capabilities, plan_mismatches
+from .report import VERDICT_MARK, write_report
+from .runner import RunUnit, plan_runs
+from .spec import SCALES, Spec, chapters, load_planned, load_specs
+from .store import Store, StoreError, report_folder
+from .store_check import command_check, in_progress_note
 
 SUBCOMMANDS = ("run", "list", "report", "export", "submit", "verify", "leaderboard", "check")
 DEFAULT_OUT = "goalbench-results"
@@ -59,68 +59,128 @@ def _targets_help(specs: dict[str, Spec]) -> str:
 
 def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="replicate", description="Replicate the thesis's tables and figures on goalbench's tasks and evaluators.",
-        epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog="replicate",
+        description="Replicate the thesis's tables and figures on goalbench's tasks and evaluators.",
+        epilog=_targets_help(specs),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", metavar="{run,list,report,export,submit,verify,leaderboard,check}")
-    run = sub.add_parser("run", help="run a result, a chapter or all (the default subcommand)",
-                         epilog=_targets_help(specs), formatter_class=argparse.RawDescriptionHelpFormatter)
+    run = sub.add_parser(
+        "run",
+        help="run a result, a chapter or all (the default subcommand)",
+        epilog=_targets_help(specs),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     run.add_argument("target", help="result id (e.g. fig-3.11), chapter (e.g. chapter3) or 'all'")
-    run.add_argument("--seeds", type=_positive_int,
-                     help="seeds per variant (default: the spec's own count; 2 at scale smoke)")
-    run.add_argument("--scale", choices=SCALES, default="quick",
-                     help="smoke: CI seconds; quick: one CPU machine; paper: the thesis's budget (default quick)")
+    run.add_argument(
+        "--seeds", type=_positive_int, help="seeds per variant (default: the spec's own count; 2 at scale smoke)"
+    )
+    run.add_argument(
+        "--scale",
+        choices=SCALES,
+        default="quick",
+        help="smoke: CI seconds; quick: one CPU machine; paper: the thesis's budget (default quick)",
+    )
     run.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default ./{DEFAULT_OUT}); reused to resume")
-    run.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
-                     help="parallel runs, one torch thread each (default: the number of cores)")
+    run.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=os.cpu_count() or 1,
+        help="parallel runs, one torch thread each (default: the number of cores)",
+    )
     run.add_argument("--backend", choices=BACKENDS, default="local", help="local process pool or Ray (default local)")
     run.add_argument("--address", help="with --backend ray: the address of a running Ray cluster")
-    run.add_argument("--method", action="append", default=[], metavar="MODULE:CLASS[@CONFIG.toml]",
-                     help="add an outside Method (import path; a TOML file of its config's fields after @) as an "
-                          "extra variant; may repeat. Checked against every result before anything trains")
-    run.add_argument("--task", action="append", default=[], metavar="TASK_ID",
-                     help="run only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may "
-                          "repeat. The report covers whatever the folder holds")
+    run.add_argument(
+        "--method",
+        action="append",
+        default=[],
+        metavar="MODULE:CLASS[@CONFIG.toml]",
+        help="add an outside Method (import path; a TOML file of its config's fields after @) as an "
+        "extra variant; may repeat. Checked against every result before anything trains",
+    )
+    run.add_argument(
+        "--task",
+        action="append",
+        default=[],
+        metavar="TASK_ID",
+        help="run only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may "
+        "repeat. The report covers whatever the folder holds",
+    )
     run.add_argument("--device", default="cpu", help="torch device for the methods: cpu (default) or cuda")
     run.add_argument("--no-recordings", action="store_true", help="skip the rerun .rrd recordings")
     listing = sub.add_parser("list", help="list every thesis result with its status")
-    listing.add_argument("--capabilities", action="store_true",
-                         help="per implemented result: what a method must provide, the budget unit and the task kinds")
+    listing.add_argument(
+        "--capabilities",
+        action="store_true",
+        help="per implemented result: what a method must provide, the budget unit and the task kinds",
+    )
     report = sub.add_parser("report", help="(re)write the report of a results folder")
     report.add_argument("out", help="results folder written by 'replicate run'")
-    report.add_argument("--report-dir", metavar="DIR",
-                        help="write the report here instead of OUT/report (the store is only read, so it may be "
-                             "read-only)")
+    report.add_argument(
+        "--report-dir",
+        metavar="DIR",
+        help="write the report here instead of OUT/report (the store is only read, so it may be read-only)",
+    )
     export = sub.add_parser("export", help="write a results folder's finished runs as JSON records or CSV tables")
     export.add_argument("out", help="results folder written by 'replicate run'")
     export.add_argument("--to", required=True, help="folder for the records (e.g. results/runs); created if missing")
-    export.add_argument("--format", choices=("json", "csv", "parquet"), default="json",
-                        help="json: one record per run (default); csv: curves.csv (every point) and final_values.csv "
-                             "(each metric at the run's final step); parquet: the same tables (needs pyarrow)")
-    check = sub.add_parser("check", help="check a results folder's integrity and runs without changing it "
-                                         "(exit 0 when clean, 1 when it found problems)")
+    export.add_argument(
+        "--format",
+        choices=("json", "csv", "parquet"),
+        default="json",
+        help="json: one record per run (default); csv: curves.csv (every point) and final_values.csv "
+        "(each metric at the run's final step); parquet: the same tables (needs pyarrow)",
+    )
+    check = sub.add_parser(
+        "check",
+        help="check a results folder's integrity and runs without changing it "
+        "(exit 0 when clean, 1 when it found problems)",
+    )
     check.add_argument("out", help="results folder written by 'replicate run'")
     submit = sub.add_parser("submit", help="train one outside method on a result's runs into a result bundle")
     submit.add_argument("result", help="result id (e.g. fig-2.4)")
-    submit.add_argument("--method", required=True, metavar="MODULE:CLASS[@CONFIG.toml]",
-                        help="the outside Method (import path; a TOML file of its config's fields after @)")
+    submit.add_argument(
+        "--method",
+        required=True,
+        metavar="MODULE:CLASS[@CONFIG.toml]",
+        help="the outside Method (import path; a TOML file of its config's fields after @)",
+    )
     submit.add_argument("--out", required=True, help="new or empty folder for the bundle (never overwritten)")
     submit.add_argument("--scale", choices=SCALES, default="quick", help="smoke, quick or paper (default quick)")
     submit.add_argument("--seeds", type=_positive_int, help="seeds per task (default: the spec's own count)")
-    submit.add_argument("--task", action="append", default=[], metavar="TASK_ID",
-                        help="only this task of the result (its full id); may repeat")
-    submit.add_argument("--budget", type=_positive_int,
-                        help="train every task this long instead of the spec's budget (the open-budget track); a "
-                             "multiple of the tasks' evaluation interval")
-    submit.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
-                        help="parallel runs, one torch thread each (default: the number of cores)")
+    submit.add_argument(
+        "--task",
+        action="append",
+        default=[],
+        metavar="TASK_ID",
+        help="only this task of the result (its full id); may repeat",
+    )
+    submit.add_argument(
+        "--budget",
+        type=_positive_int,
+        help="train every task this long instead of the spec's budget (the open-budget track); a "
+        "multiple of the tasks' evaluation interval",
+    )
+    submit.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=os.cpu_count() or 1,
+        help="parallel runs, one torch thread each (default: the number of cores)",
+    )
     submit.add_argument("--device", default="cpu", help="torch device for the method: cpu (default) or cuda")
     verify = sub.add_parser("verify", help="check a result bundle against this installation and re-evaluate it")
     verify.add_argument("bundle", help="bundle folder written by 'replicate submit'")
-    verify.add_argument("--runs", choices=("first", "all"), default="first",
-                        help="first: the first seed of each task (default); all: every run")
+    verify.add_argument(
+        "--runs",
+        choices=("first", "all"),
+        default="first",
+        help="first: the first seed of each task (default); all: every run",
+    )
     leaderboard = sub.add_parser("leaderboard", help="static HTML (and Markdown) leaderboard of bundles and stores")
     leaderboard.add_argument("sources", nargs="+", help="result bundles and results folders")
-    leaderboard.add_argument("--out", required=True, help="folder for the pages (new, empty, or an earlier leaderboard)")
+    leaderboard.add_argument(
+        "--out", required=True, help="folder for the pages (new, empty, or an earlier leaderboard)"
+    )
     return parser
 
 
@@ -136,13 +196,17 @@ def resolve_target(target: str, specs: dict[str, Spec]) -> tuple[list[Spec], lis
     if target in specs:
         return [specs[target]], []
     if target in planned and planned[target].not_reproducible:
-        raise UsageError(f"{target} is not reproducible in simulation ({planned[target].not_reproducible}); its simulated "
-                         f"counterpart is {planned[target].counterpart}")
+        raise UsageError(
+            f"{target} is not reproducible in simulation ({planned[target].not_reproducible}); its simulated "
+            f"counterpart is {planned[target].counterpart}"
+        )
     if target in planned:
         where = f" (planned in issue {planned[target].issue})" if planned[target].issue else ""
         raise UsageError(f"{target} is not implemented yet{where}; implemented results: {sorted(specs)}")
-    raise UsageError(f"unknown target {target!r}; valid: 'all', chapters {sorted(groups)}, results {sorted(specs)} "
-                     f"(planned, not yet runnable: {len(planned)}; see 'replicate list')")
+    raise UsageError(
+        f"unknown target {target!r}; valid: 'all', chapters {sorted(groups)}, results {sorted(specs)} "
+        f"(planned, not yet runnable: {len(planned)}; see 'replicate list')"
+    )
 
 
 def command_list(specs: dict[str, Spec]) -> int:
@@ -152,11 +216,15 @@ def command_list(specs: dict[str, Spec]) -> int:
         for result_id in ids:
             if result_id in specs:
                 spec = specs[result_id]
-                print(f"  {result_id:<18} implemented  {spec.title} ({len(spec.variants)} variants, {spec.seeds} seeds)")
+                print(
+                    f"  {result_id:<18} implemented  {spec.title} ({len(spec.variants)} variants, {spec.seeds} seeds)"
+                )
             elif planned[result_id].not_reproducible:
                 result = planned[result_id]
-                print(f"  {result_id:<18} real robot   {result.title}: {result.not_reproducible}; simulated "
-                      f"counterpart {result.counterpart}")
+                print(
+                    f"  {result_id:<18} real robot   {result.title}: {result.not_reproducible}; simulated "
+                    f"counterpart {result.counterpart}"
+                )
             else:
                 issue = f" [issue {planned[result_id].issue}]" if planned[result_id].issue else ""
                 print(f"  {result_id:<18} planned      {planned[result_id].title}{issue}")
@@ -190,8 +258,13 @@ def _only_tasks(units: list[RunUnit], tasks: list[str], specs: list[Spec], scale
     unknown = [task for task in tasks if task not in known]
     if unknown:
         raise UsageError(f"--task {', '.join(unknown)}: not a task of the selected results; their tasks: {known}")
-    wanted = {spec.task_for(task, scale, variant.key) for spec in specs for task in tasks if task in spec.tasks
-              for variant in spec.variants}
+    wanted = {
+        spec.task_for(task, scale, variant.key)
+        for spec in specs
+        for task in tasks
+        if task in spec.tasks
+        for variant in spec.variants
+    }
     return [unit for unit in units if unit.task in wanted]
 
 
@@ -203,8 +276,17 @@ def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
     try:
         distinct: dict[str, RunUnit] = {}
         for unit in units:
-            store.ensure_run(run_id=unit.run_id, spec_id=unit.spec_id, variant=unit.variant, method=unit.method,
-                             task=unit.task, seed=unit.seed, scale=unit.scale, config=unit.config, budget=unit.budget)
+            store.ensure_run(
+                run_id=unit.run_id,
+                spec_id=unit.spec_id,
+                variant=unit.variant,
+                method=unit.method,
+                task=unit.task,
+                seed=unit.seed,
+                scale=unit.scale,
+                config=unit.config,
+                budget=unit.budget,
+            )
             distinct.setdefault(unit.run_id, unit)
     finally:
         store.close()
@@ -227,8 +309,14 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
         raise UsageError("nothing was run: these methods do not fit these results\n  " + "\n  ".join(problems))
     units: list[RunUnit] = []
     for spec in selected:
-        units += plan_runs(spec, args.scale, args.seeds or spec.default_seeds(args.scale), extra_methods=outside,
-                           device=args.device, record=not args.no_recordings)
+        units += plan_runs(
+            spec,
+            args.scale,
+            args.seeds or spec.default_seeds(args.scale),
+            extra_methods=outside,
+            device=args.device,
+            record=not args.no_recordings,
+        )
     if args.task:
         units = _only_tasks(units, args.task, selected, args.scale)
     units = register_runs(args.out, units)
@@ -246,8 +334,10 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             else:
                 run_local(units, args.out, args.jobs, on_done)
         except KeyboardInterrupt:
-            print("\nInterrupted: finished runs and checkpoints are kept; rerun the same command to resume.",
-                  file=sys.stderr)
+            print(
+                "\nInterrupted: finished runs and checkpoints are kept; rerun the same command to resume.",
+                file=sys.stderr,
+            )
             return 130
     print("runs: " + ", ".join(f"{count} {outcome}" for outcome, count in sorted(outcomes.items())))
     if outcomes["busy"]:
@@ -269,7 +359,7 @@ def _print_verdicts(folder: os.PathLike[str]) -> None:
             print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
     if "## Lost and pending seeds" in lines:
         print("lost and pending seeds (counted in every verdict above):")
-        for line in lines[lines.index("## Lost and pending seeds") + 4:]:
+        for line in lines[lines.index("## Lost and pending seeds") + 4 :]:
             if not line.startswith("|"):
                 break
             print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
@@ -303,14 +393,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "check":
             return command_check(args.out)
         if args.command == "submit":
-            from goalbench.replication.bundles import command_submit
+            from .bundles import command_submit
+
             _check_device(args.device)
             return command_submit(args, specs)
         if args.command == "verify":
-            from goalbench.replication.bundles import command_verify
+            from .bundles import command_verify
+
             return command_verify(args.bundle, args.runs)
         if args.command == "leaderboard":
-            from goalbench.replication.leaderboard import command_leaderboard
+            from .leaderboard import command_leaderboard
+
             return command_leaderboard(args.sources, args.out, specs)
     except (UsageError, MethodNotFound, StoreError) as error:
         print(f"replicate: error: {error}", file=sys.stderr)

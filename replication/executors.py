@@ -14,7 +14,7 @@ from multiprocessing import get_context
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from goalbench.replication.runner import Outcome, RunUnit, execute_run
+from .runner import Outcome, RunUnit, execute_run
 
 BACKENDS = ("local", "ray")
 
@@ -27,8 +27,15 @@ def _single_thread_environment() -> None:
 
 
 def progress_display(total: int) -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
-                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("runs"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
 
 
 def run_local(units: Sequence[RunUnit], store_root: str, jobs: int, on_done: OnDone) -> None:

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from goalbench.replication.store import RunRecord, Store, StoreError, publish_new_file
+from .store import RunRecord, Store, StoreError, publish_new_file
 
 FORMATS = ("json", "csv", "parquet")
 TABLE_COLUMNS = ("run_id", "spec", "variant", "method", "task", "seed", "scale", "metric", "step", "value")
@@ -33,8 +33,9 @@ def _prepare(folder: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise StoreError(f"cannot create the export folder {folder} ({(error.strerror or str(error)).lower()})") \
-            from error
+        raise StoreError(
+            f"cannot create the export folder {folder} ({(error.strerror or str(error)).lower()})"
+        ) from error
     if not os.access(folder, os.W_OK | os.X_OK):
         raise StoreError(f"cannot write into the export folder {folder} (permission denied); choose another --to")
 
@@ -84,11 +85,24 @@ def _parquet_table() -> Callable[[list[tuple[Any, ...]]], Encoded]:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError as error:
-        raise StoreError("--format parquet needs pyarrow, which goalbench does not install: pip install pyarrow "
-                         "(or export --format csv)") from error
-    schema = pa.schema([("run_id", pa.string()), ("spec", pa.string()), ("variant", pa.string()),
-                        ("method", pa.string()), ("task", pa.string()), ("seed", pa.int64()), ("scale", pa.string()),
-                        ("metric", pa.string()), ("step", pa.int64()), ("value", pa.float64())])
+        raise StoreError(
+            "--format parquet needs pyarrow, which goalbench does not install: pip install pyarrow "
+            "(or export --format csv)"
+        ) from error
+    schema = pa.schema(
+        [
+            ("run_id", pa.string()),
+            ("spec", pa.string()),
+            ("variant", pa.string()),
+            ("method", pa.string()),
+            ("task", pa.string()),
+            ("seed", pa.int64()),
+            ("scale", pa.string()),
+            ("metric", pa.string()),
+            ("step", pa.int64()),
+            ("value", pa.float64()),
+        ]
+    )
 
     def encode(rows: list[tuple[Any, ...]]) -> Encoded:
         table = pa.Table.from_pylist([dict(zip(TABLE_COLUMNS, row)) for row in rows], schema=schema)
@@ -108,8 +122,10 @@ def _export_tables(store: Store, runs: list[RunRecord], folder: Path, fmt: str) 
         path = folder / f"{name}.{fmt}"
         if path.exists():
             if not same(path):
-                raise StoreError(f"{path} exists and differs from this export; an export never overwrites a file "
-                                 "(move it aside, or export --to another folder)")
+                raise StoreError(
+                    f"{path} exists and differs from this export; an export never overwrites a file "
+                    "(move it aside, or export --to another folder)"
+                )
             kept.append(name)
     for name, (data, _) in encoded.items():
         if name not in kept:
@@ -153,7 +169,9 @@ def export_store(store_root: str | os.PathLike[str], to: str | os.PathLike[str],
             return f"export: {written} run records written to {folder}, {kept} already there{unfinished}"
         written, kept = _export_tables(store, finished, folder, fmt)
         names = " and ".join(f"{name}.{fmt}" for name in TABLES)
-        return (f"export: {names} of {len(finished_ids)} finished runs ({len(finished)} memberships) in {folder}: "
-                f"{written} written, {kept} already there{unfinished}")
+        return (
+            f"export: {names} of {len(finished_ids)} finished runs ({len(finished)} memberships) in {folder}: "
+            f"{written} written, {kept} already there{unfinished}"
+        )
     finally:
         store.close()

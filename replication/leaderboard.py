@@ -34,20 +34,24 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.benchmark.protocol import metric_direction
-from goalbench.replication import stats
-from goalbench.replication.bundles import MANIFEST, BundleError, load_bundle
-from goalbench.replication.claims import ResultTable
-from goalbench.replication.spec import SCALES, Spec
-from goalbench.replication.store import DATABASE_NAME, Store
+from ..benchmark.protocol import metric_direction
+from . import stats
+from .bundles import MANIFEST, BundleError, load_bundle
+from .claims import ResultTable
+from .spec import SCALES, Spec
+from .store import DATABASE_NAME, Store
 
 TRACKS = ("spec budget", "open budget")
-TRACK_TEXT = {"spec budget": "each run's budget is the spec's for its task at its scale",
-              "open budget": "runs at any other budget: not comparable with the spec-budget track"}
+TRACK_TEXT = {
+    "spec budget": "each run's budget is the spec's for its task at its scale",
+    "open budget": "runs at any other budget: not comparable with the spec-budget track",
+}
 MARKER = ".goalbench-leaderboard"  # marks a folder this command wrote, so it may write it again
-STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
-         "table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;"
-         "padding:3px 6px;vertical-align:top}code,pre{font-size:0.85em}pre{white-space:pre-wrap}")
+STYLE = (
+    "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
+    "table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;"
+    "padding:3px 6px;vertical-align:top}code,pre{font-size:0.85em}pre{white-space:pre-wrap}"
+)
 
 Cell = str | tuple[str, str]  # text, or (text, link to a page of the leaderboard without its extension)
 
@@ -100,8 +104,9 @@ def bundle_rows(folder: Path, specs: dict[str, Spec], page: str) -> tuple[list[R
     manifest = load_bundle(folder)
     result, scale = manifest["result"]["id"], manifest["scale"]
     if result not in specs:
-        raise BundleError(f"bundle {folder} is of result {result!r}, which this goalbench does not have; its results: "
-                          f"{sorted(specs)}")
+        raise BundleError(
+            f"bundle {folder} is of result {result!r}, which this goalbench does not have; its results: {sorted(specs)}"
+        )
     spec = specs[result]
     if scale not in spec.scales:
         raise BundleError(f"bundle {folder} is at scale {scale!r}, which {result} does not have")
@@ -109,13 +114,31 @@ def bundle_rows(folder: Path, specs: dict[str, Spec], page: str) -> tuple[list[R
     rows: dict[tuple[str, ...], Row] = {}
     for run in manifest["runs"]:
         if run.get("spec_task") not in spec.tasks:
-            raise BundleError(f"bundle {folder}: run {run.get('run_id')} is on {run.get('spec_task')!r}, not a task of "
-                              f"{result}")
+            raise BundleError(
+                f"bundle {folder}: run {run.get('run_id')} is on {run.get('spec_task')!r}, not a task of {result}"
+            )
         finals = run.get("final_metrics", {})
-        values = RunValues(run["run_id"], run["spec_task"], int(run["seed"]), int(run["budget"]),
-                           run["status"] == "finished", {m: _number(finals.get(m)) for m in spec.table_metrics})
-        _add(rows, Row(result, _track(spec, scale, run["spec_task"], values.budget), method["path"],
-                       f"{method['key']} (outside)", scale, f"bundle {folder}", page), values)
+        values = RunValues(
+            run["run_id"],
+            run["spec_task"],
+            int(run["seed"]),
+            int(run["budget"]),
+            run["status"] == "finished",
+            {m: _number(finals.get(m)) for m in spec.table_metrics},
+        )
+        _add(
+            rows,
+            Row(
+                result,
+                _track(spec, scale, run["spec_task"], values.budget),
+                method["path"],
+                f"{method['key']} (outside)",
+                scale,
+                f"bundle {folder}",
+                page,
+            ),
+            values,
+        )
     return list(rows.values()), manifest
 
 
@@ -139,12 +162,23 @@ def store_rows(folder: Path, specs: dict[str, Spec]) -> tuple[list[Row], list[st
                         if run.task not in spec_task:
                             continue
                         finished = run.status == "finished"
-                        values = {metric: table._value_at(run, metric, "final") if finished else None
-                                  for metric in spec.table_metrics}
+                        values = {
+                            metric: table._value_at(run, metric, "final") if finished else None
+                            for metric in spec.table_metrics
+                        }
                         label = labels.get(variant, f"{variant} (outside)")
-                        _add(rows, Row(spec_id, _track(spec, scale, spec_task[run.task], run.budget), run.method, label,
-                                       scale, f"results folder {folder}"),
-                             RunValues(run.run_id, spec_task[run.task], run.seed, run.budget, finished, values))
+                        _add(
+                            rows,
+                            Row(
+                                spec_id,
+                                _track(spec, scale, spec_task[run.task], run.budget),
+                                run.method,
+                                label,
+                                scale,
+                                f"results folder {folder}",
+                            ),
+                            RunValues(run.run_id, spec_task[run.task], run.seed, run.budget, finished, values),
+                        )
     finally:
         store.close()
     return list(rows.values()), notes
@@ -156,6 +190,7 @@ def store_rows(folder: Path, specs: dict[str, Spec]) -> tuple[list[Row], list[st
 def _table(header: list[str], rows: list[list[Cell]]) -> tuple[str, str]:
     """(Markdown, HTML) of a table whose cells are text or (text, link): the Markdown links to the pages' Markdown
     twins, the HTML to the HTML pages."""
+
     def markdown(cell: Cell) -> str:
         text, link = (cell, None) if isinstance(cell, str) else cell
         text = text.replace("|", "\\|").replace("\n", " ")
@@ -163,7 +198,7 @@ def _table(header: list[str], rows: list[list[Cell]]) -> tuple[str, str]:
 
     def hypertext(cell: Cell) -> str:
         text, link = (cell, None) if isinstance(cell, str) else cell
-        return f"<a href=\"{html.escape(link)}.html\">{html.escape(text)}</a>" if link else html.escape(text)
+        return f'<a href="{html.escape(link)}.html">{html.escape(text)}</a>' if link else html.escape(text)
 
     md = "| " + " | ".join(header) + " |\n|" + "---|" * len(header) + "\n"
     md += "".join("| " + " | ".join(markdown(c) for c in row) + " |\n" for row in rows)
@@ -173,8 +208,10 @@ def _table(header: list[str], rows: list[list[Cell]]) -> tuple[str, str]:
 
 
 def _page(title: str, markdown: list[str], body: list[str]) -> tuple[str, str]:
-    document = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-                f"<style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n")
+    document = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{STYLE}</style></head><body>{''.join(body)}</body></html>\n"
+    )
     return "\n".join(markdown) + "\n", document
 
 
@@ -199,8 +236,10 @@ def _seeds_text(runs: list[RunValues], observed: int) -> str:
 
 
 def _metric_header(spec: Spec) -> list[str]:
-    return [metric + (f" ×{spec.table_scale[metric]:g}" if spec.table_scale.get(metric, 1.0) != 1.0 else "")
-            for metric in spec.table_metrics]
+    return [
+        metric + (f" ×{spec.table_scale[metric]:g}" if spec.table_scale.get(metric, 1.0) != 1.0 else "")
+        for metric in spec.table_metrics
+    ]
 
 
 def _headline(spec: Spec) -> tuple[str, str] | None:
@@ -237,17 +276,39 @@ def task_table(spec: Spec, rows: list[Row], task: str) -> tuple[str, str] | None
         if not runs:
             continue
         observed = [run for run in runs if run.finished]
-        metrics = [_summary([run.values[metric] * spec.table_scale.get(metric, 1.0) for run in observed
-                             if run.values[metric] is not None]) for metric in spec.table_metrics]
+        metrics = [
+            _summary(
+                [
+                    run.values[metric] * spec.table_scale.get(metric, 1.0)
+                    for run in observed
+                    if run.values[metric] is not None
+                ]
+            )
+            for metric in spec.table_metrics
+        ]
         budgets = ", ".join(str(budget) for budget in sorted({run.budget for run in runs}))
-        lines.append([row.method, row.variant, row.scale, _seeds_text(runs, len(observed)), *metrics, budgets,
-                      _source_cell(row, runs)])
-        means.append(None if headline is None else
-                     _mean([run.values[headline[0]] for run in observed if run.values[headline[0]] is not None]))
+        lines.append(
+            [
+                row.method,
+                row.variant,
+                row.scale,
+                _seeds_text(runs, len(observed)),
+                *metrics,
+                budgets,
+                _source_cell(row, runs),
+            ]
+        )
+        means.append(
+            None
+            if headline is None
+            else _mean([run.values[headline[0]] for run in observed if run.values[headline[0]] is not None])
+        )
     if not lines:
         return None
-    return _table([_rank_header(spec), "method", "variant / config", "scale", "seeds", *_metric_header(spec), "budget",
-                   "source"], _ranked(spec, lines, means))
+    return _table(
+        [_rank_header(spec), "method", "variant / config", "scale", "seeds", *_metric_header(spec), "budget", "source"],
+        _ranked(spec, lines, means),
+    )
 
 
 def suite_table(spec: Spec, rows: list[Row]) -> tuple[str, str] | None:
@@ -264,35 +325,55 @@ def suite_table(spec: Spec, rows: list[Row]) -> tuple[str, str] | None:
         cells: list[Cell] = []
         for metric in spec.table_metrics:
             scale = spec.table_scale.get(metric, 1.0)
-            seed_means = [float(np.mean([run.values[metric] for run in runs.values()])) * scale
-                          for runs in complete.values()
-                          if all(run.finished and run.values[metric] is not None for run in runs.values())]
+            seed_means = [
+                float(np.mean([run.values[metric] for run in runs.values()])) * scale
+                for runs in complete.values()
+                if all(run.finished and run.values[metric] is not None for run in runs.values())
+            ]
             cells.append(_summary(seed_means))
             if headline is not None and metric == headline[0]:
                 means.append(_mean(seed_means))
         runs = [run for runs in complete.values() for run in runs.values()]
         observed = sum(all(run.finished for run in runs.values()) for runs in complete.values())
-        lines.append([row.method, row.variant, row.scale, _seeds_text(runs, observed), *cells,
-                      _source_cell(row, runs)])
+        lines.append([row.method, row.variant, row.scale, _seeds_text(runs, observed), *cells, _source_cell(row, runs)])
         if headline is None:
             means.append(None)
     if not lines:
         return None
-    return _table([_rank_header(spec), "method", "variant / config", "scale", "seeds (all tasks)",
-                   *_metric_header(spec), "source"], _ranked(spec, lines, means))
+    return _table(
+        [
+            _rank_header(spec),
+            "method",
+            "variant / config",
+            "scale",
+            "seeds (all tasks)",
+            *_metric_header(spec),
+            "source",
+        ],
+        _ranked(spec, lines, means),
+    )
 
 
 def result_page(spec: Spec, rows: list[Row]) -> tuple[str, str]:
     title = f"{spec.id}: {spec.title}"
-    md = [f"# Leaderboard {title}", "", f"Source: {spec.source}. Budgets in {spec.budget_unit}. Each metric: the mean "
-          "over seeds of the final value with its 95% t-interval (the interval the claims use); rows ranked by the mean "
-          "of the first table metric with a better side (an ordering, not a test).",
-          "", "[All results](index.md)", ""]
-    body = [f"<h1>Leaderboard {html.escape(title)}</h1>", f"<p>Source: {html.escape(spec.source)}. Budgets in "
-            f"{html.escape(spec.budget_unit)}. Each metric: the mean over seeds of the final value with its 95% "
-            "t-interval (the interval the claims use); rows ranked by the mean of the first table metric with a better "
-            "side (an ordering, not a test).</p>",
-            "<p><a href=\"index.html\">All results</a></p>"]
+    md = [
+        f"# Leaderboard {title}",
+        "",
+        f"Source: {spec.source}. Budgets in {spec.budget_unit}. Each metric: the mean "
+        "over seeds of the final value with its 95% t-interval (the interval the claims use); rows ranked by the mean "
+        "of the first table metric with a better side (an ordering, not a test).",
+        "",
+        "[All results](index.md)",
+        "",
+    ]
+    body = [
+        f"<h1>Leaderboard {html.escape(title)}</h1>",
+        f"<p>Source: {html.escape(spec.source)}. Budgets in "
+        f"{html.escape(spec.budget_unit)}. Each metric: the mean over seeds of the final value with its 95% "
+        "t-interval (the interval the claims use); rows ranked by the mean of the first table metric with a better "
+        "side (an ordering, not a test).</p>",
+        '<p><a href="index.html">All results</a></p>',
+    ]
     order = sorted(rows, key=lambda row: (SCALES.index(row.scale), row.method, row.variant, row.source))
     for track in TRACKS:
         members = [row for row in order if row.track == track]
@@ -321,43 +402,123 @@ def provenance_page(folder: Path, manifest: dict[str, Any]) -> tuple[str, str]:
     method, result = manifest["method"], manifest["result"]
     title = f"Provenance: {method['key']} on {result['id']} ({manifest['scale']})"
     goalbench = manifest["goalbench"]
-    facts = [["bundle", str(folder)], ["result", f"{result['id']}: {result.get('title', '')}"],
-             ["scale", manifest["scale"]], ["budget unit", manifest["budget_unit"]],
-             ["created", str(manifest.get("created_at"))], ["command", str(manifest.get("command"))],
-             ["method", f"{method['path']} (class {method.get('class')}, name {method.get('name')})"],
-             ["config file", str(method.get("config_file"))],
-             ["code sha256", manifest["code"]["sha256"]], ["code hashed", str(manifest["code"].get("what"))],
-             ["goalbench", f"{goalbench.get('version')} at commit {goalbench.get('git_commit')}"],
-             ["device", str(manifest.get("device"))], ["seeds", ", ".join(map(str, manifest["seeds"]))],
-             ["check it", f"replicate verify {shlex.quote(str(folder))}"]]
+    facts = [
+        ["bundle", str(folder)],
+        ["result", f"{result['id']}: {result.get('title', '')}"],
+        ["scale", manifest["scale"]],
+        ["budget unit", manifest["budget_unit"]],
+        ["created", str(manifest.get("created_at"))],
+        ["command", str(manifest.get("command"))],
+        ["method", f"{method['path']} (class {method.get('class')}, name {method.get('name')})"],
+        ["config file", str(method.get("config_file"))],
+        ["code sha256", manifest["code"]["sha256"]],
+        ["code hashed", str(manifest["code"].get("what"))],
+        ["goalbench", f"{goalbench.get('version')} at commit {goalbench.get('git_commit')}"],
+        ["device", str(manifest.get("device"))],
+        ["seeds", ", ".join(map(str, manifest["seeds"]))],
+        ["check it", f"replicate verify {shlex.quote(str(folder))}"],
+    ]
     sections: list[tuple[str, tuple[str, str]]] = [("Bundle", _table(["what", "value"], facts))]
-    sections.append(("Budgets", _table(["task", "task run", "budget", "spec budget", "eval every", "track"], [
-        [task, b.get("task", ""), str(b.get("budget")), str(b.get("spec_budget")), str(b.get("eval_every")),
-         str(b.get("track"))] for task, b in sorted(manifest["budgets"].items())])))
+    sections.append(
+        (
+            "Budgets",
+            _table(
+                ["task", "task run", "budget", "spec budget", "eval every", "track"],
+                [
+                    [
+                        task,
+                        b.get("task", ""),
+                        str(b.get("budget")),
+                        str(b.get("spec_budget")),
+                        str(b.get("eval_every")),
+                        str(b.get("track")),
+                    ]
+                    for task, b in sorted(manifest["budgets"].items())
+                ],
+            ),
+        )
+    )
     sections.append(("Config overrides", _json_block(method.get("config_overrides", {}))))
     sections.append(("Resolved config per task", _json_block(method.get("config_resolved", {}))))
-    sections.append(("Package versions", _table(["package", "version"],
-                                                [[k, str(v)] for k, v in sorted(manifest["packages"].items())])))
-    sections.append(("Physics fingerprints", _table(["task", "sha256", "steps", "tolerance"], [
-        [task, str(f.get("sha256")), str(f.get("steps")), str(f.get("tolerance"))]
-        for task, f in sorted(manifest["fingerprints"].items())])))
+    sections.append(
+        (
+            "Package versions",
+            _table(["package", "version"], [[k, str(v)] for k, v in sorted(manifest["packages"].items())]),
+        )
+    )
+    sections.append(
+        (
+            "Physics fingerprints",
+            _table(
+                ["task", "sha256", "steps", "tolerance"],
+                [
+                    [task, str(f.get("sha256")), str(f.get("steps")), str(f.get("tolerance"))]
+                    for task, f in sorted(manifest["fingerprints"].items())
+                ],
+            ),
+        )
+    )
     procedures = sorted({str(f.get("procedure")) for f in manifest["fingerprints"].values()})
-    sections.append(("Fingerprint procedure", ("\n".join(procedures) + "\n",
-                                               "".join(f"<p>{html.escape(p)}</p>" for p in procedures))))
-    sections.append(("Evaluation protocols", _table(["task", "protocol", "version", "evaluator", "content hash"], [
-        [task, str(p.get("id")), str(p.get("version")), str(p.get("class")), str(p.get("content_hash"))]
-        for task, p in sorted(manifest["protocols"].items())])))
-    sections.append(("Runs", _table(["run", "task", "seed", "budget", "status", "wall time (s)", "final metrics"], [
-        [run["run_id"], run["task"], str(run["seed"]), str(run["budget"]), run["status"]
-         + (f": {run.get('error')}" if run.get("error") else ""), f"{run.get('wall_time_s', 0):.1f}",
-         ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} NaN"
-                   for k, v in sorted(run.get("final_metrics", {}).items()))] for run in manifest["runs"]])))
-    sections.append(("Method code files", _table(["file", "sha256"], [
-        [name, digest] for name, digest in sorted(manifest["code"].get("files", {}).items())])))
-    sections.append(("Bundle files", _table(["file", "sha256"], [
-        [name, digest] for name, digest in sorted(manifest["files"].items())])))
-    md, body = [f"# {title}", "", "[Back to the leaderboard](../index.md)", ""], [
-        f"<h1>{html.escape(title)}</h1>", "<p><a href=\"../index.html\">Back to the leaderboard</a></p>"]
+    sections.append(
+        (
+            "Fingerprint procedure",
+            ("\n".join(procedures) + "\n", "".join(f"<p>{html.escape(p)}</p>" for p in procedures)),
+        )
+    )
+    sections.append(
+        (
+            "Evaluation protocols",
+            _table(
+                ["task", "protocol", "version", "evaluator", "content hash"],
+                [
+                    [task, str(p.get("id")), str(p.get("version")), str(p.get("class")), str(p.get("content_hash"))]
+                    for task, p in sorted(manifest["protocols"].items())
+                ],
+            ),
+        )
+    )
+    sections.append(
+        (
+            "Runs",
+            _table(
+                ["run", "task", "seed", "budget", "status", "wall time (s)", "final metrics"],
+                [
+                    [
+                        run["run_id"],
+                        run["task"],
+                        str(run["seed"]),
+                        str(run["budget"]),
+                        run["status"] + (f": {run.get('error')}" if run.get("error") else ""),
+                        f"{run.get('wall_time_s', 0):.1f}",
+                        ", ".join(
+                            f"{k} {v:.4g}" if v is not None else f"{k} NaN"
+                            for k, v in sorted(run.get("final_metrics", {}).items())
+                        ),
+                    ]
+                    for run in manifest["runs"]
+                ],
+            ),
+        )
+    )
+    sections.append(
+        (
+            "Method code files",
+            _table(
+                ["file", "sha256"],
+                [[name, digest] for name, digest in sorted(manifest["code"].get("files", {}).items())],
+            ),
+        )
+    )
+    sections.append(
+        (
+            "Bundle files",
+            _table(["file", "sha256"], [[name, digest] for name, digest in sorted(manifest["files"].items())]),
+        )
+    )
+    md, body = (
+        [f"# {title}", "", "[Back to the leaderboard](../index.md)", ""],
+        [f"<h1>{html.escape(title)}</h1>", '<p><a href="../index.html">Back to the leaderboard</a></p>'],
+    )
     for name, (section_md, section_html) in sections:
         md += [f"## {name}", "", section_md]
         body += [f"<h2>{html.escape(name)}</h2>", section_html]
@@ -372,8 +533,10 @@ def _prepare_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise BundleError(f"--out {out} is a file; give a folder for the leaderboard")
     if out.exists() and any(out.iterdir()) and not (out / MARKER).exists():
-        raise BundleError(f"--out {out} is not empty and was not written by 'replicate leaderboard'; refusing to write "
-                          "into it (choose a new or empty folder)")
+        raise BundleError(
+            f"--out {out} is not empty and was not written by 'replicate leaderboard'; refusing to write "
+            "into it (choose a new or empty folder)"
+        )
     (out / "provenance").mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob("*.html"), *out.glob("*.md"), *(out / "provenance").iterdir()]:
         stale.unlink()
@@ -408,8 +571,9 @@ def command_leaderboard(sources: list[str], out_folder: str, specs: dict[str, Sp
             rows += found
             notes += skipped
         else:
-            raise BundleError(f"{source} is neither a result bundle ({MANIFEST}) nor a results folder "
-                              f"({DATABASE_NAME})")
+            raise BundleError(
+                f"{source} is neither a result bundle ({MANIFEST}) nor a results folder ({DATABASE_NAME})"
+            )
     _prepare_out(out)
     for stem, (folder, manifest) in bundles.items():
         _write(out / "provenance", stem, provenance_page(folder, manifest))
@@ -423,14 +587,20 @@ def command_leaderboard(sources: list[str], out_folder: str, specs: dict[str, Sp
     md_table, html_table = _table(["result", "title", *[f"rows: {track}" for track in TRACKS]], index_rows)
     source_lines = [f"{'bundle' if (Path(s) / MANIFEST).is_file() else 'results folder'} {s}" for s in sources]
     md = ["# goalbench leaderboard", "", md_table, "## Sources", "", *[f"- {line}" for line in source_lines], ""]
-    body = ["<h1>goalbench leaderboard</h1>", html_table, "<h2>Sources</h2>",
-            "<ul>" + "".join(f"<li>{html.escape(line)}</li>" for line in source_lines) + "</ul>"]
+    body = [
+        "<h1>goalbench leaderboard</h1>",
+        html_table,
+        "<h2>Sources</h2>",
+        "<ul>" + "".join(f"<li>{html.escape(line)}</li>" for line in source_lines) + "</ul>",
+    ]
     if notes:
         md += ["## Notes", "", *[f"- {note}" for note in notes], ""]
         body += ["<h2>Notes</h2>", "<ul>" + "".join(f"<li>{html.escape(note)}</li>" for note in notes) + "</ul>"]
     _write(out, "index", _page("goalbench leaderboard", md, body))
-    print(f"leaderboard: {len(results)} results, {len(rows)} rows ({len(bundles)} bundles) in "
-          f"{out / 'index.html'} (and index.md)")
+    print(
+        f"leaderboard: {len(results)} results, {len(rows)} rows ({len(bundles)} bundles) in "
+        f"{out / 'index.html'} (and index.md)"
+    )
     for note in notes:
         print(f"  note: {note}")
     return 0

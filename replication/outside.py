@@ -15,9 +15,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from goalbench.benchmark.protocol import metric_direction
-from goalbench.replication import stats
-from goalbench.replication.claims import IMPROVEMENT_SEED, ResultTable, two_sample_tests
+from ..benchmark.protocol import metric_direction
+from . import stats
+from .claims import IMPROVEMENT_SEED, ResultTable, two_sample_tests
 
 
 @dataclass(frozen=True)
@@ -36,8 +36,9 @@ class Comparison:
     verdict: str = "too few seeds"  # better, worse, no difference shown, too few seeds, not evaluated (smoke scale)
 
 
-def _compare(table: ResultTable, outside: str, variant: str, label: str, task: str | None, metric: str,
-             better: str) -> Comparison | None:
+def _compare(
+    table: ResultTable, outside: str, variant: str, label: str, task: str | None, metric: str, better: str
+) -> Comparison | None:
     operand = {"metric": metric, "at": "final", **({"task": task} if task else {})}
     mine, theirs = table.arm({**operand, "variant": outside}), table.arm({**operand, "variant": variant})
     if not (mine.seeds or mine.lost) or not (theirs.seeds or theirs.lost):
@@ -48,10 +49,17 @@ def _compare(table: ResultTable, outside: str, variant: str, label: str, task: s
         return result
     sign = 1.0 if better == "higher" else -1.0
     holds, fails = two_sample_tests(sign * mine.values, lost[0], sign * theirs.values, lost[1], 0.0)
-    improvement = stats.probability_of_improvement(sign * mine.values, sign * theirs.values,
-                                                   rng=np.random.default_rng(IMPROVEMENT_SEED))
-    return replace(result, effect=holds.effect, improvement=improvement, p_better=holds.p_holds,
-                   p_worse=fails.p_fails, verdict="no difference shown")
+    improvement = stats.probability_of_improvement(
+        sign * mine.values, sign * theirs.values, rng=np.random.default_rng(IMPROVEMENT_SEED)
+    )
+    return replace(
+        result,
+        effect=holds.effect,
+        improvement=improvement,
+        p_better=holds.p_holds,
+        p_worse=fails.p_fails,
+        verdict="no difference shown",
+    )
 
 
 def outside_comparisons(table: ResultTable) -> list[Comparison]:
@@ -60,19 +68,30 @@ def outside_comparisons(table: ResultTable) -> list[Comparison]:
     tasks: list[str | None] = list(table.spec.tasks) if len(table.spec.tasks) > 1 else [None]
     found = []
     for outside in table.outside:
-        family = [comparison for variant in table.spec.variants for task in tasks for metric, better in metrics
-                  if better is not None
-                  for comparison in [_compare(table, outside, variant.key, variant.label, task, metric, better)]
-                  if comparison is not None]
+        family = [
+            comparison
+            for variant in table.spec.variants
+            for task in tasks
+            for metric, better in metrics
+            if better is not None
+            for comparison in [_compare(table, outside, variant.key, variant.label, task, metric, better)]
+            if comparison is not None
+        ]
         tested = [index for index, comparison in enumerate(family) if comparison.effect is not None]
         if tested:
             better_p = stats.holm_adjust([family[i].p_better for i in tested])
             worse_p = stats.holm_adjust([family[i].p_worse for i in tested])
             for index, p_better, p_worse in zip(tested, better_p, worse_p):
-                verdict = ("better" if p_better <= stats.ALPHA else "worse" if p_worse <= stats.ALPHA
-                           else "no difference shown")
-                family[index] = replace(family[index], p_better=float(p_better), p_worse=float(p_worse),
-                                        verdict=verdict)
+                verdict = (
+                    "better"
+                    if p_better <= stats.ALPHA
+                    else "worse"
+                    if p_worse <= stats.ALPHA
+                    else "no difference shown"
+                )
+                family[index] = replace(
+                    family[index], p_better=float(p_better), p_worse=float(p_worse), verdict=verdict
+                )
         if table.scale == "smoke":  # as the claims: shown for the effects, never judged
             family = [replace(comparison, verdict="not evaluated (smoke scale)") for comparison in family]
         found += family

@@ -17,9 +17,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from goalbench.benchmark.interfaces import Method
-from goalbench.benchmark.registry import OutsideMethod, load_method, protocol_class, task_kind
-from goalbench.replication.spec import Spec
+from ..benchmark.interfaces import Method
+from ..benchmark.registry import OutsideMethod, load_method, protocol_class, task_kind
+from .spec import Spec
 
 
 def _operand_names(node: Any) -> Iterator[str]:
@@ -61,18 +61,24 @@ def method_mismatches(spec: Spec, scale: str, variant_key: str, cls: type[Method
     """What keeps ``cls`` (as variant ``variant_key``) from running ``spec`` at ``scale``; empty when it fits."""
     problems = []
     if cls.budget_unit != spec.budget_unit:
-        problems.append(f"{spec.id}: {variant_key} counts its budget in {cls.budget_unit}, but {spec.id}'s budgets are "
-                        f"{spec.budget_unit} (set budget_unit = {spec.budget_unit!r} if it can train in those)")
+        problems.append(
+            f"{spec.id}: {variant_key} counts its budget in {cls.budget_unit}, but {spec.id}'s budgets are "
+            f"{spec.budget_unit} (set budget_unit = {spec.budget_unit!r} if it can train in those)"
+        )
     for task in spec.tasks:
         task_id = spec.task_for(task, scale, variant_key)
         kind = task_kind(task_id)
         if cls.task_kinds is not None and kind not in cls.task_kinds:
-            problems.append(f"{spec.id}: {variant_key} trains on {'/'.join(sorted(cls.task_kinds))} tasks, but "
-                            f"{task_id} is a {kind} task")
+            problems.append(
+                f"{spec.id}: {variant_key} trains on {'/'.join(sorted(cls.task_kinds))} tasks, but "
+                f"{task_id} is a {kind} task"
+            )
         for capability, why in needed_capabilities(spec, task_id).items():
             if not cls.provides(capability):
-                problems.append(f"{spec.id}: {variant_key} has no {capability}() ({why}); implement "
-                                f"{cls.__name__}.{capability}() or leave {spec.id} out")
+                problems.append(
+                    f"{spec.id}: {variant_key} has no {capability}() ({why}); implement "
+                    f"{cls.__name__}.{capability}() or leave {spec.id} out"
+                )
     return problems
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from goalbench.benchmark.protocol import EvaluationResult
+from ..benchmark.protocol import EvaluationResult
 
 
 def _log_array(stream: rr.RecordingStream, path: str, array: np.ndarray) -> None:
@@ -29,8 +29,9 @@ def _log_array(stream: rr.RecordingStream, path: str, array: np.ndarray) -> None
         stream.log(path, rr.Tensor(array))
 
 
-def write_evaluation_recording(path: Path, *, run_id: str, step: int, result: EvaluationResult,
-                               method_arrays: dict[str, np.ndarray]) -> None:
+def write_evaluation_recording(
+    path: Path, *, run_id: str, step: int, result: EvaluationResult, method_arrays: dict[str, np.ndarray]
+) -> None:
     stream = rr.RecordingStream("goalbench", recording_id=f"{run_id}-{step}")
     stream.save(str(path))
     stream.set_time("step", sequence=step)

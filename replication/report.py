@@ -28,18 +28,28 @@ import numpy as np
 import vl_convert
 from PIL import Image
 
-from goalbench.benchmark.registry import MethodNotFound, load_method
-from goalbench.replication import stats
-from goalbench.replication.claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
-from goalbench.replication.outside import Comparison, outside_comparisons
-from goalbench.replication.spec import Spec, load_planned, load_specs
-from goalbench.replication.store import Store
+from ..benchmark.registry import MethodNotFound, load_method
+from . import stats
+from .claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
+from .outside import Comparison, outside_comparisons
+from .spec import Spec, load_planned, load_specs
+from .store import Store
 
 STRIP_SCALE = 2  # strips' cells are drawn at twice the images' size
-VERDICT_WORDS = {"reproduced": "reproduced", "not reproduced": "not reproduced", "inconclusive": "inconclusive",
-                 "too few seeds": "inconclusive (too few seeds)", "not evaluated": "not evaluated (smoke scale)"}
-VERDICT_MARK = {"reproduced": "✅ reproduced", "not reproduced": "❌ not reproduced", "inconclusive": "❔ inconclusive",
-                "too few seeds": "❔ inconclusive (too few seeds)", "not evaluated": "⏸ not evaluated (smoke scale)"}
+VERDICT_WORDS = {
+    "reproduced": "reproduced",
+    "not reproduced": "not reproduced",
+    "inconclusive": "inconclusive",
+    "too few seeds": "inconclusive (too few seeds)",
+    "not evaluated": "not evaluated (smoke scale)",
+}
+VERDICT_MARK = {
+    "reproduced": "✅ reproduced",
+    "not reproduced": "❌ not reproduced",
+    "inconclusive": "❔ inconclusive",
+    "too few seeds": "❔ inconclusive (too few seeds)",
+    "not evaluated": "⏸ not evaluated (smoke scale)",
+}
 
 METHODS_NOTE = (
     f"How verdicts are decided. Each check is a one-sided t-test at level {stats.ALPHA} (the side of a 95% "
@@ -55,7 +65,8 @@ METHODS_NOTE = (
     "test has only 20 distinct splits (smallest one-sided p-value 0.05), so it could never decide at this level. "
     "Every tolerance (a tie within a margin) also needs its method to have learned, so a tie at failure passes "
     "nothing. Lost seeds (failed, diverged, or no finite value) are counted, and the test that a claim holds "
-    "imputes them at the least favourable observed value. Smoke-scale runs are never judged.")
+    "imputes them at the least favourable observed value. Smoke-scale runs are never judged."
+)
 
 
 @dataclass
@@ -125,20 +136,40 @@ def verdict_badge(verdict: str) -> str:
 
 def summary_table(results: list[ClaimResult]) -> Section:
     """One row per claim: its id, the thesis's sentence, the verdict, the deciding check's effect, seeds per arm."""
-    header = ["claim", "the thesis says", "verdict", "effect [95% t-interval] of the deciding check", "seeds per arm (lost)"]
+    header = [
+        "claim",
+        "the thesis says",
+        "verdict",
+        "effect [95% t-interval] of the deciding check",
+        "seeds per arm (lost)",
+    ]
     rows, cells_html = [], []
     for claim in results:
         deciding = _deciding_check(claim)
-        effect = "no data yet" if deciding is None else (
-            f"{_format_interval(deciding.effect)}" + (f" (weakest of {len(claim.checks)} checks)"
-                                                       if claim.combine == "all" and len(claim.checks) > 1 else
-                                                       f" (strongest of {len(claim.checks)})" if len(claim.checks) > 1
-                                                       else ""))
+        effect = (
+            "no data yet"
+            if deciding is None
+            else (
+                f"{_format_interval(deciding.effect)}"
+                + (
+                    f" (weakest of {len(claim.checks)} checks)"
+                    if claim.combine == "all" and len(claim.checks) > 1
+                    else f" (strongest of {len(claim.checks)})"
+                    if len(claim.checks) > 1
+                    else ""
+                )
+            )
+        )
         row = [claim.id, claim.text, VERDICT_MARK[claim.verdict], effect, _arms_text(claim)]
         rows.append(row)
-        cells_html.append("<tr>" + "".join(f"<td>{html.escape(cell)}</td>" if index != 2 else
-                                           f"<td>{verdict_badge(claim.verdict)}</td>"
-                                           for index, cell in enumerate(row)) + "</tr>")
+        cells_html.append(
+            "<tr>"
+            + "".join(
+                f"<td>{html.escape(cell)}</td>" if index != 2 else f"<td>{verdict_badge(claim.verdict)}</td>"
+                for index, cell in enumerate(row)
+            )
+            + "</tr>"
+        )
     markdown = _table(header, rows).markdown
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     return Section(markdown, f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(cells_html)}</tbody></table>")
@@ -153,8 +184,10 @@ def _check_lines(claim: ClaimResult) -> list[list[str]]:
             waiting += 1
             tasks += [task for task in check.note.removeprefix(WAITING).split(", ") if task not in tasks]
             continue
-        lines.append([_check_detail(check)] + (["it learned: " + _check_detail(check.learned)]
-                                               if check.learned is not None else []))
+        lines.append(
+            [_check_detail(check)]
+            + (["it learned: " + _check_detail(check.learned)] if check.learned is not None else [])
+        )
     if waiting:
         lines.append([f"{waiting} more check{'s' * (waiting > 1)} wait for finished runs on {', '.join(tasks)}"])
     return lines
@@ -165,17 +198,25 @@ def claims_section(results: list[ClaimResult]) -> Section:
     lines_md, blocks_html = [], []
     for claim in results:
         mode = " (any one check settles it)" if claim.combine == "any" else ""
-        title = f"{claim.id} {VERDICT_MARK[claim.verdict]}{mode}: {len(claim.checks)} check{'s' * (len(claim.checks) > 1)}"
+        title = (
+            f"{claim.id} {VERDICT_MARK[claim.verdict]}{mode}: {len(claim.checks)} check{'s' * (len(claim.checks) > 1)}"
+        )
         lines = _check_lines(claim)
         lines_md.append(f"<details><summary>{html.escape(title)}</summary>\n")
         for detail in lines:
             lines_md.append(f"- {detail[0]}")
             lines_md += [f"  - {more}" for more in detail[1:]]
         lines_md.append("\n</details>\n")
-        items = "".join(f"<li>{html.escape(detail[0])}" + "".join(f"<ul><li>{html.escape(more)}</li></ul>"
-                                                                    for more in detail[1:]) + "</li>" for detail in lines)
-        blocks_html.append(f"<details><summary><b>{html.escape(claim.id)}</b> {verdict_badge(claim.verdict)}"
-                           f"{html.escape(mode)}: {html.escape(claim.text)}</summary><ul>{items}</ul></details>")
+        items = "".join(
+            f"<li>{html.escape(detail[0])}"
+            + "".join(f"<ul><li>{html.escape(more)}</li></ul>" for more in detail[1:])
+            + "</li>"
+            for detail in lines
+        )
+        blocks_html.append(
+            f"<details><summary><b>{html.escape(claim.id)}</b> {verdict_badge(claim.verdict)}"
+            f"{html.escape(mode)}: {html.escape(claim.text)}</summary><ul>{items}</ul></details>"
+        )
     return Section("\n".join(lines_md) + "\n", "".join(blocks_html))
 
 
@@ -184,39 +225,65 @@ def comparisons_section(comparisons: list[Comparison]) -> Section:
     that has a better side, one row per outside method and task, one column per variant; every metric's
     comparison, with its seeds and p-values, folded under it."""
     if not comparisons:
-        return Section("No comparisons: the outside methods share no task with a finished spec variant yet.\n",
-                       "<p>No comparisons: the outside methods share no task with a finished spec variant yet.</p>")
+        return Section(
+            "No comparisons: the outside methods share no task with a finished spec variant yet.\n",
+            "<p>No comparisons: the outside methods share no task with a finished spec variant yet.</p>",
+        )
     headline = comparisons[0].metric
     variants = list(dict.fromkeys(c.variant for c in comparisons))
     cells: dict[tuple[str, str], dict[str, str]] = {}
     for c in comparisons:
         if c.metric == headline:
             effect = "n/a" if c.effect is None else f"{c.effect.point:+.3g} [{c.effect.low:+.3g}, {c.effect.high:+.3g}]"
-            cells.setdefault((c.outside, (c.task or "").removeprefix("goalbench/")), {})[c.variant] = \
+            cells.setdefault((c.outside, (c.task or "").removeprefix("goalbench/")), {})[c.variant] = (
                 f"{effect}: {c.verdict}"
-    summary = _table(["outside method", "task", *[f"vs {variant}" for variant in variants]],
-                     [[outside, task, *[row.get(variant, "—") for variant in variants]]
-                      for (outside, task), row in cells.items()])
-    caption = (f"{headline} ({comparisons[0].better} is better) at the end of training: outside minus variant, signed "
-               "so that positive favours the outside method, with its 95% t-interval and the result of the test.")
+            )
+    summary = _table(
+        ["outside method", "task", *[f"vs {variant}" for variant in variants]],
+        [[outside, task, *[row.get(variant, "—") for variant in variants]] for (outside, task), row in cells.items()],
+    )
+    caption = (
+        f"{headline} ({comparisons[0].better} is better) at the end of training: outside minus variant, signed "
+        "so that positive favours the outside method, with its 95% t-interval and the result of the test."
+    )
     full = _comparison_rows(comparisons)
     title = f"All {len(comparisons)} comparisons (every table metric with a better side)"
-    return Section(f"{caption}\n\n{summary.markdown}\n<details><summary>{title}</summary>\n\n{full.markdown}\n</details>\n",
-                   f"<p>{html.escape(caption)}</p>{summary.html}<details><summary>{html.escape(title)}</summary>"
-                   f"{full.html}</details>")
+    return Section(
+        f"{caption}\n\n{summary.markdown}\n<details><summary>{title}</summary>\n\n{full.markdown}\n</details>\n",
+        f"<p>{html.escape(caption)}</p>{summary.html}<details><summary>{html.escape(title)}</summary>"
+        f"{full.html}</details>",
+    )
 
 
 def _comparison_rows(comparisons: list[Comparison]) -> Section:
-    header = ["outside method", "task", "metric (better)", "vs variant", "n (lost)", "effect [95% t-interval]",
-              "P(improvement) [95% CI]", "p better / worse (Holm)", "result"]
+    header = [
+        "outside method",
+        "task",
+        "metric (better)",
+        "vs variant",
+        "n (lost)",
+        "effect [95% t-interval]",
+        "P(improvement) [95% CI]",
+        "p better / worse (Holm)",
+        "result",
+    ]
     rows = []
     for c in comparisons:
-        rows.append([c.outside, (c.task or "").removeprefix("goalbench/"), f"{c.metric} ({c.better})", c.variant,
-                     f"{c.n[0]} / {c.n[1]}" + (f" ({c.lost[0]} / {c.lost[1]})" if any(c.lost) else ""),
-                     _format_interval(c.effect),
-                     "n/a" if c.improvement is None else
-                     f"{c.improvement.point:.2f} [{c.improvement.low:.2f}, {c.improvement.high:.2f}]",
-                     "n/a" if c.effect is None else f"{c.p_better:.3g} / {c.p_worse:.3g}", c.verdict])
+        rows.append(
+            [
+                c.outside,
+                (c.task or "").removeprefix("goalbench/"),
+                f"{c.metric} ({c.better})",
+                c.variant,
+                f"{c.n[0]} / {c.n[1]}" + (f" ({c.lost[0]} / {c.lost[1]})" if any(c.lost) else ""),
+                _format_interval(c.effect),
+                "n/a"
+                if c.improvement is None
+                else f"{c.improvement.point:.2f} [{c.improvement.low:.2f}, {c.improvement.high:.2f}]",
+                "n/a" if c.effect is None else f"{c.p_better:.3g} / {c.p_worse:.3g}",
+                c.verdict,
+            ]
+        )
     return _table(header, rows)
 
 
@@ -232,8 +299,17 @@ def seeds_table(table: ResultTable) -> Section:
             failed = [run for run in runs if run.status == "failed"]
             diverged = sum(1 for run in failed if (run.error or "").startswith("FloatingPointError"))
             finished = sum(1 for run in runs if run.status == "finished")
-            rows.append([label, task.removeprefix("goalbench/"), str(len(runs)), str(finished),
-                         str(len(failed) - diverged), str(diverged), str(len(runs) - finished - len(failed))])
+            rows.append(
+                [
+                    label,
+                    task.removeprefix("goalbench/"),
+                    str(len(runs)),
+                    str(finished),
+                    str(len(failed) - diverged),
+                    str(diverged),
+                    str(len(runs) - finished - len(failed)),
+                ]
+            )
     return _table(header, rows)
 
 
@@ -246,8 +322,10 @@ def lost_rows(table: ResultTable) -> list[list[str]]:
             if run.status != "finished":
                 by_task.setdefault(run.task, []).append(run)
         for task, runs in sorted(by_task.items()):
-            what = ", ".join(f"seed {run.seed} " + ("diverged" if (run.error or "").startswith("FloatingPointError")
-                                                     else run.status) for run in sorted(runs, key=lambda r: r.seed))
+            what = ", ".join(
+                f"seed {run.seed} " + ("diverged" if (run.error or "").startswith("FloatingPointError") else run.status)
+                for run in sorted(runs, key=lambda r: r.seed)
+            )
             rows.append([table.spec.id, table.scale, key, task.removeprefix("goalbench/"), what])
     return rows
 
@@ -272,8 +350,10 @@ def _band(values: np.ndarray, band: str) -> tuple[float, float]:
     return float(values.mean()) - spread, float(values.mean()) + spread
 
 
-BAND_TEXT = {"std": "mean ± one standard deviation (ddof 1) over seeds",
-             "ci95": "mean and its 95% t-interval over seeds"}
+BAND_TEXT = {
+    "std": "mean ± one standard deviation (ddof 1) over seeds",
+    "ci95": "mean and its 95% t-interval over seeds",
+}
 
 
 def _curve_rows(table: ResultTable, metric: str, task: str | None = None, band: str = "std") -> list[dict[str, Any]]:
@@ -288,8 +368,16 @@ def _curve_rows(table: ResultTable, metric: str, task: str | None = None, band: 
         for step in steps:
             values = np.array([c[1][np.flatnonzero(c[0] == step)[0]] for c in curves])
             low, high = _band(values, band)
-            rows.append({"variant": label, "step": step, "mean": float(values.mean()), "low": low, "high": high,
-                         "source": "outside" if key in table.outside else "spec"})
+            rows.append(
+                {
+                    "variant": label,
+                    "step": step,
+                    "mean": float(values.mean()),
+                    "low": low,
+                    "high": high,
+                    "source": "outside" if key in table.outside else "spec",
+                }
+            )
     return rows
 
 
@@ -299,8 +387,9 @@ def _leading_number(text: Any) -> float | None:
     return None if found is None else float(found.group(1).replace("−", "-"))
 
 
-def _thesis_points(table: ResultTable, figure: dict[str, Any], reference: dict[str, Any],
-                   rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _thesis_points(
+    table: ResultTable, figure: dict[str, Any], reference: dict[str, Any], rows: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
     """The thesis's final values of the curve's metric, one point per variant at that variant's last step, in the
     stored units (the reference is in the table's units: Table 2.1's ×100)."""
     multi_task = len(table.spec.tasks) > 1
@@ -324,35 +413,58 @@ def curve_figure(table: ResultTable, figure: dict[str, Any], reference: dict[str
     if not rows:
         return None
     integer_steps = table.spec.budget_unit == "iterations"
-    x = alt.X("step:Q", title=figure.get("x_label", table.spec.budget_unit),
-              axis=alt.Axis(format="d", tickMinStep=1) if integer_steps else alt.Axis(format="~s"))
+    x = alt.X(
+        "step:Q",
+        title=figure.get("x_label", table.spec.budget_unit),
+        axis=alt.Axis(format="d", tickMinStep=1) if integer_steps else alt.Axis(format="~s"),
+    )
     labels = list(dict.fromkeys(row["variant"] for row in rows))
     # One colour legend for every layer, its swatches drawn as opaque lines (not in the band's pale fill).
-    color = alt.Color("variant:N", title="variant", scale=alt.Scale(domain=labels),
-                      legend=alt.Legend(symbolType="stroke", symbolOpacity=1, symbolStrokeWidth=3, labelLimit=320))
+    color = alt.Color(
+        "variant:N",
+        title="variant",
+        scale=alt.Scale(domain=labels),
+        legend=alt.Legend(symbolType="stroke", symbolOpacity=1, symbolStrokeWidth=3, labelLimit=320),
+    )
     y_scale = alt.Scale(type=figure.get("y_scale", "linear"))
     if figure.get("y_scale") == "log":  # a std band can dip below zero; clip it to the smallest mean shown
         floor = min(row["mean"] for row in rows if row["mean"] > 0)
         rows = [{**row, "low": max(row["low"], floor)} for row in rows]
     data = alt.Data(values=rows)
-    band = alt.Chart(data).mark_area(opacity=0.15).encode(x=x, y=alt.Y("low:Q", scale=y_scale), y2="high:Q",
-                                                          color=color)
-    line = alt.Chart(data).mark_line(point=True, strokeWidth=2).encode(
-        x=x, y=alt.Y("mean:Q", title=figure.get("y_label", figure["metric"]), scale=y_scale), color=color,
-        strokeDash=alt.StrokeDash("source:N", title="method", scale=alt.Scale(domain=["spec", "outside"],
-                                                                               range=[[1, 0], [6, 3]]),
-                                  legend=None))  # the labels already say "(outside)"
+    band = (
+        alt.Chart(data).mark_area(opacity=0.15).encode(x=x, y=alt.Y("low:Q", scale=y_scale), y2="high:Q", color=color)
+    )
+    line = (
+        alt.Chart(data)
+        .mark_line(point=True, strokeWidth=2)
+        .encode(
+            x=x,
+            y=alt.Y("mean:Q", title=figure.get("y_label", figure["metric"]), scale=y_scale),
+            color=color,
+            strokeDash=alt.StrokeDash(
+                "source:N",
+                title="method",
+                scale=alt.Scale(domain=["spec", "outside"], range=[[1, 0], [6, 3]]),
+                legend=None,
+            ),
+        )
+    )  # the labels already say "(outside)"
     layers = [band, line]
     points = _thesis_points(table, figure, reference or {}, rows)
     if points:
-        layers.append(alt.Chart(alt.Data(values=points)).mark_point(shape="diamond", size=140, filled=True,
-                                                                    opacity=0.9).encode(
-            x="step:Q", y=alt.Y("thesis:Q", scale=y_scale), color=color, tooltip=["variant:N", "thesis:Q"]))
+        layers.append(
+            alt.Chart(alt.Data(values=points))
+            .mark_point(shape="diamond", size=140, filled=True, opacity=0.9)
+            .encode(x="step:Q", y=alt.Y("thesis:Q", scale=y_scale), color=color, tooltip=["variant:N", "thesis:Q"])
+        )
     for reference_line in figure.get("reference_lines", []):
         rule_data = alt.Data(values=[{"y": reference_line["value"], "label": reference_line["label"]}])
         layers.append(alt.Chart(rule_data).mark_rule(strokeDash=[4, 4], color="gray").encode(y="y:Q"))
-        layers.append(alt.Chart(rule_data).mark_text(align="left", dx=4, dy=-6, color="gray").encode(
-            y="y:Q", text="label:N", x=alt.value(0)))
+        layers.append(
+            alt.Chart(rule_data)
+            .mark_text(align="left", dx=4, dy=-6, color="gray")
+            .encode(y="y:Q", text="label:N", x=alt.value(0))
+        )
     title = figure["title"] + (" (◆ the thesis's final value)" if points else "")
     chart = alt.layer(*layers).properties(title=title, width=640, height=360)
     return _svg(chart)
@@ -360,18 +472,29 @@ def curve_figure(table: ResultTable, figure: dict[str, Any], reference: dict[str
 
 def _heatmap(array: np.ndarray, title: str, markers: list[tuple[str, np.ndarray]]) -> alt.LayerChart:
     """Cells indexed [row, column] with row 0 at the bottom; NaN (walls) left blank; markers as text."""
-    rows = [{"column": c, "row": r, "value": None if not np.isfinite(array[r, c]) else float(array[r, c])}
-            for r in range(array.shape[0]) for c in range(array.shape[1])]
+    rows = [
+        {"column": c, "row": r, "value": None if not np.isfinite(array[r, c]) else float(array[r, c])}
+        for r in range(array.shape[0])
+        for c in range(array.shape[1])
+    ]
     x = alt.X("column:O", title=None)
     y = alt.Y("row:O", sort="descending", title=None)
-    cells = alt.Chart(alt.Data(values=rows)).mark_rect().encode(
-        x=x, y=y, color=alt.Color("value:Q", scale=alt.Scale(scheme="viridis"), legend=alt.Legend(title=None)),
-        tooltip=["row:O", "column:O", "value:Q"])
+    cells = (
+        alt.Chart(alt.Data(values=rows))
+        .mark_rect()
+        .encode(
+            x=x,
+            y=y,
+            color=alt.Color("value:Q", scale=alt.Scale(scheme="viridis"), legend=alt.Legend(title=None)),
+            tooltip=["row:O", "column:O", "value:Q"],
+        )
+    )
     layers = [cells]
     if markers:
         marks = [{"column": int(cell[0]), "row": int(cell[1]), "text": text} for text, cell in markers]
-        layers.append(alt.Chart(alt.Data(values=marks)).mark_text(fontSize=16, color="white").encode(
-            x=x, y=y, text="text:N"))
+        layers.append(
+            alt.Chart(alt.Data(values=marks)).mark_text(fontSize=16, color="white").encode(x=x, y=y, text="text:N")
+        )
     return alt.layer(*layers).properties(title=title, width=240, height=240)
 
 
@@ -385,8 +508,11 @@ def _panels(table: ResultTable, figure: dict[str, Any]) -> list[dict[str, Any]]:
             where = tuple(panel.get(key) for key in ("task", "artifact", "at", "seed"))
             if where not in seen:
                 seen.add(where)
-                varying = [key for key in ("task", "artifact", "seed")
-                           if len({other.get(key) for other in figure["panels"]}) > 1]
+                varying = [
+                    key
+                    for key in ("task", "artifact", "seed")
+                    if len({other.get(key) for other in figure["panels"]}) > 1
+                ]
                 apart = "".join(f", {key} {str(panel.get(key)).removeprefix('goalbench/')}" for key in varying)
                 panels.append({**panel, "variant": outside, "label": f"{outside} (outside){apart}"})
     return panels
@@ -397,7 +523,9 @@ def _panel_artifact(table: ResultTable, panel: dict[str, Any]) -> tuple[Any, int
     runs = [run for run in _runs_of(table, panel["variant"], panel.get("task")) if run.seed == panel.get("seed", 0)]
     if not runs:
         return None
-    found = table.store.artifact(runs[0].run_id, panel["artifact"], table.resolve_step(panel.get("at", "final"), runs[0]))
+    found = table.store.artifact(
+        runs[0].run_id, panel["artifact"], table.resolve_step(panel.get("at", "final"), runs[0])
+    )
     return None if found is None else (runs[0], *found)
 
 
@@ -449,14 +577,18 @@ def strips_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[tupl
             continue
         run, step, strips = found
         reconstructions = table.store.artifact(run.run_id, "goal_reconstructions", step)
-        sheet = _strip_image(np.asarray(strips, dtype=np.uint8),
-                             None if reconstructions is None else np.asarray(reconstructions[1], dtype=np.uint8))
+        sheet = _strip_image(
+            np.asarray(strips, dtype=np.uint8),
+            None if reconstructions is None else np.asarray(reconstructions[1], dtype=np.uint8),
+        )
         buffer = io.BytesIO()
         sheet.save(buffer, format="PNG")
         sheets.append((f"{panel['label']} (step {step})", buffer.getvalue()))
         columns = "goal image, its reconstruction, " if reconstructions is not None else "goal image, "
-        sources.append(f"{panel['label']}: run {run.run_id}, evaluation at step {step}; each row one test episode: "
-                       f"{columns}then {strips.shape[1] - 1} frames from the first to the last step")
+        sources.append(
+            f"{panel['label']}: run {run.run_id}, evaluation at step {step}; each row one test episode: "
+            f"{columns}then {strips.shape[1] - 1} frames from the first to the last step"
+        )
     return sheets, sources
 
 
@@ -484,8 +616,10 @@ def goal_grid_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[list[t
         buffer = io.BytesIO()
         _image_grid(np.asarray(images, dtype=np.uint8)).save(buffer, format="PNG")
         sheets.append((f"{panel['label']} (step {step})", buffer.getvalue()))
-        sources.append(f"{panel['label']}: run {run.run_id}, {len(images)} exploration goals proposed at step {step} "
-                       "(decoded goal latents)")
+        sources.append(
+            f"{panel['label']}: run {run.run_id}, {len(images)} exploration goals proposed at step {step} "
+            "(decoded goal latents)"
+        )
     return sheets, sources
 
 
@@ -513,8 +647,9 @@ def _ns_comments(source: str) -> list[str]:
         code, hash_, comment = line.partition("#")
         if not hash_ or "[NS]" not in comment:
             continue
-        target = code.strip() or next((l.strip() for l in lines[index + 1:] if l.strip() and not
-                                       l.strip().startswith("#")), "")
+        target = code.strip() or next(
+            (line.strip() for line in lines[index + 1 :] if line.strip() and not line.strip().startswith("#")), ""
+        )
         found.append(f"{comment.strip()} (`{target}`)" if target else comment.strip())
     return found
 
@@ -538,8 +673,9 @@ def method_choices(spec: Spec) -> list[list[str]]:
     for module in sorted(users, key=lambda m: m.__name__):
         source = inspect.getsource(module)
         for choice in _ns_blocks(ast.get_docstring(ast.parse(source)) or "") + _ns_comments(source):
-            rows.append([", ".join(users[module]), module.__name__.removeprefix("goalbench."),
-                         re.sub(r"\s+", " ", choice)])
+            rows.append(
+                [", ".join(users[module]), module.__name__.removeprefix("goalbench."), re.sub(r"\s+", " ", choice)]
+            )
     return rows
 
 
@@ -558,8 +694,16 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
     t-interval of the mean (the interval the verdicts use). Standard deviations and errors use ddof 1."""
     spec, metrics = table.spec, table.spec.table_metrics
     multi_task = len(spec.tasks) > 1
-    header = ["task"] * multi_task + ["variant", "metric", "seeds", "mean (s.e.)", "thesis", "mean ± std", "IQM",
-                                      "95% t-interval of mean"]
+    header = ["task"] * multi_task + [
+        "variant",
+        "metric",
+        "seeds",
+        "mean (s.e.)",
+        "thesis",
+        "mean ± std",
+        "IQM",
+        "95% t-interval of mean",
+    ]
     rows = []
     own = {variant.key for variant in spec.variants}
     for task in spec.tasks if multi_task else [None]:
@@ -572,13 +716,21 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
                 seeds = values.shape[0]
                 ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
                 error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
-                rows.append(([task.removeprefix("goalbench/")] if multi_task else []) + [
-                    label, metric + (f" ×{scale:g}" if scale != 1 else ""), str(seeds),
-                    f"{values.mean():.3g} ({error:.2g})",
-                    _thesis_value(reference, task or "", key, metric, multi_task) if key in own else "— (outside method)",
-                    f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
-                    f"{stats.iqm(values):.4g}",
-                    "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]"])
+                rows.append(
+                    ([task.removeprefix("goalbench/")] if multi_task else [])
+                    + [
+                        label,
+                        metric + (f" ×{scale:g}" if scale != 1 else ""),
+                        str(seeds),
+                        f"{values.mean():.3g} ({error:.2g})",
+                        _thesis_value(reference, task or "", key, metric, multi_task)
+                        if key in own
+                        else "— (outside method)",
+                        f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
+                        f"{stats.iqm(values):.4g}",
+                        "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]",
+                    ]
+                )
     return _table(header, rows)
 
 
@@ -591,13 +743,19 @@ def trace_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None
             continue
         run, step, array = found
         rows += [{"t": t, "value": float(value), "series": panel["label"]} for t, value in enumerate(np.ravel(array))]
-        sources.append(f"{panel['label']}: run {run.run_id} ({run.task}), artifact {panel['artifact']} at "
-                       f"step {step}")
+        sources.append(f"{panel['label']}: run {run.run_id} ({run.task}), artifact {panel['artifact']} at step {step}")
     if not rows:
         return None, []
-    chart = alt.Chart(alt.Data(values=rows)).mark_line(point=True).encode(
-        x=alt.X("t:Q", title=figure.get("x_label", "time step")), y=alt.Y("value:Q", title=figure.get("y_label")),
-        color=alt.Color("series:N", title=None)).properties(title=figure["title"], width=460, height=280)
+    chart = (
+        alt.Chart(alt.Data(values=rows))
+        .mark_line(point=True)
+        .encode(
+            x=alt.X("t:Q", title=figure.get("x_label", "time step")),
+            y=alt.Y("value:Q", title=figure.get("y_label")),
+            color=alt.Color("series:N", title=None),
+        )
+        .properties(title=figure["title"], width=460, height=280)
+    )
     return _svg(chart), sources
 
 
@@ -614,8 +772,17 @@ def provenance_table(table: ResultTable) -> Section:
         header.append("versions")
     rows = []
     for run in runs:
-        row = [run.run_id, run.variant, run.task, str(run.seed), run.status, f"{run.wall_time_s:.1f}",
-               f"{run.protocol} ({(run.protocol_hash or '')[:12]})", run.git_commit or "unknown", run.host or ""]
+        row = [
+            run.run_id,
+            run.variant,
+            run.task,
+            str(run.seed),
+            run.status,
+            f"{run.wall_time_s:.1f}",
+            f"{run.protocol} ({(run.protocol_hash or '')[:12]})",
+            run.git_commit or "unknown",
+            run.host or "",
+        ]
         rows.append(row + ([_versions_text(run.versions)] if len(distinct) > 1 else []))
     section = _table(header, rows)
     if len(distinct) == 1:
@@ -631,14 +798,19 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     seeds = sorted({run.seed for runs in table.runs.values() for run in runs})
     settings = spec.scales[scale]
     budgets = ", ".join(f"{task} {settings.budget_for(task).budget}" for task in spec.tasks)
-    budget_text = (f"{budgets} {spec.budget_unit}" if settings.task_budgets else
-                   f"{settings.budget} {spec.budget_unit}")
-    md = [f"# {spec.id}: {spec.title}", "",
-          f"Source: {spec.source}. Scale **{scale}** ({budget_text}; {settings.note}). "
-          f"Seeds: {len(seeds)} finished per variant at most.", ""]
-    body = [f"<h1>{html.escape(spec.id)}: {html.escape(spec.title)}</h1>",
-            f"<p>Source: {html.escape(spec.source)}. Scale <b>{scale}</b> ({html.escape(budget_text)}; "
-            f"{html.escape(settings.note)}). Seeds: {len(seeds)}.</p>"]
+    budget_text = f"{budgets} {spec.budget_unit}" if settings.task_budgets else f"{settings.budget} {spec.budget_unit}"
+    md = [
+        f"# {spec.id}: {spec.title}",
+        "",
+        f"Source: {spec.source}. Scale **{scale}** ({budget_text}; {settings.note}). "
+        f"Seeds: {len(seeds)} finished per variant at most.",
+        "",
+    ]
+    body = [
+        f"<h1>{html.escape(spec.id)}: {html.escape(spec.title)}</h1>",
+        f"<p>Source: {html.escape(spec.source)}. Scale <b>{scale}</b> ({html.escape(budget_text)}; "
+        f"{html.escape(settings.note)}). Seeds: {len(seeds)}.</p>",
+    ]
     if scale == "smoke":
         warning = "Smoke scale checks the plumbing only: no claim is evaluated; the effects are shown for debugging."
         md += [f"> {warning}", ""]
@@ -650,12 +822,14 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     md += ["### Checks behind each verdict", "", section.markdown, f"> {METHODS_NOTE}", ""]
     body += ["<h3>Checks behind each verdict</h3>", section.html, f"<p class='note'>{html.escape(METHODS_NOTE)}</p>"]
     if table.outside:
-        intro = (f"Outside methods ({', '.join(table.outside)}) trained on the same tasks, budgets and fixed evaluators; "
-                 "each is compared with each of the spec's variants on the final value of every table metric that has "
-                 "a better side: Welch's one-sided t-tests, Holm's procedure over the method's comparisons at level "
-                 f"{stats.ALPHA}, effect = outside minus variant signed so that positive is better for the outside "
-                 "method, P(improvement) = the probability that one of its runs beats one of the variant's. The "
-                 "thesis's claims above are about the thesis's methods only.")
+        intro = (
+            f"Outside methods ({', '.join(table.outside)}) trained on the same tasks, budgets and fixed evaluators; "
+            "each is compared with each of the spec's variants on the final value of every table metric that has "
+            "a better side: Welch's one-sided t-tests, Holm's procedure over the method's comparisons at level "
+            f"{stats.ALPHA}, effect = outside minus variant signed so that positive is better for the outside "
+            "method, P(improvement) = the probability that one of its runs beats one of the variant's. The "
+            "thesis's claims above are about the thesis's methods only."
+        )
         section = comparisons_section(outside_comparisons(table))
         md += ["## Outside methods against the thesis's", "", intro, "", section.markdown]
         body += ["<h2>Outside methods against the thesis's</h2>", f"<p>{html.escape(intro)}</p>", section.html]
@@ -683,13 +857,16 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
                 name = f"{spec.id}-{scale}-figure-{index + 1}-{number + 1}.png"
                 (folder / name).write_bytes(png)
                 md += [f"![{label}]({name})", "", f"- {source}", ""]
-                body.append(f"<figure><img alt=\"{html.escape(label)}\" src=\"data:image/png;base64,"
-                            f"{base64.b64encode(png).decode()}\"><figcaption>{html.escape(source)}</figcaption></figure>")
+                body.append(
+                    f'<figure><img alt="{html.escape(label)}" src="data:image/png;base64,'
+                    f'{base64.b64encode(png).decode()}"><figcaption>{html.escape(source)}</figcaption></figure>'
+                )
             continue
         if figure["kind"] == "curve":
             svg = curve_figure(table, figure, reference)
-            sources = [f"{BAND_TEXT[figure.get('band', 'std')]} of {figure['metric']} from the runs listed under "
-                       "Provenance"]
+            sources = [
+                f"{BAND_TEXT[figure.get('band', 'std')]} of {figure['metric']} from the runs listed under Provenance"
+            ]
         elif figure["kind"] == "trace":
             svg, sources = trace_figure(table, figure)
         else:  # heatmaps (spec.FIGURE_KINDS)
@@ -701,8 +878,10 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         (folder / name).write_text(svg)
         md += [f"![{figure['title']}]({name})", "", *[f"- {s}" for s in sources], ""]
         body += [f"<figure>{svg}<figcaption>{html.escape('; '.join(sources))}</figcaption></figure>"]
-    for title, entries in (("Deviations from the thesis", spec.deviations),
-                           ("Choices where the thesis is silent", spec.choices)):
+    for title, entries in (
+        ("Deviations from the thesis", spec.deviations),
+        ("Choices where the thesis is silent", spec.choices),
+    ):
         rows = [[e["what"], e["thesis"], e["ours"], e.get("why", "")] for e in entries]
         section = _table(["what", "thesis", "goalbench", "why"], rows) if rows else Section("None.\n", "<p>None.</p>")
         md += [f"## {title}", "", section.markdown]
@@ -721,18 +900,22 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
     return "\n".join(md), "\n".join(body), claims
 
 
-_STYLE = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;line-height:1.4}"
-          "table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 6px;"
-          "vertical-align:top}th{background:#f3f3f3}figure{margin:1em 0}figure svg{max-width:100%;height:auto}"
-          "figcaption{font-size:0.8em;color:#555}details{margin:0.3em 0}summary{cursor:pointer}"
-          ".note{font-size:0.85em;color:#444}.verdict{padding:1px 6px;border-radius:3px;white-space:nowrap}"
-          ".reproduced{background:#d7f5dd}.not-reproduced{background:#f9d6d5}.inconclusive,.too-few-seeds"
-          "{background:#fdf1c7}.not-evaluated{background:#e4e4e4}.partial{background:#fdf1c7;padding:0.5em}")
+_STYLE = (
+    "body{font-family:sans-serif;max-width:1250px;margin:2em auto;padding:0 1em;line-height:1.4}"
+    "table{border-collapse:collapse;font-size:0.85em;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 6px;"
+    "vertical-align:top}th{background:#f3f3f3}figure{margin:1em 0}figure svg{max-width:100%;height:auto}"
+    "figcaption{font-size:0.8em;color:#555}details{margin:0.3em 0}summary{cursor:pointer}"
+    ".note{font-size:0.85em;color:#444}.verdict{padding:1px 6px;border-radius:3px;white-space:nowrap}"
+    ".reproduced{background:#d7f5dd}.not-reproduced{background:#f9d6d5}.inconclusive,.too-few-seeds"
+    "{background:#fdf1c7}.not-evaluated{background:#e4e4e4}.partial{background:#fdf1c7;padding:0.5em}"
+)
 
 
 def _page(title: str, body: str) -> str:
-    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<style>{_STYLE}</style></head><body>{body}</body></html>")
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{_STYLE}</style></head><body>{body}</body></html>"
+    )
 
 
 def _arms_text(claim: ClaimResult) -> str:
@@ -767,40 +950,62 @@ def write_report(store_root: str | Path, report_dir: str | Path | None = None) -
                 stem = f"{spec_id}-{scale}"
                 (folder / f"{stem}.md").write_text(markdown)
                 (folder / f"{stem}.html").write_text(_page(stem, body))
-                rows += [(stem, claim.verdict, [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict],
-                                                _arms_text(claim)], claim.text) for claim in claims]
+                rows += [
+                    (
+                        stem,
+                        claim.verdict,
+                        [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict], _arms_text(claim)],
+                        claim.text,
+                    )
+                    for claim in claims
+                ]
         index_md = ["# goalbench replication report", ""]
         index_html = []
         running = store.runs_in_progress()
         if running:  # another replicate process is training runs of this folder right now
-            note = (f"PARTIAL: {len(running)} run{'s are' if len(running) > 1 else ' is'} still running in another "
-                    "process; these verdicts will change.")
+            note = (
+                f"PARTIAL: {len(running)} run{'s are' if len(running) > 1 else ' is'} still running in another "
+                "process; these verdicts will change."
+            )
             index_md += [f"> **{note}**", ""]
             index_html.append(f"<p class='partial'><b>{html.escape(note)}</b></p>")
         index_md += ["| " + " | ".join(header) + " |", "|---|---|---|---|---|"]
-        index_md += ["| " + " | ".join([f"[{cells[0]}]({stem}.md)" if stem else cells[0], *cells[1:]]) + " |"
-                     for stem, _, cells, _ in rows]
+        index_md += [
+            "| " + " | ".join([f"[{cells[0]}]({stem}.md)" if stem else cells[0], *cells[1:]]) + " |"
+            for stem, _, cells, _ in rows
+        ]
         table_rows = "".join(
-            "<tr>" + (f"<td><a href='{stem}.html'>{html.escape(cells[0])}</a></td>" if stem else
-                      f"<td>{html.escape(cells[0])}</td>")
+            "<tr>"
+            + (
+                f"<td><a href='{stem}.html'>{html.escape(cells[0])}</a></td>"
+                if stem
+                else f"<td>{html.escape(cells[0])}</td>"
+            )
             + f"<td>{html.escape(cells[1])}</td><td title='{html.escape(text)}'>{html.escape(cells[2])}</td>"
             + (f"<td>{verdict_badge(verdict)}</td>" if verdict else f"<td>{html.escape(cells[3])}</td>")
-            + f"<td>{html.escape(cells[4])}</td></tr>" for stem, verdict, cells, text in rows)
-        index_html.append(f"<table><thead><tr>{''.join(f'<th>{h}</th>' for h in header)}</tr></thead>"
-                          f"<tbody>{table_rows}</tbody></table>")
+            + f"<td>{html.escape(cells[4])}</td></tr>"
+            for stem, verdict, cells, text in rows
+        )
+        index_html.append(
+            f"<table><thead><tr>{''.join(f'<th>{h}</th>' for h in header)}</tr></thead>"
+            f"<tbody>{table_rows}</tbody></table>"
+        )
         if lost:
             section = _table(["result", "scale", "variant", "task", "seeds"], lost)
             index_md += ["", "## Lost and pending seeds", "", section.markdown.rstrip("\n")]
             index_html += ["<h2>Lost and pending seeds</h2>", section.html]
         robot = [result for result in load_planned().values() if result.not_reproducible]
         if robot:
-            section = _table(["result", "why", "simulated counterpart"],
-                             [[f"{r.id}: {r.title}", r.not_reproducible, r.counterpart] for r in robot])
+            section = _table(
+                ["result", "why", "simulated counterpart"],
+                [[f"{r.id}: {r.title}", r.not_reproducible, r.counterpart] for r in robot],
+            )
             index_md += ["", "## Not reproducible in simulation", "", section.markdown.rstrip("\n")]
             index_html += ["<h2>Not reproducible in simulation</h2>", section.html]
         (folder / "index.md").write_text("\n".join(index_md) + "\n")
-        (folder / "index.html").write_text(_page("goalbench report", "<h1>goalbench replication report</h1>"
-                                                 + "".join(index_html)))
+        (folder / "index.html").write_text(
+            _page("goalbench report", "<h1>goalbench replication report</h1>" + "".join(index_html))
+        )
         return folder
     finally:
         store.close()

@@ -23,15 +23,26 @@ from typing import Any, Literal
 
 import numpy as np
 
-from goalbench.benchmark.interfaces import config_to_dict, make_config
-from goalbench.benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
-from goalbench.replication.recording import write_evaluation_recording
-from goalbench.replication.spec import Spec
-from goalbench.replication.store import Store
+from ..benchmark.interfaces import config_to_dict, make_config
+from ..benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
+from .recording import write_evaluation_recording
+from .spec import Spec
+from .store import Store
 
 PROPOSED_GOAL_IMAGES = 16  # goals stored per evaluation from methods that propose them (Figs 3.9, C.8)
-TRACKED_PACKAGES = ("goalbench", "numpy", "scipy", "torch", "gymnasium", "mujoco", "dm-control",
-                    "gymnasium-robotics", "metaworld", "rerun-sdk", "ray")
+TRACKED_PACKAGES = (
+    "goalbench",
+    "numpy",
+    "scipy",
+    "torch",
+    "gymnasium",
+    "mujoco",
+    "dm-control",
+    "gymnasium-robotics",
+    "metaworld",
+    "rerun-sdk",
+    "ray",
+)
 
 Outcome = Literal["finished", "skipped", "busy", "failed"]
 
@@ -58,14 +69,24 @@ class RunUnit:
     def __post_init__(self) -> None:
         # Recording or not does not change the numbers, so it is not part of the identity; the device does.
         # Nor does keeping the final state, nor the spec and variant that plan it: results that plan one run share it.
-        identity = {f.name: getattr(self, f.name) for f in fields(self)
-                    if f.name not in ("run_id", "record", "keep_final_state", "spec_id", "variant")}
+        identity = {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name not in ("run_id", "record", "keep_final_state", "spec_id", "variant")
+        }
         digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
         object.__setattr__(self, "run_id", digest[:16])
 
 
-def plan_runs(spec: Spec, scale: str, seeds: int, *, extra_methods: tuple[OutsideMethod, ...] = (),
-              device: str = "cpu", record: bool = True) -> list[RunUnit]:
+def plan_runs(
+    spec: Spec,
+    scale: str,
+    seeds: int,
+    *,
+    extra_methods: tuple[OutsideMethod, ...] = (),
+    device: str = "cpu",
+    record: bool = True,
+) -> list[RunUnit]:
     """Expand a spec into run units; ``extra_methods`` add outside methods (with their configs) as variants of their
     own, keyed by :attr:`OutsideMethod.key`."""
     settings = spec.scales[scale]
@@ -79,11 +100,22 @@ def plan_runs(spec: Spec, scale: str, seeds: int, *, extra_methods: tuple[Outsid
             config = config_to_dict(make_config(cls.config_class, deep_merge(shared, overrides)))
             budget = settings.budget_for(task)
             for seed in range(seeds):
-                units.append(RunUnit(
-                    spec_id=spec.id, variant=key, method=method_path(method), task=spec.task_for(task, scale, key),
-                    seed=seed, scale=scale, config=config, budget=budget.budget, eval_every=budget.eval_every,
-                    checkpoint_every=budget.checkpoint_every, device=device, record=record,
-                ))
+                units.append(
+                    RunUnit(
+                        spec_id=spec.id,
+                        variant=key,
+                        method=method_path(method),
+                        task=spec.task_for(task, scale, key),
+                        seed=seed,
+                        scale=scale,
+                        config=config,
+                        budget=budget.budget,
+                        eval_every=budget.eval_every,
+                        checkpoint_every=budget.checkpoint_every,
+                        device=device,
+                        record=record,
+                    )
+                )
     return units
 
 
@@ -118,17 +150,31 @@ def git_commit() -> str | None:
     """The commit of the goalbench checkout, with ``-dirty`` when it has uncommitted changes."""
     source = Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=source, capture_output=True, text=True,
-                                check=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=source,
-                               capture_output=True, text=True, check=True, timeout=10).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=source, capture_output=True, text=True, check=True, timeout=10
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=source,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return commit + ("-dirty" if dirty else "")
 
 
-def _evaluate_and_record(store: Store, unit: RunUnit, method: Any, protocol: Any, diagnostics: dict[str, float],
-                         started: float, elapsed_before: float) -> float:
+def _evaluate_and_record(
+    store: Store,
+    unit: RunUnit,
+    method: Any,
+    protocol: Any,
+    diagnostics: dict[str, float],
+    started: float,
+    elapsed_before: float,
+) -> float:
     """Evaluate, record and return the run's wall time so far (training and evaluation since ``started``)."""
     result = protocol.evaluate(method)
     if "rollout_strips" in result.artifacts:  # Fig 3.2: each strip's goal image beside the method's reconstruction
@@ -156,8 +202,17 @@ def execute_run(unit: RunUnit, store_root: str) -> Outcome:
     torch.set_num_threads(1)
     store = Store(store_root)
     try:
-        store.ensure_run(run_id=unit.run_id, spec_id=unit.spec_id, variant=unit.variant, method=unit.method,
-                         task=unit.task, seed=unit.seed, scale=unit.scale, config=unit.config, budget=unit.budget)
+        store.ensure_run(
+            run_id=unit.run_id,
+            spec_id=unit.spec_id,
+            variant=unit.variant,
+            method=unit.method,
+            task=unit.task,
+            seed=unit.seed,
+            scale=unit.scale,
+            config=unit.config,
+            budget=unit.budget,
+        )
         with store.run_lock(unit.run_id) as held:
             if not held:
                 return "busy"
@@ -173,8 +228,14 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
     method = cls(unit.task, make_config(cls.config_class, unit.config), seed=unit.seed, device=unit.device)
     protocol = protocol_for(unit.task)
     protocol.verify()
-    store.mark_started(unit.run_id, versions=package_versions(), git_commit=git_commit(), host=socket.gethostname(),
-                       protocol=protocol.protocol_id, protocol_hash=protocol.content_hash())
+    store.mark_started(
+        unit.run_id,
+        versions=package_versions(),
+        git_commit=git_commit(),
+        host=socket.gethostname(),
+        protocol=protocol.protocol_id,
+        protocol_hash=protocol.content_hash(),
+    )
     checkpoint = store.load_checkpoint(unit.run_id)
     last_checkpoint = None
     try:

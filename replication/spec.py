@@ -140,8 +140,9 @@ def _inherit_runs(data: dict[str, Any], name: str) -> dict[str, Any]:
     source = data["runs_from"]
     redefined = [key for key in INHERITED_KEYS if key in data]
     if redefined:
-        raise SpecError(f"specs/{name}: takes its runs from {source.get('spec')!r} and must not also define "
-                        f"{redefined}")
+        raise SpecError(
+            f"specs/{name}: takes its runs from {source.get('spec')!r} and must not also define {redefined}"
+        )
     base = _read(f"{source['spec']}.toml")
     if "runs_from" in base:  # Fig B.1 reads Table 2.1's runs, which are partly Fig 2.4's
         base = _inherit_runs(base, f"{source['spec']}.toml")
@@ -149,52 +150,87 @@ def _inherit_runs(data: dict[str, Any], name: str) -> dict[str, Any]:
     wanted = source.get("variants", [] if "scales" in data else list(known))
     unknown = [key for key in wanted if key not in known]
     if unknown:
-        raise SpecError(f"specs/{name}: runs_from variants {unknown} are not in {source['spec']!r}; its variants: "
-                        f"{list(known)}")
+        raise SpecError(
+            f"specs/{name}: runs_from variants {unknown} are not in {source['spec']!r}; its variants: {list(known)}"
+        )
     if wanted and "scales" in data:
-        raise SpecError(f"specs/{name}: defines its own scales, so its runs differ from {source['spec']!r}'s and it "
-                        "cannot share that spec's variants; drop runs_from.variants or the scales")
+        raise SpecError(
+            f"specs/{name}: defines its own scales, so its runs differ from {source['spec']!r}'s and it "
+            "cannot share that spec's variants; drop runs_from.variants or the scales"
+        )
     inherited = {key: base[key] for key in INHERITED_KEYS if key in base}
     scales = data.get("scales", base["scales"])
     if "tasks" in source:  # a subset of the tasks, with their own settings only
         unknown = [task for task in source["tasks"] if task not in base["tasks"]]
         if unknown:
-            raise SpecError(f"specs/{name}: runs_from tasks {unknown} are not in {source['spec']!r}; its tasks: "
-                            f"{base['tasks']}")
+            raise SpecError(
+                f"specs/{name}: runs_from tasks {unknown} are not in {source['spec']!r}; its tasks: {base['tasks']}"
+            )
         keep = lambda settings: {task: value for task, value in settings.items() if task in source["tasks"]}
         inherited["tasks"] = list(source["tasks"])
         inherited["task_config"] = keep(base.get("task_config", {}))
         scales = {scale: {**settings, "tasks": keep(settings.get("tasks", {}))} for scale, settings in scales.items()}
     # The choices and deviations behind the runs are the base spec's; the spec's own come first.
     notes = {key: [*data.get(key, []), *base.get(key, [])] for key in ("choices", "deviations")}
-    return {**data, **inherited, "scales": scales, "variants": [*(known[key] for key in wanted),
-                                                                *data.get("variants", [])], **notes}
+    return {
+        **data,
+        **inherited,
+        "scales": scales,
+        "variants": [*(known[key] for key in wanted), *data.get("variants", [])],
+        **notes,
+    }
 
 
 def _parse(data: dict[str, Any], name: str) -> Spec:
     if "runs_from" in data:
         data = _inherit_runs(data, name)
     try:
-        variants = tuple(Variant(key=v["key"], method=v["method"], label=v.get("label", v["key"]),
-                                 config=dict(v.get("config", {})), runs_on=dict(v.get("runs_on", {})))
-                         for v in data["variants"])
+        variants = tuple(
+            Variant(
+                key=v["key"],
+                method=v["method"],
+                label=v.get("label", v["key"]),
+                config=dict(v.get("config", {})),
+                runs_on=dict(v.get("runs_on", {})),
+            )
+            for v in data["variants"]
+        )
         scales = {
-            scale: Scale(name=scale, budget=int(s["budget"]), eval_every=int(s["eval_every"]),
-                         checkpoint_every=int(s.get("checkpoint_every", s["eval_every"])),
-                         task_variant=s.get("task_variant", "full"), config=dict(s.get("config", {})),
-                         note=s.get("note", ""), seeds=s.get("seeds"),
-                         task_budgets={task: Budget(int(b["budget"]), int(b["eval_every"]),
-                                                    int(b.get("checkpoint_every", b["eval_every"])))
-                                       for task, b in s.get("tasks", {}).items()})
+            scale: Scale(
+                name=scale,
+                budget=int(s["budget"]),
+                eval_every=int(s["eval_every"]),
+                checkpoint_every=int(s.get("checkpoint_every", s["eval_every"])),
+                task_variant=s.get("task_variant", "full"),
+                config=dict(s.get("config", {})),
+                note=s.get("note", ""),
+                seeds=s.get("seeds"),
+                task_budgets={
+                    task: Budget(
+                        int(b["budget"]), int(b["eval_every"]), int(b.get("checkpoint_every", b["eval_every"]))
+                    )
+                    for task, b in s.get("tasks", {}).items()
+                },
+            )
             for scale, s in data["scales"].items()
         }
         spec = Spec(
-            id=data["id"], title=data["title"], chapter=data["chapter"], source=data["source"],
-            tasks=tuple(data["tasks"]), seeds=int(data["seeds"]), variants=variants, scales=scales,
-            claims=tuple(data.get("claims", [])), figures=tuple(data.get("figures", [])),
-            deviations=tuple(data.get("deviations", [])), choices=tuple(data.get("choices", [])),
-            budget_unit=data["budget_unit"], table_metrics=tuple(data.get("table_metrics", [])),
-            reference=data.get("reference"), task_config={task: dict(c) for task, c in data.get("task_config", {}).items()},
+            id=data["id"],
+            title=data["title"],
+            chapter=data["chapter"],
+            source=data["source"],
+            tasks=tuple(data["tasks"]),
+            seeds=int(data["seeds"]),
+            variants=variants,
+            scales=scales,
+            claims=tuple(data.get("claims", [])),
+            figures=tuple(data.get("figures", [])),
+            deviations=tuple(data.get("deviations", [])),
+            choices=tuple(data.get("choices", [])),
+            budget_unit=data["budget_unit"],
+            table_metrics=tuple(data.get("table_metrics", [])),
+            reference=data.get("reference"),
+            task_config={task: dict(c) for task, c in data.get("task_config", {}).items()},
             table_scale={metric: float(factor) for metric, factor in data.get("table_scale", {}).items()},
         )
     except KeyError as error:
@@ -202,32 +238,41 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
     _check_claims(spec, name)
     for figure in spec.figures:
         if figure.get("kind") not in FIGURE_KINDS:
-            raise SpecError(f"specs/{name}: figure {figure.get('title', '?')!r} has kind {figure.get('kind')!r}; "
-                            f"kinds: {list(FIGURE_KINDS)}")
+            raise SpecError(
+                f"specs/{name}: figure {figure.get('title', '?')!r} has kind {figure.get('kind')!r}; "
+                f"kinds: {list(FIGURE_KINDS)}"
+            )
         if figure.get("band", "std") not in CURVE_BANDS:
-            raise SpecError(f"specs/{name}: figure {figure.get('title', '?')!r} has band {figure.get('band')!r}; "
-                            f"bands: {list(CURVE_BANDS)}")
+            raise SpecError(
+                f"specs/{name}: figure {figure.get('title', '?')!r} has band {figure.get('band')!r}; "
+                f"bands: {list(CURVE_BANDS)}"
+            )
     for variant in spec.variants:
         stray = sorted(set(variant.runs_on) - set(spec.tasks))
         if stray:
-            raise SpecError(f"specs/{name}: variant {variant.key!r} runs_on names tasks {stray} that the spec does not "
-                            f"run; its tasks: {list(spec.tasks)}")
+            raise SpecError(
+                f"specs/{name}: variant {variant.key!r} runs_on names tasks {stray} that the spec does not "
+                f"run; its tasks: {list(spec.tasks)}"
+            )
     missing = [s for s in SCALES if s not in spec.scales]
     if missing:
         raise SpecError(f"specs/{name}: scales {missing} missing; every spec defines {list(SCALES)}")
     unknown = sorted(set(spec.task_config).union(*(s.task_budgets for s in spec.scales.values())) - set(spec.tasks))
     if unknown:
-        raise SpecError(f"specs/{name}: settings for tasks {unknown} that the spec does not run; its tasks: "
-                        f"{list(spec.tasks)}")
+        raise SpecError(
+            f"specs/{name}: settings for tasks {unknown} that the spec does not run; its tasks: {list(spec.tasks)}"
+        )
     for scale in spec.scales.values():
         own = Budget(scale.budget, scale.eval_every, scale.checkpoint_every)
         for where, budget in [("", own), *((f" task {t}", b) for t, b in scale.task_budgets.items())]:
             if budget.eval_every <= 0 or budget.budget <= 0 or budget.budget % budget.eval_every:
-                raise SpecError(f"specs/{name}: scale {scale.name}{where}: budget must be a positive multiple of "
-                                "eval_every")
+                raise SpecError(
+                    f"specs/{name}: scale {scale.name}{where}: budget must be a positive multiple of eval_every"
+                )
             if budget.checkpoint_every % budget.eval_every:
-                raise SpecError(f"specs/{name}: scale {scale.name}{where}: checkpoint_every must be a multiple of "
-                                "eval_every")
+                raise SpecError(
+                    f"specs/{name}: scale {scale.name}{where}: checkpoint_every must be a multiple of eval_every"
+                )
     return spec
 
 
@@ -260,8 +305,12 @@ def expand_learned(check: dict[str, Any]) -> dict[str, Any]:
     if "kind" in learned:
         return {**operand, **learned}
     if "below_start" in learned:
-        return {"kind": "comparison", "better": "lower", "a": {**operand, "at": "final"},
-                "b": {**operand, "at": "start", "times": float(learned["below_start"])}}
+        return {
+            "kind": "comparison",
+            "better": "lower",
+            "a": {**operand, "at": "final"},
+            "b": {**operand, "at": "start", "times": float(learned["below_start"])},
+        }
     if "above_start" in learned:
         return {"kind": "increase", **operand, "from": "start", "to": "final", "margin": float(learned["above_start"])}
     return {"kind": "threshold", **operand, "at": "final", "op": learned["op"], "value": float(learned["value"])}
@@ -295,7 +344,8 @@ def _check_claims(spec: Spec, name: str) -> None:
                     raise SpecError(
                         f"{where}: a tolerance (margin {check.get('margin')}) passes when every method fails alike, so "
                         f"it needs learned = {{ below_start = f }}, {{ above_start = d }}, {{ op, value }} or a whole "
-                        f"increase or threshold check (forms {list(LEARNED_FORMS)}); got {check.get('learned')!r}")
+                        f"increase or threshold check (forms {list(LEARNED_FORMS)}); got {check.get('learned')!r}"
+                    )
                 checks.append(expand_learned(check))
             elif "learned" in check:
                 raise SpecError(f"{where}: learned belongs to tolerances (comparisons with a negative margin)")
@@ -322,9 +372,17 @@ def load_specs() -> dict[str, Spec]:
 def load_planned() -> dict[str, PlannedResult]:
     """Thesis results listed but not implemented yet, by id."""
     data = _read("planned.toml")
-    return {p["id"]: PlannedResult(id=p["id"], title=p["title"], chapter=p["chapter"], issue=p.get("issue", ""),
-                                   not_reproducible=p.get("not_reproducible", ""), counterpart=p.get("counterpart", ""))
-            for p in data["planned"]}
+    return {
+        p["id"]: PlannedResult(
+            id=p["id"],
+            title=p["title"],
+            chapter=p["chapter"],
+            issue=p.get("issue", ""),
+            not_reproducible=p.get("not_reproducible", ""),
+            counterpart=p.get("counterpart", ""),
+        )
+        for p in data["planned"]
+    }
 
 
 def _thesis_order(result_id: str) -> list[object]:

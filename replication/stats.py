@@ -212,9 +212,7 @@ def stratified_bootstrap_ci(
     scores_2d = _as_scores(scores, "scores")
     evaluate = _batched(statistic, one_dim=np.ndim(scores) == 1)
     point = evaluate(scores_2d[None])[0]
-    samples = np.concatenate(
-        [evaluate(_resample(scores_2d, rng, size)) for size in _chunk_sizes(reps, scores_2d.size)]
-    )
+    samples = np.concatenate([evaluate(_resample(scores_2d, rng, size)) for size in _chunk_sizes(reps, scores_2d.size)])
     return _percentile_interval(point, samples, confidence)
 
 
@@ -305,8 +303,13 @@ def _t_result(point: float, standard_error: float, df: float, n: tuple[int, ...]
         raise ValueError(f"the effect is not finite ({point}); lost seeds must be handled before testing")
     p_holds, p_fails = p_values(np.asarray(point), np.asarray(standard_error), np.asarray(df))
     half_width = scipy_stats.t.ppf(0.5 + confidence / 2.0, df) * standard_error if standard_error > 0 else 0.0
-    return TestResult(Interval(float(point), float(point - half_width), float(point + half_width), confidence),
-                      p_holds=float(p_holds), p_fails=float(p_fails), n=n, df=float(df))
+    return TestResult(
+        Interval(float(point), float(point - half_width), float(point + half_width), confidence),
+        p_holds=float(p_holds),
+        p_fails=float(p_fails),
+        n=n,
+        df=float(df),
+    )
 
 
 def _as_seeds(values: npt.ArrayLike, name: str) -> np.ndarray:

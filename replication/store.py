@@ -154,13 +154,17 @@ def _reason(error: BaseException) -> str:
 
 def _start_afresh(root: Path) -> str:
     where = shlex.quote(str(root))
-    return (f"Restore it from a backup, or move the folder aside and rerun to start afresh: mv {where} "
-            f"{shlex.quote(str(root) + '.damaged')}")
+    return (
+        f"Restore it from a backup, or move the folder aside and rerun to start afresh: mv {where} "
+        f"{shlex.quote(str(root) + '.damaged')}"
+    )
 
 
 def _unreadable(database: Path, why: str) -> StoreError:
-    return StoreError(f"{database} is not a readable SQLite database ({why}): it is truncated, overwritten or "
-                      f"damaged. It was left as it is. {_start_afresh(database.parent)}")
+    return StoreError(
+        f"{database} is not a readable SQLite database ({why}): it is truncated, overwritten or "
+        f"damaged. It was left as it is. {_start_afresh(database.parent)}"
+    )
 
 
 def _database_error(database: Path, error: sqlite3.DatabaseError) -> StoreError:
@@ -182,9 +186,11 @@ def _check_database_file(database: Path) -> None:
     except OSError as error:
         raise StoreError(f"cannot read {database} ({_reason(error)})") from error
     if not header:
-        raise StoreError(f"{database} is empty (0 bytes): the store's runs are not in it (a copy or a write cut "
-                         "short?), and goalbench never starts a new store over one; it was left as it is. "
-                         + _start_afresh(database.parent))
+        raise StoreError(
+            f"{database} is empty (0 bytes): the store's runs are not in it (a copy or a write cut "
+            "short?), and goalbench never starts a new store over one; it was left as it is. "
+            + _start_afresh(database.parent)
+        )
     if not header.startswith(_SQLITE_HEADER):
         raise _unreadable(database, "it does not start with the SQLite header")
     if len(header) < 100:
@@ -244,8 +250,10 @@ def report_folder(store_root: str | os.PathLike[str], report_dir: str | os.PathL
         return folder
     problem = f"{existing} is not writable" if existing.is_dir() else f"{existing} is a file, not a folder"
     if report_dir is None:
-        raise StoreError(f"cannot write the report into {folder} ({problem}: the store is read-only); write it "
-                         f"elsewhere: replicate report {shlex.quote(str(root))} --report-dir DIR")
+        raise StoreError(
+            f"cannot write the report into {folder} ({problem}: the store is read-only); write it "
+            f"elsewhere: replicate report {shlex.quote(str(root))} --report-dir DIR"
+        )
     raise StoreError(f"cannot write the report into {folder} ({problem}); choose another --report-dir")
 
 
@@ -262,8 +270,10 @@ class Store:
         self.read_only = read_only
         database = self.root / DATABASE_NAME
         if self.root.exists() and not self.root.is_dir():
-            raise StoreError(f"{self.root} is a file, not a folder: a results store is a folder (pass --out a new or "
-                             "empty folder, or one written by 'replicate run')")
+            raise StoreError(
+                f"{self.root} is a file, not a folder: a results store is a folder (pass --out a new or "
+                "empty folder, or one written by 'replicate run')"
+            )
         if not os.path.lexists(database):
             if read_only or not create:
                 raise StoreError(f"{self.root} holds no goalbench results ({DATABASE_NAME} missing)")
@@ -302,18 +312,23 @@ class Store:
         try:
             self.root.mkdir(parents=True, exist_ok=True)
         except OSError as error:
-            raise StoreError(f"cannot create the results folder {self.root} ({_reason(error)}); choose a folder "
-                             "you can write (--out DIR)") from error
+            raise StoreError(
+                f"cannot create the results folder {self.root} ({_reason(error)}); choose a folder "
+                "you can write (--out DIR)"
+            ) from error
         if not os.access(self.root, os.W_OK | os.X_OK):
-            raise StoreError(f"cannot write into {self.root} (permission denied); choose a folder you can write "
-                             "(--out DIR)")
+            raise StoreError(
+                f"cannot write into {self.root} (permission denied); choose a folder you can write (--out DIR)"
+            )
         temporary = self.root / f"{_NEW_DATABASE_PREFIX}{os.getpid()}-{time.monotonic_ns()}"
         try:
             connection = sqlite3.connect(temporary, isolation_level=None)
             try:
                 connection.execute("PRAGMA journal_mode = WAL")
-                connection.executescript(f"BEGIN IMMEDIATE; {_SCHEMA} INSERT INTO meta VALUES ('schema_version', "
-                                         f"'{SCHEMA_VERSION}'); COMMIT;")
+                connection.executescript(
+                    f"BEGIN IMMEDIATE; {_SCHEMA} INSERT INTO meta VALUES ('schema_version', "
+                    f"'{SCHEMA_VERSION}'); COMMIT;"
+                )
             finally:
                 connection.close()
             publish_new_file(temporary, database)  # False: another process was first, and its store is used
@@ -369,8 +384,19 @@ class Store:
 
     # -- runs ------------------------------------------------------------------------------------
 
-    def ensure_run(self, *, run_id: str, spec_id: str, variant: str, method: str, task: str, seed: int,
-                   scale: str, config: dict[str, Any], budget: int) -> RunRecord:
+    def ensure_run(
+        self,
+        *,
+        run_id: str,
+        spec_id: str,
+        variant: str,
+        method: str,
+        task: str,
+        seed: int,
+        scale: str,
+        config: dict[str, Any],
+        budget: int,
+    ) -> RunRecord:
         """Create the run's row if it does not exist yet and make it a member of (spec, variant); an
         existing row is returned untouched."""
         with self.transaction() as connection:
@@ -397,10 +423,24 @@ class Store:
             ).fetchone()
             spec_id, variant = member if member else ("", "")
         return RunRecord(
-            run_id=row[0], spec_id=spec_id, variant=variant, method=row[1], task=row[2], seed=row[3], scale=row[4],
-            config=json.loads(row[5]), budget=row[6], status=row[7], progress=row[8], wall_time_s=row[9],
-            versions=json.loads(row[10]) if row[10] else {}, git_commit=row[11], host=row[12], protocol=row[13],
-            protocol_hash=row[14], error=row[15],
+            run_id=row[0],
+            spec_id=spec_id,
+            variant=variant,
+            method=row[1],
+            task=row[2],
+            seed=row[3],
+            scale=row[4],
+            config=json.loads(row[5]),
+            budget=row[6],
+            status=row[7],
+            progress=row[8],
+            wall_time_s=row[9],
+            versions=json.loads(row[10]) if row[10] else {},
+            git_commit=row[11],
+            host=row[12],
+            protocol=row[13],
+            protocol_hash=row[14],
+            error=row[15],
         )
 
     def runs(self, spec_id: str | None = None) -> list[RunRecord]:
@@ -430,22 +470,40 @@ class Store:
         return dict(self._connection.execute("SELECT status, COUNT(*) FROM runs GROUP BY status ORDER BY status"))
 
     def run_ids(self, status: str) -> list[str]:
-        return [row[0] for row in self._connection.execute(
-            "SELECT run_id FROM runs WHERE status=? ORDER BY run_id", (status,))]
+        return [
+            row[0]
+            for row in self._connection.execute("SELECT run_id FROM runs WHERE status=? ORDER BY run_id", (status,))
+        ]
 
     def finished_runs_without_curves(self) -> list[str]:
-        return [row[0] for row in self._connection.execute(
-            "SELECT run_id FROM runs WHERE status='finished' AND run_id NOT IN (SELECT run_id FROM curves)"
-            " ORDER BY run_id")]
+        return [
+            row[0]
+            for row in self._connection.execute(
+                "SELECT run_id FROM runs WHERE status='finished' AND run_id NOT IN (SELECT run_id FROM curves)"
+                " ORDER BY run_id"
+            )
+        ]
 
     def members_without_run(self) -> list[tuple[str, str, str]]:
         """(spec, variant, run) memberships whose run has no row."""
-        return [tuple(row) for row in self._connection.execute(
-            "SELECT spec_id, variant, run_id FROM members WHERE run_id NOT IN (SELECT run_id FROM runs)"
-            " ORDER BY spec_id, variant, run_id")]
+        return [
+            tuple(row)
+            for row in self._connection.execute(
+                "SELECT spec_id, variant, run_id FROM members WHERE run_id NOT IN (SELECT run_id FROM runs)"
+                " ORDER BY spec_id, variant, run_id"
+            )
+        ]
 
-    def mark_started(self, run_id: str, *, versions: dict[str, str], git_commit: str | None, host: str,
-                     protocol: str, protocol_hash: str) -> None:
+    def mark_started(
+        self,
+        run_id: str,
+        *,
+        versions: dict[str, str],
+        git_commit: str | None,
+        host: str,
+        protocol: str,
+        protocol_hash: str,
+    ) -> None:
         with self.transaction() as connection:
             connection.execute(
                 "UPDATE runs SET status='running', versions=?, git_commit=?, host=?, protocol=?, protocol_hash=?,"
@@ -463,8 +521,16 @@ class Store:
 
     # -- curves and artifacts ----------------------------------------------------------------------
 
-    def record(self, run_id: str, step: int, scalars: dict[str, float], arrays: dict[str, np.ndarray],
-               *, progress: int, wall_time_s: float) -> None:
+    def record(
+        self,
+        run_id: str,
+        step: int,
+        scalars: dict[str, float],
+        arrays: dict[str, np.ndarray],
+        *,
+        progress: int,
+        wall_time_s: float,
+    ) -> None:
         """Write one step's scalars and arrays and the run's progress in a single transaction."""
         with self.transaction() as connection:
             connection.executemany(
@@ -475,7 +541,9 @@ class Store:
                 "INSERT OR REPLACE INTO artifacts VALUES (?, ?, ?, ?)",
                 [(run_id, step, name, _encode_array(array)) for name, array in arrays.items()],
             )
-            connection.execute("UPDATE runs SET progress=?, wall_time_s=? WHERE run_id=?", (progress, wall_time_s, run_id))
+            connection.execute(
+                "UPDATE runs SET progress=?, wall_time_s=? WHERE run_id=?", (progress, wall_time_s, run_id)
+            )
 
     def discard_after(self, run_id: str, step: int) -> None:
         """Drop what a killed run wrote after its last checkpoint; the resumed run writes it again."""
@@ -492,13 +560,21 @@ class Store:
         return steps, values
 
     def curve_names(self, run_id: str) -> list[str]:
-        return [row[0] for row in self._connection.execute(
-            "SELECT DISTINCT name FROM curves WHERE run_id=? ORDER BY name", (run_id,))]
+        return [
+            row[0]
+            for row in self._connection.execute(
+                "SELECT DISTINCT name FROM curves WHERE run_id=? ORDER BY name", (run_id,)
+            )
+        ]
 
     def points(self, run_id: str) -> list[tuple[str, int, float | None]]:
         """Every scalar point of the run as (metric, step, value), by metric then step; a NaN is None."""
-        return [tuple(row) for row in self._connection.execute(
-            "SELECT name, step, value FROM curves WHERE run_id=? ORDER BY name, step", (run_id,))]
+        return [
+            tuple(row)
+            for row in self._connection.execute(
+                "SELECT name, step, value FROM curves WHERE run_id=? ORDER BY name, step", (run_id,)
+            )
+        ]
 
     def artifact(self, run_id: str, name: str, step: int | None = None) -> tuple[int, np.ndarray] | None:
         """The artifact at ``step`` (default: the last step that has it)."""
@@ -514,12 +590,20 @@ class Store:
 
     def artifact_steps(self, run_id: str, name: str) -> list[int]:
         """The steps at which the run stored artifact ``name``."""
-        return [row[0] for row in self._connection.execute(
-            "SELECT step FROM artifacts WHERE run_id=? AND name=? ORDER BY step", (run_id, name))]
+        return [
+            row[0]
+            for row in self._connection.execute(
+                "SELECT step FROM artifacts WHERE run_id=? AND name=? ORDER BY step", (run_id, name)
+            )
+        ]
 
     def artifact_names(self, run_id: str) -> list[str]:
-        return [row[0] for row in self._connection.execute(
-            "SELECT DISTINCT name FROM artifacts WHERE run_id=? ORDER BY name", (run_id,))]
+        return [
+            row[0]
+            for row in self._connection.execute(
+                "SELECT DISTINCT name FROM artifacts WHERE run_id=? ORDER BY name", (run_id,)
+            )
+        ]
 
     def export_run(self, run_id: str) -> dict[str, Any]:
         """A finished run as a text record: its identity, config, provenance, memberships and every scalar curve
@@ -528,17 +612,34 @@ class Store:
         if run.status != "finished":
             raise StoreError(f"run {run_id} is {run.status}: only finished runs are exported")
         members = self._connection.execute(
-            "SELECT spec_id, variant FROM members WHERE run_id=? ORDER BY spec_id, variant", (run_id,)).fetchall()
+            "SELECT spec_id, variant FROM members WHERE run_id=? ORDER BY spec_id, variant", (run_id,)
+        ).fetchall()
         curves = {}
         for name in self.curve_names(run_id):
             steps, values = self.curve(run_id, name)
-            curves[name] = [[int(step), None if np.isnan(value) else float(value)] for step, value in zip(steps, values)]
+            curves[name] = [
+                [int(step), None if np.isnan(value) else float(value)] for step, value in zip(steps, values)
+            ]
         arrays = self._connection.execute("SELECT COUNT(*) FROM artifacts WHERE run_id=?", (run_id,)).fetchone()[0]
-        return {"schema": SCHEMA_VERSION, "run_id": run.run_id, "method": run.method, "task": run.task,
-                "seed": run.seed, "scale": run.scale, "budget": run.budget, "config": run.config,
-                "members": [list(member) for member in members], "protocol": run.protocol,
-                "protocol_hash": run.protocol_hash, "versions": run.versions, "git_commit": run.git_commit,
-                "host": run.host, "wall_time_s": run.wall_time_s, "curves": curves, "arrays_left_out": arrays}
+        return {
+            "schema": SCHEMA_VERSION,
+            "run_id": run.run_id,
+            "method": run.method,
+            "task": run.task,
+            "seed": run.seed,
+            "scale": run.scale,
+            "budget": run.budget,
+            "config": run.config,
+            "members": [list(member) for member in members],
+            "protocol": run.protocol,
+            "protocol_hash": run.protocol_hash,
+            "versions": run.versions,
+            "git_commit": run.git_commit,
+            "host": run.host,
+            "wall_time_s": run.wall_time_s,
+            "curves": curves,
+            "arrays_left_out": arrays,
+        }
 
     # -- checkpoints and locks ---------------------------------------------------------------------
 

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import os
 
-from goalbench.replication.store import DATABASE_NAME, SCHEMA_VERSION, Store
+from .store import DATABASE_NAME, SCHEMA_VERSION, Store
 
 SHOWN = 20  # entries listed per section; the rest are counted
 # The sections that are problems, as the summary line counts them: (noun, what is wrong).
-PROBLEMS = {"failed": ("failed run", ""), "checkpoints without a run": ("checkpoint", " without a run"),
-            "finished runs without curves": ("finished run", " without curves"),
-            "memberships without a run": ("membership", " without a run")}
+PROBLEMS = {
+    "failed": ("failed run", ""),
+    "checkpoints without a run": ("checkpoint", " without a run"),
+    "finished runs without curves": ("finished run", " without curves"),
+    "memberships without a run": ("membership", " without a run"),
+}
 
 
 def _listed(title: str, entries: list[str]) -> list[str]:
@@ -43,33 +46,50 @@ def check_store(store: Store) -> tuple[list[str], list[str]]:
 
     def described(run_id: str, held_as: str, free_as: str) -> str:
         run = store.run(run_id)
-        return (f"{run_id} ({run.spec_id} {run.variant}, {run.task}, seed {run.seed}, {run.scale}; step "
-                f"{run.progress} of {run.budget}): {held_as if run_id in held else free_as}")
+        return (
+            f"{run_id} ({run.spec_id} {run.variant}, {run.task}, seed {run.seed}, {run.scale}; step "
+            f"{run.progress} of {run.budget}): {held_as if run_id in held else free_as}"
+        )
 
     resumes = {True: "from its checkpoint", False: "from the start (it has no checkpoint)"}
     sections = {
-        "pending": [described(run_id, "held by a live process now, about to start", "not started")
-                    for run_id in ids["pending"]],
-        "running": [described(run_id, "being trained by a live process now", "interrupted: no process holds it; "
-                              f"the next 'replicate run' resumes it {resumes[store.checkpoint_path(run_id).exists()]}")
-                    for run_id in ids["running"]],
-        "failed": [described(run_id, "being retried by a live process now", store.run(run_id).error or "")
-                   for run_id in ids["failed"]],
+        "pending": [
+            described(run_id, "held by a live process now, about to start", "not started") for run_id in ids["pending"]
+        ],
+        "running": [
+            described(
+                run_id,
+                "being trained by a live process now",
+                "interrupted: no process holds it; "
+                f"the next 'replicate run' resumes it {resumes[store.checkpoint_path(run_id).exists()]}",
+            )
+            for run_id in ids["running"]
+        ],
+        "failed": [
+            described(run_id, "being retried by a live process now", store.run(run_id).error or "")
+            for run_id in ids["failed"]
+        ],
     }
     folder = store.root / "checkpoints"
     checkpoints = sorted(folder.glob("*.pkl")) if folder.is_dir() else []
     known = {run_id for group in ids.values() for run_id in group}
-    sections["checkpoints without a run"] = [os.path.relpath(path, store.root) for path in checkpoints
-                                             if path.stem not in known]
+    sections["checkpoints without a run"] = [
+        os.path.relpath(path, store.root) for path in checkpoints if path.stem not in known
+    ]
     sections["checkpoints of finished runs (no longer needed: safe to delete)"] = [
-        os.path.relpath(path, store.root) for path in checkpoints if path.stem in set(ids["finished"])]
+        os.path.relpath(path, store.root) for path in checkpoints if path.stem in set(ids["finished"])
+    ]
     sections["finished runs without curves"] = store.finished_runs_without_curves()
-    sections["memberships without a run"] = [f"{spec} {variant}: {run_id}"
-                                             for spec, variant, run_id in store.members_without_run()]
+    sections["memberships without a run"] = [
+        f"{spec} {variant}: {run_id}" for spec, variant, run_id in store.members_without_run()
+    ]
     for title, entries in sections.items():
         lines += _listed(title, entries)
-    problems += [f"{len(sections[title])} {noun}{'s' * (len(sections[title]) != 1)}{rest}"
-                 for title, (noun, rest) in PROBLEMS.items() if sections[title]]
+    problems += [
+        f"{len(sections[title])} {noun}{'s' * (len(sections[title]) != 1)}{rest}"
+        for title, (noun, rest) in PROBLEMS.items()
+        if sections[title]
+    ]
     lines.append("check: " + ("; ".join(problems) if problems else "clean"))
     return lines, problems
 

@@ -6,11 +6,10 @@ rendering backend.
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.ant_full_state import AntFullStateProtocol
 from goalbench.benchmark.protocol import rollout_goal_reaching
 from goalbench.envs.ant_full_state import (
@@ -71,7 +70,10 @@ def test_spaces_observation_and_truncation_only_at_the_horizon(task_id, horizon)
     task = env.unwrapped
     assert env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
     assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (23,), "achieved_goal": (15,), "desired_goal": (15,)}
+        "observation": (23,),
+        "achieved_goal": (15,),
+        "desired_goal": (15,),
+    }
     assert env.action_space.shape == (8,)
     observation, _ = task.reset(seed=1)
     flags = []
@@ -149,10 +151,13 @@ def test_batched_reward_equals_a_loop_and_reports_the_torso_xy_distance():
     looped = np.array([task.compute_reward(a, g, {}) for a, g in zip(achieved, desired, strict=True)])
     np.testing.assert_array_equal(rewards, looped)
     np.testing.assert_allclose(rewards, -np.linalg.norm(achieved - desired, axis=1))
-    np.testing.assert_array_equal(task.compute_reward(achieved.reshape(3, 100, 15), desired.reshape(3, 100, 15), {}),
-                                  rewards.reshape(3, 100))
-    np.testing.assert_array_equal(task.compute_reward(achieved, task.desired_goal, {}),  # one goal, broadcast
-                                  task.compute_reward(achieved, np.tile(task.desired_goal, (300, 1)), {}))
+    np.testing.assert_array_equal(
+        task.compute_reward(achieved.reshape(3, 100, 15), desired.reshape(3, 100, 15), {}), rewards.reshape(3, 100)
+    )
+    np.testing.assert_array_equal(
+        task.compute_reward(achieved, task.desired_goal, {}),  # one goal, broadcast
+        task.compute_reward(achieved, np.tile(task.desired_goal, (300, 1)), {}),
+    )
     components = task.goal_distance(achieved, desired)
     np.testing.assert_allclose(components["position"], np.linalg.norm(achieved[:, :2] - desired[:, :2], axis=1))
     assert np.all(components["position"] <= components["distance"])
@@ -269,8 +274,17 @@ def test_protocol_is_deterministic_and_pins_the_task_start_and_goal():
     first = protocol.evaluate(PolicyMethod(_random_policy(0)))
     second = protocol.evaluate(PolicyMethod(_random_policy(0)))
     assert first.metrics == second.metrics
-    assert set(first.metrics) == {"final_distance", "position_distance", "normalised_final_distance", "min_distance",
-                                  "success_final", "success_any", "return", "flipped_final", "flipped_any"}
+    assert set(first.metrics) == {
+        "final_distance",
+        "position_distance",
+        "normalised_final_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+        "flipped_final",
+        "flipped_any",
+    }
     task = _task(SMOKE)
     for rollout, seed in zip(first.rollouts, protocol.cases()["episode_seeds"], strict=True):
         assert rollout["achieved_goal"].shape == (26, 15)
@@ -287,9 +301,16 @@ def test_evaluator_separates_a_pose_held_at_the_goal_from_random_actions():
     task = env.unwrapped
     goals = np.tile(task.desired_goal, (3, 1))
     seeds = np.arange(3)
-    common = {"goals": goals, "episode_seeds": seeds, "horizon": 100, "success_threshold": SUCCESS_DISTANCE,
-              "normalise": True}
-    held = rollout_goal_reaching(env, PolicyMethod(lambda observation: np.zeros(8)).agent(), start_states=goals, **common)
+    common = {
+        "goals": goals,
+        "episode_seeds": seeds,
+        "horizon": 100,
+        "success_threshold": SUCCESS_DISTANCE,
+        "normalise": True,
+    }
+    held = rollout_goal_reaching(
+        env, PolicyMethod(lambda observation: np.zeros(8)).agent(), start_states=goals, **common
+    )
     random = rollout_goal_reaching(env, PolicyMethod(_random_policy(1)).agent(), start_states=None, **common)
     assert held.metrics["final_distance"] < 1e-4 and held.metrics["success_final"] == 1.0
     assert random.metrics["success_any"] == 0.0
@@ -302,7 +323,8 @@ class _UprightDiscount(PolicyMethod):
 
     def discount_function(self):
         return lambda observations, achieved, actions, next_observations, next_achieved, goals: (
-            0.5 + 0.4 * torso_up(next_achieved))
+            0.5 + 0.4 * torso_up(next_achieved)
+        )
 
 
 def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_a_flipping_example():
@@ -312,9 +334,16 @@ def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_
     method = _UprightDiscount(_random_policy(0))
     goal = env.unwrapped.desired_goal
     upright_start = env.unwrapped.reset(seed=0)[0]["achieved_goal"]
-    result = rollout_goal_reaching(env, method.agent(), goals=np.tile(goal, (2, 1)),
-                                   start_states=np.stack([upright_start, UPSIDE_DOWN]), episode_seeds=np.arange(2),
-                                   horizon=25, success_threshold=SUCCESS_DISTANCE, normalise=True)
+    result = rollout_goal_reaching(
+        env,
+        method.agent(),
+        goals=np.tile(goal, (2, 1)),
+        start_states=np.stack([upright_start, UPSIDE_DOWN]),
+        episode_seeds=np.arange(2),
+        horizon=25,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+    )
     up = [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]
     assert (up[0] > 0).all() and (up[1] < 0).all()
     protocol._probe_discount(method, result, up)

@@ -5,12 +5,10 @@ MuJoCo is imported by the task module first, after it chooses the headless rende
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE_DIVERSE_G, RESET
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.ant_maze import AntMazeProtocol
 from goalbench.envs import ant_full_state
 from goalbench.envs.ant_maze import (
@@ -24,6 +22,7 @@ from goalbench.envs.ant_maze import (
     wall_clearance,
 )
 from goalbench.envs.core import OBSERVATION_KEYS
+from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE_DIVERSE_G, RESET
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -89,7 +88,10 @@ def test_spaces_observation_and_truncation_only_at_the_horizon(task_id, horizon)
     task = env.unwrapped
     assert env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
     assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (29,), "achieved_goal": (2,), "desired_goal": (2,)}
+        "observation": (29,),
+        "achieved_goal": (2,),
+        "desired_goal": (2,),
+    }
     assert env.action_space.shape == (8,)
     task.reset(seed=1)
     policy = _random_policy(1)
@@ -107,10 +109,13 @@ def test_spaces_observation_and_truncation_only_at_the_horizon(task_id, horizon)
 # --- walls ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("start,velocity,face", [
-    ((-11.0, 10.0), (-8.0, 0.0), -12.0),  # west into the outer wall of cell (1, 0)
-    ((-6.0, 10.0), (8.0, 0.0), -4.0),  # east into the inner wall block (1, 3)
-])
+@pytest.mark.parametrize(
+    "start,velocity,face",
+    [
+        ((-11.0, 10.0), (-8.0, 0.0), -12.0),  # west into the outer wall of cell (1, 0)
+        ((-6.0, 10.0), (8.0, 0.0), -4.0),  # east into the inner wall block (1, 3)
+    ],
+)
 def test_walls_stop_an_ant_thrown_at_them(start, velocity, face):
     in_maze, in_the_open = _launched(start, velocity)
     direction = np.sign(velocity[0])
@@ -229,7 +234,10 @@ def test_protocol_cases_and_hashes():
     protocol = AntMazeProtocol(TASK)
     cases = protocol.cases()
     assert {name: array.shape for name, array in cases.items()} == {
-        "goals": (50, 2), "start_states": (50, 29), "episode_seeds": (50,)}
+        "goals": (50, 2),
+        "start_states": (50, 29),
+        "episode_seeds": (50,),
+    }
     assert wall_clearance(cases["goals"]).min() >= WALL_CLEARANCE
     start = np.concatenate([_task().nominal_start, np.zeros(14)])
     np.testing.assert_array_equal(cases["start_states"], np.tile(start, (50, 1)))  # the fixed start, at rest
@@ -246,8 +254,14 @@ def test_protocol_scores_a_zero_policy_as_no_progress_and_is_deterministic():
     first = protocol.evaluate(PolicyMethod(lambda observation: np.zeros(8)))
     second = protocol.evaluate(PolicyMethod(lambda observation: np.zeros(8)))
     assert first.metrics == second.metrics
-    assert set(first.metrics) == {"final_distance", "normalised_final_distance", "min_distance", "success_final",
-                                  "success_any", "return"}
+    assert set(first.metrics) == {
+        "final_distance",
+        "normalised_final_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+    }
     cases = protocol.cases()
     initial = np.linalg.norm(cases["goals"] - START_XY, axis=1)
     for rollout, goal in zip(first.rollouts, cases["goals"], strict=True):

@@ -8,7 +8,6 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.autogoal_gan import AutoGoalGAN, AutoGoalGANConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method
@@ -16,12 +15,26 @@ from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
 HORIZON = 15
-SMALL = {"vae_batch_size": 16, "warmup_steps": 30, "vae_train_every": 0, "vae_initial_train_batches": 5,
-         "vae_train_batches": 3, "prior_images": 40, "buffer_capacity": 600, "start_skew_steps": 30,
-         "sac": {"hidden_sizes": [32, 32], "batch_size": 32}, "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
-         "gan": {"generator_sizes": [32, 32], "discriminator_sizes": [32, 32], "batch_size": 32},
-         "goals_per_iteration": 3, "episodes_per_goal": 2, "gan_training_goals": 20, "goal_replay_capacity": 20,
-         "gan_init_iterations": 20, "gan_iterations": 10, "gan_refit_iterations": 10}
+SMALL = {
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 0,
+    "vae_initial_train_batches": 5,
+    "vae_train_batches": 3,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "start_skew_steps": 30,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+    "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
+    "gan": {"generator_sizes": [32, 32], "discriminator_sizes": [32, 32], "batch_size": 32},
+    "goals_per_iteration": 3,
+    "episodes_per_goal": 2,
+    "gan_training_goals": 20,
+    "goal_replay_capacity": 20,
+    "gan_init_iterations": 20,
+    "gan_iterations": 10,
+    "gan_refit_iterations": 10,
+}
 ITERATION = 3 * 2 * HORIZON  # env steps of one GAN iteration
 
 
@@ -31,7 +44,7 @@ def autogoal(seed: int = 0, **overrides) -> AutoGoalGAN:
 
 def episode_goals(method: AutoGoalGAN, first: int, count: int) -> np.ndarray:
     """The stored goal latents of episodes first .. first + count − 1 (in a buffer that has not wrapped)."""
-    return method.buffer._desired_goals[first:first + count, 0].copy()
+    return method.buffer._desired_goals[first : first + count, 0].copy()
 
 
 @requires_gl
@@ -114,9 +127,10 @@ def test_resuming_mid_iteration_equals_the_uninterrupted_run():
     resumed = autogoal(**overrides)
     resumed.load_state_dict(copy.deepcopy(first.state_dict()))
     resumed.train(60)
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.vae.parameters(), *whole.gan.generator_net.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.vae.parameters(),
-                     *resumed.gan.generator_net.parameters()]):
+    for a, b in zip(
+        [*whole.learner.actor.parameters(), *whole.vae.parameters(), *whole.gan.generator_net.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters(), *resumed.gan.generator_net.parameters()],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
     np.testing.assert_array_equal(whole.labelled.goals, resumed.labelled.goals)
@@ -131,17 +145,20 @@ def test_registry_and_defaults():
     assert not AutoGoalGAN.estimates_densities and config.gan.noise_dim == 4
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"goal_source": "prior"}, "goal_source 'skewed'"),
-    ({"episodes_per_goal": 0}, "episodes_per_goal must be a positive integer"),
-    ({"old_goal_fraction": 0.9, "goals_per_iteration": 2}, "leave at least one new goal"),
-    ({"success_min": 0.8, "success_max": 0.2}, "need 0 <= success_min <= success_max <= 1"),
-    ({"success_radius": 0.0}, "success_radius and goal_box_stds must be positive"),
-    ({"proposal_noise": -0.1}, "proposal_noise >= 0"),
-    ({"success_at": "mean"}, "unknown success_at 'mean'"),
-    ({"gan_training_goals": 5, "goals_per_iteration": 9}, "must hold one iteration's 9 goals"),
-    ({"gan": {"noise_dim": 0}}, "noise_dim must be a positive integer"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"goal_source": "prior"}, "goal_source 'skewed'"),
+        ({"episodes_per_goal": 0}, "episodes_per_goal must be a positive integer"),
+        ({"old_goal_fraction": 0.9, "goals_per_iteration": 2}, "leave at least one new goal"),
+        ({"success_min": 0.8, "success_max": 0.2}, "need 0 <= success_min <= success_max <= 1"),
+        ({"success_radius": 0.0}, "success_radius and goal_box_stds must be positive"),
+        ({"proposal_noise": -0.1}, "proposal_noise >= 0"),
+        ({"success_at": "mean"}, "unknown success_at 'mean'"),
+        ({"gan_training_goals": 5, "goals_per_iteration": 9}, "must hold one iteration's 9 goals"),
+        ({"gan": {"noise_dim": 0}}, "noise_dim must be a positive integer"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(AutoGoalGANConfig, overrides)

@@ -9,7 +9,6 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.autogoal_gan import AutoGoalGANState, AutoGoalGANStateConfig
 from goalbench.baselines.core.skew import grid_entropy
 from goalbench.baselines.skewfit_state import ENTROPY_SEED
@@ -18,10 +17,18 @@ from goalbench.envs.ant_maze import SUCCESS_DISTANCE
 
 TASK = "goalbench/AntLabyrinth-smoke-v1"  # horizon 50
 HORIZON = 50
-SMALL = {"warmup_steps": 50, "buffer_capacity": 2_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-         "gan": {"generator_sizes": [32, 32], "discriminator_sizes": [32, 32], "batch_size": 32},
-         "goals_per_iteration": 3, "episodes_per_goal": 2, "gan_training_goals": 20, "goal_replay_capacity": 20,
-         "gan_init_iterations": 20, "gan_iterations": 10}
+SMALL = {
+    "warmup_steps": 50,
+    "buffer_capacity": 2_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+    "gan": {"generator_sizes": [32, 32], "discriminator_sizes": [32, 32], "batch_size": 32},
+    "goals_per_iteration": 3,
+    "episodes_per_goal": 2,
+    "gan_training_goals": 20,
+    "goal_replay_capacity": 20,
+    "gan_init_iterations": 20,
+    "gan_iterations": 10,
+}
 ITERATION = 3 * 2 * HORIZON  # env steps of one GAN iteration
 
 
@@ -68,8 +75,9 @@ def test_exploration_and_relabelling_goals_are_gan_samples_within_the_box():
     np.testing.assert_array_equal(relabelled, method.gan.sample(4, method.rng))
     assert in_box(method, method.propose_goals(5_000, np.random.default_rng(1)))
     samples = method.gan.sample(method.config.entropy_samples, np.random.default_rng(ENTROPY_SEED))
-    assert diagnostics["goal_coverage_entropy"] == grid_entropy(samples.astype(np.float64), method.goal_low,
-                                                                method.goal_high, 16)
+    assert diagnostics["goal_coverage_entropy"] == grid_entropy(
+        samples.astype(np.float64), method.goal_low, method.goal_high, 16
+    )
 
 
 def test_noisy_iteration_goals_are_clipped_onto_the_box():
@@ -86,7 +94,7 @@ def final_xy_episode(start: np.ndarray, end: np.ndarray, via: np.ndarray | None 
     if via is None:
         return start + steps * (end - start)
     path = start + 2 * steps * (via - start)
-    path[HORIZON // 2:] = via + (2 * steps[HORIZON // 2:] - 1) * (end - via)
+    path[HORIZON // 2 :] = via + (2 * steps[HORIZON // 2 :] - 1) * (end - via)
     return path
 
 
@@ -100,8 +108,14 @@ def test_labels_come_from_the_episodes_final_xy(success_at, far_goal_good):
     start = np.zeros(2)
     # goal 0 reached twice (rate 1: too easy), goal 1 once (0.5: good; the other episode stops 1.6 m short), goal 2
     # passed through mid-episode once but never ended at (final: 0, bad; any: 0.5, good).
-    episodes = [(goals[0] + near, None), (goals[0] - near, None), (goals[1] + near[::-1], None),
-                (goals[1] - off[::-1], None), (start, goals[2]), (start, None)]
+    episodes = [
+        (goals[0] + near, None),
+        (goals[0] - near, None),
+        (goals[1] + near[::-1], None),
+        (goals[1] - off[::-1], None),
+        (start, goals[2]),
+        (start, None),
+    ]
     for index, (end, via) in enumerate(episodes):
         goal = method.exploration_goal({})
         np.testing.assert_array_equal(goal, goals[index // 2])
@@ -140,10 +154,18 @@ def test_resuming_mid_iteration_equals_the_uninterrupted_run():
     resumed = autogoal(seed=3)
     resumed.load_state_dict(copy.deepcopy(first.state_dict()))
     resumed_diagnostics = resumed.train(200)
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.gan.generator_net.parameters(),
-                     *whole.gan.discriminator_net.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.gan.generator_net.parameters(),
-                     *resumed.gan.discriminator_net.parameters()]):
+    for a, b in zip(
+        [
+            *whole.learner.actor.parameters(),
+            *whole.gan.generator_net.parameters(),
+            *whole.gan.discriminator_net.parameters(),
+        ],
+        [
+            *resumed.learner.actor.parameters(),
+            *resumed.gan.generator_net.parameters(),
+            *resumed.gan.discriminator_net.parameters(),
+        ],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
     np.testing.assert_array_equal(whole.labelled.goals, resumed.labelled.goals)
@@ -152,32 +174,40 @@ def test_resuming_mid_iteration_equals_the_uninterrupted_run():
     assert whole.rng.bit_generator.state == resumed.rng.bit_generator.state
     assert whole.gan_iterations_done == 1
     wall_times = {"skew_time_share", "vae_time_share"}
-    assert {key: value for key, value in whole_diagnostics.items() if key not in wall_times} == \
-        {key: value for key, value in resumed_diagnostics.items() if key not in wall_times}
+    assert {key: value for key, value in whole_diagnostics.items() if key not in wall_times} == {
+        key: value for key, value in resumed_diagnostics.items() if key not in wall_times
+    }
 
 
 def test_defaults():
     config = AutoGoalGANStateConfig()
-    assert (config.success_min, config.success_max, config.success_radius, config.success_at) == \
-        (0.1, 0.9, SUCCESS_DISTANCE, "final")
+    assert (config.success_min, config.success_max, config.success_radius, config.success_at) == (
+        0.1,
+        0.9,
+        SUCCESS_DISTANCE,
+        "final",
+    )
     assert (config.goals_per_iteration, config.old_goals, config.episodes_per_goal, config.alpha) == (9, 3, 3, 0.0)
     assert config.learner == "sac" and config.sac.hidden_sizes == (400, 300) and config.gan.noise_dim == 4
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"alpha": -2.5}, "alpha has no effect: it must be 0"),
-    ({"learner": "td3"}, "runs SAC only"),
-    ({"episodes_per_goal": 0}, "episodes_per_goal must be a positive integer"),
-    ({"gan_init_iterations": 0}, "gan_init_iterations must be a positive integer"),
-    ({"old_goal_fraction": 0.9, "goals_per_iteration": 2}, "leave at least one new goal"),
-    ({"success_min": 0.8, "success_max": 0.2}, "need 0 <= success_min <= success_max <= 1"),
-    ({"success_radius": 0.0}, "success_radius .* must be a finite positive number"),
-    ({"success_radius": float("nan")}, "success_radius .* must be a finite positive number"),
-    ({"proposal_noise": -0.1}, "proposal_noise must be a finite number >= 0"),
-    ({"success_at": "mean"}, "unknown success_at 'mean'"),
-    ({"gan_training_goals": 5, "goals_per_iteration": 9}, "must hold one iteration's 9 goals"),
-    ({"gan": {"noise_dim": 0}}, "noise_dim must be a positive integer"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"alpha": -2.5}, "alpha has no effect: it must be 0"),
+        ({"learner": "td3"}, "runs SAC only"),
+        ({"episodes_per_goal": 0}, "episodes_per_goal must be a positive integer"),
+        ({"gan_init_iterations": 0}, "gan_init_iterations must be a positive integer"),
+        ({"old_goal_fraction": 0.9, "goals_per_iteration": 2}, "leave at least one new goal"),
+        ({"success_min": 0.8, "success_max": 0.2}, "need 0 <= success_min <= success_max <= 1"),
+        ({"success_radius": 0.0}, "success_radius .* must be a finite positive number"),
+        ({"success_radius": float("nan")}, "success_radius .* must be a finite positive number"),
+        ({"proposal_noise": -0.1}, "proposal_noise must be a finite number >= 0"),
+        ({"success_at": "mean"}, "unknown success_at 'mean'"),
+        ({"gan_training_goals": 5, "goals_per_iteration": 9}, "must hold one iteration's 9 goals"),
+        ({"gan": {"noise_dim": 0}}, "noise_dim must be a positive integer"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(AutoGoalGANStateConfig, overrides)

@@ -14,8 +14,17 @@ def test_her_fetchpush_benchmark_reports_all_numbers(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert bench.main(["her-fetchpush", "--steps", "100", "--rounds", "2", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
-    for key in ("goalbench_steps_per_s", "sb3_steps_per_s", "speed_ratio", "update_ms", "update_gflop",
-                "update_gflops_per_s", "matmul_gflops_per_s", "goalbench_update_ms", "sb3_update_ms"):
+    for key in (
+        "goalbench_steps_per_s",
+        "sb3_steps_per_s",
+        "speed_ratio",
+        "update_ms",
+        "update_gflop",
+        "update_gflops_per_s",
+        "matmul_gflops_per_s",
+        "goalbench_update_ms",
+        "sb3_update_ms",
+    ):
         assert result[key] > 0, key
     assert len(result["round_ratios"]) == 2
     assert "ratio" in capsys.readouterr().out

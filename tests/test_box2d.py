@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.box2d import REWARD_GRID, Box2DProtocol, reward_slopes
 from goalbench.envs.box2d import BLOCKED_HALF_EXTENT, Box2DEnv, in_blocked_square, move
 from policies import PolicyMethod
@@ -115,6 +114,7 @@ def test_rendering_draws_box_ball_and_goal():
     image = task.render()
     assert image.shape == (32, 32, 3) and image.dtype == np.uint8
     assert tuple(image[16, 16]) == (60, 60, 60)  # the box at the centre
+
     def pixel(x: float, y: float) -> tuple[int, ...]:  # 4 pixels per unit, row 0 at y = +4
         return tuple(image[int((4 - y) * 4), int((x + 4) * 4)])
 
@@ -128,7 +128,9 @@ def test_evaluator_separates_scripted_greedy_and_random_policies():
     protocol = Box2DProtocol(TASK)
     protocol.verify()
     around = protocol.evaluate(PolicyMethod(around_the_box)).metrics
-    greedy = protocol.evaluate(PolicyMethod(lambda o: np.clip((o["desired_goal"] - o["observation"]) / 0.2, -1, 1))).metrics
+    greedy = protocol.evaluate(
+        PolicyMethod(lambda o: np.clip((o["desired_goal"] - o["observation"]) / 0.2, -1, 1))
+    ).metrics
     assert around["success_final"] == 1.0 and around["final_distance"] < 0.2
     assert greedy["success_final"] == 0.0 and greedy["final_distance"] == pytest.approx(6.0, abs=0.01)
     assert greedy["normalised_final_distance"] == pytest.approx(6.0 / np.hypot(7, 4), abs=0.01)

@@ -5,17 +5,16 @@ from __future__ import annotations
 import copy
 import math
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.special import logsumexp
-from gymnasium.utils.env_checker import check_env
-
-import goalbench.envs  # noqa: F401
 from goalbench.baselines.tabular_odac import TabularODAC, TabularODACConfig
 from goalbench.benchmark import box2d_grid
 from goalbench.benchmark.box2d_grid import Box2DGridProtocol
 from goalbench.benchmark.interfaces import make_config
+from gymnasium.utils.env_checker import check_env
+from scipy.special import logsumexp
 
 TASK = "goalbench/Box2DGrid-v1"
 SMOKE = "goalbench/Box2DGrid-smoke-v1"
@@ -134,8 +133,9 @@ def test_vectorised_reward_and_distance_match_loop() -> None:
     np.testing.assert_array_equal(batched, looped)
     assert set(np.unique(batched)) == {-1.0, 0.0}
     assert np.all(batched[:50] == 0.0)
-    np.testing.assert_allclose(env.goal_distance(achieved, desired)["distance"],
-                               np.linalg.norm(achieved - desired, axis=1))
+    np.testing.assert_allclose(
+        env.goal_distance(achieved, desired)["distance"], np.linalg.norm(achieved - desired, axis=1)
+    )
     grid = env.compute_reward(achieved.reshape(20, 10, 2), desired.reshape(20, 10, 2), None)
     np.testing.assert_array_equal(grid.reshape(-1), batched)
     # Sampled goals are centres of free cells.
@@ -170,14 +170,19 @@ def _reference_iteration(state: dict, true_model: np.ndarray, goal: int, config:
     policy = np.exp(log_policy)
     num_states, num_actions = q.shape
     p0, w = 1 - config.time_prior, config.entropy_weight
-    value = np.array([sum(policy[s, a] * (q[s, a] - w * (log_policy[s, a] + math.log(num_actions)))
-                          for a in range(num_actions)) for s in range(num_states)])
+    value = np.array(
+        [
+            sum(policy[s, a] * (q[s, a] - w * (log_policy[s, a] + math.log(num_actions))) for a in range(num_actions))
+            for s in range(num_states)
+        ]
+    )
     new_q = np.zeros_like(q)
     for s in range(num_states):
         for a in range(num_actions):
             log_likelihood = math.log(model[s, a, goal])
-            expected_q = sum(model[s, a, t] * sum(policy[t, b] * q[t, b] for b in range(num_actions))
-                             for t in range(num_states))
+            expected_q = sum(
+                model[s, a, t] * sum(policy[t, b] * q[t, b] for b in range(num_actions)) for t in range(num_states)
+            )
             q0 = 1 / (1 + math.exp(-(expected_q - log_likelihood + math.log(p0 / (1 - p0)))))
             kl = q0 * math.log(q0 / p0) + (1 - q0) * math.log((1 - q0) / (1 - p0))
             reward = (1 - q0) * log_likelihood - kl
@@ -217,7 +222,9 @@ def test_state_dict_round_trip_continues_bit_identically() -> None:
     checkpoint = copy.deepcopy(uninterrupted.state_dict())
     diagnostics = uninterrupted.train(40)
 
-    resumed = TabularODAC(TASK, TabularODACConfig(), seed=999)  # a different seed: everything must come from the checkpoint
+    resumed = TabularODAC(
+        TASK, TabularODACConfig(), seed=999
+    )  # a different seed: everything must come from the checkpoint
     resumed.load_state_dict(checkpoint)
     assert resumed.progress == 30
     assert resumed.train(40) == diagnostics
@@ -322,5 +329,7 @@ def test_fig_2_1_untrained_vs_100_iterations() -> None:
     assert np.all(np.isnan(reward_map[walls])) and not np.any(np.isnan(reward_map[~walls]))
     assert np.nanargmax(reward_map) == np.ravel_multi_index((5, 7), (8, 8))  # [row, column] of the goal
     assert not np.allclose(start.artifacts["reward_map"][~walls], reward_map[~walls])
-    np.testing.assert_array_equal(end.artifacts["sparse_reward_map"][~walls] == 0, reward_map[~walls] == reward_map[5, 7])
+    np.testing.assert_array_equal(
+        end.artifacts["sparse_reward_map"][~walls] == 0, reward_map[~walls] == reward_map[5, 7]
+    )
     assert end.artifacts["start_cell"].tolist() == [0, 2] and end.artifacts["goal_cell"].tolist() == [7, 5]

@@ -11,7 +11,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-
 from goalbench.benchmark.fingerprint import states_hash
 from goalbench.benchmark.registry import parse_outside_method, protocol_for
 from goalbench.replication import cli
@@ -65,8 +64,11 @@ def store(tmp_path_factory) -> tuple[Path, list[str]]:
     with pytest.MonkeyPatch.context() as patch:
         patch.syspath_prepend(str(TESTS))
         outside = parse_outside_method("outside_methods:GreedyToGoal")
-        units = [unit for unit in plan_runs(load_specs()["fig-2.4"], "smoke", 2, extra_methods=(outside,), record=False)
-                 if unit.variant == outside.key and unit.task == SMOKE_TASK]
+        units = [
+            unit
+            for unit in plan_runs(load_specs()["fig-2.4"], "smoke", 2, extra_methods=(outside,), record=False)
+            if unit.variant == outside.key and unit.task == SMOKE_TASK
+        ]
         assert [execute_run(unit, str(root)) for unit in units] == ["finished", "finished"]
     return root, [unit.run_id for unit in units]
 
@@ -105,7 +107,9 @@ def test_a_bundle_holds_the_outside_methods_runs_with_their_provenance(bundle):
     assert manifest["seeds"] == [0, 1]
     # Only the outside method's runs: none of the spec's own five variants trained.
     assert sorted((run["task"], run["seed"], run["status"]) for run in manifest["runs"]) == [
-        (SMOKE_TASK, 0, "finished"), (SMOKE_TASK, 1, "finished")]
+        (SMOKE_TASK, 0, "finished"),
+        (SMOKE_TASK, 1, "finished"),
+    ]
     for name, digest in manifest["files"].items():
         assert sha256_file(bundle / name) == digest
     for run in manifest["runs"]:
@@ -157,12 +161,19 @@ def _other_physics(folder, manifest):
     fingerprint["sha256"] = states_hash(fingerprint["states"])
 
 
-@pytest.mark.parametrize("edit, expected", [
-    (_edit_state, r"file runs/\w+/final_state\.pkl has sha256 \w+, the manifest expects"),
-    (_edit_protocol_hash, r"Box2D-smoke-v1: the bundle's protocol content hash is '0+', this installation expects"),
-    (_edit_fingerprint_hash, r"Box2D-smoke-v1: the stored fingerprint's sha256 f+ is not the hash of its own states"),
-    (_other_physics, r"Box2D-smoke-v1: the physics differs: the states reached deviate by up to 0\.001"),
-], ids=["state file", "protocol hash", "fingerprint hash", "physics"])
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        (_edit_state, r"file runs/\w+/final_state\.pkl has sha256 \w+, the manifest expects"),
+        (_edit_protocol_hash, r"Box2D-smoke-v1: the bundle's protocol content hash is '0+', this installation expects"),
+        (
+            _edit_fingerprint_hash,
+            r"Box2D-smoke-v1: the stored fingerprint's sha256 f+ is not the hash of its own states",
+        ),
+        (_other_physics, r"Box2D-smoke-v1: the physics differs: the states reached deviate by up to 0\.001"),
+    ],
+    ids=["state file", "protocol hash", "fingerprint hash", "physics"],
+)
 def test_a_tampered_bundle_is_refused_naming_what_differs(bundle, tmp_path, capsys, edit, expected):
     copy = tampered(bundle, tmp_path, edit)
     assert replicate("verify", str(copy)) == 2
@@ -181,8 +192,9 @@ def test_missing_or_damaged_bundles_are_one_line_errors(bundle, tmp_path, capsys
     (damaged / MANIFEST).write_text("{not json")
     assert replicate("verify", str(damaged)) == 2
     assert "damaged manifest, not readable JSON" in capsys.readouterr().err
-    (damaged / MANIFEST).write_text(json.dumps({key: value for key, value in manifest_of(bundle).items()
-                                                if key != "runs"}))
+    (damaged / MANIFEST).write_text(
+        json.dumps({key: value for key, value in manifest_of(bundle).items() if key != "runs"})
+    )
     assert replicate("verify", str(damaged)) == 2
     assert "damaged manifest, missing runs" in capsys.readouterr().err
 
@@ -232,8 +244,9 @@ def test_submit_refuses_a_method_that_does_not_fit_and_unknown_results(tmp_path,
     assert "counts its budget in iterations" in capsys.readouterr().err
     assert submit(tmp_path / "b", "outside_methods:RandomActions", "--budget", "100") == 2
     assert "multiple of every task's evaluation interval" in capsys.readouterr().err
-    assert replicate("submit", "fig-9.9", "--method", "outside_methods:RandomActions", "--out",
-                     str(tmp_path / "b")) == 2
+    assert (
+        replicate("submit", "fig-9.9", "--method", "outside_methods:RandomActions", "--out", str(tmp_path / "b")) == 2
+    )
     assert "unknown result 'fig-9.9'" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
 
@@ -262,18 +275,19 @@ def _rows(section: str) -> list[str]:
     return re.findall(r"<tr><td>.*?</tr>", section)
 
 
-def test_the_leaderboard_puts_each_row_in_its_budgets_track_with_its_provenance(bundle, open_bundle, store, tmp_path,
-                                                                               capsys):
+def test_the_leaderboard_puts_each_row_in_its_budgets_track_with_its_provenance(
+    bundle, open_bundle, store, tmp_path, capsys
+):
     root, run_ids = store
     out = tmp_path / "board"
     assert replicate("leaderboard", str(bundle), str(open_bundle), str(root), "--out", str(out)) == 0
     tracks = _tracks((out / "fig-2.4.html").read_text())
     spec_rows, open_rows = _rows(tracks["spec budget"]), _rows(tracks["open budget"])
-    random_row, = [row for row in spec_rows if "RandomActions" in row]
+    (random_row,) = [row for row in spec_rows if "RandomActions" in row]
     link = re.search(r'href="(provenance/[^"]+\.html)"', random_row).group(1)
-    store_row, = [row for row in spec_rows if "GreedyToGoal" in row]
+    (store_row,) = [row for row in spec_rows if "GreedyToGoal" in row]
     assert all(run_id in store_row for run_id in run_ids) and str(root) in store_row and "href" not in store_row
-    greedy_row, = open_rows
+    (greedy_row,) = open_rows
     assert "GreedyToGoal" in greedy_row and "<td>180</td>" in greedy_row and "<td>1</td>" in greedy_row
     assert not any("RandomActions" in row for row in open_rows)
     # Ranked on the normalised distance, lower first: straight at the goal (0.74) beats random actions (about 1).
@@ -284,9 +298,14 @@ def test_the_leaderboard_puts_each_row_in_its_budgets_track_with_its_provenance(
     assert f"<td>{sum(finals) / 2:.4g} [" in random_row
     provenance = (out / link).read_text()
     manifest = manifest_of(bundle)
-    for fact in (manifest["code"]["sha256"], manifest["fingerprints"][SMOKE_TASK]["sha256"],
-                 manifest["protocols"][SMOKE_TASK]["content_hash"], str(manifest["goalbench"]["git_commit"]),
-                 manifest["packages"]["torch"], "outside_methods.py"):
+    for fact in (
+        manifest["code"]["sha256"],
+        manifest["fingerprints"][SMOKE_TASK]["sha256"],
+        manifest["protocols"][SMOKE_TASK]["content_hash"],
+        str(manifest["goalbench"]["git_commit"]),
+        manifest["packages"]["torch"],
+        "outside_methods.py",
+    ):
         assert fact in provenance
     markdown = (out / "fig-2.4.md").read_text()
     assert link.removesuffix(".html") + ".md" in markdown and (out / link.replace(".html", ".md")).is_file()

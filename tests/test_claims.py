@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.replication.claims import ResultTable, evaluate_check, evaluate_claim, evaluate_claims
 from goalbench.replication.spec import SpecError, _parse
 from goalbench.replication.store import Store
@@ -17,9 +16,18 @@ SPREAD = np.array([-0.01, 0.01, 0.0, 0.005, -0.005])  # per-seed noise: five see
 
 def spec_data(claims=(), spec_id="fig-x"):
     scale = {"budget": 2, "eval_every": 1}
-    return {"id": spec_id, "title": "t", "chapter": "c", "source": "s", "tasks": TASKS, "seeds": 5,
-            "budget_unit": "env_steps", "scales": {"smoke": scale, "quick": scale, "paper": scale},
-            "variants": [{"key": "ours", "method": "m"}, {"key": "theirs", "method": "m"}], "claims": list(claims)}
+    return {
+        "id": spec_id,
+        "title": "t",
+        "chapter": "c",
+        "source": "s",
+        "tasks": TASKS,
+        "seeds": 5,
+        "budget_unit": "env_steps",
+        "scales": {"smoke": scale, "quick": scale, "paper": scale},
+        "variants": [{"key": "ours", "method": "m"}, {"key": "theirs", "method": "m"}],
+        "claims": list(claims),
+    }
 
 
 def store_with(tmp_path, values, *, start=1.0, scale="quick", failed=(), spec_id="fig-x", store=None):
@@ -29,8 +37,17 @@ def store_with(tmp_path, values, *, start=1.0, scale="quick", failed=(), spec_id
     for (variant, task), per_seed in values.items():
         for seed, value in enumerate(per_seed):
             run_id = f"{spec_id}-{variant}-{task}-{seed}-{scale}"
-            store.ensure_run(run_id=run_id, spec_id=spec_id, variant=variant, method="m", task=task, seed=seed,
-                             scale=scale, config={}, budget=2)
+            store.ensure_run(
+                run_id=run_id,
+                spec_id=spec_id,
+                variant=variant,
+                method="m",
+                task=task,
+                seed=seed,
+                scale=scale,
+                config={},
+                budget=2,
+            )
             store.record(run_id, 0, {METRIC: start, "eval/other": 0.5}, {}, progress=0, wall_time_s=0)
             if (variant, task, seed) in failed:
                 store.mark_failed(run_id, "FloatingPointError: non-finite training diagnostics")
@@ -54,8 +71,9 @@ def comparison(better, a="ours", b="theirs", task=TASKS[0], **fields):
 
 
 def both_tasks(ours, theirs):
-    return {("ours", task): list(ours + SPREAD) for task in TASKS} | {("theirs", task): list(theirs + SPREAD)
-                                                                       for task in TASKS}
+    return {("ours", task): list(ours + SPREAD) for task in TASKS} | {
+        ("theirs", task): list(theirs + SPREAD) for task in TASKS
+    }
 
 
 @pytest.mark.parametrize("better", ["lower", "higher"])
@@ -78,8 +96,15 @@ def test_a_positive_margin_needs_the_effect_to_exceed_it(tmp_path, better):
     assert effect.point == pytest.approx(0.2) and effect.low < 0.2 < effect.high
 
 
-@pytest.mark.parametrize(("op", "value", "expected"), [(">=", 0.4, "reproduced"), (">=", 0.6, "not reproduced"),
-                                                         ("<=", 0.6, "reproduced"), ("<=", 0.4, "not reproduced")])
+@pytest.mark.parametrize(
+    ("op", "value", "expected"),
+    [
+        (">=", 0.4, "reproduced"),
+        (">=", 0.6, "not reproduced"),
+        ("<=", 0.6, "reproduced"),
+        ("<=", 0.4, "not reproduced"),
+    ],
+)
 def test_a_threshold_in_both_directions(tmp_path, op, value, expected):
     table = table_of(store_with(tmp_path, both_tasks(0.5, 0.5)))
     check = {"kind": "threshold", "variant": "ours", "metric": METRIC, "at": "final", "op": op, "value": value}
@@ -119,9 +144,18 @@ def test_learned_may_name_another_variant_and_a_threshold(tmp_path):
     contrast = comparison("lower", margin=-0.05, learned={"variant": "theirs", "op": "<=", "value": 0.3})
     result = evaluate_check(table, {**contrast, "a": operand("theirs", TASKS[0]), "b": operand("ours", TASKS[0])})
     assert result.learned.verdict == "reproduced" and result.verdict == "reproduced"
-    assert evaluate_check(table, {**contrast, "learned": {"variant": "ours", "op": "<=", "value": 0.3},
-                                  "a": operand("theirs", TASKS[0]), "b": operand("ours", TASKS[0])}
-                          ).verdict == "not reproduced"
+    assert (
+        evaluate_check(
+            table,
+            {
+                **contrast,
+                "learned": {"variant": "ours", "op": "<=", "value": 0.3},
+                "a": operand("theirs", TASKS[0]),
+                "b": operand("ours", TASKS[0]),
+            },
+        ).verdict
+        == "not reproduced"
+    )
 
 
 def test_fewer_than_three_seeds_is_too_few_whatever_the_data(tmp_path):
@@ -148,10 +182,23 @@ def test_all_claims_refute_family_wise_with_holm(tmp_path):
 
 
 def test_any_claims_need_one_check_after_holm_and_refute_only_when_all_fail(tmp_path):
-    table = table_of(store_with(tmp_path, {("ours", TASKS[0]): list(0.2 + SPREAD), ("theirs", TASKS[0]): list(0.8 + SPREAD),
-                                           ("ours", TASKS[1]): list(0.8 + SPREAD), ("theirs", TASKS[1]): list(0.8 + SPREAD)}))
-    one_holds = {"id": "C", "text": "t", "combine": "any",
-                 "checks": [comparison("lower", task=TASKS[0]), comparison("lower", task=TASKS[1])]}
+    table = table_of(
+        store_with(
+            tmp_path,
+            {
+                ("ours", TASKS[0]): list(0.2 + SPREAD),
+                ("theirs", TASKS[0]): list(0.8 + SPREAD),
+                ("ours", TASKS[1]): list(0.8 + SPREAD),
+                ("theirs", TASKS[1]): list(0.8 + SPREAD),
+            },
+        )
+    )
+    one_holds = {
+        "id": "C",
+        "text": "t",
+        "combine": "any",
+        "checks": [comparison("lower", task=TASKS[0]), comparison("lower", task=TASKS[1])],
+    }
     result = evaluate_claim(table, one_holds)
     assert result.verdict == "reproduced" and [c.verdict for c in result.checks] == ["reproduced", "inconclusive"]
     # As a conjunction the same checks are undecided; reversed, every check fails on one task and the other ties.
@@ -181,8 +228,17 @@ def test_lost_seeds_are_counted_and_counted_against_the_claim(tmp_path):
 
 def test_pending_seeds_are_not_lost(tmp_path):
     store = store_with(tmp_path, both_tasks(0.2, 0.8))
-    store.ensure_run(run_id="late", spec_id="fig-x", variant="ours", method="m", task=TASKS[0], seed=7, scale="quick",
-                     config={}, budget=2)
+    store.ensure_run(
+        run_id="late",
+        spec_id="fig-x",
+        variant="ours",
+        method="m",
+        task=TASKS[0],
+        seed=7,
+        scale="quick",
+        config={},
+        budget=2,
+    )
     result = evaluate_check(table_of(store), comparison("lower"))
     assert result.verdict == "reproduced" and result.lost == (0, 0) and "a 1 pending" in result.note
 
@@ -197,8 +253,15 @@ def test_smoke_scale_is_never_evaluated(tmp_path):
 
 
 def test_per_task_operands_decide_on_that_task_alone(tmp_path):
-    store = store_with(tmp_path, {("ours", TASKS[0]): list(0.1 + SPREAD), ("theirs", TASKS[0]): list(0.5 + SPREAD),
-                                  ("ours", TASKS[1]): list(0.9 + SPREAD), ("theirs", TASKS[1]): list(0.3 + SPREAD)})
+    store = store_with(
+        tmp_path,
+        {
+            ("ours", TASKS[0]): list(0.1 + SPREAD),
+            ("theirs", TASKS[0]): list(0.5 + SPREAD),
+            ("ours", TASKS[1]): list(0.9 + SPREAD),
+            ("theirs", TASKS[1]): list(0.3 + SPREAD),
+        },
+    )
     table = table_of(store)
     assert evaluate_check(table, comparison("lower", task=TASKS[0])).verdict == "reproduced"
     assert evaluate_check(table, comparison("lower", task=TASKS[1])).verdict == "not reproduced"
@@ -222,18 +285,27 @@ def test_an_operand_may_read_another_specs_runs(tmp_path, monkeypatch):
 
 
 def test_claims_naming_unknown_variants_tasks_or_kinds_are_refused_when_the_spec_loads():
-    bad_variant = {"id": "C-1", "text": "t", "checks": [{"kind": "threshold", "variant": "nobody", "metric": METRIC,
-                                                         "op": ">=", "value": 0}]}
+    bad_variant = {
+        "id": "C-1",
+        "text": "t",
+        "checks": [{"kind": "threshold", "variant": "nobody", "metric": METRIC, "op": ">=", "value": 0}],
+    }
     with pytest.raises(SpecError, match="claim C-1 names variant 'nobody'"):
         _parse(spec_data([bad_variant]), "x.toml")
-    bad_task = {"id": "C-2", "text": "t", "checks": [{"kind": "comparison", "a": operand("ours", "goalbench/Z-v1"),
-                                                      "b": operand("theirs")}]}
+    bad_task = {
+        "id": "C-2",
+        "text": "t",
+        "checks": [{"kind": "comparison", "a": operand("ours", "goalbench/Z-v1"), "b": operand("theirs")}],
+    }
     with pytest.raises(SpecError, match="claim C-2 names task 'goalbench/Z-v1'"):
         _parse(spec_data([bad_task]), "x.toml")
     with pytest.raises(SpecError, match="kind 'ratio'"):
         _parse(spec_data([{"id": "C-3", "text": "t", "checks": [{"kind": "ratio"}]}]), "x.toml")
-    bad_learned = {"id": "C-4", "text": "t", "checks": [comparison("lower", margin=-0.1,
-                                                                    learned={"variant": "nobody", "below_start": 0.5})]}
+    bad_learned = {
+        "id": "C-4",
+        "text": "t",
+        "checks": [comparison("lower", margin=-0.1, learned={"variant": "nobody", "below_start": 0.5})],
+    }
     with pytest.raises(SpecError, match="claim C-4 names variant 'nobody'"):
         _parse(spec_data([bad_learned]), "x.toml")
 

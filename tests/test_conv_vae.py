@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.vae import (
     ConvAutoencoder,
     ConvVAE,
@@ -21,7 +20,7 @@ def square_images(n: int, size: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     images = np.full((n, size, size, 3), 30, dtype=np.uint8)
     for image, (row, column) in zip(images, rng.integers(0, size - 8, size=(n, 2))):
-        image[row:row + 8, column:column + 8] = (230, 60, 40)
+        image[row : row + 8, column : column + 8] = (230, 60, 40)
     return images
 
 
@@ -54,7 +53,7 @@ def test_it_learns_to_reconstruct_and_scores_seen_images_above_noise():
     data = images_to_tensor(square_images(256, 48, 1))
     optimizer = torch.optim.Adam(vae.parameters(), lr=1e-3)
     before = float(vae.loss(data[:64], 1.0, torch.Generator().manual_seed(3)).detach())
-    for step in range(300):
+    for _ in range(300):
         batch = data[torch.randint(0, len(data), (64,), generator=generator)]
         optimizer.zero_grad()
         vae.loss(batch, 1.0, generator).backward()
@@ -66,8 +65,10 @@ def test_it_learns_to_reconstruct_and_scores_seen_images_above_noise():
     assert float(seen) > float(vae.log_density(noise, torch.Generator().manual_seed(5)).mean())
 
 
-@pytest.mark.parametrize("representation,reconstruction", [
-    (ConvVAE, (3, 48, 48)), (ConvAutoencoder, (3, 48, 48)), (SpatialAutoencoder, (1, 12, 12))])
+@pytest.mark.parametrize(
+    "representation,reconstruction",
+    [(ConvVAE, (3, 48, 48)), (ConvAutoencoder, (3, 48, 48)), (SpatialAutoencoder, (1, 12, 12))],
+)
 def test_rigs_representations_have_the_interface_its_loop_uses(representation, reconstruction):
     model = representation(48, 4, decoder_std=1.0, generator=torch.Generator().manual_seed(0))  # RIG's call
     assert isinstance(model, Representation)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.replication import stats
 from goalbench.replication.claims import CheckResult, check_result, combine, one_sample_tests, two_sample_tests
 
@@ -37,8 +36,10 @@ def check_of(x: np.ndarray, y: np.ndarray, paired: bool) -> CheckResult:
 def batch_checks(x: np.ndarray, y: np.ndarray) -> list[list[CheckResult]]:
     """Unpaired checks x[..., k, :] better than y[..., k, :] as CheckResults, one list per trial."""
     p_holds, p_fails = stats.p_values(*stats.t_parts(x, y))
-    return [[CheckResult("simulated", None, "inconclusive", p_holds=h, p_fails=f) for h, f in zip(row_h, row_f)]
-            for row_h, row_f in zip(p_holds, p_fails)]
+    return [
+        [CheckResult("simulated", None, "inconclusive", p_holds=h, p_fails=f) for h, f in zip(row_h, row_f)]
+        for row_h, row_f in zip(p_holds, p_fails)
+    ]
 
 
 @pytest.mark.parametrize("paired", [False, True], ids=["unpaired", "paired"])
@@ -83,8 +84,10 @@ def test_a_claim_of_24_checks_is_not_refuted_by_chance():
     others = arms[:, 1:].reshape(CLAIM_TRIALS, 24, 3)
     verdicts = [combine(checks)[0] for checks in batch_checks(-best, -others)]  # lower is better
     refuted = verdicts.count("not reproduced") / CLAIM_TRIALS
-    print(f"24 checks, 3 seeds, no effect: P(not reproduced) = {refuted:.4f}, "
-          f"P(reproduced) = {verdicts.count('reproduced') / CLAIM_TRIALS:.4f}")
+    print(
+        f"24 checks, 3 seeds, no effect: P(not reproduced) = {refuted:.4f}, "
+        f"P(reproduced) = {verdicts.count('reproduced') / CLAIM_TRIALS:.4f}"
+    )
     assert refuted <= 0.05 and verdicts.count("reproduced") / CLAIM_TRIALS <= 0.05
 
 
@@ -93,7 +96,9 @@ def test_an_any_claim_is_not_reproduced_by_chance():
     rng = np.random.default_rng(8)
     arms = rng.normal(size=(CLAIM_TRIALS, 4, 3, 3))
     reference = np.broadcast_to(arms[:, :1], (CLAIM_TRIALS, 3, 3, 3)).reshape(CLAIM_TRIALS, 9, 3)
-    verdicts = [combine(checks, "any")[0] for checks in batch_checks(arms[:, 1:].reshape(CLAIM_TRIALS, 9, 3), reference)]
+    verdicts = [
+        combine(checks, "any")[0] for checks in batch_checks(arms[:, 1:].reshape(CLAIM_TRIALS, 9, 3), reference)
+    ]
     rate = verdicts.count("reproduced") / CLAIM_TRIALS
     print(f"any of 9 checks, 3 seeds, no effect: P(reproduced) = {rate:.4f}")
     assert rate <= 0.05
@@ -102,9 +107,13 @@ def test_an_any_claim_is_not_reproduced_by_chance():
 @pytest.mark.parametrize("paired", [False, True], ids=["unpaired", "paired"])
 def test_power_at_five_seeds_under_a_large_effect(paired):
     rng = np.random.default_rng(11)
-    powers = {effect: reproduced(rng.normal(size=(TRIALS, 5)) + effect, rng.normal(size=(TRIALS, 5)), paired).mean()
-              for effect in (1.0, 2.0, 3.0)}
-    print(f"5 seeds {'paired' if paired else 'unpaired'}: power at effects of 1, 2, 3 sd = "
-          + ", ".join(f"{power:.3f}" for power in powers.values()))
+    powers = {
+        effect: reproduced(rng.normal(size=(TRIALS, 5)) + effect, rng.normal(size=(TRIALS, 5)), paired).mean()
+        for effect in (1.0, 2.0, 3.0)
+    }
+    print(
+        f"5 seeds {'paired' if paired else 'unpaired'}: power at effects of 1, 2, 3 sd = "
+        + ", ".join(f"{power:.3f}" for power in powers.values())
+    )
     assert powers[1.0] < powers[2.0] < powers[3.0]
     assert powers[3.0] > 0.9

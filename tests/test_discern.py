@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.replay import RelabelConfig, Strategy, TensorBatch
 from goalbench.baselines.core.sac import SAC
 from goalbench.baselines.discern import DISCERN, DISCERNConfig, clipped_log_likelihood_reward
@@ -17,8 +16,13 @@ from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 
 TASK = "goalbench/Box2D-smoke-v1"  # horizon 30
-SMALL = {"warmup_steps": 60, "buffer_capacity": 3_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
-         "embedding_hidden_sizes": [32, 32], "embedding_dim": 8}
+SMALL = {
+    "warmup_steps": 60,
+    "buffer_capacity": 3_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
+    "embedding_hidden_sizes": [32, 32],
+    "embedding_dim": 8,
+}
 
 
 def discern(seed: int = 0, **overrides) -> DISCERN:
@@ -35,6 +39,7 @@ def _reference(method: DISCERN, batch: TensorBatch) -> tuple[float, np.ndarray]:
     config = method.config
     beta, decoys = config.num_decoys + 1.0, config.num_decoys
     with torch.no_grad():
+
         def xi(x: torch.Tensor) -> np.ndarray:
             e = method.learner.embedding.net(x).double().numpy()
             return e / np.linalg.norm(e, axis=1, keepdims=True)
@@ -98,7 +103,8 @@ def test_discriminator_learns_to_identify_the_goal_and_rewards_reaching_it():
         trained_loss, trained_accuracy = learner.discriminator_loss(learner.logits(probe), hindsight)
         # Each state paired with itself as the goal, against the same decoys.
         at_goal = clipped_log_likelihood_reward(
-            learner.logits(dataclasses.replace(probe, desired_goal=probe.next_achieved_goal)))
+            learner.logits(dataclasses.replace(probe, desired_goal=probe.next_achieved_goal))
+        )
         learner.embedding = untrained
         untrained_loss, _ = learner.discriminator_loss(learner.logits(probe), hindsight)
     chance = 1.0 / (method.config.num_decoys + 1)

@@ -5,14 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.dyna import Dyna, DynaConfig, TransitionModel
 from goalbench.baselines.odac import gaussian_log_prob, laplace_log_prob
 from goalbench.benchmark.interfaces import make_config
 
 TASK = "goalbench/SawyerPush-smoke-v1"  # observation (hand, puck) and achieved goal are both 4-D; horizon 40
-SMALL = {"warmup_steps": 80, "buffer_capacity": 4_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 40},
-         "model_hidden_sizes": [16, 16], "updates_per_step": 1.0}
+SMALL = {
+    "warmup_steps": 80,
+    "buffer_capacity": 4_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 40},
+    "model_hidden_sizes": [16, 16],
+    "updates_per_step": 1.0,
+}
 
 
 def dyna(seed: int = 0, **overrides) -> Dyna:
@@ -60,8 +64,10 @@ def test_critic_batch_keeps_the_real_fraction_and_imagines_the_rest_from_the_sam
     for name in ("action", "next_observation", "next_achieved_goal"):
         torch.testing.assert_close(getattr(mixed, name)[:real], getattr(batch, name)[:real])
         assert not torch.equal(getattr(mixed, name)[real:], getattr(batch, name)[real:])
-    low, high = (torch.as_tensor(bound, dtype=torch.float32) for bound in (method.env.action_space.low,
-                                                                          method.env.action_space.high))
+    low, high = (
+        torch.as_tensor(bound, dtype=torch.float32)
+        for bound in (method.env.action_space.low, method.env.action_space.high)
+    )
     assert bool(((mixed.action >= low) & (mixed.action <= high)).all())
     assert float(mixed.terminal[real:].abs().sum()) == 0.0
 

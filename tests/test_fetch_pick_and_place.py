@@ -3,12 +3,11 @@ evaluator against a scripted pick-and-place policy."""
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.fetch_pick_and_place import FetchPickAndPlaceProtocol
 from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.fetch_pick_and_place import FetchPickAndPlaceTask
@@ -63,7 +62,10 @@ def test_spaces_and_truncation_at_the_horizon(task_id: str, horizon: int) -> Non
     task = env.unwrapped
     assert env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
     assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (25,), "achieved_goal": (3,), "desired_goal": (3,)}
+        "observation": (25,),
+        "achieved_goal": (3,),
+        "desired_goal": (3,),
+    }
     assert env.action_space.shape == (4,)
     if task_id == SMOKE:
         task.reset(seed=0)
@@ -195,8 +197,9 @@ def test_protocol_cases_are_the_task_samplers_draws() -> None:
     protocol, task = FetchPickAndPlaceProtocol(TASK), _task()
     cases = protocol.cases()
     assert {name: array.shape for name, array in cases.items()} == {"goal_offsets": (100, 3), "episode_seeds": (100,)}
-    np.testing.assert_array_equal(task.goals_from_offsets(cases["goal_offsets"]),
-                                  task.sample_goals(100, np.random.default_rng(protocol.seed)))
+    np.testing.assert_array_equal(
+        task.goals_from_offsets(cases["goal_offsets"]), task.sample_goals(100, np.random.default_rng(protocol.seed))
+    )
     assert 30 < np.sum(cases["goal_offsets"][:, 2] > 0) < 70  # goals in the air and on the table
     assert protocol.content_hash() != FetchPickAndPlaceProtocol(SMOKE).content_hash()
     protocol.verify()
@@ -212,8 +215,14 @@ def test_evaluator_separates_a_scripted_pick_and_place_from_doing_nothing() -> N
     scripted = protocol.evaluate(PolicyMethod(_pick_and_place_policy))
     idle = protocol.evaluate(PolicyMethod(_zero_policy)).metrics
     metrics = scripted.metrics
-    assert set(metrics) == {"final_distance", "object_distance", "min_distance", "success_final", "success_any",
-                            "return"}
+    assert set(metrics) == {
+        "final_distance",
+        "object_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+    }
     assert metrics["success_final"] >= 0.9 and metrics["final_distance"] < 0.02
     assert idle["success_final"] <= 0.1 and idle["final_distance"] > 0.1
 

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.fetch_push import FetchPushProtocol
 from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.fetch_push import FetchPushTask
@@ -57,7 +56,10 @@ def test_spaces_and_truncation_at_the_horizon(task_id: str, horizon: int) -> Non
     task = env.unwrapped
     assert env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
     assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (25,), "achieved_goal": (3,), "desired_goal": (3,)}
+        "observation": (25,),
+        "achieved_goal": (3,),
+        "desired_goal": (3,),
+    }
     assert env.action_space.shape == (4,)
     if task_id == SMOKE:
         task.reset(seed=0)
@@ -93,12 +95,17 @@ def test_vectorised_reward_matches_a_loop_and_the_inner_env() -> None:
     assert set(np.unique(rewards)) == {-1.0, 0.0}
     distance = np.linalg.norm(achieved - goals, axis=-1)
     np.testing.assert_array_equal(rewards, np.where(distance <= 0.05, 0.0, -1.0))
-    np.testing.assert_array_equal(rewards, [task.compute_reward(a, g, {}) for a, g in zip(achieved, goals, strict=True)])
+    np.testing.assert_array_equal(
+        rewards, [task.compute_reward(a, g, {}) for a, g in zip(achieved, goals, strict=True)]
+    )
     np.testing.assert_array_equal(rewards, inner.compute_reward(achieved, goals, {}))
-    np.testing.assert_array_equal(task.compute_reward(achieved.reshape(10, 20, 3), goals.reshape(10, 20, 3), {}),
-                                  rewards.reshape(10, 20))
-    np.testing.assert_array_equal(task.compute_reward(achieved, goals[0], {}),  # broadcasting one goal
-                                  inner.compute_reward(achieved, np.tile(goals[0], (200, 1)), {}))
+    np.testing.assert_array_equal(
+        task.compute_reward(achieved.reshape(10, 20, 3), goals.reshape(10, 20, 3), {}), rewards.reshape(10, 20)
+    )
+    np.testing.assert_array_equal(
+        task.compute_reward(achieved, goals[0], {}),  # broadcasting one goal
+        inner.compute_reward(achieved, np.tile(goals[0], (200, 1)), {}),
+    )
     components = task.goal_distance(achieved, goals)
     np.testing.assert_allclose(components["distance"], distance)
     np.testing.assert_array_equal(components["object"], components["distance"])
@@ -207,9 +214,13 @@ def test_protocol_cases_are_the_task_samplers_draws() -> None:
     protocol, task = FetchPushProtocol(TASK), _task()
     cases = protocol.cases()
     assert {name: array.shape for name, array in cases.items()} == {
-        "goal_offsets": (100, 2), "start_offsets": (100, 2), "episode_seeds": (100,)}
-    np.testing.assert_array_equal(task.goals_from_offsets(cases["goal_offsets"]),
-                                  task.sample_goals(100, np.random.default_rng(protocol.seed)))
+        "goal_offsets": (100, 2),
+        "start_offsets": (100, 2),
+        "episode_seeds": (100,),
+    }
+    np.testing.assert_array_equal(
+        task.goals_from_offsets(cases["goal_offsets"]), task.sample_goals(100, np.random.default_rng(protocol.seed))
+    )
     assert np.linalg.norm(cases["start_offsets"], axis=1).min() >= 0.1
     assert protocol.content_hash() != FetchPushProtocol(SMOKE).content_hash()
     protocol.verify()
@@ -224,8 +235,16 @@ def test_protocol_is_deterministic_and_reads_the_pinned_episodes() -> None:
     assert first.metrics == second.metrics
     for name, array in first.artifacts.items():
         np.testing.assert_array_equal(array, second.artifacts[name])
-    assert set(first.metrics) == {"final_distance", "object_distance", "hand_distance", "min_distance",
-                                  "success_final", "success_any", "return", "normalised_final_distance"}
+    assert set(first.metrics) == {
+        "final_distance",
+        "object_distance",
+        "hand_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+        "normalised_final_distance",
+    }
     assert first.metrics["final_distance"] == first.metrics["object_distance"]
 
     task, cases = _task(SMOKE), protocol.cases()

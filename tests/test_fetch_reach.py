@@ -3,11 +3,10 @@ reward; the Fig C.4 spec's settings."""
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.baselines.her import HER, HERConfig
 from goalbench.benchmark.fetch_reach import FetchReachProtocol
 from goalbench.benchmark.interfaces import make_config
@@ -55,8 +54,9 @@ def test_her_dense_reward_is_the_negative_distance_and_refuses_a_threshold():
     method = HER("goalbench/FetchReach-smoke-v1", config, seed=0)
     method.train(20)
     batch = method.buffer.sample(64, method.rng)
-    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1), rtol=1e-5
+    )
     with pytest.raises(ValueError, match="dense reward has none"):
         make_config(HERConfig, {"reward": "dense", "success_threshold": 0.05})
 
@@ -77,19 +77,32 @@ def test_fig_c4_variants_get_baselines_her_settings_and_their_update_rates():
 
 def test_ddpg_action_l2_penalises_the_actors_actions_in_half_ranges():
     import torch
-
     from goalbench.baselines.core.ddpg import DDPG, DDPGConfig
     from goalbench.baselines.core.replay import TensorBatch
 
     def learner(l2: float) -> DDPG:
-        return DDPG(3, 2, [-2.0, -2.0], [2.0, 2.0], DDPGConfig(hidden_sizes=(8,), action_l2=l2),
-                    generator=torch.Generator().manual_seed(0))
+        return DDPG(
+            3,
+            2,
+            [-2.0, -2.0],
+            [2.0, 2.0],
+            DDPGConfig(hidden_sizes=(8,), action_l2=l2),
+            generator=torch.Generator().manual_seed(0),
+        )
 
     generator = torch.Generator().manual_seed(1)
     rand = lambda *shape: torch.randn(*shape, generator=generator)
-    batch = TensorBatch(observation=rand(5, 3), achieved_goal=rand(5, 2), desired_goal=rand(5, 2), action=rand(5, 2),
-                        reward=rand(5), next_observation=rand(5, 3), next_achieved_goal=rand(5, 2),
-                        terminal=torch.zeros(5), strategy=torch.zeros(5, dtype=torch.int64))
+    batch = TensorBatch(
+        observation=rand(5, 3),
+        achieved_goal=rand(5, 2),
+        desired_goal=rand(5, 2),
+        action=rand(5, 2),
+        reward=rand(5),
+        next_observation=rand(5, 3),
+        next_achieved_goal=rand(5, 2),
+        terminal=torch.zeros(5),
+        strategy=torch.zeros(5, dtype=torch.int64),
+    )
     plain, penalised = learner(0.0), learner(0.5)
     with torch.no_grad():
         actions = plain.actor(batch.observation, batch.desired_goal)

@@ -6,18 +6,17 @@ import math
 import pickle
 import warnings
 
+import goalbench.envs  # noqa: F401  (registers the task ids)
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from gymnasium.utils.env_checker import check_env
-
-import goalbench.envs  # noqa: F401  (registers the task ids)
 from goalbench.baselines.core.vae import VAE
 from goalbench.baselines.skewfit_idealised import IdealisedSkewFit, IdealisedSkewFitConfig
 from goalbench.benchmark.four_rooms import FourRoomsCoverageProtocol
 from goalbench.benchmark.interfaces import Method, make_config
 from goalbench.envs.four_rooms import FourRoomsEnv
+from gymnasium.utils.env_checker import check_env
 
 TASK_IDS = ("goalbench/FourRooms-v1", "goalbench/FourRooms-smoke-v1")
 SMOKE = "goalbench/FourRooms-smoke-v1"
@@ -114,8 +113,9 @@ def test_project_to_valid(env: FourRoomsEnv) -> None:
     valid_points = env.sample_goals(1000, rng)
     np.testing.assert_array_equal(env.project_to_valid(valid_points), valid_points)
     # A point inside the vertical wall goes to the nearer face; one above the arena to its edge.
-    np.testing.assert_allclose(env.project_to_valid(np.array([[5.3, 4.5], [5.8, 7.5], [3.0, 12.0]])),
-                               [[5.0, 4.5], [6.0, 7.5], [3.0, 11.0]])
+    np.testing.assert_allclose(
+        env.project_to_valid(np.array([[5.3, 4.5], [5.8, 7.5], [3.0, 12.0]])), [[5.0, 4.5], [6.0, 7.5], [3.0, 11.0]]
+    )
     # Projection is the nearest valid point: no valid sample is closer.
     wall_points = points[~env.is_valid(points)][:200]
     nearest = np.linalg.norm(env.project_to_valid(wall_points) - wall_points, axis=1)

@@ -5,15 +5,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.baselines.core.goal_coverage import GoalCoverage
 from goalbench.baselines.rig import RIG, RIGConfig
 from goalbench.benchmark.interfaces import make_config
 from rendering import requires_gl
 
-SMALL = {"pretrain_images": 20, "pretrain_batches": 2, "vae_batch_size": 8, "warmup_steps": 10,
-         "vae_train_every": 0, "prior_images": 10, "buffer_capacity": 400, "latent_dim": 4,
-         "td3": {"hidden_sizes": [16, 16], "batch_size": 8}}
+SMALL = {
+    "pretrain_images": 20,
+    "pretrain_batches": 2,
+    "vae_batch_size": 8,
+    "warmup_steps": 10,
+    "vae_train_every": 0,
+    "prior_images": 10,
+    "buffer_capacity": 400,
+    "latent_dim": 4,
+    "td3": {"hidden_sizes": [16, 16], "batch_size": 8},
+}
 
 
 def test_stored_latents_map_to_their_own_states_and_entropy_spans_the_grid():

@@ -8,7 +8,6 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
 from goalbench.benchmark.interfaces import make_config
 
@@ -36,8 +35,11 @@ def ring_coverage(seed: int) -> tuple[float, float, int]:
     generated = gan.sample(2000)
     radius = np.linalg.norm(generated, axis=1)
     sectors = np.histogram(np.arctan2(generated[:, 1], generated[:, 0]), bins=8, range=(-np.pi, np.pi))[0]
-    return (float(np.mean((before > 0.5) & (before < 0.7))), float(np.mean((radius > 0.5) & (radius < 0.7))),
-            int(np.sum(sectors > 0.05 * len(generated))))
+    return (
+        float(np.mean((before > 0.5) & (before < 0.7))),
+        float(np.mean((radius > 0.5) & (radius < 0.7))),
+        int(np.sum(sectors > 0.05 * len(generated))),
+    )
 
 
 def test_generated_goals_move_onto_the_good_ring_and_spread_around_it():
@@ -48,8 +50,13 @@ def test_generated_goals_move_onto_the_good_ring_and_spread_around_it():
 
 
 def test_generated_goals_stay_in_the_goal_box():
-    gan = GoalGAN(3, SMALL, generator=torch.Generator().manual_seed(1), centre=np.array([10.0, 0.0, -5.0]),
-                  scale=np.array([1.0, 2.0, 0.5]))
+    gan = GoalGAN(
+        3,
+        SMALL,
+        generator=torch.Generator().manual_seed(1),
+        centre=np.array([10.0, 0.0, -5.0]),
+        scale=np.array([1.0, 2.0, 0.5]),
+    )
     goals = gan.sample(500)
     assert goals.shape == (500, 3) and goals.dtype == np.float32
     assert np.all(np.abs(goals - [10.0, 0.0, -5.0]) <= [1.0, 2.0, 0.5])
@@ -80,11 +87,14 @@ def test_state_round_trip_continues_training_exactly():
     assert restored.train_iterations == 10
 
 
-@pytest.mark.parametrize("rates, expected", [
-    ([0.0, 0.05, 0.1, 0.5, 0.9, 0.95, 1.0], [False, False, True, True, True, False, False]),
-    ([1 / 3, 2 / 3], [True, True]),  # three attempts: one or two successes are intermediate
-    ([], []),
-])
+@pytest.mark.parametrize(
+    "rates, expected",
+    [
+        ([0.0, 0.05, 0.1, 0.5, 0.9, 0.95, 1.0], [False, False, True, True, True, False, False]),
+        ([1 / 3, 2 / 3], [True, True]),  # three attempts: one or two successes are intermediate
+        ([], []),
+    ],
+)
 def test_goals_of_intermediate_difficulty(rates, expected):
     np.testing.assert_array_equal(label_intermediate_difficulty(np.array(rates), 0.1, 0.9), expected)
 
@@ -112,12 +122,15 @@ def test_replay_keeps_distinct_goals_first_in_first_out():
         GoalReplay(3, 2).sample(1, np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"generator_sizes": []}, "generator_sizes must be one or more positive integers"),
-    ({"noise_dim": 0}, "noise_dim must be a positive integer"),
-    ({"lr": 0.0}, "need lr > 0"),
-    ({"bad_target": 1.0, "good_target": -1.0}, "bad target a must be below the good target b"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"generator_sizes": []}, "generator_sizes must be one or more positive integers"),
+        ({"noise_dim": 0}, "noise_dim must be a positive integer"),
+        ({"lr": 0.0}, "need lr > 0"),
+        ({"bad_target": 1.0, "good_target": -1.0}, "bad target a must be below the good target b"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(GoalGANConfig, overrides)

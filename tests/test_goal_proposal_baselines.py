@@ -8,7 +8,6 @@ import copy
 
 import numpy as np
 import pytest
-
 from goalbench.baselines.discern import DISCERNImages, DISCERNImagesConfig
 from goalbench.baselines.discern_g import DISCERNGoals, DISCERNGoalsConfig
 from goalbench.baselines.rank_priority import RankPriority, RankPriorityConfig, rank_probabilities
@@ -16,9 +15,18 @@ from goalbench.benchmark.interfaces import make_config
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
-SMALL = {"vae_batch_size": 16, "warmup_steps": 30, "vae_train_every": 30, "vae_initial_train_batches": 3,
-         "vae_train_batches": 2, "prior_images": 40, "buffer_capacity": 600, "start_skew_steps": 30,
-         "num_latents": 4, "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}
+SMALL = {
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 30,
+    "vae_initial_train_batches": 3,
+    "vae_train_batches": 2,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "start_skew_steps": 30,
+    "num_latents": 4,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
 
 
 def test_rank_probabilities_favour_rare_states_by_rank_not_by_ratio():
@@ -49,8 +57,9 @@ def test_rank_priority_proposes_stored_latents_by_novelty_rank():
 
 @requires_gl
 def test_discern_g_goals_come_from_its_goal_buffer_and_follow_the_encoder():
-    method = DISCERNGoals(TASK, make_config(DISCERNGoalsConfig, {**SMALL, "goal_buffer_size": 8,
-                                                                 "goal_submit_probability": 0.5}), seed=0)
+    method = DISCERNGoals(
+        TASK, make_config(DISCERNGoalsConfig, {**SMALL, "goal_buffer_size": 8, "goal_submit_probability": 0.5}), seed=0
+    )
     method.train(75)  # 5 episodes of 16 states: about 40 candidates for 8 entries
     assert len(method.goal_images) == 8 and method.sampler.log_densities.size == 0  # no density estimated
     goals = method.propose_goals(64, np.random.default_rng(1))
@@ -59,9 +68,10 @@ def test_discern_g_goals_come_from_its_goal_buffer_and_follow_the_encoder():
 
 
 @requires_gl
-@pytest.mark.parametrize("method_class, config_class", [(RankPriority, RankPriorityConfig),
-                                                        (DISCERNGoals, DISCERNGoalsConfig),
-                                                        (DISCERNImages, DISCERNImagesConfig)])
+@pytest.mark.parametrize(
+    "method_class, config_class",
+    [(RankPriority, RankPriorityConfig), (DISCERNGoals, DISCERNGoalsConfig), (DISCERNImages, DISCERNImagesConfig)],
+)
 def test_resumed_run_matches_the_uninterrupted_one(method_class, config_class):
     config = make_config(config_class, SMALL)
     method = method_class(TASK, config, seed=3)
@@ -72,9 +82,11 @@ def test_resumed_run_matches_the_uninterrupted_one(method_class, config_class):
     resumed.load_state_dict(checkpoint)
     timing = "skew_time_share"  # wall time, the one value that may differ
     assert {key: value for key, value in resumed.train(30).items() if key != timing} == pytest.approx(
-        {key: value for key, value in expected.items() if key != timing}, nan_ok=True)
-    np.testing.assert_array_equal(resumed.buffer.latents_at(resumed.buffer.state_rows()),
-                                  method.buffer.latents_at(method.buffer.state_rows()))
+        {key: value for key, value in expected.items() if key != timing}, nan_ok=True
+    )
+    np.testing.assert_array_equal(
+        resumed.buffer.latents_at(resumed.buffer.state_rows()), method.buffer.latents_at(method.buffer.state_rows())
+    )
 
 
 def test_discern_g_refuses_bad_configs():

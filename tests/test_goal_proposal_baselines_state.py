@@ -10,7 +10,6 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.hash_count import count_bonus
 from goalbench.baselines.discern_g import DISCERNGoalsState, DISCERNGoalsStateConfig, GoalBuffer
 from goalbench.baselines.hash_exploration import HashExplorationState, HashExplorationStateConfig
@@ -18,11 +17,23 @@ from goalbench.baselines.rank_priority import RankPriorityState, RankPrioritySta
 from goalbench.benchmark.interfaces import make_config
 
 TASK = "goalbench/AntLabyrinth-smoke-v1"  # horizon 50
-SMALL = {"warmup_steps": 50, "buffer_capacity": 2_000, "vae_train_every": 50, "start_skew_steps": 100,
-         "vae_initial_train_batches": 10, "vae_train_batches": 5, "vae_batch_size": 32, "vae_hidden_sizes": [32, 32],
-         "num_latents": 4, "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}
-CONFIGS = {RankPriorityState: RankPriorityStateConfig, DISCERNGoalsState: DISCERNGoalsStateConfig,
-           HashExplorationState: HashExplorationStateConfig}
+SMALL = {
+    "warmup_steps": 50,
+    "buffer_capacity": 2_000,
+    "vae_train_every": 50,
+    "start_skew_steps": 100,
+    "vae_initial_train_batches": 10,
+    "vae_train_batches": 5,
+    "vae_batch_size": 32,
+    "vae_hidden_sizes": [32, 32],
+    "num_latents": 4,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
+CONFIGS = {
+    RankPriorityState: RankPriorityStateConfig,
+    DISCERNGoalsState: DISCERNGoalsStateConfig,
+    HashExplorationState: HashExplorationStateConfig,
+}
 DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
 
 
@@ -38,8 +49,11 @@ def fill_unbalanced(method, rng: np.random.Generator) -> None:
             goals = DENSE_CENTRE + 0.5 * rng.standard_normal((horizon + 1, 2))
         else:
             goals = rng.uniform(SPARSE_LOW, SPARSE_HIGH, size=(horizon + 1, 2))
-        rows = {"observation": np.zeros((horizon + 1, 29)), "achieved_goal": goals,
-                "desired_goal": np.zeros((horizon + 1, 2))}
+        rows = {
+            "observation": np.zeros((horizon + 1, 29)),
+            "achieved_goal": goals,
+            "desired_goal": np.zeros((horizon + 1, 2)),
+        }
         method.buffer.add_episode(rows, np.zeros((horizon, 8)))
 
 
@@ -86,8 +100,7 @@ def test_rank_priority_state_proposes_rarer_goals_more_often_but_bounded_by_rank
     method.candidate_log_densities = np.where(np.arange(500) == 7, -1e4, -1.0)
     method._update_skewed_probabilities()
     assert method.goal_probabilities[7] == pytest.approx(2 / 501)
-    hits = np.mean(np.all(method.propose_goals(20_000, np.random.default_rng(2)) == method.candidate_goals[7],
-                          axis=1))
+    hits = np.mean(np.all(method.propose_goals(20_000, np.random.default_rng(2)) == method.candidate_goals[7], axis=1))
     assert hits == pytest.approx(2 / 501, rel=0.3)
 
 
@@ -97,8 +110,10 @@ def test_rank_priority_state_weighs_subsampled_candidates():
     method._train_vae(round_step=0)
     method._add_candidates(np.zeros((50, 2)))  # a later episode's goals: weight 1 against the subsample's 5
     np.testing.assert_allclose(np.exp(method.candidate_log_weights[:100]), 5.0)
-    np.testing.assert_array_equal(method.goal_probabilities, rank_probabilities(
-        method.candidate_log_densities, np.exp(method.candidate_log_weights)))
+    np.testing.assert_array_equal(
+        method.goal_probabilities,
+        rank_probabilities(method.candidate_log_densities, np.exp(method.candidate_log_weights)),
+    )
 
 
 # --- DISCERN-g -----------------------------------------------------------------------------------------------
@@ -140,15 +155,18 @@ def test_discern_g_state_goals_come_from_its_buffer_of_achieved_goals():
 
 def constructed_episode(method, rng: np.random.Generator) -> tuple[dict[str, np.ndarray], np.ndarray]:
     horizon = method.horizon
-    rows = {"observation": rng.standard_normal((horizon + 1, 29)),
-            "achieved_goal": rng.uniform(-16, 16, size=(horizon + 1, 2)),
-            "desired_goal": np.tile(rng.uniform(-16, 16, size=2), (horizon + 1, 1))}
+    rows = {
+        "observation": rng.standard_normal((horizon + 1, 29)),
+        "achieved_goal": rng.uniform(-16, 16, size=(horizon + 1, 2)),
+        "desired_goal": np.tile(rng.uniform(-16, 16, size=2), (horizon + 1, 1)),
+    }
     return rows, np.zeros((horizon, 8))
 
 
 def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits():
-    method = build(HashExplorationState, buffer_capacity=100, bonus_scale=0.5, hash_bits=8,
-                   relabel={"future": 0.4, "sampler": 0.3})  # two slots
+    method = build(
+        HashExplorationState, buffer_capacity=100, bonus_scale=0.5, hash_bits=8, relabel={"future": 0.4, "sampler": 0.3}
+    )  # two slots
     assert method.vae is None and method.config.hash_bits == 8
     rng = np.random.default_rng(0)
     first_rows, actions = constructed_episode(method, rng)
@@ -161,8 +179,9 @@ def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits(
     batch = method.buffer.sample(256, np.random.default_rng(1))
     counts = method.counter.counts(method.hash_inputs(batch.next_observation))
     assert np.all(counts >= 1)
-    goal_reward = np.asarray(method.task.compute_reward(batch.next_achieved_goal, batch.desired_goal, {}),
-                             dtype=np.float64)
+    goal_reward = np.asarray(
+        method.task.compute_reward(batch.next_achieved_goal, batch.desired_goal, {}), dtype=np.float64
+    )
     np.testing.assert_array_equal(batch.reward, (goal_reward + count_bonus(counts, 0.5)).astype(np.float32))
     assert not np.allclose(batch.reward, goal_reward, atol=1e-3)  # the bonus is there (β = 0.5)
     # Visiting the newest episode's states again adds each state's share of its cell: every bonus falls.
@@ -171,14 +190,15 @@ def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits(
     cells = method.row_cells[newest_rows]
     counts_before = method.counter.counts_of_cells(cells)
     bonus_before = method.bonus_of_rows(newest_rows)
-    again = {"observation": method.buffer._observations[newest_slot].astype(np.float64),
-             "achieved_goal": method.buffer._achieved_goals[newest_slot].astype(np.float64),
-             "desired_goal": np.zeros((51, 2))}
+    again = {
+        "observation": method.buffer._observations[newest_slot].astype(np.float64),
+        "achieved_goal": method.buffer._achieved_goals[newest_slot].astype(np.float64),
+        "desired_goal": np.zeros((51, 2)),
+    }
     method.add_episode(again, actions, [])  # into the other slot: the newest rows stay
     revisits = (cells[:, None] == cells[None, :]).sum(axis=1)
     np.testing.assert_array_equal(method.counter.counts_of_cells(cells), counts_before + revisits)
-    np.testing.assert_allclose(method.bonus_of_rows(newest_rows), 0.5 / np.sqrt(counts_before + revisits),
-                               rtol=1e-12)
+    np.testing.assert_allclose(method.bonus_of_rows(newest_rows), 0.5 / np.sqrt(counts_before + revisits), rtol=1e-12)
     assert np.all(method.bonus_of_rows(newest_rows) < bonus_before)
 
 
@@ -193,7 +213,8 @@ def test_hash_exploration_state_proposes_her_goals_and_logs_the_bonus_share():
     assert diagnostics["hash_visits"] == 3 * 51 and 1 <= diagnostics["hash_cells"] <= 3 * 51
     assert diagnostics["bonus_mean"] > 0 and diagnostics["goal_reward_mean"] < 0
     assert diagnostics["bonus_to_goal_reward_ratio"] == pytest.approx(
-        diagnostics["bonus_mean"] / -diagnostics["goal_reward_mean"])  # every bonus > 0, every goal reward < 0
+        diagnostics["bonus_mean"] / -diagnostics["goal_reward_mean"]
+    )  # every bonus > 0, every goal reward < 0
 
 
 # --- all three -----------------------------------------------------------------------------------------------
@@ -201,8 +222,11 @@ def test_hash_exploration_state_proposes_her_goals_and_logs_the_bonus_share():
 
 @pytest.mark.parametrize("method_class", [RankPriorityState, DISCERNGoalsState, HashExplorationState])
 def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(method_class):
-    overrides = {"seed": 3, "density_candidates": 60, "goal_buffer_size": 16} if method_class is DISCERNGoalsState \
+    overrides = (
+        {"seed": 3, "density_candidates": 60, "goal_buffer_size": 16}
+        if method_class is DISCERNGoalsState
         else {"seed": 3, "density_candidates": 60}
+    )
     whole = build(method_class, **overrides)
     whole.train(100)
     whole_diagnostics = whole.train(100)
@@ -216,8 +240,9 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(method_class):
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
     assert whole.rng.bit_generator.state == resumed.rng.bit_generator.state
     wall_times = {"skew_time_share", "vae_time_share"}
-    assert {key: value for key, value in whole_diagnostics.items() if key not in wall_times} == \
-        {key: value for key, value in resumed_diagnostics.items() if key not in wall_times}
+    assert {key: value for key, value in whole_diagnostics.items() if key not in wall_times} == {
+        key: value for key, value in resumed_diagnostics.items() if key not in wall_times
+    }
     if method_class is RankPriorityState:
         np.testing.assert_array_equal(whole.goal_probabilities, resumed.goal_probabilities)
     if method_class is DISCERNGoalsState:
@@ -227,17 +252,20 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(method_class):
         assert whole.counter.total_visits == resumed.counter.total_visits
 
 
-@pytest.mark.parametrize("config_class, overrides, message", [
-    (RankPriorityStateConfig, {"alpha": 1.0}, "alpha must be a finite number <= 0"),
-    (RankPriorityStateConfig, {"learner": "td3"}, "runs SAC only"),
-    (DISCERNGoalsStateConfig, {"alpha": -2.5}, "alpha has no effect: it must be 0"),
-    (DISCERNGoalsStateConfig, {"goal_buffer_size": 0}, "goal_buffer_size must be a positive integer"),
-    (DISCERNGoalsStateConfig, {"goal_submit_probability": 1.5}, r"goal_submit_probability must be in \(0, 1\]"),
-    (HashExplorationStateConfig, {"alpha": -2.5}, "alpha has no effect: it must be 0"),
-    (HashExplorationStateConfig, {"hash_bits": 0}, "hash_bits must be a positive integer"),
-    (HashExplorationStateConfig, {"bonus_scale": -0.1}, "bonus_scale must be a finite number >= 0"),
-    (HashExplorationStateConfig, {"bonus_scale": float("nan")}, "bonus_scale must be a finite number >= 0"),
-])
+@pytest.mark.parametrize(
+    "config_class, overrides, message",
+    [
+        (RankPriorityStateConfig, {"alpha": 1.0}, "alpha must be a finite number <= 0"),
+        (RankPriorityStateConfig, {"learner": "td3"}, "runs SAC only"),
+        (DISCERNGoalsStateConfig, {"alpha": -2.5}, "alpha has no effect: it must be 0"),
+        (DISCERNGoalsStateConfig, {"goal_buffer_size": 0}, "goal_buffer_size must be a positive integer"),
+        (DISCERNGoalsStateConfig, {"goal_submit_probability": 1.5}, r"goal_submit_probability must be in \(0, 1\]"),
+        (HashExplorationStateConfig, {"alpha": -2.5}, "alpha has no effect: it must be 0"),
+        (HashExplorationStateConfig, {"hash_bits": 0}, "hash_bits must be a positive integer"),
+        (HashExplorationStateConfig, {"bonus_scale": -0.1}, "bonus_scale must be a finite number >= 0"),
+        (HashExplorationStateConfig, {"bonus_scale": float("nan")}, "bonus_scale must be a finite number >= 0"),
+    ],
+)
 def test_bad_configs_are_refused(config_class, overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(config_class, overrides)

@@ -16,21 +16,21 @@ import sys
 import textwrap
 import warnings
 
+import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 from goalbench.benchmark.sawyer_presampled import SawyerDoorProtocol
 from goalbench.envs.core import OBSERVATION_KEYS, GoalTask
 from goalbench.envs.image_goal import ImageGoalEnv
+from gymnasium.utils.env_checker import check_env
 from policies import PolicyMethod, random_actions
 
 TASK_IDS = sorted(task_id for task_id in gym.registry if task_id.startswith("goalbench/"))
 IMAGE_ENTRY_POINT = f"{ImageGoalEnv.__module__}:{ImageGoalEnv.__name__}"
-IMAGE_SMOKE_IDS = [task_id for task_id in TASK_IDS
-                   if "-smoke-" in task_id and gym.spec(task_id).entry_point == IMAGE_ENTRY_POINT]
+IMAGE_SMOKE_IDS = [
+    task_id for task_id in TASK_IDS if "-smoke-" in task_id and gym.spec(task_id).entry_point == IMAGE_ENTRY_POINT
+]
 
 
 def test_the_registry_holds_the_suites_tasks():
@@ -103,8 +103,14 @@ def test_the_fixed_evaluator_scores_a_task_without_privileged_information_as_wit
 def _run_quietly(code: str) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter (headless, one thread) and return what it printed."""
     environment = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                          env=environment, timeout=300, check=False)
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        env=environment,
+        timeout=300,
+        check=False,
+    )
 
 
 def test_importing_the_suite_and_making_fetch_and_maze_tasks_prints_no_adroit_notice():

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.hash_count import SimHashCounter, count_bonus
 from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
 from goalbench.baselines.core.replay import RelabelConfig
@@ -20,9 +19,17 @@ from goalbench.benchmark.interfaces import make_config
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {"vae_batch_size": 16, "warmup_steps": 30, "vae_train_every": 30, "vae_initial_train_batches": 5,
-         "vae_train_batches": 3, "prior_images": 40, "buffer_capacity": 600, "start_skew_steps": 30,
-         "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}
+SMALL = {
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 30,
+    "vae_initial_train_batches": 5,
+    "vae_train_batches": 3,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "start_skew_steps": 30,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
 
 
 def hash_exploration(seed: int = 0, **overrides) -> HashExploration:
@@ -73,8 +80,15 @@ def test_bonus_falls_as_a_cell_is_visited_again():
 
 
 def test_next_states_carry_their_rows_of_the_stored_images():
-    buffer = LatentReplayBuffer(LatentDistanceReward(np.zeros(2), np.ones(2)), capacity=20, max_episode_steps=5,
-                                latent_dim=2, action_dim=2, relabel=RelabelConfig(future=1.0), image_shape=(4, 4, 3))
+    buffer = LatentReplayBuffer(
+        LatentDistanceReward(np.zeros(2), np.ones(2)),
+        capacity=20,
+        max_episode_steps=5,
+        latent_dim=2,
+        action_dim=2,
+        relabel=RelabelConfig(future=1.0),
+        image_shape=(4, 4, 3),
+    )
     seen = []
 
     class Recording(LatentDistanceReward):
@@ -86,8 +100,12 @@ def test_next_states_carry_their_rows_of_the_stored_images():
     for episode in range(3):
         images = np.stack([np.full((4, 4, 3), 10 * episode + t, dtype=np.uint8) for t in range(6)])
         latents = images[:, 0, 0, :2].astype(np.float64)
-        buffer.add_episode({"observation": latents, "achieved_goal": latents, "desired_goal": latents},
-                           np.zeros((5, 2)), images=images, log_variances=np.zeros((6, 2)))
+        buffer.add_episode(
+            {"observation": latents, "achieved_goal": latents, "desired_goal": latents},
+            np.zeros((5, 2)),
+            images=images,
+            log_variances=np.zeros((6, 2)),
+        )
     batch = buffer.sample(40, np.random.default_rng(0))
     rows = seen[-1].rows
     np.testing.assert_array_equal(buffer.stored_images()[rows], seen[-1].images())
@@ -141,7 +159,8 @@ def test_overwritten_slots_get_the_new_states_cells_and_training_logs_the_ratio(
     # The goal reward is never positive and the bonus always is, so the ratio of mean magnitudes is of the means.
     assert diagnostics["goal_reward_mean"] < 0 < diagnostics["bonus_mean"]
     assert diagnostics["bonus_to_goal_reward_ratio"] == pytest.approx(
-        diagnostics["bonus_mean"] / -diagnostics["goal_reward_mean"], rel=1e-6)
+        diagnostics["bonus_mean"] / -diagnostics["goal_reward_mean"], rel=1e-6
+    )
     assert np.isfinite(diagnostics["bonus_to_goal_reward_std_ratio"])
     assert 1 <= diagnostics["hash_cells"] <= diagnostics["hash_visits"] == 80
 
@@ -157,9 +176,12 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     resumed.load_state_dict(first.state_dict())
     resumed_diagnostics = resumed.train(30)
     assert {key: value for key, value in resumed_diagnostics.items() if key != "skew_time_share"} == {
-        key: value for key, value in expected.items() if key != "skew_time_share"}  # all but a wall-time share
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.vae.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.vae.parameters()]):
+        key: value for key, value in expected.items() if key != "skew_time_share"
+    }  # all but a wall-time share
+    for a, b in zip(
+        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.row_cells, resumed.row_cells)
@@ -173,13 +195,16 @@ def test_defaults():
     assert not HashExploration.estimates_densities
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"goal_source": "skewed"}, "goal_source must be 'prior'"),
-    ({"hash_bits": 0}, "hash_bits must be a positive integer"),
-    ({"hash_bits": 2.5}, "hash_bits must be a positive integer"),
-    ({"bonus_scale": -0.1}, "bonus_scale must be a finite number >= 0"),
-    ({"bonus_scale": float("inf")}, "bonus_scale must be a finite number >= 0"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"goal_source": "skewed"}, "goal_source must be 'prior'"),
+        ({"hash_bits": 0}, "hash_bits must be a positive integer"),
+        ({"hash_bits": 2.5}, "hash_bits must be a positive integer"),
+        ({"bonus_scale": -0.1}, "bonus_scale must be a finite number >= 0"),
+        ({"bonus_scale": float("inf")}, "bonus_scale must be a finite number >= 0"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(HashExplorationConfig, overrides)

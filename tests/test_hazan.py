@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.latent_buffer import NextStates
 from goalbench.baselines.hash_exploration import BonusStatistics
 from goalbench.baselines.hazan import Hazan, HazanConfig
@@ -14,9 +13,18 @@ from goalbench.benchmark.interfaces import make_config
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {"vae_batch_size": 16, "warmup_steps": 30, "vae_train_every": 30, "vae_initial_train_batches": 5,
-         "vae_train_batches": 3, "prior_images": 40, "buffer_capacity": 600, "start_skew_steps": 30,
-         "num_latents": 4, "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}
+SMALL = {
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 30,
+    "vae_initial_train_batches": 5,
+    "vae_train_batches": 3,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "start_skew_steps": 30,
+    "num_latents": 4,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
 
 
 def hazan(seed: int = 0, **overrides) -> Hazan:
@@ -76,8 +84,13 @@ def test_training_after_the_skew_logs_the_bonus_share():
     method = hazan(start_skew_steps=15)
     method.train(30)
     diagnostics = method.train(30)
-    for key in ("goal_reward_mean", "bonus_mean", "bonus_to_goal_reward_ratio", "bonus_to_goal_reward_std_ratio",
-                "critic_loss"):
+    for key in (
+        "goal_reward_mean",
+        "bonus_mean",
+        "bonus_to_goal_reward_ratio",
+        "bonus_to_goal_reward_std_ratio",
+        "critic_loss",
+    ):
         assert np.isfinite(diagnostics[key]), key
     assert diagnostics["bonus_to_goal_reward_std_ratio"] > 0  # densities differ between states
 
@@ -94,9 +107,12 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     resumed.load_state_dict(first.state_dict())
     resumed_diagnostics = resumed.train(30)
     assert {key: value for key, value in resumed_diagnostics.items() if key != "skew_time_share"} == {
-        key: value for key, value in expected.items() if key != "skew_time_share"}  # all but a wall-time share
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.vae.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.vae.parameters()]):
+        key: value for key, value in expected.items() if key != "skew_time_share"
+    }  # all but a wall-time share
+    for a, b in zip(
+        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.sampler.log_densities, resumed.sampler.log_densities)
@@ -109,11 +125,14 @@ def test_defaults():
     assert Hazan.estimates_densities
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"bonus_weight": -0.1}, "bonus_weight must be a finite number >= 0"),
-    ({"bonus_weight": float("nan")}, "bonus_weight must be a finite number >= 0"),
-    ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"bonus_weight": -0.1}, "bonus_weight must be a finite number >= 0"),
+        ({"bonus_weight": float("nan")}, "bonus_weight must be a finite number >= 0"),
+        ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(HazanConfig, overrides)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.replay import EpisodeReplayBuffer, Strategy
 from goalbench.baselines.her_pixels import HERPixels, HERPixelsConfig
 from goalbench.benchmark.interfaces import make_config
@@ -15,8 +14,13 @@ from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
 # Updates from step 30, on small networks: the loop's wiring, not its learning.
-SMALL = {"warmup_steps": 30, "buffer_capacity": 600, "updates_per_step": 1.0, "conv_channels": [8, 8, 8],
-         "td3": {"hidden_sizes": [32, 32], "batch_size": 16}}
+SMALL = {
+    "warmup_steps": 30,
+    "buffer_capacity": 600,
+    "updates_per_step": 1.0,
+    "conv_channels": [8, 8, 8],
+    "td3": {"hidden_sizes": [32, 32], "batch_size": 16},
+}
 
 
 def her_pixels(seed: int = 0, **overrides) -> HERPixels:
@@ -25,8 +29,11 @@ def her_pixels(seed: int = 0, **overrides) -> HERPixels:
 
 def parameters(method: HERPixels) -> list[torch.Tensor]:
     learner = method.learner
-    return [parameter.detach().clone() for network in (learner.actor, learner.critic, learner.actor_target,
-                                                       learner.critic_target) for parameter in network.parameters()]
+    return [
+        parameter.detach().clone()
+        for network in (learner.actor, learner.critic, learner.actor_target, learner.critic_target)
+        for parameter in network.parameters()
+    ]
 
 
 @requires_gl
@@ -36,7 +43,7 @@ def test_smoke_run_relabels_with_the_tasks_pixel_reward_on_the_stored_images():
     assert method.learner.num_updates == 4 * 270
     assert all(np.isfinite(diagnostics[name]) for name in ("critic_loss", "q_mean", "episode_return"))
     buffer, low, high = method.buffer, method.env.action_space.low, method.env.action_space.high
-    actions = buffer._actions[:buffer.num_episodes]
+    actions = buffer._actions[: buffer.num_episodes]
     assert np.all(actions >= low) and np.all(actions <= high)
     assert buffer._images.dtype == np.uint8 and buffer._images.shape == (40, 17, 48, 48, 3)  # 600 // 15 slots
 
@@ -57,11 +64,13 @@ def test_smoke_run_relabels_with_the_tasks_pixel_reward_on_the_stored_images():
     assert np.all(goal_step[~future] == buffer.max_episode_steps + 1)
     np.testing.assert_array_equal(images(batch.desired_goal), buffer._images[goal_slot, goal_step])
     # The reward is the task's pixel reward −‖x′ − g‖ (pixels in [0, 1]) on those next and goal images.
-    expected = -np.sqrt(np.sum((images(batch.next_observation) / 255.0 - images(batch.desired_goal) / 255.0) ** 2,
-                               axis=(1, 2, 3)))
+    expected = -np.sqrt(
+        np.sum((images(batch.next_observation) / 255.0 - images(batch.desired_goal) / 255.0) ** 2, axis=(1, 2, 3))
+    )
     np.testing.assert_allclose(batch.reward, expected, rtol=1e-5, atol=1e-5)
-    np.testing.assert_array_equal(batch.reward, method.task.compute_reward(images(batch.next_achieved_goal),
-                                                                           images(batch.desired_goal), {}))
+    np.testing.assert_array_equal(
+        batch.reward, method.task.compute_reward(images(batch.next_achieved_goal), images(batch.desired_goal), {})
+    )
     assert np.all(batch.reward[future & (goal_step == step + 1)] == 0)  # the next state as the goal: reached
 
     # The evaluator's agent: the deterministic policy on the test goal images, in bounds.
@@ -97,12 +106,15 @@ def test_same_seed_same_parameters_and_resuming_equals_the_uninterrupted_run():
     assert any(not torch.equal(a, b) for a, b in zip(parameters(other), parameters(her_pixels(seed=3))))
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"learner": "sac"}, "TD3-based"),
-    ({"relabel": {"future": 0.5, "env": 0.5}}, "stored images only"),
-    ({"random_action_probability": 0.3}, "OU noise"),
-    ({"conv_channels": [16, 32]}, "one positive entry per layer"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"learner": "sac"}, "TD3-based"),
+        ({"relabel": {"future": 0.5, "env": 0.5}}, "stored images only"),
+        ({"random_action_probability": 0.3}, "OU noise"),
+        ({"conv_channels": [16, 32]}, "one positive entry per layer"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(HERPixelsConfig, overrides)

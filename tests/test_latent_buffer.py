@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
 from goalbench.baselines.core.replay import RelabelConfig, Strategy
 
@@ -33,9 +32,17 @@ class RecordingReward(LatentDistanceReward):
         return super().compute_reward(achieved_goal, desired_goal, info)
 
 
-def make_buffer(relabel=RelabelConfig(future=0.5, env=0.5)) -> LatentReplayBuffer:
-    return LatentReplayBuffer(LatentDistanceReward(np.zeros(2), np.ones(2)), capacity=20, max_episode_steps=5,
-                              latent_dim=2, action_dim=2, relabel=relabel, image_shape=SHAPE)
+def make_buffer(relabel: RelabelConfig | None = None) -> LatentReplayBuffer:
+    relabel = relabel or RelabelConfig(future=0.5, env=0.5)
+    return LatentReplayBuffer(
+        LatentDistanceReward(np.zeros(2), np.ones(2)),
+        capacity=20,
+        max_episode_steps=5,
+        latent_dim=2,
+        action_dim=2,
+        relabel=relabel,
+        image_shape=SHAPE,
+    )
 
 
 def test_relabelled_rewards_are_latent_distances_and_prior_goals_come_from_the_fitted_prior():
@@ -43,8 +50,9 @@ def test_relabelled_rewards_are_latent_distances_and_prior_goals_come_from_the_f
     for seed in range(3):
         buffer.add_episode(*episode(seed)[:2], **episode(seed)[2])
     batch = buffer.sample(500, np.random.default_rng(0))
-    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1), rtol=1e-5
+    )
     future = batch.strategy == Strategy.FUTURE
     assert future.any() and np.all(batch.desired_goal[future, 0] > batch.observation[future, 0])  # later states
     prior = batch.desired_goal[batch.strategy == Strategy.ENV]
@@ -62,7 +70,9 @@ def test_rewards_see_the_next_states_log_variances_and_images():
     assert isinstance(info, NextStates)
     images = info.images()
     np.testing.assert_array_equal(images[:, 0, 0, 0], batch.next_observation[:, 0])  # the image of s', not of s
-    np.testing.assert_array_equal(info.log_variance[:, 0], -(images[:, 0, 0, 0].astype(int) // 10))  # its episode's log-variance
+    np.testing.assert_array_equal(
+        info.log_variance[:, 0], -(images[:, 0, 0, 0].astype(int) // 10)
+    )  # its episode's log-variance
 
 
 def test_refresh_re_encodes_every_stored_image_and_sampled_images_are_stored_states():
@@ -75,7 +85,7 @@ def test_refresh_re_encodes_every_stored_image_and_sampled_images_are_stored_sta
     assert set(np.unique(values // 10).astype(int)) <= {1, 2, 3, 4}
     np.testing.assert_allclose(batch.observation[:, 1], -batch.observation[:, 0])
     np.testing.assert_allclose(batch.desired_goal[:, 0] - 100, values // 10)  # goal latents are not re-encoded
-    assert np.all(buffer._log_variances[:buffer.num_episodes] == 7.0)
+    assert np.all(buffer._log_variances[: buffer.num_episodes] == 7.0)
     images = buffer.sample_images(300, np.random.default_rng(2))
     assert images.shape == (300, *SHAPE) and set(np.unique(images[:, 0, 0, 0] % 10)) == set(range(6))
 
@@ -85,15 +95,17 @@ def test_checkpoints_keep_the_images_and_bad_input_is_refused():
     buffer.add_episode(*episode(1)[:2], **episode(1)[2])
     restored = make_buffer()
     restored.load_state_dict(buffer.state_dict())
-    np.testing.assert_array_equal(restored.sample_images(10, np.random.default_rng(0)),
-                                  buffer.sample_images(10, np.random.default_rng(0)))
+    np.testing.assert_array_equal(
+        restored.sample_images(10, np.random.default_rng(0)), buffer.sample_images(10, np.random.default_rng(0))
+    )
     np.testing.assert_array_equal(restored._log_variances, buffer._log_variances)
     extras = episode(2)[2]
     with pytest.raises(ValueError, match="pass images"):
         buffer.add_episode(*episode(2)[:2])
     with pytest.raises(ValueError, match=r"uint8 of shape \(6, 8, 8, 3\)"):
-        buffer.add_episode(*episode(2)[:2], images=extras["images"].astype(np.float32),
-                           log_variances=extras["log_variances"])
+        buffer.add_episode(
+            *episode(2)[:2], images=extras["images"].astype(np.float32), log_variances=extras["log_variances"]
+        )
     with pytest.raises(ValueError, match=r"log_variances must have shape \(6, 2\)"):
         buffer.add_episode(*episode(2)[:2], images=extras["images"], log_variances=np.zeros((6, 3)))
     with pytest.raises(ValueError, match=r"log-variances of shape \(n, 2\)"):

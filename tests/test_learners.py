@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.ddpg import DDPG, DDPGConfig
 from goalbench.baselines.core.networks import (
     TanhGaussianActor,
@@ -217,8 +216,16 @@ def test_sac_losses_follow_the_documented_equations() -> None:
 
 def test_td3_critic_loss_uses_smoothed_target_policy_and_twin_min() -> None:
     # Noise 0.5 clipped at 0.3, so the clip binds for about half the draws.
-    learner = make(TD3, reward_scale=2.0, gamma=0.9, critic_lr=1e-2, tau=0.2, policy_delay=1, target_noise=0.5,
-                   target_noise_clip=0.3)
+    learner = make(
+        TD3,
+        reward_scale=2.0,
+        gamma=0.9,
+        critic_lr=1e-2,
+        tau=0.2,
+        policy_delay=1,
+        target_noise=0.5,
+        target_noise_clip=0.3,
+    )
     data = torch.Generator().manual_seed(0)
     for _ in range(5):
         learner.update(random_batch(16, data))
@@ -362,8 +369,15 @@ def test_non_finite_batch_raises_and_leaves_the_learner_unchanged(cls: type, fie
 def test_tensors_live_on_the_given_device(cls: type) -> None:
     config_class = {SAC: SACConfig, TD3: TD3Config, DDPG: DDPGConfig}[cls]
     device = torch.device("cpu")
-    learner = cls(OBS, GOAL, -np.ones(ACT), np.ones(ACT), config_class(hidden_sizes=SMALL),
-                  generator=torch.Generator().manual_seed(0), device=device)
+    learner = cls(
+        OBS,
+        GOAL,
+        -np.ones(ACT),
+        np.ones(ACT),
+        config_class(hidden_sizes=SMALL),
+        generator=torch.Generator().manual_seed(0),
+        device=device,
+    )
     modules = [learner.actor, learner.critic, learner.critic_target]
     assert all(t.device == device for m in modules for t in [*m.parameters(), *m.buffers()])
     observation, goal = np.zeros((3, OBS)), np.zeros((3, GOAL))  # numpy inputs are converted
@@ -390,12 +404,20 @@ def test_tensors_live_on_the_given_device(cls: type) -> None:
 def test_learner_solves_a_one_step_goal_reaching_bandit(cls: type, overrides: dict[str, object]) -> None:
     learner = make(cls, hidden_sizes=(64, 64), **overrides)
     evaluation = bandit_batch(512, torch.Generator().manual_seed(999))
-    initial = (evaluation_action(learner, evaluation.observation, evaluation.desired_goal)
-               - evaluation.desired_goal).norm(dim=-1).mean().item()
+    initial = (
+        (evaluation_action(learner, evaluation.observation, evaluation.desired_goal) - evaluation.desired_goal)
+        .norm(dim=-1)
+        .mean()
+        .item()
+    )
     data = torch.Generator().manual_seed(0)
     critic_losses = [learner.update(bandit_batch(128, data))["critic_loss"] for _ in range(300)]
-    final = (evaluation_action(learner, evaluation.observation, evaluation.desired_goal)
-             - evaluation.desired_goal).norm(dim=-1).mean().item()
+    final = (
+        (evaluation_action(learner, evaluation.observation, evaluation.desired_goal) - evaluation.desired_goal)
+        .norm(dim=-1)
+        .mean()
+        .item()
+    )
     # Measured over seeds 0-4: initial ≈ 0.4; final 0.04-0.06 (SAC), 0.06-0.09 (TD3), 0.07-0.09 (DDPG); the
     # critic loss falls about 100-fold.
     assert final < 0.15 and final < 0.4 * initial
@@ -438,8 +460,10 @@ def test_running_normaliser_follows_baselines_her_statistics_and_clips() -> None
 
 def shifted_statistics(learner: DDPG, generator: torch.Generator) -> None:
     """Statistics far from the raw batches' (mean 3, std 2), so normalising changes every input."""
-    learner.update_input_statistics(3.0 + 2.0 * torch.randn(256, OBS, generator=generator).numpy(),
-                                    3.0 + 2.0 * torch.randn(256, GOAL, generator=generator).numpy())
+    learner.update_input_statistics(
+        3.0 + 2.0 * torch.randn(256, OBS, generator=generator).numpy(),
+        3.0 + 2.0 * torch.randn(256, GOAL, generator=generator).numpy(),
+    )
 
 
 def test_ddpg_with_normalised_inputs_is_ddpg_on_normalised_batches() -> None:
@@ -449,15 +473,23 @@ def test_ddpg_with_normalised_inputs_is_ddpg_on_normalised_batches() -> None:
     shifted_statistics(normalised, data)
     for _ in range(3):
         batch = random_batch(16, data)
-        by_hand = TransitionBatch(**{**batch.__dict__,
-                                     "observation": normalised.observation_normaliser(batch.observation),
-                                     "next_observation": normalised.observation_normaliser(batch.next_observation),
-                                     "desired_goal": normalised.goal_normaliser(batch.desired_goal)})
+        by_hand = TransitionBatch(
+            **{
+                **batch.__dict__,
+                "observation": normalised.observation_normaliser(batch.observation),
+                "next_observation": normalised.observation_normaliser(batch.next_observation),
+                "desired_goal": normalised.goal_normaliser(batch.desired_goal),
+            }
+        )
         assert normalised.update(batch) == plain.update(by_hand)  # every network, targets included, sees them
     assert_same(parameters(normalised), parameters(plain))
     observation, goal = random_batch(5, data).observation, random_batch(5, data).desired_goal
-    torch.testing.assert_close(normalised.act(observation, goal), plain.act(
-        normalised.observation_normaliser(observation), normalised.goal_normaliser(goal)), rtol=0, atol=0)
+    torch.testing.assert_close(
+        normalised.act(observation, goal),
+        plain.act(normalised.observation_normaliser(observation), normalised.goal_normaliser(goal)),
+        rtol=0,
+        atol=0,
+    )
     with pytest.raises(ValueError, match="normalise_inputs is off"):
         plain.update_input_statistics(np.zeros((1, OBS)), np.zeros((1, GOAL)))
 
@@ -483,19 +515,29 @@ def test_ddpg_normaliser_state_round_trips_and_a_config_mismatch_is_refused() ->
         restored.load_state_dict(make(DDPG).state_dict())
 
 
-@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
-    not torch.cuda.is_available(), reason="no CUDA device"))])
+@pytest.mark.parametrize(
+    "device",
+    ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device"))],
+)
 def test_ddpg_normalisers_live_on_the_learners_device(device: str) -> None:
-    learner = DDPG(OBS, GOAL, -np.ones(ACT), np.ones(ACT), DDPGConfig(hidden_sizes=SMALL, normalise_inputs=True),
-                   generator=torch.Generator().manual_seed(0), device=device)
+    learner = DDPG(
+        OBS,
+        GOAL,
+        -np.ones(ACT),
+        np.ones(ACT),
+        DDPGConfig(hidden_sizes=SMALL, normalise_inputs=True),
+        generator=torch.Generator().manual_seed(0),
+        device=device,
+    )
     data = torch.Generator().manual_seed(0)
     shifted_statistics(learner, data)
     for normaliser in (learner.observation_normaliser, learner.goal_normaliser):
         assert normaliser.mean.device.type == device and normaliser.std.device.type == device
     batch = random_batch(16, data)
     learner.update(TransitionBatch(**{name: tensor.to(device) for name, tensor in batch.__dict__.items()}))
-    action = learner.act(np.zeros((3, OBS)), np.zeros((3, GOAL)), noise_std=0.3,
-                         generator=torch.Generator().manual_seed(0))
+    action = learner.act(
+        np.zeros((3, OBS)), np.zeros((3, GOAL)), noise_std=0.3, generator=torch.Generator().manual_seed(0)
+    )
     assert action.device.type == device and action.shape == (3, ACT)
     moved = make(DDPG, normalise_inputs=True)
     moved.load_state_dict(learner.state_dict())  # a checkpoint from one device loads on another

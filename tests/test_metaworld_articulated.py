@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import pickle
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from metaworld.env_dict import ALL_V3_ENVIRONMENTS
-from metaworld.sawyer_xyz_env import SawyerXYZEnv
-from metaworld.types import Task
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.metaworld_articulated import MetaWorldArticulatedProtocol
 from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.metaworld_articulated import (
@@ -20,6 +16,9 @@ from goalbench.envs.metaworld_articulated import (
     MetaWorldArticulatedTask,
     sample_hand_starts,
 )
+from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+from metaworld.sawyer_xyz_env import SawyerXYZEnv
+from metaworld.types import Task
 from policies import AgentMethod, PolicyMethod, random_actions
 from rendering import requires_gl
 
@@ -80,8 +79,11 @@ class _ScriptedAgent:
         angle = np.arctan2(arm[0], -arm[1])  # 0: handle toward the robot (−y); counter-clockwise positive
 
         def behind_handle(at: float, gap: float) -> np.ndarray:  # 15 cm out on the handle, on its clockwise side
-            return (self.pivot + 0.15 * np.array([np.sin(at), -np.cos(at), 0.0])
-                    - gap * np.array([np.cos(at), np.sin(at), 0.0]))
+            return (
+                self.pivot
+                + 0.15 * np.array([np.sin(at), -np.cos(at), 0.0])
+                - gap * np.array([np.cos(at), np.sin(at), 0.0])
+            )
 
         if np.linalg.norm(hand - behind_handle(angle, 0.035)) > 0.045:
             return _move(hand, behind_handle(angle, 0.07))
@@ -193,10 +195,13 @@ def test_vectorised_reward_and_goal_samples(tasks, task_id: str) -> None:
     rewards = task.compute_reward(achieved, goals, {})
     np.testing.assert_allclose(rewards, -np.linalg.norm(achieved - goals, axis=1))
     np.testing.assert_allclose(rewards, [task.compute_reward(a, g, None) for a, g in zip(achieved, goals, strict=True)])
-    np.testing.assert_allclose(task.compute_reward(achieved.reshape(3, 100, 6), goals.reshape(3, 100, 6), {}),
-                               rewards.reshape(3, 100))
-    np.testing.assert_allclose(task.compute_reward(achieved, goals[0], {}),  # one goal broadcast over a batch
-                               -np.linalg.norm(achieved - goals[0], axis=1))
+    np.testing.assert_allclose(
+        task.compute_reward(achieved.reshape(3, 100, 6), goals.reshape(3, 100, 6), {}), rewards.reshape(3, 100)
+    )
+    np.testing.assert_allclose(
+        task.compute_reward(achieved, goals[0], {}),  # one goal broadcast over a batch
+        -np.linalg.norm(achieved - goals[0], axis=1),
+    )
     parts = task.goal_distance(achieved, goals)
     np.testing.assert_allclose(parts["hand"], np.linalg.norm(achieved[:, :3] - goals[:, :3], axis=1))
     np.testing.assert_allclose(parts["object"], np.linalg.norm(achieved[:, 3:] - goals[:, 3:], axis=1))
@@ -283,8 +288,14 @@ def test_benchmark_reward_is_meta_worlds_own(tasks, task_id: str) -> None:
     task = tasks[task_id]
     inner_class = ALL_V3_ENVIRONMENTS[task.scene.inner_env]
     plain = inner_class()
-    plain.set_task(Task(env_name=task.scene.inner_env, data=pickle.dumps({
-        "env_cls": inner_class, "rand_vec": np.array(task.scene.object_position), "partially_observable": True})))
+    plain.set_task(
+        Task(
+            env_name=task.scene.inner_env,
+            data=pickle.dumps(
+                {"env_cls": inner_class, "rand_vec": np.array(task.scene.object_position), "partially_observable": True}
+            ),
+        )
+    )
     _, info = task.reset(seed=6)
     plain.hand_init_pos = task.evaluation_state()["hand_target"]
     plain.reset()
@@ -318,8 +329,9 @@ def test_protocol_cases_pin_the_fixed_start_and_goal(tasks, task_id: str) -> Non
     protocol, smoke = MetaWorldArticulatedProtocol(task_id), MetaWorldArticulatedProtocol(SMOKE[task_id])
     cases = protocol.cases()
     assert {name: array.shape for name, array in cases.items()} == {"start_states": (20, 4), "episode_seeds": (20,)}
-    np.testing.assert_array_equal(cases["start_states"][:, :3],
-                                  sample_hand_starts(20, np.random.default_rng(protocol.seed)))
+    np.testing.assert_array_equal(
+        cases["start_states"][:, :3], sample_hand_starts(20, np.random.default_rng(protocol.seed))
+    )
     assert np.all(cases["start_states"][:, 3] == tasks[task_id].scene.start_articulation)
     assert len(np.unique(cases["start_states"][:, 0])) == 20  # episodes differ in the hand start
     assert protocol.horizon == 100 and smoke.horizon == 30
@@ -336,8 +348,16 @@ def test_smoke_protocol_is_deterministic_and_reports_the_thesis_metrics(tasks) -
     first = protocol.evaluate(AgentMethod(lambda: _ScriptedAgent(task)))
     second = protocol.evaluate(AgentMethod(lambda: _ScriptedAgent(task)))
     assert first.metrics == second.metrics
-    assert set(first.metrics) == {"final_distance", "hand_distance", "object_distance", "min_distance",
-                                  "success_final", "success_any", "return", "normalised_final_distance"}
+    assert set(first.metrics) == {
+        "final_distance",
+        "hand_distance",
+        "object_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+        "normalised_final_distance",
+    }
     starts = protocol.cases()["start_states"]
     for index, rollout in enumerate(first.rollouts):
         assert rollout["achieved_goal"].shape == (31, 6)

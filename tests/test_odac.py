@@ -7,15 +7,18 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.replay import TensorBatch
 from goalbench.baselines.odac import ODAC, ODACConfig, bernoulli_kl, gaussian_log_prob, laplace_log_prob
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 
 TASK = "goalbench/Box2D-smoke-v1"  # horizon 30
-SMALL = {"warmup_steps": 60, "buffer_capacity": 3_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
-         "model_hidden_sizes": [16, 16]}
+SMALL = {
+    "warmup_steps": 60,
+    "buffer_capacity": 3_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
+    "model_hidden_sizes": [16, 16],
+}
 
 
 def odac(seed: int = 0, **overrides) -> ODAC:
@@ -31,8 +34,9 @@ def test_laplace_and_bernoulli_kl_match_torch_distributions():
     expected = torch.distributions.Laplace(location, log_scale.exp()).log_prob(value).sum(-1)
     torch.testing.assert_close(laplace_log_prob(value, location, log_scale), expected)
     q = torch.tensor([0.0, 0.3, 0.99])
-    expected_kl = torch.distributions.kl_divergence(torch.distributions.Bernoulli(probs=q.clamp(min=1e-12)),
-                                                    torch.distributions.Bernoulli(probs=torch.tensor(0.99)))
+    expected_kl = torch.distributions.kl_divergence(
+        torch.distributions.Bernoulli(probs=q.clamp(min=1e-12)), torch.distributions.Bernoulli(probs=torch.tensor(0.99))
+    )
     torch.testing.assert_close(bernoulli_kl(q, 0.99), expected_kl, rtol=1e-5, atol=1e-6)
     assert bernoulli_kl(torch.tensor(0.99), 0.99).item() == pytest.approx(0.0, abs=1e-7)
 
@@ -47,9 +51,10 @@ def test_the_gaussian_model_matches_torch_and_box2d_specs_choose_it():
     model = method.learner.model
     mean_delta, raw = model.net(torch.cat([batch.observation, batch.action], dim=-1)).split(model.goal_dim, dim=-1)
     goal = batch.desired_goal
-    torch.testing.assert_close(model.log_prob(batch.observation, batch.action, batch.achieved_goal, goal),
-                               gaussian_log_prob(goal, batch.achieved_goal + mean_delta,
-                                                 model.log_scale_bound * torch.tanh(raw)))
+    torch.testing.assert_close(
+        model.log_prob(batch.observation, batch.action, batch.achieved_goal, goal),
+        gaussian_log_prob(goal, batch.achieved_goal + mean_delta, model.log_scale_bound * torch.tanh(raw)),
+    )
     with pytest.raises(ValueError, match="model_distribution"):
         make_config(ODACConfig, {"model_distribution": "cauchy"})
     from goalbench.replication.runner import plan_runs
@@ -120,12 +125,22 @@ def test_learned_model_fits_the_next_achieved_goal():
     method.train(60)
     batch = batch_from(method, 256)
     with torch.no_grad():
-        before = method.learner.model.log_prob(batch.observation, batch.action, batch.achieved_goal,
-                                               batch.next_achieved_goal).mean().item()
+        before = (
+            method.learner.model.log_prob(
+                batch.observation, batch.action, batch.achieved_goal, batch.next_achieved_goal
+            )
+            .mean()
+            .item()
+        )
     method.train(600)
     with torch.no_grad():
-        after = method.learner.model.log_prob(batch.observation, batch.action, batch.achieved_goal,
-                                              batch.next_achieved_goal).mean().item()
+        after = (
+            method.learner.model.log_prob(
+                batch.observation, batch.action, batch.achieved_goal, batch.next_achieved_goal
+            )
+            .mean()
+            .item()
+        )
     # Box 2D moves at most 0.2 per axis with noise 0.02: a fitted Laplace is far sharper than the initial one.
     assert after > before + 1.0, (before, after)
     assert math.isfinite(after)
@@ -181,8 +196,13 @@ def test_reward_probe_is_the_trained_reward_and_maps_box2d():
     with torch.no_grad():
         log_p = learner.goal_log_prob(batch.observation, batch.action, batch.achieved_goal, batch.desired_goal)
         next_state = learner.model.mean_next(batch.observation, batch.action, batch.achieved_goal)
-        next_q = learner.critic_target(next_state, batch.desired_goal,
-                                       learner.actor.mean_action(next_state, batch.desired_goal)).min(dim=0).values
+        next_q = (
+            learner.critic_target(
+                next_state, batch.desired_goal, learner.actor.mean_action(next_state, batch.desired_goal)
+            )
+            .min(dim=0)
+            .values
+        )
         _, expected, _ = learner.derived_reward(log_p, next_q)
     np.testing.assert_allclose(probe, expected.numpy(), rtol=1e-5, atol=1e-6)
 
@@ -194,8 +214,14 @@ def test_reward_probe_is_the_trained_reward_and_maps_box2d():
     assert result.metrics["reward_map_min"] <= grid[0, 0] <= result.metrics["reward_map_max"]
     assert np.isfinite(result.metrics["reward_slope_near_goal"]) and np.isfinite(result.metrics["reward_slope_far"])
     # A method without the capability is still evaluated, without the probe.
-    her_like = load_method("sac-oracle")(TASK, make_config(load_method("sac-oracle").config_class, {
-        key: value for key, value in SMALL.items() if key != "model_hidden_sizes"}), seed=0)
+    her_like = load_method("sac-oracle")(
+        TASK,
+        make_config(
+            load_method("sac-oracle").config_class,
+            {key: value for key, value in SMALL.items() if key != "model_hidden_sizes"},
+        ),
+        seed=0,
+    )
     assert "reward_map" not in protocol_for(TASK).evaluate(her_like).artifacts
 
 
@@ -214,7 +240,11 @@ def test_discount_probe_is_the_trained_q0_on_the_ant(posterior):
     learner = method.learner
     with torch.no_grad():
         log_p = learner.goal_log_prob(observation[:-1], tensor(rollout["action"]), achieved[:-1], goal)
-        next_q = learner.critic_target(observation[1:], goal, learner.actor.mean_action(observation[1:], goal)).min(dim=0).values
+        next_q = (
+            learner.critic_target(observation[1:], goal, learner.actor.mean_action(observation[1:], goal))
+            .min(dim=0)
+            .values
+        )
         expected, _, _ = learner.derived_reward(log_p, next_q)
     np.testing.assert_allclose(trace, expected.numpy(), rtol=1e-5)
     assert trace.shape == (25,) and np.all((trace >= 0.0) & (trace <= 0.99 + 1e-6))

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.rewards import DistanceReward
 from goalbench.baselines.her import HER, HERConfig
 from goalbench.benchmark.interfaces import config_to_dict, make_config
@@ -15,8 +14,13 @@ from goalbench.replication.store import Store
 from policies import PolicyMethod, random_actions
 
 TASK = "goalbench/FetchPush-smoke-v1"  # horizon 10
-SMALL = {"warmup_steps": 50, "buffer_capacity": 2_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
-         "td3": {"hidden_sizes": [32, 32], "batch_size": 64}, "ddpg": {"hidden_sizes": [32, 32], "batch_size": 64}}
+SMALL = {
+    "warmup_steps": 50,
+    "buffer_capacity": 2_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
+    "td3": {"hidden_sizes": [32, 32], "batch_size": 64},
+    "ddpg": {"hidden_sizes": [32, 32], "batch_size": 64},
+}
 
 
 def her(seed: int = 0, **overrides) -> HER:
@@ -84,9 +88,19 @@ def test_non_finite_loss_stops_with_the_step():
 
 
 def test_her_runs_through_the_harness(tmp_path):
-    unit = RunUnit(spec_id="test", variant="her", method=method_path("her"), task=TASK, seed=0, scale="smoke",
-                   config=config_to_dict(make_config(HERConfig, SMALL)),
-                   budget=60, eval_every=30, checkpoint_every=30, record=False)
+    unit = RunUnit(
+        spec_id="test",
+        variant="her",
+        method=method_path("her"),
+        task=TASK,
+        seed=0,
+        scale="smoke",
+        config=config_to_dict(make_config(HERConfig, SMALL)),
+        budget=60,
+        eval_every=30,
+        checkpoint_every=30,
+        record=False,
+    )
     assert execute_run(unit, str(tmp_path / "o")) == "finished"
     store = Store(tmp_path / "o", create=False)
     steps, values = store.curve(unit.run_id, "eval/final_distance")
@@ -96,9 +110,19 @@ def test_her_runs_through_the_harness(tmp_path):
 def test_a_non_finite_update_fails_the_run_and_keeps_what_was_stored(tmp_path, monkeypatch):
     from goalbench.baselines.core.sac import SAC
 
-    unit = RunUnit(spec_id="test", variant="her", method=method_path("her"), task=TASK, seed=0, scale="smoke",
-                   config=config_to_dict(make_config(HERConfig, SMALL)), budget=90, eval_every=30,
-                   checkpoint_every=30, record=False)
+    unit = RunUnit(
+        spec_id="test",
+        variant="her",
+        method=method_path("her"),
+        task=TASK,
+        seed=0,
+        scale="smoke",
+        config=config_to_dict(make_config(HERConfig, SMALL)),
+        budget=90,
+        eval_every=30,
+        checkpoint_every=30,
+        record=False,
+    )
     original = SAC.update
 
     def poisoned(self, batch):
@@ -126,9 +150,14 @@ def test_her_learns_on_box2d_smoke_and_beats_random_actions():
     greedy straight-at-the-goal policy (it stops at the box). The margin asked, 0.75, is about 60% of the smallest
     measured one (1.10).
     """
-    config = make_config(HERConfig, {"warmup_steps": 1000, "success_threshold": 0.5,
-                                      "sac": {"hidden_sizes": [64, 64], "batch_size": 256, "tau": 0.005,
-                                              "gamma": 0.98}})
+    config = make_config(
+        HERConfig,
+        {
+            "warmup_steps": 1000,
+            "success_threshold": 0.5,
+            "sac": {"hidden_sizes": [64, 64], "batch_size": 256, "tau": 0.005, "gamma": 0.98},
+        },
+    )
     method = HER("goalbench/Box2D-smoke-v1", config, seed=1)
     method.train(12_000)
     protocol = protocol_for("goalbench/Box2D-smoke-v1")
@@ -195,8 +224,11 @@ def test_ddpg_input_statistics_come_from_each_stored_episode_with_relabelled_goa
         # "future" relabelling: every goal is an achieved goal of a later state of that episode.
         assert all((row == episode_achieved[1:]).all(axis=1).any() for row in goals)
     assert method.learner.observation_normaliser.count == method.learner.goal_normaliser.count == 60
-    np.testing.assert_allclose(method.learner.goal_normaliser.mean.numpy(),
-                               np.concatenate([goals for _, goals, _, _ in calls]).mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(
+        method.learner.goal_normaliser.mean.numpy(),
+        np.concatenate([goals for _, goals, _, _ in calls]).mean(axis=0),
+        rtol=1e-6,
+    )
 
 
 def test_ddpg_with_input_normalisation_resumes_exactly():
@@ -218,8 +250,9 @@ def test_ddpg_with_input_normalisation_resumes_exactly():
     assert protocol.evaluate(resumed).metrics == protocol.evaluate(straight).metrics
 
 
-@pytest.mark.parametrize("task, carries_over", [("goalbench/SawyerDoorResetFree-smoke-v1", True),
-                                                ("goalbench/SawyerDoor-smoke-v1", False)])
+@pytest.mark.parametrize(
+    "task, carries_over", [("goalbench/SawyerDoorResetFree-smoke-v1", True), ("goalbench/SawyerDoor-smoke-v1", False)]
+)
 def test_the_training_loop_keeps_a_reset_free_task_reset_free(monkeypatch, task, carries_over):
     """Each episode of the loop draws a seed, and a seeded reset starts a task over (Gymnasium's contract); the loop
     resets through envs.core.reset_for_next_episode so Skew-Fit's reset-free door carries hand and door over."""
@@ -238,4 +271,4 @@ def test_the_training_loop_keeps_a_reset_free_task_reset_free(monkeypatch, task,
     monkeypatch.setattr(method.env, "reset", recording_reset)
     method.train(horizon)
     # The hand settles a little under mocap at a reset; a start over moves it centimetres (and the door)
-    assert (np.abs(starts[0] - end_of_first).max() < 2e-3) == carries_over, (starts[0] - end_of_first)
+    assert (np.abs(starts[0] - end_of_first).max() < 2e-3) == carries_over, starts[0] - end_of_first

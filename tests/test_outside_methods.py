@@ -8,10 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from goalbench.benchmark.interfaces import Method
 from goalbench.benchmark.protocol import metric_direction
-from goalbench.benchmark.registry import load_method, parse_outside_method, MethodNotFound
+from goalbench.benchmark.registry import MethodNotFound, load_method, parse_outside_method
 from goalbench.replication import cli
 from goalbench.replication.claims import ResultTable
 from goalbench.replication.outside import outside_comparisons
@@ -42,8 +41,27 @@ def box2d_trial(tmp_path_factory):
     sys.path.insert(0, str(HERE))
     out = tmp_path_factory.mktemp("trial") / "o"
     try:
-        assert replicate("fig-2.4", "--scale", "smoke", "--seeds", "3", "--task", BOX2D, "--jobs", "1",
-                         "--no-recordings", "--method", GREEDY, "--method", RANDOM, "--out", str(out)) == 0
+        assert (
+            replicate(
+                "fig-2.4",
+                "--scale",
+                "smoke",
+                "--seeds",
+                "3",
+                "--task",
+                BOX2D,
+                "--jobs",
+                "1",
+                "--no-recordings",
+                "--method",
+                GREEDY,
+                "--method",
+                RANDOM,
+                "--out",
+                str(out),
+            )
+            == 0
+        )
     finally:
         sys.path.remove(str(HERE))
     return out
@@ -54,9 +72,14 @@ def test_outside_methods_are_in_every_table_and_figure_of_the_report(box2d_trial
     for method in (GREEDY, RANDOM):
         label = f"{method} (outside)"
         assert re.search(rf"\| {re.escape(label)} \| Box2D-smoke-v1 \| 3 \| 3 \|", page), "seeds table"
-        assert re.search(rf"\| Box2D-v1 \| {re.escape(label)} \| eval/normalised_final_distance ×100 \| 3 \| .* \| — "
-                         r"\(outside method\) \|", page), "final-values table"
-        assert re.search(rf"\| {re.escape(method)} \| Box2D-v1 \| .*: not evaluated \(smoke scale\)", page), "comparison"
+        assert re.search(
+            rf"\| Box2D-v1 \| {re.escape(label)} \| eval/normalised_final_distance ×100 \| 3 \| .* \| — "
+            r"\(outside method\) \|",
+            page,
+        ), "final-values table"
+        assert re.search(rf"\| {re.escape(method)} \| Box2D-v1 \| .*: not evaluated \(smoke scale\)", page), (
+            "comparison"
+        )
     figures = sorted((box2d_trial / "report").glob("fig-2.4-smoke-figure-*.svg"))
     assert figures, "the Box 2D panel of Fig 2.4 was not drawn"
     for figure in figures:
@@ -81,8 +104,11 @@ def test_the_greedy_method_is_compared_with_numbers_on_the_same_evaluator(box2d_
     store = Store(box2d_trial, create=False)
     try:
         table = ResultTable(store, SPECS["fig-2.4"], "smoke")
-        comparisons = [c for c in outside_comparisons(table) if c.outside == GREEDY
-                       and c.metric == "eval/normalised_final_distance"]
+        comparisons = [
+            c
+            for c in outside_comparisons(table)
+            if c.outside == GREEDY and c.metric == "eval/normalised_final_distance"
+        ]
         greedy = table.values(GREEDY, "eval/normalised_final_distance", "final", BOX2D)
         protocols = {run.protocol_hash for runs in table.runs.values() for run in runs}
     finally:
@@ -98,8 +124,12 @@ def test_the_greedy_method_is_compared_with_numbers_on_the_same_evaluator(box2d_
 
 def test_a_method_without_an_agent_is_refused_before_anything_trains(tmp_path, capsys):
     out = tmp_path / "o"
-    assert replicate("fig-2.4", "--scale", "smoke", "--task", BOX2D, "--method", "outside_methods:NoAgent",
-                     "--out", str(out)) == 2
+    assert (
+        replicate(
+            "fig-2.4", "--scale", "smoke", "--task", BOX2D, "--method", "outside_methods:NoAgent", "--out", str(out)
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "nothing was run" in err and "outside_methods:NoAgent has no agent()" in err
     assert "goalbench/Box2D-smoke-v1's evaluator asks for it" in err
@@ -107,8 +137,20 @@ def test_a_method_without_an_agent_is_refused_before_anything_trains(tmp_path, c
 
 
 def test_a_method_counting_the_wrong_budget_unit_is_refused(tmp_path, capsys):
-    assert replicate("fig-2.4", "--scale", "smoke", "--task", BOX2D, "--method", "outside_methods:CountsIterations",
-                     "--out", str(tmp_path / "o")) == 2
+    assert (
+        replicate(
+            "fig-2.4",
+            "--scale",
+            "smoke",
+            "--task",
+            BOX2D,
+            "--method",
+            "outside_methods:CountsIterations",
+            "--out",
+            str(tmp_path / "o"),
+        )
+        == 2
+    )
     assert "counts its budget in iterations, but fig-2.4's budgets are env_steps" in capsys.readouterr().err
 
 
@@ -116,12 +158,15 @@ def test_a_result_reading_an_optional_probe_needs_that_capability():
     assert needed_capabilities(SPECS["fig-b.4"], BOX2D) == {
         "agent": f"{BOX2D}'s evaluator asks for it",
         "reward_function": "fig-b.4 reads reward_far_corner, reward_map, reward_slope_far, reward_slope_near_goal "
-                           "from its probe"}
+        "from its probe",
+    }
     assert set(needed_capabilities(SPECS["fig-2.4"], BOX2D)) == {"agent"}
     problems = plan_mismatches([SPECS["fig-b.4"]], "quick", (parse_outside_method(GREEDY),))
-    assert problems == [f"fig-b.4: {GREEDY} has no reward_function() (fig-b.4 reads reward_far_corner, reward_map, "
-                        "reward_slope_far, reward_slope_near_goal from its probe); implement "
-                        "GreedyToGoal.reward_function() or leave fig-b.4 out"]
+    assert problems == [
+        f"fig-b.4: {GREEDY} has no reward_function() (fig-b.4 reads reward_far_corner, reward_map, "
+        "reward_slope_far, reward_slope_near_goal from its probe); implement "
+        "GreedyToGoal.reward_function() or leave fig-b.4 out"
+    ]
 
 
 @pytest.mark.parametrize("scale", SCALES)
@@ -132,8 +177,10 @@ def test_every_spec_variant_fits_its_result(scale):
 
 def test_a_method_of_the_wrong_task_kind_is_refused():
     problems = plan_mismatches([SPECS["fig-3.11"]], "smoke", (parse_outside_method("rig"),))
-    assert "fig-3.11: goalbench.baselines.rig:RIG trains on image tasks, but goalbench/FourRooms-smoke-v1 is a " \
-           "tabular task" in problems
+    assert (
+        "fig-3.11: goalbench.baselines.rig:RIG trains on image tasks, but goalbench/FourRooms-smoke-v1 is a "
+        "tabular task" in problems
+    )
 
 
 def test_provides_tells_an_implemented_capability_from_the_inherited_refusal():
@@ -150,8 +197,25 @@ def test_method_config_comes_from_a_toml_file_and_is_validated(tmp_path, capsys)
     outside = parse_outside_method(f"{GREEDY}@{good}")
     assert outside.config == {"gain": 0.5, "action_noise": 0.1} and outside.key == f"{GREEDY}@noisy.toml"
     out = tmp_path / "o"
-    assert replicate("fig-2.4", "--scale", "smoke", "--seeds", "1", "--task", BOX2D, "--jobs", "1", "--no-recordings",
-                     "--method", f"{GREEDY}@{good}", "--out", str(out)) == 0
+    assert (
+        replicate(
+            "fig-2.4",
+            "--scale",
+            "smoke",
+            "--seeds",
+            "1",
+            "--task",
+            BOX2D,
+            "--jobs",
+            "1",
+            "--no-recordings",
+            "--method",
+            f"{GREEDY}@{good}",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     store = Store(out, create=False)
     try:
         configs = [run.config for run in store.runs("fig-2.4") if run.variant == outside.key]
@@ -161,8 +225,10 @@ def test_method_config_comes_from_a_toml_file_and_is_validated(tmp_path, capsys)
     bad = tmp_path / "bad.toml"
     bad.write_text("gian = 0.5\n")
     assert replicate("fig-2.4", "--scale", "smoke", "--method", f"{GREEDY}@{bad}", "--out", str(tmp_path / "p")) == 2
-    assert "unknown config key(s) ['gian'] for ScriptedConfig; valid keys: ['action_noise', 'gain']" in \
-        capsys.readouterr().err
+    assert (
+        "unknown config key(s) ['gian'] for ScriptedConfig; valid keys: ['action_noise', 'gain']"
+        in capsys.readouterr().err
+    )
     bad.write_text("gain = = 1\n")
     with pytest.raises(MethodNotFound, match="bad.toml is not valid TOML"):
         parse_outside_method(f"{GREEDY}@{bad}")
@@ -188,8 +254,25 @@ def test_a_missing_module_says_to_set_pythonpath(capsys, tmp_path):
 
 def test_a_crashing_run_is_a_lost_seed_and_the_command_goes_on(tmp_path, capsys):
     out = tmp_path / "o"
-    assert replicate("fig-2.4", "--scale", "smoke", "--seeds", "2", "--task", BOX2D, "--jobs", "1", "--no-recordings",
-                     "--method", "outside_methods:Explodes", "--out", str(out)) == 0
+    assert (
+        replicate(
+            "fig-2.4",
+            "--scale",
+            "smoke",
+            "--seeds",
+            "2",
+            "--task",
+            BOX2D,
+            "--jobs",
+            "1",
+            "--no-recordings",
+            "--method",
+            "outside_methods:Explodes",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "simulated crash in the user's training loop" in captured.err
     assert "runs: 1 failed, 11 finished" in captured.out
@@ -206,11 +289,21 @@ def _synthetic_store(root: Path, outside_level: float) -> Store:
     for key, level in [(v.key, 0.5) for v in spec.variants] + [("mine:Method", outside_level)]:
         for seed in range(4):
             run_id = f"{key}-{seed}".replace(":", "-")
-            store.ensure_run(run_id=run_id, spec_id=spec.id, variant=key, method=key, task=BOX2D, seed=seed,
-                             scale="quick", config={}, budget=budget)
+            store.ensure_run(
+                run_id=run_id,
+                spec_id=spec.id,
+                variant=key,
+                method=key,
+                task=BOX2D,
+                seed=seed,
+                scale="quick",
+                config={},
+                budget=budget,
+            )
             for step, value in ((0, 1.0), (budget, level + 0.03 * rng.standard_normal())):
-                store.record(run_id, step, {"eval/normalised_final_distance": value}, {}, progress=step,
-                             wall_time_s=0.0)
+                store.record(
+                    run_id, step, {"eval/normalised_final_distance": value}, {}, progress=step, wall_time_s=0.0
+                )
             store.mark_finished(run_id)
     return store
 
@@ -226,8 +319,10 @@ def test_comparisons_say_better_only_when_the_outside_method_is(tmp_path, level,
     assert len(headline) == len(SPECS["fig-2.4"].variants)
     assert {c.verdict for c in headline} == {verdict}
     for c in headline:  # positive effect means better for the outside method (here: a lower distance)
-        assert np.sign(c.effect.point) == {"better": 1, "worse": -1, "no difference shown": np.sign(c.effect.point)}[
-            verdict]
+        assert (
+            np.sign(c.effect.point)
+            == {"better": 1, "worse": -1, "no difference shown": np.sign(c.effect.point)}[verdict]
+        )
 
 
 def test_metric_directions():

@@ -13,19 +13,27 @@ import json
 import sys
 from pathlib import Path
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 
 STORED = Path(__file__).with_name("physics_fingerprints.json")
 TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
 STEPS = 40
 # Every task whose physics goalbench builds itself (the Fetch and Meta-World tasks keep their libraries' scenes).
-TASKS = ("goalbench/SawyerReachXY-v1", "goalbench/SawyerPush-v1", "goalbench/SawyerPushRIG-v1",
-         "goalbench/SawyerPushSkewFit-v1", "goalbench/SawyerPushTwoPucks-v1", "goalbench/SawyerDoor-v1",
-         "goalbench/SawyerPickup-v1", "goalbench/Box2D-v1", "goalbench/AntFullState-v1", "goalbench/AntLabyrinth-v1")
+TASKS = (
+    "goalbench/SawyerReachXY-v1",
+    "goalbench/SawyerPush-v1",
+    "goalbench/SawyerPushRIG-v1",
+    "goalbench/SawyerPushSkewFit-v1",
+    "goalbench/SawyerPushTwoPucks-v1",
+    "goalbench/SawyerDoor-v1",
+    "goalbench/SawyerPickup-v1",
+    "goalbench/Box2D-v1",
+    "goalbench/AntFullState-v1",
+    "goalbench/AntLabyrinth-v1",
+)
 
 
 def fingerprint(task_id: str) -> list[list[float]]:
@@ -48,7 +56,9 @@ def fingerprint(task_id: str) -> list[list[float]]:
 @pytest.mark.parametrize("task_id", TASKS)
 def test_physics_matches_the_stored_fingerprint(task_id):
     stored = json.loads(STORED.read_text())
-    assert task_id in stored, f"no stored fingerprint for {task_id}: run python tests/test_physics_fingerprints.py --write"
+    assert task_id in stored, (
+        f"no stored fingerprint for {task_id}: run python tests/test_physics_fingerprints.py --write"
+    )
     np.testing.assert_allclose(fingerprint(task_id), stored[task_id], atol=TOLERANCE, rtol=0)
 
 

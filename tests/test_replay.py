@@ -8,12 +8,11 @@ first coordinate 1000 + ..., sampler goals -1000 - ..., so every relabelled goal
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401  (registers the task ids)
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-
-import goalbench.envs  # noqa: F401  (registers the task ids)
 from goalbench.baselines.core.replay import Batch, EpisodeReplayBuffer, RelabelConfig, Strategy
 
 ENV_MARK, SAMPLER_MARK = 1000.0, -1000.0
@@ -44,15 +43,18 @@ def episode(index: int, steps: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
 
 
 def make_buffer(relabel: RelabelConfig, lengths=(5, 1, 8, 3, 8), capacity: int = 80) -> EpisodeReplayBuffer:
-    buffer = EpisodeReplayBuffer(FakeTask(), capacity=capacity, max_episode_steps=8, observation_dim=2,
-                                 goal_dim=2, action_dim=2, relabel=relabel)
+    buffer = EpisodeReplayBuffer(
+        FakeTask(), capacity=capacity, max_episode_steps=8, observation_dim=2, goal_dim=2, action_dim=2, relabel=relabel
+    )
     for index, steps in enumerate(lengths):
         buffer.add_episode(*episode(index, steps))
     return buffer
 
 
 def lengths_of(buffer: EpisodeReplayBuffer) -> dict[int, int]:
-    return {int(e): int(t) for e, t in zip(buffer.state_dict()["observations"][:, 0, 0], buffer.state_dict()["lengths"])}
+    return {
+        int(e): int(t) for e, t in zip(buffer.state_dict()["observations"][:, 0, 0], buffer.state_dict()["lengths"])
+    }
 
 
 MIXTURE = RelabelConfig(future=0.3, final=0.1, episode=0.1, buffer=0.1, env=0.1, sampler=0.1)
@@ -61,8 +63,15 @@ MIXTURE = RelabelConfig(future=0.3, final=0.1, episode=0.1, buffer=0.1, env=0.1,
 def test_fractions_match_the_config_statistically():
     buffer = make_buffer(MIXTURE)
     batch = buffer.sample(20_000, np.random.default_rng(0), goal_sampler=sampler_goals)
-    expected = {Strategy.ORIGINAL: 0.2, Strategy.FUTURE: 0.3, Strategy.FINAL: 0.1, Strategy.EPISODE: 0.1,
-                Strategy.BUFFER: 0.1, Strategy.ENV: 0.1, Strategy.SAMPLER: 0.1}
+    expected = {
+        Strategy.ORIGINAL: 0.2,
+        Strategy.FUTURE: 0.3,
+        Strategy.FINAL: 0.1,
+        Strategy.EPISODE: 0.1,
+        Strategy.BUFFER: 0.1,
+        Strategy.ENV: 0.1,
+        Strategy.SAMPLER: 0.1,
+    }
     n = len(batch.strategy)
     for strategy, fraction in expected.items():
         observed = np.mean(batch.strategy == strategy)
@@ -129,8 +138,10 @@ def test_transitions_are_uniform_and_consistent():
     np.testing.assert_array_equal(batch.next_observation, batch.observation + [0.0, 1.0])
     np.testing.assert_array_equal(batch.next_achieved_goal, batch.next_observation)
     np.testing.assert_array_equal(batch.achieved_goal, batch.observation)
-    assert all(getattr(batch, name).dtype == np.float32 for name in
-               ("observation", "desired_goal", "action", "reward", "next_observation", "terminal"))
+    assert all(
+        getattr(batch, name).dtype == np.float32
+        for name in ("observation", "desired_goal", "action", "reward", "next_observation", "terminal")
+    )
     assert batch.strategy.dtype == np.int64
 
 
@@ -203,8 +214,15 @@ def test_state_dict_round_trip_gives_identical_samples(lengths):
 
 def test_load_state_dict_rejects_another_layout():
     state = make_buffer(RelabelConfig()).state_dict()
-    other = EpisodeReplayBuffer(FakeTask(), capacity=80, max_episode_steps=8, observation_dim=3, goal_dim=2,
-                                action_dim=2, relabel=RelabelConfig())
+    other = EpisodeReplayBuffer(
+        FakeTask(),
+        capacity=80,
+        max_episode_steps=8,
+        observation_dim=3,
+        goal_dim=2,
+        action_dim=2,
+        relabel=RelabelConfig(),
+    )
     with pytest.raises(ValueError, match="layout"):
         other.load_state_dict(state)
     state["lengths"] = state["lengths"][:-1]
@@ -212,13 +230,16 @@ def test_load_state_dict_rejects_another_layout():
         make_buffer(RelabelConfig(), lengths=()).load_state_dict(state)
 
 
-@pytest.mark.parametrize("fractions, message", [
-    ({"future": -0.1}, r"in \[0, 1\]"),
-    ({"env": 1.5}, r"in \[0, 1\]"),
-    ({"final": float("nan")}, r"in \[0, 1\]"),
-    ({"buffer": "0.5"}, r"in \[0, 1\]"),
-    ({"future": 0.6, "env": 0.5}, "sum to at most 1"),
-])
+@pytest.mark.parametrize(
+    "fractions, message",
+    [
+        ({"future": -0.1}, r"in \[0, 1\]"),
+        ({"env": 1.5}, r"in \[0, 1\]"),
+        ({"final": float("nan")}, r"in \[0, 1\]"),
+        ({"buffer": "0.5"}, r"in \[0, 1\]"),
+        ({"future": 0.6, "env": 0.5}, "sum to at most 1"),
+    ],
+)
 def test_invalid_fractions_raise(fractions, message):
     with pytest.raises(ValueError, match=message):
         RelabelConfig(**fractions)
@@ -246,8 +267,9 @@ class AlmostOneUniforms:
 
 def test_rounding_in_the_fractions_never_picks_a_zero_fraction_source():
     # These fractions' cumulative probabilities end just below 1, so u = 1 - 2⁻⁵³ falls past all of them.
-    config = RelabelConfig(future=0.33372856549583013, final=0.29352021020146213, episode=0.23697422362377832,
-                           buffer=0.028669851035833232)
+    config = RelabelConfig(
+        future=0.33372856549583013, final=0.29352021020146213, episode=0.23697422362377832, buffer=0.028669851035833232
+    )
     assert np.cumsum(config.probabilities())[-1] <= np.nextafter(1.0, 0.0)
     batch = make_buffer(config).sample(16, AlmostOneUniforms(0))  # no goal_sampler: sampler must never be used
     np.testing.assert_array_equal(batch.strategy, np.full(16, Strategy.BUFFER))
@@ -261,11 +283,25 @@ def test_her_rejects_bad_k(k):
 
 def test_invalid_buffer_arguments_and_samples_raise():
     with pytest.raises(ValueError, match="capacity"):
-        EpisodeReplayBuffer(FakeTask(), capacity=7, max_episode_steps=8, observation_dim=2, goal_dim=2,
-                            action_dim=2, relabel=RelabelConfig())
+        EpisodeReplayBuffer(
+            FakeTask(),
+            capacity=7,
+            max_episode_steps=8,
+            observation_dim=2,
+            goal_dim=2,
+            action_dim=2,
+            relabel=RelabelConfig(),
+        )
     with pytest.raises(ValueError, match="goal_dim"):
-        EpisodeReplayBuffer(FakeTask(), capacity=80, max_episode_steps=8, observation_dim=2, goal_dim=0,
-                            action_dim=2, relabel=RelabelConfig())
+        EpisodeReplayBuffer(
+            FakeTask(),
+            capacity=80,
+            max_episode_steps=8,
+            observation_dim=2,
+            goal_dim=0,
+            action_dim=2,
+            relabel=RelabelConfig(),
+        )
     with pytest.raises(ValueError, match="empty replay buffer"):
         make_buffer(RelabelConfig(), lengths=()).sample(4, np.random.default_rng(0))
     buffer = make_buffer(RelabelConfig(sampler=0.5))
@@ -295,9 +331,15 @@ def test_invalid_episodes_raise():
 
 def test_memory_per_transition_matches_the_documented_formula():
     obs_dim, goal_dim, action_dim, horizon = 25, 3, 4, 50  # FetchPush
-    buffer = EpisodeReplayBuffer(FakeTask(), capacity=1_000_000, max_episode_steps=horizon,
-                                 observation_dim=obs_dim, goal_dim=goal_dim, action_dim=action_dim,
-                                 relabel=RelabelConfig())
+    buffer = EpisodeReplayBuffer(
+        FakeTask(),
+        capacity=1_000_000,
+        max_episode_steps=horizon,
+        observation_dim=obs_dim,
+        goal_dim=goal_dim,
+        action_dim=action_dim,
+        relabel=RelabelConfig(),
+    )
     per_transition = 4 * (horizon + 1) / horizon * (obs_dim + goal_dim) + 4 * (goal_dim + action_dim) + 8 / horizon
     assert per_transition == pytest.approx(142.4)
     assert buffer.num_slots * horizon == 1_000_000

@@ -15,7 +15,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from goalbench.replication import cli
 from goalbench.replication.runner import RunUnit, execute_run, plan_runs
 from goalbench.replication.spec import load_specs
@@ -37,9 +36,19 @@ def curves(root: Path, metric: str) -> dict[tuple[str, int], list[float]]:
 
 
 def grid_unit(budget: int = 30, eval_every: int = 5, checkpoint_every: int = 5) -> RunUnit:
-    return RunUnit(spec_id="test", variant="odac", method="goalbench.baselines.tabular_odac:TabularODAC",
-                   task="goalbench/Box2DGrid-smoke-v1", seed=3, scale="smoke", config={}, budget=budget,
-                   eval_every=eval_every, checkpoint_every=checkpoint_every, record=False)
+    return RunUnit(
+        spec_id="test",
+        variant="odac",
+        method="goalbench.baselines.tabular_odac:TabularODAC",
+        task="goalbench/Box2DGrid-smoke-v1",
+        seed=3,
+        scale="smoke",
+        config={},
+        budget=budget,
+        eval_every=eval_every,
+        checkpoint_every=checkpoint_every,
+        record=False,
+    )
 
 
 def test_the_same_run_planned_by_two_results_has_one_id_and_is_registered_for_both(tmp_path):
@@ -80,9 +89,11 @@ def test_every_spec_evaluates_and_checkpoints_between_whole_episodes():
                 for variant in spec.variants:
                     run_task = spec.task_for(task, scale_name, variant.key)
                     horizon = gym.spec(run_task).max_episode_steps
-                    misfits += [(spec.id, scale_name, run_task, name, getattr(budget, name), horizon)
-                                for name in ("budget", "eval_every", "checkpoint_every")
-                                if getattr(budget, name) % horizon]
+                    misfits += [
+                        (spec.id, scale_name, run_task, name, getattr(budget, name), horizon)
+                        for name in ("budget", "eval_every", "checkpoint_every")
+                        if getattr(budget, name) % horizon
+                    ]
     assert not misfits
 
 
@@ -125,8 +136,10 @@ def test_planned_target_says_not_implemented(capsys, tmp_path):
 
 
 def test_failing_method_import_names_path_and_error(capsys, tmp_path):
-    assert replicate("fig-3.11", "--scale", "smoke", "--method", "no_such_pkg.mod:Thing",
-                     "--out", str(tmp_path / "o")) == 2
+    assert (
+        replicate("fig-3.11", "--scale", "smoke", "--method", "no_such_pkg.mod:Thing", "--out", str(tmp_path / "o"))
+        == 2
+    )
     err = capsys.readouterr().err
     assert "no_such_pkg.mod" in err and "No module named 'no_such_pkg'" in err
 
@@ -156,8 +169,13 @@ def test_smoke_run_writes_report_and_rerun_skips(tmp_path, capsys):
     recordings = sorted((out / "recordings").rglob("eval-*.rrd"))
     assert len(recordings) == 2 * 3  # 2 seeds, evaluations at 0, 5 and 10
     rerun_cli = Path(sys.executable).with_name("rerun")
-    verified = subprocess.run([str(rerun_cli), "rrd", "verify", str(recordings[-1])], capture_output=True, text=True,
-                              env={**os.environ, "HOME": str(tmp_path)}, timeout=120)
+    verified = subprocess.run(
+        [str(rerun_cli), "rrd", "verify", str(recordings[-1])],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "HOME": str(tmp_path)},
+        timeout=120,
+    )
     assert verified.returncode == 0, verified.stderr
     first = curves(out, "eval/success_any")
     assert replicate("fig-2.1", "--scale", "smoke", "--seeds", "2", "--jobs", "1", "--out", str(out)) == 0
@@ -191,9 +209,13 @@ def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsy
     units = [unit for spec in specs for unit in plan_runs(spec, "smoke", 2)]
     assert f"runs: {len({unit.run_id for unit in units})} finished" in printed
     oracle_tasks = {unit.task for unit in units if unit.spec_id == "fig-3.3" and unit.variant == "oracle"}
-    assert oracle_tasks == {"goalbench/SawyerReachXY-smoke-v1", "goalbench/SawyerPushRIG-smoke-v1",
-                            "goalbench/SawyerPushTwoPucks-smoke-v1", "goalbench/SawyerDoor-smoke-v1",
-                            "goalbench/SawyerPickup-smoke-v1"}
+    assert oracle_tasks == {
+        "goalbench/SawyerReachXY-smoke-v1",
+        "goalbench/SawyerPushRIG-smoke-v1",
+        "goalbench/SawyerPushTwoPucks-smoke-v1",
+        "goalbench/SawyerDoor-smoke-v1",
+        "goalbench/SawyerPickup-smoke-v1",
+    }
     index = (out / "report" / "index.md").read_text()
     for spec in specs:
         for claim in spec.claims:
@@ -247,8 +269,10 @@ def test_crash_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
 def test_sigkill_mid_run_then_resume_gives_the_same_numbers(tmp_path):
     reference_root, killed_root = tmp_path / "ref", tmp_path / "killed"
     unit = grid_unit(budget=400, eval_every=5, checkpoint_every=10)
-    code = ("import sys, pickle; from goalbench.replication.runner import execute_run; "
-            "execute_run(pickle.loads(bytes.fromhex(sys.argv[1])), sys.argv[2])")
+    code = (
+        "import sys, pickle; from goalbench.replication.runner import execute_run; "
+        "execute_run(pickle.loads(bytes.fromhex(sys.argv[1])), sys.argv[2])"
+    )
     import pickle
 
     process = subprocess.Popen([sys.executable, "-c", code, pickle.dumps(unit).hex(), str(killed_root)])
@@ -280,12 +304,27 @@ def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
 def test_readme_example_method_runs_through_the_public_interface(tmp_path, monkeypatch, capsys):
     text = README.read_text()
     start = text.index("# mymethods.py")
-    source = text[start:text.index("```", start)]
+    source = text[start : text.index("```", start)]
     (tmp_path / "mymethods.py").write_text(source)
     monkeypatch.syspath_prepend(str(tmp_path))
     out = tmp_path / "o"
-    assert replicate("fig-3.11", "--scale", "smoke", "--seeds", "1", "--jobs", "1", "--no-recordings",
-                     "--method", "mymethods:UniformGoals", "--out", str(out)) == 0
+    assert (
+        replicate(
+            "fig-3.11",
+            "--scale",
+            "smoke",
+            "--seeds",
+            "1",
+            "--jobs",
+            "1",
+            "--no-recordings",
+            "--method",
+            "mymethods:UniformGoals",
+            "--out",
+            str(out),
+        )
+        == 0
+    )
     entropy = curves(out, "eval/goal_entropy_fraction")
     assert entropy[("mymethods:UniformGoals", 0)][-1] > 0.99  # uniform over valid cells is the maximum
     # Beside the thesis's variants in every table and figure of the page, and compared with each of them.

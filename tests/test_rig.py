@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.latent_buffer import NextStates
 from goalbench.baselines.core.replay import Strategy
 from goalbench.baselines.core.vae import SpatialAutoencoder
@@ -18,9 +17,17 @@ from goalbench.benchmark.registry import load_method, protocol_for
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
-SMALL = {"pretrain_images": 60, "pretrain_batches": 20, "vae_batch_size": 16, "warmup_steps": 30,
-         "vae_train_every": 45, "vae_train_batches": 5, "prior_images": 40, "buffer_capacity": 600,
-         "td3": {"hidden_sizes": [32, 32], "batch_size": 32}}
+SMALL = {
+    "pretrain_images": 60,
+    "pretrain_batches": 20,
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 45,
+    "vae_train_batches": 5,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
 
 
 def rig(seed: int = 0, **overrides) -> RIG:
@@ -56,8 +63,9 @@ def test_one_run_does_alg2_pretrain_prior_imagined_goals_finetune_and_reencode()
     np.testing.assert_allclose(log_variances, fresh_log_variances, rtol=1e-5, atol=1e-6)
     batch = method.buffer.sample(400, method.rng)
     assert set(batch.strategy.tolist()) == {Strategy.FUTURE, Strategy.ENV}  # λ = 0.5: prior, the rest future
-    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1),
-                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1), rtol=1e-5, atol=1e-6
+    )
     recording = method.recording()
     assert {array.shape for name, array in recording.items() if name != "vae_pretraining_losses"} == {(8, 48, 48, 3)}
     assert recording["vae_pretraining_losses"].shape == (20,)  # one loss per pretraining minibatch
@@ -70,8 +78,10 @@ def test_fig_3_4_rewards_are_the_written_out_formulas():
     images = rng.integers(0, 256, size=(5, 4, 4, 3), dtype=np.uint8)
     decoded = rng.random((5, 4, 4, 3)).astype(np.float32)
     info = NextStates(log_variance, lambda: images)
-    rewards = {kind: LatentGoalReward(kind, 3, lambda latents: decoded).compute_reward(achieved, desired, info)
-               for kind in ("latent_distance", "log_probability", "pixel_mse")}
+    rewards = {
+        kind: LatentGoalReward(kind, 3, lambda latents: decoded).compute_reward(achieved, desired, info)
+        for kind in ("latent_distance", "log_probability", "pixel_mse")
+    }
     for row in range(5):
         difference = achieved[row] - desired[row]
         assert rewards["latent_distance"][row] == pytest.approx(-np.sqrt(difference @ difference))
@@ -91,7 +101,8 @@ def test_ablation_rewards_train(reward):
     assert np.isfinite(diagnostics["critic_loss"])
     batch = method.buffer.sample(64, method.rng)
     assert np.all(batch.reward <= 0) and not np.allclose(
-        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1))
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1)
+    )
 
 
 @requires_gl
@@ -125,13 +136,16 @@ def test_online_vae_without_pretraining_fits_its_prior_on_the_first_episode_and_
     assert load_method("rig") is RIG
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"reward": "euclid"}, "unknown RIG reward 'euclid'"),
-    ({"learner": "sac"}, "TD3-based"),
-    ({"relabel": {"sampler": 0.5}}, "future and prior"),
-    ({"vae_dataset_fraction": 1.5}, "vae_dataset_fraction"),
-    ({"pretrain_images": -1}, "pretrain_images must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"reward": "euclid"}, "unknown RIG reward 'euclid'"),
+        ({"learner": "sac"}, "TD3-based"),
+        ({"relabel": {"sampler": 0.5}}, "future and prior"),
+        ({"vae_dataset_fraction": 1.5}, "vae_dataset_fraction"),
+        ({"pretrain_images": -1}, "pretrain_images must be >= 0"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(RIGConfig, overrides)
@@ -147,8 +161,9 @@ def test_lange_riedmiller_explores_toward_the_tasks_goal_images_with_a_determini
     method = LangeRiedmiller(TASK, make_config(LangeRiedmillerConfig, SMALL), seed=1)
     method.train(15)
     image_goal = method.env.unwrapped.goal_image(method.env.unwrapped.evaluation_state()["desired_goal"])
-    np.testing.assert_allclose(method.buffer._desired_goals[0, 0], method.encode(image_goal[None])[0][0], rtol=1e-5,
-                               atol=1e-6)  # the episode's goal is the encoded goal image, not a prior sample
+    np.testing.assert_allclose(
+        method.buffer._desired_goals[0, 0], method.encode(image_goal[None])[0][0], rtol=1e-5, atol=1e-6
+    )  # the episode's goal is the encoded goal image, not a prior sample
     assert np.all(method.buffer._log_variances[0] == 0.0)  # no posterior spread: an autoencoder
     images = torch.as_tensor(method.dataset[:4]).movedim(-1, -3).float() / 255
     first = method.vae.loss(images, 5.0, torch.Generator().manual_seed(0))
@@ -163,6 +178,7 @@ def test_spatial_autoencoder_points_are_the_soft_argmax_of_each_feature_map():
     network = SpatialAutoencoder(48, 4, generator=torch.Generator().manual_seed(0))
     maps = torch.full((1, 2, 13, 13), -1e4)  # 48 px -> 21 -> 17 -> 13 px maps
     maps[0, 0, 3, 10] = maps[0, 1, 12, 0] = 0.0  # one hot pixel per map: row 3, column 10 and row 12, column 0
+
     class FixedMaps(torch.nn.Module):
         def forward(self, x):
             return maps.expand(len(x), -1, -1, -1)
@@ -205,7 +221,12 @@ def test_the_recording_holds_the_episodes_frames_and_the_vaes_reconstructions_as
     path = tmp_path / "eval.rrd"
     write_evaluation_recording(path, run_id="r", step=30, result=result, method_arrays=method.recording())
     rerun_cli = Path(sys.executable).with_name("rerun")
-    printed = subprocess.run([str(rerun_cli), "rrd", "print", "--verbose", str(path)], capture_output=True, text=True,
-                             env={**os.environ, "HOME": str(tmp_path)}, timeout=120)
+    printed = subprocess.run(
+        [str(rerun_cli), "rrd", "print", "--verbose", str(path)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "HOME": str(tmp_path)},
+        timeout=120,
+    )
     assert printed.returncode == 0, printed.stderr
     assert "/method/vae_reconstructions/7" in printed.stdout and "/rollouts/0/observation/0" in printed.stdout

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.images import (
     OrnsteinUhlenbeckNoise,
     collect_random_images,
@@ -33,8 +32,9 @@ def test_ou_noise_is_seeded_and_has_its_stationary_spread():
 def test_random_images_are_seeded_and_show_objects_in_many_places():
     images = collect_random_images("goalbench/VisualPusher-smoke-v1", 30, seed=0, reset_every=10)
     assert images.shape == (30, 84, 84, 3) and images.dtype == np.uint8
-    np.testing.assert_array_equal(images, collect_random_images("goalbench/VisualPusher-smoke-v1", 30, seed=0,
-                                                                reset_every=10))
+    np.testing.assert_array_equal(
+        images, collect_random_images("goalbench/VisualPusher-smoke-v1", 30, seed=0, reset_every=10)
+    )
     starts = images[::10].astype(float)  # one image per reset to a sampled goal state: the puck moved
     assert min(np.abs(starts[i] - starts[j]).mean() for i in range(3) for j in range(i)) > 1.0
     with pytest.raises(ValueError, match="not an image task"):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from goalbench.benchmark.protocol import STRIP_EPISODES, STRIP_FRAMES
 from goalbench.benchmark.sawyer_presampled import PICKUP_EPISODES
 from goalbench.envs.goal_sets import load_goal_set
@@ -26,8 +25,9 @@ def units(result: str, scale: str = "quick"):
 
 @pytest.mark.parametrize("scale", ["smoke", "quick", "paper"])
 def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appendix_ones(scale):
-    ids = lambda result, *variants: {unit.run_id for unit in units(result, scale)
-                                     if not variants or unit.variant in variants}
+    ids = lambda result, *variants: {
+        unit.run_id for unit in units(result, scale) if not variants or unit.variant in variants
+    }
     rig = ids("fig-3.3", "rig")
     ablated_tasks = set(SPECS["fig-c.1"].tasks)  # the three tasks the thesis's ablations cover
     assert ablated_tasks == set(SPECS["fig-c.2"].tasks) < set(SPECS["fig-3.3"].tasks)
@@ -40,11 +40,16 @@ def test_ablations_share_rigs_runs_and_the_pusher_figures_are_panels_of_the_appe
 
 
 def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
-    configs = {(unit.spec_id, unit.variant, unit.task): unit.config
-               for result in ("fig-3.3", "fig-c.1", "fig-c.2", "fig-c.3") for unit in units(result)}
+    configs = {
+        (unit.spec_id, unit.variant, unit.task): unit.config
+        for result in ("fig-3.3", "fig-c.1", "fig-c.2", "fig-c.3")
+        for unit in units(result)
+    }
     rig = configs[("fig-3.3", "rig", PUSHER)]
     assert rig["td3"]["batch_size"] == 128 and rig["td3"]["tau"] == 0.01 and rig["updates_per_step"] == 4.0
-    assert (rig["ou_theta"], rig["ou_sigma"]) == (0.15, 0.3) and rig["relabel"]["future"] == rig["relabel"]["env"] == 0.5
+    assert (rig["ou_theta"], rig["ou_sigma"]) == (0.15, 0.3) and rig["relabel"]["future"] == rig["relabel"][
+        "env"
+    ] == 0.5
     assert rig["pretrain_images"] == 10_000
     assert configs[("fig-3.3", "rig", "goalbench/VisualReacher-v1")]["pretrain_images"] == 100
     assert configs[("fig-c.1", "future", PUSHER)]["relabel"] == {**rig["relabel"], "future": 1.0, "env": 0.0}
@@ -60,12 +65,24 @@ def test_each_variant_gets_its_ablated_setting_and_rigs_table_c1_values():
 
 def test_the_oracle_runs_on_each_tasks_state_version_and_is_refused_an_unknown_task():
     tasks = {unit.task for unit in units("fig-3.3") if unit.variant == "oracle"}
-    assert tasks == {"goalbench/SawyerReachXY-v1", "goalbench/SawyerPushRIG-v1", "goalbench/SawyerPushTwoPucks-v1",
-                     "goalbench/SawyerDoor-v1", "goalbench/SawyerPickup-v1"}
-    data = {"id": "x", "title": "x", "chapter": "chapter3", "source": "x", "tasks": [PUSHER], "seeds": 2,
-            "budget_unit": "env_steps",
-            "variants": [{"key": "oracle", "method": "her", "runs_on": {"goalbench/Nope-v1": "goalbench/Box2D-v1"}}],
-            "scales": {name: {"budget": 10, "eval_every": 5} for name in ("smoke", "quick", "paper")}}
+    assert tasks == {
+        "goalbench/SawyerReachXY-v1",
+        "goalbench/SawyerPushRIG-v1",
+        "goalbench/SawyerPushTwoPucks-v1",
+        "goalbench/SawyerDoor-v1",
+        "goalbench/SawyerPickup-v1",
+    }
+    data = {
+        "id": "x",
+        "title": "x",
+        "chapter": "chapter3",
+        "source": "x",
+        "tasks": [PUSHER],
+        "seeds": 2,
+        "budget_unit": "env_steps",
+        "variants": [{"key": "oracle", "method": "her", "runs_on": {"goalbench/Nope-v1": "goalbench/Box2D-v1"}}],
+        "scales": {name: {"budget": 10, "eval_every": 5} for name in ("smoke", "quick", "paper")},
+    }
     with pytest.raises(SpecError, match="runs_on names tasks"):
         _parse(data, "x.toml")
 
@@ -83,8 +100,24 @@ def test_real_robot_results_are_listed_as_not_reproducible_with_their_simulated_
 
 def test_fig_3_2_strips_show_the_evaluators_goal_images_beside_rigs_reconstructions(tmp_path, capsys):
     out = tmp_path / "fig32"
-    assert cli.main(["run", "fig-3.2", "--scale", "smoke", "--task", "goalbench/VisualPickup-v1", "--jobs", "1",
-                     "--no-recordings", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                "fig-3.2",
+                "--scale",
+                "smoke",
+                "--task",
+                "goalbench/VisualPickup-v1",
+                "--jobs",
+                "1",
+                "--no-recordings",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     store = Store(out)
     try:
         run = next(run for run in store.runs() if run.task == "goalbench/VisualPickup-smoke-v1")
@@ -93,7 +126,7 @@ def test_fig_3_2_strips_show_the_evaluators_goal_images_beside_rigs_reconstructi
         episodes = PICKUP_EPISODES["goalbench/VisualPickup-smoke-v1"]
         assert strips.shape == (min(STRIP_EPISODES, episodes), 1 + STRIP_FRAMES, 48, 48, 3) and strips.dtype == np.uint8
         assert reconstructions.shape == (len(strips), 48, 48, 3)
-        goals = load_goal_set("sawyer_pickup_test")[:len(strips)]
+        goals = load_goal_set("sawyer_pickup_test")[: len(strips)]
         env = gym.make("goalbench/VisualPickup-smoke-v1").unwrapped
         for goal, strip in zip(goals, strips):  # the strip's first image is the test goal's image
             np.testing.assert_array_equal(strip[0], env.goal_image(goal))

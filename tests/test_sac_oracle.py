@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.baselines.core.replay import RelabelConfig, StoredRewardReplayBuffer
 from goalbench.baselines.sac_oracle import SACOracle, SACOracleConfig
 from goalbench.benchmark.interfaces import make_config
@@ -48,7 +47,8 @@ def test_distance_reward_and_non_metaworld_tasks_keep_her_relabelling():
         make_config(SACOracleConfig, {"reward": "dense"})
 
 
-def _buffer(relabel: RelabelConfig = RelabelConfig()) -> StoredRewardReplayBuffer:
+def _buffer(relabel: RelabelConfig | None = None) -> StoredRewardReplayBuffer:
+    relabel = relabel or RelabelConfig()
     return StoredRewardReplayBuffer.for_task(Box2DEnv(max_episode_steps=3), capacity=6, relabel=relabel)
 
 
@@ -71,7 +71,9 @@ def test_stored_reward_buffer_refuses_relabelling_and_missing_or_misshaped_rewar
 def test_stored_rewards_follow_their_transitions_through_fifo_and_checkpoints():
     buffer = _buffer()  # 2 slots of 3 steps
     for episode in range(3):  # the third overwrites the first
-        buffer.add_episode(_episode(10 * episode), np.full((3, 2), episode, np.float32), [episode + 0.1 * t for t in range(3)])
+        buffer.add_episode(
+            _episode(10 * episode), np.full((3, 2), episode, np.float32), [episode + 0.1 * t for t in range(3)]
+        )
     restored = _buffer()
     restored.load_state_dict(buffer.state_dict())
     for source in (buffer, restored):

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_presampled import SawyerDoorProtocol
 from goalbench.envs import sawyer_door
 from goalbench.envs.core import reset_for_next_episode
@@ -191,8 +190,10 @@ def test_a_training_loops_seeded_episodes_keep_the_reset_free_protocol(task_id):
     np.testing.assert_allclose(env.unwrapped.evaluation_state()["achieved_goal"], left, atol=1e-3)
     starting_over = gym.make(task_id.replace("ResetFree", "")).unwrapped
     starting_over.reset(seed=11)
-    np.testing.assert_array_equal(env.unwrapped.evaluation_state()["desired_goal"],
-                                  starting_over.evaluation_state()["desired_goal"])
+    np.testing.assert_array_equal(
+        env.unwrapped.evaluation_state()["desired_goal"], starting_over.evaluation_state()["desired_goal"]
+    )
     plain = gym.make(STATE)
-    np.testing.assert_array_equal(reset_for_next_episode(plain, 11)[0]["desired_goal"],
-                                  plain.reset(seed=11)[0]["desired_goal"])  # elsewhere it is reset(seed=...)
+    np.testing.assert_array_equal(
+        reset_for_next_episode(plain, 11)[0]["desired_goal"], plain.reset(seed=11)[0]["desired_goal"]
+    )  # elsewhere it is reset(seed=...)

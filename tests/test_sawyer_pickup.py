@@ -2,15 +2,23 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_presampled import SawyerPickupProtocol
 from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
-from goalbench.envs.sawyer_pickup import (ACTION_SCALE, HAND_HIGH, HAND_LOW, PICKUP_HEIGHT, START_STATE,
-                                          TABLE_OBJECT_Z, drive_to_goals, drive_to_test_goals, held)
+from goalbench.envs.sawyer_pickup import (
+    ACTION_SCALE,
+    HAND_HIGH,
+    HAND_LOW,
+    PICKUP_HEIGHT,
+    START_STATE,
+    TABLE_OBJECT_Z,
+    drive_to_goals,
+    drive_to_test_goals,
+    held,
+)
 from policies import AgentMethod, PolicyMethod
 from rendering import requires_gl
 

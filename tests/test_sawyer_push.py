@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_push import SawyerPushProtocol
 from goalbench.envs.sawyer_push import (
     DESIRED_GOAL,
@@ -64,7 +63,10 @@ def test_spaces_and_truncation_at_the_horizon(task_id: str, horizon: int) -> Non
     env = gym.make(task_id)
     assert env.spec.max_episode_steps == horizon and env.unwrapped.max_episode_steps == horizon
     assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (4,), "achieved_goal": (4,), "desired_goal": (4,)}
+        "observation": (4,),
+        "achieved_goal": (4,),
+        "desired_goal": (4,),
+    }
     assert env.action_space.shape == (2,)
     if task_id == SMOKE:
         env.reset(seed=0)
@@ -111,7 +113,9 @@ def test_a_full_action_moves_the_hand_three_cm_per_step_at_a_fixed_height(task: 
     previous_command = np.zeros(2)
     for first, command in commands:
         np.testing.assert_allclose(moves[first], 0.8 * np.array(command) + 0.2 * previous_command, atol=2e-3)
-        np.testing.assert_allclose(moves[first + 1:first + 5], [command] * len(moves[first + 1:first + 5]), atol=1e-3)
+        np.testing.assert_allclose(
+            moves[first + 1 : first + 5], [command] * len(moves[first + 1 : first + 5]), atol=1e-3
+        )
         previous_command = np.array(command)
 
     for _ in range(25):  # the mocap box stops the hand at the table area's corner
@@ -167,7 +171,9 @@ def test_reset_settles_deterministically_and_honours_the_options(task: SawyerPus
 
     with pytest.raises(ValueError, match="finite 4-D point"):
         task.reset(options={"goal": [0.0, 0.6]})
-    with pytest.raises(ValueError, match=r"outside its region: the hand XY must lie in x ∈ \[-0.25, 0.25\], y ∈ \[0.40, 0.80\]"):
+    with pytest.raises(
+        ValueError, match=r"outside its region: the hand XY must lie in x ∈ \[-0.25, 0.25\], y ∈ \[0.40, 0.80\]"
+    ):
         task.reset(options={"goal": [0.3, 0.6, 0.0, 0.6]})  # hand goal beyond the table area
     with pytest.raises(ValueError, match="outside its region"):
         task.reset(options={"start_state": [0.0, 0.5, 0.0, 0.85]})  # puck start beyond it
@@ -191,8 +197,9 @@ def test_batched_reward_matches_a_loop_and_goals_cover_their_regions(task: Sawye
     looped = np.array([task.compute_reward(a, g, {}) for a, g in zip(achieved[:100], goals[:100], strict=True)])
     np.testing.assert_allclose(rewards[:100], looped)
     np.testing.assert_allclose(rewards, -np.linalg.norm(achieved - goals, axis=-1))
-    np.testing.assert_allclose(task.compute_reward(achieved.reshape(40, 100, 4), goals.reshape(40, 100, 4), {}),
-                               rewards.reshape(40, 100))
+    np.testing.assert_allclose(
+        task.compute_reward(achieved.reshape(40, 100, 4), goals.reshape(40, 100, 4), {}), rewards.reshape(40, 100)
+    )
     components = task.goal_distance(achieved, goals)
     np.testing.assert_allclose(components["hand"], np.linalg.norm(achieved[:, :2] - goals[:, :2], axis=-1))
     np.testing.assert_allclose(components["puck"], np.linalg.norm(achieved[:, 2:] - goals[:, 2:], axis=-1))
@@ -250,8 +257,16 @@ def test_scripted_pushing_beats_random_actions_on_the_full_protocol() -> None:
     scripted = protocol.evaluate(PolicyMethod(push_policy))
     rng = np.random.default_rng(0)
     random = protocol.evaluate(PolicyMethod(lambda _: rng.uniform(-1.0, 1.0, 2).astype(np.float32)))
-    assert set(scripted.metrics) == {"final_distance", "hand_distance", "puck_distance", "min_distance",
-                                     "success_final", "success_any", "return", "normalised_final_distance"}
+    assert set(scripted.metrics) == {
+        "final_distance",
+        "hand_distance",
+        "puck_distance",
+        "min_distance",
+        "success_final",
+        "success_any",
+        "return",
+        "normalised_final_distance",
+    }
     assert scripted.metrics["success_final"] == 1.0
     assert scripted.metrics["final_distance"] < 0.03
     assert scripted.metrics["puck_distance"] < 0.02 and scripted.metrics["hand_distance"] < 0.01

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_reach import SawyerReachProtocol
 from goalbench.envs.sawyer_reach import ACTION_SCALE, HAND_HIGH, HAND_LOW, START, SUCCESS_DISTANCE
 from policies import PolicyMethod
@@ -127,7 +126,10 @@ def test_evaluator_scores_ground_truth_and_separates_greedy_from_random():
 
 @requires_gl
 def test_image_evaluator_pins_the_same_goals_and_scores_ground_truth():
-    state, image = SawyerReachProtocol("goalbench/SawyerReachXY-smoke-v1"), SawyerReachProtocol("goalbench/VisualReacher-smoke-v1")
+    state, image = (
+        SawyerReachProtocol("goalbench/SawyerReachXY-smoke-v1"),
+        SawyerReachProtocol("goalbench/VisualReacher-smoke-v1"),
+    )
     image.verify()
     np.testing.assert_array_equal(state.cases()["goals"], image.cases()["goals"])
     result = image.evaluate(PolicyMethod(lambda o: np.zeros(2)))

@@ -10,11 +10,10 @@ SB3's HER algorithms for each. The smoke variant of a task stands for it (same t
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401  (registers the goalbench ids)
 from goalbench.envs.core import OBSERVATION_KEYS
 
 sb3 = pytest.importorskip("stable_baselines3")
@@ -28,15 +27,23 @@ def _smoke_id(task_id: str) -> str:
 
 
 # Every registered goalbench id, through its smoke variant where it has one.
-TASK_IDS = sorted({_smoke_id(task_id) if _smoke_id(task_id) in gym.registry else task_id
-                   for task_id in gym.registry if task_id.startswith("goalbench/") and "-smoke-" not in task_id})
+TASK_IDS = sorted(
+    {
+        _smoke_id(task_id) if _smoke_id(task_id) in gym.registry else task_id
+        for task_id in gym.registry
+        if task_id.startswith("goalbench/") and "-smoke-" not in task_id
+    }
+)
 
 
 def _goal_conditioned(env: gym.Env) -> bool:
     """What HER needs: dict observations with the three goal keys, and a ``compute_reward``."""
     space = env.observation_space
-    return (isinstance(space, gym.spaces.Dict) and set(OBSERVATION_KEYS) <= set(space.spaces)
-            and callable(getattr(env.unwrapped, "compute_reward", None)))
+    return (
+        isinstance(space, gym.spaces.Dict)
+        and set(OBSERVATION_KEYS) <= set(space.spaces)
+        and callable(getattr(env.unwrapped, "compute_reward", None))
+    )
 
 
 @pytest.mark.parametrize("task_id", TASK_IDS)
@@ -48,10 +55,20 @@ def test_sb3_her_trains_on_the_task(task_id):
     algorithm = sb3.DQN if isinstance(env.action_space, gym.spaces.Discrete) else sb3.SAC
     settings = {"target_update_interval": GRADIENT_STEPS} if algorithm is sb3.DQN else {}
     model = algorithm(
-        "MultiInputPolicy", env, learning_starts=horizon, batch_size=8, buffer_size=2 * horizon,
-        train_freq=1, gradient_steps=1, policy_kwargs={"net_arch": [16, 16]}, device="cpu", seed=0,
+        "MultiInputPolicy",
+        env,
+        learning_starts=horizon,
+        batch_size=8,
+        buffer_size=2 * horizon,
+        train_freq=1,
+        gradient_steps=1,
+        policy_kwargs={"net_arch": [16, 16]},
+        device="cpu",
+        seed=0,
         replay_buffer_class=sb3.HerReplayBuffer,
-        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"}, **settings)
+        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        **settings,
+    )
     try:
         model.learn(total_timesteps=horizon + GRADIENT_STEPS)
         assert model._n_updates == GRADIENT_STEPS

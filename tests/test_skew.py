@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.skew import (
     SkewedSampler,
     grid_entropy,
@@ -88,8 +87,12 @@ def test_importance_sampled_density_converges_with_a_fixed_variance_proposal():
     model = LinearGaussianModel()
     x = torch.rand(20, *SHAPE, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
     exact = model.exact_log_density(x)
-    errors = [torch.mean(torch.abs(log_density(model, x, torch.Generator().manual_seed(3), num_latents=n,
-                                               posterior_std=0.5) - exact)).item() for n in (1, 30, 30_000)]
+    errors = [
+        torch.mean(
+            torch.abs(log_density(model, x, torch.Generator().manual_seed(3), num_latents=n, posterior_std=0.5) - exact)
+        ).item()
+        for n in (1, 30, 30_000)
+    ]
     assert errors[0] > errors[1] > errors[2]
     assert errors[2] < 0.01
 
@@ -204,9 +207,11 @@ def test_grid_entropy():
     assert grid_entropy(centres, 0.0, 1.0, 11) == pytest.approx(math.log(121))
     assert grid_entropy(np.array([[0.3, 0.7]]), 0.0, 1.0, 11) == 0.0
     assert grid_entropy(np.array([[0.0, 0.0], [1.0, 1.0]]), [0.0, 0.0], [1.0, 1.0], [2, 3]) == pytest.approx(
-        math.log(2))  # the upper edge belongs to the last cell
+        math.log(2)
+    )  # the upper edge belongs to the last cell
     assert grid_entropy(np.repeat(centres[:2], [3, 1], axis=0), 0.0, 1.0, 11) == pytest.approx(
-        -(0.75 * math.log(0.75) + 0.25 * math.log(0.25)))
+        -(0.75 * math.log(0.75) + 0.25 * math.log(0.25))
+    )
 
 
 def test_bad_inputs_raise_clear_errors():

@@ -8,17 +8,25 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {"vae_batch_size": 16, "warmup_steps": 30, "vae_train_every": 30, "vae_initial_train_batches": 5,
-         "vae_train_batches": 3, "prior_images": 40, "buffer_capacity": 600, "start_skew_steps": 30,
-         "num_latents": 4, "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
-         "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}  # SAC, the default learner
+SMALL = {
+    "vae_batch_size": 16,
+    "warmup_steps": 30,
+    "vae_train_every": 30,
+    "vae_initial_train_batches": 5,
+    "vae_train_batches": 3,
+    "prior_images": 40,
+    "buffer_capacity": 600,
+    "start_skew_steps": 30,
+    "num_latents": 4,
+    "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}  # SAC, the default learner
 
 
 def skewfit(seed: int = 0, **overrides) -> SkewFit:
@@ -41,7 +49,7 @@ def test_smoke_run_skews_after_the_start_and_draws_goals_from_stored_latents():
     rows = method.buffer.state_rows()
     assert len(rows) == 4 * 16 and len(method.sampler) == len(method.buffer.stored_images())
     assert np.all(np.isfinite(method.sampler.log_densities[rows]))
-    stored_latents = method.buffer.latents_at(rows[:3 * 16])  # the goal of episode 4 is a state of episodes 1-3
+    stored_latents = method.buffer.latents_at(rows[: 3 * 16])  # the goal of episode 4 is a state of episodes 1-3
     goal = method.buffer._desired_goals[3, 0]
     assert np.any(np.all(stored_latents == goal, axis=1))
     assert np.isfinite(diagnostics["critic_loss"])
@@ -109,8 +117,10 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(learner):
     resumed = skewfit(**overrides)
     resumed.load_state_dict(first.state_dict())
     resumed.train(30)
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.vae.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.vae.parameters()]):
+    for a, b in zip(
+        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
@@ -121,18 +131,26 @@ def test_registry_and_defaults():
     assert load_method("skew-fit") is SkewFit
     config = SkewFitConfig()
     assert (config.learner, config.pretrain_images, config.alpha, config.goal_source, config.start_skew_steps) == (
-        "sac", 0, -1.0, "skewed", 5_000)
+        "sac",
+        0,
+        -1.0,
+        "skewed",
+        5_000,
+    )
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
-    ({"goal_source": "vae"}, "unknown Skew-Fit goal_source 'vae'"),
-    ({"start_skew_steps": -1}, "start_skew_steps must be >= 0"),
-    ({"density_refresh_fraction": 0.0}, "density_refresh_fraction"),
-    ({"num_latents": 0}, "num_latents must be a positive integer"),
-    ({"posterior_std": -1.0}, "posterior_std"),
-    ({"learner": "ddpg"}, "SkewFitConfig supports learners \\['sac', 'td3'\\]"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
+        ({"goal_source": "vae"}, "unknown Skew-Fit goal_source 'vae'"),
+        ({"start_skew_steps": -1}, "start_skew_steps must be >= 0"),
+        ({"density_refresh_fraction": 0.0}, "density_refresh_fraction"),
+        ({"num_latents": 0}, "num_latents must be a positive integer"),
+        ({"posterior_std": -1.0}, "posterior_std"),
+        ({"learner": "ddpg"}, "SkewFitConfig supports learners \\['sac', 'td3'\\]"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(SkewFitConfig, overrides)

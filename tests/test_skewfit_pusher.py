@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.registry import protocol_for
 from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushSkewFitProtocol
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
@@ -60,7 +59,10 @@ def test_state_ids_have_the_documented_spaces_start_step_and_horizon(task_id: st
     task = env.unwrapped
     assert env.spec.max_episode_steps == horizon and task.layout is SKEWFIT
     assert {key: space.shape for key, space in env.observation_space.spaces.items()} == {
-        "observation": (4,), "achieved_goal": (4,), "desired_goal": (4,)}
+        "observation": (4,),
+        "achieved_goal": (4,),
+        "desired_goal": (4,),
+    }
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
     np.testing.assert_allclose(task.scene.mocap_low[:2], [-0.1, 0.5])
     np.testing.assert_allclose(task.scene.mocap_high[:2], [0.1, 0.7])
@@ -171,8 +173,9 @@ def test_a_scripted_pusher_beats_standing_still_on_the_puck_distance() -> None:
     assert "normalised_final_distance" not in pushed.metrics  # metres, as the thesis reports
     goals = protocol.cases()["goals"]
     # Idle, the puck stays at its start: its distance is the goal's distance from (0, 0.6).
-    np.testing.assert_allclose(idle.artifacts["per_episode/puck_distance"],
-                               np.linalg.norm(goals[:, 2:] - START[2:], axis=1), atol=0.005)
+    np.testing.assert_allclose(
+        idle.artifacts["per_episode/puck_distance"], np.linalg.norm(goals[:, 2:] - START[2:], axis=1), atol=0.005
+    )
     assert pushed.metrics["puck_distance"] < 0.3 * idle.metrics["puck_distance"], (pushed.metrics, idle.metrics)
     assert np.mean(pushed.artifacts["per_episode/puck_distance"] < 0.04) > 0.8
     assert pushed.rollouts[0]["achieved_goal"].shape == (51, 4)  # path length 50
@@ -193,7 +196,8 @@ def test_the_visual_evaluator_scores_ground_truth_states_as_the_state_one() -> N
     state = SawyerPushSkewFitProtocol(STATE_SMOKE).evaluate(PolicyMethod(idle_policy))
     image = SawyerPushSkewFitProtocol(IMAGE_SMOKE).evaluate(PolicyMethod(idle_policy))
     for key in ("puck_distance", "hand_distance", "final_distance"):
-        np.testing.assert_allclose(image.artifacts[f"per_episode/{key}"], state.artifacts[f"per_episode/{key}"],
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            image.artifacts[f"per_episode/{key}"], state.artifacts[f"per_episode/{key}"], atol=1e-9
+        )
     assert image.rollouts[0]["goal_image"].shape == (48, 48, 3)
     assert image.artifacts["rollout_strips"].shape[2:] == (48, 48, 3)

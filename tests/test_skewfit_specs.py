@@ -6,17 +6,22 @@ from __future__ import annotations
 import re
 
 import pytest
-
 from goalbench.replication import cli
 from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import load_specs
 
 SPECS = load_specs()
-DOOR, PUSHER, PICKUP = "goalbench/VisualDoorResetFree-v1", "goalbench/VisualPusherSkewFit-v1", "goalbench/VisualPickup-v1"
+DOOR, PUSHER, PICKUP = (
+    "goalbench/VisualDoorResetFree-v1",
+    "goalbench/VisualPusherSkewFit-v1",
+    "goalbench/VisualPickup-v1",
+)
 ALPHAS = {"alpha-1": -1.0, "alpha-0.75": -0.75, "alpha-0.5": -0.5, "alpha-0.25": -0.25, "alpha0": 0.0}
-TABLE_C4 = {DOOR: {"alpha": -0.5, "goal_source": "skewed", "latent_dim": 16},
-            PUSHER: {"alpha": -1.0, "goal_source": "prior", "latent_dim": 4},
-            PICKUP: {"alpha": -1.0, "goal_source": "skewed", "latent_dim": 16}}
+TABLE_C4 = {
+    DOOR: {"alpha": -0.5, "goal_source": "skewed", "latent_dim": 16},
+    PUSHER: {"alpha": -1.0, "goal_source": "prior", "latent_dim": 4},
+    PICKUP: {"alpha": -1.0, "goal_source": "skewed", "latent_dim": 16},
+}
 
 
 def units(result: str, scale: str):
@@ -85,8 +90,24 @@ def test_claims_use_each_tasks_plotted_metric():
 
 def test_fig_c6_smoke_run_of_the_pickup_panel_evaluates_no_claim(tmp_path, capsys):
     out = tmp_path / "x"
-    assert cli.main(["run", "fig-c.6", "--scale", "smoke", "--task", PICKUP, "--jobs", "1", "--no-recordings",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                "fig-c.6",
+                "--scale",
+                "smoke",
+                "--task",
+                PICKUP,
+                "--jobs",
+                "1",
+                "--no-recordings",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "runs: 10 finished" in capsys.readouterr().out  # five α, two seeds
     index = (out / "report" / "index.md").read_text()
     for claim in SPECS["fig-c.6"].claims:

@@ -9,16 +9,24 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.replay import Strategy
 from goalbench.baselines.skewfit_state import SkewFitState, SkewFitStateConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import protocol_for
 
 TASK = "goalbench/AntLabyrinth-smoke-v1"  # horizon 50
-SMALL = {"warmup_steps": 50, "buffer_capacity": 2_000, "vae_train_every": 50, "start_skew_steps": 100,
-         "vae_initial_train_batches": 10, "vae_train_batches": 5, "vae_batch_size": 32, "vae_hidden_sizes": [32, 32],
-         "num_latents": 4, "sac": {"hidden_sizes": [32, 32], "batch_size": 32}}
+SMALL = {
+    "warmup_steps": 50,
+    "buffer_capacity": 2_000,
+    "vae_train_every": 50,
+    "start_skew_steps": 100,
+    "vae_initial_train_batches": 10,
+    "vae_train_batches": 5,
+    "vae_batch_size": 32,
+    "vae_hidden_sizes": [32, 32],
+    "num_latents": 4,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
 DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
 
 
@@ -34,8 +42,11 @@ def fill_unbalanced(method: SkewFitState, rng: np.random.Generator) -> None:
             goals = DENSE_CENTRE + 0.5 * rng.standard_normal((horizon + 1, 2))
         else:
             goals = rng.uniform(SPARSE_LOW, SPARSE_HIGH, size=(horizon + 1, 2))
-        rows = {"observation": np.zeros((horizon + 1, 29)), "achieved_goal": goals,
-                "desired_goal": np.zeros((horizon + 1, 2))}
+        rows = {
+            "observation": np.zeros((horizon + 1, 29)),
+            "achieved_goal": goals,
+            "desired_goal": np.zeros((horizon + 1, 2)),
+        }
         method.buffer.add_episode(rows, np.zeros((horizon, 8)))
 
 
@@ -108,8 +119,9 @@ def test_exploration_and_relabelling_goals_come_from_propose_goals():
     batch = method.buffer.sample(32, np.random.default_rng(0))
     np.testing.assert_array_equal(batch.desired_goal, np.tile(ConstantProposal.GOAL, (32, 1)))
     assert np.all(batch.strategy == Strategy.SAMPLER)
-    np.testing.assert_allclose(batch.reward, -np.linalg.norm(batch.next_achieved_goal - ConstantProposal.GOAL,
-                                                             axis=1), rtol=1e-6)  # the task's own reward
+    np.testing.assert_allclose(
+        batch.reward, -np.linalg.norm(batch.next_achieved_goal - ConstantProposal.GOAL, axis=1), rtol=1e-6
+    )  # the task's own reward
     assert len(method.episodes_observed) == 3
     achieved, goal = method.episodes_observed[1]
     assert achieved.shape == (51, 2) and np.array_equal(goal, ConstantProposal.GOAL)
@@ -139,8 +151,10 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     resumed = skewfit(**overrides)
     resumed.load_state_dict(copy.deepcopy(first.state_dict()))
     resumed_diagnostics = resumed.train(100)
-    for a, b in zip([*whole.learner.actor.parameters(), *whole.vae.parameters()],
-                    [*resumed.learner.actor.parameters(), *resumed.vae.parameters()]):
+    for a, b in zip(
+        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
+    ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
@@ -193,29 +207,44 @@ def test_without_densities_there_is_no_vae_and_goals_are_uniform_buffer_goals():
 def test_defaults_are_table_c5():
     config = SkewFitStateConfig()
     assert (config.updates_per_step, config.sac.batch_size, config.sac.gamma, config.sac.reward_scale) == (
-        0.25, 512, 299 / 300, 10.0)
+        0.25,
+        512,
+        299 / 300,
+        10.0,
+    )
     assert (tuple(config.sac.hidden_sizes), config.buffer_capacity, config.vae_batch_size, config.num_latents) == (
-        (400, 300), 1_000_000, 64, 10)
+        (400, 300),
+        1_000_000,
+        64,
+        10,
+    )
     assert (config.beta, config.latent_dim, config.alpha) == (10.0, 2, -2.5)
-    assert (config.vae_train_every, config.start_skew_steps, config.vae_initial_train_batches,
-            config.vae_train_batches) == (4_000, 40_000, 1_000, 200)  # schedule 3
+    assert (
+        config.vae_train_every,
+        config.start_skew_steps,
+        config.vae_initial_train_batches,
+        config.vae_train_batches,
+    ) == (4_000, 40_000, 1_000, 200)  # schedule 3
     assert (config.relabel.sampler, config.relabel.future) == (0.5, 0.3)
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
-    ({"alpha": float("nan")}, "alpha must be a finite number <= 0"),
-    ({"learner": "td3"}, "runs SAC only"),
-    ({"latent_dim": 0}, "latent_dim must be a positive integer"),
-    ({"vae_train_every": 0}, "vae_train_every must be a positive integer"),
-    ({"density_candidates": 1.5}, "density_candidates must be a positive integer"),
-    ({"entropy_bins": 0}, "entropy_bins must be a positive integer"),
-    ({"start_skew_steps": -1}, "start_skew_steps must be a non-negative integer"),
-    ({"decoder_std": 0.0}, "decoder_std must be positive"),
-    ({"beta": -1.0}, "beta must be >= 0"),
-    ({"vae_hidden_sizes": []}, "vae_hidden_sizes must be a non-empty list"),
-    ({"relabel": {"sampler": 0.8, "future": 0.3}}, "must sum to at most 1"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"alpha": 0.5}, "alpha must be a finite number <= 0"),
+        ({"alpha": float("nan")}, "alpha must be a finite number <= 0"),
+        ({"learner": "td3"}, "runs SAC only"),
+        ({"latent_dim": 0}, "latent_dim must be a positive integer"),
+        ({"vae_train_every": 0}, "vae_train_every must be a positive integer"),
+        ({"density_candidates": 1.5}, "density_candidates must be a positive integer"),
+        ({"entropy_bins": 0}, "entropy_bins must be a positive integer"),
+        ({"start_skew_steps": -1}, "start_skew_steps must be a non-negative integer"),
+        ({"decoder_std": 0.0}, "decoder_std must be positive"),
+        ({"beta": -1.0}, "beta must be >= 0"),
+        ({"vae_hidden_sizes": []}, "vae_hidden_sizes must be a non-empty list"),
+        ({"relabel": {"sampler": 0.8, "future": 0.3}}, "must sum to at most 1"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(SkewFitStateConfig, overrides)

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.skew import skew_log_probabilities
 from goalbench.baselines.core.vae import ConvVAE, images_to_tensor
 from goalbench.baselines.skewfit_vae_study import (
@@ -74,8 +73,12 @@ def test_sir_samples_follow_p_skewed_and_mle_and_is_draw_uniformly():
     frequencies = np.bincount(draws.ravel(), minlength=4) / draws.size
     np.testing.assert_allclose(frequencies, probabilities, atol=0.01)  # 20,000 draws: ±0.004 standard error
     for estimator in ("mle", "is"):
-        uniform = np.bincount(draw_minibatches(estimator, probabilities, 200, 100, np.random.default_rng(0)).ravel(),
-                              minlength=4) / draws.size
+        uniform = (
+            np.bincount(
+                draw_minibatches(estimator, probabilities, 200, 100, np.random.default_rng(0)).ravel(), minlength=4
+            )
+            / draws.size
+        )
         np.testing.assert_allclose(uniform, 0.25, atol=0.01)
 
 
@@ -85,8 +88,7 @@ def test_is_weights_are_normalised_to_mean_one_and_proportional_to_the_skew():
         weights = loss_weights("is", np.exp(skew_log_probabilities(log_densities, alpha)))
         assert np.all(np.isfinite(weights)) and weights.max() <= len(weights)  # log-space: no overflow at any α
         assert math.isclose(weights.mean(), 1.0, rel_tol=1e-12)
-        np.testing.assert_allclose(np.log(weights / weights[0]), alpha * (log_densities - log_densities[0]),
-                                   atol=1e-9)
+        np.testing.assert_allclose(np.log(weights / weights[0]), alpha * (log_densities - log_densities[0]), atol=1e-9)
     assert np.array_equal(loss_weights("sir", np.full(4, 0.25)), np.ones(4))
     assert np.array_equal(loss_weights("mle", np.full(4, 0.25)), np.ones(4))
 
@@ -201,8 +203,19 @@ def test_the_evaluator_needs_a_density_model():
 def test_a_harness_run_trains_evaluates_and_records_the_diagnostics(tmp_path):
     assert load_method(METHOD_PATH) is SkewFitVAEStudy
     config = {**SMALL, "estimator": "is", "alpha": -2.0}
-    unit = RunUnit(spec_id="test", variant="is", method=METHOD_PATH, task=TASK, seed=0, scale="smoke",
-                   config=config, budget=2, eval_every=1, checkpoint_every=1, record=False)
+    unit = RunUnit(
+        spec_id="test",
+        variant="is",
+        method=METHOD_PATH,
+        task=TASK,
+        seed=0,
+        scale="smoke",
+        config=config,
+        budget=2,
+        eval_every=1,
+        checkpoint_every=1,
+        record=False,
+    )
     assert execute_run(unit, str(tmp_path)) == "finished"
     store = Store(str(tmp_path))
     try:
@@ -211,18 +224,21 @@ def test_a_harness_run_trains_evaluates_and_records_the_diagnostics(tmp_path):
         store.close()
 
 
-@pytest.mark.parametrize("overrides,message", [
-    ({"estimator": "weighted"}, "valid estimators"),
-    ({"training_set": "balanced"}, "valid training sets"),
-    ({"estimator": "mle", "alpha": -1.0}, "alpha must be 0"),
-    ({"estimator": "sir", "alpha": 0.5}, "alpha must be a finite number <= 0"),
-    ({"estimator": "is", "alpha": float("-inf")}, "alpha must be a finite number <= 0"),
-    ({"dataset_size": 100, "batch_size": 64}, "at least 2 \\* batch_size"),
-    ({"training_set": "uniform", "dataset_size": 1001}, "at most 1000"),
-    ({"batch_size": 0}, "batch_size must be a positive integer"),
-    ({"num_latents": 2.5}, "num_latents must be a positive integer"),
-    ({"mle_warmup_epochs": -1}, "mle_warmup_epochs must be a non-negative integer"),
-])
+@pytest.mark.parametrize(
+    "overrides,message",
+    [
+        ({"estimator": "weighted"}, "valid estimators"),
+        ({"training_set": "balanced"}, "valid training sets"),
+        ({"estimator": "mle", "alpha": -1.0}, "alpha must be 0"),
+        ({"estimator": "sir", "alpha": 0.5}, "alpha must be a finite number <= 0"),
+        ({"estimator": "is", "alpha": float("-inf")}, "alpha must be a finite number <= 0"),
+        ({"dataset_size": 100, "batch_size": 64}, "at least 2 \\* batch_size"),
+        ({"training_set": "uniform", "dataset_size": 1001}, "at most 1000"),
+        ({"batch_size": 0}, "batch_size must be a positive integer"),
+        ({"num_latents": 2.5}, "num_latents must be a positive integer"),
+        ({"mle_warmup_epochs": -1}, "mle_warmup_epochs must be a non-negative integer"),
+    ],
+)
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(SkewFitVAEStudyConfig, overrides)

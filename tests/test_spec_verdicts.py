@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scipy.optimize import linprog
-
-from goalbench.replication.claims import ResultTable, check_operands as operands, evaluate_claim
+from goalbench.replication.claims import ResultTable, evaluate_claim
+from goalbench.replication.claims import check_operands as operands
 from goalbench.replication.spec import Spec, expand_learned, load_specs
 from goalbench.replication.store import Store
+from scipy.optimize import linprog
 
 SPECS = load_specs()
 SCALE = "quick"
@@ -81,7 +81,13 @@ class Operands:
         factor = float(operand.get("times", 1.0)) / len(tasks)
         terms: dict[int, float] = {}
         for task in tasks:
-            key = (spec.id, operand["variant"], operand["metric"], task, step_of(spec, task, operand.get("at", "final")))
+            key = (
+                spec.id,
+                operand["variant"],
+                operand["metric"],
+                task,
+                step_of(spec, task, operand.get("at", "final")),
+            )
             if key not in self.index:
                 self.index[key] = len(self.index)
                 self.bounds.append(bounds(operand["metric"]))
@@ -91,6 +97,7 @@ class Operands:
 
 def constraint(variables: Operands, check: dict[str, Any]) -> tuple[dict[int, float], float]:
     """(coefficients, constant) with sum(coefficients * x) - constant >= gap meaning the check holds."""
+
     def combo(pairs):
         out: dict[int, float] = {}
         for weight, operand in pairs:
@@ -135,7 +142,9 @@ def metrics_read(spec: Spec) -> dict[str, set[tuple[str, str]]]:
     for claim in spec.claims:
         for check in checks_of(claim):
             for operand in operands(check):
-                read.setdefault(operand.get("spec", spec.id), set()).add((operand["metric"], operand.get("at", "final")))
+                read.setdefault(operand.get("spec", spec.id), set()).add(
+                    (operand["metric"], operand.get("at", "final"))
+                )
     return read
 
 
@@ -151,8 +160,17 @@ def build_store(root, spec: Spec, value_of, seeds: int = SEEDS) -> Store:
                 registered = source.task_for(task, SCALE, variant.key)
                 for seed in range(seeds):
                     run_id = f"{spec_id}-{variant.key}-{task}-{seed}"
-                    store.ensure_run(run_id=run_id, spec_id=spec_id, variant=variant.key, method=variant.method,
-                                     task=registered, seed=seed, scale=SCALE, config={}, budget=budget)
+                    store.ensure_run(
+                        run_id=run_id,
+                        spec_id=spec_id,
+                        variant=variant.key,
+                        method=variant.method,
+                        task=registered,
+                        seed=seed,
+                        scale=SCALE,
+                        config={},
+                        budget=budget,
+                    )
                     by_step: dict[int, dict[str, float]] = {}
                     for metric, at in reads:
                         step = step_of(source, task, at)
@@ -263,8 +281,9 @@ def test_every_ns_choice_in_a_methods_code_reaches_the_report(spec_id):
     for method in {variant.method for variant in SPECS[spec_id].variants}:
         module = inspect.getmodule(load_method(method))
         if "[NS]" in inspect.getsource(module):
-            assert any(method in row[0].split(", ") and row[1] == module.__name__.removeprefix("goalbench.")
-                       for row in rows), method
+            assert any(
+                method in row[0].split(", ") and row[1] == module.__name__.removeprefix("goalbench.") for row in rows
+            ), method
 
 
 def test_the_cli_prints_the_verdicts_a_store_must_give_and_its_lost_seeds(tmp_path, capsys):
@@ -295,8 +314,12 @@ def test_the_cli_prints_the_verdicts_a_store_must_give_and_its_lost_seeds(tmp_pa
 def test_curves_draw_the_band_the_thesis_draws():
     from goalbench.replication.report import _band
 
-    rig_curves = [figure for spec_id in ("fig-3.3", "fig-c.1", "fig-c.4") for figure in SPECS[spec_id].figures
-                  if figure["kind"] == "curve"]
+    rig_curves = [
+        figure
+        for spec_id in ("fig-3.3", "fig-c.1", "fig-c.4")
+        for figure in SPECS[spec_id].figures
+        if figure["kind"] == "curve"
+    ]
     assert rig_curves and all(figure["band"] == "ci95" for figure in rig_curves)  # RIG: 95% CI of the mean
     assert all(figure.get("band", "std") == "std" for figure in SPECS["fig-2.4"].figures if figure["kind"] == "curve")
     values = np.array([1.0, 2.0, 3.0, 4.0])

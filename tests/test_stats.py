@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from goalbench.replication import stats
 from goalbench.replication.stats import (
     AGGREGATES,
-    Interval,
     holm_adjust,
-    one_sample_test,
     iqm,
+    one_sample_test,
     probability_of_improvement,
     stratified_bootstrap_ci,
     welch_test,

@@ -7,11 +7,18 @@ import sqlite3
 
 import numpy as np
 import pytest
-
 from goalbench.replication.store import SCHEMA_VERSION, Store, StoreError
 
-RUN = dict(spec_id="fig-x", variant="a", method="m:M", task="goalbench/T-v1", seed=0, scale="smoke",
-           config={"lr": 0.1}, budget=4)
+RUN = dict(
+    spec_id="fig-x",
+    variant="a",
+    method="m:M",
+    task="goalbench/T-v1",
+    seed=0,
+    scale="smoke",
+    config={"lr": 0.1},
+    budget=4,
+)
 
 
 def test_run_row_is_created_once_and_never_replaced(tmp_path):
@@ -42,8 +49,9 @@ def test_curves_and_artifacts_round_trip_and_discard_after(tmp_path):
     store = Store(tmp_path / "out")
     store.ensure_run(run_id="r1", **RUN)
     for step in range(4):
-        store.record("r1", step, {"eval/x": step * 1.5}, {"map": np.full((2, 2), step)}, progress=step,
-                     wall_time_s=step)
+        store.record(
+            "r1", step, {"eval/x": step * 1.5}, {"map": np.full((2, 2), step)}, progress=step, wall_time_s=step
+        )
     steps, values = store.curve("r1", "eval/x")
     assert steps.tolist() == [0, 1, 2, 3] and values.tolist() == [0.0, 1.5, 3.0, 4.5]
     store.discard_after("r1", 1)
@@ -135,10 +143,20 @@ def test_export_writes_finished_runs_as_json_records_and_never_overwrites(tmp_pa
 
     store = Store(tmp_path / "out")
     for run_id, finish in (("done", True), ("half", False)):
-        store.ensure_run(run_id=run_id, spec_id="fig-x", variant="v", method="m", task="goalbench/A-v1", seed=1,
-                         scale="quick", config={"lr": 0.1}, budget=2)
-        store.record(run_id, 0, {"eval/d": 1.0, "eval/nan": float("nan")}, {"map": np.zeros((2, 2))}, progress=0,
-                     wall_time_s=0.0)
+        store.ensure_run(
+            run_id=run_id,
+            spec_id="fig-x",
+            variant="v",
+            method="m",
+            task="goalbench/A-v1",
+            seed=1,
+            scale="quick",
+            config={"lr": 0.1},
+            budget=2,
+        )
+        store.record(
+            run_id, 0, {"eval/d": 1.0, "eval/nan": float("nan")}, {"map": np.zeros((2, 2))}, progress=0, wall_time_s=0.0
+        )
         store.record(run_id, 2, {"eval/d": 0.25}, {}, progress=2, wall_time_s=3.0)
         if finish:
             store.mark_finished(run_id)

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from goalbench.replication import cli, exports
 from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import load_specs
@@ -39,23 +38,49 @@ def run_cli(*args: str) -> tuple[int, str, str]:
 
 def snapshot(folder: Path) -> dict[str, bytes | None]:
     """Every entry below ``folder``: a file's bytes, None for a folder (so a new file or folder shows too)."""
-    return {str(path.relative_to(folder)): path.read_bytes() if path.is_file() else None
-            for path in sorted(folder.rglob("*"))}
+    return {
+        str(path.relative_to(folder)): path.read_bytes() if path.is_file() else None
+        for path in sorted(folder.rglob("*"))
+    }
 
 
 def make_store(root: Path) -> Path:
     """Two finished runs (``done`` shared by two results), one pending; curves at steps 0 and 2 (the budget)."""
     store = Store(root)
     for run_id, seed in (("done", 0), ("also", 1), ("todo", 2)):
-        store.ensure_run(run_id=run_id, spec_id="fig-2.1", variant="odac", method="m:M", task="goalbench/A-v1",
-                         seed=seed, scale="quick", config={"lr": 0.1}, budget=2)
-        store.record(run_id, 0, {"eval/d": 1.0 + seed, "eval/nan": float("nan")}, {"map": np.zeros((8, 8))},
-                     progress=0, wall_time_s=0.0)
+        store.ensure_run(
+            run_id=run_id,
+            spec_id="fig-2.1",
+            variant="odac",
+            method="m:M",
+            task="goalbench/A-v1",
+            seed=seed,
+            scale="quick",
+            config={"lr": 0.1},
+            budget=2,
+        )
+        store.record(
+            run_id,
+            0,
+            {"eval/d": 1.0 + seed, "eval/nan": float("nan")},
+            {"map": np.zeros((8, 8))},
+            progress=0,
+            wall_time_s=0.0,
+        )
         store.record(run_id, 2, {"eval/d": 0.25 + seed}, {}, progress=2, wall_time_s=1.0)
         if run_id != "todo":
             store.mark_finished(run_id)
-    store.ensure_run(run_id="done", spec_id="table-2.1", variant="odac", method="m:M", task="goalbench/A-v1", seed=0,
-                     scale="quick", config={"lr": 0.1}, budget=2)
+    store.ensure_run(
+        run_id="done",
+        spec_id="table-2.1",
+        variant="odac",
+        method="m:M",
+        task="goalbench/A-v1",
+        seed=0,
+        scale="quick",
+        config={"lr": 0.1},
+        budget=2,
+    )
     store.close()
     return root
 
@@ -170,8 +195,9 @@ def assert_refused_untouched(root: Path, *needles: str) -> None:
 def test_an_empty_database_is_refused_never_started_afresh(tmp_path):
     root = make_store(tmp_path / "out")
     (root / "results.sqlite").write_bytes(b"")
-    assert_refused_untouched(root, "results.sqlite is empty (0 bytes)", "never starts a new store",
-                             f"mv {root} {root}.damaged")
+    assert_refused_untouched(
+        root, "results.sqlite is empty (0 bytes)", "never starts a new store", f"mv {root} {root}.damaged"
+    )
 
 
 def _damaged(data: bytes, kind: str) -> bytes:
@@ -185,9 +211,15 @@ def _damaged(data: bytes, kind: str) -> bytes:
     return data[:100] + b"\xff" * 3996 + data[4096:]
 
 
-@pytest.mark.parametrize("kind, why", [
-    ("truncated", "its header counts"), ("header only", "inside the SQLite header"),
-    ("garbage", "does not start with the SQLite header"), ("first page garbled", "database disk image is malformed")])
+@pytest.mark.parametrize(
+    "kind, why",
+    [
+        ("truncated", "its header counts"),
+        ("header only", "inside the SQLite header"),
+        ("garbage", "does not start with the SQLite header"),
+        ("first page garbled", "database disk image is malformed"),
+    ],
+)
 def test_a_truncated_or_garbage_database_is_refused_untouched(tmp_path, kind, why):
     root = make_store(tmp_path / "out")
     database = root / "results.sqlite"
@@ -224,9 +256,11 @@ def test_out_in_a_read_only_folder_is_refused(shared_tmp):
     make_read_only(locked)
     make_read_only(store)
     before = snapshot(shared_tmp)
-    for root, needle in ((locked / "out", f"cannot create the results folder {locked / 'out'} (permission denied)"),
-                         (locked, f"cannot write into {locked} (permission denied)"),
-                         (store, f"{store} is read-only")):
+    for root, needle in (
+        (locked / "out", f"cannot create the results folder {locked / 'out'} (permission denied)"),
+        (locked, f"cannot write into {locked} (permission denied)"),
+        (store, f"{store} is read-only"),
+    ):
         code, _, err = unprivileged(run_cli, *COMMANDS["run"](root))
         assert code == 2 and needle in err and "Traceback" not in err, err
     assert f"replicate report {store} --report-dir DIR" in err and "copy the folder" in err
@@ -251,8 +285,10 @@ def test_a_read_only_store_is_reported_elsewhere_and_left_as_it_was(shared_tmp):
     writable.chmod(0o777)
     code, out, err = unprivileged(run_cli, "report", store, "--report-dir", writable / "ch2")
     assert code == 0, err
-    assert "C-2.1a" in out and (writable / "ch2" / "index.md").read_text() == (
-        shared_tmp / "expected" / "index.md").read_text()
+    assert (
+        "C-2.1a" in out
+        and (writable / "ch2" / "index.md").read_text() == (shared_tmp / "expected" / "index.md").read_text()
+    )
     assert snapshot(store) == before  # no report/, -wal or -shm file appeared
 
 
@@ -317,8 +353,17 @@ def test_check_reports_unfinished_failed_and_orphaned_runs_without_disturbing_a_
     root = make_store(tmp_path / "out")
     store = Store(root)
     for run_id in ("busy", "stale", "bad", "empty"):
-        store.ensure_run(run_id=run_id, spec_id="fig-2.1", variant="odac", method="m:M", task="goalbench/A-v1",
-                         seed=9, scale="quick", config={}, budget=2)
+        store.ensure_run(
+            run_id=run_id,
+            spec_id="fig-2.1",
+            variant="odac",
+            method="m:M",
+            task="goalbench/A-v1",
+            seed=9,
+            scale="quick",
+            config={},
+            budget=2,
+        )
     for run_id in ("busy", "stale"):
         store.mark_started(run_id, versions={}, git_commit=None, host="h", protocol="p", protocol_hash="x")
     store.save_checkpoint("stale", {"step": 1})
@@ -338,14 +383,17 @@ def test_check_reports_unfinished_failed_and_orphaned_runs_without_disturbing_a_
     assert code == 1, out
     assert "runs: 1 failed, 3 finished, 1 pending, 2 running" in out
     assert "busy (fig-2.1 odac, goalbench/A-v1, seed 9, quick; step 0 of 2): being trained by a live process now" in out
-    assert "stale (" in out and "interrupted: no process holds it; the next 'replicate run' resumes it from its " \
-                                "checkpoint" in out
+    assert (
+        "stale (" in out
+        and "interrupted: no process holds it; the next 'replicate run' resumes it from its checkpoint" in out
+    )
     assert "bad (" in out and "FloatingPointError: non-finite training diagnostics at step 4" in out
     assert "checkpoints without a run: 1\n  checkpoints/gone.pkl" in out
     assert "finished runs without curves: 1\n  empty" in out
     assert "memberships without a run: 1\n  fig-2.1 odac: vanished" in out
-    assert out.endswith("check: 1 failed run; 1 checkpoint without a run; 1 finished run without curves; "
-                        "1 membership without a run\n")
+    assert out.endswith(
+        "check: 1 failed run; 1 checkpoint without a run; 1 finished run without curves; 1 membership without a run\n"
+    )
 
 
 def test_check_finds_damage_that_only_the_integrity_check_sees(tmp_path):
@@ -356,7 +404,7 @@ def test_check_finds_damage_that_only_the_integrity_check_sees(tmp_path):
         page_size = connection.execute("PRAGMA page_size").fetchone()[0]
         curves_root = connection.execute("SELECT rootpage FROM sqlite_master WHERE name='curves'").fetchone()[0]
     data = bytearray(database.read_bytes())
-    data[(curves_root - 1) * page_size:(curves_root - 1) * page_size + 8] = bytes(8)  # the curves tree's root page
+    data[(curves_root - 1) * page_size : (curves_root - 1) * page_size + 8] = bytes(8)  # the curves tree's root page
     database.write_bytes(bytes(data))
     before = snapshot(root)
     code, out, _ = run_cli("check", root)
@@ -411,16 +459,31 @@ def test_export_csv_writes_every_point_of_every_membership_and_the_final_values(
     code, out, _ = run_cli("export", root, "--to", to, "--format", "csv")
     assert code == 0 and "2 finished runs (3 memberships)" in out and "1 unfinished run left out" in out
     curves = _table(to / "curves.csv")
-    assert tuple(curves[0]) == exports.TABLE_COLUMNS == (
-        "run_id", "spec", "variant", "method", "task", "seed", "scale", "metric", "step", "value")
+    assert (
+        tuple(curves[0])
+        == exports.TABLE_COLUMNS
+        == ("run_id", "spec", "variant", "method", "task", "seed", "scale", "metric", "step", "value")
+    )
     assert len(curves) == 3 * 3  # (done in fig-2.1 and table-2.1, also) x (eval/d at 0 and 2, eval/nan at 0)
-    assert {"run_id": "done", "spec": "table-2.1", "variant": "odac", "method": "m:M", "task": "goalbench/A-v1",
-            "seed": "0", "scale": "quick", "metric": "eval/d", "step": "2", "value": "0.25"} in curves
+    assert {
+        "run_id": "done",
+        "spec": "table-2.1",
+        "variant": "odac",
+        "method": "m:M",
+        "task": "goalbench/A-v1",
+        "seed": "0",
+        "scale": "quick",
+        "metric": "eval/d",
+        "step": "2",
+        "value": "0.25",
+    } in curves
     assert [row["value"] for row in curves if row["metric"] == "eval/nan"] == ["", "", ""]
     final = _table(to / "final_values.csv")
     assert [(row["run_id"], row["spec"], row["metric"], row["step"], float(row["value"])) for row in final] == [
-        ("done", "fig-2.1", "eval/d", "2", 0.25), ("also", "fig-2.1", "eval/d", "2", 1.25),
-        ("done", "table-2.1", "eval/d", "2", 0.25)]
+        ("done", "fig-2.1", "eval/d", "2", 0.25),
+        ("also", "fig-2.1", "eval/d", "2", 1.25),
+        ("done", "table-2.1", "eval/d", "2", 0.25),
+    ]
     assert snapshot(root) == before
     exported = snapshot(to)
     code, out, _ = run_cli("export", root, "--to", to, "--format", "csv")
@@ -482,8 +545,13 @@ def test_a_new_store_is_created_whole_and_a_half_made_one_does_not_block(tmp_pat
     root.mkdir()
     (root / ".results.sqlite.new-123-456").write_bytes(b"")  # left by a process killed while creating the store
     Store(root).close()
-    assert sorted(path.name for path in root.iterdir()) == [".results.sqlite.new-123-456", "checkpoints", "locks",
-                                                            "recordings", "results.sqlite"]
+    assert sorted(path.name for path in root.iterdir()) == [
+        ".results.sqlite.new-123-456",
+        "checkpoints",
+        "locks",
+        "recordings",
+        "results.sqlite",
+    ]
     second = Store(root)  # as a second process that lost the race opens the first one's store
     assert second.runs() == []
     second.close()

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs
 from goalbench.benchmark.freeze import frozen_record
 from goalbench.benchmark.protocol import ProtocolHashMismatch
 from goalbench.benchmark.registry import PROTOCOLS, protocol_for

@@ -8,15 +8,18 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.uvd import UVD, FutureReplayBuffer, MixtureGoalDensity, UVDConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 
 TASK = "goalbench/Box2D-smoke-v1"  # horizon 30
-SMALL = {"warmup_steps": 60, "buffer_capacity": 3_000, "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
-         "model_hidden_sizes": [32, 32]}
+SMALL = {
+    "warmup_steps": 60,
+    "buffer_capacity": 3_000,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 64},
+    "model_hidden_sizes": [32, 32],
+}
 
 
 def uvd(seed: int = 0, **overrides) -> UVD:
@@ -33,15 +36,26 @@ class _NoReward:
 
 def test_future_pairs_come_from_the_window_of_recent_episodes_with_discounted_offsets():
     horizon, window, discount = 10, 3, 0.5
-    buffer = FutureReplayBuffer(_NoReward(), capacity=5 * horizon, max_episode_steps=horizon, observation_dim=2,
-                                goal_dim=2, action_dim=1, relabel=RelabelConfig(), future_window=window,
-                                discount=discount, recent_transitions=2 * horizon)
+    buffer = FutureReplayBuffer(
+        _NoReward(),
+        capacity=5 * horizon,
+        max_episode_steps=horizon,
+        observation_dim=2,
+        goal_dim=2,
+        action_dim=1,
+        relabel=RelabelConfig(),
+        future_window=window,
+        discount=discount,
+        recent_transitions=2 * horizon,
+    )
     for episode in range(4):  # achieved goal (episode, t), observation (episode, t), goal (episode, −1)
         steps = horizon if episode != 3 else 6
         states = np.stack([np.full(steps + 1, episode), np.arange(steps + 1)], axis=1).astype(float)
         goals = np.tile([episode, -1.0], (steps + 1, 1))
-        buffer.add_episode({"observation": states, "achieved_goal": states, "desired_goal": goals},
-                           np.arange(steps, dtype=float)[:, None])
+        buffer.add_episode(
+            {"observation": states, "achieved_goal": states, "desired_goal": goals},
+            np.arange(steps, dtype=float)[:, None],
+        )
     pairs = buffer.sample_future_pairs(20_000, np.random.default_rng(0))
     episode, start = pairs["density_observation"].T
     offset = pairs["density_offset"]
@@ -67,8 +81,8 @@ def test_mixture_log_prob_matches_torch_distributions():
         log_weights, means, log_scales = model.mixture(observation, goal, action)
         reference = torch.distributions.MixtureSameFamily(
             torch.distributions.Categorical(logits=log_weights),
-            torch.distributions.Independent(
-                torch.distributions.Normal(achieved[:, None] + means, log_scales.exp()), 1))
+            torch.distributions.Independent(torch.distributions.Normal(achieved[:, None] + means, log_scales.exp()), 1),
+        )
         log_prob = model.log_prob(observation, achieved, goal, action, value)
         torch.testing.assert_close(log_prob, reference.log_prob(value))
     assert log_scales.min() >= -6.0 and log_scales.max() <= 1.0
@@ -90,8 +104,10 @@ def test_mixture_fits_a_bimodal_distribution():
         optimizer.step()
     state = torch.zeros(1, 1)
     with torch.no_grad():
-        density = {point: model.log_prob(state, state, state, state, torch.tensor([[point]])).exp().item()
-                   for point in (-0.5, 0.0, 0.5, 2.0)}
+        density = {
+            point: model.log_prob(state, state, state, state, torch.tensor([[point]])).exp().item()
+            for point in (-0.5, 0.0, 0.5, 2.0)
+        }
     true_mode = 0.5 / math.sqrt(2 * math.pi * 0.05**2)  # ≈ 4.0
     assert density[-0.5] > 0.5 * true_mode and density[0.5] > 0.5 * true_mode, density
     assert density[0.0] < 0.1 * true_mode and density[2.0] < 1e-3, density
@@ -115,7 +131,8 @@ def test_target_is_the_max_of_bootstrap_and_density(relabel):
         delta = (batch.desired_goal - batch.next_achieved_goal)[:, None]
         components = torch.exp(log_weights) * torch.prod(
             torch.exp(-0.5 * ((delta - means) / log_scales.exp()) ** 2) / (math.sqrt(2 * math.pi) * log_scales.exp()),
-            dim=-1)
+            dim=-1,
+        )
         density = 0.1 * components.sum(-1)
     expected = torch.where(density > bootstrap, density, bootstrap)
     torch.testing.assert_close(target, expected)
@@ -133,8 +150,13 @@ def test_model_loss_and_step_on_the_future_pairs():
     learner = method.learner
     batch = method.buffer.sample(64, method.rng).to_torch("cpu")
     with torch.no_grad():
-        expected = -learner.model.log_prob(batch.density_observation, batch.density_achieved_goal,
-                                           batch.density_goal, batch.density_action, batch.density_future_goal).mean()
+        expected = -learner.model.log_prob(
+            batch.density_observation,
+            batch.density_achieved_goal,
+            batch.density_goal,
+            batch.density_action,
+            batch.density_future_goal,
+        ).mean()
     before = [p.detach().clone() for p in learner.model.parameters()]
     diagnostics = learner.update(batch)
     assert diagnostics["model_loss"] == pytest.approx(expected.item(), rel=1e-6)
@@ -150,8 +172,13 @@ def test_model_learns_the_future_of_box2d():
 
     def log_density(at: torch.Tensor) -> float:
         with torch.no_grad():
-            return model.log_prob(batch.density_observation, batch.density_achieved_goal, batch.density_goal,
-                                  batch.density_action, at).mean().item()
+            return (
+                model.log_prob(
+                    batch.density_observation, batch.density_achieved_goal, batch.density_goal, batch.density_action, at
+                )
+                .mean()
+                .item()
+            )
 
     before = log_density(batch.density_future_goal)
     method.train(600)

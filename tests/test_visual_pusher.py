@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-
-import goalbench.envs  # noqa: F401
 from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushTwoPucksProtocol
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
 from policies import PolicyMethod
@@ -19,7 +18,11 @@ RIG = LAYOUTS["rig"]
 
 def rig_push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
     """Scripted (state version): get behind the puck, push it towards its goal, in 2 cm action units."""
-    hand, puck, puck_goal = observation["observation"][:2], observation["observation"][2:], observation["desired_goal"][2:]
+    hand, puck, puck_goal = (
+        observation["observation"][:2],
+        observation["observation"][2:],
+        observation["desired_goal"][2:],
+    )
     to_goal = puck_goal - puck
     if np.linalg.norm(to_goal) < 0.015:
         return np.zeros(2)
@@ -74,10 +77,12 @@ def test_evaluator_reports_ground_truth_hand_and_puck_distances():
     goals = protocol.cases()["goals"]
     np.testing.assert_array_equal(goals, SawyerPushRIGProtocol("goalbench/VisualPusher-smoke-v1").cases()["goals"])
     idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
-    np.testing.assert_allclose(idle.artifacts["per_episode/puck_distance"],
-                               np.linalg.norm(goals[:, 2:] - [0.0, 0.6], axis=1), atol=0.005)
-    np.testing.assert_allclose(idle.artifacts["per_episode/hand_distance"],
-                               np.linalg.norm(goals[:, :2] - [0.0, 0.5], axis=1), atol=0.005)
+    np.testing.assert_allclose(
+        idle.artifacts["per_episode/puck_distance"], np.linalg.norm(goals[:, 2:] - [0.0, 0.6], axis=1), atol=0.005
+    )
+    np.testing.assert_allclose(
+        idle.artifacts["per_episode/hand_distance"], np.linalg.norm(goals[:, :2] - [0.0, 0.5], axis=1), atol=0.005
+    )
 
 
 def test_evaluator_separates_a_scripted_pusher_from_an_idle_hand():
@@ -116,7 +121,9 @@ def test_two_puck_evaluator_pins_random_starts_and_reports_each_puck():
     assert cases["start_states"].shape == (5, 6) and len(np.unique(cases["start_states"][:, 2])) == 5
     idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
     for index in (1, 2):
-        expected = np.linalg.norm(cases["goals"][:, 2 * index:2 * index + 2] - cases["start_states"][:, 2 * index:2 * index + 2], axis=1)
+        expected = np.linalg.norm(
+            cases["goals"][:, 2 * index : 2 * index + 2] - cases["start_states"][:, 2 * index : 2 * index + 2], axis=1
+        )
         np.testing.assert_allclose(idle.artifacts[f"per_episode/puck_{index}_distance"], expected, atol=0.005)
 
 
@@ -133,8 +140,9 @@ def test_an_absent_puck_is_invisible_touches_nothing_and_adds_no_distance():
     start = np.array([0.0, 0.5, -0.1, 0.66, 0.1, 0.62])
     observation, _ = env.reset(seed=0, options={"goal": goal, "start_state": start})
     assert orange_pixels(observation["observation"]) > 10 and orange_pixels(observation["desired_goal"]) > 10
-    observation, info = env.reset(seed=0, options={"goal": goal, "start_state": start,
-                                                   "present_pucks": np.array([True, False])})
+    observation, info = env.reset(
+        seed=0, options={"goal": goal, "start_state": start, "present_pucks": np.array([True, False])}
+    )
     assert orange_pixels(observation["observation"]) == 0 and orange_pixels(observation["desired_goal"]) == 0
     assert info["puck_2_distance"] == 0.0 and info["puck_1_distance"] > 0.0
     for _ in range(12):  # the hand sweeps through where puck 2 is; it stays put
@@ -161,7 +169,8 @@ def test_variable_object_episodes_hold_0_1_or_2_pucks_and_report_per_object_dist
     expected_final = []
     for goal, start, present in zip(cases["goals"], cases["start_states"], cases["present_pucks"]):
         gaps = [np.linalg.norm(goal[:2] - start[:2])] + [
-            np.linalg.norm(goal[2 + 2 * i:4 + 2 * i] - start[2 + 2 * i:4 + 2 * i]) for i in range(2) if present[i]]
+            np.linalg.norm(goal[2 + 2 * i : 4 + 2 * i] - start[2 + 2 * i : 4 + 2 * i]) for i in range(2) if present[i]
+        ]
         expected_final.append(np.mean(gaps))
     np.testing.assert_allclose(artifacts["variable_objects/per_episode/object_distance"], expected_final, atol=0.005)
 

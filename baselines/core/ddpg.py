@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from goalbench.baselines.core.networks import (
+
+from .networks import (
     Checkpointable,
     DeterministicActor,
     TransitionBatch,
@@ -40,7 +41,7 @@ from goalbench.baselines.core.networks import (
     raise_if_not_finite,
     soft_update,
 )
-from goalbench.baselines.core.normaliser import RunningNormaliser
+from .normaliser import RunningNormaliser
 
 
 @dataclass
@@ -92,8 +93,9 @@ class DDPG(Checkpointable):
             observation_dim, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator, device=device
         )
         self.action_dim = self.actor.action_dim
-        self.critic = TwinQ(observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator,
-                            device=device, num_q=1)
+        self.critic = TwinQ(
+            observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator, device=device, num_q=1
+        )
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
@@ -167,8 +169,9 @@ class DDPG(Checkpointable):
         """Add raw observations (..., observation_dim) and goals (..., goal_dim) to the normalisers' statistics
         (baselines HER: the observations and relabelled goals of a sample of the episode just stored)."""
         if self.observation_normaliser is None:
-            raise ValueError("this DDPG does not normalise its inputs (normalise_inputs is off): no statistics to "
-                             "update")
+            raise ValueError(
+                "this DDPG does not normalise its inputs (normalise_inputs is off): no statistics to update"
+            )
         self.observation_normaliser.update(observations)
         self.goal_normaliser.update(goals)
 

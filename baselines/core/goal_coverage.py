@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.baselines.core.skew import grid_entropy
+from .skew import grid_entropy
 
 COVERAGE_BINS = 11  # [NS] cells per coverage dimension: Fig 3.11's 11 x 11 grid
 COVERAGE_SAMPLES = 1_000  # proposed goals drawn per measurement
@@ -33,8 +33,14 @@ _NEAREST_CHUNK = 256  # proposed goals per distance block (memory only: 256 x 1e
 class GoalCoverage:
     """Ground-truth coverage states of a latent buffer's rows and the entropy of goals mapped onto them."""
 
-    def __init__(self, num_rows: int, coverage_dims: tuple[int, ...], low: np.ndarray, high: np.ndarray,
-                 bins: int = COVERAGE_BINS) -> None:
+    def __init__(
+        self,
+        num_rows: int,
+        coverage_dims: tuple[int, ...],
+        low: np.ndarray,
+        high: np.ndarray,
+        bins: int = COVERAGE_BINS,
+    ) -> None:
         if not coverage_dims:
             raise ValueError("coverage_dims is empty: the task defines no ground-truth coverage space")
         low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
@@ -73,9 +79,12 @@ class GoalCoverage:
         if len(rows) == 0 or len(goals) == 0:
             raise ValueError("need at least one stored row and one goal")
         squared_norms = np.sum(latents**2, axis=1)
-        nearest = np.concatenate([
-            np.argmin(squared_norms[None] - 2.0 * block @ latents.T, axis=1)  # ‖g‖² is the same along a row
-            for block in np.array_split(goals, max(1, len(goals) // _NEAREST_CHUNK))])
+        nearest = np.concatenate(
+            [
+                np.argmin(squared_norms[None] - 2.0 * block @ latents.T, axis=1)  # ‖g‖² is the same along a row
+                for block in np.array_split(goals, max(1, len(goals) // _NEAREST_CHUNK))
+            ]
+        )
         return self.entropy(self.states[np.asarray(rows)[nearest]])
 
     def state_dict(self) -> dict[str, Any]:

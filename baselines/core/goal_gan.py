@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from goalbench.baselines.core.networks import materialise, mlp, restore, snapshot, standard_normal
+from .networks import materialise, mlp, restore, snapshot, standard_normal
 
 
 @dataclass
@@ -79,8 +79,10 @@ class GoalGANConfig:
         if not self.lr > 0 or not 0.0 <= self.beta1 < 1.0:
             raise ValueError(f"need lr > 0 and beta1 in [0, 1), got lr {self.lr} and beta1 {self.beta1}")
         if not self.bad_target < self.good_target:
-            raise ValueError(f"the bad target a must be below the good target b, got a = {self.bad_target} and "
-                             f"b = {self.good_target}")
+            raise ValueError(
+                f"the bad target a must be below the good target b, got a = {self.bad_target} and "
+                f"b = {self.good_target}"
+            )
 
 
 def label_intermediate_difficulty(success_rates: np.ndarray, r_min: float = 0.1, r_max: float = 0.9) -> np.ndarray:
@@ -96,9 +98,16 @@ def label_intermediate_difficulty(success_rates: np.ndarray, r_min: float = 0.1,
 class GoalGAN:
     """An LSGAN goal generator G(z) and a goal discriminator D(g) trained on GOID-labelled goals."""
 
-    def __init__(self, goal_dim: int, config: GoalGANConfig, *, generator: torch.Generator,
-                 centre: np.ndarray | None = None, scale: np.ndarray | None = None,
-                 device: torch.device | str = "cpu") -> None:
+    def __init__(
+        self,
+        goal_dim: int,
+        config: GoalGANConfig,
+        *,
+        generator: torch.Generator,
+        centre: np.ndarray | None = None,
+        scale: np.ndarray | None = None,
+        device: torch.device | str = "cpu",
+    ) -> None:
         if goal_dim < 1:
             raise ValueError(f"goal_dim must be a positive integer, got {goal_dim}")
         self.goal_dim, self.config = int(goal_dim), config
@@ -108,22 +117,26 @@ class GoalGAN:
         self.discriminator_net = mlp([goal_dim, *config.discriminator_sizes, 1])
         materialise(self.generator_net, generator, self.device)
         materialise(self.discriminator_net, generator, self.device)
-        self.generator_optimizer = torch.optim.Adam(self.generator_net.parameters(), lr=config.lr,
-                                                    betas=(config.beta1, 0.999))
-        self.discriminator_optimizer = torch.optim.Adam(self.discriminator_net.parameters(), lr=config.lr,
-                                                        betas=(config.beta1, 0.999))
+        self.generator_optimizer = torch.optim.Adam(
+            self.generator_net.parameters(), lr=config.lr, betas=(config.beta1, 0.999)
+        )
+        self.discriminator_optimizer = torch.optim.Adam(
+            self.discriminator_net.parameters(), lr=config.lr, betas=(config.beta1, 0.999)
+        )
         self.centre = torch.zeros(goal_dim, device=self.device)
         self.scale = torch.ones(goal_dim, device=self.device)
-        self.set_goal_box(np.zeros(goal_dim) if centre is None else centre,
-                          np.ones(goal_dim) if scale is None else scale)
+        self.set_goal_box(
+            np.zeros(goal_dim) if centre is None else centre, np.ones(goal_dim) if scale is None else scale
+        )
         self.train_iterations = 0  # iterations of ``train`` so far
 
     def set_goal_box(self, centre: np.ndarray, scale: np.ndarray) -> None:
         """Generated goals lie in centre ± scale (per dimension); D sees goals in these units."""
         centre, scale = np.asarray(centre, np.float64), np.asarray(scale, np.float64)
         if centre.shape != (self.goal_dim,) or scale.shape != (self.goal_dim,):
-            raise ValueError(f"centre and scale must have shape ({self.goal_dim},), got {centre.shape} and "
-                             f"{scale.shape}")
+            raise ValueError(
+                f"centre and scale must have shape ({self.goal_dim},), got {centre.shape} and {scale.shape}"
+            )
         if not (np.all(np.isfinite(centre)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
             raise ValueError(f"the goal box needs a finite centre and a finite positive scale, got {centre}, {scale}")
         self.centre = torch.as_tensor(centre, dtype=torch.float32, device=self.device)
@@ -155,8 +168,11 @@ class GoalGAN:
     @torch.no_grad()
     def score(self, goals: np.ndarray) -> np.ndarray:
         """D(g) of goals (n, goal_dim): near b for goals like the good ones, near a for bad or generated ones."""
-        return self._discriminate(torch.as_tensor(np.asarray(goals), dtype=torch.float32,
-                                                  device=self.device)).cpu().numpy()
+        return (
+            self._discriminate(torch.as_tensor(np.asarray(goals), dtype=torch.float32, device=self.device))
+            .cpu()
+            .numpy()
+        )
 
     def train(self, goals: np.ndarray, labels: np.ndarray, iterations: int) -> dict[str, float]:
         """``iterations`` LSGAN steps on labelled goals (n, goal_dim) with boolean GOID ``labels`` (n,): each a
@@ -180,8 +196,9 @@ class GoalGAN:
             targets = good * config.good_target + (1.0 - good) * config.bad_target
             with torch.no_grad():
                 generated = self._generate(self._noise((config.batch_size, config.noise_dim)))
-            discriminator_loss = (((self._discriminate(goal_tensor[rows]) - targets) ** 2).mean()
-                                  + ((self._discriminate(generated) - config.bad_target) ** 2).mean())
+            discriminator_loss = ((self._discriminate(goal_tensor[rows]) - targets) ** 2).mean() + (
+                (self._discriminate(generated) - config.bad_target) ** 2
+            ).mean()
             self.discriminator_optimizer.zero_grad(set_to_none=True)
             discriminator_loss.backward()
             self.discriminator_optimizer.step()
@@ -195,17 +212,27 @@ class GoalGAN:
             generator_losses.append(float(generator_loss.detach()))
         self.train_iterations += iterations
         tail = max(1, iterations // 4)
-        return {"gan_discriminator_loss": float(np.mean(discriminator_losses[-tail:])),
-                "gan_generator_loss": float(np.mean(generator_losses[-tail:]))}
+        return {
+            "gan_discriminator_loss": float(np.mean(discriminator_losses[-tail:])),
+            "gan_generator_loss": float(np.mean(generator_losses[-tail:])),
+        }
 
     def _parts(self) -> dict[str, Any]:
-        return {"generator_net": self.generator_net, "discriminator_net": self.discriminator_net,
-                "generator_optimizer": self.generator_optimizer,
-                "discriminator_optimizer": self.discriminator_optimizer, "torch_generator": self.torch_generator}
+        return {
+            "generator_net": self.generator_net,
+            "discriminator_net": self.discriminator_net,
+            "generator_optimizer": self.generator_optimizer,
+            "discriminator_optimizer": self.discriminator_optimizer,
+            "torch_generator": self.torch_generator,
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**snapshot(self._parts()), "centre": self.centre.cpu().numpy().copy(),
-                "scale": self.scale.cpu().numpy().copy(), "train_iterations": self.train_iterations}
+        return {
+            **snapshot(self._parts()),
+            "centre": self.centre.cpu().numpy().copy(),
+            "scale": self.scale.cpu().numpy().copy(),
+            "train_iterations": self.train_iterations,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         restore(type(self).__name__, self._parts(), {key: state[key] for key in self._parts()})
@@ -231,7 +258,7 @@ class GoalReplay:
     @property
     def goals(self) -> np.ndarray:
         """The stored goals (len, goal_dim) in slot order, a copy."""
-        return self._goals[:len(self)].copy()
+        return self._goals[: len(self)].copy()
 
     def add(self, goals: np.ndarray, min_distance: float = 0.0) -> np.ndarray:
         """Store goals (n, goal_dim) one at a time (each checked against the ones stored before it) and return each
@@ -244,7 +271,7 @@ class GoalReplay:
             raise ValueError(f"min_distance must be >= 0, got {min_distance}")
         slots = np.full(len(goals), -1, dtype=np.int64)
         for index, goal in enumerate(goals):
-            stored = self._goals[:len(self)]
+            stored = self._goals[: len(self)]
             if len(stored) and min_distance > 0 and np.min(np.linalg.norm(stored - goal, axis=1)) <= min_distance:
                 continue
             slot = self.added % self.capacity
@@ -258,7 +285,7 @@ class GoalReplay:
         goals = np.asarray(goals, dtype=np.float32)
         if goals.shape != (len(self), self.goal_dim):
             raise ValueError(f"replacement goals must have shape ({len(self)}, {self.goal_dim}), got {goals.shape}")
-        self._goals[:len(self)] = goals
+        self._goals[: len(self)] = goals
 
     def sample_slots(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` slots drawn uniformly with replacement."""
@@ -271,15 +298,16 @@ class GoalReplay:
         return self._goals[self.sample_slots(n, rng)].copy()
 
     def state_dict(self) -> dict[str, Any]:
-        return {"goals": self._goals[:len(self)].copy(), "added": self.added}
+        return {"goals": self._goals[: len(self)].copy(), "added": self.added}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         goals = np.asarray(state["goals"], dtype=np.float32)
         added = int(state["added"])
         if goals.shape != (min(added, self.capacity), self.goal_dim):
-            raise ValueError(f"goal replay state holds goals of shape {goals.shape}, expected "
-                             f"{(min(added, self.capacity), self.goal_dim)}")
+            raise ValueError(
+                f"goal replay state holds goals of shape {goals.shape}, expected "
+                f"{(min(added, self.capacity), self.goal_dim)}"
+            )
         self._goals[:] = 0
-        self._goals[:len(goals)] = goals
+        self._goals[: len(goals)] = goals
         self.added = added
-

@@ -91,11 +91,14 @@ class SimHashCounter:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         projection, codes, counts = (np.asarray(state[key]) for key in ("projection", "codes", "counts"))
         if projection.shape != self.projection.shape:
-            raise ValueError(f"hash state has a projection of shape {projection.shape}, expected "
-                             f"{self.projection.shape}")
+            raise ValueError(
+                f"hash state has a projection of shape {projection.shape}, expected {self.projection.shape}"
+            )
         if codes.shape != (len(counts), self._codes.shape[1]) or counts.ndim != 1:
-            raise ValueError(f"hash state needs codes (cells, {self._codes.shape[1]}) and counts (cells,), got "
-                             f"{codes.shape} and {counts.shape}")
+            raise ValueError(
+                f"hash state needs codes (cells, {self._codes.shape[1]}) and counts (cells,), got "
+                f"{codes.shape} and {counts.shape}"
+            )
         self.projection = projection.astype(np.float64)
         self._codes, self._counts = codes.astype(np.uint8), counts.astype(np.int64)
         self._cell_of_code = {code.tobytes(): cell for cell, code in enumerate(self._codes)}

@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
-from goalbench.baselines.core.vae import Representation, images_to_tensor
+from ... import envs  # noqa: F401  (registers the task ids)
+from .vae import Representation, images_to_tensor
 
 
 class OrnsteinUhlenbeckNoise:
@@ -58,8 +58,9 @@ def collect_random_images(task_id: str, n: int, seed: int, *, reset_every: int =
     try:
         while len(images) < n:
             state = task.state_task.sample_goals(1, rng)[0]  # a goal state to start from: objects moved
-            observation, _ = env.reset(seed=int(rng.integers(2**31)),
-                                       options={"start_state": task.state_task.view_start_for_goal(state)})
+            observation, _ = env.reset(
+                seed=int(rng.integers(2**31)), options={"start_state": task.state_task.view_start_for_goal(state)}
+            )
             noise.reset()
             images.append(observation["observation"])
             for _ in range(min(reset_every, n) - 1):
@@ -78,14 +79,25 @@ class PretrainResult:
     test_loss: float  # on the held-out fraction (NaN without one)
 
 
-def pretrain_vae(vae: Representation, images: np.ndarray, *, beta: float, batches: int, batch_size: int = 128,
-                 lr: float = 1e-3, test_fraction: float = 0.1, generator: torch.Generator,
-                 device: torch.device | str = "cpu") -> PretrainResult:
+def pretrain_vae(
+    vae: Representation,
+    images: np.ndarray,
+    *,
+    beta: float,
+    batches: int,
+    batch_size: int = 128,
+    lr: float = 1e-3,
+    test_fraction: float = 0.1,
+    generator: torch.Generator,
+    device: torch.device | str = "cpu",
+) -> PretrainResult:
     """Fit the β-VAE to ``images`` by Adam on uniformly drawn minibatches (step 2 above); the authors hold out
     10% of the dataset as a test set (``test_fraction``)."""
     if batches < 1 or batch_size < 1 or not 0.0 <= test_fraction < 1.0:
-        raise ValueError(f"need batches >= 1, batch_size >= 1 and test_fraction in [0, 1), got {batches}, "
-                         f"{batch_size}, {test_fraction}")
+        raise ValueError(
+            f"need batches >= 1, batch_size >= 1 and test_fraction in [0, 1), got {batches}, "
+            f"{batch_size}, {test_fraction}"
+        )
     data = images_to_tensor(images, device)
     order = torch.randperm(len(data), generator=generator)
     held_out = int(round(test_fraction * len(data)))
@@ -105,9 +117,14 @@ def pretrain_vae(vae: Representation, images: np.ndarray, *, beta: float, batche
 
 
 @torch.no_grad()
-def fit_latent_prior(vae: Representation, images: np.ndarray, device: torch.device | str = "cpu",
-                     batch_size: int = 512) -> tuple[np.ndarray, np.ndarray]:
+def fit_latent_prior(
+    vae: Representation, images: np.ndarray, device: torch.device | str = "cpu", batch_size: int = 512
+) -> tuple[np.ndarray, np.ndarray]:
     """Mean and standard deviation (per latent dimension) of the encoder means of ``images`` (step 3 above)."""
-    means = torch.cat([vae.encode(images_to_tensor(images[start:start + batch_size], device))[0]
-                       for start in range(0, len(images), batch_size)])
+    means = torch.cat(
+        [
+            vae.encode(images_to_tensor(images[start : start + batch_size], device))[0]
+            for start in range(0, len(images), batch_size)
+        ]
+    )
     return means.mean(dim=0).cpu().numpy(), means.std(dim=0).cpu().numpy()

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from goalbench.baselines.core.replay import EpisodeReplayBuffer, RelabelConfig
+from .replay import EpisodeReplayBuffer, RelabelConfig
 
 # uint8 images (n, H, W, 3) -> encoder means and log-variances, each (n, latent_dim)
 Encoder = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -70,10 +70,26 @@ class LatentDistanceReward:
 class LatentReplayBuffer(EpisodeReplayBuffer):
     """Episodes of latents (relabelled as in ``EpisodeReplayBuffer``) with one stored image per state."""
 
-    def __init__(self, task: Any, *, capacity: int, max_episode_steps: int, latent_dim: int, action_dim: int,
-                 relabel: RelabelConfig, image_shape: tuple[int, int, int]) -> None:
-        super().__init__(task, capacity=capacity, max_episode_steps=max_episode_steps, observation_dim=latent_dim,
-                         goal_dim=latent_dim, action_dim=action_dim, relabel=relabel)
+    def __init__(
+        self,
+        task: Any,
+        *,
+        capacity: int,
+        max_episode_steps: int,
+        latent_dim: int,
+        action_dim: int,
+        relabel: RelabelConfig,
+        image_shape: tuple[int, int, int],
+    ) -> None:
+        super().__init__(
+            task,
+            capacity=capacity,
+            max_episode_steps=max_episode_steps,
+            observation_dim=latent_dim,
+            goal_dim=latent_dim,
+            action_dim=action_dim,
+            relabel=relabel,
+        )
         if len(image_shape) != 3 or image_shape[-1] != 3 or min(image_shape) < 1:
             raise ValueError(f"image_shape must be (H, W, 3), got {image_shape}")
         self.image_shape = tuple(int(size) for size in image_shape)
@@ -86,27 +102,37 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
     def nbytes(self) -> int:
         return super().nbytes + self._images.nbytes + self._log_variances.nbytes
 
-    def add_episode(self, observations: dict[str, np.ndarray], actions: np.ndarray,
-                    images: np.ndarray | None = None, log_variances: np.ndarray | None = None) -> None:
+    def add_episode(
+        self,
+        observations: dict[str, np.ndarray],
+        actions: np.ndarray,
+        images: np.ndarray | None = None,
+        log_variances: np.ndarray | None = None,
+    ) -> None:
         """As ``EpisodeReplayBuffer.add_episode`` with latents (encoder means) as the observations, plus ``images``
         (T + 1, H, W, 3) uint8 of the states s_0 .. s_T and their encodings' ``log_variances`` (T + 1, latent_dim)."""
         if images is None or log_variances is None:
-            raise ValueError("a latent replay buffer stores each state's image and encoding log-variance: pass "
-                             "images (T + 1, H, W, 3) and log_variances (T + 1, latent_dim)")
+            raise ValueError(
+                "a latent replay buffer stores each state's image and encoding log-variance: pass "
+                "images (T + 1, H, W, 3) and log_variances (T + 1, latent_dim)"
+            )
         images, log_variances = np.asarray(images), np.asarray(log_variances)
         steps = len(np.asarray(actions))
         if images.dtype != np.uint8 or images.shape != (steps + 1, *self.image_shape):
-            raise ValueError(f"images must be uint8 of shape ({steps + 1}, {', '.join(map(str, self.image_shape))}) "
-                             f"for {steps} actions, got {images.dtype} {images.shape}")
+            raise ValueError(
+                f"images must be uint8 of shape ({steps + 1}, {', '.join(map(str, self.image_shape))}) "
+                f"for {steps} actions, got {images.dtype} {images.shape}"
+            )
         if log_variances.shape != (steps + 1, self.observation_dim):
-            raise ValueError(f"log_variances must have shape ({steps + 1}, {self.observation_dim}), got "
-                             f"{log_variances.shape}")
+            raise ValueError(
+                f"log_variances must have shape ({steps + 1}, {self.observation_dim}), got {log_variances.shape}"
+            )
         slot = self._next_slot
         super().add_episode(observations, actions)
         self._images[slot] = 0
-        self._images[slot, :steps + 1] = images
+        self._images[slot, : steps + 1] = images
         self._log_variances[slot] = 0
-        self._log_variances[slot, :steps + 1] = log_variances
+        self._log_variances[slot, : steps + 1] = log_variances
 
     def refresh(self, encode: Encoder, batch_size: int = 1024) -> None:
         """Re-encode every stored state's image with ``encode`` into its latents (observation and achieved goal)
@@ -115,12 +141,15 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
             length = int(self._lengths[slot])
             for start in range(0, length + 1, batch_size):
                 stop = min(start + batch_size, length + 1)
-                means, log_variances = (np.asarray(part, dtype=np.float32)
-                                        for part in encode(self._images[slot, start:stop]))
+                means, log_variances = (
+                    np.asarray(part, dtype=np.float32) for part in encode(self._images[slot, start:stop])
+                )
                 expected = (stop - start, self.observation_dim)
                 if means.shape != expected or log_variances.shape != expected:
-                    raise ValueError(f"encode must return means and log-variances of shape (n, {self.observation_dim}),"
-                                     f" got {means.shape} and {log_variances.shape}")
+                    raise ValueError(
+                        f"encode must return means and log-variances of shape (n, {self.observation_dim}),"
+                        f" got {means.shape} and {log_variances.shape}"
+                    )
                 self._observations[slot, start:stop] = means
                 self._achieved_goals[slot, start:stop] = means
                 self._log_variances[slot, start:stop] = log_variances
@@ -128,8 +157,11 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
     def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
         slot, step = np.divmod(transition, self.max_episode_steps)
         next_state = slot * (self.max_episode_steps + 1) + step + 1
-        info = NextStates(self._log_variance_rows.take(next_state, axis=0),
-                          lambda: self._image_rows.take(next_state, axis=0), next_state)
+        info = NextStates(
+            self._log_variance_rows.take(next_state, axis=0),
+            lambda: self._image_rows.take(next_state, axis=0),
+            next_state,
+        )
         return np.asarray(self.task.compute_reward(next_achieved_goal, goal, info), dtype=np.float32)
 
     def sample_images(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -142,7 +174,7 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
     def stored_images(self) -> np.ndarray:
         """Every filled slot's image rows (slot · (T + 1) + step), a read-only view; rows past an episode's end are
         zero padding, ``state_rows`` lists the others."""
-        view = self._image_rows[:self.num_episodes * (self.max_episode_steps + 1)].view()
+        view = self._image_rows[: self.num_episodes * (self.max_episode_steps + 1)].view()
         view.flags.writeable = False
         return view
 
@@ -158,16 +190,20 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
         return self._observations.reshape(-1, self.observation_dim)[np.asarray(rows, dtype=np.int64)]
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "images": self._images[:self.num_episodes].copy(),
-                "log_variances": self._log_variances[:self.num_episodes].copy()}
+        return {
+            **super().state_dict(),
+            "images": self._images[: self.num_episodes].copy(),
+            "log_variances": self._log_variances[: self.num_episodes].copy(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled = min(int(state["episodes_added"]), self.num_slots)
         arrays = {"images": self._images, "log_variances": self._log_variances}
         for key, array in arrays.items():
             if np.shape(state[key]) != (filled, *array.shape[1:]):
-                raise ValueError(f"replay state {key!r} has shape {np.shape(state[key])}, expected "
-                                 f"{(filled, *array.shape[1:])}")
+                raise ValueError(
+                    f"replay state {key!r} has shape {np.shape(state[key])}, expected {(filled, *array.shape[1:])}"
+                )
         super().load_state_dict(state)
         for key, array in arrays.items():
             array[:filled] = state[key]

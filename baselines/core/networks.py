@@ -165,8 +165,9 @@ class _BoundedActor(nn.Module):
         super().__init__()
         centre, half_range = _bounds(action_low, action_high)
         self.action_dim = centre.numel()
-        self.net = mlp([observation_dim + goal_dim, *hidden_sizes, self.outputs_per_action * self.action_dim],
-                       activation)
+        self.net = mlp(
+            [observation_dim + goal_dim, *hidden_sizes, self.outputs_per_action * self.action_dim], activation
+        )
         materialise(self.net, generator, torch.device(device))
         # Buffers, so .to(device) moves them; not persistent: they come from the constructor arguments.
         self.register_buffer("centre", centre.to(device), persistent=False)
@@ -181,7 +182,6 @@ class TanhGaussianActor(_BoundedActor):
     """
 
     outputs_per_action = 2  # μ and log σ
-
 
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """μ and clamped log σ of the pre-tanh Gaussian, each (..., action_dim)."""
@@ -215,7 +215,6 @@ class DeterministicActor(_BoundedActor):
 
     outputs_per_action = 1
 
-
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         return self.centre + self.half_range * torch.tanh(self.net(torch.cat([observation, goal], dim=-1)))
 
@@ -223,10 +222,15 @@ class DeterministicActor(_BoundedActor):
         """``action`` clipped into the action bounds (after adding noise)."""
         return torch.maximum(torch.minimum(action, self.centre + self.half_range), self.centre - self.half_range)
 
-
     @torch.no_grad()
-    def exploration_action(self, observation: torch.Tensor | np.ndarray, goal: torch.Tensor | np.ndarray, *,
-                           noise_std: float, generator: torch.Generator | None) -> torch.Tensor:
+    def exploration_action(
+        self,
+        observation: torch.Tensor | np.ndarray,
+        goal: torch.Tensor | np.ndarray,
+        *,
+        noise_std: float,
+        generator: torch.Generator | None,
+    ) -> torch.Tensor:
         """μ(s, g) plus Gaussian noise of std ``noise_std`` half action ranges (drawn with ``generator``), clipped
         into the bounds; ``noise_std=0`` is the evaluation action. TD3 and DDPG act through this."""
         if noise_std < 0:
@@ -241,6 +245,7 @@ class DeterministicActor(_BoundedActor):
             raise ValueError("exploration noise needs a torch.Generator (pass generator=..., or noise_std=0)")
         noise = standard_normal(tuple(action.shape), generator, device)
         return self.clamp(action + noise_std * self.half_range * noise)
+
 
 class TwinQ(nn.Module):
     """``num_q`` independent critics Q_i(s, g, a), each an MLP on concat(s, g, a) with a scalar output.

@@ -46,8 +46,9 @@ class RunningNormaliser:
         """Add the rows of ``values`` (..., size), raw-clipped, to the statistics and recompute the mean and std."""
         values = np.asarray(values, dtype=np.float64)
         if values.shape[-1:] != (self.size,) or not np.all(np.isfinite(values)):
-            raise ValueError(f"normaliser update needs finite values with a last axis of size {self.size}, got shape "
-                             f"{values.shape}")
+            raise ValueError(
+                f"normaliser update needs finite values with a last axis of size {self.size}, got shape {values.shape}"
+            )
         rows = np.clip(values, -RAW_CLIP, RAW_CLIP).reshape(-1, self.size)
         self.sum += rows.sum(axis=0)
         self.sum_of_squares += np.square(rows).sum(axis=0)

@@ -20,16 +20,17 @@ import copy
 from dataclasses import dataclass, field
 from typing import Any
 
-import goalbench.envs  # noqa: F401  (registers the task ids)
 import gymnasium as gym
 import numpy as np
 import torch
-from goalbench.baselines.core.ddpg import DDPG, DDPGConfig
-from goalbench.baselines.core.replay import EpisodeReplayBuffer, RelabelConfig
-from goalbench.baselines.core.sac import SAC, SACConfig
-from goalbench.baselines.core.td3 import TD3, TD3Config
-from goalbench.benchmark.interfaces import Method, make_config
-from goalbench.envs.core import GoalTask, reset_for_next_episode
+
+from ... import envs  # noqa: F401  (registers the task ids)
+from ...benchmark.interfaces import Method, make_config
+from ...envs.core import GoalTask, reset_for_next_episode
+from .ddpg import DDPG, DDPGConfig
+from .replay import EpisodeReplayBuffer, RelabelConfig
+from .sac import SAC, SACConfig
+from .td3 import TD3, TD3Config
 
 Learner = SAC | TD3 | DDPG
 # learner name -> (class, config class); each learner's own config holds its batch size.
@@ -133,17 +134,34 @@ class OffPolicyGoalMethod(Method):
 
     def build_buffer(self) -> EpisodeReplayBuffer:
         """The relabelling replay buffer, sized from the task; methods that sample more from it override this."""
-        return EpisodeReplayBuffer.for_task(self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel)
+        return EpisodeReplayBuffer.for_task(
+            self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
+        )
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Learner:
         """``sac_learner`` when the method has one, else the configured learner (``config.learner``)."""
         low, high = self.env.action_space.low, self.env.action_space.high
         if self.sac_learner is not None:
-            return self.sac_learner(observation_dim, goal_dim, low, high, self.config.sac, self.config,
-                                    generator=self.generator, device=self.device)
+            return self.sac_learner(
+                observation_dim,
+                goal_dim,
+                low,
+                high,
+                self.config.sac,
+                self.config,
+                generator=self.generator,
+                device=self.device,
+            )
         learner_class, _ = LEARNERS[self.config.learner]
-        return learner_class(observation_dim, goal_dim, low, high, self.config.learner_config,
-                             generator=self.generator, device=self.device)
+        return learner_class(
+            observation_dim,
+            goal_dim,
+            low,
+            high,
+            self.config.learner_config,
+            generator=self.generator,
+            device=self.device,
+        )
 
     def relabelling_task(self) -> Any:
         """What recomputes rewards for relabelled goals: the task itself unless a method defines its own reward."""
@@ -162,8 +180,11 @@ class OffPolicyGoalMethod(Method):
         returns = []
         for _ in range(units // self.horizon):
             returns.append(self._run_episode())
-        return {"episode_return": float(np.mean(returns)), "buffer_transitions": float(len(self.buffer)),
-                **self.last_diagnostics}
+        return {
+            "episode_return": float(np.mean(returns)),
+            "buffer_transitions": float(len(self.buffer)),
+            **self.last_diagnostics,
+        }
 
     def _run_episode(self) -> float:
         observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over

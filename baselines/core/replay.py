@@ -98,14 +98,19 @@ class RelabelConfig:
 
     def __post_init__(self) -> None:
         fractions = self.fractions()
-        bad = {name: value for name, value in fractions.items()
-               if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= value <= 1.0}
+        bad = {
+            name: value
+            for name, value in fractions.items()
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 <= value <= 1.0
+        }
         if bad:
             raise ValueError(f"relabelling fractions must be numbers in [0, 1], got {bad}")
         total = sum(fractions.values())
         if total > 1.0 + _FRACTION_TOLERANCE:
-            raise ValueError(f"relabelling fractions must sum to at most 1 (the rest keep the original goal), "
-                             f"got {fractions} summing to {total}")
+            raise ValueError(
+                f"relabelling fractions must sum to at most 1 (the rest keep the original goal), "
+                f"got {fractions} summing to {total}"
+            )
 
     @classmethod
     def her(cls, k: int) -> RelabelConfig:
@@ -143,8 +148,12 @@ class Batch:
 
     def to_torch(self, device: torch.device | str = "cpu") -> TensorBatch:
         """The same batch as torch tensors on ``device``."""
-        return TensorBatch(**{field.name: torch.as_tensor(getattr(self, field.name), device=device)
-                              for field in dataclasses.fields(self)})
+        return TensorBatch(
+            **{
+                field.name: torch.as_tensor(getattr(self, field.name), device=device)
+                for field in dataclasses.fields(self)
+            }
+        )
 
 
 @dataclass(frozen=True)
@@ -176,13 +185,19 @@ class EpisodeReplayBuffer:
         action_dim: int,
         relabel: RelabelConfig,
     ) -> None:
-        for name, value in (("max_episode_steps", max_episode_steps), ("observation_dim", observation_dim),
-                            ("goal_dim", goal_dim), ("action_dim", action_dim)):
+        for name, value in (
+            ("max_episode_steps", max_episode_steps),
+            ("observation_dim", observation_dim),
+            ("goal_dim", goal_dim),
+            ("action_dim", action_dim),
+        ):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < max_episode_steps:
-            raise ValueError(f"capacity (in transitions) must be an integer of at least max_episode_steps = "
-                             f"{max_episode_steps}, so that one episode fits; got {capacity!r}")
+            raise ValueError(
+                f"capacity (in transitions) must be an integer of at least max_episode_steps = "
+                f"{max_episode_steps}, so that one episode fits; got {capacity!r}"
+            )
         if not isinstance(relabel, RelabelConfig):
             raise TypeError(f"relabel must be a RelabelConfig, got {type(relabel).__name__}")
         self.task = task
@@ -219,10 +234,16 @@ class EpisodeReplayBuffer:
         """A buffer sized from a GoalTask's spaces and horizon (pass ``env.unwrapped``); ``extra`` goes to a
         subclass's constructor."""
         spaces = task.observation_space.spaces
-        return cls(task, capacity=capacity, max_episode_steps=task.max_episode_steps,
-                   observation_dim=int(np.prod(spaces["observation"].shape)),
-                   goal_dim=int(np.prod(spaces["desired_goal"].shape)),
-                   action_dim=int(np.prod(task.action_space.shape)), relabel=relabel, **extra)
+        return cls(
+            task,
+            capacity=capacity,
+            max_episode_steps=task.max_episode_steps,
+            observation_dim=int(np.prod(spaces["observation"].shape)),
+            goal_dim=int(np.prod(spaces["desired_goal"].shape)),
+            action_dim=int(np.prod(task.action_space.shape)),
+            relabel=relabel,
+            **extra,
+        )
 
     # --- size ------------------------------------------------------------------------------------------------
 
@@ -243,8 +264,10 @@ class EpisodeReplayBuffer:
     @property
     def nbytes(self) -> int:
         """Bytes held by the stored data (preallocated: independent of how full the buffer is)."""
-        return sum(array.nbytes for array in (self._observations, self._achieved_goals, self._desired_goals,
-                                              self._actions, self._lengths))
+        return sum(
+            array.nbytes
+            for array in (self._observations, self._achieved_goals, self._desired_goals, self._actions, self._lengths)
+        )
 
     # --- writing ---------------------------------------------------------------------------------------------
 
@@ -256,15 +279,19 @@ class EpisodeReplayBuffer:
             raise ValueError(f"observations must be a dict with exactly the keys {list(_OBSERVATION_KEYS)}, got {keys}")
         actions = np.asarray(actions, dtype=np.float32)
         if actions.ndim != 2 or actions.shape[1] != self.action_dim or not 1 <= len(actions) <= self.max_episode_steps:
-            raise ValueError(f"actions must have shape (T, {self.action_dim}) with 1 <= T <= "
-                             f"{self.max_episode_steps}, got {actions.shape}")
+            raise ValueError(
+                f"actions must have shape (T, {self.action_dim}) with 1 <= T <= "
+                f"{self.max_episode_steps}, got {actions.shape}"
+            )
         steps = len(actions)
         dims = {"observation": self.observation_dim, "achieved_goal": self.goal_dim, "desired_goal": self.goal_dim}
         arrays = {key: np.asarray(observations[key], dtype=np.float32) for key in _OBSERVATION_KEYS}
         for key, array in arrays.items():
             if array.shape != (steps + 1, dims[key]):
-                raise ValueError(f"observations[{key!r}] must have shape (T + 1, {dims[key]}) = "
-                                 f"({steps + 1}, {dims[key]}) for {steps} actions, got {array.shape}")
+                raise ValueError(
+                    f"observations[{key!r}] must have shape (T + 1, {dims[key]}) = "
+                    f"({steps + 1}, {dims[key]}) for {steps} actions, got {array.shape}"
+                )
         for key, array in (*arrays.items(), ("actions", actions)):
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"{key} contains non-finite values")
@@ -275,8 +302,8 @@ class EpisodeReplayBuffer:
         self._achieved_goals[slot] = 0.0
         self._desired_goals[slot] = 0.0
         self._actions[slot] = 0.0
-        self._observations[slot, :steps + 1] = arrays["observation"]
-        self._achieved_goals[slot, :steps + 1] = arrays["achieved_goal"]
+        self._observations[slot, : steps + 1] = arrays["observation"]
+        self._achieved_goals[slot, : steps + 1] = arrays["achieved_goal"]
         self._desired_goals[slot, :steps] = arrays["desired_goal"][:steps]  # the goal each action was taken for
         self._actions[slot, :steps] = actions
         self._lengths[slot] = steps
@@ -286,8 +313,14 @@ class EpisodeReplayBuffer:
 
     # --- sampling --------------------------------------------------------------------------------------------
 
-    def sample(self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None, *,
-               latest_episode: bool = False) -> Batch:
+    def sample(
+        self,
+        batch_size: int,
+        rng: np.random.Generator,
+        goal_sampler: GoalSource | None = None,
+        *,
+        latest_episode: bool = False,
+    ) -> Batch:
         """``batch_size`` uniform transitions, goals relabelled by ``self.relabel``, rewards recomputed.
 
         ``goal_sampler`` is the ``sampler`` source, required when its fraction is positive. ``latest_episode`` draws
@@ -339,8 +372,10 @@ class EpisodeReplayBuffer:
         reward = self._rewards_of(transition, next_achieved_goal, goal)
         terminal = np.asarray(self.task.compute_terminated(next_achieved_goal, goal, {}), dtype=np.float32)
         if reward.shape != (batch_size,) or terminal.shape != (batch_size,):
-            raise ValueError(f"the task's compute_reward/compute_terminated must return one value per row, shape "
-                             f"({batch_size},); got {reward.shape} and {terminal.shape}")
+            raise ValueError(
+                f"the task's compute_reward/compute_terminated must return one value per row, shape "
+                f"({batch_size},); got {reward.shape} and {terminal.shape}"
+            )
         return Batch(
             observation=self._observation_rows.take(state, axis=0),
             achieved_goal=self._achieved_goal_rows.take(state, axis=0),
@@ -371,8 +406,9 @@ class EpisodeReplayBuffer:
     def _checked_goals(self, goals: np.ndarray, n: int, source: str) -> np.ndarray:
         goals = np.asarray(goals)
         if goals.shape != (n, self.goal_dim):
-            raise ValueError(f"{source} must return goals of shape (n, goal_dim) = ({n}, {self.goal_dim}), "
-                             f"got {goals.shape}")
+            raise ValueError(
+                f"{source} must return goals of shape (n, goal_dim) = ({n}, {self.goal_dim}), got {goals.shape}"
+            )
         return goals
 
     # --- checkpoints -----------------------------------------------------------------------------------------
@@ -397,9 +433,16 @@ class EpisodeReplayBuffer:
             raise ValueError(f"replay state has layout {state.get('layout')}, but this buffer has {self._layout()}")
         filled = min(int(state["episodes_added"]), self.num_slots)
         if not 0 <= int(state["next_slot"]) < self.num_slots:
-            raise ValueError(f"replay state next_slot = {state['next_slot']} is not a slot index in [0, {self.num_slots})")
-        arrays = {"observations": self._observations, "achieved_goals": self._achieved_goals,
-                  "desired_goals": self._desired_goals, "actions": self._actions, "lengths": self._lengths}
+            raise ValueError(
+                f"replay state next_slot = {state['next_slot']} is not a slot index in [0, {self.num_slots})"
+            )
+        arrays = {
+            "observations": self._observations,
+            "achieved_goals": self._achieved_goals,
+            "desired_goals": self._desired_goals,
+            "actions": self._actions,
+            "lengths": self._lengths,
+        }
         for key, array in arrays.items():
             value = np.asarray(state[key])
             if value.shape != (filled, *array.shape[1:]):
@@ -412,8 +455,13 @@ class EpisodeReplayBuffer:
         np.cumsum(self._lengths, out=self._cumulative)
 
     def _layout(self) -> dict[str, int]:
-        return {"num_slots": self.num_slots, "max_episode_steps": self.max_episode_steps,
-                "observation_dim": self.observation_dim, "goal_dim": self.goal_dim, "action_dim": self.action_dim}
+        return {
+            "num_slots": self.num_slots,
+            "max_episode_steps": self.max_episode_steps,
+            "observation_dim": self.observation_dim,
+            "goal_dim": self.goal_dim,
+            "action_dim": self.action_dim,
+        }
 
 
 class StoredRewardReplayBuffer(EpisodeReplayBuffer):
@@ -427,8 +475,10 @@ class StoredRewardReplayBuffer(EpisodeReplayBuffer):
             raise TypeError(f"relabel must be a RelabelConfig, got {type(relabel).__name__}")
         relabelled = {name: value for name, value in relabel.fractions().items() if value}
         if relabelled:
-            raise ValueError(f"stored rewards belong to the goal each episode was collected with, so relabelling "
-                             f"must be off (every fraction 0); got {relabelled}")
+            raise ValueError(
+                f"stored rewards belong to the goal each episode was collected with, so relabelling "
+                f"must be off (every fraction 0); got {relabelled}"
+            )
         super().__init__(task, relabel=relabel, **sizes)
         self._rewards = np.zeros((self.num_slots, self.max_episode_steps), dtype=np.float32)
         self._reward_rows = self._rewards.reshape(-1)
@@ -437,8 +487,9 @@ class StoredRewardReplayBuffer(EpisodeReplayBuffer):
     def nbytes(self) -> int:
         return super().nbytes + self._rewards.nbytes
 
-    def add_episode(self, observations: dict[str, np.ndarray], actions: np.ndarray,
-                    rewards: np.ndarray | None = None) -> None:
+    def add_episode(
+        self, observations: dict[str, np.ndarray], actions: np.ndarray, rewards: np.ndarray | None = None
+    ) -> None:
         """As :meth:`EpisodeReplayBuffer.add_episode`, with ``rewards`` (T,): the reward of each transition."""
         if rewards is None:
             raise ValueError("this buffer stores each transition's reward: pass rewards of shape (T,)")
@@ -455,14 +506,15 @@ class StoredRewardReplayBuffer(EpisodeReplayBuffer):
         return self._reward_rows.take(transition)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "rewards": self._rewards[:self.num_episodes].copy()}
+        return {**super().state_dict(), "rewards": self._rewards[: self.num_episodes].copy()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         filled = min(int(state["episodes_added"]), self.num_slots)
         rewards = np.asarray(state["rewards"])
         if rewards.shape != (filled, self.max_episode_steps):
-            raise ValueError(f"replay state 'rewards' has shape {rewards.shape}, expected "
-                             f"{(filled, self.max_episode_steps)}")
+            raise ValueError(
+                f"replay state 'rewards' has shape {rewards.shape}, expected {(filled, self.max_episode_steps)}"
+            )
         super().load_state_dict(state)
         self._rewards[:filled] = rewards
         self._rewards[filled:] = 0.0

@@ -14,7 +14,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from goalbench.envs.core import GoalTask
+
+from ...envs.core import GoalTask
 
 
 def sparse_reward(threshold: float) -> Callable[[np.ndarray], np.ndarray]:

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from goalbench.baselines.core.networks import (
+
+from .networks import (
     Checkpointable,
     TanhGaussianActor,
     TransitionBatch,
@@ -91,16 +92,19 @@ class SAC(Checkpointable):
             observation_dim, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator, device=device
         )
         self.action_dim = self.actor.action_dim
-        self.critic = TwinQ(observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator,
-                            device=device)
+        self.critic = TwinQ(
+            observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator, device=device
+        )
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.target_entropy = -float(self.action_dim) if config.target_entropy is None else config.target_entropy
         initial_log_alpha = torch.tensor(np.log(config.initial_alpha), dtype=torch.float32, device=self.device)
         self.log_alpha = initial_log_alpha.requires_grad_(config.automatic_entropy_tuning)
         # One Adam over three parameter groups, each with its own learning rate: the same steps as three
         # optimisers, but one fused kernel call (measured about 7% of an update at 2x256, batch 256).
-        groups = [{"params": list(self.critic.parameters()), "lr": config.critic_lr},
-                  {"params": list(self.actor.parameters()), "lr": config.actor_lr}]
+        groups = [
+            {"params": list(self.critic.parameters()), "lr": config.critic_lr},
+            {"params": list(self.actor.parameters()), "lr": config.actor_lr},
+        ]
         if config.automatic_entropy_tuning:
             groups.append({"params": [self.log_alpha], "lr": config.alpha_lr})
         self.optimizer = adam(groups, config.critic_lr)
@@ -133,11 +137,13 @@ class SAC(Checkpointable):
 
         # One device sync for the check and the diagnostics together.
         names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "q_mean", "entropy", *target_diagnostics)
-        values = torch.stack([critic_loss, actor_loss, alpha_loss, alpha, q.mean(), -log_prob.mean(),
-                              *target_diagnostics.values()]).tolist()
+        values = torch.stack(
+            [critic_loss, actor_loss, alpha_loss, alpha, q.mean(), -log_prob.mean(), *target_diagnostics.values()]
+        ).tolist()
         diagnostics = dict(zip(names, values))
-        raise_if_not_finite("SAC", {name: diagnostics[name] for name in ("critic_loss", "actor_loss", "alpha_loss")},
-                            batch)
+        raise_if_not_finite(
+            "SAC", {name: diagnostics[name] for name in ("critic_loss", "actor_loss", "alpha_loss")}, batch
+        )
 
         self.optimizer.zero_grad(set_to_none=True)
         critic_loss.backward(inputs=self._critic_parameters)

@@ -30,7 +30,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from goalbench.baselines.core.vae import images_to_tensor
+from .vae import images_to_tensor
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -62,8 +62,14 @@ def _check_density_options(num_latents: int, posterior_std: float | None) -> Non
 
 
 @torch.no_grad()
-def log_density(model: GaussianLatentModel, x: torch.Tensor, generator: torch.Generator, *, num_latents: int = 10,
-                posterior_std: float | None = None) -> torch.Tensor:
+def log_density(
+    model: GaussianLatentModel,
+    x: torch.Tensor,
+    generator: torch.Generator,
+    *,
+    num_latents: int = 10,
+    posterior_std: float | None = None,
+) -> torch.Tensor:
     """Importance-sampled log q(x) of a batch x (batch, ...) under ``model``, (batch,), with ``num_latents`` samples
     per input from q(z|x), or from N(mean, posterior_std² I) when ``posterior_std`` is given."""
     _check_density_options(num_latents, posterior_std)
@@ -80,16 +86,33 @@ def log_density(model: GaussianLatentModel, x: torch.Tensor, generator: torch.Ge
     return torch.logsumexp(log_prior + log_likelihood - log_proposal, dim=0) - math.log(num_latents)
 
 
-def image_log_densities(model: GaussianLatentModel, images: np.ndarray, generator: torch.Generator, *,
-                        num_latents: int = 10, posterior_std: float | None = None, batch_size: int = 256,
-                        device: torch.device | str = "cpu") -> np.ndarray:
+def image_log_densities(
+    model: GaussianLatentModel,
+    images: np.ndarray,
+    generator: torch.Generator,
+    *,
+    num_latents: int = 10,
+    posterior_std: float | None = None,
+    batch_size: int = 256,
+    device: torch.device | str = "cpu",
+) -> np.ndarray:
     """``log_density`` of stored uint8 images (n, H, W, 3), ``batch_size`` at a time on ``device``, as float64 (n,)."""
     _check_density_options(num_latents, posterior_std)
     if batch_size < 1:
         raise ValueError(f"batch_size must be positive, got {batch_size!r}")
-    chunks = [log_density(model, images_to_tensor(images[start:start + batch_size], device), generator,
-                          num_latents=num_latents, posterior_std=posterior_std).double().cpu().numpy()
-              for start in range(0, len(images), batch_size)]
+    chunks = [
+        log_density(
+            model,
+            images_to_tensor(images[start : start + batch_size], device),
+            generator,
+            num_latents=num_latents,
+            posterior_std=posterior_std,
+        )
+        .double()
+        .cpu()
+        .numpy()
+        for start in range(0, len(images), batch_size)
+    ]
     return np.concatenate(chunks) if chunks else np.zeros(0)
 
 
@@ -141,9 +164,17 @@ class SkewedSampler:
     200-batch VAE training rounds, and ``recompute_all`` ten times that.
     """
 
-    def __init__(self, model: GaussianLatentModel, *, alpha: float, num_latents: int = 10,
-                 posterior_std: float | None = None, refresh_fraction: float = 0.01, batch_size: int = 256,
-                 device: torch.device | str = "cpu") -> None:
+    def __init__(
+        self,
+        model: GaussianLatentModel,
+        *,
+        alpha: float,
+        num_latents: int = 10,
+        posterior_std: float | None = None,
+        refresh_fraction: float = 0.01,
+        batch_size: int = 256,
+        device: torch.device | str = "cpu",
+    ) -> None:
         _check_alpha(alpha)
         _check_density_options(num_latents, posterior_std)
         if not 0 < refresh_fraction <= 1:
@@ -182,8 +213,10 @@ class SkewedSampler:
 
     def _grow_to(self, images: np.ndarray) -> None:
         if len(images) < len(self):
-            raise ValueError(f"the store has {len(images)} rows but the cache already holds {len(self)}: rows are only "
-                             "ever appended (replaced rows go through mark_stale)")
+            raise ValueError(
+                f"the store has {len(images)} rows but the cache already holds {len(self)}: rows are only "
+                "ever appended (replaced rows go through mark_stale)"
+            )
         new = len(images) - len(self)
         self._log_densities = np.concatenate([self._log_densities, np.zeros(new)])
         self._estimated_at = np.concatenate([self._estimated_at, np.full(new, -1, dtype=np.int64)])
@@ -191,10 +224,16 @@ class SkewedSampler:
 
     def _estimate(self, images: np.ndarray, rows: np.ndarray, generator: torch.Generator) -> np.ndarray:
         for start in range(0, len(rows), self.batch_size):  # gathers one batch of images at a time, not the store
-            batch = rows[start:start + self.batch_size]
+            batch = rows[start : start + self.batch_size]
             self._log_densities[batch] = image_log_densities(
-                self.model, images[batch], generator, num_latents=self.num_latents, posterior_std=self.posterior_std,
-                batch_size=self.batch_size, device=self.device)
+                self.model,
+                images[batch],
+                generator,
+                num_latents=self.num_latents,
+                posterior_std=self.posterior_std,
+                batch_size=self.batch_size,
+                device=self.device,
+            )
         self._estimated_at[rows] = self.model_version
         return rows
 
@@ -215,14 +254,19 @@ class SkewedSampler:
 
     def state_dict(self) -> dict[str, np.ndarray | int]:
         """The cache, so that a resumed run samples what the uninterrupted one would without re-estimating."""
-        return {"model_version": self.model_version, "log_densities": self._log_densities.copy(),
-                "estimated_at": self._estimated_at.copy(), "arrived": self._arrived.copy()}
+        return {
+            "model_version": self.model_version,
+            "log_densities": self._log_densities.copy(),
+            "estimated_at": self._estimated_at.copy(),
+            "arrived": self._arrived.copy(),
+        }
 
     def load_state_dict(self, state: dict[str, np.ndarray | int]) -> None:
         log_densities, estimated_at = np.asarray(state["log_densities"]), np.asarray(state["estimated_at"])
         if log_densities.shape != estimated_at.shape or log_densities.ndim != 1:
-            raise ValueError(f"sampler state needs two equal 1-D arrays, got {log_densities.shape} and "
-                             f"{estimated_at.shape}")
+            raise ValueError(
+                f"sampler state needs two equal 1-D arrays, got {log_densities.shape} and {estimated_at.shape}"
+            )
         self.model_version = int(state["model_version"])
         self._log_densities = log_densities.astype(np.float64)
         self._estimated_at = estimated_at.astype(np.int64)

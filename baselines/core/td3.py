@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from goalbench.baselines.core.networks import (
+
+from .networks import (
     Checkpointable,
     DeterministicActor,
     TransitionBatch,
@@ -70,8 +71,9 @@ class TD3Config:
         if self.policy_delay < 1:
             raise ValueError(f"policy_delay must be a positive integer, got {self.policy_delay}")
         if self.target_noise < 0 or self.target_noise_clip < 0:
-            raise ValueError(f"target_noise and target_noise_clip must be >= 0, got {self.target_noise}, "
-                             f"{self.target_noise_clip}")
+            raise ValueError(
+                f"target_noise and target_noise_clip must be >= 0, got {self.target_noise}, {self.target_noise_clip}"
+            )
 
 
 class TD3(Checkpointable):
@@ -96,10 +98,21 @@ class TD3(Checkpointable):
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
         if networks is None:
-            actor = DeterministicActor(observation_dim, goal_dim, action_low, action_high, config.hidden_sizes,
-                                       generator=generator, device=device)
-            networks = actor, TwinQ(observation_dim, goal_dim, actor.action_dim, config.hidden_sizes,
-                                    generator=generator, device=device)
+            actor = DeterministicActor(
+                observation_dim,
+                goal_dim,
+                action_low,
+                action_high,
+                config.hidden_sizes,
+                generator=generator,
+                device=device,
+            )
+            networks = (
+                actor,
+                TwinQ(
+                    observation_dim, goal_dim, actor.action_dim, config.hidden_sizes, generator=generator, device=device
+                ),
+            )
         self.actor, self.critic = networks
         self.action_dim = self.actor.action_dim
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)

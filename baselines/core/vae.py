@@ -43,8 +43,9 @@ CONV_KERNELS: tuple[int, ...] = (5, 3, 3)
 CONV_STRIDES: tuple[int, ...] = (3, 2, 2)
 
 
-def conv_layers(in_channels: int, channels: Sequence[int], kernels: Sequence[int],
-                strides: Sequence[int]) -> list[nn.Module]:
+def conv_layers(
+    in_channels: int, channels: Sequence[int], kernels: Sequence[int], strides: Sequence[int]
+) -> list[nn.Module]:
     """Unpadded ``Conv2d`` -> ``ReLU`` per layer, on the meta device (initialised by the owner)."""
     layers: list[nn.Module] = []
     for fan_in, fan_out, kernel, stride in zip((in_channels, *channels[:-1]), channels, kernels, strides):
@@ -118,8 +119,9 @@ class Representation(Protocol):
 class RepresentationFactory(Protocol):
     """How RIG builds its representation: the class itself, called with the image side and the code size."""
 
-    def __call__(self, image_size: int, latent_dim: int, *, decoder_std: float,
-                 generator: torch.Generator) -> Representation:
+    def __call__(
+        self, image_size: int, latent_dim: int, *, decoder_std: float, generator: torch.Generator
+    ) -> Representation:
         """A model of (3, image_size, image_size) images with ``latent_dim``-D codes; ``decoder_std`` is the fixed
         std of the Gaussian decoder, and every initial weight is drawn from ``generator``."""
 
@@ -146,8 +148,8 @@ class _GaussianVAE(nn.Module):
 
     def _batched(self, network: nn.Module, x: torch.Tensor, event_dims: int) -> torch.Tensor:
         """``network`` on x's last ``event_dims`` axes, any number of leading axes kept."""
-        leading = x.shape[:x.dim() - event_dims]
-        out = network(x.reshape(-1, *x.shape[x.dim() - event_dims:]))
+        leading = x.shape[: x.dim() - event_dims]
+        out = network(x.reshape(-1, *x.shape[x.dim() - event_dims :]))
         return out.reshape(*leading, *out.shape[1:])
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -244,20 +246,28 @@ class ConvVAE(_GaussianVAE):
             raise ValueError("channels, kernels, strides, decoder_kernels and decoder_strides need one entry per layer")
         side = conv_output_size(image_size, kernels, strides)
         if side < 1:
-            raise ValueError(f"{image_size} px images are too small for kernels {list(kernels)}, strides {list(strides)}")
+            raise ValueError(
+                f"{image_size} px images are too small for kernels {list(kernels)}, strides {list(strides)}"
+            )
         decoded = side
         for kernel, stride in zip(decoder_kernels, decoder_strides):
             decoded = (decoded - 1) * stride + kernel
         if decoded != image_size:
-            raise ValueError(f"the decoder (kernels {list(decoder_kernels)}, strides {list(decoder_strides)}) turns the "
-                             f"encoder's {side} x {side} maps into {decoded} px images, not {image_size}")
+            raise ValueError(
+                f"the decoder (kernels {list(decoder_kernels)}, strides {list(decoder_strides)}) turns the "
+                f"encoder's {side} x {side} maps into {decoded} px images, not {image_size}"
+            )
         self.image_size = image_size
         self._code_shape = (channels[-1], side, side)
         code = channels[-1] * side**2
-        self.encoder = nn.Sequential(*conv_layers(3, channels, kernels, strides), nn.Flatten(),
-                                     nn.Linear(code, 2 * latent_dim, device="meta"))
-        layers: list[nn.Module] = [nn.Linear(latent_dim, code, device="meta"), nn.ReLU(),
-                                   nn.Unflatten(1, self._code_shape)]
+        self.encoder = nn.Sequential(
+            *conv_layers(3, channels, kernels, strides), nn.Flatten(), nn.Linear(code, 2 * latent_dim, device="meta")
+        )
+        layers: list[nn.Module] = [
+            nn.Linear(latent_dim, code, device="meta"),
+            nn.ReLU(),
+            nn.Unflatten(1, self._code_shape),
+        ]
         widths = (*reversed(channels), 3)
         for index, (kernel, stride) in enumerate(zip(decoder_kernels, decoder_strides)):
             layers.append(nn.ConvTranspose2d(widths[index], widths[index + 1], kernel, stride, device="meta"))
@@ -272,7 +282,9 @@ def images_to_tensor(images: torch.Tensor | np.ndarray, device: torch.device | s
     """uint8 images (..., H, W, 3), as the image tasks observe them, to float (..., 3, H, W) in [0, 1]."""
     tensor = torch.as_tensor(np.asarray(images), device=device)
     if tensor.dtype != torch.uint8 or tensor.shape[-1] != 3:
-        raise ValueError(f"images must be uint8 arrays of shape (..., H, W, 3), got {tensor.dtype} {tuple(tensor.shape)}")
+        raise ValueError(
+            f"images must be uint8 arrays of shape (..., H, W, 3), got {tensor.dtype} {tuple(tensor.shape)}"
+        )
     return tensor.movedim(-1, -3).to(torch.float32) / 255.0
 
 
@@ -303,17 +315,23 @@ class SpatialAutoencoder(nn.Module):
     ignores β and draws nothing) so the L&R loop trains it unchanged.
     """
 
-    def __init__(self, image_size: int, latent_dim: int, *, decoder_std: float = 1.0,
-                 generator: torch.Generator) -> None:
+    def __init__(
+        self, image_size: int, latent_dim: int, *, decoder_std: float = 1.0, generator: torch.Generator
+    ) -> None:
         super().__init__()
         if latent_dim < 2 or latent_dim % 2:
-            raise ValueError(f"latent_dim must be an even number >= 2 (two coordinates per feature point), got "
-                             f"{latent_dim}")
+            raise ValueError(
+                f"latent_dim must be an even number >= 2 (two coordinates per feature point), got {latent_dim}"
+            )
         self.latent_dim, self.image_size, self.decoder_std = latent_dim, image_size, float(decoder_std)
         points = latent_dim // 2
-        self.encoder = nn.Sequential(nn.Conv2d(3, 64, 7, 2, device="meta"), nn.ReLU(),
-                                     nn.Conv2d(64, 32, 5, 1, device="meta"), nn.ReLU(),
-                                     nn.Conv2d(32, points, 5, 1, device="meta"))
+        self.encoder = nn.Sequential(
+            nn.Conv2d(3, 64, 7, 2, device="meta"),
+            nn.ReLU(),
+            nn.Conv2d(64, 32, 5, 1, device="meta"),
+            nn.ReLU(),
+            nn.Conv2d(32, points, 5, 1, device="meta"),
+        )
         size = ((image_size - 7) // 2 + 1) - 8
         if size < 2:
             raise ValueError(f"{image_size} px images are too small for the spatial autoencoder")
