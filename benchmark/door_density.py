@@ -14,7 +14,7 @@ the estimate's bias, which is a lower bound in expectation, shrinks with N) draw
 by the protocol's seed at every evaluation, so the score depends on the model only and no method can bend it.
 
 Metrics, in nats per image on images scaled to [0, 1] (a continuous density: the thesis's units are [NS], so only
-values from this protocol are comparable, as experiments.md §4 says of Table C.2's):
+values from this protocol are comparable; Table C.2's own numbers are not on this scale):
 
 * ``nll``: −mean log q̂ over the images (Table C.2's number);
 * ``nll_angle_bin_<k>`` (k = 1..4): the same over the images whose door angle lies in the k-th quarter of

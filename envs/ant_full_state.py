@@ -1,4 +1,4 @@
-"""Ant, full-state goal: the ODAC Ant task (thesis Fig 2.4, Tables 2.1 and B.1; experiments.md "Ant, full-state goal").
+"""Ant, full-state goal: the ODAC Ant task (thesis Fig 2.4, Tables 2.1 and B.1; App. B.4.1).
 
 The thesis builds it from Gym's Ant-v3 with three changes: gear 120 instead of 150, no contact forces in the
 state, and no termination (episodes end at the time limit only). Here the model is gymnasium's own MuJoCo Ant

@@ -1,8 +1,8 @@
-"""Ant labyrinth: the Skew-Fit state-based ant exploration task (thesis Fig 3.12, Table C.5; experiments.md
-"Ant labyrinth").
+"""Ant labyrinth: the Skew-Fit state-based ant exploration task (thesis Fig 3.12, §3.2.4,
+App. C.2.4, Table C.5).
 
 The thesis gives the observation, action, goal, reward and path length; the labyrinth itself (layout, start,
-wall coordinates) is [NS] beyond the figure. original-code.md §2.9 gives numbers only for the authors' LEAP
+wall coordinates) is [NS] beyond the figure. The authors' released code gives numbers only for their LEAP
 U-shaped long wall (not a labyrinth); their ``maze-med`` labyrinth is named but its walls are not listed. So the
 layout is gymnasium-robotics' (D4RL's) AntMaze ``MEDIUM_MAZE``, an 8×8 block map (outer ring of walls, 6×6
 interior with inner walls; 1 = wall), read from the installed, pinned gymnasium-robotics (the physics

@@ -1,10 +1,10 @@
 """Box 2D: the continuous point-mass task of thesis Fig 2.4 and Table 2.1 (App. B.4.1, Table B.2).
 
-Geometry (lead's decisions; thesis App. B.4.1 and experiments.md §5 item 4):
+Geometry (lead's decisions; thesis App. B.4.1, whose "4x4 with a 2x2 box" cannot hold its own start and goal):
 
 * The thesis says "the state is a 4x4 with a 2x2 box in the middle", which cannot hold its own start
   (−3.5, −2) and desired outcome (3.5, 2). The authors' env (multiworld ``Point2D-Box-Wall``, ODAC's
-  ``gcac`` branch; original-code.md §2.8) has the arena [−4, 4]² and a box of half-extent 2 at the origin:
+  ``gcac`` branch of the authors' released code) has the arena [−4, 4]² and a box of half-extent 2 at the origin:
   the thesis's layout scaled ×2, which fits both points. That is what is built here, and it is the same
   arena and box as the tabular ``Box2DGrid`` (Fig 2.1).
 * The agent is a ball of radius 0.5 (the authors' ``ball_radius``): its centre cannot enter the box

@@ -1,6 +1,6 @@
 """Tabular Box 2D: the 8×8 grid world of thesis Fig 2.1 (App. B.3, "Description of Figure 2.1").
 
-Geometry (lead's decisions, thesis §2.3.5 / App. B.4.1 and experiments.md §5 item 4):
+Geometry (lead's decisions, thesis §2.3.5 / App. B.4.1, whose "4x4 with a 2x2 box" cannot hold its own start and goal):
 
 * The continuous Box 2D arena is [−4, 4]² with a box obstacle [−2, 2]² (multiworld's ``box`` wall with
   half-extent 2). The thesis says "a 4x4 with a 2x2 box", which cannot hold its own start (−3.5, −2) and

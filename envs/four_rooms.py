@@ -1,6 +1,6 @@
 """Four Rooms: the 2-D point-mass arena of the idealised Skew-Fit experiment (thesis Fig 3.11, App. C.2.4).
 
-Geometry (lead's decisions; experiments.md §2.3 and §5 item 11, original-code.md §2.8):
+Geometry (lead's decisions: §3.2.4 says 11 × 11 units, App. C.2.4 20 × 20; the authors' released 2-D point envs):
 
 * The arena is the square [0, size]² (x right, y up). ``size`` = 11 units as in the main text (§3.2.4:
   "the entire environment is 11 × 11 units"), so each block of the layout, and each cell of the thesis's

@@ -1,7 +1,7 @@
 """Presampled goal sets: goal states reached by driving a task's simulator there, stored with a content hash.
 
 The authors' door and pickup tasks take their goals from files (multiworld's ``door_goals.npy`` and the 500
-"corrected" pickup goals, original-code.md §2.3-2.4): a goal of these tasks is not just any point of the goal
+"corrected" pickup goals of the authors' released code): a goal of these tasks is not just any point of the goal
 box (the hand may be inside the door; an object in the air must be held), so each goal is made by running the
 simulator to it and recording the state it actually reached. goalbench does the same with its own scenes and
 its own scripted drives (the generator functions named below), and stores the states as versioned package data

@@ -3,7 +3,7 @@
 The thesis: the arm opens a door "by latching onto the handle" (RIG); the action is a 3-D hand displacement in
 [−1, 1]³, the arm's space a 5 × 20 × 15 cm box and goal angles in [0, 0.83] rad; evaluation is the final
 |goal angle − angle| in radians; horizon 100 (Skew-Fit). The scene follows the authors' multiworld
-``SawyerDoorHookEnv`` (original-code.md §2.3) on goalbench's shared Sawyer scene (``goalbench.envs.sawyer_scene``):
+``SawyerDoorHookEnv`` (their released code) on goalbench's shared Sawyer scene (``goalbench.envs.sawyer_scene``):
 
 * **Physics**: 0.003 s × 50 physics steps = 0.15 s per step and a stiffer mocap weld (``solref 0.005 1``), the
   authors' door settings; the action moves the hand by 0.02 m per unit per axis inside the hand box

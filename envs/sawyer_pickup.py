@@ -5,7 +5,7 @@ cube "with a larger intangible sphere overlaid so that it is easier to see"; the
 and goal space is 10 cm (y) × 13 cm (z); evaluation is the distance of the final object position to its goal,
 with test goals 75% in the air and 25% on the ground; horizon 50 (Skew-Fit, App. C.2.4). RIG's version adds
 "an extra action dimension that opens and closes the gripper" (§3.1.2). The scene follows the authors'
-multiworld ``SawyerPickAndPlaceEnvYZ`` (original-code.md §2.4) on goalbench's shared Sawyer scene
+multiworld ``SawyerPickAndPlaceEnvYZ`` on goalbench's shared Sawyer scene
 (``goalbench.envs.sawyer_scene``: Meta-World's arm and claws, mocap weld, 0.002 s × 50 per step):
 
 * **Action**, 3-D: (dy, dz) of the hand, 0.02 m per unit (the authors'), and the gripper. Skew-Fit's appendix

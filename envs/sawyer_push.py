@@ -50,7 +50,7 @@ Truncation at the horizon only; no termination.
 
 Layouts (``layout``): ``"odac"`` is all of the above. ``"rig"`` is RIG's Visual Pusher under its pixels (registered
 as ``goalbench/SawyerPushRIG-v1``, and through ``goalbench.envs.image_goal`` as ``goalbench/VisualPusher-v1``):
-the authors' ``SawyerPushNIPS-v0`` numbers (original-code.md §2.1): mocap box [−0.1, 0.1] × [0.5, 0.7], 2 cm per
+the authors' ``SawyerPushNIPS-v0`` numbers (their released code): mocap box [−0.1, 0.1] × [0.5, 0.7], 2 cm per
 unit action, hand start (0, 0.5) (where their reset clips to), puck start (0, 0.6), and a new goal each reset:
 hand uniform in [−0.05, 0.05] × [0.55, 0.65], puck uniform in [−0.2, 0.2] × [0.5, 0.7]. Unlike the authors',
 the two are drawn at least ``MIN_START_SEPARATION`` apart, so every goal can be shown in a goal image (the
@@ -61,7 +61,7 @@ as in the authors' layout. ``"rig_easy"`` is the
 ``"rig"`` with its goal space cut to three quarters laterally (hand goals |x| ≤ 0.0375, puck goals |x| ≤ 0.15).
 ``"skewfit"`` is Skew-Fit's Visual Pusher (thesis App. C.2.4, Table C.4; ``goalbench/SawyerPushSkewFit-v1``, and
 ``goalbench/VisualPusherSkewFit-v1`` at 48 px, App. C.2.3.5; path length 50), the authors' ``SawyerPushNIPSEasy-v0``
-(``SawyerPushNIPSEasyImage48-v0``; original-code.md §2.1, §3.1). Where the thesis and the authors' code differ:
+(``SawyerPushNIPSEasyImage48-v0`` and its rlkit launcher). Where the thesis and the authors' code differ:
 
 * **Action** ([INCONS]): the thesis's Skew-Fit appendix says the action "commands the x, y position" of the end
   effector in [−1, 1]², its RIG chapter says "EE velocity". The authors' code (the same class for both) adds
@@ -86,7 +86,7 @@ as in the authors' layout. ``"rig_easy"`` is the
   puck goal is reachable by pushing (the far corners by a push along each axis in turn), as the authors' Easy
   layout intends.
 ``"rig_two_pucks"`` is RIG's Visual Multi-Object Pusher (``goalbench/SawyerPushTwoPucks-v1``,
-``goalbench/VisualMultiObjectPusher-v1``; multiworld's SawyerMultiobjectEnv, original-code.md §2.6): hand, goals
+``goalbench/VisualMultiObjectPusher-v1``; multiworld's SawyerMultiobjectEnv): hand, goals
 and two pucks in [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace" (puck 1
 left of x = 0, puck 2 right of it), the pucks placed anew at every reset (uniform in their halves, at least 9 cm
 apart and 7.5 cm from the hand at (0, 0.5)); state and goal are 6-D (hand, puck 1, puck 2). The authors' pucks
@@ -187,7 +187,7 @@ LAYOUTS = {
         separated_goals=False,
         view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
     ),
-    # RIG's Visual Pusher under the pixels (multiworld SawyerPushNIPS-v0, original-code.md §2.1): mocap box
+    # RIG's Visual Pusher under the pixels (the authors' multiworld SawyerPushNIPS-v0): mocap box
     # [−0.1, 0.1] × [0.5, 0.7], hand goals [−0.05, 0.05] × [0.55, 0.65], puck goals [−0.2, 0.2] × [0.5, 0.7],
     # the hand starting where the authors' reset clips to, (0, 0.5), the puck always at (0, 0.6), 2 cm per step.
     "rig": PushLayout(
@@ -214,7 +214,7 @@ LAYOUTS = {
         separated_goals=True,
         view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
     ),
-    # Skew-Fit's Visual Pusher (thesis App. C.2.4; multiworld SawyerPushNIPSEasy-v0, original-code.md §2.1): the
+    # Skew-Fit's Visual Pusher (thesis App. C.2.4; the authors' multiworld SawyerPushNIPSEasy-v0): the
     # thesis's 10 × 10 cm hand goals and 30 × 20 cm puck goals around the puck's start column, in RIG's mocap box
     # (module docstring: "skewfit"); the authors' start and 2 cm per unit action.
     "skewfit": PushLayout(
@@ -228,7 +228,7 @@ LAYOUTS = {
         separated_goals=True,
         view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
     ),
-    # RIG's Visual Multi-Object Pusher (multiworld SawyerMultiobjectEnv, original-code.md §2.6): hand and pucks in
+    # RIG's Visual Multi-Object Pusher (the authors' multiworld SawyerMultiobjectEnv): hand and pucks in
     # [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace": puck 1 and its goal
     # in the left half (x ≤ 0), puck 2 and its goal in the right half; the pucks start anew at every reset.
     "rig_two_pucks": PushLayout(

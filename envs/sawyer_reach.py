@@ -2,7 +2,7 @@
 
 The thesis: "the end effector is constrained to a 2-D rectangle parallel to the table"; the action is the
 end effector's velocity, clipped at a maximum ([NS]); the state is the end-effector position e, the goal g_e.
-The authors' env is multiworld's ``SawyerReachXYEnv`` (original-code.md §2.5) on their Sawyer base (§2.0),
+The authors' env is multiworld's ``SawyerReachXYEnv`` on their Sawyer base env,
 rebuilt on goalbench's shared Sawyer scene (``goalbench.envs.sawyer_scene``).
 
 * **Hand box** (the rectangle): x ∈ [−0.2, 0.2], y ∈ [0.55, 0.75] at height ``HAND_HEIGHT`` = 0.055 m, the

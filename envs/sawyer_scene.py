@@ -1,7 +1,7 @@
 """The Sawyer arm scene shared by goalbench's Sawyer tasks: arm, mocap control, table, settling reset.
 
 The thesis's Sawyer tasks (ODAC's Sawyer Push; later RIG's and Skew-Fit's visual reacher, pusher, door and
-pickup) all use the authors' multiworld control scheme (original-code.md §2.0), rebuilt here in MuJoCo:
+pickup) all use the authors' multiworld control scheme (their released Sawyer base env), rebuilt here in MuJoCo:
 
 * **Arm.** Meta-World's 7-DoF Sawyer model with its two-finger gripper (``xyz_base.xml`` and its mesh
   assets, an installed dependency), included at run time into an MJCF scene written here. The arm joints
@@ -124,7 +124,7 @@ class ViewCamera:
         return camera
 
 
-# The authors' cameras (original-code.md §2.1, §2.5), by multiworld's names.
+# The authors' cameras (their released multiworld pusher and reacher envs), by multiworld's names.
 CAMERAS = {
     "sawyer_xyz_reacher_camera_v0": ViewCamera((0.0, 0.85, 0.3), 0.4, -35.0, 270.0),
     "sawyer_init_camera_zoomed_in": ViewCamera((0.0, 0.85, 0.2), 0.3, -45.0, 270.0),
