@@ -2,16 +2,35 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import goalbench.envs
 import gymnasium as gym
 import numpy as np
 import pytest
 from goalbench.benchmark.freeze import frozen_record
 from goalbench.benchmark.protocol import ProtocolHashMismatch
-from goalbench.benchmark.registry import PROTOCOLS, protocol_for
+from goalbench.benchmark.registry import PROTOCOLS, protocol_class, protocol_for
 from goalbench.envs.core import OBSERVATION_KEYS
 
 TASK_IDS = goalbench.envs.task_ids()
+# Every registered id's entry point, kwargs, episode limit and protocol class, as registered at 93d8baf: a task table
+# that is restructured must register the same envs and key them to the same evaluators.
+PINNED_REGISTRY = json.loads((Path(__file__).parent / "task_registry.json").read_text())
+
+
+def test_every_id_registers_the_pinned_entry_point_kwargs_horizon_and_protocol():
+    registered = {}
+    for task_id in TASK_IDS:
+        spec, protocol = gym.spec(task_id), protocol_class(task_id)
+        registered[task_id] = {
+            "entry_point": spec.entry_point,
+            "kwargs": json.loads(json.dumps(spec.kwargs)),  # tuples as the pinned JSON lists
+            "max_episode_steps": spec.max_episode_steps,
+            "protocol": f"{protocol.__module__}:{protocol.__qualname__}",
+        }
+    assert registered == PINNED_REGISTRY
 
 
 def test_every_task_has_a_smoke_variant_and_a_protocol():
