@@ -1,4 +1,6 @@
-"""Stand-in methods for evaluator tests: only the ``agent()`` capability a protocol asks a method for."""
+"""Stand-in methods for evaluator tests (only the ``agent()`` capability a protocol asks a method for) and the scripted
+policies that solve goalbench's own Sawyer push and pickup scenes (the evaluator tests and the physics fingerprints
+drive them)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from goalbench.envs.sawyer_pickup import ACTION_SCALE, HAND_HIGH, HAND_LOW, held
+from goalbench.envs.sawyer_push import TABLE_HIGH, TABLE_LOW
 
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 
@@ -47,3 +51,65 @@ def random_actions(action_dim: int, seed: int) -> Policy:
     """Uniform actions in [−1, 1]^action_dim (float32) from a generator of its own."""
     rng = np.random.default_rng(seed)
     return lambda observation: rng.uniform(-1.0, 1.0, action_dim).astype(np.float32)
+
+
+def push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """Sawyer Push, scripted: get behind the puck (around its side), push it to its goal, then move the hand to its
+    goal.
+
+    Actions are hand displacements in units of 3 cm, so (target − hand) / 0.03 moves straight at the target.
+    "Behind" is on the far side of the puck from its goal; the hand centre pushes from 5.5 cm (puck radius
+    plus the fingers' half-width), so aiming it 5.5 cm short of the puck goal pushes the puck onto it.
+    """
+    hand, puck = observation["observation"][:2], observation["observation"][2:]
+    hand_goal, puck_goal = observation["desired_goal"][:2], observation["desired_goal"][2:]
+    to_goal = puck_goal - puck
+    if np.linalg.norm(to_goal) < 0.015:
+        target = hand_goal
+    else:
+        direction = to_goal / np.linalg.norm(to_goal)
+        normal = np.array([-direction[1], direction[0]])
+        along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
+        if along < -0.05 and abs(lateral) < 0.01:  # behind and in line: push
+            target = puck_goal - 0.055 * direction
+        elif along < -0.05:  # behind but off the line: line up
+            target = puck - 0.065 * direction
+        else:  # beside or in front: go around the puck's side to behind it
+            target = np.clip(puck + np.copysign(0.08, lateral) * normal - 0.06 * direction, TABLE_LOW, TABLE_HIGH)
+    return np.clip((target - hand) / 0.03, -1.0, 1.0)
+
+
+def toward(position: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:
+    """Sawyer Pickup's action moving the hand straight at ``target`` (saturating) with the claws at ``grip``."""
+    return np.r_[np.clip((target - position) / ACTION_SCALE, -1.0, 1.0), grip]
+
+
+class ScriptedPickupAgent:
+    """Sawyer Pickup, scripted: grasps the object, carries it to its goal (setting it down there if the goal is on the
+    table) and then brings the hand to its goal."""
+
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        self.phase, self.count = "over", 0
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        hand, obj, goal = observation["observation"][:2], observation["observation"][2:4], observation["desired_goal"]
+        on_ground = not held(goal)
+        if self.phase == "over":  # open, above the object
+            if abs(hand[0] - obj[0]) > 0.003:
+                return toward(hand, np.array([obj[0], HAND_HIGH[1]]), -1.0)
+            self.phase = "down"
+        if self.phase == "down":
+            if hand[1] > HAND_LOW[1] + 0.003:
+                return toward(hand, np.array([obj[0], HAND_LOW[1]]), -1.0)
+            self.phase = "grip"
+        if self.phase == "grip" and self.count < 4:
+            self.count += 1
+            return np.array([0.0, 0.0, 1.0])
+        if self.phase == "grip":
+            self.phase = "carry"
+        carry_to = np.array([goal[2], HAND_LOW[1]]) if on_ground else goal[:2]
+        if self.phase == "carry":
+            if not on_ground or np.abs(hand - carry_to).max() > 0.003:
+                return toward(hand, carry_to, 1.0)
+            self.phase = "release"
+        return toward(hand, goal[:2] if hand[1] > HAND_LOW[1] + 0.03 else hand + [0.0, 0.05], -1.0)

@@ -1,5 +1,7 @@
 """Physics fingerprints of goalbench's own MuJoCo scenes: a fixed start, 40 fixed pseudo-random actions, and the
-states reached, compared with the values stored in ``physics_fingerprints.json``.
+states reached, compared with the values stored in ``physics_fingerprints.json``. Random actions seldom touch an
+object, so the scripted pusher and picker (``policies.py``) are fingerprinted too: their trajectories pin the
+puck's friction and mass and the claws' grasp.
 
 A change to a scene, to the shared Sawyer scene or to MuJoCo itself that moves any trajectory by more than
 ``TOLERANCE`` fails here, so results of different goalbench versions are known to come from the same physics
@@ -17,6 +19,10 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
+from goalbench.envs.goal_sets import load_goal_set
+from goalbench.envs.sawyer_pickup import held
+from goalbench.envs.sawyer_push import DESIRED_GOAL
+from policies import PolicyAgent, ScriptedPickupAgent, push_policy
 
 STORED = Path(__file__).with_name("physics_fingerprints.json")
 TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
@@ -53,6 +59,62 @@ def fingerprint(task_id: str) -> list[list[float]]:
         env.close()
 
 
+SCRIPTED_EVERY = 5  # contact is made and broken within a few steps
+SCRIPTED_STEPS = 50
+
+
+def first_held_test_goal(env: gym.Env) -> np.ndarray:
+    return next(goal for goal in load_goal_set("sawyer_pickup_test") if held(goal))
+
+
+# Name → (task, the goal the episode is reset to, the scripted agent). Each pushes or lifts the object within the
+# steps recorded: the pusher moves the puck of each one-puck layout to its goal, the picker lifts the object and
+# holds it in the air (it slips slowly in the claws).
+SCRIPTED = {
+    "goalbench/SawyerPush-v1 scripted push": (
+        "goalbench/SawyerPush-v1",
+        lambda env: DESIRED_GOAL,
+        lambda: PolicyAgent(push_policy),
+    ),
+    "goalbench/SawyerPushRIG-v1 scripted push": (
+        "goalbench/SawyerPushRIG-v1",
+        lambda env: env.sample_goals(1, np.random.default_rng(0))[0],
+        lambda: PolicyAgent(push_policy),
+    ),
+    "goalbench/SawyerPushSkewFit-v1 scripted push": (
+        "goalbench/SawyerPushSkewFit-v1",
+        lambda env: env.sample_goals(1, np.random.default_rng(0))[0],
+        lambda: PolicyAgent(push_policy),
+    ),
+    "goalbench/SawyerPickup-v1 scripted pick": ("goalbench/SawyerPickup-v1", first_held_test_goal, ScriptedPickupAgent),
+}
+
+
+def scripted_fingerprint(name: str) -> list[list[float]]:
+    """The achieved goal (hand and object) every ``SCRIPTED_EVERY`` steps while the scripted agent pushes or lifts."""
+    task_id, goal_for, make_agent = SCRIPTED[name]
+    env = gym.make(task_id).unwrapped
+    try:
+        observation, _ = env.reset(seed=0, options={"goal": goal_for(env)})
+        agent = make_agent()
+        agent.reset(observation, SCRIPTED_STEPS)
+        states = [observation["achieved_goal"].tolist()]
+        for step in range(1, SCRIPTED_STEPS + 1):
+            observation, *_ = env.step(np.asarray(agent.act(observation), dtype=np.float32))
+            if step % SCRIPTED_EVERY == 0:
+                states.append(observation["achieved_goal"].tolist())
+        return states
+    finally:
+        env.close()
+
+
+def all_fingerprints() -> dict[str, list[list[float]]]:
+    return {
+        **{task_id: fingerprint(task_id) for task_id in TASKS},
+        **{name: scripted_fingerprint(name) for name in SCRIPTED},
+    }
+
+
 @pytest.mark.parametrize("task_id", TASKS)
 def test_physics_matches_the_stored_fingerprint(task_id):
     stored = json.loads(STORED.read_text())
@@ -62,8 +124,18 @@ def test_physics_matches_the_stored_fingerprint(task_id):
     np.testing.assert_allclose(fingerprint(task_id), stored[task_id], atol=TOLERANCE, rtol=0)
 
 
+@pytest.mark.parametrize("name", SCRIPTED)
+def test_scripted_contact_matches_the_stored_fingerprint(name):
+    stored = json.loads(STORED.read_text())
+    assert name in stored, f"no stored fingerprint for {name}: run python tests/test_physics_fingerprints.py --write"
+    states = scripted_fingerprint(name)
+    np.testing.assert_allclose(states, stored[name], atol=TOLERANCE, rtol=0)
+    start, end = np.asarray(states[0]), np.asarray(states[-1])
+    assert np.linalg.norm(end[2:4] - start[2:4]) > 0.05, "the scripted agent no longer moves the object"
+
+
 if __name__ == "__main__":
     if sys.argv[1:] != ["--write"]:
         sys.exit("usage: python tests/test_physics_fingerprints.py --write  (after an intended physics change)")
-    STORED.write_text(json.dumps({task_id: fingerprint(task_id) for task_id in TASKS}, indent=1) + "\n")
+    STORED.write_text(json.dumps(all_fingerprints(), indent=1) + "\n")
     print(f"wrote {STORED}")

@@ -9,7 +9,6 @@ import pytest
 from goalbench.benchmark.sawyer_presampled import SawyerPickupProtocol
 from goalbench.envs.goal_sets import GOAL_SETS, load_goal_set
 from goalbench.envs.sawyer_pickup import (
-    ACTION_SCALE,
     HAND_HIGH,
     HAND_LOW,
     PICKUP_HEIGHT,
@@ -19,46 +18,11 @@ from goalbench.envs.sawyer_pickup import (
     drive_to_test_goals,
     held,
 )
-from policies import AgentMethod, PolicyMethod
+from policies import AgentMethod, PolicyMethod, ScriptedPickupAgent
 from rendering import requires_gl
 
 STATE = "goalbench/SawyerPickup-v1"
 IMAGE = "goalbench/VisualPickup-v1"
-
-
-def toward(position: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:
-    return np.r_[np.clip((target - position) / ACTION_SCALE, -1.0, 1.0), grip]
-
-
-class ScriptedPickupAgent:
-    """Grasps the object, carries it to its goal (setting it down there if the goal is on the table) and then
-    brings the hand to its goal."""
-
-    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
-        self.phase, self.count = "over", 0
-
-    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        hand, obj, goal = observation["observation"][:2], observation["observation"][2:4], observation["desired_goal"]
-        on_ground = not held(goal)
-        if self.phase == "over":  # open, above the object
-            if abs(hand[0] - obj[0]) > 0.003:
-                return toward(hand, np.array([obj[0], HAND_HIGH[1]]), -1.0)
-            self.phase = "down"
-        if self.phase == "down":
-            if hand[1] > HAND_LOW[1] + 0.003:
-                return toward(hand, np.array([obj[0], HAND_LOW[1]]), -1.0)
-            self.phase = "grip"
-        if self.phase == "grip" and self.count < 4:
-            self.count += 1
-            return np.array([0.0, 0.0, 1.0])
-        if self.phase == "grip":
-            self.phase = "carry"
-        carry_to = np.array([goal[2], HAND_LOW[1]]) if on_ground else goal[:2]
-        if self.phase == "carry":
-            if not on_ground or np.abs(hand - carry_to).max() > 0.003:
-                return toward(hand, carry_to, 1.0)
-            self.phase = "release"
-        return toward(hand, goal[:2] if hand[1] > HAND_LOW[1] + 0.03 else hand + [0.0, 0.05], -1.0)
 
 
 def test_the_claws_pick_the_object_up_and_hold_it():

@@ -15,7 +15,7 @@ from goalbench.envs.sawyer_push import (
     TABLE_LOW,
     SawyerPushEnv,
 )
-from policies import PolicyMethod
+from policies import PolicyMethod, push_policy
 from rendering import requires_gl
 
 TASK = "goalbench/SawyerPush-v1"
@@ -28,31 +28,6 @@ def task() -> SawyerPushEnv:
     env = gym.make(TASK).unwrapped
     yield env
     env.close()
-
-
-def push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
-    """Scripted: get behind the puck (around its side), push it to its goal, then move the hand to its goal.
-
-    Actions are hand displacements in units of 3 cm, so (target − hand) / 0.03 moves straight at the target.
-    "Behind" is on the far side of the puck from its goal; the hand centre pushes from 5.5 cm (puck radius
-    plus the fingers' half-width), so aiming it 5.5 cm short of the puck goal pushes the puck onto it.
-    """
-    hand, puck = observation["observation"][:2], observation["observation"][2:]
-    hand_goal, puck_goal = observation["desired_goal"][:2], observation["desired_goal"][2:]
-    to_goal = puck_goal - puck
-    if np.linalg.norm(to_goal) < 0.015:
-        target = hand_goal
-    else:
-        direction = to_goal / np.linalg.norm(to_goal)
-        normal = np.array([-direction[1], direction[0]])
-        along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
-        if along < -0.05 and abs(lateral) < 0.01:  # behind and in line: push
-            target = puck_goal - 0.055 * direction
-        elif along < -0.05:  # behind but off the line: line up
-            target = puck - 0.065 * direction
-        else:  # beside or in front: go around the puck's side to behind it
-            target = np.clip(puck + np.copysign(0.08, lateral) * normal - 0.06 * direction, TABLE_LOW, TABLE_HIGH)
-    return np.clip((target - hand) / 0.03, -1.0, 1.0)
 
 
 # --- layout -------------------------------------------------------------------------------------------
