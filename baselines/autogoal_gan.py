@@ -1,99 +1,28 @@
-"""AutoGoal GAN: Held, Geng, Florensa and Abbeel's goal GAN (2018) with a RIG-trained policy (thesis §3.2.4,
-Figs 3.12 and 3.14: "AutoGoal GAN", q_G replaced by a GAN).
+"""AutoGoal GAN: Held, Geng, Florensa and Abbeel's goal GAN (2018) with a RIG-trained policy (thesis §3.2.4, Figs 3.12
+and 3.14: "AutoGoal GAN", q_G replaced by a GAN).
 
-Skew-Fit's RIG loop (``baselines/skewfit.py``: the VAE trained online on the replay buffer's images, SAC on
-latents, the relabelling's "env" goals from the goal-proposal hook) with no density estimated
-(``estimates_densities = False``: the VAE is trained on uniform buffer samples) and goals from a GAN over goal
-*latents* (``baselines/core/goal_gan.py``). Held et al.'s Alg. 1, per iteration:
+Skew-Fit's RIG loop (``baselines/skewfit.py``) with no density estimated (the VAE trained on uniform buffer samples)
+and goals from a GAN over goal latents (``baselines/core/goal_gan.py``). Held et al.'s Alg. 1, per iteration:
 
-1. goals: ``goals_per_iteration`` goals, ``old_goal_fraction`` (1/3) from the replay of earlier good goals and the
-   rest from G;
-2. the policy trains on them: each goal is the exploration goal of ``episodes_per_goal`` consecutive episodes
-   (the loop learns off-policy as it goes, as Skew-Fit's does);
-3. labels from those episodes' returns: a goal's success rate is the fraction of its episodes that succeeded,
-   and it is good (y_g = 1, a goal of intermediate difficulty) when the rate is in [R_min, R_max] = [0.1, 0.9];
-4. the GAN trains on the labelled goals; the good ones enter the goal replay.
+1. ``goals_per_iteration`` goals, ``old_goal_fraction`` of them from the replay of earlier good goals, the rest
+   G's samples perturbed by Gaussian noise of std ``proposal_noise`` of the goal box's half-width;
+2. each goal is the exploration goal of ``episodes_per_goal`` consecutive episodes (learning off-policy as it goes);
+3. a goal's success rate is the fraction of its episodes that succeeded (final latent within
+   ε = ``success_radius`` · ‖σ_prior‖ of the goal), and it is good, y_g = 1, when the rate is in [0.1, 0.9];
+4. the GAN trains on the window of the last ``gan_training_goals`` labelled goals; good goals enter the replay.
 
-Everywhere else RIG uses q_G, G is used: the relabelling's "env" goals (λ = 0.5 of each batch) are GAN samples
-(``goal_source`` must be "skewed", the config through which Skew-Fit's ProposedGoalReward calls
-``propose_goals``). Before the GAN exists, goals come from RIG's fitted prior q_G.
+The relabelling's "env" goals (λ = 0.5) are G's samples without noise. The GAN is initialised after the first
+episode ending at or past ``warmup_steps``: ``gan_training_goals`` stored states, encoded and all labelled good
+(G starts by proposing states the agent can reach); before that goals come from RIG's fitted prior. G's box is the
+prior's mean ± ``goal_box_stds`` standard deviations. The VAE's retraining moves every latent, so goals are kept as
+images and, after each VAE round, re-encoded, the box moved to the refitted prior and the GAN refitted
+``gan_refit_iterations``.
 
-GAN initialisation (the paper's): after the first episode that ends at or past ``warmup_steps`` (so the buffer
-holds the random-action warm-up's states), ``gan_training_goals`` stored states are drawn uniformly, encoded and
-all labelled good, and the GAN is trained on them for ``gan_init_iterations``: G starts by proposing states the
-agent can already reach. The GAN iterations (and GAN goals) start then.
-
-The drifting latent space. The VAE is retrained every ``vae_train_every`` steps, which moves every latent, so goals
-are kept as images: each labelled goal, replayed goal and goal of the current iteration stores an image (a buffer
-state's image for the initial goals, the decoded latent for generated ones, decoded when it is proposed). After
-each VAE round these images are re-encoded into the new latent space, the GAN's goal box moved to the refitted
-prior, and the GAN trained ``gan_refit_iterations`` on the re-encoded labelled goals. A decoded goal re-encoded is
-the VAE's reconstruction of it, not the latent itself; that is the approximation this choice makes.
-
-Values the paper or the thesis leave open ([NS]) and what is used:
-
-* success: the episode's final latent within ε = ``success_radius`` · ‖σ_prior‖ of the goal latent
-  (``success_at = "final"``; the thesis evaluates final distances); ``"any"``: within ε at any state, the paper's
-  definition ("reaches the goal's ε-ball within T steps"). ‖σ_prior‖ is the fitted prior's typical distance from
-  its mean, so ε = 0.25 · ‖σ_prior‖ is about a sixth of the distance between two independent prior samples
-  (√2 ‖σ_prior‖) for any latent size or VAE state;
-* ``episodes_per_goal`` = 3 (the authors' maze launcher labels each goal from 3 rollouts; 3 is also the least for
-  which a rate can fall strictly inside (0.1, 0.9));
-* ``goals_per_iteration`` = 9 (6 new, 3 old): with 50-100-step episodes an iteration is 1,350-2,700 steps, so a
-  30,000-step run still has 10-20 GAN iterations (the paper's iterations have far more goals, each with cheap
-  state-space rollouts);
-* the GAN trains on a window of the ``gan_training_goals`` = 100 most recent labelled goals (about 11 iterations)
-  rather than on one iteration's 9: the authors train on each iteration's 300 goals only, too few here;
-* the replay keeps good goals only, a goal entering only if farther than ε from every stored one, as the authors'
-  maze launcher does (its goal collection's distance threshold is its success threshold, and it appends the goals
-  labelled good); capacity 500 ([NS]); ``old_goal_fraction`` = 1/3 of each iteration's goals replayed (the
-  launcher's 200 new and 100 old goals);
-* the GAN's goal box: the fitted prior's mean ± ``goal_box_stds`` = 3 standard deviations (the paper scales G's
-  tanh output to the known goal bounds, which a latent space has not);
-* GAN iterations: 2,000 at initialisation (500 left G on a fraction of the initial goals' spread, see
-  core/goal_gan.py's measurement), 200 after each GAN iteration and each VAE round; the network sizes, noise
-  dimension, optimiser, batch and c are ``GoalGANConfig``'s (core/goal_gan.py);
-* the iteration's new goals are perturbed by Gaussian noise of std ``proposal_noise`` = 0.1 of the box's
-  half-width (0.3 prior stds), as the authors' code perturbs G's proposals (its noise level 0.5 in a goal range of
-  ±5 is a tenth of the half-range); relabelling goals are G's samples without noise.
-
-"The authors' code" is rllab-curriculum (florensacc/rllab-curriculum on GitHub), read for these values only.
-
-The loop: ``exploration_goal`` draws each episode's goal from the current iteration, and ``_run_episode`` is
-wrapped (SkewFit's, called first) only to score the episode afterwards; ``_train_vae`` scores before the latents
-move. Diagnostics (``train/...``): ``gan_discriminator_loss``, ``gan_generator_loss`` (of the last GAN training),
-``gan_good_fraction`` and ``gan_success_rate`` (of the last finished iteration's goals), ``gan_iterations``,
-``goal_replay_size`` and ``gan_success_radius`` (ε).
-
-State version (``AutoGoalGANState``, registry "autogoal-gan-state"): the Ant labyrinth of Fig 3.12, built on
-``SkewFitState`` (``baselines/skewfit_state.py``: SAC with Table C.5's settings on the 29-D state and XY goals) with
-``estimates_densities = False`` (no VAE). The GAN models XY goals directly: G's tanh output is scaled to the task's
-goal-space box (the ``achieved_goal`` bounds, [−16, 16]² for the labyrinth), the paper's own construction, fixed for
-the whole run, so there is no latent drift, nothing is re-encoded and the GAN trains only at its initialisation and
-after each iteration. The same loop as above (the iteration bookkeeping is ``_GoalGANIterations``, shared by both
-classes): each iteration's goals are exploration goals for ``episodes_per_goal`` consecutive episodes, labelled
-good for success rates in [0.1, 0.9], the good ones replayed; relabelling's ``sampler`` share (0.5) draws G's
-samples; before the GAN (during the warm-up) goals are ``SkewFitState``'s (the first episode's start XY, then
-uniform stored achieved goals, i.e. HER's). The GAN is initialised after the first episode that ends at or past
-``warmup_steps``, on ``gan_training_goals`` achieved goals drawn uniformly from the buffer, all labelled good.
-Its own [NS] choices:
-
-* success: the episode's final achieved XY within ``success_radius`` = 1.5 m of the goal (``success_at = "final"``),
-  the evaluator's success threshold (``envs/ant_maze.py``'s ``SUCCESS_DISTANCE``, the authors' LEAP ant-maze
-  value), so "good" means "of intermediate difficulty by the measure the benchmark reports" (Held et al.'s own ε
-  belongs to their maze's scale, not this one's 4 m corridors); ``"any"`` again gives the paper's "within ε at any
-  step". The replay's spacing is the same ε;
-* ``episodes_per_goal`` = 3, ``goals_per_iteration`` = 9 (6 new, 3 old), the window of 100 labelled goals, replay
-  capacity 500, 2,000 initial and 200 per-iteration GAN iterations: the image version's values (above). With
-  300-step episodes an iteration is 8,100 steps, about 120 iterations per million steps;
-* the new goals' noise (std 0.1 of the box's half-width, 1.6 m here) can leave the box; they are clipped onto it
-  (a goal outside the maze's extent is no goal); relabelling goals are G's samples without noise, inside the box
-  by construction;
-* GoalGANConfig's networks are the ones its docstring measured on 2-D goals, so they serve XY goals unchanged.
-
-Diagnostics: the image version's ``gan_*`` keys (``gan_success_radius`` is ε in metres), beside
-``SkewFitState``'s ``goal_coverage_entropy`` (of G's samples once the GAN exists) and ``buffer_coverage_entropy``.
-``recording()`` adds the replayed good goals (``goal_replay_goals``).
+``AutoGoalGANState`` (registry "autogoal-gan-state", Fig 3.12's Ant labyrinth) is the same iteration loop on
+``SkewFitState`` (``baselines/skewfit_state.py``) with no VAE: G's tanh output is scaled to the task's XY goal box
+(the paper's construction), so nothing drifts; success is the final XY within ``success_radius`` metres, proposals
+are clipped onto the box, and before the GAN goals are ``SkewFitState``'s. The values the paper and the thesis
+leave open are listed in fig-3.14's and fig-3.12's choice tables.
 """
 
 from __future__ import annotations

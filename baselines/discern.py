@@ -1,60 +1,27 @@
-"""DISCERN (Warde-Farley et al., 2018, "Unsupervised Control Through Non-Parametric Discriminative Rewards"),
-the "DISCERN" baseline of the thesis's Fig 2.4 (experiments.md §1.1), on the shared SAC learner.
+"""DISCERN (Warde-Farley et al. 2018, "Unsupervised Control Through Non-Parametric Discriminative Rewards"): the
+"DISCERN" baseline of thesis Fig 2.4 (§2.3.5) on the shared SAC learner, and its image version for Fig 3.14.
 
-DISCERN learns its own goal-achievement reward. A goal embedding ξ(x) = e_φ(x) / ‖e_φ(x)‖ (an MLP on
-achieved goals, unit-normalised) scores a state s against its goal g among K decoy goals d_1..d_K drawn
-from the replay buffer, with inverse temperature β:
+A unit-normalised goal embedding ξ(x) = e_φ(x) / ‖e_φ(x)‖ (an MLP on achieved goals) scores a state s against its
+goal g among K decoy goals d_1..d_K, with inverse temperature β:
 
     q_φ(g | s) = exp(β ξ(s)ᵀξ(g)) / [ exp(β ξ(s)ᵀξ(g)) + Σ_k exp(β ξ(s)ᵀξ(d_k)) ]
-    discriminator loss  −mean log q_φ(g | s)            over rows whose goal was achieved (hindsight rows)
+    discriminator loss  −mean log q_φ(g | s)            over the hindsight rows (goals achieved later)
     reward              r = max(0, log q_φ(g | s) + log(K + 1))
 
-so the reward is positive exactly when the discriminator finds the goal more likely than chance, 1/(K + 1),
-and 0 otherwise (the paper's clipped log-likelihood). One update on a replay batch (s_t, a_t, s_{t+1}, g):
+so r > 0 exactly when the discriminator finds the goal more likely than chance, 1/(K + 1). One update on a replay
+batch (s_t, a_t, s_{t+1}, g), with HER ``future`` relabelling (80%):
 
-    1. with s = f(s_{t+1}) (the next achieved goal) compute q_φ, the discriminator loss and r (no gradient);
+    1. with s = f(s_{t+1}) compute q_φ, the discriminator loss and r (no gradient);
     2. SAC's critic, actor and α steps with r in place of the buffer's reward (``baselines/core/sac.py``);
-    3. one Adam step of the discriminator on its loss (its gradient from the parameters before the update).
+    3. one Adam step of the discriminator (gradient from the parameters before the update).
 
-A non-finite discriminator loss raises ``FloatingPointError`` before any step, as SAC's own check does.
+The reward comes from the current discriminator inside the update, never from the buffer (whose rewards are zeros).
+The decoys of row i are the next achieved goals of rows i+1..i+K (cyclically), so K < batch size.
 
-The reward is computed inside the learner's update from the current discriminator, rather than by the
-replay buffer's relabelling task, so it never goes stale; the buffer's reward is a placeholder of zeros,
-so no task reward can reach the critic. Goals are relabelled as HER's ``future`` (4 relabelled per original,
-as the thesis's other ODAC baselines; the paper's hindsight fraction [NS] here), every row, relabelled or not,
-rewarded by the discriminator.
-
-Where this differs from the paper, and the choices the paper and thesis leave open ([NS]):
-
-* No goal proposal. DISCERN-proper commands goals drawn from a buffer of past observations; the ODAC tasks
-  command one fixed desired outcome, so episodes aim at the task's goal (the thesis's DISCERN-g of Ch. 3 is
-  that proposal, not needed here).
-* Training pairs [NS]. The paper trains q_φ on (final state, goal the agent pursued), where goals are past
-  observations. Here the commanded goal is a fixed point the agent may never have reached, so pairing it with
-  the state reached would teach q_φ to name that one goal whatever the state. The discriminator is trained on
-  the hindsight rows instead (goals from the ``future``, ``final`` or ``episode`` sources): (s_{t+1}, g) where
-  g was achieved later in the same episode: the same (state, goal) pairs the critic is rewarded on for the
-  relabelled rows.
-* Reward at every transition [NS]. The paper rewards only the final state s_T of a fixed-length episode with
-  a time-aware agent; the shared SAC policy sees no time and learns from single transitions, so each
-  transition is rewarded for its next state.
-* Decoys [NS]. The paper draws K decoys from its goal buffer. The batch's rows are independent uniform draws
-  from the replay buffer, so the decoys of row i are the next achieved goals of rows i+1..i+K (cyclically):
-  K independent buffer states, never row i's own, with no extra sampling (and no extra random draws, so
-  seeding and resumption are unchanged). K must be smaller than the batch size.
-* Embedding ξ on the achieved goal itself (the paper's sits on the agent's convolutional features, which
-  low-dimensional goal spaces do not need): MLP [64, 64], ReLU, output 32, Adam 1e-3 [NS]. K = 15 [NS];
-  β = K + 1 unless ``inverse_temperature`` is set ([NS]: believed to be the paper's value, not confirmed
-  against its method section, which was not available when this was written; nor was the exact reward form,
-  taken from issue #4's description: the log-softmax probability plus log(K + 1), clipped at 0).
-
-The image version (``DISCERNImages``, registry "discern-images": Fig 3.14's "DISCERN (full method)") adds DISCERN's
-goal proposal to the learned reward: DISCERN-g's non-parametric goal buffer of past observations
-(``baselines/discern_g.py``) in Skew-Fit's RIG loop (SAC, the VAE trained online on uniform buffer samples), with
-this module's discriminator reward in place of RIG's latent distance. Where it differs from the paper ([NS]): the
-policy and the embedding ξ see the VAE's latents of the observation and goal images, not DISCERN's own
-convolutional features trained by the RL loss (the one representation all Fig 3.14 methods share); the
-discriminator trains on the relabelled ``future`` rows of each batch (RIG's half), and K = 15 decoys.
+``DISCERNImages`` (registry "discern-images", Fig 3.14's "DISCERN (full method)") adds DISCERN's goal proposal,
+DISCERN-g's buffer of past observations (``baselines/discern_g.py``), in Skew-Fit's RIG loop, with this reward on
+the VAE's latents in place of RIG's latent distance. The choices where the paper and the thesis are silent are
+listed in the specs that run DISCERN (fig-2.4, fig-b.2, fig-3.14).
 """
 
 from __future__ import annotations
@@ -159,8 +126,8 @@ def goal_logits(
         torch.arange(len(state), device=state.device)[:, None] + torch.arange(1, num_decoys + 1, device=state.device)
     ) % len(state)
     true_goal = (state_embedding * goal_embedding).sum(dim=-1, keepdim=True)
-    # All state pairs at once, then the decoys picked out: measured 1.7 against 2.7 ms (forward, backward and
-    # step, batch 256, K = 15) for gathering the (B, K, d) decoy embeddings first.
+    # All state pairs at once, then the decoys picked out: faster (forward, backward and step) than gathering the
+    # (B, K, d) decoy embeddings first.
     decoys = (state_embedding @ state_embedding.T).gather(1, decoy_rows)
     return beta * torch.cat([true_goal, decoys], dim=1)
 

@@ -1,31 +1,23 @@
-"""DISCERN-g: DISCERN's non-parametric goal proposal, combined with a RIG-trained policy (thesis §3.2.4, Figs 3.12
-and 3.14; Warde-Farley et al. 2018, "Unsupervised Control Through Non-Parametric Discriminative Rewards").
+"""DISCERN-g: DISCERN's non-parametric goal proposal with a RIG-trained policy (thesis §3.2.4, Figs 3.12 and 3.14;
+Warde-Farley et al. 2018, "Unsupervised Control Through Non-Parametric Discriminative Rewards").
 
-DISCERN proposes goals from a fixed-size buffer of past observations instead of a learned goal model. The thesis's
-"DISCERN-g" keeps that proposal and nothing else of DISCERN (its learned reward is the full "DISCERN" baseline):
-the policy, reward and VAE are RIG's as run inside Skew-Fit (``baselines/skewfit.py``: SAC, no pretraining, VAE
-trained by maximum likelihood on uniform buffer samples; ``estimates_densities`` is off, no density is needed).
+DISCERN proposes goals from a fixed-size buffer of past observations instead of a learned goal model; the thesis's
+"DISCERN-g" keeps that proposal and nothing else of DISCERN (its learned reward is the "DISCERN" baseline). The
+policy, reward and VAE are RIG's as run inside Skew-Fit (``baselines/skewfit.py``: SAC, no pretraining, VAE trained
+by maximum likelihood on uniform buffer samples; no density is estimated).
 
-The goal buffer (``GoalBuffer``, shared by both versions): ``goal_buffer_size`` entries. After each episode every
-stored state is a candidate and enters with probability ``goal_submit_probability``; while the goal buffer has room
-it is appended, after that it replaces an entry drawn uniformly at random, so the buffer holds a spread of old and
-recent observations rather than the last few episodes. Goals (exploration, and the relabelling's "env" goals) are
-entries drawn uniformly. In the image version the entries are images, proposed as their current VAE latents: they
-are re-encoded after every VAE round, so goals never go stale.
+The goal buffer (``GoalBuffer``, shared by both versions) holds ``goal_buffer_size`` entries. After each episode
+every stored state is a candidate and enters with probability ``goal_submit_probability``: appended while there is
+room, then replacing an entry drawn uniformly, so the buffer holds a spread of old and recent observations. Goals
+(exploration, and the relabelling's "env" goals) are entries drawn uniformly; before the first episode, the prior's.
+In the image version the entries are images, proposed as their current VAE latents (re-encoded after every VAE
+round, so goals never go stale).
 
-Choices ([NS]: the thesis gives no detail; these are recollections of the DISCERN paper, not checked against it
-here): 1,024 entries; submission probability 0.1 per stored state (about ten states of a 100-step episode, so the
-buffer turns over within about a hundred episodes); random replacement. Before the first episode the prior is used
-(Skew-Fit's rule for an empty buffer).
-
-State version (``DISCERNGoalsState``, registry "discern-g-state"): the Ant labyrinth of Fig 3.12, built on
-``SkewFitState`` (``baselines/skewfit_state.py``: SAC on the 29-D state, the task's −XY-distance reward) with
-``estimates_densities`` off, so there is no VAE at all. Its [NS] choices: the entries are achieved XY goals, the
-candidates of an episode are its T + 1 achieved goals s_0 .. s_T (``observe_episode``), with the image version's
-size, submission probability and random replacement (so a 300-step ant episode submits about 30 goals and the
-1,024 entries fill within about 35 episodes, 10,000 steps); ``alpha`` must be 0 (it would have no effect).
-Until the first goal is admitted, goals are uniform stored achieved goals (HER's rule), and the first episode's goal
-is its start XY (``SkewFitState``'s rule for an empty buffer).
+``DISCERNGoalsState`` (registry "discern-g-state", Fig 3.12's Ant labyrinth) is the same buffer on
+``SkewFitState`` (``baselines/skewfit_state.py``) with no VAE: the entries are achieved XY goals, an episode's
+candidates its T + 1 achieved goals, and until the first entry goals are uniform stored achieved goals (HER's;
+the first episode's goal is its start XY).
+The sizes and probabilities are listed in fig-3.14's and fig-3.12's choice tables.
 """
 
 from __future__ import annotations

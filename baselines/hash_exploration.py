@@ -1,81 +1,26 @@
 """#-Exploration (Tang et al. 2017) with a RIG-trained policy: the "#-Exploration" baseline of thesis Fig 3.14
-(registry "hash-exploration"), and its state-based version for Fig 3.12's Ant labyrinth (``HashExplorationState``,
-registry "hash-exploration-state", described at the end); both count with ``core/hash_count.py``.
+(registry "hash-exploration") and its state version for Fig 3.12 (``HashExplorationState``,
+"hash-exploration-state"); both count with ``core/hash_count.py``. A count-based novelty bonus is added to the
+relabelled reward:
 
-RIG's goal-conditioned agent in the VAE's latent space, goals imagined from the fitted prior as RIG does, and a
-count-based novelty bonus added to RIG's relabelled reward (Eq. 3.1):
+    image:  r(s′, z_g) = −‖e(s′) − z_g‖ + β / sqrt(n(φ(s′))),     φ(s) = sgn(A g(s)) ∈ {−1, 1}^k
+    state:  r(s′, g)   = −‖xy(s′) − g‖  + β / sqrt(n(φ(s′))),     φ(s) = sgn(A (s − c) / σ)
 
-    r(s′, z_g) = −‖e(s′) − z_g‖ + β / sqrt(n(φ(s′))),    φ(s) = sgn(A g(s)) ∈ {−1, 1}^k
+with A a fixed k × D Gaussian matrix drawn from the method's seed and n the number of visits to the cell φ(s′).
+Every visited state s_0 .. s_T of an episode is counted once when the episode is stored and its cell kept by buffer
+row (``row_cells``), so a batch's bonus is a lookup of its next states' rows, never a re-hash; counts outlive the
+buffer's memory. The bonus is added before SAC's reward scaling.
 
-with A a fixed k × D Gaussian matrix drawn from the method's seed and n the number of visits to φ(s′)'s cell
-(``core/hash_count.py``). Every state the agent visits (s_0 .. s_T of each episode) is counted once when its
-episode is stored; each stored state's cell is kept by buffer row (``row_cells``), so a batch's bonus is a lookup
-of its next states' rows (``NextStates.rows``), never a re-hash, and a transition's bonus falls as its cell is
-visited again (counts are of visits, kept after the buffer forgets the episode).
+Image version: built on ``SkewFit`` with no density estimated and ``goal_source = "prior"``, so the policy, VAE and
+schedule are Skew-Fit's (SAC, online VAE on uniform buffer samples, no pretraining) and the goals RIG's; against
+Skew-Fit only the exploration mechanism differs. g(s) is the stored image's grayscale (ITU-R 601 luma) in [0, 1].
+State version: ``SkewFitState``'s loop (``baselines/skewfit_state.py``) with HER's goals (uniform stored achieved
+goals, no VAE); g(s) is the 29-D observation standardised by the mean c and standard deviation σ (floored at
+``HASH_SCALE_FLOOR``) of the first stored episode's states, frozen after it (``HashBonusReplayBuffer``).
 
-Built on ``SkewFit`` with ``estimates_densities = False`` and ``goal_source = "prior"`` rather than on ``RIG``: the
-policy, VAE and schedule are then those of Skew-Fit (SAC, the VAE trained online on uniform buffer samples, no
-pretraining) and the goal proposal is RIG's, so against Skew-Fit only the exploration mechanism differs. RIG's
-pretraining set comes from a generator that resets the simulator to sampled goal states, which would show the VAE
-states the agent never reached and blur what the bonus adds. With no densities, ``alpha`` has no effect and
-``start_skew_steps`` only switches Skew-Fit's VAE schedule from its initial to its later number of batches.
-
-Values the thesis leaves open ([NS]) and what is used:
-
-* g(s), what is hashed: the stored image's grayscale (ITU-R 601 luma) in [0, 1] at its native resolution, D = H·W,
-  Tang et al.'s pixel SimHash (they hash preprocessed grayscale Atari frames; 48 px is the resolution closest to
-  their 52 × 52). Not the VAE latent: latents move every time the VAE is trained, so counts accumulated on them
-  would count different cells as one over the run; pixels give counts that mean the same thing throughout.
-* k = ``hash_bits`` = 256 and β = ``bonus_scale`` = 0.01: Tang et al.'s values for pixel SimHash on Atari, the
-  setting closest to image observations (their state-based continuous control uses k = 32, β = 0.01), as recalled
-  from the paper; the stored references do not give them.
-* the bonus is on the next state s′, where RIG's reward is evaluated, and added before SAC's reward scaling.
-
-Granularity, measured (3,000 random-policy 48 px images, ``collect_random_images``, seed 0): distinct cells for
-k = 16 / 32 / 64 / 128 / 256 are 9 / 82 / 907 / 2,374 / 2,766 on VisualPusher-v1 and 98 / 595 / 1,759 / 2,638 /
-2,901 on VisualDoor-v1. At k = 256 nearly every state opens its own cell (mean count per visit 1.5 and 1.3), so
-the bonus is close to β everywhere; at k = 64 revisits are counted (mean count per visit 15 and 11). A short
-VisualPusher-v1 run with k and β at their defaults (SAC [128, 128], latent 4, 4,000 steps) logged
-``bonus_to_goal_reward_ratio`` falling from 0.10 to 0.007 and a standard-deviation ratio of 0.002-0.017: with
-β = 0.01 the bonus does not dominate there.
-
-Diagnostics per ``train`` call, over every relabelled batch: ``goal_reward_mean``, ``bonus_mean``,
-``bonus_to_goal_reward_ratio`` (mean |bonus| / mean |goal reward|: C-3.12c's "the bonus dominates" as a number),
-``bonus_to_goal_reward_std_ratio`` (their standard deviations: what the policy can tell apart), ``hash_cells``
-(distinct cells visited) and ``hash_visits`` (states counted).
-
-State version (``HashExplorationState``): SAC on the 29-D ant state as in ``baselines/skewfit_state.py``, with the
-relabelled reward
-
-    r(s′, g) = −‖xy(s′) − g‖ + β / sqrt(n(φ(s′))),    φ(s) = sgn(A (s − c) / σ) ∈ {−1, 1}^k,
-
-the task's own reward plus the bonus, before SAC's reward scale of 10, with the same diagnostics as above. The
-counting is the image version's: every state s_0 .. s_T of an episode is counted once as the episode is stored
-(``add_episode``), its cell kept per buffer row (``row_cells``), and a batch's bonus is a lookup of each
-transition's next-state row (``HashBonusReplayBuffer``, which adds it where the buffer computes rewards). [NS]:
-
-* goals: #-Exploration has no goal proposal of its own, and the thesis's ant baselines are SAC with their own
-  proposals, so it proposes HER's: uniform stored achieved goals (``estimates_densities`` off: no VAE, and
-  ``alpha`` must be 0, having no effect); the bonus is the only exploration mechanism beyond HER's;
-* g(s), what is hashed: the full 29-D observation s′ (Tang et al. hash the state for continuous control), stored
-  as float32, standardised per dimension by the mean c and standard deviation σ of the first stored episode's
-  states (σ floored at ``HASH_SCALE_FLOOR`` = 1e-3 state units). SimHash's hyperplanes pass through the origin, so
-  the raw state would be hashed by its direction from the origin, dominated by the torso XY (about 14 m from the
-  origin at the start, against joint angles of a radian); centred on the start, codes tell directions of
-  displacement from where the ant begins, and scaled, every coordinate weighs alike at the start. c and σ are
-  frozen after the first episode (a running mean would move the hyperplanes, so counts accumulated early would be
-  of other cells), and the first episode is counted with them;
-* k = ``hash_bits`` = 32 and β = ``bonus_scale`` = 0.01: Tang et al.'s SimHash settings for their state-based
-  (rllab) continuous-control tasks, as recalled; not verified against the paper here.
-
-Measured on AntLabyrinth-v1 (defaults, warm-up 1,000, seed 0, 5,100 steps, 2-core CPU, about 28 s): the
-relabelled batches' ``bonus_to_goal_reward_ratio`` is 0.012 (steps 900-1,800) falling to 0.007 (4,500-5,100),
-the standard-deviation ratio 0.0007-0.0011 (mean goal reward −0.86 to −1.34, mean bonus 0.0097-0.0099), with
-4,768 cells for 5,117 counted states. So at β = 0.01 the bonus does not dominate; the ratio is linear in β, and
-matching the goal reward's magnitude would take β ≈ 1.4. Granularity on that run's 5,100 stored states
-(distinct cells, standardised g): k = 8 / 16 / 32 / 64 give 241 / 2,722 / 4,789 / 5,100 cells (mean count per
-visit 83 / 7.9 / 1.2 / 1.0); at k = 32 nearly every state opens its own cell early in a run, the joint angles
-and velocities weighing as much as the torso XY.
+Diagnostics per ``train`` call: ``goal_reward_mean``, ``bonus_mean``, ``bonus_to_goal_reward_ratio`` (mean |bonus|
+/ mean |goal reward|: C-3.12c's "the bonus dominates"), ``bonus_to_goal_reward_std_ratio``, ``hash_cells`` and
+``hash_visits``. k, β and what is hashed are listed in fig-3.14's and fig-3.12's choice tables.
 """
 
 from __future__ import annotations

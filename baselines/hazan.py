@@ -1,37 +1,22 @@
 """The "Hazan et al." baseline of thesis Fig 3.14 (registry "hazan"): Skew-Fit plus a maximum-entropy reward
-(Hazan, Kakade, Singh and Van Soest 2019, "Provably Efficient Maximum Entropy Exploration"; experiments.md §3.3):
+(Hazan, Kakade, Singh and Van Soest 2019, "Provably Efficient Maximum Entropy Exploration"; thesis §3.2.4):
 
-    r(s′, z_g) = r_SkewFit(s′, z_g) + λ · r_Hazan(s′)
+    r(s′, z_g) = −‖e(s′) − z_g‖ + λ · r_Hazan(s′),     r_Hazan(s′) = −(log q̂(s′) − μ) / σ
 
-r_SkewFit is Skew-Fit's relabelled latent reward −‖e(s′) − z_g‖; everything else (SAC, the online VAE trained on
-p_skewed, goals from ``goal_source``) is Skew-Fit's (``baselines/skewfit.py``). Hazan et al.'s MaxEnt algorithm
-maximises the entropy H(d) of the state distribution d by Frank-Wolfe: each step plans for the reward that is the
-gradient of the entropy at the current mixture's density, r(s) = ∂H/∂d(s) = −log d(s) − 1 (with their smoothing
-σ, −log(d(s) + σ) − d(s)/(d(s) + σ)), d estimated from the states visited. As the thesis says, d here is the same
-VAE estimate Skew-Fit uses: log q̂(s′) of the next state, read from Skew-Fit's density cache by buffer row
-(``SkewedSampler.log_densities`` at ``NextStates.rows``), so the reward costs no extra density pass.
+The first term is Skew-Fit's relabelled latent reward; everything else (SAC, the online VAE trained on p_skewed,
+goals from ``goal_source``) is Skew-Fit's (``baselines/skewfit.py``). Hazan et al.'s MaxEnt algorithm maximises the
+entropy H(d) of the state distribution by Frank-Wolfe, each step planning for the entropy's gradient
+r(s) = ∂H/∂d(s) = −log d(s) − 1. As the thesis says, d is the VAE estimate Skew-Fit uses: log q̂(s′) of the next
+state, read from Skew-Fit's density cache by buffer row (``SkewedSampler.log_densities`` at ``NextStates.rows``).
 
-Magnitudes [NS]: log q̂ of a 48 × 48 × 3 image under the summed Gaussian decoder is about −10^4 (measured on
-VisualPusher-v1 over steps 1,000-4,000: mean −2.0·10^4, standard deviation over the buffer 100-127), so −log q̂ − 1
-itself would be a reward of about +2·10^4 on every state (2·10^3 at λ = 0.1, against latent distances of order 1),
-almost all of it a constant that carries no information; σ-smoothing cannot help at densities of e^(−10^4) (any
-representable σ swamps every d(s) and makes the reward constant). Per-pixel normalisation (dividing by H·W·3) would
-keep that constant and shrink the state-to-state differences to hundredths (100 / 6,912 ≈ 0.015). So r_Hazan is
-standardised over the buffer: r_Hazan(s′) = −(log q̂(s′) − μ) / σ, μ and σ the mean and standard deviation of the
-cached log q̂ of every stored state, recomputed whenever the cache is refreshed (after each episode and before each
-VAE round). The −1 of the gradient and the shift by μ are constants and the scale 1/σ is absorbed into λ: the reward
-is Hazan's gradient up to an affine map, one buffer standard deviation of log-density worth λ in goal-reward units,
-rare states positive and common ones negative. Before ``start_skew_steps`` no density exists and r_Hazan = 0.
-Between a VAE update and the end of the rolling density refresh, the cache mixes estimates of two VAEs, as
-Skew-Fit's p_skewed does. λ = ``bonus_weight``: 0.1, the thesis's best for Visual Pusher (0.01 for Pickup; no
-value worked on Door, §3.3's tuning).
+r_Hazan is that gradient up to an affine map: μ and σ are the mean and standard deviation of the cached log q̂ of
+every stored state, recomputed whenever the cache is refreshed, so one buffer standard deviation of log-density is
+worth λ = ``bonus_weight`` in goal-reward units, rare states positive, common ones negative (the raw gradient is a
+near-constant of order 10^4 on images). Before ``start_skew_steps`` no density exists and r_Hazan = 0.
 
-On that VisualPusher-v1 run (SAC [128, 128], λ = 0.1) λ·r_Hazan had 0.9-1.0 times the mean magnitude and 1.4-1.9
-times the standard deviation of the latent reward, whose magnitude stayed about 0.08 there.
-
-Diagnostics per ``train`` call, as ``baselines/hash_exploration.py``: ``goal_reward_mean``, ``bonus_mean`` (λ·r_Hazan
-on the sampled batches), ``bonus_to_goal_reward_ratio``, ``bonus_to_goal_reward_std_ratio``; and
-``hazan_log_density_mean`` / ``hazan_log_density_std`` (μ and σ).
+Diagnostics per ``train`` call: ``goal_reward_mean``, ``bonus_mean`` (λ·r_Hazan on the sampled batches),
+``bonus_to_goal_reward_ratio``, ``bonus_to_goal_reward_std_ratio``, ``hazan_log_density_mean`` and
+``hazan_log_density_std`` (μ and σ). The standardisation and λ are listed in fig-3.14's choice table.
 """
 
 from __future__ import annotations

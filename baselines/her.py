@@ -1,6 +1,6 @@
 """HER (Andrychowicz et al., 2017): hindsight relabelling with a sparse reward, on SAC.
 
-The thesis's HER baseline (Fig 2.4, experiments.md §1.1) uses a sparse reward, −1 until the achieved goal is
+The thesis's HER baseline (Fig 2.4, §2.3.5) uses a sparse reward, −1 until the achieved goal is
 within ε of the desired goal and 0 within it, and ``future`` relabelling. On a task whose own reward is
 already that sparse reward (FetchPush: ε = 0.05 m) ``success_threshold`` stays ``None`` and the task's reward
 is used; otherwise HER recomputes −[distance ≥ ε] from the task's ``goal_distance``. ``reward = "dense"`` is the

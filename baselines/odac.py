@@ -1,37 +1,25 @@
-"""ODAC, outcome-driven actor-critic (thesis §2.3, Alg. 1 and 8, App. B.4; experiments.md §3.1).
+"""ODAC, outcome-driven actor-critic (thesis §2.3, Alg. 1 and 8, Eqs. 2.15-2.22, App. B.4).
 
-ODAC is SAC whose reward and discount are derived from a variational view of goal reaching. With the learned
-dynamics model p_ψ(g | s, a) over achieved goals, the prior p(Δ=0) = p0 = 0.99 of "not reached yet", and a
-replay tuple (s, a, s′, g) with a′ ~ π(·|s′, g), one update computes (no gradient):
+SAC whose reward and discount are derived from a variational view of goal reaching. With the learned dynamics
+model p_ψ(g | s, a) over achieved goals, the prior p0 = 0.99 of "not reached yet" and a replay tuple (s, a, s′, g),
+a′ ~ π(·|s′, g), one update computes (no gradient; written for C = 1):
 
-    ℓ   = log p_ψ(g | s, a) / C                           reward normalised by C (App. B.4.3, below)
-    q̂0  = min( σ( min_i Q̄_i(s′, a′, g) − ℓ + logit p0 ),  p0 )        Eq. 2.15, single sample, capped at p0
-    r̂   = (1 − q̂0) ℓ − KL_Bern(q̂0 ‖ p0)                   Eq. 2.22 (with the q̂1 = 1 − q̂0 factor of Theorem 1)
-    y   = r̂ + q̂0 [ min_i Q̄_i(s′, a′, g) − α log π(a′|s′, g) ]         Eq. 2.19
+    ℓ   = log p_ψ(g | s, a)
+    q̂0  = min( σ( min_i Q̄_i(s′, a′, g) − ℓ + logit p0 ),  p0 )        Eq. 2.15, one sample, capped at p0
+    r̂   = (1 − q̂0) ℓ − KL_Bern(q̂0 ‖ p0)                               Eq. 2.22 (with Theorem 1's q̂1 factor)
+    y   = r̂ / C + q̂0 [ min_i Q̄_i(s′, a′, g) − α log π(a′|s′, g) ]     Eq. 2.19
+    C  ← (1 − λ) C + λ max_batch |r̂|,   C_0 = 1,  λ = 0.001           App. B.4.3
 
-and then SAC's critic, actor and α steps on y (``baselines/core/sac.py``), followed by one maximum-likelihood
-step of the model on the real transition (s, a) → f(s′) (Eq. 2.21). The action prior is uniform, so the KL to
-it is SAC's entropy term; q̂0 is a constant in the losses (stop-gradient, the natural reading of [NS]).
+then SAC's critic, actor and α steps on y (``baselines/core/sac.py``) and one maximum-likelihood step of p_ψ on the
+real transition (s, a) → f(s′) (Eq. 2.21). Q is learned in units of r̂ / C, so q̂0 compares C·Q̄ with log p_ψ.
+p_ψ = Laplace(f(s) + g_ψ(s, a), b_ψ(s, a)) per goal dimension from one [64, 64] ReLU MLP (App. B.4.3);
+``model_distribution = "gaussian"`` is App. B.4.3's Gaussian model for 2-D navigation. The action prior is
+uniform, so its KL is SAC's entropy term; SAC's ``gamma`` and ``reward_scale`` are unused.
 
-Dynamics model p_ψ (Eq. 2.21): a factorised Laplace over the achieved goal of the next state,
-Laplace(f(s) + g_ψ(s, a), b_ψ(s, a)), with g_ψ and log b_ψ from one MLP on (s, a) ([64, 64], ReLU, App. B.4.3);
-``model_distribution = "gaussian"`` makes it N(f(s) + g_ψ, b_ψ²), the thesis's model for the 2-D navigation task
-(App. B.4.3: "Gaussian model, tanh output"; the Box 2D specs set it).
-The thesis's σ is inconsistent ("learned mean and fixed σ = 0.00001"); here log b is learned and bounded to
-[−2, 2] by a tanh, as the authors' learned delta model, trained with Adam at their learning rate 1e-2.
-
-Reward normalisation (App. B.4.3): r̂ ← r̂ / C_i, then C_{i+1} = (1 − λ) C_i + λ max_batch |r̂|, C_0 = 1,
-λ = 0.001. The critic then learns Q in units of r̂ / C, so q̂0 compares C·Q̄ with the raw log p_ψ (the equations
-above are written for C = 1). ``reward_normalisation = "log_likelihood"`` is the authors' code instead: ℓ = log p_ψ
-/ C with C tracking max |log p_ψ|, and q̂0, r̂ and y computed from ℓ as written above.
-
-Ablations (Table 2.1): ``dynamics = "fixed"`` replaces p_ψ with Laplace(f(s), b) of fixed scale b
-(``fixed_scale``, [NS]: 1, a unit scale like the authors' fixed standard model), centred at the current state's
-achieved goal and never trained; ``posterior = "prior"`` fixes q̂0 = p0, so KL = 0 and r̂ = 0.01 ℓ. Both together
-are the "fix qT, p̂d" row.
-
-Which Q̄ enters q̂0 is [NS]: the minimum of the two target critics, the same value the target uses.
-SAC's ``gamma`` and ``reward_scale`` are not used: q̂0 is the discount and ℓ the reward.
+Ablations (Table 2.1): ``dynamics = "fixed"`` replaces p_ψ by Laplace(f(s), ``fixed_scale``), never trained;
+``posterior = "prior"`` fixes q̂0 = p0 (KL = 0). ``reward_normalisation = "log_likelihood"`` divides ℓ itself by a C
+that tracks max |log p_ψ| (the authors' released code). The choices where the thesis is silent are listed in the
+specs that run ODAC (fig-2.4, fig-b.2).
 """
 
 from __future__ import annotations
@@ -60,7 +48,7 @@ class ODACConfig(OffPolicyConfig):
     prior_continue: float = 0.99
     # App. B.4.3: dynamics model MLP [64, 64], ReLU.
     model_hidden_sizes: tuple[int, ...] = (64, 64)
-    # [NS]; the authors' learned delta models use Adam at 1e-2 (original-code.md §3.5).
+    # [NS]; the learned delta models of the authors' released ODAC code use Adam at 1e-2.
     model_lr: float = 1e-2
     # [NS]; the authors bound log σ of their learned models to [−2, 2] with a tanh.
     log_scale_bound: float = 2.0

@@ -1,44 +1,25 @@
-"""Rank-Based Priority: goals from past states ranked by novelty, combined with a RIG-trained policy (thesis §3.2.4,
-Figs 3.12 and 3.14; after Zhao & Tresp 2019, "Curiosity-Driven Experience Prioritization via Density Estimation").
+"""Rank-Based Priority: goals from past states ranked by novelty, with a RIG-trained policy (thesis §3.2.4, Figs 3.12
+and 3.14; after Zhao & Tresp 2019, "Curiosity-Driven Experience Prioritization via Density Estimation").
 
-Zhao & Tresp fit a density model to the achieved-goal trajectories in the replay buffer and replay a trajectory with
-probability proportional to its *rank* by novelty (rarest first), which is bounded where density ratios are not:
-p(i) = rank(i) / Σ_j rank(j), rank 1 for the densest. As a goal-proposal baseline for Skew-Fit the same idea picks
-goals instead of replayed trajectories: a stored state s_i is proposed, for exploration and for the relabelling's
-"env" goals, with probability rank(−log q̂(s_i)) / Σ rank, where q̂ is the VAE's importance-sampled density, the one
-Skew-Fit uses (``baselines/core/skew.py``; ties share their average rank). So the baseline differs from Skew-Fit only
-in how novelty becomes a probability: ranks instead of q̂^α. Everything else is Skew-Fit's RIG loop
-(``baselines/skewfit.py``): SAC, no pretraining, the density cache and its refresh policy, and the VAE schedule.
+Zhao & Tresp replay a trajectory with probability proportional to its rank by novelty, which is bounded where
+density ratios are not. As a goal-proposal baseline the same idea picks goals: a stored state s_i is proposed, for
+exploration and for the relabelling's "env" goals, with
 
-Choices ([NS]: the thesis gives no detail for this baseline):
+    p(s_i) = rank(−log q̂(s_i)) / Σ_j rank(−log q̂(s_j)),     rank 1 for the densest, ties share their average rank,
 
-* states, not whole trajectories, are ranked: the proposals are single goal states, and per-state densities are
-  what the VAE estimates;
-* the VAE is trained by maximum likelihood on uniform buffer samples: ``alpha`` defaults to 0 here (a negative α
-  would train the VAE on p_skewed as Skew-Fit does, combining the two);
-* before ``start_skew_steps`` (no densities yet), goals are uniform over the stored states, as Skew-Fit's are;
-* RL minibatches stay uniform over transitions (the original's prioritised replay of trajectories is not used,
-  so the comparison with Skew-Fit is about which goals are proposed).
+q̂ the VAE's importance-sampled density that Skew-Fit uses (``baselines/core/skew.py``). So it differs from
+Skew-Fit only in how novelty becomes a probability, ranks instead of q̂^α; everything else is Skew-Fit's RIG loop
+(``baselines/skewfit.py``), with ``alpha`` = 0 (the VAE trained on uniform buffer samples) and goals uniform over the
+stored states before any density exists.
 
-State version (``RankPriorityState``, registry "rank-priority-state"): the Ant labyrinth of Fig 3.12, built on
-``SkewFitState`` (``baselines/skewfit_state.py``: SAC on the 29-D state, an MLP VAE on the achieved XY goals,
-schedule 3, the density candidates), again differing from Skew-Fit only in how novelty becomes a probability.
-Its own [NS] choices:
+``RankPriorityState`` (registry "rank-priority-state", Fig 3.12's Ant labyrinth) ranks ``SkewFitState``'s density
+candidates (``baselines/skewfit_state.py``), a candidate of log weight log w standing for w stored goals:
 
-* the ranked set is p_skewed's support, the density candidates, and a candidate's log weight counts: a subsampled
-  candidate stands for w = N_buffer / K stored goals (later episodes' goals for 1), so it is ranked as w goals of
-  its density and proposed with the total probability of those w goals. With candidates sorted densest first and
-  W_before the weight of the strictly denser ones (tied candidates form one group of weight W_group), the w goals
-  of a candidate hold the ranks W_before + 1 .. W_before + W_group on average, so
+    p(c) ∝ w_c · (W_before(c) + (W_group(c) + 1) / 2)
 
-      p(c) ∝ w_c · (W_before(c) + (W_group(c) + 1) / 2)
-
-  (``rank_probabilities`` with ``weights``): Zhao & Tresp's rank / Σ rank over the buffer, estimated from the
-  subsample; with unit weights it is the plain average rank;
-* ``alpha`` = 0 by default: the VAE is fitted by maximum likelihood on (SIR draws of) the buffer's distribution, as
-  in the image version; before the first VAE round goals are uniform stored achieved goals (Skew-Fit's rule);
-* the probabilities are recomputed whenever the candidates change (after each VAE round and each episode), not
-  per draw.
+with W_before the weight of the strictly denser candidates and W_group that of c's tie group (``rank_probabilities``
+with ``weights``): rank / Σ rank over the buffer, estimated from the subsample; recomputed whenever the candidates
+change. The choices where the thesis is silent are listed in fig-3.14's and fig-3.12's choice tables.
 """
 
 from __future__ import annotations

@@ -1,42 +1,27 @@
-"""RIG, reinforcement learning with imagined goals (Nair, Pong et al. 2018; thesis §3.1, Alg. 2, Table C.1).
+"""RIG, reinforcement learning with imagined goals (Nair, Pong et al. 2018; thesis §3.1, Alg. 2, Eq. 3.1, Table C.1).
 
 The agent sees camera images only. RIG learns a β-VAE on images and does goal-conditioned TD3 in its latent
 space; this module is Alg. 2 top to bottom:
 
-1. ``pretrain_images`` images from a random policy (100 for Visual Reacher, 10,000 elsewhere; the task is set to
-   a sampled goal state every 100 steps so objects are seen in many places, as the authors' generator did);
-2. the β-VAE (``baselines/core/vae.py``, Skew-Fit's conv architecture) fitted to them;
-3. the *fitted prior* p(z): a diagonal Gaussian on the encoder means of the training images;
-4. episodes: an imagined goal z_g ~ p(z) per episode, actions a = μ(e(s), z_g) + Ornstein-Uhlenbeck noise
-   (θ 0.15, σ 0.3), e(s) the encoder mean; every step ``updates_per_step`` (4) TD3 batches of 128 whose goals
-   are relabelled with probability λ = 0.5 by prior samples and 0.5 by later latents of the same episode
-   ("future"), with reward −‖z′ − z_g‖ on the next state's latent (Eq. 3.1, A = I);
-5. the VAE fine-tuned every ``vae_train_every`` environment steps on a mixture of the pretraining set D and the
-   replay buffer's images, after which every stored latent is re-encoded and the prior refitted.
+1. ``pretrain_images`` images from a random policy (the task set to a sampled goal state every 100 steps, as the
+   authors' generator does), and the β-VAE (``baselines/core/vae.py``) fitted to them;
+2. the *fitted prior* p(z): a diagonal Gaussian on the encoder means e(s) of the training images;
+3. per episode an imagined goal z_g ~ p(z); actions a = μ(e(s), z_g) + Ornstein-Uhlenbeck noise (θ 0.15, σ 0.3);
+   every step ``updates_per_step`` TD3 batches whose goals are relabelled, λ = 0.5 by prior samples and 0.5 by
+   later latents of the same episode ("future"), with the reward of Eq. 3.1 (A = I) on the next state's latent
 
-Evaluation (the fixed evaluator's agent): the goal *image* of each test episode is encoded once and the policy
-acts deterministically on e(s) and e(g), as the thesis evaluates ("the env is set to the goal, an image is
-captured and encoded").
+       r(s′, z_g) = −‖e(s′) − z_g‖;
 
-Ablations (Figs 3.4, 3.5, C.1-C.3) are config values:
+4. every ``vae_train_every`` steps the VAE fine-tuned on a mixture of the pretraining set and the replay buffer's
+   images, every stored latent re-encoded and the prior refitted.
 
-* ``reward``: ``latent_distance`` (RIG), ``log_probability`` (the Mahalanobis distance with A = the encoder
-  precision of q(z | s′): −‖z′ − z_g‖ weighted by exp(−log σ²(s′))), ``pixel_mse`` (z_g decoded to an image and
-  compared with s′'s image: −‖x′ − x̂_g‖ over pixels in [0, 1], the same metric HER on pixels uses);
-* ``relabel``: RIG's 0.5 prior (``env``: the relabelling task samples the prior) + 0.5 ``future``; Future = all
-  future, VAE = all prior, None = nothing relabelled (the spec's variants);
-* online vs offline VAE (Fig C.3): ``pretrain_images = 0`` with ``vae_train_every = 3000`` trains the VAE only on
-  the images seen so far; ``vae_train_every = 0`` never trains it (the "untrained VAE"). Without pretraining the
-  prior is first fitted on the first episode's images.
-
-Diagnostics beside the losses: ``goal_coverage_entropy`` and ``buffer_coverage_entropy``, the entropy of proposed
-goals and of stored states in ground-truth state space (``baselines/core/goal_coverage.py``, from the image task's
-``info["state_achieved_goal"]``, never an input), and on the pickup task ``cumulative_pickups`` and
-``pickup_rate`` (per 1,000 exploration steps of the last ``train`` call; Fig 3.15).
-
-Values the thesis leaves open ([NS]) and what is used (each also in the config's comments): network sizes
-[400, 300] (TD3's Table D.1 sizes; the authors' code); warm-up 4,000 uniform-action steps (the authors'
-``min_num_steps_before_training``); the fine-tuning period and size; the mixture of D and the buffer (0.5).
+Evaluation encodes each test goal *image* once and acts deterministically on e(s) and e(g). The ablations are config
+values: ``reward`` (Figs 3.4, C.2: ``latent_distance``; ``log_probability``, −‖z′ − z_g‖ weighted by the encoder
+precision exp(−log σ²(s′)); ``pixel_mse``, −‖x′ − x̂_g‖ to the decoded goal), ``relabel`` (Figs 3.5, C.1) and
+online vs offline VAE training (Fig C.3: ``pretrain_images = 0``; ``vae_train_every = 0`` never trains it).
+Diagnostics add the entropy of proposed goals and of stored states in ground-truth state space
+(``baselines/core/goal_coverage.py``) and, on the pickup task, ``cumulative_pickups`` (Fig 3.15). The settings the
+thesis leaves open are listed in the specs that run RIG (fig-3.3's "Unstated RIG settings", fig-c.3).
 """
 
 from __future__ import annotations
@@ -69,7 +54,7 @@ REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_ms
 class RIGConfig(OffPolicyConfig):
     learner: str = "td3"  # Table C.1: TD3 (its TD3Config defaults are Table C.1's values)
     updates_per_step: float = 4.0  # Table C.1: 4 training batches per time step
-    warmup_steps: int = 4_000  # [NS] the authors' min_num_steps_before_training (original-code.md §3.2)
+    warmup_steps: int = 4_000  # [NS] the authors' min_num_steps_before_training (rlkit's RIG launcher)
     # [NS] RIG's buffer size; the authors' 1e6 would hold 21 GB of 84 px images. 1e5 transitions of 84 px images
     # are 2.1 GB, and no budget here fills more.
     buffer_capacity: int = 100_000

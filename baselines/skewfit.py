@@ -1,45 +1,26 @@
 """Skew-Fit: RIG with a skewed goal distribution (Pong, Dalal, Lin et al. 2020; thesis §3.2, Alg. 3 and 9,
-App. C.2.3, Table C.4).
+Eqs. 3.3-3.4, App. C.2.3, Table C.4).
 
-RIG (``baselines/rig.py``) with Alg. 9's Skew-Fit steps:
+RIG's loop (``baselines/rig.py``) with Alg. 9's steps: the VAE is never pretrained but trained online on the replay
+buffer's images, the prior first fitted on the first episode, and goals and VAE batches come from
 
-* no VAE pretraining (``pretrain_images = 0``; original-code.md: "The Skew-Fit VAE is never pre-trained"): the VAE
-  is trained online from the replay buffer's state images, and the prior first fitted on the first episode;
-* p_skewed ∝ q̂(s)^α over the buffer's stored states (Eqs. 3.3-3.4), q̂ the VAE's importance-sampled density
-  (App. C.2.3.1, N = ``num_latents`` = 10), cached per stored image by ``core/skew.py``'s ``SkewedSampler``;
-* VAE training on SIR samples from p_skewed instead of RIG's mixture of D and a uniform buffer sample;
-* exploration goals and the relabelling's "env" goals (λ = 0.5 of each batch, Alg. 9) from ``goal_source``:
-  ``"skewed"``: z_g = μ_φ(s_g), s_g ~ p_skewed (the stored latent of a resampled buffer state; Table C.4 for Door,
-  Pickup and Real Door, and the ant), or ``"prior"``: RIG's fitted prior q_G (Table C.4 for Pusher). While the
-  buffer is empty the exploration goal comes from the prior (Alg. 9);
-* skewing starts at ``start_skew_steps`` environment steps (Alg. 9: "uniform MLE from R for the first 5000 total
-  steps"; the authors' ``start_skew_epoch`` 10 of 500 steps): before it the VAE batches and the "skewed" goals are
-  uniform over the buffer's states (α = 0), and no density is estimated;
-* VAE schedule 1 of App. C.2.3.5: every 500 steps, 1,000 batches before the skew starts and 200 after; schedule 2
-  (Table C.4's Pusher and Pickup) adds ``vae_late_train_every`` = 1,000 from ``vae_late_start_steps`` = 50k on.
+    p_skewed(s) = q̂(s)^α / Σ_{s'∈R} q̂(s')^α   over the stored states R,   α < 0,
+    q̂(s) = E_{z~q(z|s)}[ p(s|z) p(z) / q(z|s) ]   (importance-sampled, N = ``num_latents`` = 10, App. C.2.3.1)
 
-Density refresh policy: Alg. 9 rebuilds p_skewed after every episode, and the authors recompute every stored
-image's q̂ after each VAE update. Here, after each episode, before each VAE round (so that its batches see the
-episode just stored) and right after it, the sampler estimates every new or overwritten state, plus
-``density_refresh_fraction`` of the rows estimated under an older VAE, drawn at random; after each VAE round
-``model_updated`` marks the whole cache old. p_skewed uses only the rows estimated under the current VAE, each old
-row weighted by the inverse of the fraction re-estimated (``core/skew.py``'s ``SkewedSampler.log_weights``): a
-consistent estimate of the authors' p_skewed from one VAE, never a mix of versions. 1.0 is the authors' full
-recomputation (on a full 1e5 buffer about fifteen 200-batch VAE rounds' worth of compute every 500 steps), so the
-default re-estimates a tenth per refresh and the whole cache is current within ten refreshes of a VAE update.
-``train/skew_time_share`` logs the share of each ``train`` call's wall time spent estimating densities.
+computed in log space and cached per stored image (``core/skew.py``'s ``SkewedSampler``). Then:
 
-Learner (``learner``): SAC by default, as the thesis's Skew-Fit (App. C.2.3.3: the stochastic policy explores with
-no added noise; the authors' SAC settings), or ``"td3"``, RIG's TD3 with OU noise, for Fig C.5 (Skew-Fit "performs
-consistently well with both SAC and TD3"). Both run RIG's episode loop; only the exploration action differs.
+* the VAE trains on SIR samples of p_skewed (not RIG's mixture); before ``start_skew_steps`` (Alg. 9: "uniform MLE
+  from R for the first 5000 total steps") its batches and the skewed goals are uniform over R (α = 0);
+* exploration goals and the relabelling's "env" goals (λ = 0.5 of each batch) come from ``goal_source``:
+  ``"skewed"``, z_g = μ_φ(s_g) with s_g ~ p_skewed, or ``"prior"``, RIG's fitted prior q_G (Table C.4 per task);
+* VAE schedule 1 of App. C.2.3.5 (every 500 steps, 1,000 batches before the skew starts, 200 after); schedule 2
+  adds ``vae_late_train_every`` from ``vae_late_start_steps`` on.
 
-Values the thesis leaves open ([NS]) and what is used (each also in the config's comments): with Table C.3
-missing, SAC's RL batch 1024 and 2 updates per step (the authors' values); the density-refresh fraction (0.1);
-warm-up 10,000 uniform-action steps (App. C.2.3.3's delay of all network training, the authors'
-``min_num_steps_before_training``); which prior "q_G" means (RIG's fitted prior on encoder means, which the
-authors' pickup script also uses); padding rows of short episodes are estimated but never sampled; the start of
-skewing at exactly ``start_skew_steps`` (a VAE round at that step is already skewed). The schedule and the
-per-task values of Table C.4 (α, β, latent size, goal source) are set by the specs.
+p_skewed is rebuilt after every episode (Alg. 9): the sampler estimates every new or overwritten state plus a
+``density_refresh_fraction`` of the rows estimated under an older VAE, and uses only the rows of the current VAE,
+each old row weighted by the inverse of the fraction re-estimated (``SkewedSampler.log_weights``).
+``learner``: SAC, exploring with its stochastic policy (App. C.2.3.3), or ``"td3"`` with RIG's OU noise (Fig C.5).
+The values the thesis leaves open are listed in the specs that run Skew-Fit (fig-3.14, fig-c.5).
 """
 
 from __future__ import annotations
@@ -62,11 +43,11 @@ GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
 class SkewFitConfig(RIGConfig):
     learner: str = "sac"  # §3.2.4's runs use SAC; Fig C.5's "td3" is RIG's TD3 with OU noise
     learners: ClassVar[tuple[str, ...]] = ("sac", "td3")
-    # SACConfig's defaults are the authors' (original-code.md §3.1: [400, 300], lr 1e-3, τ 1e-3, automatic entropy
+    # SACConfig's defaults are the authors' (rlkit's Skew-Fit launchers: [400, 300], lr 1e-3, τ 1e-3, automatic entropy
     # tuning); [NS] (Table C.3 is missing) the RL batch: the authors' 1024.
     sac: SACConfig = field(default_factory=lambda: SACConfig(batch_size=1024))
     updates_per_step: float = 2.0  # [NS] the authors' 1000 gradient steps per 500-step epoch
-    pretrain_images: int = 0  # the Skew-Fit VAE is never pre-trained (original-code.md §3.1 note 2)
+    pretrain_images: int = 0  # the Skew-Fit VAE is never pre-trained (rlkit's Skew-Fit launchers)
     warmup_steps: int = 10_000  # [NS] App. C.2.3.3: all network training delayed for the first 10,000 steps
     alpha: float = -1.0  # Table C.4: −1 (Pusher, Pickup), −1/2 (Door, Real Door); the ant −2.5 (Table C.5)
     goal_source: str = "skewed"  # Table C.4 "Sample Goals From": p_skewed (Door, Pickup, Real Door); Pusher "prior"

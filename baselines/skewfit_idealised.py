@@ -1,36 +1,24 @@
-"""Idealised Skew-Fit in Four Rooms: the goal-distribution experiment of thesis Fig 3.11 (App. C.2.3.2).
+"""Idealised Skew-Fit in Four Rooms: the goal-distribution experiment of thesis Fig 3.11 (§3.2.4, App. C.2.3.2).
 
-No RL: a near-perfect goal-reaching "policy" stands in for the agent, so only the goal distribution q_G
-(a β-VAE on 2-D positions) is learned. One iteration (§3.2.4, App. C.2.3.2, Eqs. 3.3-3.4):
+No RL: a near-perfect goal-reaching "policy" stands in for the agent, so only the goal distribution q_G (a β-VAE
+on 2-D positions normalised to [−1, 1]²) is learned. One iteration (Eqs. 3.3-3.4):
 
-1. ``rollouts_per_iteration`` rollouts: sample a goal from q_G (the decoder mean of a prior sample), add
-   Gaussian noise (std 0.0605 units in the 11-unit arena), and let the oracle reach "the state that is
-   closest to this noisy goal and inside the rooms", i.e. ``project_to_valid`` of the noisy goal. The free
-   space is connected, so the oracle can walk there through the doors from the start; the start state
-   therefore does not change where a rollout ends. The reached states join the buffer of all states so far
-   (App. C.2.3.2: the VAE "is trained on the exploration data buffer every 1000 rollouts").
-2. Skew step: weights w = q̂(s)^α with q̂ the VAE's importance-sampled density (App. C.2.3.1) on the buffer,
-   normalised as softmax(α·log q̂) to avoid underflow; α = 0 is plain maximum likelihood on the buffer.
-3. Train the VAE for ``vae_batches_per_iteration`` batches resampled from p_skewed (SIR, with replacement;
-   the thesis trains on resampled data, not on weighted losses).
+1. ``rollouts_per_iteration`` rollouts: a goal from q_G (the decoder mean of a prior sample) plus Gaussian noise
+   (std 0.0605 units in the 11-unit arena), reached by the oracle as "the state that is closest to this noisy goal
+   and inside the rooms" (``project_to_valid``); the reached states join the buffer of all states so far;
+2. skew step on the buffer:
 
-Initialisation, App. C.2.3.2's [AMBIG] "We initialize the VAE to the bottom left corner of the environment"
-(the main text starts the agent in the bottom-right room): at construction the buffer receives
-``rollouts_per_iteration`` states uniform over the start room (``initial_states="start_room"``, the default)
-or the start state alone (``"start_state"``), and the VAE is fitted on them by plain maximum likelihood,
-since skew weights from an untrained VAE mean nothing (App. C.2.3.5 starts Skew-Fit with MLE training for
-the same reason). From a single state q_G does not spread. With a decoder std at or below the 0.06-unit
-noise, the skew weights fall on one or two buffer states each iteration. Above it, the VAE collapses to a
-point mass at the start. Initialising "the VAE to" the start room is the reading under which the experiment
-runs, and it fits Fig 3.11's claim that α = 0 stays near the initial state distribution.
+       w(s) = q̂(s)^α / Σ_s' q̂(s')^α = softmax(α · log q̂)(s),    q̂ the importance-sampled density (App. C.2.3.1),
 
-The noise is applied once, to the goal. App. C.2.4's env adds its 0.0605 displacement after the move, and the
-main text's footnote says the two numbers are the same noise ("In the main paper, we rounded this to
-0.06"), so the idealised experiment does not add the env's displacement a second time.
+   α = 0 being plain maximum likelihood;
+3. ``vae_batches_per_iteration`` VAE batches resampled from w (SIR, with replacement, as the thesis trains).
 
-The VAE sees positions normalised to [−1, 1]² (one cell = 2/11 ≈ 0.18); goals are mapped back to arena
-units. All randomness comes from one numpy Generator and one torch Generator seeded by ``seed`` and kept
-in the state dict.
+The noise is applied once, to the goal: a footnote of the main text says the env's 0.0605 displacement and the main
+text's 0.06 are the same noise. Initialisation reads App. C.2.3.2's [AMBIG] "We initialize the VAE to the bottom
+left corner" as the start room: the buffer starts with ``rollouts_per_iteration`` states uniform over it
+(``initial_states="start_room"``; ``"start_state"`` for the start alone) and the VAE is fitted on them by maximum
+likelihood (fig-3.11's deviations say why). All randomness comes from one numpy and one torch Generator seeded by
+``seed`` and kept in the state dict.
 """
 
 from __future__ import annotations

@@ -1,91 +1,28 @@
 """State-based Skew-Fit on SAC: the Ant labyrinth exploration of thesis Fig 3.12 (§3.2.4, App. C.2.3, Table C.5).
 
-The agent is SAC on the 29-D ant state and an XY goal, rewarded with the task's own −‖achieved XY − goal XY‖. Its
-goal model q_φ is an MLP β-VAE (``core/vae.py``'s ``VAE``) on the achieved XY goals of the replay buffer, and its
-goals come from the skewed buffer distribution (Eqs. 3.3-3.4)
+SAC on the 29-D ant state and an XY goal, rewarded with the task's own −‖achieved XY − goal XY‖. The goal model q_φ
+is an MLP β-VAE (``core/vae.py``) on the buffer's achieved XY goals, mapped affinely from the task's goal-space box
+to [−1, 1]²; goals come from the skewed buffer distribution (Eqs. 3.3-3.4, Alg. 9)
 
-    p_skewed(s) ∝ q̂_φ(s)^α  over the buffer's achieved goals s,   α = −2.5 (Table C.5),
+    p_skewed(c) = w_c q̂(c)^α / Σ_c' w_c' q̂(c')^α,   α = −2.5 (Table C.5),   computed as softmax(α log q̂ + log w)
 
-with q̂ the VAE's importance-sampled density (App. C.2.3.1, N = 10 latents). The valid-goal set of the task
-(``sample_goals``) is never used by the agent ("a maze whose valid goal set is unknown to the agent"): every goal
-it pursues or relabels with is a state it has reached.
+over candidate goals c, q̂ the VAE's importance-sampled density (App. C.2.3.1, N = 10). After each VAE round the
+candidates are the buffer's achieved goals, or a uniform subsample of ``density_candidates`` = K of them each
+standing for w = N_buffer / K stored goals; each later episode's goals join them with w = 1, so p_skewed is rebuilt
+after every episode without a pass over the buffer. The task's valid-goal set is never used by the agent.
 
-One episode: the exploration goal is drawn from ``propose_goals`` (p_skewed; Table C.5 "Sample Goals From
-p_skewed"); before the first VAE round it is a uniformly drawn stored achieved goal, and with an empty buffer (the
-first episode) it is the episode's own start XY, so the first episode explores with a "stay here" goal and the
-agent needs no knowledge of the maze. The goal replaces the task's desired goal in what the policy sees and in what
-is stored; the task's sampled goal is ignored. SAC samples its stochastic policy with no added noise (Table C.5).
-Each batch relabels 0.5 of its goals from ``propose_goals`` (the buffer's ``sampler`` source) and 0.3 from the
-future of the transition's episode; the rest keep the exploration goal.
+One episode: the exploration goal ~ p_skewed (before the first VAE round a uniform stored achieved goal; in the
+first episode its own start XY) replaces the task's goal in what the policy sees and what is stored; SAC explores
+with its stochastic policy (Table C.5). Each batch relabels 0.5 of its goals from p_skewed and 0.3 from the
+episode's future; the rest keep the exploration goal. VAE schedule 3 (App. C.2.3.5): every ``vae_train_every``
+steps, ``vae_initial_train_batches`` on uniform buffer samples before ``start_skew_steps``, then
+``vae_train_batches`` on SIR samples of p_skewed, at the end of the episode in which the step falls.
 
-VAE schedule 3 (App. C.2.3.5): every ``vae_train_every`` = 4,000 steps a round of VAE training, on uniform buffer
-samples (MLE) with ``vae_initial_train_batches`` = 1,000 batches before ``start_skew_steps`` = 40,000, on SIR
-samples of p_skewed with ``vae_train_batches`` = 200 batches from then on (a round at exactly 40,000 steps is
-skewed, as in ``skewfit.py``). A round runs at the end of the episode in which its step falls.
-
-Densities (the skew step's cost). After each VAE round q̂ is re-estimated on a set of candidate goals: all the
-buffer's achieved goals (rows s_1 .. s_T of every stored episode) while there are at most ``density_candidates``
-of them, else a uniform random subsample of that many without replacement, each then standing for N_buffer / K
-stored goals (an importance weight, so that p_skewed still skews the buffer's distribution and not the subsample's).
-After each episode its T achieved goals are estimated under the current VAE and join the candidates with weight 1,
-so p_skewed is rebuilt after every episode (Alg. 9) without a pass over the buffer. Goals of episodes the FIFO
-buffer overwrites stay candidates until the next round (at most 4,000 steps). So
-
-    p_skewed(c) = w_c q̂(c)^α / Σ_c' w_c' q̂(c')^α,   w_c = N_buffer / K (subsample) or 1 (later episodes),
-
-computed as softmax(α·log q̂ + log w) (``skew_log_probabilities`` plus the log weights, renormalised), and
-goals are SIR draws (with replacement) of candidates. Measured on a shared 2-core CPU, one torch thread
-([400, 300] VAE, N = 10): 4.3 s for 50,000 goals (4.6-8.5 s per 10^5 as the machine's load varies), so the full
-10^6-goal buffer would cost 45-85 s per round, more than the round's 4,000 env steps and 1,000 SAC updates (about
-30-40 s); the default K = 50,000 keeps it near a tenth of a round. A VAE round costs about 2 s (200 batches) or 4 s
-(1,000). ``train/skew_time_share`` logs the share of each ``train`` call's wall time spent estimating densities
-(``train/vae_time_share`` that of VAE training).
-
-Goal-space normalisation: the VAE sees goals mapped affinely from the task's goal-space box (the bounds of the
-``achieved_goal`` observation space, [−16, 16]² for the labyrinth: the maze's outer extent, not its free cells)
-to [−1, 1] per axis; a task whose goal space is unbounded is refused.
-
-``goal_coverage_entropy`` (a diagnostic the thesis lacks for the ant, the quantitative proxy for "goal distribution
-collapses", C-3.12b): the entropy in nats of ``entropy_samples`` = 1,000 goals from ``propose_goals``, drawn with
-a generator of fixed seed (so it disturbs no training generator and compares across runs), histogrammed on an
-``entropy_bins`` × ``entropy_bins`` grid over the goal-space box (``core/skew.py``'s ``grid_entropy``; goals outside
-the box are clipped onto it first). Its ceiling is log(entropy_bins²); the walls make the reachable maximum lower.
-``buffer_coverage_entropy`` is the same measure of 1,000 stored achieved goals drawn uniformly: where the agent has
-been, beside where it is sent. The image methods log the same two keys (``baselines/core/goal_coverage.py``).
-
-Hooks for the goal-proposal baselines of Fig 3.12 (HER with uniform buffer goals, Rank-Based Priority, AutoGoal
-GAN, DISCERN-g, #-Exploration), which subclass ``SkewFitState``:
-
-* ``propose_goals(n, rng) -> (n, goal_dim)``: the goal distribution, used for every exploration goal and for the
-  relabelling's ``sampler`` share; it must draw all its randomness from ``rng`` (that is what keeps the entropy
-  diagnostic from disturbing training) and is only called once the buffer holds an episode. ``SkewFitState``'s is
-  p_skewed (``sample_skewed_goals``).
-* ``observe_episode(achieved_goals, desired_goal, infos)``: called after each episode is stored, with its T + 1
-  achieved goals s_0 .. s_T, the exploration goal and the env's step infos (whose success flags refer to the
-  task's own goal, not the exploration goal); a no-op here, for a GAN's goal labels or a ranking's statistics.
-* ``estimates_densities`` (ClassVar): False skips the VAE and every density estimate; ``sample_skewed_goals`` is
-  then uniform over the buffer's achieved goals (α = 0), which is the HER baseline's goal distribution. With it,
-  a subclass may read p_skewed's support, ``candidate_goals``, ``candidate_log_densities`` (log q̂) and
-  ``candidate_log_weights`` (log w), refreshed after every VAE round and episode (e.g. to rank goals by q̂).
-* ``relabelling_task()`` (``OffPolicyGoalMethod``'s) changes the reward, e.g. #-Exploration's count bonus.
-Subclasses that add state extend ``state_dict``/``load_state_dict`` through ``super()``.
-
-Choices the thesis leaves open ([NS]), each also at its config field:
-
-* relabelling: 0.5 from p_skewed ("sampling from the goal distribution with probabilty [sic] 0.5", App. C.2.3.3, and
-  Alg. 9's line 15) and 0.3 future (App. C.2.3.3's future share for the visual runs; Alg. 9 relabels with future
-  goals too, by storing k copies, with k unstated); 0.2 keep the exploration goal;
-* warm-up 10,000 uniform-action steps (App. C.2.3.3: all network training delayed for 10,000 steps);
-* the VAE's hidden sizes [400, 300] (App. C.2.3.2's state VAE), Adam learning rate 1e-3, and a fixed decoder std
-  of 0.0625 normalised units, i.e. 1 m in the labyrinth: App. C.2.3.5's "Gaussian decoder with identity variance"
-  read in the task's own units (metres; a corridor is 4 m). The choice sets how sharp q̂, and so p_skewed, is.
-  Measured after the first (MLE) round on 4,200 random-action goals (spread about 1 m around the start): log q̂
-  spans 11.7 nats and p_skewed's effective sample size is 8 goals (0.2 %), all at the frontier of what was
-  reached; a std of 0.05 gives 18 nats and 3 goals, 0.15 gives 2 nats and 340 goals (8 %). With α = −2.5, p_skewed
-  is a handful of the farthest goals early on, which is the skew doing its job; ``skew_weight_ess_fraction`` logs it;
-* p_skewed is in use from the first VAE round on (also during the MLE phase; the phase only decides what the VAE
-  is trained on), the density subsample K = 50,000 (above), and the entropy grid 16 × 16 (2 m cells, half a
-  maze block).
+Hooks for the goal-proposal baselines of Fig 3.12: ``propose_goals(n, rng)`` (every exploration and relabelling
+goal, all randomness from ``rng``), ``observe_episode`` (after each episode), ``estimates_densities`` (False: no
+VAE, uniform goals, α = 0). ``goal_coverage_entropy`` / ``buffer_coverage_entropy`` are the entropies of proposed
+and of stored goals on a grid over the goal box (``core/skew.py``'s ``grid_entropy``; C-3.12b's collapse as a
+number). The values the thesis leaves open are listed in fig-3.12's choice table.
 """
 
 from __future__ import annotations

@@ -1,76 +1,27 @@
 """The VAE-only Skew-Fit experiments on Visual Door images: Fig C.7 (gradient variance of SIR vs IS vs MLE) and
-Table C.2 (NLL on a uniform door dataset), thesis App. C.2.2.2. No RL: a ``ConvVAE`` (48 px, App. C.2.3.5's
-architecture) is fitted to a fixed image set, and the fixed evaluator (``benchmark/door_density.py``) scores the
-fitted density on held-out door images whose angles are uniform.
+Table C.2 (NLL on a uniform door dataset), thesis App. C.2.2.2. No RL: a ``ConvVAE`` (48 px, App. C.2.3.5) is
+fitted to a fixed image set and the fixed evaluator (``benchmark/door_density.py``) scores its density on held-out
+door images of uniform angles.
 
-Training sets (``training_set``), both ``dataset_size`` images rendered by the task's own camera at construction
-(deterministic: no draw depends on the run's seed, so every variant and seed fits the same images):
+Training sets (``training_set``, ``dataset_size`` images rendered at construction, the same for every seed):
+``"unbalanced"``, a random policy's observations from the closed door ("most of the images contained the door in a
+closed position", App. C.2.2.2; Ornstein-Uhlenbeck actions, ``core/images.py``); ``"uniform"``, the door's
+presampled *training* goal states (``envs/goal_sets.py``; the evaluator uses the disjoint *test* set).
 
-* ``"unbalanced"``: "rolling out a random policy in the environment and collecting the visual observations. Most
-  of the images contained the door in a closed position; in a few, the door was opened" (App. C.2.2.2). Episodes
-  of ``random_episode_steps`` steps from the door task's start (door closed, hook above the handle) under
-  Ornstein-Uhlenbeck random actions (θ 0.15, σ 0.3, the project's random policy, ``core/images.py``), every
-  step's image kept (the first is the start). The hook hangs by the handle, so random pulls open the door a
-  little now and then: on the default set (1,000 images, 10 episodes) the median angle is 0.007 rad, 80 % of the
-  images show the door less than 0.1 rad open, 3 % more than 0.415 (half the goal range) and none more than 0.54
-  (tests/test_skewfit_vae_study.py checks the imbalance).
-* ``"uniform"``: images of the first ``dataset_size`` presampled *training* goal states of the door
-  (``envs/goal_sets.py``: angles uniform in [0, 0.83], hands uniform where they can be), the "uniform dataset of
-  valid door opening images" of the oracle. The evaluator uses the disjoint *test* goal set.
+One iteration is one epoch: log q̂ of every training image from the current VAE (App. C.2.3.1, N = ``num_latents``),
+then ``dataset_size // batch_size`` Adam steps on minibatches drawn i.i.d. with
 
-The ground-truth states of the training images are kept (``training_states``) for diagnostics and tests only.
+    "mle":  x ~ uniform,          loss −ELBO_β(x)                        (the first ``mle_warmup_epochs`` of all)
+    "sir":  x ~ p_skewed ∝ q̂^α,   loss −ELBO_β(x)                        (Eqs. 3.3-3.4; what Skew-Fit trains on)
+    "is":   x ~ uniform,          loss −n·p_skewed(x) · ELBO_β(x)        (L(φ) = E_{x~p}[w(x)/Z · log q_φ(x)])
 
-One iteration is one epoch (the budget unit): the skew weights are recomputed from the current VAE (log q̂ of
-every training image, ``core/skew.py``'s importance-sampled estimate with ``num_latents`` = 10 latents, App.
-C.2.3.1), then ``dataset_size // batch_size`` Adam steps on minibatches of ``batch_size`` images:
-
-* ``estimator="mle"``: images drawn uniformly (the weights are not computed; α must be 0), as are the first
-  ``mle_warmup_epochs`` epochs of SIR and IS;
-* ``"sir"``: images resampled with replacement from p_skewed ∝ q̂^α (Eqs. 3.3-3.4; what Skew-Fit trains on);
-* ``"is"``: images drawn uniformly, each image's negative β-ELBO weighted by n·p_skewed(x) = w(x)/Z·n, the
-  importance-sampling form L(φ) = E_{x~p}[w(x)/Z · log q_φ(x)] of experiments.md §3.3, so the weights average 1
-  over the set and the loss has MLE's scale.
-
-Diagnostics of ``train(units)`` describe the stretch's *last* epoch (the thesis's "gradient variance averaged
-over parameters in the last training epoch"): ``gradient_variance`` is, for every parameter, the unbiased
-variance of its gradient across that epoch's minibatch gradients (the gradients the optimiser stepped with),
-averaged over parameters; ``loss`` the mean minimised objective (IS: weighted), ``negative_elbo`` the mean
-unweighted per-image negative β-ELBO of the batches, ``skew_weight_ess_fraction`` the effective sample size of
-p_skewed over n (1 for MLE), ``max_normalised_weight`` the largest n·p_skewed (IS: the largest loss weight; 1 for
-MLE),
-``mean_log_density`` the mean log q̂ of the training set (NaN-free: 0 for MLE, which does not compute it), and
-``nonfinite_batches`` the minibatches of the whole stretch whose loss or gradient was not finite.
-
-Skew strength (measured, seed 0, default sets). log q̂ of a 48 px image sums over 6,912 pixels, so it spreads
-widely across images: under a VAE fitted by MLE for 20 epochs to the unbalanced set its std is 32 nats (correlation
-−0.69 with the door angle: open doors are the rare images), and p_skewed's effective sample size out of 1,000 images
-is 2 at α = −1, 5 at −0.2, 12 at −0.1, 55 at −0.05 and 550 at −0.02. SIR at α = −1 thus trains each epoch on one or
-two images. The weights are the thesis's (no tempering or clipping); the strength is the α a spec chooses.
-
-Non-finite values. p_skewed is normalised in log space (softmax(α·log q̂)), so the IS weights are at most n and
-never overflow however large |α| is: the instability the thesis reports for α < −1 under IS shows up here as a
-gradient variance orders of magnitude above MLE's, not as inf (``max_normalised_weight`` shows how close the
-weights come to one image). Should a minibatch's loss or gradient still be non-finite, its step is skipped (a NaN
-step would end the run's model), it is counted in ``nonfinite_batches`` and left out of the variance; the harness
-refuses non-finite diagnostics, so they are reported as that count. An epoch without two finite gradients has no
-variance to report and raises ``FloatingPointError`` (the run stops at its last checkpoint).
-
-Choices the thesis leaves open ([NS]), with the value used:
-
-* dataset sizes: 1,000 images each (the thesis's are not stated; 1,000 is the door's whole training goal set, and
-  equal sizes give every training set the same number of steps per epoch); smoke scales use fewer.
-* random-policy episodes of 100 steps (the door task's horizon) from the task's start.
-* ``dataset_seed`` = 7202, one fixed set for every variant and seed.
-* minibatches drawn i.i.d. (with replacement) for all three estimators, so that their gradient variances differ
-  only by weighting vs resampling (SIR draws with replacement by definition); ``batch_size`` 64, so an epoch of
-  1,000 images gives 15 minibatch gradients for the variance.
-* β = 1 and identity decoder variance (App. C.2.3.5): with β = 1 the loss is the negative ELBO, a bound on the
-  NLL that Table C.2 reports, so "MLE" is maximum likelihood; the thesis's β = 20 belongs to its loss's units and
-  to RL representations. Latent size 16 (Table C.4, Door). Adam, learning rate 1e-3 (the authors' VAE's).
-* the variance is unbiased (ddof = 1) over the epoch's minibatch gradients.
-
-All randomness comes from one numpy Generator (minibatch indices) and one torch Generator (initialisation, the
-ELBO's and the density estimate's latent samples) seeded by ``seed`` and kept in the state dict.
+p_skewed is normalised in log space (softmax(α·log q̂)), so IS weights are at most n and average 1. Diagnostics
+describe the stretch's last epoch (the thesis's "gradient variance averaged over parameters in the last training
+epoch"): ``gradient_variance`` (per parameter, the unbiased variance across that epoch's minibatch gradients,
+averaged), ``loss``, ``negative_elbo``, ``skew_weight_ess_fraction``, ``max_normalised_weight``,
+``mean_log_density`` and ``nonfinite_batches`` (minibatches whose loss or gradient was not finite: their steps are
+skipped; an epoch without two finite gradients raises ``FloatingPointError``). The values the thesis leaves open
+are listed in fig-c.7's and table-c.2's choice tables.
 """
 
 from __future__ import annotations

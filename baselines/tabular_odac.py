@@ -14,16 +14,11 @@ one commanded goal g (the env's fixed goal cell). One iteration (one budget unit
 
 3. policy improvement (Eq. 2.18 with the KL weighted by w): π(a|s) ∝ p(a) exp(Q(s,a) / w).
 
-The entropy weight w. Theorem 1 weights KL(π‖p) by 1, but App. B.3 weights "the entropy reward" by 0.01.
-The weighted objective is E[Σ r] − w Σ KL(π‖p); its soft value is V above, and the policy maximising
-E_π[Q] − w KL(π‖p) is p(a) exp(Q/w) / Z, so V and the improvement step use the same w (with w = 1 they are
-Eq. 2.17 and Eq. 2.18 exactly). The Bernoulli KL of the time posterior is not an "entropy reward" and keeps
-weight 1, as in Theorem 1. Eq. 2.17 prints +KL; that is a sign typo (experiments.md §5, item 10b).
-
-Deviation notes. Eq. 2.15 uses E[Q(s',a')] without the entropy term; that is what is implemented. The exact
-maximiser of the per-(s, a) backup would use E[V(s')], which differs by at most w log 4 ≈ 0.014 here. Eq. 2.15
-also averages over a ~ π(·|s); App. B.3 does not say, and per-(s, a) q0 (as in the deep version's
-single-sample estimate, §2.3.4.2) is used because the reward of Fig 2.1 is a function of (s, a).
+The entropy weight w: Theorem 1 weights KL(π‖p) by 1, App. B.3 weights "the entropy reward" by 0.01. The policy
+maximising E_π[Q] − w KL(π‖p) is p(a) exp(Q/w) / Z, so V and the improvement step use the same w (with w = 1 they
+are Eqs. 2.17 and 2.18 exactly); the Bernoulli KL of the time posterior keeps weight 1, as in Theorem 1. Eq. 2.17
+prints +KL, a sign typo: Theorem 1 and Eqs. 2.8 and 2.12 have −KL(π‖p). Eq. 2.15's q0 uses E[Q(s',a')] without
+the entropy term, per (s, a) (fig-2.1's choices).
 """
 
 from __future__ import annotations

@@ -1,58 +1,25 @@
-"""UVD, universal value density estimation (Schroecker & Isbell, 2020, arXiv 2002.06473): a Fig 2.4 / Fig B.2
-baseline of the thesis's ODAC chapter (experiments.md §1.1).
+"""UVD, universal value density estimation (Schroecker & Isbell 2020, arXiv 2002.06473): a baseline of thesis Fig 2.4
+and Fig B.2 (§2.3.5), rewritten on the suite's SAC core from the authors' released code.
 
-Idea. With a goal-reaching "reward" that is the density of reaching g, the goal-conditioned Q-function is a density
-over future achieved goals. UVD learns a conditional density model p_ψ of the achieved goal a few steps ahead of
-(s, a) from the agent's own recent experience (hindsight: every future achieved goal is a training example, so there
-is no sparse-reward search), and lets Q bootstrap beyond the model's short horizon.
+With a goal-reaching "reward" that is the density of reaching g, the goal-conditioned Q-function is a density over
+future achieved goals. UVD learns a conditional density p_ψ of the achieved goal a few steps ahead by maximum
+likelihood on pairs from the most recent ``density_replay_size`` transitions (every future achieved goal is a
+training example), and lets Q bootstrap beyond the model's horizon K = ``future_window``:
 
-The thesis gives no UVD details and the paper's text was not available here; what follows is the authors' released
-code (github.com/yschroecker/universal_value_density_estimation, ``algorithms/agents/hindsight/uvd.py`` and the
-Fetch experiment scripts), read for understanding and rewritten on this suite's SAC core.
-
-Density model, trained by maximum likelihood on pairs from the most recent ``density_replay_size`` transitions:
-
-    (s_t, g_t, a_t) → f(s_{t+1+j}),   j ∈ {0, .., K−1} with P(j) ∝ γ^j,   K = ``future_window``
+    (s_t, g_t, a_t) → f(s_{t+1+j}),   j ∈ {0, .., K−1},  P(j) ∝ γ^j     (starts with fewer than K steps left unused)
     model loss  −mean log p_ψ(f(s_{t+1+j}) | s_t, g_t, a_t)
+    y = max( γ (1 − terminal) min_i Q̄_i(s′, a′, g),  c · p_ψ(g | s′, g, a′) ),   a′ ~ π(·|s′, g)
 
-where f(s) is the achieved goal and g_t the goal the episode was collected for (the authors' state vector holds it).
-Starts with fewer than K steps left in their episode are not used, so every start has its whole window.
+f(s) is the achieved goal, g_t the goal the episode was collected for, c = ``density_scale``. Then SAC's critic,
+actor and α steps on y (``baselines/core/sac.py``; y has no entropy bonus: Q stays the goal-reaching density) and
+one Adam step of the model. The environment's reward is not used. p_ψ is a mixture of ``mixture_components``
+diagonal Gaussians over f(s_{t+k}) − f(s_t) from one MLP on (s, g, a), log σ bounded to [``log_scale_min``,
+``log_scale_max``].
 
-Critic target, with a′ ~ π(·|s′, g) (no gradient):
-
-    bootstrap  = γ (1 − terminal) min_i Q̄_i(s′, a′, g)
-    density    = c · p_ψ(g | s′, g, a′)                      c = ``density_scale`` (the authors' reward_factor)
-    y          = max(bootstrap, density)
-
-The density term is the value of reaching g within K steps of s′; the max lets Q take the larger of that and the
-bootstrapped long-horizon value. The environment's reward is not used. Then SAC's critic, actor and α steps on y
-(``baselines/core/sac.py``) and one Adam step of the model.
-
-Goals. The authors' UVD critic trains on the goal each episode was collected with (no hindsight relabelling: the
-density model supplies the hindsight), so the default ``relabel`` relabels nothing. This is what makes UVD depend on
-the exploration goals (claim C-B.2b): with one fixed desired outcome, Q learns only from episodes that come within K
-steps of it. ``relabel = {future = 0.8}`` gives a HER-relabelled variant (not in the authors' code). Measured on
-Box 2D (seed 1, 20k steps, [64, 64], batch 256): the default never comes near the goal, so Q stays at 0 and the final
-distance is 8.27 (random actions: 7.5); the relabelled variant reaches 6.63 (a greedy straight line: 6.0).
-The thesis (§2.3.5) says UVD "also uses sparse rewards"; the released critic has no reward term, nor has this one.
-
-Choices where the paper's code, the thesis or both are silent or where this module departs from the code ([NS]):
-
-* Learner: SAC's actor, twin critics and auto-α (the suite's ODAC baselines share it) instead of the authors' TD3
-  with RMSprop, but the critic's target has no entropy bonus: Q stays the goal-reaching density, as in the authors'
-  TD3 critic, and α only regularises the actor (F_π = E[α log π − min_i Q_i]). With SAC's soft value in the
-  bootstrap branch the max never picked the density on Box 2D (measured: seed 1, 20k steps, HER-relabelled
-  variant; Q stayed near the entropy-inflated 1.4 of the first updates, decaying at τ(1 − γ) per update).
-* Density family: a conditional mixture of ``mixture_components`` diagonal Gaussians over f(s_{t+k}) − f(s_t), one
-  MLP ``model_hidden_sizes`` (ReLU) on (s, g, a), log σ squashed into [``log_scale_min``, ``log_scale_max``]. The
-  authors use a conditional RealNVP (5-6 coupling layers of [300, 300]) on the same difference; a mixture is the
-  cheap multi-modal stand-in on CPU. The bounds keep p_ψ finite (the authors' tanh-bounded coupling scales do too).
-* The model sees all goal dimensions; the authors' Fetch model sees the object's x, y only (task-specific).
-* Offsets: j drawn with P(j) ∝ γ^j; the authors draw j uniformly and weight the loss by γ^j, the same objective up
-  to a constant factor, with more variance.
-* Update order: the model's loss is computed and checked first, then the SAC step uses the model as it was, then
-  the model steps (the authors step the model before the critic); so a non-finite loss changes no parameter.
-* No weight decay on the model (the authors' RMSprop used 1e-5), no separate burn-in (the loop's warm-up serves).
+The critic trains on the goal each episode was collected with (the density model is the hindsight), so the default
+``relabel`` relabels nothing and UVD depends on its exploration goals (claim C-B.2b); ``relabel = {future = 0.8}``
+gives a HER-relabelled variant. Where this departs from the authors' code is listed in the specs' choice tables
+(fig-2.4, fig-b.2).
 """
 
 from __future__ import annotations

@@ -9,6 +9,10 @@ package drops that one notice before any task module imports Gymnasium-Robotics 
 
 from gymnasium.envs.registration import register, registry
 
+from .headless_gl import choose_mujoco_gl
+
+choose_mujoco_gl()  # before any task module imports MuJoCo (envs/headless_gl.py)
+
 
 def _drop_adroit_notice() -> None:
     """Remove Gymnasium-Robotics' Adroit notice from those its ``__init__`` prints at import (module docstring)."""

@@ -47,32 +47,28 @@ position and yaw. The authors drew from 15,000 presampled poses; a cheaper equiv
 postures are settled once at the origin (hips uniform in their range from a fixed seed, then the same drop as
 the goal's), and a goal is one of them translated to a uniform XY and turned by a uniform yaw. The physics on
 a flat floor under vertical gravity is unchanged by horizontal translations and turns about the vertical, so
-each such goal is itself a rest pose. The postures are generated on the first call (about 0.3 s).
+each such goal is itself a rest pose. The postures are generated on the first call.
 
 Reset options: ``goal`` (15-D pose, finite, unit quaternion) replaces the desired outcome; ``start_state`` is
 a 15-D pose (started at rest) or a 29-D ``qpos`` + ``qvel`` (MuJoCo's full state), started without noise.
-Rendering (``rgb_array``) uses MuJoCo's renderer with the asset's tracking camera; headless MuJoCo needs an
-OpenGL backend, ``MUJOCO_GL`` defaults to ``egl`` here (``osmesa`` also works).
+Rendering (``rgb_array``) uses MuJoCo's renderer with the asset's tracking camera (headless backend:
+``envs/headless_gl.py``).
 """
 
 from __future__ import annotations
 
-import os
+import xml.etree.ElementTree as ElementTree
+from abc import abstractmethod
+from pathlib import Path
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import gymnasium as gym
+import gymnasium.envs.mujoco
+import mujoco
+import numpy as np
 
-import xml.etree.ElementTree as ElementTree  # noqa: E402
-from abc import abstractmethod  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import gymnasium.envs.mujoco  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .core import GoalTask  # noqa: E402
-from .renderers import open_renderer  # noqa: E402
+from .core import GoalTask
+from .renderers import open_renderer
 
 ASSET = Path(gymnasium.envs.mujoco.__file__).parent / "assets" / "ant.xml"  # Gym's Ant-v3/v5 model
 GEAR = 120.0  # thesis: reduced from Ant-v3's 150

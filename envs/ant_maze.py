@@ -45,19 +45,15 @@ at rest) or the 29-D ``qpos`` + ``qvel``, with a unit quaternion and the torso c
 
 from __future__ import annotations
 
-import os
+import xml.etree.ElementTree as ElementTree
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 
-import xml.etree.ElementTree as ElementTree  # noqa: E402
-from typing import Any  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE  # noqa: E402
-
-from .ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask  # noqa: E402
+from .ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
 MAZE = tuple(tuple(int(cell) for cell in row) for row in MEDIUM_MAZE)

@@ -16,23 +16,18 @@ Fetch env, kept unchanged, with goalbench's contract added.
   ``info["is_success"]``: the goal body closer than ``success_distance`` to the goal. Truncation at the horizon
   only, no termination.
 
-Rendering passes ``render_mode="rgb_array"`` through to the inner env. Headless MuJoCo needs an OpenGL
-backend; ``MUJOCO_GL`` defaults to ``egl`` here (set before MuJoCo is imported); ``osmesa`` also works.
+Rendering passes ``render_mode="rgb_array"`` through to the inner env (headless backend: ``envs/headless_gl.py``).
 """
 
 from __future__ import annotations
 
-import os
+from typing import Any, ClassVar
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
 
-from typing import Any, ClassVar  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import gymnasium_robotics  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .core import WrappedGoalTask  # noqa: E402
+from .core import WrappedGoalTask
 
 gym.register_envs(gymnasium_robotics)
 

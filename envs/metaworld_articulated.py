@@ -63,26 +63,22 @@ fixed task and does not follow a ``goal`` option; it rewards the hand staying at
 return to the handle's start. ``info["is_success"]``: 6-D distance below
 ``SUCCESS_DISTANCE``.
 
-Rendering passes ``render_mode="rgb_array"`` to Meta-World; ``MUJOCO_GL`` defaults to ``egl`` here.
+Rendering passes ``render_mode="rgb_array"`` to Meta-World (headless backend: ``envs/headless_gl.py``).
 """
 
 from __future__ import annotations
 
-import os
+import pickle
+from dataclasses import dataclass
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+from metaworld.types import Task
 
-import pickle  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from typing import Any  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from gymnasium import spaces  # noqa: E402
-from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # noqa: E402
-from metaworld.types import Task  # noqa: E402
-
-from .core import WrappedGoalTask  # noqa: E402
+from .core import WrappedGoalTask
 
 SUCCESS_DISTANCE = 0.05  # 6-D distance; Meta-World's window TARGET_RADIUS. The thesis gives none ([NS])
 ACTION_SCALE = 0.01  # Meta-World's action_scale: mocap displacement (m) per unit action per step

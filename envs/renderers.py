@@ -14,11 +14,8 @@ contexts are destroyed while the display and the EGL library are still there.
 from __future__ import annotations
 
 import atexit
-import os
 import weakref
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import
 
 _open: weakref.WeakSet[Any] = weakref.WeakSet()
 _exit_hook_registered = False

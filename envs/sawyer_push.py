@@ -4,7 +4,7 @@ The thesis: state and goal are 4-D (end-effector XY, then puck XY); the action i
 of at most 3 cm per axis per step; the table is 40 cm × 50 cm; the puck starts 20 cm in front of the hand;
 the fixed goal puts the puck 15 cm forward and 30 cm to the right of the hand's initial position and the hand
 5 cm back and 20 cm to the right of it; horizon 100. The scene is the authors' multiworld pusher
-(``SawyerPushAndReachXYEasyEnv``, original-code.md §2.1) on goalbench's shared Sawyer scene
+(``SawyerPushAndReachXYEasyEnv``) on goalbench's shared Sawyer scene
 (``goalbench.envs.sawyer_scene``: Meta-World's arm, mocap weld, frame skip 50 × 0.002 s, settling reset).
 
 Choices where the thesis is silent or disagrees with the authors' code:

@@ -45,39 +45,32 @@ pickup) all use the authors' multiworld control scheme (their released Sawyer ba
   ``init_angles``; settling into them from the model is the same idea without hand-copied numbers).
 
 Rendering uses a fixed top-down camera ``top`` (image right = +x, image up = +y) over the table, or any
-camera a task adds; headless MuJoCo needs an OpenGL backend: ``MUJOCO_GL`` defaults to ``egl`` here
-(set before MuJoCo is imported); ``osmesa`` also works.
+camera a task adds (headless backend: ``envs/headless_gl.py``).
 
 Agent views (``render_view``, the images an image-based method sees) come from the authors' free cameras
 (``CAMERAS``: lookat, distance, elevation and azimuth as multiworld's camera functions set them), never show
 sites (goal markers; multiworld's ImageEnv hides them too) and are rendered fast: no multisampling, shadows,
 reflections or skybox, and the arm's meshes decimated from 66k to about 6k faces (``simplify_view_meshes``: the
-same poses, coarser outlines). With MuJoCo's defaults a 48 × 48 frame of this scene costs about 60 ms on this
-machine's software renderer (the meshes' 66k faces, drawn again by the shadow and reflection passes); without
-those passes about 7 ms, and with the decimated meshes 1.2-2 ms on a loaded core (``goalbench-bench render``
-measures it). Images are stored top row first; the authors' mujoco-py images
+same poses, coarser outlines). MuJoCo's defaults draw the meshes' 66k faces again in the shadow and reflection
+passes, which dominate a small frame's cost on a software renderer (``goalbench-bench render`` measures both). Images are stored top row first; the authors' mujoco-py images
 were bottom-up (upside down), which changes nothing a method can learn.
 """
 
 from __future__ import annotations
 
 import copy
-import os
+from abc import abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; must precede the MuJoCo import below
+import mujoco
+import numpy as np
 
-from abc import abstractmethod  # noqa: E402
-from collections.abc import Mapping  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from importlib import resources  # noqa: E402
-from typing import Any  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .core import GoalTask  # noqa: E402
-from .goal_sets import load_goal_set  # noqa: E402
-from .renderers import open_renderer  # noqa: E402
+from .core import GoalTask
+from .goal_sets import load_goal_set
+from .renderers import open_renderer
 
 TIMESTEP = 0.002  # multiworld's pusher XMLs and shared_config
 FRAME_SKIP = 50  # physics steps per control step: 0.1 s per step

@@ -2,7 +2,7 @@
 
     goalbench-bench her-fetchpush --steps 3000 --seeds 1
     goalbench-bench her-fetchpush --steps 3000 --seeds 3 --success-steps 50000 --workers 2 --json bench.json
-    goalbench-bench render --size 48 --frames 300
+    goalbench-bench render --size 48 --frames 300 [--task goalbench/VisualDoor-v1]
 
 ``her-fetchpush`` trains goalbench HER+SAC and Stable-Baselines3 HER+SAC (the optional ``bench`` extra) on
 FetchPush with identical hyperparameters (2×256 networks, batch 256, 1M buffer, learning rate 1e-3, γ 0.95,
@@ -281,12 +281,12 @@ def render(args: argparse.Namespace) -> dict[str, Any]:
         "packages": package_versions(),
         "tasks": {},
     }
-    for task_id in image_task_ids():
+    for task_id in args.task or image_task_ids():
         env = gym.make(task_id).unwrapped
         try:
             env.reset(seed=0)
             scene, camera = env.state_task.scene, env.camera
-            import mujoco  # here: the task modules choose MuJoCo's headless GL backend before it is imported
+            import mujoco  # here, not above: ``from .. import envs`` chooses its GL backend first (envs/headless_gl.py)
 
             fast = _frames_per_second(lambda: scene.render_view(args.size, args.size, camera), args.frames)  # noqa: B023 (called here)
             default_renderer = mujoco.Renderer(scene.model, height=args.size, width=args.size)
@@ -363,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
     views = sub.add_parser("render", help="frames/s of every image task's agent view")
     views.add_argument("--size", type=int, default=48, help="image width and height in pixels (default 48)")
     views.add_argument("--frames", type=int, default=300, help="timed frames per task and setting (default 300)")
+    views.add_argument(
+        "--task", action="append", default=[], metavar="TASK_ID", help="only this image task (full id); may repeat"
+    )
     for command in (her, views):
         command.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
@@ -372,6 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if args.size < 8 or args.frames < 1:
             views.error("--size must be >= 8 and --frames >= 1")
+        unknown = sorted(set(args.task) - set(image_task_ids()))
+        if unknown:
+            views.error(f"not image tasks: {', '.join(unknown)}; image tasks: {', '.join(image_task_ids())}")
         result = render(args)
     if args.json:
         with open(args.json, "w") as handle:

@@ -1,7 +1,7 @@
 """What RIG and Skew-Fit do with images before (and besides) RL: thesis Alg. 2, steps 1-3.
 
 1. ``collect_random_images``: a dataset D of images from an exploration policy that ignores the goal. As the
-   authors' dataset generator (original-code.md §3.2): Ornstein-Uhlenbeck random actions, the environment set
+   authors' dataset generator (rlkit's RIG launcher): Ornstein-Uhlenbeck random actions, the environment set
    to a freshly sampled goal state every ``reset_every`` steps so that objects are seen in many places (a
    random hand rarely moves a puck), every step's image kept. The thesis uses 100 images for Visual Reacher
    and 10,000 for the other tasks.

@@ -23,11 +23,11 @@ Sampling. Transitions are drawn uniformly over all stored transitions. Each row'
 independent categorical draw with the ``RelabelConfig`` fractions as probabilities (unbiased for any
 fraction and batch size, unlike rounded per-batch counts; the counts vary binomially from batch to batch).
 Everything is vectorised index arithmetic on flat row indices; rewards come from one call of the task's
-batched ``compute_reward``. The sources (experiments.md §3.0):
+batched ``compute_reward``. The sources (HER's strategies, Andrychowicz et al. 2017; RIG's prior, thesis §3.1):
 
 * ``future``: the achieved goal of a uniform later state s_t' of the same episode, t' ∈ {t+1, .., T}. The
-  next state s_{t+1} counts, as in the HER paper (states "observed after" the transition) and rlkit
-  (original-code.md §4 item 7);
+  next state s_{t+1} counts, as in the HER paper (states "observed after" the transition) and rlkit's
+  relabelling buffer;
 * ``final``: the episode's last achieved goal (row T);
 * ``episode``: a uniform state of the same episode, rows 0 .. T;
 * ``buffer``: the next achieved goal of a uniformly drawn stored transition (any episode, this one included);
@@ -85,8 +85,8 @@ class Strategy(IntEnum):
 class RelabelConfig:
     """Fraction of sampled transitions whose goal each source replaces; the rest keep their original goal.
 
-    Defaults are no relabelling: every method sets its own mixture (experiments.md §3.0 lists the sources,
-    each method's section its fractions).
+    Defaults are no relabelling: every method sets its own mixture (the thesis's appendix for each method
+    gives its fractions).
     """
 
     future: float = 0.0

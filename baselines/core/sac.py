@@ -47,7 +47,7 @@ class SACConfig:
     # Tables B.2 (Ant, Sawyer), C.5 and E.3: policy and Q-function hidden sizes [400, 300] (B.2 gives [64, 64]
     # for Box 2D and Fetch Push); ReLU hidden activations (Tables B.3, C.5, E.3).
     hidden_sizes: tuple[int, ...] = (400, 300)
-    # [NS] in the thesis; 1e-3 is the released code's value for policy, Q and α (original-code.md §3.1, §3.5).
+    # [NS] in the thesis; 1e-3 is the released code's value for policy, Q and α (rlkit's SAC launchers).
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     alpha_lr: float = 1e-3

@@ -15,7 +15,7 @@
 
 [AMBIG] §3.2.3: "we model the posterior of the β-VAE as a multivariate Gaussian distribution with a fixed
 variance and only learn the mean". ``ConvVAE`` already has a fixed-std decoder (App. C.2.3.5: identity variance),
-the reading experiments.md §3.3 favours; the other reading, a fixed-variance *encoder* q(z|x), is the
+the reading App. C.2.3.5 supports; the other reading, a fixed-variance *encoder* q(z|x), is the
 ``posterior_std`` option here: the proposal becomes N(mean, posterior_std² I). Any proposal with full support gives
 an unbiased estimate of q(x), so the option changes the estimator's variance, not what it estimates.
 
@@ -159,9 +159,9 @@ class SkewedSampler:
     the store held at the update, each standing for 1/π of them (π the fraction re-estimated so far), and rows that
     arrived since are all there (π = 1): resampling with weights q̂^α / π targets p_skewed over the whole store, as
     the authors' recomputation of every stored density after each VAE update does. ``recompute_all`` is that
-    recomputation. Cost: with N = 10 one image's estimate costs about 3% of one VAE training batch of 256 (48 px
-    ``ConvVAE``, one CPU thread), so re-estimating a tenth of a full 100,000-row store costs about one and a half
-    200-batch VAE training rounds, and ``recompute_all`` ten times that.
+    recomputation. Cost: with N = 10 one image's estimate is a small fraction of one VAE training batch's work, but
+    re-estimating a tenth of a full 100,000-row store is comparable to a 200-batch VAE training round, and
+    ``recompute_all`` ten times that.
     """
 
     def __init__(

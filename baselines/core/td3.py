@@ -62,7 +62,7 @@ class TD3Config:
     target_noise_clip: float = 0.5
     # Tables C.1 and D.1: batch size 128 (what the training loop samples; update accepts any size).
     batch_size: int = 128
-    # [NS] Table C.1 prints 10^-4 for RIG, but the released RIG code uses 1 (original-code.md §3.2); methods set
+    # [NS] Table C.1 prints 10^-4 for RIG, but the released RIG code (rlkit) uses 1; methods set
     # their own.
     reward_scale: float = 1.0
 
