@@ -15,7 +15,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from .. import envs  # noqa: F401  (registers the task ids that task_kind looks up)
+from .. import envs  # registers the task ids that task_kind looks up
 from .interfaces import Method, TaskKind, make_config
 from .protocol import EvaluationProtocol
 
@@ -47,66 +47,9 @@ BUILTIN_METHODS: dict[str, str] = {
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
 }
 
-# task id -> protocol class import path; each class takes the task id (full or smoke variant).
-PROTOCOLS: dict[str, str] = {
-    "goalbench/FourRooms-v1": "goalbench.benchmark.four_rooms:FourRoomsCoverageProtocol",
-    "goalbench/FourRooms-smoke-v1": "goalbench.benchmark.four_rooms:FourRoomsCoverageProtocol",
-    "goalbench/Box2DGrid-v1": "goalbench.benchmark.box2d_grid:Box2DGridProtocol",
-    "goalbench/Box2DGrid-smoke-v1": "goalbench.benchmark.box2d_grid:Box2DGridProtocol",
-    "goalbench/FetchPush-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
-    "goalbench/FetchPush-smoke-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
-    "goalbench/FetchPushFixedGoal-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
-    "goalbench/FetchReach-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
-    "goalbench/FetchReach-smoke-v1": "goalbench.benchmark.fetch_reach:FetchReachProtocol",
-    "goalbench/FetchPickAndPlace-v1": "goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
-    "goalbench/FetchPickAndPlace-smoke-v1": "goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
-    "goalbench/FetchPushFixedGoal-smoke-v1": "goalbench.benchmark.fetch_push:FetchPushProtocol",
-    "goalbench/Box2D-v1": "goalbench.benchmark.box2d:Box2DProtocol",
-    "goalbench/Box2D-smoke-v1": "goalbench.benchmark.box2d:Box2DProtocol",
-    "goalbench/AntFullState-v1": "goalbench.benchmark.ant_full_state:AntFullStateProtocol",
-    "goalbench/AntFullState-smoke-v1": "goalbench.benchmark.ant_full_state:AntFullStateProtocol",
-    "goalbench/AntLabyrinth-v1": "goalbench.benchmark.ant_maze:AntMazeProtocol",
-    "goalbench/AntLabyrinth-smoke-v1": "goalbench.benchmark.ant_maze:AntMazeProtocol",
-    "goalbench/SawyerWindow-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
-    "goalbench/SawyerWindow-smoke-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
-    "goalbench/SawyerFaucet-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
-    "goalbench/SawyerFaucet-smoke-v1": "goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
-    "goalbench/SawyerPush-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
-    "goalbench/SawyerPush-smoke-v1": "goalbench.benchmark.sawyer_push:SawyerPushProtocol",
-    **{
-        f"goalbench/{name}": "goalbench.benchmark.sawyer_reach:SawyerReachProtocol"
-        for name in ("SawyerReachXY-v1", "SawyerReachXY-smoke-v1", "VisualReacher-v1", "VisualReacher-smoke-v1")
-    },
-    **{
-        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol"
-        for name in ("SawyerPushRIG", "VisualPusher", "SawyerPushRIGEasy", "VisualPusherEasy")
-        for variant in ("-v1", "-smoke-v1")
-    },
-    **{
-        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol"
-        for name in ("SawyerPushSkewFit", "VisualPusherSkewFit")
-        for variant in ("-v1", "-smoke-v1")
-    },
-    **{
-        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol"
-        for name in ("SawyerPushTwoPucks", "VisualMultiObjectPusher")
-        for variant in ("-v1", "-smoke-v1")
-    },
-    **{
-        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol"
-        for name in ("SawyerDoor", "VisualDoor", "SawyerDoorResetFree", "VisualDoorResetFree")
-        for variant in ("-v1", "-smoke-v1")
-    },
-    **{
-        f"goalbench/VisualDoorDensity{variant}": "goalbench.benchmark.door_density:DoorDensityProtocol"
-        for variant in ("-v1", "-smoke-v1")
-    },
-    **{
-        f"goalbench/{name}{variant}": "goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol"
-        for name in ("SawyerPickup", "VisualPickup")
-        for variant in ("-v1", "-smoke-v1")
-    },
-}
+# task id -> protocol class import path, from the task table (one row per task, ``goalbench.envs.TASKS``); each class
+# takes the task id (full or smoke variant).
+PROTOCOLS: dict[str, str] = {task_id: task.protocol for task in envs.TASKS for task_id, _ in task.registered()}
 
 
 class MethodNotFound(ValueError):

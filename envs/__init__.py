@@ -1,11 +1,15 @@
 """goalbench tasks, registered with Gymnasium under versioned ``goalbench/<Name>-v<N>`` ids.
 
-Every task has a reduced-horizon ``-smoke`` variant for CI. Importing this package registers them.
+One row of ``TASKS`` per task holds its env, its horizon, its reduced-horizon ``-smoke`` variant for CI and its
+fixed evaluator. Importing this package registers them.
 
 Importing Gymnasium-Robotics (the Fetch tasks, the Ant labyrinth's map) prints a notice, kept in
 ``farama_notifications``, that its Adroit hand envs' rewards changed in 1.2.1; goalbench uses no Adroit env, so this
 package drops that one notice before any task module imports Gymnasium-Robotics (every other notice is kept).
 """
+
+from dataclasses import dataclass, field
+from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
@@ -28,129 +32,306 @@ def _drop_adroit_notice() -> None:
 
 _drop_adroit_notice()
 
-# (id, entry point, full horizon, smoke horizon, kwargs)
-TASKS = (
-    ("FourRooms-v1", "goalbench.envs.four_rooms:FourRoomsEnv", 8, 4, {}),
-    ("Box2DGrid-v1", "goalbench.envs.box2d_grid:Box2DGridEnv", 30, 15, {}),
-    ("FetchPush-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {}),
+
+@dataclass(frozen=True)
+class Task:
+    """One task: its Gymnasium entry point and kwargs, its horizon and its smoke variant's, and the fixed evaluator of
+    both variants, named by import path (``package.module:Class``; ``goalbench.benchmark.registry`` imports it, so
+    this package never imports the benchmark above it)."""
+
+    name: str  # "<Name>-v<N>": registered as goalbench/<Name>-v<N> and goalbench/<Name>-smoke-v<N>
+    entry_point: str
+    horizon: int
+    smoke_horizon: int
+    protocol: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def task_id(self) -> str:
+        return f"goalbench/{self.name}"
+
+    @property
+    def smoke_id(self) -> str:
+        name, version = self.name.rsplit("-", 1)
+        return f"goalbench/{name}-smoke-{version}"
+
+    def registered(self) -> tuple[tuple[str, int], ...]:
+        """(Gymnasium id, episode limit) of the full task and of its smoke variant."""
+        return (self.task_id, self.horizon), (self.smoke_id, self.smoke_horizon)
+
+
+TASKS: tuple[Task, ...] = (
+    Task(
+        "FourRooms-v1",
+        "goalbench.envs.four_rooms:FourRoomsEnv",
+        horizon=8,
+        smoke_horizon=4,
+        protocol="goalbench.benchmark.four_rooms:FourRoomsCoverageProtocol",
+    ),
+    Task(
+        "Box2DGrid-v1",
+        "goalbench.envs.box2d_grid:Box2DGridEnv",
+        horizon=30,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.box2d_grid:Box2DGridProtocol",
+    ),
+    Task(
+        "FetchPush-v1",
+        "goalbench.envs.fetch_push:FetchPushTask",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.fetch_push:FetchPushProtocol",
+    ),
     # Fig C.4's Fetch Reach (the gripper is the goal); smoke horizon 10, as Fetch Push's.
-    ("FetchReach-v1", "goalbench.envs.fetch_reach:FetchReachTask", 50, 10, {}),
+    Task(
+        "FetchReach-v1",
+        "goalbench.envs.fetch_reach:FetchReachTask",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.fetch_reach:FetchReachProtocol",
+    ),
     # Fig C.4's third Fetch task, Pick and Place (the object to goals on the table or in the air); smoke horizon 10.
-    ("FetchPickAndPlace-v1", "goalbench.envs.fetch_pick_and_place:FetchPickAndPlaceTask", 50, 10, {}),
+    Task(
+        "FetchPickAndPlace-v1",
+        "goalbench.envs.fetch_pick_and_place:FetchPickAndPlaceTask",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
+    ),
     # Fig 2.4's Fetch: one fixed desired goal far from the start (envs/fetch_push.py); FetchPush-v1 is Fig B.2's.
-    ("FetchPushFixedGoal-v1", "goalbench.envs.fetch_push:FetchPushTask", 50, 10, {"fixed_goal_offset": (0.15, 0.15)}),
+    Task(
+        "FetchPushFixedGoal-v1",
+        "goalbench.envs.fetch_push:FetchPushTask",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.fetch_push:FetchPushProtocol",
+        kwargs={"fixed_goal_offset": (0.15, 0.15)},
+    ),
     # Smoke horizon 30: long enough to show progress around the box (going around it takes about 50 steps).
-    ("Box2D-v1", "goalbench.envs.box2d:Box2DEnv", 100, 30, {}),
+    Task(
+        "Box2D-v1",
+        "goalbench.envs.box2d:Box2DEnv",
+        horizon=100,
+        smoke_horizon=30,
+        protocol="goalbench.benchmark.box2d:Box2DProtocol",
+    ),
     # Smoke horizon 25: a quarter of the thesis's 100 steps, enough for the ant to move off its start.
-    ("AntFullState-v1", "goalbench.envs.ant_full_state:AntFullStateEnv", 100, 25, {}),
+    Task(
+        "AntFullState-v1",
+        "goalbench.envs.ant_full_state:AntFullStateEnv",
+        horizon=100,
+        smoke_horizon=25,
+        protocol="goalbench.benchmark.ant_full_state:AntFullStateProtocol",
+    ),
     # Skew-Fit's Ant labyrinth (Fig 3.12): path length 300 (Table C.5); smoke 50, enough to leave the start.
-    ("AntLabyrinth-v1", "goalbench.envs.ant_maze:AntMazeEnv", 300, 50, {}),
+    Task(
+        "AntLabyrinth-v1",
+        "goalbench.envs.ant_maze:AntMazeEnv",
+        horizon=300,
+        smoke_horizon=50,
+        protocol="goalbench.benchmark.ant_maze:AntMazeProtocol",
+    ),
     # Smoke horizon 30: enough for the hand to reach the handle (about 30 steps from its start).
-    ("SawyerWindow-v1", "goalbench.envs.metaworld_articulated:SawyerWindowEnv", 100, 30, {}),
-    ("SawyerFaucet-v1", "goalbench.envs.metaworld_articulated:SawyerFaucetEnv", 100, 30, {}),
+    Task(
+        "SawyerWindow-v1",
+        "goalbench.envs.metaworld_articulated:SawyerWindowEnv",
+        horizon=100,
+        smoke_horizon=30,
+        protocol="goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
+    ),
+    Task(
+        "SawyerFaucet-v1",
+        "goalbench.envs.metaworld_articulated:SawyerFaucetEnv",
+        horizon=100,
+        smoke_horizon=30,
+        protocol="goalbench.benchmark.metaworld_articulated:MetaWorldArticulatedProtocol",
+    ),
     # Smoke horizon 40: long enough for a scripted push and the hand's return (about 37 steps).
-    ("SawyerPush-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 40, {}),
+    Task(
+        "SawyerPush-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=100,
+        smoke_horizon=40,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushProtocol",
+    ),
     # RIG's Visual Reacher: the state task and its 48 px image version (smoke horizon 15: enough for the hand
     # to cover two thirds of its box).
-    ("SawyerReachXY-v1", "goalbench.envs.sawyer_reach:SawyerReachXYEnv", 50, 15, {}),
-    (
+    Task(
+        "SawyerReachXY-v1",
+        "goalbench.envs.sawyer_reach:SawyerReachXYEnv",
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.sawyer_reach:SawyerReachProtocol",
+    ),
+    Task(
         "VisualReacher-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        50,
-        15,
-        {"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48},
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.sawyer_reach:SawyerReachProtocol",
+        kwargs={"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48},
     ),
     # RIG's Visual Pusher: the state task (the authors' SawyerPushNIPS-v0 layout) and its 84 px image version,
     # RIG's resolution; horizon 100, the authors' RIG path length (smoke 20).
-    ("SawyerPushRIG-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig"}),
-    (
+    Task(
+        "SawyerPushRIG-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        kwargs={"layout": "rig"},
+    ),
+    Task(
         "VisualPusher-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig"}, "size": 84},
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        kwargs={
+            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
+            "state_kwargs": {"layout": "rig"},
+            "size": 84,
+        },
     ),
     # Fig C.3's easier Visual Pusher: the goal space three quarters as wide.
-    ("SawyerPushRIGEasy-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_easy"}),
-    (
+    Task(
+        "SawyerPushRIGEasy-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        kwargs={"layout": "rig_easy"},
+    ),
+    Task(
         "VisualPusherEasy-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "rig_easy"}, "size": 84},
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        kwargs={
+            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
+            "state_kwargs": {"layout": "rig_easy"},
+            "size": 84,
+        },
     ),
     # Skew-Fit's Visual Pusher (App. C.2.4): its goal boxes, path length 50 (Table C.4), 48 px (App. C.2.3.5);
     # smoke 20, as RIG's pushers (enough to get behind the puck and start a push).
-    ("SawyerPushSkewFit-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 50, 20, {"layout": "skewfit"}),
-    (
+    Task(
+        "SawyerPushSkewFit-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=50,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol",
+        kwargs={"layout": "skewfit"},
+    ),
+    Task(
         "VisualPusherSkewFit-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        50,
-        20,
-        {"state_task": "goalbench.envs.sawyer_push:SawyerPushEnv", "state_kwargs": {"layout": "skewfit"}, "size": 48},
+        horizon=50,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol",
+        kwargs={
+            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
+            "state_kwargs": {"layout": "skewfit"},
+            "size": 48,
+        },
     ),
     # RIG's Visual Multi-Object Pusher: two pucks, each with its goal in its own half (same horizon and size).
-    ("SawyerPushTwoPucks-v1", "goalbench.envs.sawyer_push:SawyerPushEnv", 100, 20, {"layout": "rig_two_pucks"}),
-    (
+    Task(
+        "SawyerPushTwoPucks-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol",
+        kwargs={"layout": "rig_two_pucks"},
+    ),
+    Task(
         "VisualMultiObjectPusher-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol",
+        kwargs={
             "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
             "state_kwargs": {"layout": "rig_two_pucks"},
             "size": 84,
         },
     ),
     # Visual Door (RIG, Skew-Fit): horizon 100 (Skew-Fit's), 48 px; smoke 20: enough to hook the handle and pull.
-    ("SawyerDoor-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {}),
-    (
+    Task(
+        "SawyerDoor-v1",
+        "goalbench.envs.sawyer_door:SawyerDoorEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
+    ),
+    Task(
         "VisualDoor-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
+        kwargs={"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
     ),
     # Fig C.7 / Table C.2's VAE-only study: Visual Door's image env under its own id, so that its fixed evaluator is
     # the density protocol (benchmark/door_density.py) and the method renders its training images through it.
-    (
+    Task(
         "VisualDoorDensity-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.door_density:DoorDensityProtocol",
+        kwargs={"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
     ),
     # Skew-Fit's door: the hand and the door are never reset between episodes (only the goal changes).
-    ("SawyerDoorResetFree-v1", "goalbench.envs.sawyer_door:SawyerDoorEnv", 100, 20, {"reset_free": True}),
-    (
+    Task(
+        "SawyerDoorResetFree-v1",
+        "goalbench.envs.sawyer_door:SawyerDoorEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
+        kwargs={"reset_free": True},
+    ),
+    Task(
         "VisualDoorResetFree-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        100,
-        20,
-        {"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "state_kwargs": {"reset_free": True}, "size": 48},
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
+        kwargs={
+            "state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv",
+            "state_kwargs": {"reset_free": True},
+            "size": 48,
+        },
     ),
     # Visual Pick and Place / Pickup: horizon 50 (Skew-Fit's), 48 px; smoke 15: enough to grasp and lift.
-    ("SawyerPickup-v1", "goalbench.envs.sawyer_pickup:SawyerPickupEnv", 50, 15, {}),
-    (
+    Task(
+        "SawyerPickup-v1",
+        "goalbench.envs.sawyer_pickup:SawyerPickupEnv",
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol",
+    ),
+    Task(
         "VisualPickup-v1",
         "goalbench.envs.image_goal:ImageGoalEnv",
-        50,
-        15,
-        {"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48},
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol",
+        kwargs={"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48},
     ),
 )
 
 
 def _register_all() -> None:
-    for task_id, entry_point, horizon, smoke_horizon, kwargs in TASKS:
-        name, version = task_id.rsplit("-", 1)
-        for full_id, steps in ((f"goalbench/{task_id}", horizon), (f"goalbench/{name}-smoke-{version}", smoke_horizon)):
-            if full_id not in registry:
+    for task in TASKS:
+        for task_id, steps in task.registered():
+            if task_id not in registry:
                 register(
-                    id=full_id,
-                    entry_point=entry_point,
+                    id=task_id,
+                    entry_point=task.entry_point,
                     max_episode_steps=steps,
-                    kwargs={**kwargs, "max_episode_steps": steps},
+                    kwargs={**task.kwargs, "max_episode_steps": steps},
                 )
 
 
