@@ -168,13 +168,82 @@ class Method(ABC):
         return None
 
 
+# The one rule for config overrides (spec tables, test configs, ``--method ...@CONFIG.toml``): a nested config table
+# (a learner's ``sac``/``td3``/``ddpg``, AutoGoal GAN's ``gan``) merges key by key onto the *method's* default of that
+# table (Skew-Fit-state's ``sac = { batch_size = 16 }`` keeps its Table C.5 discount and reward scale); a table whose
+# class is marked :func:`replace_whole` (a mixture such as ``relabel``) replaces the default whole, from its class's
+# defaults (``relabel = {}`` means no relabelling); anything else replaces the default. Unknown keys are an error that
+# names the valid ones, at every level.
+_REPLACE_WHOLE = "__goalbench_replace_whole__"
+
+
+def replace_whole(config_class: type) -> type:
+    """Mark a nested config class whose override table replaces the method's default whole instead of merging onto
+    it: the fractions of a mixture only mean something together (fig-c.1's ``relabel = { env = 1.0 }``, no future)."""
+    setattr(config_class, _REPLACE_WHOLE, True)
+    return config_class
+
+
 def make_config(config_class: type, overrides: dict[str, Any]) -> Any:
-    """Build ``config_class`` from the thesis defaults plus ``overrides``; unknown keys are an error."""
-    fields = {f.name: f for f in dataclasses.fields(config_class)}
+    """Build ``config_class`` from the thesis defaults plus ``overrides``, nested tables by the rule above."""
+    _check_keys(config_class, overrides)
+    return config_class(
+        **{name: _resolved(_field_default(config_class, name), value) for name, value in overrides.items()}
+    )
+
+
+def merge_overrides(config_class: type, base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """Two layers of overrides of ``config_class`` (the runner's scale, task and variant tables) as one, by the same
+    rule: nested config tables merge key by key, :func:`replace_whole` tables and plain values are replaced."""
+    merged = dict(base)
+    for name, value in overrides.items():
+        default = _field_default(config_class, name)
+        if _merges(default, value) and isinstance(merged.get(name), dict):
+            merged[name] = merge_overrides(type(default), merged[name], value)
+        else:
+            merged[name] = value
+    return merged
+
+
+def merge_nested_tables(config: Any) -> None:
+    """Turn the plain-dict tables of a config built directly (``SkewFitStateConfig(sac={...})``, as TOML and JSON give
+    them) into config objects by the rule above; a config's ``__post_init__`` calls it."""
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if isinstance(value, dict):
+            object.__setattr__(config, field.name, _resolved(_field_default(type(config), field.name), value))
+
+
+def _merges(default: Any, value: Any) -> bool:
+    return isinstance(value, dict) and dataclasses.is_dataclass(default) and not getattr(default, _REPLACE_WHOLE, False)
+
+
+def _resolved(default: Any, value: Any) -> Any:
+    """``value`` (an override) applied to a field whose default is ``default``."""
+    if not isinstance(value, dict) or not dataclasses.is_dataclass(default):
+        return value
+    if not _merges(default, value):
+        return make_config(type(default), value)
+    _check_keys(type(default), value)
+    changes = {name: _resolved(getattr(default, name), nested) for name, nested in value.items()}
+    return dataclasses.replace(default, **changes)
+
+
+def _field_default(config_class: type, name: str) -> Any:
+    """The method's default of field ``name`` (MISSING for a name that is no field: make_config reports it)."""
+    field = {f.name: f for f in dataclasses.fields(config_class)}.get(name)
+    if field is None:
+        return dataclasses.MISSING
+    if field.default_factory is not dataclasses.MISSING:
+        return field.default_factory()
+    return field.default
+
+
+def _check_keys(config_class: type, overrides: dict[str, Any]) -> None:
+    fields = sorted(f.name for f in dataclasses.fields(config_class))
     unknown = sorted(set(overrides) - set(fields))
     if unknown:
-        raise ValueError(f"unknown config key(s) {unknown} for {config_class.__name__}; valid keys: {sorted(fields)}")
-    return config_class(**overrides)
+        raise ValueError(f"unknown config key(s) {unknown} for {config_class.__name__}; valid keys: {fields}")
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..benchmark.interfaces import config_to_dict, make_config
+from ..benchmark.interfaces import config_to_dict, make_config, merge_overrides
 from ..benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
 from .recording import write_evaluation_recording
 from .spec import Spec
@@ -96,8 +96,11 @@ def plan_runs(
     for key, method, overrides in variants:
         cls = load_method(method)
         for task in spec.tasks:
-            shared = deep_merge(_applicable(cls, settings.config), _applicable(cls, spec.task_config.get(task, {})))
-            config = config_to_dict(make_config(cls.config_class, deep_merge(shared, overrides)))
+            # Scale, then task, then the variant's own overrides, merged by make_config's one rule.
+            shared = merge_overrides(
+                cls.config_class, _applicable(cls, settings.config), _applicable(cls, spec.task_config.get(task, {}))
+            )
+            config = config_to_dict(make_config(cls.config_class, merge_overrides(cls.config_class, shared, overrides)))
             budget = settings.budget_for(task)
             for seed in range(seeds):
                 units.append(
@@ -117,17 +120,6 @@ def plan_runs(
                     )
                 )
     return units
-
-
-def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
-    """``base`` with ``overrides`` on top; nested tables (a learner's settings) merge key by key."""
-    merged = dict(base)
-    for key, value in overrides.items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = deep_merge(merged[key], value)
-        else:
-            merged[key] = value
-    return merged
 
 
 def _applicable(cls: type, overrides: dict[str, Any]) -> dict[str, Any]:

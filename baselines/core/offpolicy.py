@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from ... import envs  # noqa: F401  (registers the task ids)
-from ...benchmark.interfaces import Method, make_config
+from ...benchmark.interfaces import Method, merge_nested_tables
 from ...envs.core import GoalTask, reset_for_next_episode
 from .ddpg import DDPG, DDPGConfig
 from .replay import EpisodeReplayBuffer, RelabelConfig
@@ -59,11 +59,7 @@ class OffPolicyConfig:
     relabel: RelabelConfig = field(default_factory=lambda: RelabelConfig.her(4))
 
     def __post_init__(self) -> None:
-        for name, (_, config_class) in LEARNERS.items():
-            if isinstance(getattr(self, name), dict):  # configs arrive from TOML/JSON as plain dicts
-                setattr(self, name, make_config(config_class, getattr(self, name)))
-        if isinstance(self.relabel, dict):
-            self.relabel = make_config(RelabelConfig, self.relabel)
+        merge_nested_tables(self)  # configs arrive from TOML/JSON as plain dicts
         if self.learner not in LEARNERS:
             raise ValueError(f"unknown learner {self.learner!r}; valid learners: {sorted(LEARNERS)}")
         if self.updates_per_step < 0 or self.warmup_steps < 0 or self.exploration_noise < 0:

@@ -52,6 +52,8 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from ...benchmark.interfaces import replace_whole
+
 GoalSource = Callable[[int, np.random.Generator], np.ndarray]
 
 _OBSERVATION_KEYS = ("observation", "achieved_goal", "desired_goal")
@@ -81,6 +83,7 @@ class Strategy(IntEnum):
     SAMPLER = 6
 
 
+@replace_whole  # a mixture: `relabel = { env = 1.0 }` means env goals only, `{}` no relabelling
 @dataclass(frozen=True)
 class RelabelConfig:
     """Fraction of sampled transitions whose goal each source replaces; the rest keep their original goal.
