@@ -34,9 +34,6 @@ Artifacts: the per-episode arrays of every metric. Rollouts: each episode's pose
 
 from __future__ import annotations
 
-from typing import Any
-
-import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
@@ -47,18 +44,69 @@ from ..envs.ant_full_state import (
     RESET_NOISE_SCALE,
     SUCCESS_DISTANCE,
     TIMESTEP,
-    AntFullStateEnv,
     torso_up,
 )
 from .interfaces import CapabilityMissing, Method
-from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol
 
 # task id -> number of episodes ([NS] in the thesis). Only the reset noise varies, but the ant's contacts make
 # rollouts sensitive to it, so 50 episodes (about a second of simulation at 5,000 steps/s); 5 for the smoke id.
 EPISODES = {"goalbench/AntFullState-v1": 50, "goalbench/AntFullState-smoke-v1": 5}
 
 
-class AntFullStateProtocol(EvaluationProtocol):
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    return {"episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64)}
+
+
+def _torso_up(result: EvaluationResult) -> list[np.ndarray]:
+    """The torso's up-axis z of every episode, (T + 1,) each."""
+    return [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]
+
+
+def _add_flipped(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    up = _torso_up(result)
+    flipped = np.array([float(episode_up[-1] < 0.0) for episode_up in up])
+    flipped_any = np.array([float((episode_up < 0.0).any()) for episode_up in up])
+    result.metrics.update(flipped_final=float(flipped.mean()), flipped_any=float(flipped_any.mean()))
+    result.artifacts.update({"per_episode/flipped_final": flipped, "per_episode/flipped_any": flipped_any})
+
+
+def _add_discount_probe(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    probe_discount(method, result, _torso_up(result))
+
+
+def probe_discount(method: Method, result: EvaluationResult, up: list[np.ndarray]) -> None:
+    """Fig B.3's probe (module docstring) over ``result``'s rollouts, whose torso up-axis z per step is ``up``."""
+    if not hasattr(method, "discount_function"):  # a stand-in with only ``agent()``
+        return
+    try:
+        discount = method.discount_function()
+    except CapabilityMissing:
+        return
+    per_episode = []
+    for rollout in result.rollouts:
+        observation, achieved = rollout["observation"], rollout["achieved_goal"]
+        goals = np.tile(rollout["desired_goal"], (len(achieved) - 1, 1))
+        per_episode.append(
+            np.asarray(
+                discount(observation[:-1], achieved[:-1], rollout["action"], observation[1:], achieved[1:], goals),
+                dtype=np.float64,
+            )
+        )
+    values, next_up = np.concatenate(per_episode), np.concatenate([episode_up[1:] for episode_up in up])
+    flipped = next_up < 0.0
+    example = next((index for index, episode_up in enumerate(up) if (episode_up < 0.0).any()), 0)
+    result.metrics.update(
+        continue_probability_mean=float(values.mean()),
+        continue_probability_upright=float(values[~flipped].mean()) if (~flipped).any() else float("nan"),
+        continue_probability_flipped=float(values[flipped].mean()) if flipped.any() else float("nan"),
+        fig_b3_episode=float(example),
+    )
+    result.artifacts.update({"fig_b3/continue_probability": per_episode[example], "fig_b3/torso_up": up[example][1:]})
+
+
+class AntFullStateProtocol(GoalReachingProtocol):
     version = 2
     seed = 2411  # fixed protocol seed (any constant; "24" for Fig 2.4)
     probes = {
@@ -71,16 +119,12 @@ class AntFullStateProtocol(EvaluationProtocol):
             "fig_b3/torso_up",
         )
     }
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "AntFullState")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=_cases,
+        parameters=lambda protocol: {
             "goal_offset": list(GOAL_OFFSET),
             "reset_noise_scale": RESET_NOISE_SCALE,
             "gear": GEAR,
@@ -90,62 +134,8 @@ class AntFullStateProtocol(EvaluationProtocol):
             "goal": "task desired pose (rest pose at the offset)",
             "discount_probe": "every transition; example episode: the first that flips, else the first",
             "flipped": "torso up axis world z < 0",
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        return {"episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64)}
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        env = gym.make(self.task_id)
-        task: AntFullStateEnv = env.unwrapped
-        try:
-            result = rollout_goal_reaching(
-                env,
-                method.agent(),
-                goals=np.tile(task.desired_goal, (self.episodes, 1)),
-                start_states=None,  # the task's own seeded reset: the fixed start plus its noise
-                episode_seeds=self.cases()["episode_seeds"],
-                horizon=self.horizon,
-                success_threshold=SUCCESS_DISTANCE,
-                normalise=True,
-            )
-        finally:
-            env.close()
-        up = [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]  # (T + 1,) per episode
-        flipped = np.array([float(episode_up[-1] < 0.0) for episode_up in up])
-        flipped_any = np.array([float((episode_up < 0.0).any()) for episode_up in up])
-        result.metrics.update(flipped_final=float(flipped.mean()), flipped_any=float(flipped_any.mean()))
-        result.artifacts.update({"per_episode/flipped_final": flipped, "per_episode/flipped_any": flipped_any})
-        self._probe_discount(method, result, up)
-        return result
-
-    def _probe_discount(self, method: Method, result: EvaluationResult, up: list[np.ndarray]) -> None:
-        if not hasattr(method, "discount_function"):  # a stand-in with only ``agent()``
-            return
-        try:
-            discount = method.discount_function()
-        except CapabilityMissing:
-            return
-        per_episode = []
-        for rollout in result.rollouts:
-            observation, achieved = rollout["observation"], rollout["achieved_goal"]
-            goals = np.tile(rollout["desired_goal"], (len(achieved) - 1, 1))
-            per_episode.append(
-                np.asarray(
-                    discount(observation[:-1], achieved[:-1], rollout["action"], observation[1:], achieved[1:], goals),
-                    dtype=np.float64,
-                )
-            )
-        values, next_up = np.concatenate(per_episode), np.concatenate([episode_up[1:] for episode_up in up])
-        flipped = next_up < 0.0
-        example = next((index for index, episode_up in enumerate(up) if (episode_up < 0.0).any()), 0)
-        result.metrics.update(
-            continue_probability_mean=float(values.mean()),
-            continue_probability_upright=float(values[~flipped].mean()) if (~flipped).any() else float("nan"),
-            continue_probability_flipped=float(values[flipped].mean()) if flipped.any() else float("nan"),
-            fig_b3_episode=float(example),
-        )
-        result.artifacts.update(
-            {"fig_b3/continue_probability": per_episode[example], "fig_b3/torso_up": up[example][1:]}
-        )
+        },
+        goals="task.desired_goal",
+        starts=None,  # the task's own seeded reset: the fixed start plus its noise
+        extra_metrics=(_add_flipped, _add_discount_probe),
+    )

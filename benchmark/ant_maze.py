@@ -17,8 +17,6 @@ matter only to a method's own seeded agent). Artifacts: per-episode arrays. Roll
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
@@ -34,26 +32,29 @@ from ..envs.ant_maze import (
     WALL_HEIGHT,
     AntMazeEnv,
 )
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
+from .protocol import GoalReaching, GoalReachingProtocol, sampled_goal_cases
 
 # task id -> test goals ([NS] in the thesis); 50 goals are 15,000 steps, a few seconds; 5 for the smoke id.
 EPISODES = {"goalbench/AntLabyrinth-v1": 50, "goalbench/AntLabyrinth-smoke-v1": 5}
 
 
-class AntMazeProtocol(EvaluationProtocol):
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    # Only the goal sampler and the nominal pose are used: no physics, so the hash needs no MuJoCo run.
+    task = AntMazeEnv(protocol.horizon)
+    start = np.concatenate([task.nominal_start, np.zeros(task.model.nv)])
+    return sampled_goal_cases(rng, task.sample_goals(protocol.episodes, rng), start)
+
+
+class AntMazeProtocol(GoalReachingProtocol):
     version = 1
     seed = 3120  # fixed protocol seed (any constant; "312" for Fig 3.12)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "AntLabyrinth")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=_cases,
+        parameters=lambda protocol: {
             "maze": [list(row) for row in MAZE],
             "cell_size": CELL_SIZE,
             "wall_height": WALL_HEIGHT,
@@ -64,16 +65,5 @@ class AntMazeProtocol(EvaluationProtocol):
             "frame_skip": FRAME_SKIP,
             "start": "nominal pose at rest at the start cell's centre, no reset noise",
             "goals": "task sample_goals from the protocol seed",
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        # Only the goal sampler and the nominal pose are used: no physics, so the hash needs no MuJoCo run.
-        task = AntMazeEnv(self.horizon)
-        start = np.concatenate([task.nominal_start, np.zeros(task.model.nv)])
-        return sampled_goal_cases(rng, task.sample_goals(self.episodes, rng), start)
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE, normalise=True
-        )
+        },
+    )

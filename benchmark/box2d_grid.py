@@ -26,8 +26,6 @@ Artifacts: ``reward_map``, ``max_action_reward_map`` and ``sparse_reward_map`` (
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium as gym
 import numpy as np
 from scipy.sparse import csr_array
@@ -37,12 +35,7 @@ from scipy.stats import spearmanr
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.box2d_grid import ACTION_NAMES, GRID_SIZE, SUCCESS_DISTANCE, Box2DGridEnv
 from .interfaces import Method
-from .protocol import (
-    EvaluationProtocol,
-    EvaluationResult,
-    evaluate_cases,
-    fixed_start_and_goal_cases,
-)
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, fixed_start_and_goal_cases
 
 # task id -> number of goal-reaching episodes ([NS] in the thesis; 100 gives a ±0.05 standard error on success).
 EPISODES = {"goalbench/Box2DGrid-v1": 100, "goalbench/Box2DGrid-smoke-v1": 20}
@@ -50,75 +43,68 @@ EPISODES = {"goalbench/Box2DGrid-v1": 100, "goalbench/Box2DGrid-smoke-v1": 20}
 _NEIGHBOURS = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]], dtype=np.int64)
 
 
-class Box2DGridProtocol(EvaluationProtocol):
+def _start_and_goal(task: Box2DGridEnv) -> tuple[np.ndarray, np.ndarray]:
+    centres = task.cell_centres()
+    return centres[task.start_index], centres[task.goal_index]
+
+
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    start, goal = _start_and_goal(gym.make(protocol.task_id).unwrapped)
+    return fixed_start_and_goal_cases(protocol.seed, protocol.episodes, start, goal)
+
+
+def _add_reward_probe(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """(b) of the module docstring."""
+    task: Box2DGridEnv = gym.make(protocol.task_id).unwrapped
+    centres = task.cell_centres()
+    goals = np.tile(_start_and_goal(task)[1], (len(centres), 1))
+    reward = method.reward_function()
+    per_action = np.stack(
+        [
+            np.asarray(reward(centres, np.full(len(centres), a, dtype=np.int64), goals), dtype=np.float64)
+            for a in range(len(ACTION_NAMES))
+        ],
+        axis=1,
+    )  # (S, A)
+    derived = per_action.mean(axis=1)
+    best_action = per_action.max(axis=1)
+    sparse = np.asarray(task.compute_reward(centres, goals, None), dtype=np.float64)
+
+    neighbours = _neighbour_table(task)
+    distance = _shortest_path_to_goal(neighbours, task.goal_index)
+    for prefix, values in (("", derived), ("max_action_", best_action), ("sparse_", sparse)):
+        result.metrics[f"{prefix}reward_ascent_success"] = _ascent_success(values, neighbours, task.goal_index)
+        result.metrics[f"{prefix}reward_distance_rank_correlation"] = _rank_correlation(values, -distance)
+
+    cells = task.free_cells()
+    result.artifacts.update(
+        {
+            "reward_map": _to_grid(derived, cells),
+            "max_action_reward_map": _to_grid(best_action, cells),
+            "reward_map_per_action": np.stack([_to_grid(per_action[:, a], cells) for a in range(per_action.shape[1])]),
+            "sparse_reward_map": _to_grid(sparse, cells),
+            "wall_mask": task.wall_mask(),
+            "start_cell": cells[task.start_index].copy(),
+            "goal_cell": cells[task.goal_index].copy(),
+        }
+    )
+
+
+class Box2DGridProtocol(GoalReachingProtocol):
     version = 1
     seed = 2101  # fixed protocol seed (any constant; "21" for Fig 2.1)
     capabilities = ("agent", "reward_function")
-
-    def __init__(self, task_id: str) -> None:
-        self.episodes = self.cases_for(task_id, EPISODES, "Box2DGrid")
-        self.task_id = task_id
-        task = gym.make(task_id).unwrapped
-        if not isinstance(task, Box2DGridEnv):
-            raise TypeError(f"{task_id!r} is not a Box2DGridEnv")
-        self.horizon = task.max_episode_steps
-        centres = task.cell_centres()
-        self._start, self._goal = centres[task.start_index], centres[task.goal_index]
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=_cases,
+        parameters=lambda protocol: {
             "reward_map_reduction": "mean over actions",
             "ascent": "strictly increasing 4-neighbour steps, ties up/down/left/right",
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        return fixed_start_and_goal_cases(self.seed, self.episodes, self._start, self._goal)
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        result = evaluate_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
-        )
-        task: Box2DGridEnv = gym.make(self.task_id).unwrapped
-
-        centres = task.cell_centres()
-        goals = np.tile(self._goal, (len(centres), 1))
-        reward = method.reward_function()
-        per_action = np.stack(
-            [
-                np.asarray(reward(centres, np.full(len(centres), a, dtype=np.int64), goals), dtype=np.float64)
-                for a in range(len(ACTION_NAMES))
-            ],
-            axis=1,
-        )  # (S, A)
-        derived = per_action.mean(axis=1)
-        best_action = per_action.max(axis=1)
-        sparse = np.asarray(task.compute_reward(centres, goals, None), dtype=np.float64)
-
-        neighbours = _neighbour_table(task)
-        distance = _shortest_path_to_goal(neighbours, task.goal_index)
-        for prefix, values in (("", derived), ("max_action_", best_action), ("sparse_", sparse)):
-            result.metrics[f"{prefix}reward_ascent_success"] = _ascent_success(values, neighbours, task.goal_index)
-            result.metrics[f"{prefix}reward_distance_rank_correlation"] = _rank_correlation(values, -distance)
-
-        cells = task.free_cells()
-        result.artifacts.update(
-            {
-                "reward_map": _to_grid(derived, cells),
-                "max_action_reward_map": _to_grid(best_action, cells),
-                "reward_map_per_action": np.stack(
-                    [_to_grid(per_action[:, a], cells) for a in range(per_action.shape[1])]
-                ),
-                "sparse_reward_map": _to_grid(sparse, cells),
-                "wall_mask": task.wall_mask(),
-                "start_cell": cells[task.start_index].copy(),
-                "goal_cell": cells[task.goal_index].copy(),
-            }
-        )
-        return result
+        },
+        extra_metrics=(_add_reward_probe,),
+    )
 
 
 def _neighbour_table(task: Box2DGridEnv) -> np.ndarray:

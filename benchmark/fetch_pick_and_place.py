@@ -12,10 +12,6 @@ success rate Fig C.4 plots), ``final_distance`` = ``object_distance``, ``min_dis
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
-
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.fetch_pick_and_place import (
     AIR_HEIGHT,
@@ -25,41 +21,27 @@ from ..envs.fetch_pick_and_place import (
     TARGET_RANGE,
     sample_goal_offsets,
 )
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
+from .protocol import GoalReaching, GoalReachingProtocol, goal_offset_cases
 
 # task id -> test episodes ([NS]; 100, as the other Fetch tasks' and the HER code's averaging window).
 EPISODES = {"goalbench/FetchPickAndPlace-v1": 100, "goalbench/FetchPickAndPlace-smoke-v1": 10}
 
 
-class FetchPickAndPlaceProtocol(EvaluationProtocol):
+class FetchPickAndPlaceProtocol(GoalReachingProtocol):
     version = 1
     seed = 3142  # fixed protocol seed (any constant; next to Fetch Reach's 3141)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "FetchPickAndPlace")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": False,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=False,
+        cases=goal_offset_cases(sample_goal_offsets),
+        parameters=lambda protocol: {
             "inner_env": INNER_ENV_ID,
             "goal_offset_range": TARGET_RANGE,
             "air_height": AIR_HEIGHT,
             "air_probability": AIR_PROBABILITY,
             "offsets_from": "gripper initial XY, object resting height",
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        return {
-            "goal_offsets": sample_goal_offsets(self.episodes, rng),
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
-        }
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_goal_offset_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
-        )
+        },
+        goals="goal_offsets",
+        starts=None,  # the inner env's object start, drawn from each episode's seed
+    )

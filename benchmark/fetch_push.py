@@ -41,12 +41,11 @@ from ..envs.fetch_push import (
     OBJECT_RANGE,
     SUCCESS_DISTANCE,
     TARGET_RANGE,
-    FetchPushTask,
     sample_goal_offsets,
     sample_start_offsets,
 )
 from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol
 
 # task id -> number of test episodes ([NS] in the thesis; 100 gives a ±0.05 standard error on success).
 EPISODES = {
@@ -57,80 +56,56 @@ EPISODES = {
 }
 
 
-class _GripperRecorder(gym.Wrapper):
-    """Records the gripper position after every reset and step (the evaluator's ground truth)."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.episodes: list[list[np.ndarray]] = []
-
-    def reset(self, **kwargs: Any):
-        result = self.env.reset(**kwargs)
-        self.episodes.append([self.env.unwrapped.evaluation_state()["gripper_position"]])
-        return result
-
-    def step(self, action: Any):
-        result = self.env.step(action)
-        self.episodes[-1].append(self.env.unwrapped.evaluation_state()["gripper_position"])
-        return result
+def _fixed_goal_offset(protocol: GoalReachingProtocol) -> tuple[float, float] | None:
+    return gym.spec(protocol.task_id).kwargs.get("fixed_goal_offset")
 
 
-class FetchPushProtocol(EvaluationProtocol):
+def _parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
+    fixed_goal_offset = _fixed_goal_offset(protocol)
+    return {
+        "inner_env": INNER_ENV_ID,
+        "goal_offset_range": TARGET_RANGE,
+        "start_offset_range": OBJECT_RANGE,
+        "min_start_distance": MIN_START_DISTANCE,
+        "offsets_from": "gripper initial XY; goals at the table height",
+        **({} if fixed_goal_offset is None else {"fixed_goal_offset": list(fixed_goal_offset)}),
+    }
+
+
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    # Goals first: the same draws as FetchPushTask.sample_goals(episodes, default_rng(seed)).
+    goal_offsets = sample_goal_offsets(protocol.episodes, rng)
+    fixed_goal_offset = _fixed_goal_offset(protocol)
+    if fixed_goal_offset is not None:  # the fixed-goal task: same object starts, its one goal throughout
+        goal_offsets = np.tile(np.asarray(fixed_goal_offset, dtype=np.float64), (protocol.episodes, 1))
+    start_offsets = sample_start_offsets(protocol.episodes, rng)
+    return {
+        "goal_offsets": goal_offsets,
+        "start_offsets": start_offsets,
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+def _add_hand_distance(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    hand = np.array(
+        [np.linalg.norm(rollout["gripper_position"][-1] - rollout["desired_goal"]) for rollout in result.rollouts]
+    )
+    result.metrics["hand_distance"] = float(hand.mean())
+    result.artifacts["per_episode/hand_distance"] = hand
+
+
+class FetchPushProtocol(GoalReachingProtocol):
     version = 1
     seed = 2401  # fixed protocol seed (any constant; "24" for Fig 2.4)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "FetchPush")
-        self.fixed_goal_offset = gym.spec(task_id).kwargs.get("fixed_goal_offset")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
-            "inner_env": INNER_ENV_ID,
-            "goal_offset_range": TARGET_RANGE,
-            "start_offset_range": OBJECT_RANGE,
-            "min_start_distance": MIN_START_DISTANCE,
-            "offsets_from": "gripper initial XY; goals at the table height",
-            **({} if self.fixed_goal_offset is None else {"fixed_goal_offset": list(self.fixed_goal_offset)}),
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        # Goals first: the same draws as FetchPushTask.sample_goals(episodes, default_rng(seed)).
-        goal_offsets = sample_goal_offsets(self.episodes, rng)
-        if self.fixed_goal_offset is not None:  # the fixed-goal task: same object starts, its one goal throughout
-            goal_offsets = np.tile(np.asarray(self.fixed_goal_offset, dtype=np.float64), (self.episodes, 1))
-        start_offsets = sample_start_offsets(self.episodes, rng)
-        return {
-            "goal_offsets": goal_offsets,
-            "start_offsets": start_offsets,
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
-        }
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        env = _GripperRecorder(gym.make(self.task_id))
-        task: FetchPushTask = env.unwrapped
-        goals = task.goals_from_offsets(cases["goal_offsets"])
-        result = rollout_goal_reaching(
-            env,
-            method.agent(),
-            goals=goals,
-            start_states=task.starts_from_offsets(cases["start_offsets"]),
-            episode_seeds=cases["episode_seeds"],
-            horizon=self.horizon,
-            success_threshold=SUCCESS_DISTANCE,
-            normalise=True,
-        )
-        env.close()
-
-        grippers = [np.asarray(positions) for positions in env.episodes]
-        hand = np.array([np.linalg.norm(positions[-1] - goal) for positions, goal in zip(grippers, goals, strict=True)])
-        result.metrics["hand_distance"] = float(hand.mean())
-        result.artifacts["per_episode/hand_distance"] = hand
-        for rollout, positions in zip(result.rollouts, grippers, strict=True):
-            rollout["gripper_position"] = positions
-        return result
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=_cases,
+        parameters=_parameters,
+        goals="goal_offsets",
+        starts="start_offsets",
+        record=("gripper_position",),
+        extra_metrics=(_add_hand_distance,),
+    )

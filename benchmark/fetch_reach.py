@@ -10,45 +10,27 @@ last / any step: the success rate Fig C.4 plots), ``final_distance``, ``min_dist
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
-
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.fetch_reach import INNER_ENV_ID, SUCCESS_DISTANCE, TARGET_RANGE, sample_goal_offsets
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, evaluate_goal_offset_cases
+from .protocol import GoalReaching, GoalReachingProtocol, goal_offset_cases
 
 # task id -> test episodes ([NS]; 100, as Fetch Push's and the HER code's averaging window).
 EPISODES = {"goalbench/FetchReach-v1": 100, "goalbench/FetchReach-smoke-v1": 10}
 
 
-class FetchReachProtocol(EvaluationProtocol):
+class FetchReachProtocol(GoalReachingProtocol):
     version = 1
     seed = 3141  # fixed protocol seed (any constant; "3" for the RIG chapter)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "FetchReach")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": False,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=False,
+        cases=goal_offset_cases(sample_goal_offsets),
+        parameters=lambda protocol: {
             "inner_env": INNER_ENV_ID,
             "goal_offset_range": TARGET_RANGE,
             "offsets_from": "gripper initial position",
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        return {
-            "goal_offsets": sample_goal_offsets(self.episodes, rng),
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
-        }
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_goal_offset_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
-        )
+        },
+        goals="goal_offsets",
+        starts=None,  # the gripper's own start
+    )

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
@@ -41,11 +40,9 @@ from ..envs.metaworld_articulated import (
     SUCCESS_DISTANCE,
     WINDOW,
     ArticulatedScene,
-    MetaWorldArticulatedTask,
     sample_hand_starts,
 )
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, rollout_goal_reaching
+from .protocol import GoalReaching, GoalReachingProtocol
 
 # task id -> (scene, number of episodes, protocol seed). Episodes [NS]: the goal and object start are fixed
 # and the hand start varies little, so 20 suffice; the smoke variants keep CI fast. Seeds: any constants
@@ -57,53 +54,40 @@ _PROTOCOLS: dict[str, tuple[ArticulatedScene, int, int]] = {
     "goalbench/SawyerFaucet-smoke-v1": (FAUCET, 5, 2404),
 }
 EPISODES = {task_id: episodes for task_id, (_, episodes, _) in _PROTOCOLS.items()}
+SCENES = {task_id: scene for task_id, (scene, _, _) in _PROTOCOLS.items()}
 
 
-class MetaWorldArticulatedProtocol(EvaluationProtocol):
+def _parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
+    scene = SCENES[protocol.task_id]
+    return {
+        "inner_env": scene.inner_env,
+        "object_position": list(scene.object_position),
+        "start_articulation": scene.start_articulation,
+        "goal_articulation": scene.goal_articulation,
+        "hand_start_box": [HAND_START_LOW.tolist(), HAND_START_HIGH.tolist()],
+        "action_scale": ACTION_SCALE,
+        "gripper_command": GRIPPER_COMMAND,
+    }
+
+
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    hand_starts = sample_hand_starts(protocol.episodes, rng)
+    articulations = np.full((protocol.episodes, 1), SCENES[protocol.task_id].start_articulation)
+    return {
+        "start_states": np.concatenate([hand_starts, articulations], axis=1),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+class MetaWorldArticulatedProtocol(GoalReachingProtocol):
     version = 1
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "Sawyer Window/Faucet")
-        self.scene, _, self.seed = _PROTOCOLS[task_id]
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
-            "inner_env": self.scene.inner_env,
-            "object_position": list(self.scene.object_position),
-            "start_articulation": self.scene.start_articulation,
-            "goal_articulation": self.scene.goal_articulation,
-            "hand_start_box": [HAND_START_LOW.tolist(), HAND_START_HIGH.tolist()],
-            "action_scale": ACTION_SCALE,
-            "gripper_command": GRIPPER_COMMAND,
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        hand_starts = sample_hand_starts(self.episodes, rng)
-        articulations = np.full((self.episodes, 1), self.scene.start_articulation)
-        return {
-            "start_states": np.concatenate([hand_starts, articulations], axis=1),
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
-        }
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        env = gym.make(self.task_id)
-        task: MetaWorldArticulatedTask = env.unwrapped
-        try:
-            return rollout_goal_reaching(
-                env,
-                method.agent(),
-                goals=np.tile(task.desired_outcome, (self.episodes, 1)),
-                start_states=cases["start_states"],
-                episode_seeds=cases["episode_seeds"],
-                horizon=self.horizon,
-                success_threshold=SUCCESS_DISTANCE,
-                normalise=True,
-            )
-        finally:
-            env.close()
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=_cases,
+        parameters=_parameters,
+        goals="task.desired_outcome",
+        seeds={task_id: seed for task_id, (_, _, seed) in _PROTOCOLS.items()},
+    )

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any, ClassVar
@@ -161,9 +162,12 @@ def rollout_goal_reaching(
     success_threshold: float,
     normalise: bool,
     reset_options: dict[str, np.ndarray] | None = None,
+    record: tuple[str, ...] = (),
 ) -> EvaluationResult:
     """Run one episode per test goal and summarise with the shared metric schema. ``reset_options`` are further
-    per-episode reset options, one row per goal (e.g. which objects a scene has)."""
+    per-episode reset options, one row per goal (e.g. which objects a scene has); ``record`` names further
+    ``evaluation_state()`` entries kept in each rollout, one row per step from the reset on (ground truth the
+    metrics need beyond the achieved goal, e.g. the Fetch gripper)."""
     task = env.unwrapped
     per_episode: dict[str, list[float]] = {}
     rollouts = []
@@ -174,14 +178,19 @@ def rollout_goal_reaching(
         observation, _ = env.reset(seed=int(episode_seeds[index]), options=options)
         agent.reset(observation, horizon)
         goal_seen = observation["desired_goal"]  # the goal as the agent gets it (an image on image tasks)
-        achieved = [task.evaluation_state()["achieved_goal"]]
+        state = task.evaluation_state()
+        achieved = [state["achieved_goal"]]
+        recorded = {key: [state[key]] for key in record}
         observations, actions = [observation["observation"]], []
         total_reward = 0.0
         for _ in range(horizon):
             actions.append(agent.act(observation))
             observation, reward, terminated, truncated, _ = env.step(actions[-1])
             total_reward += float(reward)
-            achieved.append(task.evaluation_state()["achieved_goal"])
+            state = task.evaluation_state()
+            achieved.append(state["achieved_goal"])
+            for key in record:
+                recorded[key].append(state[key])
             observations.append(observation["observation"])
             if terminated or truncated:
                 break
@@ -206,6 +215,7 @@ def rollout_goal_reaching(
             "desired_goal": np.asarray(goal, dtype=np.float64),
             "observation": np.asarray(observations),  # its own dtype: images stay uint8
             "action": np.asarray(actions, dtype=np.float64),
+            **{key: np.asarray(values) for key, values in recorded.items()},
         }
         if np.ndim(goal_seen) == 3:
             rollout["goal_image"] = np.asarray(goal_seen)
@@ -270,24 +280,107 @@ def evaluate_cases(
         env.close()
 
 
-def evaluate_goal_offset_cases(
-    task_id: str, method: Method, cases: dict[str, np.ndarray], *, horizon: int, success_threshold: float
-) -> EvaluationResult:
-    """:func:`rollout_goal_reaching` over ``goal_offsets``/``episode_seeds`` cases, the goals placed by the env's
-    own ``goals_from_offsets`` (the Fetch tasks: their goal region's centre comes from the inner env's setup) and
-    each episode starting from the env's own start."""
-    env = gym.make(task_id)
-    try:
-        goals = env.unwrapped.goals_from_offsets(cases["goal_offsets"])
-        return rollout_goal_reaching(
-            env,
-            method.agent(),
-            goals=goals,
-            start_states=None,
-            episode_seeds=cases["episode_seeds"],
-            horizon=horizon,
-            success_threshold=success_threshold,
-            normalise=False,
-        )
-    finally:
-        env.close()
+CaseDrawer = Callable[["GoalReachingProtocol"], dict[str, np.ndarray]]
+ResultHook = Callable[["GoalReachingProtocol", Method, EvaluationResult], None]
+
+
+@dataclass(frozen=True)
+class GoalReaching:
+    """A goal-reaching evaluator as data: one episode per test case from a start to a goal, scored with the shared
+    metric schema (module docstring) by :class:`GoalReachingProtocol`.
+
+    * ``episodes``: task id -> test episodes (the task ids the evaluator accepts);
+    * ``cases``: the hashed cases from the protocol's seed; every case set holds ``episode_seeds``;
+    * ``goals``: where each episode's goal comes from: ``"goals"`` (a case array), ``"goal_offsets"`` (case offsets
+      placed by the task's ``goals_from_offsets``, so the cases do not depend on MuJoCo's setup), or
+      ``"task.<attribute>"``, the task's one commanded goal in every episode;
+    * ``starts``: ``"start_states"`` (a case array), ``"start_offsets"`` (placed by ``starts_from_offsets``) or None
+      (the task's own seeded reset);
+    * ``parameters``: the task's numbers hashed beside the shared ones (episodes, horizon, threshold, normalise);
+    * ``record``: further ``evaluation_state()`` entries each rollout keeps per step;
+    * ``extra_metrics``: what is added to the result after the rollouts (a diagnostic, a probe of the method);
+    * ``seeds``: task id -> protocol seed, for the evaluators whose tasks have seeds of their own.
+    """
+
+    episodes: Mapping[str, int]
+    success_threshold: float
+    normalise: bool
+    cases: CaseDrawer
+    parameters: Callable[[GoalReachingProtocol], dict[str, Any]]
+    goals: str = "goals"
+    starts: str | None = "start_states"
+    record: tuple[str, ...] = ()
+    extra_metrics: tuple[ResultHook, ...] = ()
+    seeds: Mapping[str, int] | None = None
+
+    def episode_goals(self, task: Any, cases: dict[str, np.ndarray], episodes: int) -> np.ndarray:
+        if self.goals.startswith("task."):
+            return np.tile(getattr(task, self.goals.removeprefix("task.")), (episodes, 1))
+        if self.goals == "goal_offsets":
+            return task.goals_from_offsets(cases["goal_offsets"])
+        return cases[self.goals]
+
+    def episode_starts(self, task: Any, cases: dict[str, np.ndarray]) -> np.ndarray | None:
+        if self.starts == "start_offsets":
+            return task.starts_from_offsets(cases["start_offsets"])
+        return None if self.starts is None else cases[self.starts]
+
+
+class GoalReachingProtocol(EvaluationProtocol):
+    """The evaluator a :class:`GoalReaching` declares. A task's protocol class holds data only: ``version``, ``seed``
+    (unless the declaration's ``seeds`` gives one per task), ``capabilities``, ``probes`` and ``declaration``."""
+
+    declaration: ClassVar[GoalReaching]
+
+    def __init__(self, task_id: str) -> None:
+        self._set_episodic_task(task_id, self.declaration.episodes, type(self).__name__.removesuffix("Protocol"))
+        if self.declaration.seeds is not None:
+            self.seed = self.declaration.seeds[task_id]
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "episodes": self.episodes,
+            "horizon": self.horizon,
+            "success_threshold": self.declaration.success_threshold,
+            "normalise": self.declaration.normalise,
+            **self.declaration.parameters(self),
+        }
+
+    def cases(self) -> dict[str, np.ndarray]:
+        return self.declaration.cases(self)
+
+    def evaluate(self, method: Method) -> EvaluationResult:
+        declaration, cases = self.declaration, self.cases()
+        env = gym.make(self.task_id)
+        try:
+            task = env.unwrapped
+            result = rollout_goal_reaching(
+                env,
+                method.agent(),
+                goals=declaration.episode_goals(task, cases, self.episodes),
+                start_states=declaration.episode_starts(task, cases),
+                episode_seeds=cases["episode_seeds"],
+                horizon=self.horizon,
+                success_threshold=declaration.success_threshold,
+                normalise=declaration.normalise,
+                record=declaration.record,
+            )
+        finally:
+            env.close()
+        for add_metrics in declaration.extra_metrics:
+            add_metrics(self, method, result)
+        return result
+
+
+def goal_offset_cases(sample_goal_offsets: Callable[[int, np.random.Generator], np.ndarray]) -> CaseDrawer:
+    """Cases of goal offsets drawn with the task's own sampler, then the per-episode env seeds, from the protocol's
+    seed (the Fetch tasks: the offsets become goals with the env's own centre at evaluation time)."""
+
+    def cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(protocol.seed)
+        return {
+            "goal_offsets": sample_goal_offsets(protocol.episodes, rng),
+            "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+        }
+
+    return cases

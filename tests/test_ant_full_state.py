@@ -10,7 +10,7 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from goalbench.benchmark.ant_full_state import AntFullStateProtocol
+from goalbench.benchmark.ant_full_state import AntFullStateProtocol, probe_discount
 from goalbench.benchmark.protocol import rollout_goal_reaching
 from goalbench.envs.ant_full_state import (
     GOAL_OFFSET,
@@ -329,7 +329,6 @@ class _UprightDiscount(PolicyMethod):
 
 def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_a_flipping_example():
     """Fig B.3's probe on two episodes: one from the true start (stays upright), one started on its back."""
-    protocol = AntFullStateProtocol(SMOKE)
     env = gym.make(SMOKE)
     method = _UprightDiscount(_random_policy(0))
     goal = env.unwrapped.desired_goal
@@ -346,12 +345,12 @@ def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_
     )
     up = [torso_up(rollout["achieved_goal"]) for rollout in result.rollouts]
     assert (up[0] > 0).all() and (up[1] < 0).all()
-    protocol._probe_discount(method, result, up)
+    probe_discount(method, result, up)
     assert result.metrics["continue_probability_upright"] == pytest.approx(np.mean(0.5 + 0.4 * up[0][1:]))
     assert result.metrics["continue_probability_flipped"] == pytest.approx(np.mean(0.5 + 0.4 * up[1][1:]))
     assert result.metrics["fig_b3_episode"] == 1.0  # the first episode that flips
     np.testing.assert_allclose(result.artifacts["fig_b3/continue_probability"], 0.5 + 0.4 * up[1][1:])
     np.testing.assert_array_equal(result.artifacts["fig_b3/torso_up"], up[1][1:])
     # Without a flip the flipped mean is NaN (nothing to measure) and the example is the first episode.
-    protocol._probe_discount(method, result, [up[0], up[0]])
+    probe_discount(method, result, [up[0], up[0]])
     assert np.isnan(result.metrics["continue_probability_flipped"]) and result.metrics["fig_b3_episode"] == 0.0
