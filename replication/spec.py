@@ -223,7 +223,7 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
             seeds=int(data["seeds"]),
             variants=variants,
             scales=scales,
-            claims=tuple(data.get("claims", [])),
+            claims=tuple(_expand_claims(data.get("claims", []), tuple(data["tasks"]), name)),
             figures=tuple(data.get("figures", [])),
             deviations=tuple(data.get("deviations", [])),
             choices=tuple(data.get("choices", [])),
@@ -325,6 +325,57 @@ def _learned_form(learned: Any) -> str | None:
     elif {"op", "value"} <= set(learned) and learned["op"] in (">=", "<="):
         forms.append("threshold")
     return forms[0] if len(forms) == 1 else None
+
+
+def expand_check(check: dict[str, Any], spec_tasks: tuple[str, ...], where: str) -> list[dict[str, Any]]:
+    """One written check -> the checks it stands for, so that "A vs each of B, C, D on each task" is one entry.
+    ``versus = ["her", "uvd"]``: a comparison of ``a`` with each listed variant in turn; its ``b`` defaults to ``a``'s
+    operand (an explicit ``b`` table, without a variant, overrides keys of it). ``tasks = [...]`` or ``"all"`` (the
+    spec's tasks, in order): the check on each task, every operand's ``task`` set to it. Both: tasks outer, rivals
+    inner, the order in which a reader would write them out."""
+    check = dict(check)
+    versus = check.pop("versus", None)
+    tasks = check.pop("tasks", None)
+    if versus is not None:
+        if check.get("kind") != "comparison":
+            raise SpecError(f"{where}: versus belongs to comparisons, not to a check of kind {check.get('kind')!r}")
+        if not (isinstance(versus, list) and versus and all(isinstance(v, str) for v in versus)):
+            raise SpecError(f"{where}: versus must be a non-empty list of variant keys, got {versus!r}")
+        if len(set(versus)) != len(versus):
+            raise SpecError(f"{where}: versus names a variant twice: {versus}")
+        if "variant" in check.get("b", {}):
+            raise SpecError(f"{where}: with versus, b names no variant (versus lists them); got {check['b']!r}")
+        if not isinstance(check.get("a"), dict):
+            raise SpecError(f"{where}: a comparison with versus needs its a operand")
+    if tasks is not None:
+        if tasks == "all":
+            tasks = list(spec_tasks)
+        if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+            raise SpecError(f'{where}: tasks must be "all" or a non-empty list of task ids, got {tasks!r}')
+        if len(set(tasks)) != len(tasks):
+            raise SpecError(f"{where}: tasks names a task twice: {tasks}")
+        given = [key for key in ("a", "b") if "task" in check.get(key, {})] + (["the check"] if "task" in check else [])
+        if given:
+            raise SpecError(f"{where}: with tasks, no operand names its own task; {given} does")
+    rivals = [{**check, "b": {**check["a"], **check.get("b", {}), "variant": rival}} for rival in versus or []]
+    expanded = []
+    for task in tasks or [None]:
+        for one in rivals or [check]:
+            if task is not None:
+                one = {**one, **{key: {**one[key], "task": task} for key in ("a", "b") if key in one}}
+                if "a" not in one:  # threshold and increase checks name their operand inline
+                    one["task"] = task
+            expanded.append(one)
+    return expanded
+
+
+def _expand_claims(claims: list[dict[str, Any]], spec_tasks: tuple[str, ...], name: str) -> list[dict[str, Any]]:
+    expanded = []
+    for claim in claims:
+        where = f"specs/{name}: claim {claim.get('id', '?')}"
+        checks = [one for check in claim.get("checks", []) for one in expand_check(check, spec_tasks, where)]
+        expanded.append({**claim, "checks": checks} if "checks" in claim else dict(claim))
+    return expanded
 
 
 def _check_claims(spec: Spec, name: str) -> None:
