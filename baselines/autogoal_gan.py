@@ -36,6 +36,7 @@ import torch
 from ..benchmark.interfaces import make_config
 from ..envs.ant_maze import SUCCESS_DISTANCE
 from .core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
+from .core.goal_proposers import GoalProposer
 from .rig import _as_uint8
 from .skewfit import SkewFit, SkewFitConfig
 from .skewfit_state import SkewFitState, SkewFitStateConfig
@@ -165,22 +166,18 @@ class AutoGoalGANStateConfig(SkewFitStateConfig, _GoalGANSettings):
             raise ValueError(f"proposal_noise must be a finite number >= 0, got {self.proposal_noise!r}")
 
 
-class _GoalGANIterations:
-    """Held et al.'s iteration bookkeeping, shared by the image and the state version: the GAN, the labelled window
-    and the replay of good goals, the current iteration's goals and successes, and their checkpoint entries.
+class GANGoals(GoalProposer):
+    """Held et al.'s goal proposer on a fixed goal box (the state version: G's tanh output scaled to the task's
+    goal-space box): the GAN, the labelled window it trains on and the replay of good goals, the current iteration's
+    goals and successes. Before the GAN exists, goals are the method's own (``fallback``)."""
 
-    A subclass supplies ``success_radius()`` (ε), ``_train_gan(iterations)``, and may attach data to goals by slot
-    through ``_store_labelled`` and ``_clear_iteration``."""
-
-    config: Any
-    rng: np.random.Generator
-    device: torch.device
-
-    def _init_goal_gan(self, goal_dim: int, centre: np.ndarray | None = None, scale: np.ndarray | None = None) -> None:
-        config = self.config
-        gan_generator = torch.Generator().manual_seed(int(self.rng.integers(2**31)))
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        config = method.config
+        goal_dim, centre, scale = self.goal_space()
+        gan_generator = torch.Generator().manual_seed(int(method.rng.integers(2**31)))
         self.gan = GoalGAN(
-            goal_dim, config.gan, generator=gan_generator, centre=centre, scale=scale, device=self.device
+            goal_dim, config.gan, generator=gan_generator, centre=centre, scale=scale, device=method.device
         )
         self.gan_ready = False
         # The labelled window the GAN trains on (with its labels by slot), and the replay of good goals.
@@ -195,74 +192,119 @@ class _GoalGANIterations:
         self.gan_iterations_done = 0
         self.gan_diagnostics: dict[str, float] = {}
 
+    def goal_space(self) -> tuple[int, np.ndarray | None, np.ndarray | None]:
+        """The goals' dimension and G's box, centre ± scale: the task's goal-space box (the paper's scaling)."""
+        low, high = self.method.goal_low, self.method.goal_high
+        return len(low), (high + low) / 2, (high - low) / 2
+
+    # --- goals ---------------------------------------------------------------------------------------------
+
+    def fallback(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Goals before the GAN: ``SkewFitState``'s (uniform stored achieved goals, with no density)."""
+        return self.method.sample_skewed_goals(n, rng)
+
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """The relabelling's goals: G's samples (noise from ``rng``), the fallback before the GAN."""
+        if not self.gan_ready:
+            return self.fallback(n, rng)
+        return self.gan.sample(n, rng)
+
+    def exploration_goal(self) -> np.ndarray:
+        """The current GAN iteration's goal (each for ``episodes_per_goal`` episodes); the fallback before."""
+        if not self.gan_ready:
+            self.episode_goal = -1
+            return self.fallback(1, self.method.rng)[0]
+        if not len(self.iteration_goals):
+            self.start_iteration()
+        self.episode_goal = self.iteration_episodes // self.method.config.episodes_per_goal
+        return self.iteration_goals[self.episode_goal].copy()
+
     def success_radius(self) -> float:
-        """ε, in the units of the goals."""
-        raise NotImplementedError
+        """ε in goal units (metres for the labyrinth)."""
+        return float(self.method.config.success_radius)
 
-    def _train_gan(self, iterations: int) -> None:
-        """Train the GAN ``iterations`` steps on the labelled window, its losses into ``gan_diagnostics``."""
-        raise NotImplementedError
-
-    def _start_iteration(self) -> None:
-        """Set the next iteration's goals (``_draw_iteration_goals``, then ``_set_iteration_goals``)."""
-        raise NotImplementedError
-
-    def _store_labelled(self, slots: np.ndarray, good: np.ndarray, replay_slots: np.ndarray) -> None:
-        """Attach per-goal data to the labelled window's ``slots`` and the replay's ``replay_slots`` (−1: not
-        kept); nothing by default."""
-
-    def _clear_iteration(self) -> None:
-        self.iteration_goals = self.iteration_goals[:0]
-        self.iteration_successes = self.iteration_successes[:0]
-        self.iteration_episodes = 0
-
-    def _draw_iteration_goals(self) -> tuple[np.ndarray, np.ndarray]:
+    def draw_iteration_goals(self) -> tuple[np.ndarray, np.ndarray]:
         """Held et al.'s goals of one iteration: G's perturbed samples and the slots of old goals from the replay
         (once it has any), together ``goals_per_iteration``."""
-        config = self.config
+        config = self.method.config
         n_old = config.old_goals if len(self.goal_replay) else 0
         new_goals = self.gan.sample(config.goals_per_iteration - n_old, noise=config.proposal_noise)
-        old_slots = self.goal_replay.sample_slots(n_old, self.rng) if n_old else np.zeros(0, dtype=np.int64)
+        old_slots = self.goal_replay.sample_slots(n_old, self.method.rng) if n_old else np.zeros(0, dtype=np.int64)
         return new_goals, old_slots
 
-    def _set_iteration_goals(self, goals: np.ndarray) -> None:
+    def start_iteration(self) -> None:
+        new_goals, old_slots = self.draw_iteration_goals()
+        new_goals = np.clip(new_goals, self.method.goal_low, self.method.goal_high)  # the noise can leave the box
+        self.set_iteration_goals(np.concatenate([new_goals, self.goal_replay.goals[old_slots]]))
+
+    def set_iteration_goals(self, goals: np.ndarray) -> None:
         self.iteration_goals = np.asarray(goals, dtype=np.float32)
         self.iteration_successes = np.zeros(len(self.iteration_goals), dtype=np.int64)
         self.iteration_episodes = 0
 
-    def _next_iteration_goal(self) -> np.ndarray:
-        """The current iteration's goal for this episode (each for ``episodes_per_goal`` consecutive episodes),
-        starting an iteration when none runs."""
-        if not len(self.iteration_goals):
-            self._start_iteration()
-        self.episode_goal = self.iteration_episodes // self.config.episodes_per_goal
-        return self.iteration_goals[self.episode_goal].copy()
+    # --- labels and training -------------------------------------------------------------------------------
 
-    def _record_episode(self, distances: np.ndarray) -> None:
+    def after_episode(self, achieved_goals: np.ndarray) -> None:
+        """Score the episode for its iteration goal from its achieved goals; initialise the GAN after the warm-up."""
+        if self.episode_goal >= 0:
+            goal = self.iteration_goals[self.episode_goal]
+            self.record_episode(np.linalg.norm(np.asarray(achieved_goals, dtype=np.float64) - goal, axis=1))
+        self.initialise_after_warmup()
+
+    def initialise_after_warmup(self) -> None:
+        if not self.gan_ready and self.method.env_steps >= self.method.config.warmup_steps:
+            self.initialise()
+
+    def initialise(self) -> None:
+        """The paper's initialisation: achieved goals of the warm-up, drawn uniformly from the buffer, all good."""
+        method = self.method
+        slots = self.labelled.add(method.buffer.sample_achieved_goals(method.config.gan_training_goals, method.rng))
+        self.labelled_good[slots] = True
+        self.train_gan(method.config.gan_init_iterations)
+        self.gan_ready = True
+
+    def train_gan(self, iterations: int) -> None:
+        """Train the GAN ``iterations`` steps on the labelled window, its losses into ``gan_diagnostics``."""
+        losses = self.gan.train(self.labelled.goals, self.labelled_good[: len(self.labelled)], iterations)
+        self.gan_diagnostics.update(losses)
+
+    def record_episode(self, distances: np.ndarray) -> None:
         """Score an episode of the running goal from its states' distances to the goal (success: the final one, or
         any, within ε); finish the iteration after its last episode."""
-        reached = distances[-1] if self.config.success_at == "final" else distances.min()
+        config = self.method.config
+        reached = distances[-1] if config.success_at == "final" else distances.min()
         self.iteration_successes[self.episode_goal] += int(reached <= self.success_radius())
         self.iteration_episodes += 1
         self.episode_goal = -1
-        if self.iteration_episodes == len(self.iteration_goals) * self.config.episodes_per_goal:
-            self._finish_iteration()
+        if self.iteration_episodes == len(self.iteration_goals) * config.episodes_per_goal:
+            self.finish_iteration()
 
-    def _finish_iteration(self) -> None:
+    def finish_iteration(self) -> None:
         """GOID labels from the success rates, the labelled window and the replay updated, then the GAN trained."""
-        config = self.config
+        config = self.method.config
         rates = self.iteration_successes / config.episodes_per_goal
         good = label_intermediate_difficulty(rates, config.success_min, config.success_max)
         slots = self.labelled.add(self.iteration_goals)
         self.labelled_good[slots] = good
         replay_slots = self.goal_replay.add(self.iteration_goals[good], min_distance=self.success_radius())
-        self._store_labelled(slots, good, replay_slots)
-        self._train_gan(config.gan_iterations)
+        self.store_labelled(slots, good, replay_slots)
+        self.train_gan(config.gan_iterations)
         self.gan_iterations_done += 1
         self.gan_diagnostics.update(gan_good_fraction=float(good.mean()), gan_success_rate=float(rates.mean()))
-        self._clear_iteration()
+        self.clear_iteration()
 
-    def _goal_gan_diagnostics(self) -> dict[str, float]:
+    def store_labelled(self, slots: np.ndarray, good: np.ndarray, replay_slots: np.ndarray) -> None:
+        """Attach per-goal data to the labelled window's ``slots`` and the replay's ``replay_slots`` (−1: not
+        kept): none for goals that are their own description."""
+
+    def clear_iteration(self) -> None:
+        self.iteration_goals = self.iteration_goals[:0]
+        self.iteration_successes = self.iteration_successes[:0]
+        self.iteration_episodes = 0
+
+    # --- diagnostics and state -----------------------------------------------------------------------------
+
+    def diagnostics(self) -> dict[str, float]:
         return {
             **self.gan_diagnostics,
             "gan_iterations": float(self.gan_iterations_done),
@@ -270,7 +312,11 @@ class _GoalGANIterations:
             "gan_success_radius": self.success_radius(),
         }
 
-    def _goal_gan_state(self) -> dict[str, Any]:
+    def recording(self) -> dict[str, np.ndarray]:
+        """The replayed good goals."""
+        return {"goal_replay_goals": self.goal_replay.goals} if len(self.goal_replay) else {}
+
+    def state_dict(self) -> dict[str, Any]:
         return {
             "gan": self.gan.state_dict(),
             "gan_ready": self.gan_ready,
@@ -285,7 +331,7 @@ class _GoalGANIterations:
             "gan_diagnostics": dict(self.gan_diagnostics),
         }
 
-    def _load_goal_gan_state(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         self.gan.load_state_dict(state["gan"])
         self.gan_ready = bool(state["gan_ready"])
         self.labelled.load_state_dict(state["labelled"])
@@ -299,128 +345,97 @@ class _GoalGANIterations:
         self.gan_diagnostics = dict(state["gan_diagnostics"])
 
 
-class AutoGoalGAN(_GoalGANIterations, SkewFit):
-    name = "autogoal-gan"
-    config_class = AutoGoalGANConfig
-    estimates_densities: ClassVar[bool] = False  # the VAE trains on uniform buffer samples; goals come from the GAN
+class LatentGANGoals(GANGoals):
+    """The goal GAN in a drifting VAE latent space (the image version, module docstring): goals kept as images by
+    slot of the labelled window, the replay and the iteration, re-encoded after each VAE round; G's box follows the
+    fitted prior; before the GAN, goals from the prior q_G."""
 
-    def __init__(self, task_id: str, config: AutoGoalGANConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        self._init_goal_gan(config.latent_dim)
-        # Goals are kept as images (the latents drift), by slot of the labelled window, the replay and the iteration.
-        image_shape = self.env.observation_space["observation"].shape
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        config = method.config
+        image_shape = method.env.observation_space["observation"].shape
         self.labelled_images = np.zeros((config.gan_training_goals, *image_shape), dtype=np.uint8)
         self.replay_images = np.zeros((config.goal_replay_capacity, *image_shape), dtype=np.uint8)
         self.iteration_images = np.zeros((0, *image_shape), dtype=np.uint8)
 
-    # --- goals ---------------------------------------------------------------------------------------------
+    def goal_space(self) -> tuple[int, None, None]:
+        """Latent goals; G's box is moved to the fitted prior before each training (``train_gan``)."""
+        return self.method.config.latent_dim, None, None
 
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """The relabelling's "env" goals: GAN samples (noise from ``rng``), or the fitted prior before the GAN."""
-        if not self.gan_ready:
-            return self.goal_reward.sample_prior(n, rng).astype(np.float32)
-        return self.gan.sample(n, rng)
-
-    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The current GAN iteration's goal (each for ``episodes_per_goal`` episodes); q_G before the GAN."""
-        if not self.gan_ready:
-            self.episode_goal = -1
-            return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
-        return self._next_iteration_goal()
-
-    def _start_iteration(self) -> None:
-        new_goals, old_slots = self._draw_iteration_goals()
-        self._set_iteration_goals(np.concatenate([new_goals, self.goal_replay.goals[old_slots]]))
-        self.iteration_images = np.concatenate([_as_uint8(self._decode(new_goals)), self.replay_images[old_slots]])
+    def fallback(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.method.goal_reward.sample_prior(n, rng).astype(np.float32)
 
     def success_radius(self) -> float:
         """ε: ``success_radius`` · ‖σ_prior‖ of the current fitted prior."""
-        return float(self.config.success_radius * np.linalg.norm(self.goal_reward.prior_std))
+        return float(self.method.config.success_radius * np.linalg.norm(self.method.goal_reward.prior_std))
 
-    def _latest_episode_latents(self) -> np.ndarray:
-        """The stored latents of the episode added last, s_0 .. s_T."""
-        rows_per_slot = self.buffer.max_episode_steps + 1
-        slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
-        rows = self.buffer.state_rows()
-        return self.buffer.latents_at(rows[rows // rows_per_slot == slot])
+    def start_iteration(self) -> None:
+        new_goals, old_slots = self.draw_iteration_goals()
+        self.set_iteration_goals(np.concatenate([new_goals, self.goal_replay.goals[old_slots]]))
+        decoded = _as_uint8(self.method._decode(new_goals))
+        self.iteration_images = np.concatenate([decoded, self.replay_images[old_slots]])
 
-    def _score_episode(self) -> None:
+    def score_episode(self) -> None:
         """Count the episode just stored as a success or not for its goal, before the latents can move."""
         if self.episode_goal < 0:
             return
-        latents = self._latest_episode_latents()
-        self._record_episode(np.linalg.norm(latents - self.iteration_goals[self.episode_goal], axis=1))
+        latents = self.method.buffer.latents_at(self.method.latest_episode_rows())
+        self.record_episode(np.linalg.norm(latents - self.iteration_goals[self.episode_goal], axis=1))
 
-    def _store_labelled(self, slots: np.ndarray, good: np.ndarray, replay_slots: np.ndarray) -> None:
-        self.labelled_images[slots] = self.iteration_images
-        kept = replay_slots >= 0
-        self.replay_images[replay_slots[kept]] = self.iteration_images[good][kept]
+    def after_episode(self) -> None:
+        self.score_episode()  # a no-op when the VAE round already scored it
+        self.initialise_after_warmup()
 
-    def _clear_iteration(self) -> None:
-        super()._clear_iteration()
-        self.iteration_images = self.iteration_images[:0]
+    def before_vae_round(self) -> None:
+        self.score_episode()
 
-    # --- the GAN -------------------------------------------------------------------------------------------
-
-    def _train_gan(self, iterations: int) -> None:
-        """Move G's box to the current prior and train on the labelled window."""
-        prior = self.goal_reward
-        self.gan.set_goal_box(prior.prior_mean, self.config.goal_box_stds * prior.prior_std)
-        losses = self.gan.train(self.labelled.goals, self.labelled_good[: len(self.labelled)], iterations)
-        self.gan_diagnostics.update(losses)
-
-    def _initialise_gan(self) -> None:
-        """The paper's initialisation: stored states of the warm-up, all labelled good."""
-        config = self.config
-        images = self.buffer.sample_images(config.gan_training_goals, self.rng)
-        slots = self.labelled.add(self.encode(images)[0])
-        self.labelled_images[slots], self.labelled_good[slots] = images, True
-        self._train_gan(config.gan_init_iterations)
-        self.gan_ready = True
-
-    def _reencode(self, images: np.ndarray) -> np.ndarray:
-        return (
-            self.encode(images)[0].astype(np.float32)
-            if len(images)
-            else np.zeros((0, self.config.latent_dim), np.float32)
-        )
-
-    def _train_vae(self) -> None:
-        """Score the episode before the VAE moves its latents; afterwards bring every goal into the new latent
-        space (re-encoding its image) and refit the GAN there."""
-        self._score_episode()
-        super()._train_vae()
+    def after_vae_round(self) -> None:
+        """Bring every goal into the new latent space (re-encoding its image) and refit the GAN there."""
         if not self.gan_ready:
             return
         self.labelled.replace_goals(self._reencode(self.labelled_images[: len(self.labelled)]))
         self.goal_replay.replace_goals(self._reencode(self.replay_images[: len(self.goal_replay)]))
         self.iteration_goals = self._reencode(self.iteration_images)
-        self._train_gan(self.config.gan_refit_iterations)
+        self.train_gan(self.method.config.gan_refit_iterations)
 
-    def _run_episode(self) -> float:
-        total = super()._run_episode()
-        self._score_episode()  # a no-op when _train_vae already scored it
-        if not self.gan_ready and self.env_steps >= self.config.warmup_steps:
-            self._initialise_gan()
-        return total
+    def _reencode(self, images: np.ndarray) -> np.ndarray:
+        if not len(images):
+            return np.zeros((0, self.method.config.latent_dim), np.float32)
+        return self.method.encode(images)[0].astype(np.float32)
 
-    def train(self, units: int) -> dict[str, float]:
-        return {**super().train(units), **self._goal_gan_diagnostics()}
+    def initialise(self) -> None:
+        """The paper's initialisation: stored states of the warm-up, all labelled good."""
+        method = self.method
+        images = method.buffer.sample_images(method.config.gan_training_goals, method.rng)
+        slots = self.labelled.add(method.encode(images)[0])
+        self.labelled_images[slots], self.labelled_good[slots] = images, True
+        self.train_gan(method.config.gan_init_iterations)
+        self.gan_ready = True
 
-    # --- evaluation and checkpoints ---------------------------------------------------------------------------
+    def train_gan(self, iterations: int) -> None:
+        """Move G's box to the current prior, then train on the labelled window."""
+        prior = self.method.goal_reward
+        self.gan.set_goal_box(prior.prior_mean, self.method.config.goal_box_stds * prior.prior_std)
+        super().train_gan(iterations)
+
+    def store_labelled(self, slots: np.ndarray, good: np.ndarray, replay_slots: np.ndarray) -> None:
+        self.labelled_images[slots] = self.iteration_images
+        kept = replay_slots >= 0
+        self.replay_images[replay_slots[kept]] = self.iteration_images[good][kept]
+
+    def clear_iteration(self) -> None:
+        super().clear_iteration()
+        self.iteration_images = self.iteration_images[:0]
 
     def recording(self) -> dict[str, np.ndarray]:
-        """Skew-Fit's recording (its ``vae_imagined_goals`` are decoded GAN samples once the GAN exists) plus images
-        of replayed good goals."""
-        arrays = super().recording()
-        if len(self.goal_replay):
-            arrays["goal_replay_images"] = self.replay_images[: min(8, len(self.goal_replay))].copy()
-        return arrays
+        """Images of replayed good goals (Skew-Fit's ``vae_imagined_goals`` are decoded GAN samples by now)."""
+        if not len(self.goal_replay):
+            return {}
+        return {"goal_replay_images": self.replay_images[: min(8, len(self.goal_replay))].copy()}
 
     def state_dict(self) -> dict[str, Any]:
         return {
             **super().state_dict(),
-            **self._goal_gan_state(),
             "labelled_images": self.labelled_images.copy(),
             "replay_images": self.replay_images.copy(),
             "iteration_images": self.iteration_images.copy(),
@@ -428,90 +443,25 @@ class AutoGoalGAN(_GoalGANIterations, SkewFit):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
-        self._load_goal_gan_state(state)
         self.labelled_images[:] = state["labelled_images"]
         self.replay_images[:] = state["replay_images"]
         self.iteration_images = np.array(state["iteration_images"], dtype=np.uint8)
 
 
-class AutoGoalGANState(_GoalGANIterations, SkewFitState):
+class AutoGoalGAN(SkewFit):
+    """Skew-Fit's loop with the goal GAN in latent space as the goal proposer, no density estimated."""
+
+    name = "autogoal-gan"
+    config_class = AutoGoalGANConfig
+    estimates_densities: ClassVar[bool] = False  # the VAE trains on uniform buffer samples; goals come from the GAN
+    goal_proposer = LatentGANGoals
+
+
+class AutoGoalGANState(SkewFitState):
     """AutoGoal GAN on the state-based Ant labyrinth (Fig 3.12): a GAN over XY goals in the goal-space box; the
     module docstring's "State version"."""
 
     name = "autogoal-gan-state"
     config_class = AutoGoalGANStateConfig
     estimates_densities: ClassVar[bool] = False  # no VAE: goals come from the GAN
-
-    def __init__(self, task_id: str, config: AutoGoalGANStateConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        # G's tanh output spans the goal-space box (the paper's scaling to the known goal bounds).
-        self._init_goal_gan(
-            len(self.goal_low), centre=(self.goal_high + self.goal_low) / 2, scale=(self.goal_high - self.goal_low) / 2
-        )
-
-    # --- goals ---------------------------------------------------------------------------------------------
-
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """The relabelling's ``sampler`` goals: G's samples (noise from ``rng``); before the GAN, stored achieved
-        goals drawn uniformly (``SkewFitState``'s goals without densities)."""
-        if not self.gan_ready:
-            return super().propose_goals(n, rng)
-        return self.gan.sample(n, rng)
-
-    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The current GAN iteration's goal (each for ``episodes_per_goal`` episodes); ``SkewFitState``'s before."""
-        if not self.gan_ready:
-            self.episode_goal = -1
-            return super().exploration_goal(observation)
-        return self._next_iteration_goal().astype(np.float64)
-
-    def _start_iteration(self) -> None:
-        new_goals, old_slots = self._draw_iteration_goals()
-        new_goals = np.clip(new_goals, self.goal_low, self.goal_high)  # the proposal noise can leave the box
-        self._set_iteration_goals(np.concatenate([new_goals, self.goal_replay.goals[old_slots]]))
-
-    def success_radius(self) -> float:
-        """ε in goal units (metres for the labyrinth)."""
-        return float(self.config.success_radius)
-
-    def observe_episode(
-        self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
-    ) -> None:
-        """Score the episode for its iteration goal from its achieved XY; initialise the GAN after the warm-up."""
-        if self.episode_goal >= 0:
-            goal = self.iteration_goals[self.episode_goal]
-            self._record_episode(np.linalg.norm(np.asarray(achieved_goals, dtype=np.float64) - goal, axis=1))
-        if not self.gan_ready and self.env_steps >= self.config.warmup_steps:
-            self._initialise_gan()
-
-    # --- the GAN -------------------------------------------------------------------------------------------
-
-    def _train_gan(self, iterations: int) -> None:
-        losses = self.gan.train(self.labelled.goals, self.labelled_good[: len(self.labelled)], iterations)
-        self.gan_diagnostics.update(losses)
-
-    def _initialise_gan(self) -> None:
-        """The paper's initialisation: achieved goals of the warm-up, drawn uniformly from the buffer, all good."""
-        slots = self.labelled.add(self.buffer.sample_achieved_goals(self.config.gan_training_goals, self.rng))
-        self.labelled_good[slots] = True
-        self._train_gan(self.config.gan_init_iterations)
-        self.gan_ready = True
-
-    def train(self, units: int) -> dict[str, float]:
-        return {**super().train(units), **self._goal_gan_diagnostics()}
-
-    # --- evaluation and checkpoints ---------------------------------------------------------------------------
-
-    def recording(self) -> dict[str, np.ndarray]:
-        """``SkewFitState``'s (its proposed goals are G's samples once the GAN exists) plus the replayed good goals."""
-        arrays = super().recording()
-        if len(self.goal_replay):
-            arrays["goal_replay_goals"] = self.goal_replay.goals
-        return arrays
-
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), **self._goal_gan_state()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self._load_goal_gan_state(state)
+    goal_proposer = GANGoals

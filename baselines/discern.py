@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -40,7 +40,8 @@ from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Strategy, TensorBatch
 from .core.rewards import DistanceReward
 from .core.sac import SAC, SACConfig
-from .discern_g import DISCERNGoals, DISCERNGoalsConfig
+from .discern_g import DISCERNGoalsConfig, GoalBufferGoals
+from .skewfit import SkewFit
 
 # Goal sources whose goal is a state achieved later in (or anywhere in) the row's own episode.
 HINDSIGHT_STRATEGIES = (Strategy.FUTURE, Strategy.FINAL, Strategy.EPISODE)
@@ -244,11 +245,13 @@ class DISCERNImagesConfig(DISCERNGoalsConfig):
         self.discriminator()  # its checks (decoys fewer than the batch, a positive future fraction)
 
 
-class DISCERNImages(DISCERNGoals):
+class DISCERNImages(SkewFit):
     """DISCERN on images: DISCERN-g's goal buffer and the discriminator's reward on VAE latents (module docstring)."""
 
     name = "discern-images"
     config_class = DISCERNImagesConfig
+    estimates_densities: ClassVar[bool] = False
+    goal_proposer = GoalBufferGoals
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> DISCERNLearner:
         low, high = self.env.action_space.low, self.env.action_space.high

@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .core.goal_proposers import GoalProposer
 from .skewfit import SkewFit, SkewFitConfig
 from .skewfit_state import SkewFitState, SkewFitStateConfig
 
@@ -99,14 +100,14 @@ class DISCERNGoalsConfig(SkewFitConfig):
         check_goal_buffer_settings(self.goal_buffer_size, self.goal_submit_probability)
 
 
-class DISCERNGoals(SkewFit):
-    name = "discern-g"
-    config_class = DISCERNGoalsConfig
-    estimates_densities: ClassVar[bool] = False
+class GoalBufferGoals(GoalProposer):
+    """DISCERN's proposal on images: entries of the goal buffer drawn uniformly, kept as images and proposed as
+    their current VAE latents (re-encoded after every VAE round)."""
 
-    def __init__(self, task_id: str, config: DISCERNGoalsConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        image_shape = self.env.observation_space["observation"].shape
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        config = method.config
+        image_shape = method.env.observation_space["observation"].shape
         self.goal_buffer = GoalBuffer(
             config.goal_buffer_size,
             config.goal_submit_probability,
@@ -124,40 +125,42 @@ class DISCERNGoals(SkewFit):
     def goal_latents(self) -> np.ndarray:
         return self.goal_buffer.entries["latents"]
 
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Latents of goal-buffer entries drawn uniformly (the newest episode's candidates are always in by now)."""
         if not len(self.goal_buffer):  # no candidate submitted yet: the stored states, uniformly
-            rows = self.buffer.state_rows()
-            return self.buffer.latents_at(rows[rng.integers(len(rows), size=n)]).astype(np.float32)
+            buffer = self.method.buffer
+            rows = buffer.state_rows()
+            return buffer.latents_at(rows[rng.integers(len(rows), size=n)]).astype(np.float32)
         return self.goal_buffer.sample("latents", n, rng)
 
-    def _submit_candidates(self) -> None:
+    def after_episode(self) -> None:
         """Offer every state of the episode just stored to the goal buffer (module docstring)."""
-        rows_per_slot = self.buffer.max_episode_steps + 1
-        slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
-        rows = self.buffer.state_rows()
-        rows = rows[(rows >= slot * rows_per_slot) & (rows < (slot + 1) * rows_per_slot)]
+        method = self.method
+        rows = method.latest_episode_rows()
         self.goal_buffer.submit(
-            self.rng, images=self.buffer.stored_images()[rows], latents=self.buffer.latents_at(rows).astype(np.float32)
+            method.rng,
+            images=method.buffer.stored_images()[rows],
+            latents=method.buffer.latents_at(rows).astype(np.float32),
         )
 
-    def _run_episode(self) -> float:
-        total = super()._run_episode()
-        self._submit_candidates()
-        return total
-
-    def _train_vae(self) -> None:
-        super()._train_vae()
+    def after_vae_round(self) -> None:
         if len(self.goal_buffer):  # the entries' latents under the new encoder
-            self.goal_buffer.entries["latents"] = self.encode(self.goal_images)[0].astype(np.float32)
+            self.goal_buffer.entries["latents"] = self.method.encode(self.goal_images)[0].astype(np.float32)
 
     def state_dict(self) -> dict[str, Any]:
-        entries = self.goal_buffer.state_dict()
-        return {**super().state_dict(), "goal_images": entries["images"], "goal_latents": entries["latents"]}
+        return self.goal_buffer.state_dict()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self.goal_buffer.load_state_dict({"images": state["goal_images"], "latents": state["goal_latents"]})
+        self.goal_buffer.load_state_dict(state)
+
+
+class DISCERNGoals(SkewFit):
+    """Skew-Fit's loop with DISCERN's goal buffer as the goal proposer, no density estimated."""
+
+    name = "discern-g"
+    config_class = DISCERNGoalsConfig
+    estimates_densities: ClassVar[bool] = False
+    goal_proposer = GoalBufferGoals
 
 
 @dataclass
@@ -175,36 +178,39 @@ class DISCERNGoalsStateConfig(SkewFitStateConfig):
         check_goal_buffer_settings(self.goal_buffer_size, self.goal_submit_probability)
 
 
+class GoalBufferStateGoals(GoalProposer):
+    """DISCERN's proposal on states: achieved goals kept in the goal buffer, drawn uniformly; stored achieved goals,
+    uniformly, until one is admitted."""
+
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        config = method.config
+        self.goal_buffer = GoalBuffer(
+            config.goal_buffer_size,
+            config.goal_submit_probability,
+            {"goals": np.zeros((0, len(method.goal_low)), dtype=np.float32)},
+        )
+
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if not len(self.goal_buffer):
+            return self.method.buffer.sample_achieved_goals(n, rng)
+        return self.goal_buffer.sample("goals", n, rng)
+
+    def after_episode(self, achieved_goals: np.ndarray) -> None:
+        """The episode's achieved goals s_0 .. s_T are the goal buffer's candidates."""
+        self.goal_buffer.submit(self.method.rng, goals=np.asarray(achieved_goals, dtype=np.float32))
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.goal_buffer.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.goal_buffer.load_state_dict(state)
+
+
 class DISCERNGoalsState(SkewFitState):
     """DISCERN-g on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
 
     name = "discern-g-state"
     config_class = DISCERNGoalsStateConfig
     estimates_densities: ClassVar[bool] = False
-
-    def __init__(self, task_id: str, config: DISCERNGoalsStateConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        self.goal_buffer = GoalBuffer(
-            config.goal_buffer_size,
-            config.goal_submit_probability,
-            {"goals": np.zeros((0, len(self.goal_low)), dtype=np.float32)},
-        )
-
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Goal-buffer entries drawn uniformly; stored achieved goals, uniformly, until one is admitted."""
-        if not len(self.goal_buffer):
-            return self.buffer.sample_achieved_goals(n, rng)
-        return self.goal_buffer.sample("goals", n, rng)
-
-    def observe_episode(
-        self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
-    ) -> None:
-        """The episode's achieved goals s_0 .. s_T are the goal buffer's candidates."""
-        self.goal_buffer.submit(self.rng, goals=np.asarray(achieved_goals, dtype=np.float32))
-
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "goal_buffer": self.goal_buffer.state_dict()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self.goal_buffer.load_state_dict(state["goal_buffer"])
+    goal_proposer = GoalBufferStateGoals

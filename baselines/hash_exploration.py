@@ -25,16 +25,15 @@ Diagnostics per ``train`` call: ``goal_reward_mean``, ``bonus_mean``, ``bonus_to
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .core.goal_proposers import RewardBonus
 from .core.hash_count import SimHashCounter, count_bonus
-from .core.latent_buffer import NextStates
-from .skewfit import ProposedGoalReward, SkewFit, SkewFitConfig
-from .skewfit_state import GoalProposalReplayBuffer, SkewFitState, SkewFitStateConfig
+from .skewfit import SkewFit, SkewFitConfig
+from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 _LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114])  # ITU-R 601: RGB -> grayscale
 HASH_SCALE_FLOOR = 1e-3  # state version: the least per-dimension scale of g(s) (a dimension constant at the start)
@@ -63,137 +62,75 @@ def check_hash_settings(hash_bits: Any, bonus_scale: Any) -> None:
         raise ValueError(f"bonus_scale must be a finite number >= 0 (0: the goal reward alone), got {bonus_scale!r}")
 
 
-class BonusStatistics:
-    """Running sums of the goal reward and the bonus over the relabelled batches of one ``train`` call."""
-
-    def __init__(self) -> None:
-        self.rows = 0
-        self.goal_sums = np.zeros(3)  # Σ r, Σ |r|, Σ r²
-        self.bonus_sums = np.zeros(3)
-
-    def add(self, goal_reward: np.ndarray, bonus: np.ndarray) -> None:
-        self.rows += len(goal_reward)
-        for sums, values in ((self.goal_sums, goal_reward), (self.bonus_sums, bonus)):
-            sums += (values.sum(), np.abs(values).sum(), np.square(values).sum())
-
-    def summary(self) -> dict[str, float]:
-        """The means, the ratio of mean magnitudes and the ratio of standard deviations (none before a batch)."""
-        if not self.rows:
-            return {}
-        goal_mean, goal_magnitude, goal_square = self.goal_sums / self.rows
-        bonus_mean, bonus_magnitude, bonus_square = self.bonus_sums / self.rows
-        goal_std = np.sqrt(max(goal_square - goal_mean**2, 0.0))
-        bonus_std = np.sqrt(max(bonus_square - bonus_mean**2, 0.0))
-        return {
-            "goal_reward_mean": float(goal_mean),
-            "bonus_mean": float(bonus_mean),
-            "bonus_to_goal_reward_ratio": float(bonus_magnitude / goal_magnitude) if goal_magnitude else np.inf,
-            "bonus_to_goal_reward_std_ratio": float(bonus_std / goal_std) if goal_std else np.inf,
-        }
-
-
-class BonusGoalReward(ProposedGoalReward):
-    """RIG's relabelling reward plus a per-state bonus looked up by the next states' buffer rows."""
-
-    def __init__(
-        self,
-        kind: str,
-        latent_dim: int,
-        decode_goals: Any,
-        proposed_goals: Any | None,
-        bonus: Callable[[np.ndarray], np.ndarray],
-    ) -> None:
-        super().__init__(kind, latent_dim, decode_goals, proposed_goals)
-        self._bonus = bonus  # rows of the buffer's stored_images (n,) -> the bonus of each, already weighted
-        self.statistics = BonusStatistics()
-
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        if not isinstance(info, NextStates) or info.rows is None:
-            raise ValueError(
-                "a bonus reward needs the next states' buffer rows (a NextStates info from the latent buffer)"
-            )
-        goal_reward = np.asarray(super().compute_reward(achieved_goal, desired_goal, info), dtype=np.float64)
-        bonus = np.asarray(self._bonus(info.rows), dtype=np.float64)
-        self.statistics.add(goal_reward, bonus)
-        return goal_reward + bonus
-
-
 def grayscale_vectors(images: np.ndarray) -> np.ndarray:
     """g(s): uint8 images (n, H, W, 3) as their flattened luma in [0, 1], (n, H·W) float64."""
     images = np.asarray(images)
     return (images.astype(np.float64) @ _LUMA_WEIGHTS / 255.0).reshape(len(images), -1)
 
 
-class HashExploration(SkewFit):
-    name = "hash-exploration"
-    config_class = HashExplorationConfig
-    estimates_densities = False  # RIG's goals and uniform VAE batches: no density is estimated
+class HashCountBonus(RewardBonus):
+    """β / sqrt(n(φ(s′))) of SimHash cells of the stored images' grayscale (module docstring), each stored state
+    counted once after its episode, its cell kept by row of ``buffer.stored_images``."""
 
-    def __init__(self, task_id: str, config: HashExplorationConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        height, width, _ = self.buffer.image_shape
-        self.counter = SimHashCounter(height * width, config.hash_bits, self.rng)  # A from the method's seed
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        buffer = method.buffer
+        height, width, _ = buffer.image_shape
+        self.counter = SimHashCounter(height * width, method.config.hash_bits, method.rng)  # A from the seed
         # The hash cell of each row of buffer.stored_images; −1: no stored state there.
-        self.row_cells = np.full(self.buffer.num_slots * (self.buffer.max_episode_steps + 1), -1, dtype=np.int64)
+        self.row_cells = np.full(buffer.num_slots * (buffer.max_episode_steps + 1), -1, dtype=np.int64)
         self.counted_episodes = 0  # buffer episodes whose states have been counted
 
-    def relabelling_task(self) -> BonusGoalReward:
-        self.goal_reward = BonusGoalReward(
-            self.config.reward, self.config.latent_dim, self._decode, None, self.bonus_of_rows
-        )
-        return self.goal_reward
-
-    def bonus_of_rows(self, rows: np.ndarray) -> np.ndarray:
-        """β / sqrt(n(φ(s))) of the stored states at ``rows`` of ``buffer.stored_images``, (n,)."""
+    def of_rows(self, rows: np.ndarray) -> np.ndarray:
         cells = self.row_cells[np.asarray(rows, dtype=np.int64)]
         if np.any(cells < 0):
             raise ValueError("a bonus was asked for a buffer row that holds no counted state")
-        return count_bonus(self.counter.counts_of_cells(cells), self.config.bonus_scale)
+        return count_bonus(self.counter.counts_of_cells(cells), self.method.config.bonus_scale)
 
-    def _count_new_states(self) -> None:
-        """Count the states of the episodes stored since the last call and record each one's cell by row."""
-        if self.counted_episodes == self.buffer.episodes_added:
+    def after_episode(self) -> None:
+        """Count the states of the episodes stored since the last call (before the next episode's first batch)."""
+        buffer = self.method.buffer
+        if self.counted_episodes == buffer.episodes_added:
             return
-        rows_per_slot = self.buffer.max_episode_steps + 1
-        slots = np.arange(self.counted_episodes, self.buffer.episodes_added) % self.buffer.num_slots
+        rows_per_slot = buffer.max_episode_steps + 1
+        slots = np.arange(self.counted_episodes, buffer.episodes_added) % buffer.num_slots
         for slot in slots:  # an overwritten slot's old cells (a longer episode's tail included) are gone
             self.row_cells[slot * rows_per_slot : (slot + 1) * rows_per_slot] = -1
-        rows = self.buffer.state_rows()
+        rows = buffer.state_rows()
         rows = rows[np.isin(rows // rows_per_slot, slots)]
-        self.row_cells[rows] = self.counter.observe(grayscale_vectors(self.buffer.stored_images()[rows]))
-        self.counted_episodes = self.buffer.episodes_added
+        self.row_cells[rows] = self.counter.observe(grayscale_vectors(buffer.stored_images()[rows]))
+        self.counted_episodes = buffer.episodes_added
 
-    def _run_episode(self) -> float:
-        total = super()._run_episode()
-        self._count_new_states()  # before the next episode's first batch
-        return total
-
-    def train(self, units: int) -> dict[str, float]:
-        self.goal_reward.statistics = BonusStatistics()
-        result = super().train(units)
+    def diagnostics(self) -> dict[str, float]:
         return {
-            **result,
-            **self.goal_reward.statistics.summary(),
+            **super().diagnostics(),
             "hash_cells": float(self.counter.num_cells),
             "hash_visits": float(self.counter.total_visits),
         }
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            **super().state_dict(),
             "hash_counter": self.counter.state_dict(),
             "row_cells": self.row_cells.copy(),
             "counted_episodes": self.counted_episodes,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
         self.counter.load_state_dict(state["hash_counter"])
         row_cells = np.asarray(state["row_cells"])
         if row_cells.shape != self.row_cells.shape:
             raise ValueError(f"row_cells has shape {row_cells.shape}, expected {self.row_cells.shape}")
         self.row_cells = row_cells.astype(np.int64)
         self.counted_episodes = int(state["counted_episodes"])
+
+
+class HashExploration(SkewFit):
+    """Skew-Fit's loop with RIG's prior goals and the SimHash count bonus, no density estimated."""
+
+    name = "hash-exploration"
+    config_class = HashExplorationConfig
+    estimates_densities = False  # RIG's goals and uniform VAE batches: no density is estimated
+    reward_bonus = HashCountBonus
 
 
 @dataclass
@@ -212,50 +149,19 @@ class HashExplorationStateConfig(SkewFitStateConfig):
         check_hash_settings(self.hash_bits, self.bonus_scale)
 
 
-class HashBonusReplayBuffer(GoalProposalReplayBuffer):
-    """The state version's buffer: relabelled rewards are the task's plus a bonus looked up by each transition's
-    next-state row (row t + 1 of its slot in the state arrays)."""
+class HashStateBonus(RewardBonus):
+    """β / sqrt(n(φ(s′))) of SimHash cells of the standardised state (module docstring's "State version"), each
+    stored state counted once after its episode, its cell kept by flat state row of the buffer."""
 
-    bonus_of_states: Callable[[np.ndarray], np.ndarray] | None = None  # set by the method: flat state rows -> bonus
-
-    def __init__(self, task: Any, **settings: Any) -> None:
-        super().__init__(task, **settings)
-        self.statistics = BonusStatistics()
-
-    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        goal_reward = np.asarray(self.task.compute_reward(next_achieved_goal, goal, {}), dtype=np.float64)
-        steps = self.max_episode_steps
-        next_state_rows = transition // steps * (steps + 1) + transition % steps + 1
-        bonus = np.asarray(self.bonus_of_states(next_state_rows), dtype=np.float64)
-        self.statistics.add(goal_reward, bonus)
-        return (goal_reward + bonus).astype(np.float32)
-
-
-class HashExplorationState(SkewFitState):
-    """#-Exploration on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
-
-    name = "hash-exploration-state"
-    config_class = HashExplorationStateConfig
-    estimates_densities = False  # HER's uniform buffer goals: no VAE, no density
-
-    buffer: HashBonusReplayBuffer
-
-    def __init__(self, task_id: str, config: HashExplorationStateConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        self.counter = SimHashCounter(self.buffer.observation_dim, config.hash_bits, self.rng)  # A from the seed
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        buffer = method.buffer
+        self.counter = SimHashCounter(buffer.observation_dim, method.config.hash_bits, method.rng)  # A from the seed
         # The hash cell of each state row of the buffer (slot · (T + 1) + t); −1: no stored state there.
-        self.row_cells = np.full(self.buffer.num_slots * (self.buffer.max_episode_steps + 1), -1, dtype=np.int64)
+        self.row_cells = np.full(buffer.num_slots * (buffer.max_episode_steps + 1), -1, dtype=np.int64)
         # g(s) = (s − hash_centre) / hash_scale, fixed from the first stored episode (module docstring).
         self.hash_centre: np.ndarray | None = None
         self.hash_scale: np.ndarray | None = None
-
-    def build_buffer(self) -> HashBonusReplayBuffer:
-        buffer = HashBonusReplayBuffer.for_task(
-            self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
-        )
-        buffer.proposal = self.propose_goals
-        buffer.bonus_of_states = self.bonus_of_rows
-        return buffer
 
     def hash_inputs(self, states: np.ndarray) -> np.ndarray:
         """g(s) of states (n, obs_dim): standardised by the first episode's statistics, float64."""
@@ -263,38 +169,33 @@ class HashExplorationState(SkewFitState):
             raise ValueError("g(s) is defined once the first episode is stored (its states fix the centre and scale)")
         return (np.asarray(states, dtype=np.float64) - self.hash_centre) / self.hash_scale
 
-    def bonus_of_rows(self, rows: np.ndarray) -> np.ndarray:
-        """β / sqrt(n(φ(s))) of the stored states at flat state rows of the buffer, (n,)."""
+    def of_rows(self, rows: np.ndarray) -> np.ndarray:
         cells = self.row_cells[np.asarray(rows, dtype=np.int64)]
         if np.any(cells < 0):
             raise ValueError("a bonus was asked for a buffer row that holds no counted state")
-        return count_bonus(self.counter.counts_of_cells(cells), self.config.bonus_scale)
+        return count_bonus(self.counter.counts_of_cells(cells), self.method.config.bonus_scale)
 
-    def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:
-        """Store the episode, then count its states s_0 .. s_T and record their cells by row (before any batch)."""
-        slot = self.buffer.episodes_added % self.buffer.num_slots  # the slot the buffer writes next
-        super().add_episode(rows, actions, infos)
-        states = np.asarray(rows["observation"], dtype=np.float32).astype(np.float64)  # as the buffer stores them
+    def episode_stored(self) -> None:
+        """Count the stored episode's states s_0 .. s_T and record their cells by row (before any batch)."""
+        buffer = self.method.buffer
+        rows, states = buffer.latest_episode_states()
+        states = states.astype(np.float64)
         if self.hash_centre is None:
             self.hash_centre = states.mean(axis=0)
             self.hash_scale = np.maximum(states.std(axis=0), HASH_SCALE_FLOOR)
-        first_row = slot * (self.buffer.max_episode_steps + 1)
-        self.row_cells[first_row : first_row + self.buffer.max_episode_steps + 1] = -1  # a longer old episode's tail
-        self.row_cells[first_row : first_row + len(states)] = self.counter.observe(self.hash_inputs(states))
+        first_row = rows[0]
+        self.row_cells[first_row : first_row + buffer.max_episode_steps + 1] = -1  # a longer old episode's tail
+        self.row_cells[rows] = self.counter.observe(self.hash_inputs(states))
 
-    def train(self, units: int) -> dict[str, float]:
-        self.buffer.statistics = BonusStatistics()
-        result = super().train(units)
+    def diagnostics(self) -> dict[str, float]:
         return {
-            **result,
-            **self.buffer.statistics.summary(),
+            **super().diagnostics(),
             "hash_cells": float(self.counter.num_cells),
             "hash_visits": float(self.counter.total_visits),
         }
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            **super().state_dict(),
             "hash_counter": self.counter.state_dict(),
             "row_cells": self.row_cells.copy(),
             "hash_centre": None if self.hash_centre is None else self.hash_centre.copy(),
@@ -302,7 +203,6 @@ class HashExplorationState(SkewFitState):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
         self.counter.load_state_dict(state["hash_counter"])
         row_cells = np.asarray(state["row_cells"])
         if row_cells.shape != self.row_cells.shape:
@@ -311,3 +211,12 @@ class HashExplorationState(SkewFitState):
         centre, scale = state["hash_centre"], state["hash_scale"]
         self.hash_centre = None if centre is None else np.asarray(centre, dtype=np.float64).copy()
         self.hash_scale = None if scale is None else np.asarray(scale, dtype=np.float64).copy()
+
+
+class HashExplorationState(SkewFitState):
+    """#-Exploration on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
+
+    name = "hash-exploration-state"
+    config_class = HashExplorationStateConfig
+    estimates_densities = False  # HER's uniform buffer goals: no VAE, no density
+    reward_bonus = HashStateBonus

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .hash_exploration import BonusGoalReward, BonusStatistics
+from .core.goal_proposers import RewardBonus
 from .skewfit import SkewFit, SkewFitConfig
 
 
@@ -43,57 +43,51 @@ class HazanConfig(SkewFitConfig):
             )
 
 
-class Hazan(SkewFit):
-    name = "hazan"
-    config_class = HazanConfig
+class HazanBonus(RewardBonus):
+    """λ · r_Hazan(s′) = −λ (log q̂(s′) − μ) / σ from Skew-Fit's density cache, μ and σ over the stored states
+    (module docstring); 0 before the densities exist."""
 
-    def __init__(self, task_id: str, config: HazanConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
         self.log_density_mean, self.log_density_std = 0.0, 1.0  # μ and σ of the buffer's cached log q̂
 
-    def relabelling_task(self) -> BonusGoalReward:
-        proposed = self.propose_goals if self.config.goal_source == "skewed" else None
-        self.goal_reward = BonusGoalReward(
-            self.config.reward, self.config.latent_dim, self._decode, proposed, self.weighted_hazan_reward
-        )
-        return self.goal_reward
-
     def hazan_reward(self, rows: np.ndarray) -> np.ndarray:
-        """r_Hazan of the stored states at ``rows`` of ``buffer.stored_images``: −(log q̂ − μ) / σ, 0 before the
-        densities exist, (n,) float64."""
+        """r_Hazan of the stored states at ``rows`` of ``buffer.stored_images``, (n,) float64."""
         rows = np.asarray(rows, dtype=np.int64)
-        if not self.skew_started:
+        if not self.method.skew_started:
             return np.zeros(len(rows))
-        return -(self.sampler.log_densities[rows] - self.log_density_mean) / self.log_density_std
+        return -(self.method.sampler.log_densities[rows] - self.log_density_mean) / self.log_density_std
 
-    def weighted_hazan_reward(self, rows: np.ndarray) -> np.ndarray:
-        return self.config.bonus_weight * self.hazan_reward(rows)
+    def of_rows(self, rows: np.ndarray) -> np.ndarray:
+        return self.method.config.bonus_weight * self.hazan_reward(rows)
 
     def update_density_statistics(self) -> None:
         """μ and σ of the cached log q̂ over the stored states (σ = 1 if they are all equal)."""
-        log_densities = self.sampler.log_densities[self.buffer.state_rows()]
+        log_densities = self.method.sampler.log_densities[self.method.buffer.state_rows()]
         self.log_density_mean = float(log_densities.mean())
         std = float(log_densities.std())
         self.log_density_std = std if std > 0 else 1.0
 
-    def _refresh_densities(self) -> None:
-        super()._refresh_densities()
-        if self.skew_started:
-            self.update_density_statistics()
+    def after_density_refresh(self) -> None:
+        self.update_density_statistics()
 
-    def train(self, units: int) -> dict[str, float]:
-        self.goal_reward.statistics = BonusStatistics()
-        result = super().train(units)
+    def diagnostics(self) -> dict[str, float]:
         return {
-            **result,
-            **self.goal_reward.statistics.summary(),
+            **super().diagnostics(),
             "hazan_log_density_mean": self.log_density_mean,
             "hazan_log_density_std": self.log_density_std,
         }
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "log_density_statistics": (self.log_density_mean, self.log_density_std)}
+        return {"log_density_statistics": (self.log_density_mean, self.log_density_std)}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
         self.log_density_mean, self.log_density_std = (float(value) for value in state["log_density_statistics"])
+
+
+class Hazan(SkewFit):
+    """Skew-Fit with Hazan et al.'s entropy-gradient reward bonus."""
+
+    name = "hazan"
+    config_class = HazanConfig
+    reward_bonus = HazanBonus

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import rankdata
 
+from .core.goal_proposers import GoalProposer
 from .skewfit import SkewFit, SkewFitConfig
 from .skewfit_state import SkewFitState, SkewFitStateConfig
 
@@ -66,18 +67,26 @@ def rank_probabilities(log_densities: np.ndarray, weights: np.ndarray | None = N
     return mass / mass.sum()
 
 
-class RankPriority(SkewFit):
-    name = "rank-priority"
-    config_class = RankPriorityConfig
+class RankGoals(GoalProposer):
+    """Latents of stored states drawn with probability ∝ their novelty rank under Skew-Fit's density cache (uniform
+    before the densities)."""
 
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Latents of stored states drawn with probability ∝ their novelty rank (uniform before the densities)."""
-        rows = self.buffer.state_rows()
-        if not self.skew_started:
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        method = self.method
+        rows = method.buffer.state_rows()
+        if not method.skew_started:
             chosen = rows[rng.integers(len(rows), size=n)]
         else:
-            chosen = rng.choice(rows, size=n, replace=True, p=rank_probabilities(self.sampler.log_densities[rows]))
-        return self.buffer.latents_at(chosen).astype(np.float32)
+            chosen = rng.choice(rows, size=n, replace=True, p=rank_probabilities(method.sampler.log_densities[rows]))
+        return method.buffer.latents_at(chosen).astype(np.float32)
+
+
+class RankPriority(SkewFit):
+    """Skew-Fit with the novelty-rank goal proposer."""
+
+    name = "rank-priority"
+    config_class = RankPriorityConfig
+    goal_proposer = RankGoals
 
 
 @dataclass
@@ -85,27 +94,30 @@ class RankPriorityStateConfig(SkewFitStateConfig):
     alpha: float = 0.0  # the VAE's own training: plain maximum likelihood on the buffer (module docstring)
 
 
+class RankStateGoals(GoalProposer):
+    """Candidate goals drawn with probability ∝ weight · novelty rank (module docstring); uniform stored goals
+    before the densities. The probabilities are recomputed whenever p_skewed's candidates change."""
+
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        self.goal_probabilities = np.zeros(0)  # over the method's candidate_goals
+
+    def after_density_refresh(self) -> None:
+        method = self.method
+        self.goal_probabilities = rank_probabilities(
+            method.candidate_log_densities, np.exp(method.candidate_log_weights)
+        )
+
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        method = self.method
+        if not method.skew_ready:
+            return method.buffer.sample_achieved_goals(n, rng)
+        return method.candidate_goals[rng.choice(len(method.candidate_goals), size=n, p=self.goal_probabilities)]
+
+
 class RankPriorityState(SkewFitState):
     """Rank-Based Priority on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
 
     name = "rank-priority-state"
     config_class = RankPriorityStateConfig
-
-    def __init__(self, task_id: str, config: RankPriorityStateConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        self.goal_probabilities = np.zeros(0)  # over candidate_goals, derived from their densities and weights
-
-    def _update_skewed_probabilities(self) -> None:
-        """p_skewed (the VAE's skewed rounds use it when alpha < 0) and the weighted rank probabilities."""
-        super()._update_skewed_probabilities()
-        self.goal_probabilities = rank_probabilities(self.candidate_log_densities, np.exp(self.candidate_log_weights))
-
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Candidate goals drawn with probability ∝ weight · novelty rank; uniform stored goals before densities."""
-        if not self.skew_ready:
-            return self.buffer.sample_achieved_goals(n, rng)
-        return self.candidate_goals[rng.choice(len(self.candidate_goals), size=n, p=self.goal_probabilities)]
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.goal_probabilities = np.zeros(0)  # rebuilt by the parent when the checkpoint has candidates
-        super().load_state_dict(state)
+    goal_proposer = RankStateGoals

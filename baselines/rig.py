@@ -162,6 +162,7 @@ class RIG(OffPolicyGoalMethod):
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
+        self.goal_reward: LatentGoalReward = self.buffer.task  # the fitted prior lives in the relabelling task
         image_shape = self.env.observation_space["observation"].shape
         self.vae: Representation = self.representation(
             image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
@@ -198,8 +199,7 @@ class RIG(OffPolicyGoalMethod):
         )
 
     def relabelling_task(self) -> LatentGoalReward:
-        self.goal_reward = LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode)
-        return self.goal_reward
+        return LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode)
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Any:
         return super().build_learner(self.config.latent_dim, self.config.latent_dim)  # policy and Q on latents

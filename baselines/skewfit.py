@@ -26,12 +26,15 @@ The values the thesis leaves open are listed in the specs that run Skew-Fit (fig
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .core.replay import RelabelConfig
+from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus, SkewedGoals
+from .core.latent_buffer import NextStates
+from .core.replay import GoalSource, RelabelConfig
 from .core.sac import SAC, SACConfig
 from .core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
 from .rig import RIG, LatentGoalReward, RIGConfig
@@ -90,26 +93,50 @@ class SkewFitConfig(RIGConfig):
 
 
 class ProposedGoalReward(LatentGoalReward):
-    """RIG's relabelling task whose goals come from ``proposed_goals`` (Skew-Fit: p_skewed) when given, else from the
-    prior."""
+    """RIG's relabelling task whose goals come from ``proposed_goals`` (the method's goal proposer) and whose reward
+    may carry a per-state bonus, added by ``add_bonus`` from the next states' buffer rows."""
 
-    def __init__(self, kind: str, latent_dim: int, decode_goals: Any, proposed_goals: Any | None) -> None:
+    def __init__(
+        self,
+        kind: str,
+        latent_dim: int,
+        decode_goals: Any,
+        proposed_goals: GoalSource,
+        add_bonus: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         super().__init__(kind, latent_dim, decode_goals)
-        self._proposed_goals = proposed_goals  # (n, rng) -> goal latents (n, latent_dim), or None: the prior
+        self._proposed_goals = proposed_goals  # (n, rng) -> goal latents (n, latent_dim)
+        self._add_bonus = add_bonus  # (goal reward (n,), next-state rows (n,)) -> reward with the bonus
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return self.sample_prior(n, rng) if self._proposed_goals is None else self._proposed_goals(n, rng)
+        return self._proposed_goals(n, rng)
 
     def sample_prior(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return super().sample_goals(n, rng)
 
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        if self._add_bonus is None:
+            return super().compute_reward(achieved_goal, desired_goal, info)
+        if not isinstance(info, NextStates) or info.rows is None:
+            raise ValueError(
+                "a bonus reward needs the next states' buffer rows (a NextStates info from the latent buffer)"
+            )
+        return self._add_bonus(super().compute_reward(achieved_goal, desired_goal, info), info.rows)
+
 
 class SkewFit(RIG):
+    """Skew-Fit on images, composed of a goal proposer and an optional reward bonus (``core/goal_proposers.py``):
+    the goal-proposal baselines of Fig 3.14 are this method with other parts, declared in their own modules."""
+
     name = "skew-fit"
     config_class = SkewFitConfig
     #: Whether the run estimates q̂ over the buffer. The goal-proposal baselines of Fig 3.14 that need no density
     #: (DISCERN-g, AutoGoal GAN, ...) set it False: their VAE is then trained on uniform buffer samples (α = 0).
     estimates_densities: ClassVar[bool] = True
+    #: Where goals come from when ``goal_source`` is "skewed" ("prior": ``PriorGoals``), built from the method.
+    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedGoals
+    #: A per-state term added to the relabelled reward (#-Exploration's counts, Hazan et al.'s entropy gradient).
+    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
 
     def __init__(self, task_id: str, config: SkewFitConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -125,11 +152,22 @@ class SkewFit(RIG):
         self.densities_seen = 0  # buffer episodes the sampler has been told about (to mark overwritten rows)
         self.skew_started = False  # set at start_skew_steps: from then on the density cache covers the buffer
         self.density_seconds = 0.0  # wall time in density estimation during the current train() call
+        # The parts; a part drawing from self.rng at construction (the SimHash projection, the GAN's seed) comes last.
+        self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
+        self.goals = (PriorGoals if config.goal_source == "prior" else self.goal_proposer)(self)
+
+    @property
+    def parts(self) -> tuple[MethodPart, ...]:
+        return (self.goals,) if self.bonus is None else (self.goals, self.bonus)
 
     def relabelling_task(self) -> ProposedGoalReward:
-        proposed = self.propose_goals if self.config.goal_source == "skewed" else None
-        self.goal_reward = ProposedGoalReward(self.config.reward, self.config.latent_dim, self._decode, proposed)
-        return self.goal_reward
+        add_bonus = None if self.reward_bonus is None else self._add_bonus
+        return ProposedGoalReward(
+            self.config.reward, self.config.latent_dim, self._decode, self.propose_goals, add_bonus
+        )
+
+    def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return self.bonus.add_to(goal_reward, rows)
 
     # --- p_skewed ---------------------------------------------------------------------------------------------
 
@@ -148,6 +186,8 @@ class SkewFit(RIG):
         self.densities_seen = self.buffer.episodes_added
         self.sampler.refresh(self.buffer.stored_images(), self.generator)
         self.density_seconds += time.perf_counter() - started
+        for part in self.parts:
+            part.after_density_refresh()
 
     def _skew_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         """The state rows of ``buffer.stored_images`` and their SIR log weights under the current VAE (uniform
@@ -167,19 +207,25 @@ class SkewFit(RIG):
         rows, log_weights = self._skew_inputs()
         return rows[sample_log_weights(log_weights, n, rng)]
 
+    def latest_episode_rows(self) -> np.ndarray:
+        """The rows of ``buffer.stored_images`` holding the episode stored last, s_0 .. s_T."""
+        rows_per_slot = self.buffer.max_episode_steps + 1
+        slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
+        rows = self.buffer.state_rows()
+        return rows[rows // rows_per_slot == slot]
+
     def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` goal latents (n, latent_dim) float32 for exploration and for the relabelling's "env" goals when
-        ``goal_source`` is "skewed": μ_φ(s_g) of stored states s_g ~ p_skewed. The hook the goal-proposal baselines
-        of Fig 3.14 (``baselines/rank_priority.py``, ...) override; only called once the buffer holds an episode."""
-        return self.buffer.latents_at(self.sample_skewed_rows(n, rng)).astype(np.float32)
+        """``n`` goal latents (n, latent_dim) from the goal proposer: the relabelling's "env" goals (and the
+        exploration goals); only called once the buffer holds an episode."""
+        return self.goals.propose(n, rng)
 
     # --- RIG's hooks ------------------------------------------------------------------------------------------
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """z_g = μ_φ(s_g), s_g ~ p_skewed ("skewed"), or RIG's z_g ~ p(z) ("prior", or while the buffer is empty)."""
+        """The goal proposer's (p_skewed's with the "skewed" source), or RIG's z_g ~ p(z) while the buffer is empty."""
         if not len(self.buffer):
             return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
-        return super().exploration_goal(observation)  # the relabelling task's goal source
+        return np.asarray(self.goals.exploration_goal(), dtype=np.float32)
 
     def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
         """SAC samples its stochastic policy with no added noise (App. C.2.3.3); TD3 explores as RIG's."""
@@ -203,30 +249,43 @@ class SkewFit(RIG):
         return self.buffer.stored_images()[self.sample_skewed_rows(n, self.rng)]
 
     def _train_vae(self) -> None:
+        for part in self.parts:
+            part.before_vae_round()  # e.g. score the episode before its latents move
         self._refresh_densities()  # the batches must see the episode just stored
         super()._train_vae()
         self.sampler.model_updated()
         self._refresh_densities()  # p_skewed from the new VAE alone needs rows estimated under it
+        for part in self.parts:
+            part.after_vae_round()  # e.g. bring goals kept as images into the new latent space
 
     def _run_episode(self) -> float:
         total = super()._run_episode()
         self._refresh_densities()  # Alg. 9: p_skewed is rebuilt after each episode
+        for part in self.parts:
+            part.after_episode()
         return total
 
     def train(self, units: int) -> dict[str, float]:
+        for part in self.parts:
+            part.start_train()
         started, self.density_seconds = time.perf_counter(), 0.0
         result = super().train(units)
-        return {**result, "skew_time_share": self.density_seconds / (time.perf_counter() - started)}
+        result["skew_time_share"] = self.density_seconds / (time.perf_counter() - started)
+        for part in self.parts:
+            result.update(part.diagnostics())
+        return result
 
     # --- evaluation and checkpoints ---------------------------------------------------------------------------
 
     def recording(self) -> dict[str, np.ndarray]:
         """RIG's recording plus stored images resampled from p_skewed (what the VAE is trained on and, with the
-        "skewed" source, the goals)."""
+        "skewed" source, the goals), and the parts' own."""
         arrays = super().recording()
         if len(self.buffer):
             rows = self.sample_skewed_rows(8, np.random.default_rng(0))  # a fixed draw, as RIG's recording
             arrays["skewed_images"] = self.buffer.stored_images()[rows]
+        for part in self.parts:
+            arrays.update(part.recording())
         return arrays
 
     def state_dict(self) -> dict[str, Any]:
@@ -235,6 +294,8 @@ class SkewFit(RIG):
             "sampler": self.sampler.state_dict(),
             "densities_seen": self.densities_seen,
             "skew_started": self.skew_started,
+            "goal_proposer": self.goals.state_dict(),
+            "reward_bonus": None if self.bonus is None else self.bonus.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -242,3 +303,6 @@ class SkewFit(RIG):
         self.sampler.load_state_dict(state["sampler"])
         self.densities_seen = int(state["densities_seen"])
         self.skew_started = bool(state["skew_started"])
+        self.goals.load_state_dict(state["goal_proposer"])
+        if self.bonus is not None:
+            self.bonus.load_state_dict(state["reward_bonus"])

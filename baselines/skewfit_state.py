@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -36,6 +37,7 @@ import numpy as np
 import torch
 
 from ..envs.core import reset_for_next_episode
+from .core.goal_proposers import GoalProposer, MethodPart, RewardBonus
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
 from .core.sac import SACConfig
@@ -127,6 +129,8 @@ class GoalProposalReplayBuffer(EpisodeReplayBuffer):
     achieved goals it stores."""
 
     proposal: GoalSource | None = None  # set by the method: its propose_goals
+    # Set by a method with a reward bonus: (the task's rewards (n,), next-state rows (n,)) -> rewards with the bonus.
+    add_bonus: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
     def sample(
         self,
@@ -147,6 +151,29 @@ class GoalProposalReplayBuffer(EpisodeReplayBuffer):
         step = flat - (self._cumulative[slot] - self._lengths[slot])
         return self._achieved_goal_rows.take(slot * (self.max_episode_steps + 1) + step + 1, axis=0)
 
+    def latest_episode_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """The flat state rows (slot · (T + 1) + t) of the episode stored last, s_0 .. s_T, and their observations
+        as stored (float32)."""
+        slot = (self.episodes_added - 1) % self.num_slots
+        rows = slot * (self.max_episode_steps + 1) + np.arange(self._lengths[slot] + 1)
+        return rows, self._observation_rows[rows]
+
+    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        if self.add_bonus is None:
+            return super()._rewards_of(transition, next_achieved_goal, goal)
+        steps = self.max_episode_steps
+        next_state_rows = transition // steps * (steps + 1) + transition % steps + 1
+        rewards = self.add_bonus(self.task.compute_reward(next_achieved_goal, goal, {}), next_state_rows)
+        return rewards.astype(np.float32)
+
+
+class SkewedStateGoals(GoalProposer):
+    """Skew-Fit's goals on states: SIR draws of p_skewed over the density candidates (uniform stored achieved goals
+    before the first VAE round or without densities)."""
+
+    def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.method.sample_skewed_goals(n, rng)
+
 
 class SkewFitState(OffPolicyGoalMethod):
     """Skew-Fit with SAC on a state-based goal task (thesis Fig 3.12); the module docstring has the details."""
@@ -155,6 +182,10 @@ class SkewFitState(OffPolicyGoalMethod):
     config_class = SkewFitStateConfig
     #: Whether the run trains the VAE and estimates q̂; baselines whose goal proposal needs no density set it False.
     estimates_densities: ClassVar[bool] = True
+    #: The parts (``core/goal_proposers.py``), built from the method: where goals come from (p_skewed here) and an
+    #: optional per-state term added to the relabelled reward.
+    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedStateGoals
+    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
 
     buffer: GoalProposalReplayBuffer
 
@@ -194,13 +225,25 @@ class SkewFitState(OffPolicyGoalMethod):
         self.vae_diagnostics: dict[str, float] = {}
         self.density_seconds = 0.0  # wall time estimating densities in the current train() call
         self.vae_seconds = 0.0  # wall time training the VAE in the current train() call
+        # The parts; a part drawing from self.rng at construction (the SimHash projection, the GAN's seed) comes last.
+        self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
+        self.goals = self.goal_proposer(self)
+
+    @property
+    def parts(self) -> tuple[MethodPart, ...]:
+        return (self.goals,) if self.bonus is None else (self.goals, self.bonus)
 
     def build_buffer(self) -> GoalProposalReplayBuffer:
         buffer = GoalProposalReplayBuffer.for_task(
             self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
         )
         buffer.proposal = self.propose_goals
+        if self.reward_bonus is not None:
+            buffer.add_bonus = self._add_bonus
         return buffer
+
+    def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return self.bonus.add_to(goal_reward, rows)
 
     # --- the goal distribution -------------------------------------------------------------------------------
 
@@ -218,20 +261,27 @@ class SkewFitState(OffPolicyGoalMethod):
 
     def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` goals (n, goal_dim) for exploration and for the relabelling's ``sampler`` share, all randomness from
-        ``rng``: the hook the goal-proposal baselines override. Skew-Fit's is p_skewed."""
-        return self.sample_skewed_goals(n, rng)
+        ``rng``: the goal proposer's (Skew-Fit's is p_skewed)."""
+        return self.goals.propose(n, rng)
+
+    def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        super().add_episode(rows, actions, infos)
+        for part in self.parts:
+            part.episode_stored()  # e.g. count the states before any batch looks their bonus up
 
     def observe_episode(
         self, achieved_goals: np.ndarray, desired_goal: np.ndarray, infos: list[dict[str, Any]]
     ) -> None:
         """Called after each stored episode with its achieved goals s_0 .. s_T (T + 1, goal_dim), its exploration goal
-        and the env's step infos; Skew-Fit needs nothing from it."""
+        and the env's step infos: the parts see the achieved goals (e.g. a GAN's labels, a goal buffer's candidates)."""
+        for part in self.parts:
+            part.after_episode(achieved_goals)
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The episode's goal: from ``propose_goals`` once the buffer holds an episode, else the start XY."""
         if not len(self.buffer):
             return np.asarray(observation["achieved_goal"], dtype=np.float64).copy()
-        return np.asarray(self.propose_goals(1, self.rng)[0], dtype=np.float64)
+        return np.asarray(self.goals.exploration_goal(), dtype=np.float64)
 
     def goal_coverage_entropy(self) -> float:
         """Entropy (nats) of ``entropy_samples`` goals of ``propose_goals`` on the fixed grid (module docstring); the
@@ -276,6 +326,8 @@ class SkewFitState(OffPolicyGoalMethod):
         log_probabilities = log_probabilities + self.candidate_log_weights
         probabilities = np.exp(log_probabilities - log_probabilities.max())
         self.skewed_probabilities = probabilities / probabilities.sum()
+        for part in self.parts:
+            part.after_density_refresh()
 
     def _rebuild_candidates(self) -> None:
         """After a VAE round: q̂ of all the buffer's goals, or of a uniform subsample weighted N_buffer / K."""
@@ -363,11 +415,13 @@ class SkewFitState(OffPolicyGoalMethod):
         return float(np.sum(self.task.compute_reward(achieved_goals[1:], goal, {})))
 
     def train(self, units: int) -> dict[str, float]:
+        for part in self.parts:
+            part.start_train()
         started = time.perf_counter()
         self.density_seconds = self.vae_seconds = 0.0
         result = super().train(units)
         elapsed = time.perf_counter() - started
-        return {
+        result = {
             **result,
             **self.vae_diagnostics,
             "skew_time_share": self.density_seconds / elapsed,
@@ -376,6 +430,9 @@ class SkewFitState(OffPolicyGoalMethod):
             "goal_coverage_entropy": self.goal_coverage_entropy(),
             "buffer_coverage_entropy": self.buffer_coverage_entropy(),
         }
+        for part in self.parts:
+            result.update(part.diagnostics())
+        return result
 
     # --- recordings and checkpoints --------------------------------------------------------------------------
 
@@ -385,10 +442,13 @@ class SkewFitState(OffPolicyGoalMethod):
             return {}
         rng = np.random.default_rng(ENTROPY_SEED)  # fixed draws: recordings never disturb training's generators
         proposed = self.propose_goals(self.config.entropy_samples, rng)
-        return {
+        arrays = {
             "proposed_goals": np.asarray(proposed, dtype=np.float32),
             "buffer_goals": self.buffer.sample_achieved_goals(_RECORDED_BUFFER_GOALS, rng),
         }
+        for part in self.parts:
+            arrays.update(part.recording())
+        return arrays
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -401,6 +461,8 @@ class SkewFitState(OffPolicyGoalMethod):
             "candidate_log_densities": self.candidate_log_densities.copy(),
             "candidate_log_weights": self.candidate_log_weights.copy(),
             "vae_diagnostics": dict(self.vae_diagnostics),
+            "goal_proposer": self.goals.state_dict(),
+            "reward_bonus": None if self.bonus is None else self.bonus.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -422,3 +484,6 @@ class SkewFitState(OffPolicyGoalMethod):
         if len(self.candidate_goals):
             self._update_skewed_probabilities()
         self.vae_diagnostics = dict(state["vae_diagnostics"])
+        self.goals.load_state_dict(state["goal_proposer"])
+        if self.bonus is not None:
+            self.bonus.load_state_dict(state["reward_bonus"])

@@ -51,41 +51,43 @@ def episode_goals(method: AutoGoalGAN, first: int, count: int) -> np.ndarray:
 def test_exploration_goals_come_from_the_gan_each_for_consecutive_episodes():
     method = autogoal()  # vae_train_every = 0: the latents never move, so stored goals can be compared
     method.train(30)  # the warm-up; the GAN is initialised after its last episode on 20 stored states
-    assert method.gan_ready and len(method.labelled) == 20 and method.labelled_good.all()
-    expected = copy.deepcopy(method.gan).sample(3, noise=0.1)  # the iteration's new goals: G's next, perturbed
+    assert method.goals.gan_ready and len(method.goals.labelled) == 20 and method.goals.labelled_good.all()
+    expected = copy.deepcopy(method.goals.gan).sample(3, noise=0.1)  # the iteration's new goals: G's next, perturbed
     diagnostics = method.train(ITERATION)
     goals = episode_goals(method, 2, 6)
     np.testing.assert_array_equal(goals, np.repeat(expected, 2, axis=0))  # each goal for 2 consecutive episodes
     assert diagnostics["gan_iterations"] == 1.0 and np.isfinite(diagnostics["gan_discriminator_loss"])
     assert 0.0 <= diagnostics["gan_good_fraction"] <= 1.0
-    np.testing.assert_array_equal(method.labelled.goals[:3], expected)  # the labelled goals replaced the oldest
+    np.testing.assert_array_equal(method.goals.labelled.goals[:3], expected)  # the labelled goals replaced the oldest
     # Relabelling's "env" goals are GAN samples too.
     state = copy.deepcopy(method.rng.bit_generator.state)
     relabelled = method.goal_reward.sample_goals(4, method.rng)
     method.rng.bit_generator.state = state
-    np.testing.assert_array_equal(relabelled, method.gan.sample(4, method.rng))
+    np.testing.assert_array_equal(relabelled, method.goals.gan.sample(4, method.rng))
 
 
 @requires_gl
 def test_goals_reached_every_time_are_too_easy_and_intermediate_ones_are_replayed():
     easy = autogoal(success_radius=1e6)  # every episode succeeds: success rate 1 > R_max
     easy.train(30 + ITERATION)
-    assert easy.gan_diagnostics["gan_good_fraction"] == 0.0 and easy.gan_diagnostics["gan_success_rate"] == 1.0
-    assert not easy.labelled_good[:3].any() and len(easy.goal_replay) == 0
+    assert (
+        easy.goals.gan_diagnostics["gan_good_fraction"] == 0.0 and easy.goals.gan_diagnostics["gan_success_rate"] == 1.0
+    )
+    assert not easy.goals.labelled_good[:3].any() and len(easy.goals.goal_replay) == 0
 
     method = autogoal(success_radius=1e6, success_max=1.0)  # now a sure success counts as intermediate
     method.train(30 + ITERATION)
-    assert method.gan_diagnostics["gan_good_fraction"] == 1.0 and method.labelled_good[:3].all()
+    assert method.goals.gan_diagnostics["gan_good_fraction"] == 1.0 and method.goals.labelled_good[:3].all()
     # The replay keeps good goals more than ε apart: with ε huge, only the first.
-    assert len(method.goal_replay) == 1
-    np.testing.assert_array_equal(method.goal_replay.goals[0], method.labelled.goals[0])
-    np.testing.assert_array_equal(method.replay_images[0], method.labelled_images[0])
+    assert len(method.goals.goal_replay) == 1
+    np.testing.assert_array_equal(method.goals.goal_replay.goals[0], method.goals.labelled.goals[0])
+    np.testing.assert_array_equal(method.goals.replay_images[0], method.goals.labelled_images[0])
     recording = method.recording()  # decoded GAN samples as the imagined goals, and the replayed goals' images
     assert recording["goal_replay_images"].shape == (1, 48, 48, 3)
     assert recording["vae_imagined_goals"].shape == (8, 48, 48, 3)
     method.train(HORIZON)  # the second iteration: two new goals and one old one (a third), from the replay
-    np.testing.assert_array_equal(method.iteration_goals[2], method.goal_replay.goals[0])
-    np.testing.assert_array_equal(method.iteration_images[2], method.replay_images[0])
+    np.testing.assert_array_equal(method.goals.iteration_goals[2], method.goals.goal_replay.goals[0])
+    np.testing.assert_array_equal(method.goals.iteration_images[2], method.goals.replay_images[0])
 
 
 @requires_gl
@@ -93,24 +95,24 @@ def test_goals_reached_every_time_are_too_easy_and_intermediate_ones_are_replaye
 def test_success_is_the_final_latent_or_any_latent_within_epsilon(success_at, succeeded):
     method = autogoal(success_at=success_at)
     method.train(30 + HORIZON)  # the warm-up, then the first episode of the first GAN iteration
-    latents = method._latest_episode_latents()
-    assert method.iteration_episodes == 1 and len(latents) == HORIZON + 1
-    assert np.linalg.norm(latents[-1] - latents[0]) > method.success_radius()  # the episode moved the latent
-    method.iteration_goals[0] = latents[0]  # a goal the episode's first state reached, its last did not
-    method.episode_goal = 0
-    method._score_episode()
-    assert method.iteration_successes[0] == succeeded and method.iteration_episodes == 2
+    latents = method.buffer.latents_at(method.latest_episode_rows())
+    assert method.goals.iteration_episodes == 1 and len(latents) == HORIZON + 1
+    assert np.linalg.norm(latents[-1] - latents[0]) > method.goals.success_radius()  # the episode moved the latent
+    method.goals.iteration_goals[0] = latents[0]  # a goal the episode's first state reached, its last did not
+    method.goals.episode_goal = 0
+    method.goals.score_episode()
+    assert method.goals.iteration_successes[0] == succeeded and method.goals.iteration_episodes == 2
 
 
 @requires_gl
 def test_after_a_vae_round_every_goal_is_its_image_re_encoded():
     method = autogoal(vae_train_every=45)  # rounds at 45 (mid-iteration: step 15 of 90) and 90
     method.train(30 + HORIZON)
-    assert method.gan_ready and len(method.iteration_goals) == 3 and method.iteration_episodes == 1
-    encoded = method.encode(method.labelled_images)[0]
-    np.testing.assert_array_equal(method.labelled.goals, encoded)
-    np.testing.assert_array_equal(method.iteration_goals, method.encode(method.iteration_images)[0])
-    goal_box = method.gan.state_dict()
+    assert method.goals.gan_ready and len(method.goals.iteration_goals) == 3 and method.goals.iteration_episodes == 1
+    encoded = method.encode(method.goals.labelled_images)[0]
+    np.testing.assert_array_equal(method.goals.labelled.goals, encoded)
+    np.testing.assert_array_equal(method.goals.iteration_goals, method.encode(method.goals.iteration_images)[0])
+    goal_box = method.goals.gan.state_dict()
     np.testing.assert_allclose(goal_box["centre"], method.goal_reward.prior_mean, rtol=1e-6)
     np.testing.assert_allclose(goal_box["scale"], 3.0 * method.goal_reward.prior_std, rtol=1e-6)
 
@@ -123,19 +125,19 @@ def test_resuming_mid_iteration_equals_the_uninterrupted_run():
     whole.train(60)
     first = autogoal(**overrides)
     first.train(60)  # the GAN started at 30; its first iteration is two episodes in
-    assert first.iteration_episodes == 2
+    assert first.goals.iteration_episodes == 2
     resumed = autogoal(**overrides)
     resumed.load_state_dict(copy.deepcopy(first.state_dict()))
     resumed.train(60)
     for a, b in zip(
-        [*whole.learner.actor.parameters(), *whole.vae.parameters(), *whole.gan.generator_net.parameters()],
-        [*resumed.learner.actor.parameters(), *resumed.vae.parameters(), *resumed.gan.generator_net.parameters()],
+        [*whole.learner.actor.parameters(), *whole.vae.parameters(), *whole.goals.gan.generator_net.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters(), *resumed.goals.gan.generator_net.parameters()],
     ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
-    np.testing.assert_array_equal(whole.labelled.goals, resumed.labelled.goals)
-    np.testing.assert_array_equal(whole.iteration_goals, resumed.iteration_goals)
-    assert whole.gan_diagnostics == resumed.gan_diagnostics and whole.gan_iterations_done == 1
+    np.testing.assert_array_equal(whole.goals.labelled.goals, resumed.goals.labelled.goals)
+    np.testing.assert_array_equal(whole.goals.iteration_goals, resumed.goals.iteration_goals)
+    assert whole.goals.gan_diagnostics == resumed.goals.gan_diagnostics and whole.goals.gan_iterations_done == 1
 
 
 def test_registry_and_defaults():

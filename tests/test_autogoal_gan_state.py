@@ -44,20 +44,20 @@ def test_the_gan_starts_after_the_warm_up_on_stored_achieved_goals():
     method = autogoal(warmup_steps=100)
     assert method.vae is None and not method.estimates_densities
     method.train(HORIZON)
-    assert not method.gan_ready and method.episode_goal == -1
+    assert not method.goals.gan_ready and method.goals.episode_goal == -1
     method.train(HORIZON)  # the episode that ends at the warm-up's last step
-    assert method.gan_ready and len(method.labelled) == 20 and method.labelled_good.all()
+    assert method.goals.gan_ready and len(method.goals.labelled) == 20 and method.goals.labelled_good.all()
     stored = method.buffer._achieved_goals[:2, 1:].reshape(-1, 2)  # s_1 .. s_T: what sample_achieved_goals draws
-    assert all(np.any(np.all(stored == goal, axis=1)) for goal in method.labelled.goals)
-    np.testing.assert_array_equal(method.gan.state_dict()["centre"], [0.0, 0.0])  # the [−16, 16]² box
-    np.testing.assert_array_equal(method.gan.state_dict()["scale"], [16.0, 16.0])
+    assert all(np.any(np.all(stored == goal, axis=1)) for goal in method.goals.labelled.goals)
+    np.testing.assert_array_equal(method.goals.gan.state_dict()["centre"], [0.0, 0.0])  # the [−16, 16]² box
+    np.testing.assert_array_equal(method.goals.gan.state_dict()["scale"], [16.0, 16.0])
 
 
 def test_exploration_and_relabelling_goals_are_gan_samples_within_the_box():
     method = autogoal()
     method.train(HORIZON)  # the warm-up episode; the GAN is initialised after it
-    assert method.gan_ready
-    expected = copy.deepcopy(method.gan).sample(3, noise=0.1)  # the iteration's new goals: G's next, perturbed
+    assert method.goals.gan_ready
+    expected = copy.deepcopy(method.goals.gan).sample(3, noise=0.1)  # the iteration's new goals: G's next, perturbed
     expected = np.clip(expected, method.goal_low, method.goal_high).astype(np.float32)
     diagnostics = method.train(ITERATION)
     goals = method.buffer._desired_goals[1:7, 0]
@@ -66,15 +66,15 @@ def test_exploration_and_relabelling_goals_are_gan_samples_within_the_box():
     assert diagnostics["gan_iterations"] == 1.0 and np.isfinite(diagnostics["gan_discriminator_loss"])
     assert 0.0 <= diagnostics["gan_good_fraction"] <= 1.0 and 0.0 <= diagnostics["gan_success_rate"] <= 1.0
     assert diagnostics["gan_success_radius"] == SUCCESS_DISTANCE
-    np.testing.assert_array_equal(method.labelled.goals[:3], expected)  # the labelled goals replaced the oldest
+    np.testing.assert_array_equal(method.goals.labelled.goals[:3], expected)  # the labelled goals replaced the oldest
     # The relabelling's sampler share and the coverage entropy draw G's samples, inside the box.
     assert method.buffer.proposal == method.propose_goals
     state = copy.deepcopy(method.rng.bit_generator.state)
     relabelled = method.propose_goals(4, method.rng)
     method.rng.bit_generator.state = state
-    np.testing.assert_array_equal(relabelled, method.gan.sample(4, method.rng))
+    np.testing.assert_array_equal(relabelled, method.goals.gan.sample(4, method.rng))
     assert in_box(method, method.propose_goals(5_000, np.random.default_rng(1)))
-    samples = method.gan.sample(method.config.entropy_samples, np.random.default_rng(ENTROPY_SEED))
+    samples = method.goals.gan.sample(method.config.entropy_samples, np.random.default_rng(ENTROPY_SEED))
     assert diagnostics["goal_coverage_entropy"] == grid_entropy(
         samples.astype(np.float64), method.goal_low, method.goal_high, 16
     )
@@ -83,9 +83,9 @@ def test_exploration_and_relabelling_goals_are_gan_samples_within_the_box():
 def test_noisy_iteration_goals_are_clipped_onto_the_box():
     method = autogoal(proposal_noise=5.0)  # noise of 5 half-widths: most goals would leave the box
     method.train(HORIZON)
-    method._start_iteration()
-    assert in_box(method, method.iteration_goals)
-    assert np.any(np.abs(method.iteration_goals) == 16.0)
+    method.goals.start_iteration()
+    assert in_box(method, method.goals.iteration_goals)
+    assert np.any(np.abs(method.goals.iteration_goals) == 16.0)
 
 
 def final_xy_episode(start: np.ndarray, end: np.ndarray, via: np.ndarray | None = None) -> np.ndarray:
@@ -103,7 +103,7 @@ def test_labels_come_from_the_episodes_final_xy(success_at, far_goal_good):
     method = autogoal(success_at=success_at)
     method.train(HORIZON)
     goals = np.array([[4.0, 0.0], [0.0, 6.0], [-8.0, 0.0]], dtype=np.float32)
-    method._set_iteration_goals(goals)
+    method.goals.set_iteration_goals(goals)
     near, off = np.array([1.4, 0.0]), np.array([1.6, 0.0])  # inside and just outside ε = 1.5 m
     start = np.zeros(2)
     # goal 0 reached twice (rate 1: too easy), goal 1 once (0.5: good; the other episode stops 1.6 m short), goal 2
@@ -120,28 +120,28 @@ def test_labels_come_from_the_episodes_final_xy(success_at, far_goal_good):
         goal = method.exploration_goal({})
         np.testing.assert_array_equal(goal, goals[index // 2])
         method.observe_episode(final_xy_episode(start, end, via), goal, [])
-    assert method.gan_iterations_done == 1 and len(method.iteration_goals) == 0  # the iteration finished
+    assert method.goals.gan_iterations_done == 1 and len(method.goals.iteration_goals) == 0  # the iteration finished
     good = np.array([False, True, far_goal_good])
-    np.testing.assert_array_equal(method.labelled_good[:3], good)
-    np.testing.assert_array_equal(method.labelled.goals[:3], goals)
-    assert method.gan_diagnostics["gan_good_fraction"] == pytest.approx(good.mean())
-    assert method.gan_diagnostics["gan_success_rate"] == pytest.approx((1.0 + 0.5 + 0.5 * far_goal_good) / 3)
-    np.testing.assert_array_equal(method.goal_replay.goals, goals[good])  # only good goals are replayed
+    np.testing.assert_array_equal(method.goals.labelled_good[:3], good)
+    np.testing.assert_array_equal(method.goals.labelled.goals[:3], goals)
+    assert method.goals.gan_diagnostics["gan_good_fraction"] == pytest.approx(good.mean())
+    assert method.goals.gan_diagnostics["gan_success_rate"] == pytest.approx((1.0 + 0.5 + 0.5 * far_goal_good) / 3)
+    np.testing.assert_array_equal(method.goals.goal_replay.goals, goals[good])  # only good goals are replayed
     np.testing.assert_array_equal(method.recording()["goal_replay_goals"], goals[good])
-    method._start_iteration()  # the next iteration: two new goals and one old one, from the replay
-    assert np.any(np.all(method.iteration_goals[2] == goals[good], axis=1))
+    method.goals.start_iteration()  # the next iteration: two new goals and one old one, from the replay
+    assert np.any(np.all(method.goals.iteration_goals[2] == goals[good], axis=1))
 
 
 def test_the_replay_keeps_good_goals_more_than_epsilon_apart():
     method = autogoal(success_max=1.0)  # a sure success counts as intermediate too
     method.train(HORIZON)
     goals = np.array([[4.0, 0.0], [4.0, 1.0], [4.0, 2.0]], dtype=np.float32)  # 1 m and 2 m from the first
-    method._set_iteration_goals(goals)
+    method.goals.set_iteration_goals(goals)
     for index in range(6):
         goal = method.exploration_goal({})
         method.observe_episode(final_xy_episode(np.zeros(2), goals[index // 2]), goal, [])
-    assert method.labelled_good[:3].all()
-    np.testing.assert_array_equal(method.goal_replay.goals, goals[[0, 2]])  # [4, 1] is within 1.5 m of [4, 0]
+    assert method.goals.labelled_good[:3].all()
+    np.testing.assert_array_equal(method.goals.goal_replay.goals, goals[[0, 2]])  # [4, 1] is within 1.5 m of [4, 0]
 
 
 def test_resuming_mid_iteration_equals_the_uninterrupted_run():
@@ -150,29 +150,29 @@ def test_resuming_mid_iteration_equals_the_uninterrupted_run():
     whole_diagnostics = whole.train(200)
     first = autogoal(seed=3)
     first.train(200)  # the GAN started at 50; its first iteration is three episodes in
-    assert first.iteration_episodes == 3 and first.episode_goal == -1
+    assert first.goals.iteration_episodes == 3 and first.goals.episode_goal == -1
     resumed = autogoal(seed=3)
     resumed.load_state_dict(copy.deepcopy(first.state_dict()))
     resumed_diagnostics = resumed.train(200)
     for a, b in zip(
         [
             *whole.learner.actor.parameters(),
-            *whole.gan.generator_net.parameters(),
-            *whole.gan.discriminator_net.parameters(),
+            *whole.goals.gan.generator_net.parameters(),
+            *whole.goals.gan.discriminator_net.parameters(),
         ],
         [
             *resumed.learner.actor.parameters(),
-            *resumed.gan.generator_net.parameters(),
-            *resumed.gan.discriminator_net.parameters(),
+            *resumed.goals.gan.generator_net.parameters(),
+            *resumed.goals.gan.discriminator_net.parameters(),
         ],
     ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
-    np.testing.assert_array_equal(whole.labelled.goals, resumed.labelled.goals)
-    np.testing.assert_array_equal(whole.goal_replay.goals, resumed.goal_replay.goals)
-    np.testing.assert_array_equal(whole.iteration_goals, resumed.iteration_goals)
+    np.testing.assert_array_equal(whole.goals.labelled.goals, resumed.goals.labelled.goals)
+    np.testing.assert_array_equal(whole.goals.goal_replay.goals, resumed.goals.goal_replay.goals)
+    np.testing.assert_array_equal(whole.goals.iteration_goals, resumed.goals.iteration_goals)
     assert whole.rng.bit_generator.state == resumed.rng.bit_generator.state
-    assert whole.gan_iterations_done == 1
+    assert whole.goals.gan_iterations_done == 1
     wall_times = {"skew_time_share", "vae_time_share"}
     assert {key: value for key, value in whole_diagnostics.items() if key not in wall_times} == {
         key: value for key, value in resumed_diagnostics.items() if key not in wall_times

@@ -61,10 +61,10 @@ def test_discern_g_goals_come_from_its_goal_buffer_and_follow_the_encoder():
         TASK, make_config(DISCERNGoalsConfig, {**SMALL, "goal_buffer_size": 8, "goal_submit_probability": 0.5}), seed=0
     )
     method.train(75)  # 5 episodes of 16 states: about 40 candidates for 8 entries
-    assert len(method.goal_images) == 8 and method.sampler.log_densities.size == 0  # no density estimated
+    assert len(method.goals.goal_images) == 8 and method.sampler.log_densities.size == 0  # no density estimated
     goals = method.propose_goals(64, np.random.default_rng(1))
-    assert all(any(np.array_equal(goal, entry) for entry in method.goal_latents) for goal in goals)
-    np.testing.assert_allclose(method.goal_latents, method.encode(method.goal_images)[0], atol=1e-5)
+    assert all(any(np.array_equal(goal, entry) for entry in method.goals.goal_latents) for goal in goals)
+    np.testing.assert_allclose(method.goals.goal_latents, method.encode(method.goals.goal_images)[0], atol=1e-5)
 
 
 @requires_gl
@@ -105,7 +105,7 @@ def test_discern_on_images_learns_its_reward_on_latents_and_proposes_from_its_go
     assert np.isfinite(diagnostics["discriminator_loss"]) and 0.0 <= diagnostics["discern_reward"]
     assert method.learner.embedding.net[0].in_features == method.config.latent_dim
     goals = method.propose_goals(16, np.random.default_rng(0))
-    assert all(any(np.array_equal(goal, entry) for entry in method.goal_latents) for goal in goals)
+    assert all(any(np.array_equal(goal, entry) for entry in method.goals.goal_latents) for goal in goals)
 
 
 def test_discern_on_images_refuses_settings_its_discriminator_cannot_use():

@@ -92,14 +92,14 @@ def test_rank_priority_state_proposes_rarer_goals_more_often_but_bounded_by_rank
     # The far room is a tenth of the goals; ranked rarest, its 50 goals hold ranks 451..500: 18.98 % of Σ rank at
     # most, whatever its density ratio (p_skewed's q̂^α has no such bound).
     rank_bound = np.arange(451, 501).sum() / np.arange(1, 501).sum()
-    share = method.goal_probabilities[sparse].sum()
+    share = method.goals.goal_probabilities[sparse].sum()
     assert 0.15 < share <= rank_bound + 1e-12
     proposed = method.propose_goals(4000, np.random.default_rng(1))
     assert 0.12 < np.mean(in_sparse_room(proposed)) < rank_bound + 0.03
     # One candidate made far rarer than all others, tied at one density: rank n against n/2, p = 2 / (n + 1).
     method.candidate_log_densities = np.where(np.arange(500) == 7, -1e4, -1.0)
     method._update_skewed_probabilities()
-    assert method.goal_probabilities[7] == pytest.approx(2 / 501)
+    assert method.goals.goal_probabilities[7] == pytest.approx(2 / 501)
     hits = np.mean(np.all(method.propose_goals(20_000, np.random.default_rng(2)) == method.candidate_goals[7], axis=1))
     assert hits == pytest.approx(2 / 501, rel=0.3)
 
@@ -111,7 +111,7 @@ def test_rank_priority_state_weighs_subsampled_candidates():
     method._add_candidates(np.zeros((50, 2)))  # a later episode's goals: weight 1 against the subsample's 5
     np.testing.assert_allclose(np.exp(method.candidate_log_weights[:100]), 5.0)
     np.testing.assert_array_equal(
-        method.goal_probabilities,
+        method.goals.goal_probabilities,
         rank_probabilities(method.candidate_log_densities, np.exp(method.candidate_log_weights)),
     )
 
@@ -138,7 +138,7 @@ def test_discern_g_state_goals_come_from_its_buffer_of_achieved_goals():
     method = build(DISCERNGoalsState, goal_buffer_size=8, goal_submit_probability=0.5)
     assert method.vae is None  # no density model
     method.train(150)  # 3 episodes of 51 achieved goals: about 75 candidates for 8 entries
-    entries = method.goal_buffer.entries["goals"]
+    entries = method.goals.goal_buffer.entries["goals"]
     assert len(entries) == 8
     stored = method.buffer._achieved_goals[:3].reshape(-1, 2)
     assert all(np.any(np.all(stored == entry, axis=1)) for entry in entries)  # past achieved goals
@@ -172,12 +172,12 @@ def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits(
     first_rows, actions = constructed_episode(method, rng)
     method.add_episode(first_rows, actions, [])
     first_states = first_rows["observation"].astype(np.float32).astype(np.float64)
-    np.testing.assert_array_equal(method.hash_centre, first_states.mean(axis=0))  # g's statistics, then frozen
+    np.testing.assert_array_equal(method.bonus.hash_centre, first_states.mean(axis=0))  # g's statistics, then frozen
     for _ in range(2):  # the third episode overwrites the first's slot
         method.add_episode(*constructed_episode(method, rng), [])
-    assert method.counter.total_visits == 3 * 51
+    assert method.bonus.counter.total_visits == 3 * 51
     batch = method.buffer.sample(256, np.random.default_rng(1))
-    counts = method.counter.counts(method.hash_inputs(batch.next_observation))
+    counts = method.bonus.counter.counts(method.bonus.hash_inputs(batch.next_observation))
     assert np.all(counts >= 1)
     goal_reward = np.asarray(
         method.task.compute_reward(batch.next_achieved_goal, batch.desired_goal, {}), dtype=np.float64
@@ -187,9 +187,9 @@ def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits(
     # Visiting the newest episode's states again adds each state's share of its cell: every bonus falls.
     newest_slot = (method.buffer.episodes_added - 1) % method.buffer.num_slots
     newest_rows = newest_slot * 51 + np.arange(51)
-    cells = method.row_cells[newest_rows]
-    counts_before = method.counter.counts_of_cells(cells)
-    bonus_before = method.bonus_of_rows(newest_rows)
+    cells = method.bonus.row_cells[newest_rows]
+    counts_before = method.bonus.counter.counts_of_cells(cells)
+    bonus_before = method.bonus.of_rows(newest_rows)
     again = {
         "observation": method.buffer._observations[newest_slot].astype(np.float64),
         "achieved_goal": method.buffer._achieved_goals[newest_slot].astype(np.float64),
@@ -197,9 +197,9 @@ def test_hash_bonus_enters_the_relabelled_reward_exactly_and_decays_with_visits(
     }
     method.add_episode(again, actions, [])  # into the other slot: the newest rows stay
     revisits = (cells[:, None] == cells[None, :]).sum(axis=1)
-    np.testing.assert_array_equal(method.counter.counts_of_cells(cells), counts_before + revisits)
-    np.testing.assert_allclose(method.bonus_of_rows(newest_rows), 0.5 / np.sqrt(counts_before + revisits), rtol=1e-12)
-    assert np.all(method.bonus_of_rows(newest_rows) < bonus_before)
+    np.testing.assert_array_equal(method.bonus.counter.counts_of_cells(cells), counts_before + revisits)
+    np.testing.assert_allclose(method.bonus.of_rows(newest_rows), 0.5 / np.sqrt(counts_before + revisits), rtol=1e-12)
+    assert np.all(method.bonus.of_rows(newest_rows) < bonus_before)
 
 
 def test_hash_exploration_state_proposes_her_goals_and_logs_the_bonus_share():
@@ -244,12 +244,14 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(method_class):
         key: value for key, value in resumed_diagnostics.items() if key not in wall_times
     }
     if method_class is RankPriorityState:
-        np.testing.assert_array_equal(whole.goal_probabilities, resumed.goal_probabilities)
+        np.testing.assert_array_equal(whole.goals.goal_probabilities, resumed.goals.goal_probabilities)
     if method_class is DISCERNGoalsState:
-        np.testing.assert_array_equal(whole.goal_buffer.entries["goals"], resumed.goal_buffer.entries["goals"])
+        np.testing.assert_array_equal(
+            whole.goals.goal_buffer.entries["goals"], resumed.goals.goal_buffer.entries["goals"]
+        )
     if method_class is HashExplorationState:
-        np.testing.assert_array_equal(whole.row_cells, resumed.row_cells)
-        assert whole.counter.total_visits == resumed.counter.total_visits
+        np.testing.assert_array_equal(whole.bonus.row_cells, resumed.bonus.row_cells)
+        assert whole.bonus.counter.total_visits == resumed.bonus.counter.total_visits
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from goalbench.baselines.core.goal_proposers import BonusStatistics
 from goalbench.baselines.core.hash_count import SimHashCounter, count_bonus
 from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
 from goalbench.baselines.core.replay import RelabelConfig
 from goalbench.baselines.hash_exploration import (
-    BonusStatistics,
     HashExploration,
     HashExplorationConfig,
     grayscale_vectors,
@@ -117,9 +117,9 @@ def test_the_count_bonus_enters_the_relabelled_reward():
     beta = 0.5
     method = hash_exploration(bonus_scale=beta, vae_train_every=0)
     diagnostics = method.train(30)  # two episodes, no batch yet (warm-up)
-    assert method.counter.total_visits == 2 * 16 and diagnostics["hash_visits"] == 32
+    assert method.bonus.counter.total_visits == 2 * 16 and diagnostics["hash_visits"] == 32
     rows = method.buffer.state_rows()
-    assert np.all(method.row_cells[rows] >= 0) and np.sum(method.row_cells >= 0) == len(rows)
+    assert np.all(method.bonus.row_cells[rows] >= 0) and np.sum(method.bonus.row_cells >= 0) == len(rows)
 
     # A constructed batch: reward = −‖z′ − z_g‖ + β / sqrt(n(φ(s′))), n from hashing the stored images again.
     chosen = rows[[1, 5, 17, 30]]
@@ -127,23 +127,23 @@ def test_the_count_bonus_enters_the_relabelled_reward():
     goals = latents[::-1].copy()
     images = method.buffer.stored_images()[chosen]
     info = NextStates(np.zeros_like(latents), lambda: images, chosen)
-    counts = method.counter.counts(grayscale_vectors(images))
+    counts = method.bonus.counter.counts(grayscale_vectors(images))
     expected = -np.linalg.norm(latents - goals, axis=1) + beta / np.sqrt(counts)
     np.testing.assert_allclose(method.goal_reward.compute_reward(latents, goals, info), expected, rtol=1e-12)
 
     # Visiting s′ again lowers its bonus to β / sqrt(n + 1).
-    before = method.bonus_of_rows(chosen[:1])
-    method.counter.observe(grayscale_vectors(images[:1]))
-    np.testing.assert_allclose(method.bonus_of_rows(chosen[:1]), before * np.sqrt(counts[0] / (counts[0] + 1)))
+    before = method.bonus.of_rows(chosen[:1])
+    method.bonus.counter.observe(grayscale_vectors(images[:1]))
+    np.testing.assert_allclose(method.bonus.of_rows(chosen[:1]), before * np.sqrt(counts[0] / (counts[0] + 1)))
 
     # Sampled batches: the reward minus the latent distance is β / sqrt(n) for a whole n >= 1.
-    method.goal_reward.statistics = BonusStatistics()
+    method.bonus.statistics = BonusStatistics()
     batch = method.buffer.sample(256, np.random.default_rng(0))
     bonus = batch.reward - (-np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1))
     visits = (beta / bonus) ** 2
     np.testing.assert_allclose(visits, np.round(visits), atol=1e-3)
     assert np.all(np.round(visits) >= 1)
-    assert method.goal_reward.statistics.summary()["bonus_mean"] == pytest.approx(bonus.mean(), rel=1e-4)
+    assert method.bonus.statistics.summary()["bonus_mean"] == pytest.approx(bonus.mean(), rel=1e-4)
 
 
 @requires_gl
@@ -151,10 +151,10 @@ def test_overwritten_slots_get_the_new_states_cells_and_training_logs_the_ratio(
     method = hash_exploration(buffer_capacity=60)  # 4 slots: episode 5 overwrites slot 0
     method.train(45)
     diagnostics = method.train(30)
-    assert method.counter.total_visits == 5 * 16  # every visit counted, the overwritten episode's too
+    assert method.bonus.counter.total_visits == 5 * 16  # every visit counted, the overwritten episode's too
     rows = method.buffer.state_rows()
-    cell_codes = method.counter._codes[method.row_cells[rows]]
-    stored_codes = method.counter.codes(grayscale_vectors(method.buffer.stored_images()[rows]))
+    cell_codes = method.bonus.counter._codes[method.bonus.row_cells[rows]]
+    stored_codes = method.bonus.counter.codes(grayscale_vectors(method.buffer.stored_images()[rows]))
     np.testing.assert_array_equal(cell_codes, stored_codes)  # each row's cell is its current image's
     # The goal reward is never positive and the bonus always is, so the ratio of mean magnitudes is of the means.
     assert diagnostics["goal_reward_mean"] < 0 < diagnostics["bonus_mean"]
@@ -184,9 +184,9 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
-    np.testing.assert_array_equal(whole.row_cells, resumed.row_cells)
-    for key, value in whole.counter.state_dict().items():
-        np.testing.assert_array_equal(value, resumed.counter.state_dict()[key])
+    np.testing.assert_array_equal(whole.bonus.row_cells, resumed.bonus.row_cells)
+    for key, value in whole.bonus.counter.state_dict().items():
+        np.testing.assert_array_equal(value, resumed.bonus.counter.state_dict()[key])
 
 
 def test_defaults():

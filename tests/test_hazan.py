@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from goalbench.baselines.core.goal_proposers import BonusStatistics
 from goalbench.baselines.core.latent_buffer import NextStates
-from goalbench.baselines.hash_exploration import BonusStatistics
 from goalbench.baselines.hazan import Hazan, HazanConfig
 from goalbench.benchmark.interfaces import make_config
 from rendering import requires_gl
@@ -44,7 +44,7 @@ def test_hazan_reward_is_zero_before_densities_then_lower_for_denser_states_and_
     method.train(30)
     rows = method.buffer.state_rows()
     assert not method.skew_started
-    np.testing.assert_array_equal(method.hazan_reward(rows), 0.0)  # no density estimated yet
+    np.testing.assert_array_equal(method.bonus.hazan_reward(rows), 0.0)  # no density estimated yet
     diagnostics = method.train(15)
     assert method.skew_started  # from the refresh after the episode that reached start_skew_steps
     rows = method.buffer.state_rows()
@@ -56,10 +56,10 @@ def test_hazan_reward_is_zero_before_densities_then_lower_for_denser_states_and_
     dense, sparse = rows[::2], rows[1::2]
     set_log_densities(method, sparse, -9000.0)
     set_log_densities(method, dense, -8990.0)
-    method.update_density_statistics()
-    reward = method.hazan_reward(rows)
-    np.testing.assert_allclose(method.hazan_reward(dense), -1.0)
-    np.testing.assert_allclose(method.hazan_reward(sparse), 1.0)
+    method.bonus.update_density_statistics()
+    reward = method.bonus.hazan_reward(rows)
+    np.testing.assert_allclose(method.bonus.hazan_reward(dense), -1.0)
+    np.testing.assert_allclose(method.bonus.hazan_reward(sparse), 1.0)
     assert reward.mean() == pytest.approx(0.0, abs=1e-12)
 
     # A constructed batch: reward = −‖z′ − z_g‖ + λ·r_Hazan(s′).
@@ -71,12 +71,12 @@ def test_hazan_reward_is_zero_before_densities_then_lower_for_denser_states_and_
     np.testing.assert_allclose(method.goal_reward.compute_reward(latents, goals, info), expected, rtol=1e-12)
 
     # Sampled batches: the reward minus the latent distance is ±λ, both present.
-    method.goal_reward.statistics = BonusStatistics()
+    method.bonus.statistics = BonusStatistics()
     batch = method.buffer.sample(256, np.random.default_rng(0))
     bonus = batch.reward - (-np.linalg.norm(batch.next_achieved_goal - batch.desired_goal, axis=1))
     np.testing.assert_allclose(np.abs(bonus), weight, rtol=1e-4)
     assert (bonus > 0).any() and (bonus < 0).any()
-    assert method.goal_reward.statistics.summary()["bonus_mean"] == pytest.approx(bonus.mean(), abs=1e-5)
+    assert method.bonus.statistics.summary()["bonus_mean"] == pytest.approx(bonus.mean(), abs=1e-5)
 
 
 @requires_gl
@@ -116,7 +116,10 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.sampler.log_densities, resumed.sampler.log_densities)
-    assert (whole.log_density_mean, whole.log_density_std) == (resumed.log_density_mean, resumed.log_density_std)
+    assert (whole.bonus.log_density_mean, whole.bonus.log_density_std) == (
+        resumed.bonus.log_density_mean,
+        resumed.bonus.log_density_std,
+    )
 
 
 def test_defaults():
