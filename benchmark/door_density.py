@@ -7,9 +7,9 @@ over the box; disjoint from the training goal states an oracle trains on), the f
 rendered as its goal image (the scene reset to the state, the task's 48 px camera). The states are the protocol's
 hashed cases; the images are rendered from them on first use (MuJoCo's renderer, not the cases, decides pixels).
 
-The model is asked through ``Method.density_model()`` (a copy of the method's VAE, ``core/skew.py``'s
-``GaussianLatentModel``); log q̂(x) is ``core/skew.py``'s importance-sampled marginal with the protocol's own
-``NUM_LATENTS`` = 100 posterior samples per image (ten times the method's N = 10 for skew weights, App. C.2.3.1:
+The model is asked through ``Method.density_model()`` (a copy of the method's VAE, a ``GaussianLatentModel``);
+log q̂(x) is the benchmark's own importance-sampled marginal (``benchmark/density.py``, estimator version 1 for
+protocol version 1: ``ESTIMATORS``) with the protocol's own ``NUM_LATENTS`` = 100 posterior samples per image (ten times the method's N = 10 for skew weights, App. C.2.3.1:
 the estimate's bias, which is a lower bound in expectation, shrinks with N) drawn from a torch generator seeded
 by the protocol's seed at every evaluation, so the score depends on the model only and no method can bend it.
 
@@ -36,9 +36,9 @@ import numpy as np
 import torch
 
 from .. import envs  # noqa: F401  (registers the task ids)
-from ..baselines.core.skew import image_log_densities
 from ..envs.goal_sets import GOAL_SETS, load_goal_set
 from ..envs.sawyer_door import MAX_GOAL_ANGLE
+from .density import ImportanceSampledDensity
 from .interfaces import CapabilityMissing, Method
 from .protocol import EvaluationProtocol, EvaluationResult
 
@@ -47,6 +47,8 @@ NUM_LATENTS = 100
 ANGLE_BIN_EDGES = tuple(float(edge) for edge in np.linspace(0.0, MAX_GOAL_ANGLE, 5))
 TEST_GOAL_SET = "sawyer_door_test"
 _DENSITY_BATCH = 10  # images per density pass: 100 latents × 10 images decoded at once (memory only)
+# The estimator of each protocol version: a new estimator version needs a new protocol version (and frozen hash).
+ESTIMATORS = {1: ImportanceSampledDensity(num_latents=NUM_LATENTS, batch_size=_DENSITY_BATCH, version=1)}
 
 
 def angle_bins(angles: np.ndarray) -> np.ndarray:
@@ -96,13 +98,8 @@ class DoorDensityProtocol(EvaluationProtocol):
         if model is None:
             raise CapabilityMissing(f"method {method.name!r} provides no density model for density evaluation")
         device = next(model.parameters()).device if isinstance(model, torch.nn.Module) else "cpu"
-        log_densities = image_log_densities(
-            model,
-            self.images(),
-            torch.Generator().manual_seed(self.seed),
-            num_latents=NUM_LATENTS,
-            batch_size=_DENSITY_BATCH,
-            device=device,
+        log_densities = ESTIMATORS[self.version].log_densities(
+            model, self.images(), torch.Generator().manual_seed(self.seed), device
         )
         nll = -log_densities
         angles = self.states[:, 3]
