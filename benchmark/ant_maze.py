@@ -3,7 +3,7 @@
 The thesis's test-goal distribution is [NS]; here every episode starts from the one fixed start (the ant's
 nominal pose at rest at the start cell's centre, no reset noise) and the test goals are drawn from a fixed
 seed out of the task's valid-goal set, uniform over the labyrinth's free area at least 0.75 m from the walls
-(``AntMazeEnv.sample_goals``), so most of them are rooms away from the start. The agent is the method's
+(``AntLabyrinthEnv.sample_goals``), so most of them are rooms away from the start. The agent is the method's
 evaluation policy. Metrics follow the shared schema (``benchmark/protocol.py``):
 
 * ``final_distance``: the torso's XY distance to the goal at the last step, the thesis's Fig 3.12 measure;
@@ -30,7 +30,7 @@ from ..envs.ant_maze import (
     TIMESTEP,
     WALL_CLEARANCE,
     WALL_HEIGHT,
-    AntMazeEnv,
+    AntLabyrinthEnv,
 )
 from .protocol import GoalReaching, GoalReachingProtocol, sampled_goal_cases
 
@@ -41,7 +41,7 @@ EPISODES = {"goalbench/AntLabyrinth-v1": 50, "goalbench/AntLabyrinth-smoke-v1": 
 def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(protocol.seed)
     # Only the goal sampler and the nominal pose are used: no physics, so the hash needs no MuJoCo run.
-    task = AntMazeEnv(protocol.horizon)
+    task = AntLabyrinthEnv(protocol.horizon)
     start = np.concatenate([task.nominal_start, np.zeros(task.model.nv)])
     return sampled_goal_cases(rng, task.sample_goals(protocol.episodes, rng), start)
 

@@ -1,7 +1,7 @@
 """Evaluator of Fetch Push (thesis Fig 2.4, Table 2.1 "Fetch"; App. B.4.1): goal reaching with the object.
 
 Each test episode pins a goal and the object's start, both drawn from the protocol's seed with the task's
-own samplers (``goalbench.envs.fetch_push.sample_goal_offsets`` is what ``FetchPushTask.sample_goals``
+own samplers (``goalbench.envs.fetch_push.sample_goal_offsets`` is what ``FetchPushEnv.sample_goals``
 draws; ``sample_start_offsets`` is the inner env's object-start rule), so every episode is a start and a
 goal the inner env itself could have drawn. The agent is the method's evaluation policy; metrics follow
 the shared schema (``benchmark/protocol.py``):
@@ -74,7 +74,7 @@ def _parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
 
 def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(protocol.seed)
-    # Goals first: the same draws as FetchPushTask.sample_goals(episodes, default_rng(seed)).
+    # Goals first: the same draws as FetchPushEnv.sample_goals(episodes, default_rng(seed)).
     goal_offsets = sample_goal_offsets(protocol.episodes, rng)
     fixed_goal_offset = _fixed_goal_offset(protocol)
     if fixed_goal_offset is not None:  # the fixed-goal task: same object starts, its one goal throughout

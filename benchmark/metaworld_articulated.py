@@ -2,7 +2,7 @@
 
 The thesis commands one fixed desired outcome, so every episode has the same goal: the hand at the
 handle's start position and the window closed / the faucet turned 90° counter-clockwise
-(``MetaWorldArticulatedTask.desired_outcome``). Every episode also starts from the same object state
+(``MetaWorldArticulatedEnv.desired_outcome``). Every episode also starts from the same object state
 (window open, faucet at 0). What differs between episodes is the hand's start, drawn from the protocol's
 seed with the task's own sampler (``sample_hand_starts``: within a 4 cm box at Meta-World's hand start,
 what a plain ``reset(seed=...)`` draws). Meta-World's dynamics are deterministic, so without it every

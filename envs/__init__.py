@@ -77,7 +77,7 @@ TASKS: tuple[Task, ...] = (
     ),
     Task(
         "FetchPush-v1",
-        "goalbench.envs.fetch_push:FetchPushTask",
+        "goalbench.envs.fetch_push:FetchPushEnv",
         horizon=50,
         smoke_horizon=10,
         protocol="goalbench.benchmark.fetch_push:FetchPushProtocol",
@@ -85,7 +85,7 @@ TASKS: tuple[Task, ...] = (
     # Fig C.4's Fetch Reach (the gripper is the goal); smoke horizon 10, as Fetch Push's.
     Task(
         "FetchReach-v1",
-        "goalbench.envs.fetch_reach:FetchReachTask",
+        "goalbench.envs.fetch_reach:FetchReachEnv",
         horizon=50,
         smoke_horizon=10,
         protocol="goalbench.benchmark.fetch_reach:FetchReachProtocol",
@@ -93,7 +93,7 @@ TASKS: tuple[Task, ...] = (
     # Fig C.4's third Fetch task, Pick and Place (the object to goals on the table or in the air); smoke horizon 10.
     Task(
         "FetchPickAndPlace-v1",
-        "goalbench.envs.fetch_pick_and_place:FetchPickAndPlaceTask",
+        "goalbench.envs.fetch_pick_and_place:FetchPickAndPlaceEnv",
         horizon=50,
         smoke_horizon=10,
         protocol="goalbench.benchmark.fetch_pick_and_place:FetchPickAndPlaceProtocol",
@@ -101,7 +101,7 @@ TASKS: tuple[Task, ...] = (
     # Fig 2.4's Fetch: one fixed desired goal far from the start (envs/fetch_push.py); FetchPush-v1 is Fig B.2's.
     Task(
         "FetchPushFixedGoal-v1",
-        "goalbench.envs.fetch_push:FetchPushTask",
+        "goalbench.envs.fetch_push:FetchPushEnv",
         horizon=50,
         smoke_horizon=10,
         protocol="goalbench.benchmark.fetch_push:FetchPushProtocol",
@@ -126,7 +126,7 @@ TASKS: tuple[Task, ...] = (
     # Skew-Fit's Ant labyrinth (Fig 3.12): path length 300 (Table C.5); smoke 50, enough to leave the start.
     Task(
         "AntLabyrinth-v1",
-        "goalbench.envs.ant_maze:AntMazeEnv",
+        "goalbench.envs.ant_maze:AntLabyrinthEnv",
         horizon=300,
         smoke_horizon=50,
         protocol="goalbench.benchmark.ant_maze:AntMazeProtocol",

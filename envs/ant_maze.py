@@ -54,6 +54,7 @@ import numpy as np
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 
 from .ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask
+from .core import deprecated_alias
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
 MAZE = tuple(tuple(int(cell) for cell in row) for row in MEDIUM_MAZE)
@@ -112,7 +113,7 @@ def build_model() -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
 
 
-class AntMazeEnv(AntTask):
+class AntLabyrinthEnv(AntTask):
     """The thesis's Ant in a walled labyrinth; the goal is a torso XY in the maze's free space."""
 
     coverage_dims = (0, 1)  # the torso XY: the goal itself
@@ -222,3 +223,7 @@ class AntMazeEnv(AntTask):
     def _info(self) -> dict[str, Any]:
         distance = self.goal_distance(self.data.qpos[:2], self._goal)["distance"]
         return {"is_success": bool(distance < SUCCESS_DISTANCE)}
+
+
+def __getattr__(name: str) -> type:
+    return deprecated_alias(__name__, name, {"AntMazeEnv": AntLabyrinthEnv})  # the old name, for one release

@@ -18,7 +18,9 @@ keeps that protocol.
 
 from __future__ import annotations
 
+import warnings
 from abc import abstractmethod
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -166,3 +168,16 @@ class WrappedGoalTask(GoalTask):
 
     def close(self) -> None:
         self._inner.close()
+
+
+def deprecated_alias(module: str, name: str, aliases: Mapping[str, type]) -> type:
+    """A module ``__getattr__``'s answer for a class's old name, kept for one release with a deprecation warning."""
+    if name not in aliases:
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+    new = aliases[name]
+    warnings.warn(
+        f"{module}.{name} is deprecated and will be removed in the next release; use {new.__name__}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return new

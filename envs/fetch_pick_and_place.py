@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from .core import deprecated_alias
 from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchPickAndPlace-v4"  # gymnasium-robotics 1.4 MuJoCo Fetch Pick and Place
@@ -59,7 +60,7 @@ def sample_goal_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([xy, height[:, None]], axis=-1)
 
 
-class FetchPickAndPlaceTask(FetchGoalTask):
+class FetchPickAndPlaceEnv(FetchGoalTask):
     """Gymnasium-Robotics' FetchPickAndPlace-v4 with goalbench's batched goal utilities and pinned goals."""
 
     inner_env_id = INNER_ENV_ID
@@ -125,3 +126,9 @@ class FetchPickAndPlaceTask(FetchGoalTask):
                 f"{AIR_HEIGHT} m above it"
             )
         return goal
+
+
+def __getattr__(name: str) -> type:
+    return deprecated_alias(
+        __name__, name, {"FetchPickAndPlaceTask": FetchPickAndPlaceEnv}
+    )  # the old name, for one release

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from .core import deprecated_alias
 from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchPush-v4"  # gymnasium-robotics 1.4 MuJoCo Fetch Push
@@ -73,7 +74,7 @@ def sample_start_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     return offsets
 
 
-class FetchPushTask(FetchGoalTask):
+class FetchPushEnv(FetchGoalTask):
     """Gymnasium-Robotics' FetchPush-v4 with goalbench's batched goal utilities and pinned resets."""
 
     inner_env_id = INNER_ENV_ID
@@ -185,3 +186,7 @@ class FetchPushTask(FetchGoalTask):
                 f"±{OBJECT_RANGE} m per axis of {self.region_centre.tolist()} and at least {MIN_START_DISTANCE} m from it"
             )
         return start
+
+
+def __getattr__(name: str) -> type:
+    return deprecated_alias(__name__, name, {"FetchPushTask": FetchPushEnv})  # the old name, for one release

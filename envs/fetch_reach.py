@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .core import deprecated_alias
 from .fetch_base import FetchGoalTask, check_count
 
 INNER_ENV_ID = "FetchReach-v4"
@@ -36,7 +37,7 @@ def sample_goal_offsets(n: int, rng: np.random.Generator) -> np.ndarray:
     return rng.uniform(-TARGET_RANGE, TARGET_RANGE, size=(check_count(n), 3))
 
 
-class FetchReachTask(FetchGoalTask):
+class FetchReachEnv(FetchGoalTask):
     """Gymnasium-Robotics' FetchReach-v4 with goalbench's batched goal utilities and pinned goals."""
 
     inner_env_id = INNER_ENV_ID
@@ -85,3 +86,7 @@ class FetchReachTask(FetchGoalTask):
                 f"per axis of {self.region_centre.tolist()}"
             )
         return goal
+
+
+def __getattr__(name: str) -> type:
+    return deprecated_alias(__name__, name, {"FetchReachTask": FetchReachEnv})  # the old name, for one release

@@ -78,7 +78,7 @@ from gymnasium import spaces
 from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 from metaworld.types import Task
 
-from .core import WrappedGoalTask
+from .core import WrappedGoalTask, deprecated_alias
 
 SUCCESS_DISTANCE = 0.05  # 6-D distance; Meta-World's window TARGET_RADIUS. The thesis gives none ([NS])
 ACTION_SCALE = 0.01  # Meta-World's action_scale: mocap displacement (m) per unit action per step
@@ -155,7 +155,7 @@ def _rotate_about_axis(vectors: np.ndarray, axis: np.ndarray, angles: np.ndarray
     )
 
 
-class MetaWorldArticulatedTask(WrappedGoalTask):
+class MetaWorldArticulatedEnv(WrappedGoalTask):
     """A Meta-World v3 scene with one articulated object as a 6-D goal-reaching task (see the module doc)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}  # Meta-World: 5 frames of 2.5 ms per step
@@ -356,14 +356,20 @@ class MetaWorldArticulatedTask(WrappedGoalTask):
         }
 
 
-class SawyerWindowEnv(MetaWorldArticulatedTask):
+class SawyerWindowEnv(MetaWorldArticulatedEnv):
     """Sawyer Window: close Meta-World's sliding window, then bring the hand to where its handle started."""
 
     scene = WINDOW
 
 
-class SawyerFaucetEnv(MetaWorldArticulatedTask):
+class SawyerFaucetEnv(MetaWorldArticulatedEnv):
     """Sawyer Faucet: turn Meta-World's faucet 90° counter-clockwise, then bring the hand to where its
     handle started."""
 
     scene = FAUCET
+
+
+def __getattr__(name: str) -> type:
+    return deprecated_alias(
+        __name__, name, {"MetaWorldArticulatedTask": MetaWorldArticulatedEnv}
+    )  # the old name, for one release

@@ -17,7 +17,7 @@ from goalbench.envs.ant_maze import (
     START_XY,
     TORSO_RADIUS,
     WALL_CLEARANCE,
-    AntMazeEnv,
+    AntLabyrinthEnv,
     cell_center,
     wall_clearance,
 )
@@ -31,7 +31,7 @@ SMOKE = "goalbench/AntLabyrinth-smoke-v1"
 FREE_CELLS = [(i, j) for i, row in enumerate(MAZE) for j, wall in enumerate(row) if not wall]
 
 
-def _task(task_id: str = TASK, **kwargs) -> AntMazeEnv:
+def _task(task_id: str = TASK, **kwargs) -> AntLabyrinthEnv:
     return gym.make(task_id, **kwargs).unwrapped
 
 
@@ -157,7 +157,7 @@ def test_sampled_goals_lie_in_free_cells_away_from_walls_and_cover_the_maze():
 
 
 def test_seeding_is_deterministic_and_pinned_episodes_do_not_depend_on_history():
-    def trace(task: AntMazeEnv, seed: int, options=None) -> np.ndarray:
+    def trace(task: AntLabyrinthEnv, seed: int, options=None) -> np.ndarray:
         observation, _ = task.reset(seed=seed, options=options)
         rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
         policy = _random_policy(5)
@@ -214,7 +214,7 @@ def test_reset_options_are_honoured_and_bad_input_is_rejected():
     with pytest.raises(ValueError, match="finite array of shape \\(8,\\)"):
         task.step(np.zeros(7))
     with pytest.raises(ValueError, match="width and height"):
-        AntMazeEnv(10, width=0)
+        AntLabyrinthEnv(10, width=0)
 
 
 @requires_gl

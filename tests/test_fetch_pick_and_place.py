@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from goalbench.benchmark.fetch_pick_and_place import FetchPickAndPlaceProtocol
 from goalbench.envs.core import OBSERVATION_KEYS
-from goalbench.envs.fetch_pick_and_place import FetchPickAndPlaceTask
+from goalbench.envs.fetch_pick_and_place import FetchPickAndPlaceEnv
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -20,7 +20,7 @@ TASK = "goalbench/FetchPickAndPlace-v1"
 SMOKE = "goalbench/FetchPickAndPlace-smoke-v1"
 
 
-def _task(task_id: str = TASK, **kwargs) -> FetchPickAndPlaceTask:
+def _task(task_id: str = TASK, **kwargs) -> FetchPickAndPlaceEnv:
     return gym.make(task_id, **kwargs).unwrapped
 
 
@@ -111,9 +111,9 @@ def test_the_finger_command_opens_and_closes_the_gripper() -> None:
 
 
 def test_a_changed_inner_env_argument_fails_construction(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(FetchPickAndPlaceTask.inner_arguments, "block_gripper", True)
+    monkeypatch.setitem(FetchPickAndPlaceEnv.inner_arguments, "block_gripper", True)
     with pytest.raises(RuntimeError, match="no longer has the arguments this task documents"):
-        FetchPickAndPlaceTask(50)
+        FetchPickAndPlaceEnv(50)
 
 
 def test_samplers_cover_the_inner_env_goal_region() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from goalbench.benchmark.fetch_push import FetchPushProtocol
 from goalbench.envs.core import OBSERVATION_KEYS
-from goalbench.envs.fetch_push import FetchPushTask
+from goalbench.envs.fetch_push import FetchPushEnv
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -19,7 +19,7 @@ TASK = "goalbench/FetchPush-v1"
 SMOKE = "goalbench/FetchPush-smoke-v1"
 
 
-def _task(task_id: str = TASK, **kwargs) -> FetchPushTask:
+def _task(task_id: str = TASK, **kwargs) -> FetchPushEnv:
     return gym.make(task_id, **kwargs).unwrapped
 
 
@@ -278,7 +278,7 @@ def test_fixed_goal_variant_keeps_one_goal_and_the_inner_env_starts() -> None:
     pinned, _ = fixed.reset(seed=0, options={"goal": plain_observation["desired_goal"]})
     np.testing.assert_array_equal(pinned["desired_goal"], plain_observation["desired_goal"])
     with pytest.raises(ValueError, match=r"fixed_goal_offset must be an XY offset within ±0.15 m"):
-        FetchPushTask(50, fixed_goal_offset=(0.3, 0.0))
+        FetchPushEnv(50, fixed_goal_offset=(0.3, 0.0))
 
     protocol, uniform = FetchPushProtocol("goalbench/FetchPushFixedGoal-v1"), FetchPushProtocol(TASK)
     protocol.verify()

@@ -13,7 +13,7 @@ from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.metaworld_articulated import (
     HAND_START_HIGH,
     HAND_START_LOW,
-    MetaWorldArticulatedTask,
+    MetaWorldArticulatedEnv,
     sample_hand_starts,
 )
 from metaworld.env_dict import ALL_V3_ENVIRONMENTS
@@ -28,14 +28,14 @@ TASKS = (WINDOW, FAUCET)
 
 
 @pytest.fixture(scope="module")
-def tasks() -> dict[str, MetaWorldArticulatedTask]:
+def tasks() -> dict[str, MetaWorldArticulatedEnv]:
     built = {task_id: gym.make(task_id).unwrapped for task_id in TASKS}
     yield built
     for task in built.values():
         task.close()
 
 
-def _faucet_pivot(task: MetaWorldArticulatedTask) -> np.ndarray:
+def _faucet_pivot(task: MetaWorldArticulatedEnv) -> np.ndarray:
     """The knob's hinge axis at the handle's height: midway between the handle tips at ±90°."""
     return task.end_points(np.array([-np.pi / 2, np.pi / 2])).mean(axis=0)
 
@@ -48,7 +48,7 @@ def _move(hand: np.ndarray, target: np.ndarray) -> np.ndarray:
 class _ScriptedAgent:
     """Move to the handle, push the window closed / turn the faucet, then bring the hand to the hand goal."""
 
-    def __init__(self, task: MetaWorldArticulatedTask) -> None:
+    def __init__(self, task: MetaWorldArticulatedEnv) -> None:
         self.object_goal = task.end_points(task.scene.goal_articulation)
         self.is_window = task.scene.name == "window"
         self.pivot = _faucet_pivot(task)

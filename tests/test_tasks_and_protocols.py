@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
@@ -98,3 +99,21 @@ def test_a_drifted_protocol_is_refused(monkeypatch):
     monkeypatch.setattr(type(protocol), "parameters", lambda self: {"episodes": 1})
     with pytest.raises(ProtocolHashMismatch, match="needs a new version"):
         protocol.verify()
+
+
+@pytest.mark.parametrize(
+    ("module", "old", "new"),
+    [
+        ("fetch_push", "FetchPushTask", "FetchPushEnv"),
+        ("fetch_reach", "FetchReachTask", "FetchReachEnv"),
+        ("fetch_pick_and_place", "FetchPickAndPlaceTask", "FetchPickAndPlaceEnv"),
+        ("ant_maze", "AntMazeEnv", "AntLabyrinthEnv"),
+        ("metaworld_articulated", "MetaWorldArticulatedTask", "MetaWorldArticulatedEnv"),
+    ],
+)
+def test_renamed_env_classes_keep_their_old_names_for_one_release(module, old, new):
+    namespace = importlib.import_module(f"goalbench.envs.{module}")
+    with pytest.warns(DeprecationWarning, match=f"{old} is deprecated.*use {new}"):
+        assert getattr(namespace, old) is getattr(namespace, new)
+    with pytest.raises(AttributeError):
+        namespace.NoSuchClass  # noqa: B018
