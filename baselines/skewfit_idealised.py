@@ -125,7 +125,7 @@ def _to_arena(points: np.ndarray, size: float) -> np.ndarray:
 class IdealisedSkewFit(Method):
     """Skew-Fit's goal-distribution loop with an oracle policy (thesis Fig 3.11)."""
 
-    name = "skewfit-idealised"
+    name = "skew-fit-idealised"
     config_class = IdealisedSkewFitConfig
     budget_unit = "iterations"
     task_kinds = frozenset({"tabular"})

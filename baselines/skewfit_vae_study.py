@@ -241,7 +241,7 @@ def _flat_gradient(parameters: list[torch.nn.Parameter]) -> torch.Tensor:
 class SkewFitVAEStudy(Method):
     """A ConvVAE fitted to Visual Door images by MLE, Skew-Fit's SIR or its IS form (Fig C.7, Table C.2)."""
 
-    name = "skewfit-vae-study"
+    name = "skew-fit-vae-study"
     config_class = SkewFitVAEStudyConfig
     budget_unit = "iterations"  # one iteration = one epoch (module docstring)
     task_kinds = frozenset({"image"})

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from .interfaces import Method, TaskKind, make_config
 from .protocol import EvaluationProtocol
 
 BUILTIN_METHODS: dict[str, str] = {
-    "skewfit-idealised": "goalbench.baselines.skewfit_idealised:IdealisedSkewFit",
+    "skew-fit-idealised": "goalbench.baselines.skewfit_idealised:IdealisedSkewFit",
     "tabular-odac": "goalbench.baselines.tabular_odac:TabularODAC",
     "her": "goalbench.baselines.her:HER",
     "odac": "goalbench.baselines.odac:ODAC",
@@ -38,13 +39,20 @@ BUILTIN_METHODS: dict[str, str] = {
     "hash-exploration": "goalbench.baselines.hash_exploration:HashExploration",
     "hazan": "goalbench.baselines.hazan:Hazan",
     "skew-fit-state": "goalbench.baselines.skewfit_state:SkewFitState",
-    "skewfit-vae-study": "goalbench.baselines.skewfit_vae_study:SkewFitVAEStudy",
+    "skew-fit-vae-study": "goalbench.baselines.skewfit_vae_study:SkewFitVAEStudy",
     "rank-priority-state": "goalbench.baselines.rank_priority:RankPriorityState",
     "discern-g-state": "goalbench.baselines.discern_g:DISCERNGoalsState",
     "hash-exploration-state": "goalbench.baselines.hash_exploration:HashExplorationState",
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
     "dsae": "goalbench.baselines.dsae:DSAE",
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
+}
+
+# Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its
+# name, so runs stored under an old name are the runs the new one plans.
+RENAMED_METHODS: dict[str, str] = {
+    "skewfit-idealised": "skew-fit-idealised",
+    "skewfit-vae-study": "skew-fit-vae-study",
 }
 
 # task id -> protocol class import path, from the task table (one row per task, ``goalbench.envs.TASKS``); each class
@@ -84,6 +92,15 @@ def _import(reference: str) -> object:
 
 def method_path(name_or_path: str) -> str:
     """A built-in method name or an import path -> the import path."""
+    if name_or_path in RENAMED_METHODS:
+        new_name = RENAMED_METHODS[name_or_path]
+        # FutureWarning, not DeprecationWarning: Python shows it by default, so `replicate` users see it too.
+        warnings.warn(
+            f"method name {name_or_path!r} is deprecated and will be removed in the next release; use {new_name!r}",
+            FutureWarning,
+            stacklevel=2,
+        )
+        name_or_path = new_name
     if name_or_path in BUILTIN_METHODS:
         return BUILTIN_METHODS[name_or_path]
     if ":" not in name_or_path:

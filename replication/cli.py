@@ -2,13 +2,13 @@
 
 replicate list
 replicate fig-3.11 --seeds 9 --scale quick          (same as: replicate run fig-3.11 ...)
-replicate chapter3 --seeds 5 --out results/ch3 --jobs 2 --backend ray
+replicate chapter3 --seeds 5 --out goalbench-results/ch3 --jobs 2 --backend ray
 replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
-replicate report results/ch3
-replicate export results/ch3 --to results/runs   (finished runs as JSON records, one per run)
-replicate export results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
-replicate report results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
-replicate check results/ch3                      (integrity and runs; changes nothing)
+replicate report goalbench-results/ch3
+replicate export goalbench-results/ch3 --to results/runs   (finished runs as JSON records, one per run)
+replicate export goalbench-results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
+replicate report goalbench-results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
+replicate check goalbench-results/ch3                      (integrity and runs; changes nothing)
 """
 
 from __future__ import annotations

@@ -186,7 +186,7 @@ def test_a_method_of_the_wrong_task_kind_is_refused():
 def test_provides_tells_an_implemented_capability_from_the_inherited_refusal():
     greedy, no_agent = load_method(GREEDY), load_method("outside_methods:NoAgent")
     assert greedy.provides("agent") and not no_agent.provides("agent")
-    assert not greedy.provides("density_model") and load_method("skewfit-vae-study").provides("density_model")
+    assert not greedy.provides("density_model") and load_method("skew-fit-vae-study").provides("density_model")
     with pytest.raises(ValueError, match="unknown capability 'policy'"):
         Method.provides("policy")
 
