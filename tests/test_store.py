@@ -1,9 +1,10 @@
-"""The results store: schema guard, no silent overwrite, atomic checkpoints, locks, concurrent writers."""
+"""The results store: schema guard, no silent overwrite, atomic checkpoints, locks, concurrent writers of one run."""
 
 from __future__ import annotations
 
 import multiprocessing
 import sqlite3
+from typing import Any
 
 import numpy as np
 import pytest
@@ -111,29 +112,59 @@ def test_run_lock_is_exclusive_between_holders(tmp_path):
         assert held_again
 
 
-def _writer(root: str, worker: int) -> None:
+STEPS = 40
+CURVES = [f"eval/c{index:02d}" for index in range(24)]  # a torn step would mix the two writers' values
+
+
+def _same_run_writer(root: str, worker: int, barrier: Any) -> None:
+    """One writer of the run ``shared``, as a ``replicate`` process writes it: created and started as a member of its
+    own result, then every step's curves, an array and the progress; each step begins with both writers released
+    together."""
     store = Store(root)
-    store.ensure_run(run_id=f"r{worker}", **{**RUN, "seed": worker})
-    for step in range(50):
-        store.record(f"r{worker}", step, {"eval/x": float(worker * 100 + step)}, {}, progress=step, wall_time_s=0)
+    barrier.wait()
+    store.ensure_run(run_id="shared", **{**RUN, "spec_id": f"fig-{worker}", "config": {"lr": float(worker)}})
+    store.mark_started(
+        "shared", versions={"writer": str(worker)}, git_commit=None, host="h", protocol="p", protocol_hash="x"
+    )
+    for step in range(STEPS):
+        barrier.wait()
+        value = float(worker * 1000 + step)
+        scalars = {"eval/writer": float(worker), **{name: value for name in CURVES}}
+        store.record("shared", step, scalars, {"map": np.full((2, 2), value)}, progress=step, wall_time_s=value)
     store.close()
 
 
-def test_two_processes_write_one_store_without_loss(tmp_path):
+def test_two_processes_released_together_write_the_same_run_whole(tmp_path):
+    """SQLite's busy timeout makes the second writer wait, never fail; each write is one transaction, so the row is
+    created once (the first config kept, both results members), and every step holds one writer's values whole."""
     root = str(tmp_path / "out")
     Store(root).close()
     context = multiprocessing.get_context("spawn")
-    workers = [context.Process(target=_writer, args=(root, w)) for w in (1, 2)]
+    barrier = context.Barrier(2, timeout=60)
+    workers = [context.Process(target=_same_run_writer, args=(root, w, barrier)) for w in (1, 2)]
     for process in workers:
         process.start()
     for process in workers:
-        process.join(60)
-        assert process.exitcode == 0
+        process.join(120)
+    assert [process.exitcode for process in workers] == [0, 0]
     store = Store(root)
-    for worker in (1, 2):
-        steps, values = store.curve(f"r{worker}", "eval/x")
-        assert steps.tolist() == list(range(50))
-        assert values.tolist() == [float(worker * 100 + s) for s in range(50)]
+    try:
+        assert store.integrity_problems() == []
+        assert store.status_counts() == {"running": 1}
+        assert {(run.spec_id, run.run_id) for run in store.runs()} == {("fig-1", "shared"), ("fig-2", "shared")}
+        run = store.run("shared")
+        first_config = run.config["lr"]
+        assert first_config in (1.0, 2.0) and run.progress == STEPS - 1
+        writers = store.curve("shared", "eval/writer")[1]
+        for name in CURVES:
+            steps, values = store.curve("shared", name)
+            assert steps.tolist() == list(range(STEPS))
+            assert values.tolist() == [writer * 1000 + step for step, writer in enumerate(writers)]
+        for step, writer in enumerate(writers):
+            assert store.artifact("shared", "map", step)[1].tolist() == [[writer * 1000 + step] * 2] * 2
+        assert run.wall_time_s == writers[-1] * 1000 + STEPS - 1  # the progress came with the last step's curves
+    finally:
+        store.close()
 
 
 def test_export_writes_finished_runs_as_json_records_and_never_overwrites(tmp_path, capsys):

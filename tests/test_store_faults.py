@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
+import multiprocessing
 import os
 import pickle
 import re
@@ -22,7 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 from goalbench.replication import cli, exports
-from goalbench.replication.runner import plan_runs
+from goalbench.replication.runner import RunUnit, execute_run, plan_runs
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store, StoreError
 
@@ -442,6 +444,59 @@ def test_verdicts_say_they_are_partial_while_another_process_runs(tmp_path):
     code, out, _ = run_cli(*command)
     assert code == 0 and "1 finished, 1 skipped" in out and "PARTIAL" not in out
     assert "PARTIAL" not in (Path(root) / "report" / "index.md").read_text()
+
+
+def grid_run(budget: int) -> RunUnit:
+    """Fig 2.1's tabular ODAC run on the grid for ``budget`` iterations, evaluated and checkpointed every 100."""
+    unit = plan_runs(load_specs()["fig-2.1"], "smoke", 1)[0]
+    return dataclasses.replace(unit, budget=budget, eval_every=min(budget, 100), checkpoint_every=min(budget, 100))
+
+
+def test_a_run_another_process_holds_is_busy_and_left_as_it_was(tmp_path):
+    root = tmp_path / "out"
+    unit = grid_run(10)
+    Store(root).close()
+    with held_by_another_process(root, unit.run_id):
+        assert execute_run(unit, str(root)) == "busy"
+        store = Store(root, read_only=True)
+        run = store.run(unit.run_id)
+        assert (run.status, run.progress, store.curve_names(unit.run_id)) == ("pending", 0, [])
+        assert store.load_checkpoint(unit.run_id) is None and store.runs_in_progress() == [unit.run_id]
+        store.close()
+    assert execute_run(unit, str(root)) == "finished"  # released: the next process trains it
+
+
+def _execute_when_released(unit: RunUnit, root: str, barrier: Any, outcomes: Any) -> None:
+    barrier.wait()
+    outcomes.put(execute_run(unit, root))
+
+
+def test_two_processes_released_together_on_one_run_train_it_once(tmp_path):
+    """The first to take the run's lock trains it; the other finds it busy and leaves it alone, so the curves are
+    those of one uninterrupted run."""
+    root, reference = tmp_path / "out", tmp_path / "reference"
+    unit = grid_run(400)  # long enough for the second process to find it held
+    Store(root).close()
+    context = multiprocessing.get_context("fork")  # as held_by_another_process: no second import of torch
+    barrier, outcomes = context.Barrier(2, timeout=60), context.Queue()
+    workers = [
+        context.Process(target=_execute_when_released, args=(unit, str(root), barrier, outcomes)) for _ in range(2)
+    ]
+    for process in workers:
+        process.start()
+    results = sorted(outcomes.get(timeout=300) for _ in workers)
+    for process in workers:
+        process.join(60)
+    assert results == ["busy", "finished"]
+    assert execute_run(unit, str(reference)) == "finished"
+    trained, alone = Store(root, read_only=True), Store(reference, read_only=True)
+    try:
+        assert trained.integrity_problems() == [] and trained.status_counts() == {"finished": 1}
+        assert trained.run(unit.run_id).progress == unit.budget and trained.load_checkpoint(unit.run_id) is None
+        assert trained.points(unit.run_id) == alone.points(unit.run_id)
+    finally:
+        trained.close()
+        alone.close()
 
 
 # -- exports -------------------------------------------------------------------------------------------
