@@ -108,7 +108,10 @@ def test_replicate_renders_headless_without_mujoco_gl(tmp_path):
     """An outside method on Visual Door through ``replicate submit``: the harness renders goal images and
     observations for training and for the evaluator."""
     (tmp_path / "zero_actions.py").write_text(textwrap.dedent(ZERO_ACTIONS))
-    with_method = {**HEADLESS, "PYTHONPATH": str(tmp_path)}
+    with_method = {
+        **HEADLESS,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")])),
+    }
     result = subprocess.run(
         [
             str(BIN / "replicate"),
@@ -134,5 +137,6 @@ def test_replicate_renders_headless_without_mujoco_gl(tmp_path):
         timeout=600,
         check=False,
     )
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert (tmp_path / "bundle").is_dir()
+    printed = result.stdout + result.stderr
+    assert result.returncode == 0, printed
+    assert "1 runs finished, 0 failed" in printed, printed  # submit reports a run lost to GL errors, exit status 0
