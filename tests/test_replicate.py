@@ -266,9 +266,34 @@ def test_crash_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
         assert curves(crashed_root, metric) == curves(reference_root, metric)
 
 
-def test_sigkill_mid_run_then_resume_gives_the_same_numbers(tmp_path):
+def torch_replay_unit() -> RunUnit:
+    """Fig 2.4's ODAC run on Box 2D's smoke task (torch networks, a replay buffer with relabelling), long enough to be
+    killed between checkpoints."""
+    unit = next(
+        unit
+        for unit in plan_runs(load_specs()["fig-2.4"], "smoke", 1)
+        if unit.variant == "odac" and unit.task == "goalbench/Box2D-smoke-v1"
+    )
+    return dataclasses.replace(unit, budget=360, eval_every=90, checkpoint_every=90)
+
+
+def points(root: Path, run_id: str) -> list[tuple[str, int, float | None]]:
+    store = Store(root, create=False)
+    try:
+        return store.points(run_id)
+    finally:
+        store.close()
+
+
+@pytest.mark.parametrize(
+    "unit",
+    [grid_unit(budget=400, eval_every=5, checkpoint_every=10), torch_replay_unit()],
+    ids=["numpy-tabular-odac", "torch-odac-replay-buffer"],
+)
+def test_sigkill_mid_run_then_resume_gives_the_same_numbers(tmp_path, unit):
+    """Killed once its first checkpoint is written, a run resumes from it to every curve point (training diagnostics
+    and evaluations) of the same run trained without interruption, bit for bit."""
     reference_root, killed_root = tmp_path / "ref", tmp_path / "killed"
-    unit = grid_unit(budget=400, eval_every=5, checkpoint_every=10)
     code = (
         "import sys, pickle; from goalbench.replication.runner import execute_run; "
         "execute_run(pickle.loads(bytes.fromhex(sys.argv[1])), sys.argv[2])"
@@ -277,18 +302,21 @@ def test_sigkill_mid_run_then_resume_gives_the_same_numbers(tmp_path):
 
     process = subprocess.Popen([sys.executable, "-c", code, pickle.dumps(unit).hex(), str(killed_root)])
     checkpoint = killed_root / "checkpoints" / f"{unit.run_id}.pkl"
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while not checkpoint.exists() and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.05)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     store = Store(killed_root, create=False)
-    assert store.run(unit.run_id).status == "running", "the run finished before it could be killed"
+    killed = store.run(unit.run_id)
+    assert killed.status == "running", "the run finished before it could be killed"
+    assert 0 < killed.progress < unit.budget and store.load_checkpoint(unit.run_id) is not None
     store.close()
     assert execute_run(unit, str(killed_root)) == "finished"
     assert execute_run(unit, str(reference_root)) == "finished"
-    assert curves(killed_root, "eval/success_any") == curves(reference_root, "eval/success_any")
-    assert curves(killed_root, "train/q0_mean") == curves(reference_root, "train/q0_mean")
+    resumed = points(killed_root, unit.run_id)
+    assert {step for _, step, _ in resumed} == set(range(0, unit.budget + 1, unit.eval_every))
+    assert resumed == points(reference_root, unit.run_id)
 
 
 def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
