@@ -5,6 +5,8 @@
 Points are matched by (spec, variant, task, seed, metric, step), not by run id (a config change changes the id).
 Prints, per (spec, variant), how many points are equal bit for bit, differ, or exist on one side only, and exits
 non-zero when any differ or are missing. ``--spec`` limits the comparison to some results (a partial rerun).
+Shares of wall-clock time (``train/*_time_share``) are measurements of the machine, not of the method: they are
+counted apart and never fail the comparison.
 """
 
 import argparse
@@ -15,6 +17,7 @@ from collections import Counter
 from pathlib import Path
 
 KEY = ("spec", "variant", "task", "seed", "metric", "step")
+WALL_CLOCK_METRICS = ("train/skew_time_share", "train/vae_time_share")
 
 
 def read_points(path: Path, specs: set[str] | None) -> dict[tuple[str, ...], str]:
@@ -42,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
             group["only before"] += 1
         elif key not in before:
             group["only after"] += 1
+        elif key[4] in WALL_CLOCK_METRICS:
+            group["wall-clock share (not compared)"] += 1
         else:
             group["equal" if before[key] == after[key] else "differ"] += 1
     failures = 0
