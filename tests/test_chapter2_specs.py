@@ -11,7 +11,7 @@ from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import SpecError, _parse, load_specs
 
 SPECS = load_specs()
-EXPERIMENTS = Path(__file__).resolve().parents[2] / "shared" / "reference" / "experiments.md"
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def run_ids(result: str, scale: str = "quick", variants: tuple[str, ...] | None = None) -> set[str]:
@@ -49,15 +49,31 @@ def test_table_b2_and_b3_settings_reach_every_run():
     assert updates == {"odac": 4.0, "dyna": 4.0}
 
 
-def test_every_chapter2_claim_of_experiments_md_has_a_check():
-    if not EXPERIMENTS.exists():
-        pytest.skip("the shared reference folder is not next to this checkout")
-    text = EXPERIMENTS.read_text()
-    chapter2 = text[text.index("### 1.1") : text.index("### 1.2")]
-    thesis_ids = set(re.findall(r"`(C-(?:2|T2|B|TB)\.[0-9A-Za-z]+)`", chapter2))
-    ours = {claim["id"] for spec in SPECS.values() if spec.chapter == "chapter2" for claim in spec.claims}
-    uncovered = sorted(i for i in thesis_ids if not any(ours_id == i or ours_id.startswith(i) for ours_id in ours))
-    assert thesis_ids and not uncovered
+def claims_in_readme() -> dict[str, set[str]]:
+    """Result id -> the claim ids README.md's results table promises for it ("claims C-2.4a/b/c", "C-B.4a–d")."""
+    promised: dict[str, set[str]] = {}
+    for row in README.read_text().splitlines():
+        if not row.startswith("| `"):
+            continue
+        results = re.findall(r"`([a-z]+-[0-9a-z.]+)`", row.split("|")[1])
+        claims = set()
+        for base, letters in re.findall(r"(C-[A-Z]*[0-9]*\.[0-9]+)((?:[a-z](?:[/–-][a-z])*)?)", row):
+            if "–" in letters or "-" in letters:
+                first, last = re.split("[–-]", letters)
+                letters = "".join(chr(code) for code in range(ord(first), ord(last) + 1))
+            claims |= {base + letter for letter in letters.replace("/", "")} if letters else {base}
+        for result in results:
+            promised.setdefault(result, set()).update(claims)
+    return promised
+
+
+def test_every_chapter2_claim_readme_promises_is_a_spec_claim_with_checks():
+    promised = claims_in_readme()
+    chapter2 = {spec_id: spec for spec_id, spec in SPECS.items() if spec.chapter == "chapter2"}
+    assert set(promised) >= set(chapter2)
+    readme_ids = set().union(*(promised[spec_id] for spec_id in chapter2))
+    ours = {claim["id"] for spec in chapter2.values() for claim in spec.claims if claim["checks"]}
+    assert len(readme_ids) == 18 and readme_ids == ours, sorted(readme_ids ^ ours)
 
 
 def test_task_filter_runs_only_those_tasks_and_refuses_unknown_ones(tmp_path, capsys):

@@ -9,7 +9,8 @@ import torch
 from goalbench.baselines.core.replay import EpisodeReplayBuffer, Strategy
 from goalbench.baselines.her_pixels import HERPixels, HERPixelsConfig
 from goalbench.benchmark.interfaces import make_config
-from goalbench.benchmark.registry import load_method, protocol_for
+from goalbench.benchmark.registry import load_method
+from helpers import evaluate_on_visual_reacher
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
@@ -79,29 +80,19 @@ def test_smoke_run_relabels_with_the_tasks_pixel_reward_on_the_stored_images():
     agent.reset(observation, method.horizon)
     action = agent.act(observation)
     assert action.shape == (2,) and np.all(action >= low) and np.all(action <= high)
-    result = protocol_for(TASK).evaluate(method)
-    assert 0.0 <= result.metrics["final_distance"] < 1.0
+    evaluate_on_visual_reacher(TASK, method)
     assert load_method("her-pixels") is HERPixels
 
 
 @requires_gl
-def test_same_seed_same_parameters_and_resuming_equals_the_uninterrupted_run():
-    whole = her_pixels(seed=3)
-    whole.train(45)
-    at_45 = parameters(whole)
-    whole.train(45)
-    first = her_pixels(seed=3)
+def test_same_seed_same_parameters_and_another_seed_others():
+    """(Resuming is the resume contract's, tests/test_resume_contract.py.)"""
+    first, again = her_pixels(seed=3), her_pixels(seed=3)
     first.train(45)
-    for a, b in zip(at_45, parameters(first)):
+    again.train(45)
+    for a, b in zip(parameters(first), parameters(again)):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
-    resumed = her_pixels(seed=3)
-    resumed.load_state_dict(first.state_dict())
-    resumed.train(45)
-    for a, b in zip(parameters(whole), parameters(resumed)):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    np.testing.assert_array_equal(whole.buffer._images, resumed.buffer._images)
-    np.testing.assert_array_equal(whole.noise.state, resumed.noise.state)
-    assert whole.learner.num_updates == resumed.learner.num_updates > 0
+    assert first.learner.num_updates > 0
     other = her_pixels(seed=4)
     assert any(not torch.equal(a, b) for a, b in zip(parameters(other), parameters(her_pixels(seed=3))))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -185,26 +186,47 @@ def test_sac_oracle_rewards_are_the_negative_distance_of_the_relabelled_goal():
     np.testing.assert_allclose(batch.reward, -distance, rtol=1e-6)
 
 
-def test_reward_probe_is_the_trained_reward_and_maps_box2d():
-    """Fig B.4's probe: r̂(s, a, g) for arbitrary states equals td_target's reward when the batch's next state is
-    the model's mean prediction; the Box 2D evaluator maps it over the arena for a = 0."""
+def fields_of(batch: TensorBatch):
+    return [(field, getattr(batch, field.name)) for field in dataclasses.fields(batch)]
+
+
+def td_target_terms(learner, batch: TensorBatch, monkeypatch) -> tuple[np.ndarray, np.ndarray]:
+    """(r̂, q̂0) per row as the learner's td_target computes them for its critic, one row at a time (td_target
+    reports their batch means), with a′ the policy's mean action as the probes take it; C is left as it was."""
+    monkeypatch.setattr(
+        learner.actor,
+        "sample",
+        lambda observation, goal, generator: (learner.actor.mean_action(observation, goal), torch.zeros(len(goal))),
+    )
+    normaliser, rewards, continues = learner.reward_normaliser.clone(), [], []
+    with torch.no_grad():
+        for row in range(len(batch.observation)):
+            learner.reward_normaliser = normaliser.clone()
+            one_row = TensorBatch(**{field.name: value[row : row + 1] for field, value in fields_of(batch)})
+            _, terms = learner.td_target(one_row, torch.tensor(0.0))
+            rewards.append(terms["derived_reward"].item())
+            continues.append(terms["continue_probability"].item())
+    learner.reward_normaliser = normaliser
+    monkeypatch.undo()
+    return np.array(rewards), np.array(continues)
+
+
+def test_reward_probe_is_the_trained_reward_and_maps_box2d(monkeypatch):
+    """Fig B.4's probe: r̂(s, a, g) for arbitrary states equals the reward term of td_target when the batch's
+    next state is the model's mean prediction; the Box 2D evaluator maps it over the arena for a = 0."""
     method = odac()
     method.train(120)
     learner = method.learner
     batch = batch_from(method, 32)
     probe = method.reward_function()(batch.observation.numpy(), batch.action.numpy(), batch.desired_goal.numpy())
     with torch.no_grad():
-        log_p = learner.goal_log_prob(batch.observation, batch.action, batch.achieved_goal, batch.desired_goal)
-        next_state = learner.model.mean_next(batch.observation, batch.action, batch.achieved_goal)
-        next_q = (
-            learner.critic_target(
-                next_state, batch.desired_goal, learner.actor.mean_action(next_state, batch.desired_goal)
-            )
-            .min(dim=0)
-            .values
-        )
-        _, expected, _ = learner.derived_reward(log_p, next_q)
-    np.testing.assert_allclose(probe, expected.numpy(), rtol=1e-5, atol=1e-6)
+        predicted = learner.model.mean_next(batch.observation, batch.action, batch.observation)
+    # Box 2D's observation is its achieved goal: the probe's state s is both, and so is the predicted s′.
+    at_probe = dataclasses.replace(
+        batch, achieved_goal=batch.observation, next_observation=predicted, next_achieved_goal=predicted
+    )
+    expected, _ = td_target_terms(learner, at_probe, monkeypatch)
+    np.testing.assert_allclose(probe, expected, rtol=1e-5, atol=1e-6)
 
     result = protocol_for(TASK).evaluate(method)
     grid = result.artifacts["reward_map"]
@@ -226,8 +248,9 @@ def test_reward_probe_is_the_trained_reward_and_maps_box2d():
 
 
 @pytest.mark.parametrize("posterior", ["inferred", "prior"])
-def test_discount_probe_is_the_trained_q0_on_the_ant(posterior):
-    """Fig B.3's probe: q̂0 of Eq. 2.15 for the evaluator's transitions, capped at p0 (= p0 under fix qT)."""
+def test_discount_probe_is_the_trained_q0_on_the_ant(posterior, monkeypatch):
+    """Fig B.3's probe: q̂0 of Eq. 2.15 for the evaluator's transitions, as td_target weighs the next value with it,
+    capped at p0 (= p0 under fix qT)."""
     task = "goalbench/AntFullState-smoke-v1"
     method = ODAC(task, make_config(ODACConfig, {**SMALL, "warmup_steps": 25, "posterior": posterior}), seed=0)
     method.train(50)
@@ -237,16 +260,19 @@ def test_discount_probe_is_the_trained_q0_on_the_ant(posterior):
     tensor = lambda array: torch.as_tensor(array, dtype=torch.float32)
     observation, achieved = tensor(rollout["observation"]), tensor(rollout["achieved_goal"])
     goal = tensor(rollout["desired_goal"]).expand(25, -1)
-    learner = method.learner
-    with torch.no_grad():
-        log_p = learner.goal_log_prob(observation[:-1], tensor(rollout["action"]), achieved[:-1], goal)
-        next_q = (
-            learner.critic_target(observation[1:], goal, learner.actor.mean_action(observation[1:], goal))
-            .min(dim=0)
-            .values
-        )
-        expected, _, _ = learner.derived_reward(log_p, next_q)
-    np.testing.assert_allclose(trace, expected.numpy(), rtol=1e-5)
+    transitions = TensorBatch(
+        observation=observation[:-1],
+        achieved_goal=achieved[:-1],
+        desired_goal=goal,
+        action=tensor(rollout["action"]),
+        reward=torch.zeros(25),
+        next_observation=observation[1:],
+        next_achieved_goal=achieved[1:],
+        terminal=torch.zeros(25),
+        strategy=torch.zeros(25, dtype=torch.int64),
+    )
+    _, expected = td_target_terms(method.learner, transitions, monkeypatch)
+    np.testing.assert_allclose(trace, expected, rtol=1e-5)
     assert trace.shape == (25,) and np.all((trace >= 0.0) & (trace <= 0.99 + 1e-6))
     if posterior == "prior":
         np.testing.assert_allclose(trace, 0.99, rtol=1e-6)

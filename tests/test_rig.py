@@ -14,6 +14,7 @@ from goalbench.baselines.lange_riedmiller import LangeRiedmiller, LangeRiedmille
 from goalbench.baselines.rig import RIG, LatentGoalReward, RIGConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
+from helpers import evaluate_on_visual_reacher
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
@@ -106,23 +107,6 @@ def test_ablation_rewards_train(reward):
 
 
 @requires_gl
-def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
-    whole = rig(seed=3)
-    whole.train(30)
-    whole.train(30)
-    first = rig(seed=3)
-    first.train(30)
-    resumed = rig(seed=3)
-    resumed.load_state_dict(first.state_dict())
-    resumed.train(30)
-    for a, b in zip(whole.learner.actor.parameters(), resumed.learner.actor.parameters()):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    for a, b in zip(whole.vae.parameters(), resumed.vae.parameters()):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
-
-
-@requires_gl
 def test_online_vae_without_pretraining_fits_its_prior_on_the_first_episode_and_the_evaluator_runs():
     method = rig(pretrain_images=0)
     method.train(15)
@@ -131,8 +115,7 @@ def test_online_vae_without_pretraining_fits_its_prior_on_the_first_episode_and_
     with torch.no_grad():
         means = method.vae.encode(torch.as_tensor(images).movedim(-1, -3).float() / 255)[0].numpy()
     np.testing.assert_allclose(method.goal_reward.prior_mean, means.mean(axis=0), rtol=1e-4, atol=1e-5)
-    result = protocol_for(TASK).evaluate(method)
-    assert 0.0 <= result.metrics["final_distance"] < 1.0
+    evaluate_on_visual_reacher(TASK, method)
     assert load_method("rig") is RIG
 
 

@@ -10,7 +10,8 @@ import pytest
 import torch
 from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
 from goalbench.benchmark.interfaces import make_config
-from goalbench.benchmark.registry import load_method, protocol_for
+from goalbench.benchmark.registry import load_method
+from helpers import evaluate_on_visual_reacher
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
@@ -55,7 +56,7 @@ def test_smoke_run_skews_after_the_start_and_draws_goals_from_stored_latents():
     assert np.isfinite(diagnostics["critic_loss"])
     recording = method.recording()
     assert recording["skewed_images"].shape == (8, 48, 48, 3) and recording["skewed_images"].dtype == np.uint8
-    assert 0.0 <= protocol_for(TASK).evaluate(method).metrics["final_distance"] < 1.0  # RIG's evaluator agent
+    evaluate_on_visual_reacher(TASK, method)  # RIG's evaluator agent
 
 
 @requires_gl
@@ -106,9 +107,9 @@ def test_prior_goal_source_relabels_with_rigs_fitted_prior():
 
 
 @requires_gl
-@pytest.mark.parametrize("learner", ["sac", "td3"])  # the thesis's runs and Fig C.5's
-def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run(learner):
-    overrides = {"seed": 3, "start_skew_steps": 15, "density_refresh_fraction": 0.3, "learner": learner}
+def test_resuming_with_td3_equals_the_uninterrupted_run():
+    """Fig C.5's TD3 learner (the resume contract, tests/test_resume_contract.py, runs Skew-Fit with SAC)."""
+    overrides = {"seed": 3, "start_skew_steps": 15, "density_refresh_fraction": 0.3, "learner": "td3"}
     whole = skewfit(**overrides)
     whole.train(30)
     whole.train(30)

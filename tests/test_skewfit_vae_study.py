@@ -178,7 +178,8 @@ def test_the_evaluator_is_frozen_deterministic_and_leaves_training_alone():
     method.generator.manual_seed(123)  # nor does the score depend on them
     assert protocol.evaluate(method).metrics == first.metrics
     method.train(3)
-    assert protocol.evaluate(method).metrics["nll"] != first.metrics["nll"]  # it scores the model
+    # It scores the model: three epochs lower the NLL (measured drops 454, 393, 228 nats at seeds 0, 1, 2).
+    assert protocol.evaluate(method).metrics["nll"] < first.metrics["nll"] - 100.0
 
 
 def test_the_evaluator_needs_a_density_model():
@@ -220,8 +221,28 @@ def test_a_harness_run_trains_evaluates_and_records_the_diagnostics(tmp_path):
     store = Store(str(tmp_path))
     try:
         assert store.run(unit.run_id).status == "finished"
+        curves = {name: store.curve(unit.run_id, name) for name in store.curve_names(unit.run_id)}
+        artifacts = store.artifact_names(unit.run_id)
     finally:
         store.close()
+    training = {
+        "loss",
+        "negative_elbo",
+        "gradient_variance",
+        "max_normalised_weight",
+        "mean_log_density",
+        "skew_weight_ess_fraction",
+        "nonfinite_batches",
+    }
+    evaluation = {"nll", *(f"nll_angle_bin_{k}" for k in range(1, 5))}
+    assert set(curves) == {f"train/{name}" for name in training} | {f"eval/{name}" for name in evaluation}
+    for name, (steps, values) in curves.items():
+        # Each epoch's diagnostics; the evaluator before training and after each epoch (eval_every = 1).
+        assert steps.tolist() == ([1, 2] if name.startswith("train/") else [0, 1, 2]), name
+        assert np.all(np.isfinite(values)), name
+    assert curves["train/nonfinite_batches"][1].tolist() == [0.0, 0.0]
+    assert curves["eval/nll"][1][-1] < curves["eval/nll"][1][0]  # measured: 7706 -> 7569 nats at seed 0
+    assert {"per_image_nll", "door_angles"} <= set(artifacts)
 
 
 @pytest.mark.parametrize(
