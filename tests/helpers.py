@@ -13,6 +13,7 @@ import torch
 from goalbench.benchmark.interfaces import Method, make_config
 from goalbench.benchmark.registry import load_method, protocol_for
 from goalbench.envs.sawyer_reach import HAND_HIGH, HAND_LOW
+from policies import PolicyMethod
 
 # The Skew-Fit family on 48 px Visual Reacher (horizon 15, 16 stored states per episode): VAE rounds every two
 # episodes from step 30, skewing from step 30, 32-unit SAC networks. The tests add what their method needs.
@@ -63,12 +64,11 @@ def assert_same_state(actual: Any, expected: Any, path: str = "state") -> None:
 def evaluate_on_visual_reacher(task_id: str, method: Method) -> dict[str, float]:
     """The Sawyer Reach evaluator's metrics for ``method``, checked to mean something: the final distance is
     finite and within the hand box's diagonal (0.45 m, the largest distance between a goal and the hand, which
-    the task keeps in the box), and differs from the mean distance at the start (0.19 m on the smoke goals),
-    which is what a hand that never moves would end at: the agent's actions reach the arm."""
+    the task keeps in the box), and differs from where an agent sending zero actions ends on the same goals:
+    the method's actions reach the arm."""
     protocol = protocol_for(task_id)
-    cases = protocol.cases()
     metrics = protocol.evaluate(method).metrics
-    standing_still = float(np.linalg.norm(cases["goals"] - cases["start_states"], axis=1).mean())
+    standing_still = protocol.evaluate(PolicyMethod(lambda observation: np.zeros(2))).metrics["final_distance"]
     assert 0.0 <= metrics["final_distance"] <= float(np.linalg.norm(HAND_HIGH - HAND_LOW)), metrics
     assert abs(metrics["final_distance"] - standing_still) > 1e-4, (metrics, standing_still)
     return metrics
