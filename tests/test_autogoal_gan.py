@@ -11,20 +11,14 @@ import torch
 from goalbench.baselines.autogoal_gan import AutoGoalGAN, AutoGoalGANConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method
+from helpers import SKEWFIT_SMALL
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
 HORIZON = 15
 SMALL = {
-    "vae_batch_size": 16,
-    "warmup_steps": 30,
+    **SKEWFIT_SMALL,
     "vae_train_every": 0,
-    "vae_initial_train_batches": 5,
-    "vae_train_batches": 3,
-    "prior_images": 40,
-    "buffer_capacity": 600,
-    "start_skew_steps": 30,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
     "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
     "gan": {"generator_sizes": [32, 32], "discriminator_sizes": [32, 32], "batch_size": 32},
     "goals_per_iteration": 3,

@@ -12,21 +12,11 @@ from goalbench.baselines.discern import DISCERNImages, DISCERNImagesConfig
 from goalbench.baselines.discern_g import DISCERNGoals, DISCERNGoalsConfig
 from goalbench.baselines.rank_priority import RankPriority, RankPriorityConfig, rank_probabilities
 from goalbench.benchmark.interfaces import make_config
+from helpers import SKEWFIT_SMALL
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15
-SMALL = {
-    "vae_batch_size": 16,
-    "warmup_steps": 30,
-    "vae_train_every": 30,
-    "vae_initial_train_batches": 3,
-    "vae_train_batches": 2,
-    "prior_images": 40,
-    "buffer_capacity": 600,
-    "start_skew_steps": 30,
-    "num_latents": 4,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}
+SMALL = {**SKEWFIT_SMALL, "vae_initial_train_batches": 3, "vae_train_batches": 2, "num_latents": 4}
 
 
 def test_rank_probabilities_favour_rare_states_by_rank_not_by_ratio():

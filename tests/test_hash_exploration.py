@@ -16,20 +16,11 @@ from goalbench.baselines.hash_exploration import (
     grayscale_vectors,
 )
 from goalbench.benchmark.interfaces import make_config
+from helpers import SKEWFIT_SMALL
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {
-    "vae_batch_size": 16,
-    "warmup_steps": 30,
-    "vae_train_every": 30,
-    "vae_initial_train_batches": 5,
-    "vae_train_batches": 3,
-    "prior_images": 40,
-    "buffer_capacity": 600,
-    "start_skew_steps": 30,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}
+SMALL = SKEWFIT_SMALL
 
 
 def hash_exploration(seed: int = 0, **overrides) -> HashExploration:

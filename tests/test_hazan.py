@@ -10,21 +10,11 @@ from goalbench.baselines.core.goal_proposers import BonusStatistics
 from goalbench.baselines.core.latent_buffer import NextStates
 from goalbench.baselines.hazan import Hazan, HazanConfig
 from goalbench.benchmark.interfaces import make_config
+from helpers import SKEWFIT_SMALL
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {
-    "vae_batch_size": 16,
-    "warmup_steps": 30,
-    "vae_train_every": 30,
-    "vae_initial_train_batches": 5,
-    "vae_train_batches": 3,
-    "prior_images": 40,
-    "buffer_capacity": 600,
-    "start_skew_steps": 30,
-    "num_latents": 4,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}
+SMALL = {**SKEWFIT_SMALL, "num_latents": 4}
 
 
 def hazan(seed: int = 0, **overrides) -> Hazan:

@@ -11,23 +11,11 @@ import torch
 from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method
-from helpers import evaluate_on_visual_reacher
+from helpers import SKEWFIT_SMALL, evaluate_on_visual_reacher
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
-SMALL = {
-    "vae_batch_size": 16,
-    "warmup_steps": 30,
-    "vae_train_every": 30,
-    "vae_initial_train_batches": 5,
-    "vae_train_batches": 3,
-    "prior_images": 40,
-    "buffer_capacity": 600,
-    "start_skew_steps": 30,
-    "num_latents": 4,
-    "td3": {"hidden_sizes": [32, 32], "batch_size": 32},
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}  # SAC, the default learner
+SMALL = {**SKEWFIT_SMALL, "num_latents": 4, "td3": {"hidden_sizes": [32, 32], "batch_size": 32}}  # SAC by default
 
 
 def skewfit(seed: int = 0, **overrides) -> SkewFit:
