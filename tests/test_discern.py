@@ -107,9 +107,9 @@ def test_discriminator_learns_to_identify_the_goal_and_rewards_reaching_it():
         )
         learner.embedding = untrained
         untrained_loss, untrained_accuracy = learner.discriminator_loss(learner.logits(probe), hindsight)
-    # Measured at seed 1: 0.395 trained vs 0.352 untrained (an older commit: seeds 1, 2 0.385 / 0.377 vs 0.35 /
-    # 0.35); the margin is about half the smallest measured gain (0.027). Chance (1/16) is no reference: the
-    # untrained embedding, already smooth, scores 5.6 times chance.
+    # Measured at seeds 1, 2: 0.395 / 0.388 trained vs 0.352 / 0.351 untrained (an older commit: 0.385 / 0.377 vs
+    # 0.35 / 0.35); the margin is about half the smallest measured gain (0.027). Chance (1/16) is no reference:
+    # the untrained embedding, already smooth, scores 5.6 times chance.
     assert trained_accuracy.item() > untrained_accuracy.item() + 0.015, (trained_accuracy, untrained_accuracy)
     assert trained_loss.item() < untrained_loss.item() - 0.3, (trained_loss.item(), untrained_loss.item())
     assert (at_goal > 0).float().mean().item() > 0.9 and at_goal.mean().item() > 1.0
