@@ -1,8 +1,19 @@
 """One torch thread per process, as the harness runs methods: on a 2-core machine more threads only contend.
 Headless rendering defaults to EGL, as the task modules set it, before any test module can import MuJoCo first
-(a test file run alone would otherwise leave MuJoCo on GLFW, which needs a display)."""
+(a test file run alone would otherwise leave MuJoCo on GLFW, which needs a display).
 
+Smoke runs through the CLI are trained once per session (``smoke_results``) and read by every test that checks
+them. Tests that train for minutes are marked ``slow``; CI runs them all, and ``pytest -m "not slow"`` leaves them
+out for a quick local run."""
+
+import contextlib
+import io
 import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -12,3 +23,37 @@ for variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 import torch  # noqa: E402  (after the thread variables, which torch reads at import)
 
 torch.set_num_threads(1)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: trains for minutes; CI runs it, -m 'not slow' skips it locally")
+
+
+@dataclass(frozen=True)
+class SmokeResult:
+    """A store holding every run of one ``replicate`` target at smoke scale, its report, and what the command
+    printed."""
+
+    root: Path
+    printed: str
+
+
+@pytest.fixture(scope="session")
+def smoke_results(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], SmokeResult]:
+    """``smoke_results(target)``: ``replicate <target> --scale smoke --jobs 2 --no-recordings`` (default seeds),
+    trained on the first call of the session; later calls return the same store (read it, do not write it)."""
+    from goalbench.replication import cli
+
+    trained: dict[str, SmokeResult] = {}
+
+    def results(target: str) -> SmokeResult:
+        if target not in trained:
+            root = tmp_path_factory.mktemp(f"smoke-{target}") / "out"
+            printed = io.StringIO()
+            with contextlib.redirect_stdout(printed):
+                code = cli.main([target, "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(root)])
+            assert code == 0, printed.getvalue()
+            trained[target] = SmokeResult(root, printed.getvalue())
+        return trained[target]
+
+    return results

@@ -27,10 +27,10 @@ def replicate(*args: str) -> int:
     return cli.main(list(args))
 
 
-def curves(root: Path, metric: str) -> dict[tuple[str, int], list[float]]:
+def curves(root: Path, metric: str, spec_id: str | None = None) -> dict[tuple[str, int], list[float]]:
     store = Store(root, create=False)
     try:
-        return {(run.variant, run.seed): store.curve(run.run_id, metric)[1].tolist() for run in store.runs()}
+        return {(run.variant, run.seed): store.curve(run.run_id, metric)[1].tolist() for run in store.runs(spec_id)}
     finally:
         store.close()
 
@@ -183,6 +183,7 @@ def test_smoke_run_writes_report_and_rerun_skips(tmp_path, capsys):
     assert curves(out, "eval/success_any") == first
 
 
+@pytest.mark.slow
 def test_chapter2_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
     """Issue #4's CI check: every chapter-2 result at smoke scale through the CLI, shared runs trained once."""
     out = tmp_path / "ch2"
@@ -199,12 +200,13 @@ def test_chapter2_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsy
     assert "×100" in (out / "report" / "table-2.1-smoke.md").read_text()
 
 
-def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
+@pytest.mark.slow
+def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(smoke_results):
     """Issue #5's CI check: every chapter-3 result at smoke scale (RIG's and Fig 3.11), every visual task and method,
-    the oracle on each task's state version, shared runs trained once."""
-    out = tmp_path / "ch3"
-    assert replicate("chapter3", "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(out)) == 0
-    printed = capsys.readouterr().out
+    the oracle on each task's state version, shared runs trained once. The session's one chapter-3 smoke store, which
+    the Fig 3.2 and Fig C.6 tests read too."""
+    chapter3 = smoke_results("chapter3")
+    out, printed = chapter3.root, chapter3.printed
     specs = [spec for spec in load_specs().values() if spec.chapter == "chapter3"]
     units = [unit for spec in specs for unit in plan_runs(spec, "smoke", 2)]
     assert f"runs: {len({unit.run_id for unit in units})} finished" in printed
@@ -319,14 +321,16 @@ def test_sigkill_mid_run_then_resume_gives_the_same_numbers(tmp_path, unit):
     assert resumed == points(reference_root, unit.run_id)
 
 
-def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
+@pytest.mark.slow
+def test_ray_backend_gives_the_same_numbers_as_local(tmp_path, smoke_results):
+    """Fig 3.11's first seed on Ray against the same runs of the session's local chapter-3 smoke store."""
     pytest.importorskip("ray")
-    local, ray_root = tmp_path / "local", tmp_path / "ray"
+    ray_root = tmp_path / "ray"
     common = ("fig-3.11", "--scale", "smoke", "--seeds", "1", "--no-recordings")
-    assert replicate(*common, "--jobs", "2", "--out", str(local)) == 0
     assert replicate(*common, "--jobs", "2", "--backend", "ray", "--out", str(ray_root)) == 0
-    assert curves(ray_root, "eval/goal_entropy") == curves(local, "eval/goal_entropy")
-    assert len(curves(local, "eval/goal_entropy")) == 5
+    local = curves(smoke_results("chapter3").root, "eval/goal_entropy", "fig-3.11")
+    ray = curves(ray_root, "eval/goal_entropy")
+    assert len(ray) == 5 and ray == {(variant, seed): curve for (variant, seed), curve in local.items() if seed == 0}
 
 
 def test_readme_example_method_runs_through_the_public_interface(tmp_path, monkeypatch, capsys):

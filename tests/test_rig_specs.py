@@ -93,34 +93,22 @@ def test_real_robot_results_are_listed_as_not_reproducible_with_their_simulated_
     assert "fig-3.7            real robot" in listing and "simulated counterpart fig-3.3" in listing
     assert cli.main(["run", "fig-3.8", "--out", str(tmp_path / "o")]) == 2
     assert "not reproducible in simulation" in capsys.readouterr().err
-    assert cli.main(["run", "fig-3.11", "--scale", "smoke", "--no-recordings", "--out", str(tmp_path / "o")]) == 0
-    index = (tmp_path / "o" / "report" / "index.md").read_text()
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_the_report_index_lists_the_real_robot_results_as_not_reproducible(smoke_results):
+    index = (smoke_results("chapter3").root / "report" / "index.md").read_text()
     assert "## Not reproducible in simulation" in index and "| fig-3.7: Real-world visual reaching" in index
 
 
-def test_fig_3_2_strips_show_the_evaluators_goal_images_beside_rigs_reconstructions(tmp_path, capsys):
-    out = tmp_path / "fig32"
-    assert (
-        cli.main(
-            [
-                "run",
-                "fig-3.2",
-                "--scale",
-                "smoke",
-                "--task",
-                "goalbench/VisualPickup-v1",
-                "--jobs",
-                "1",
-                "--no-recordings",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
-    store = Store(out)
+@pytest.mark.slow
+def test_fig_3_2_strips_show_the_evaluators_goal_images_beside_rigs_reconstructions(smoke_results):
+    """Fig 3.2's pickup panel as the session's chapter-3 smoke store holds it (trained once, through the CLI)."""
+    out = smoke_results("chapter3").root
+    store = Store(out, read_only=True)
     try:
-        run = next(run for run in store.runs() if run.task == "goalbench/VisualPickup-smoke-v1")
+        run = next(run for run in store.runs("fig-3.2") if run.task == "goalbench/VisualPickup-smoke-v1")
         step, strips = store.artifact(run.run_id, "rollout_strips")
         _, reconstructions = store.artifact(run.run_id, "goal_reconstructions", step)
         episodes = PICKUP_EPISODES["goalbench/VisualPickup-smoke-v1"]

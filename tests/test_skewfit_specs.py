@@ -1,14 +1,14 @@
 """The Skew-Fit sensitivity specs (Figs C.5, C.6): run counts, Table C.4's per-task settings, each variant's learner
-or α, the tuned-α runs shared with Fig C.5's SAC curve, and a smoke run of Fig C.6's pickup panel through the CLI."""
+or α, the tuned-α runs shared with Fig C.5's SAC curve, and Fig C.6's pickup panel in the chapter-3 smoke run."""
 
 from __future__ import annotations
 
 import re
 
 import pytest
-from goalbench.replication import cli
 from goalbench.replication.runner import plan_runs
 from goalbench.replication.spec import load_specs
+from goalbench.replication.store import Store
 
 SPECS = load_specs()
 DOOR, PUSHER, PICKUP = (
@@ -88,27 +88,19 @@ def test_claims_use_each_tasks_plotted_metric():
     assert len(SPECS["fig-c.6"].claims[0]["checks"]) == 12  # every α < 0 against α = 0 on every task
 
 
-def test_fig_c6_smoke_run_of_the_pickup_panel_evaluates_no_claim(tmp_path, capsys):
-    out = tmp_path / "x"
-    assert (
-        cli.main(
-            [
-                "run",
-                "fig-c.6",
-                "--scale",
-                "smoke",
-                "--task",
-                PICKUP,
-                "--jobs",
-                "1",
-                "--no-recordings",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
-    assert "runs: 10 finished" in capsys.readouterr().out  # five α, two seeds
+@pytest.mark.slow
+def test_fig_c6_smoke_runs_of_the_pickup_panel_evaluate_no_claim(smoke_results):
+    """Fig C.6's pickup panel as the session's chapter-3 smoke store holds it (trained once, through the CLI)."""
+    out = smoke_results("chapter3").root
+    store = Store(out, read_only=True)
+    try:
+        pickup = [run for run in store.runs("fig-c.6") if run.task == "goalbench/VisualPickup-smoke-v1"]
+    finally:
+        store.close()
+    assert sorted((run.variant, run.seed) for run in pickup) == [
+        (alpha, seed) for alpha in sorted(ALPHAS) for seed in (0, 1)
+    ]
+    assert {run.status for run in pickup} == {"finished"} and {run.progress for run in pickup} == {45}
     index = (out / "report" / "index.md").read_text()
     for claim in SPECS["fig-c.6"].claims:
         assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
