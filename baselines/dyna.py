@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import torch
 
 from .core.networks import materialise, mlp
+from .core.offpolicy import OffPolicyGoalMethod
 from .core.replay import TensorBatch
 from .odac import ODAC, ODACConfig, ODACLearner, factorised_log_prob
 
@@ -156,7 +157,11 @@ class DynaLearner(ODACLearner):
         )
 
 
-class Dyna(ODAC):
+class Dyna(OffPolicyGoalMethod):
+    """ODAC with Dyna's learner, on the shared loop; ODAC's probes of the derived reward and learned discount."""
+
     name = "dyna"
     config_class = DynaConfig
     sac_learner = DynaLearner
+    reward_function = ODAC.reward_function
+    discount_function = ODAC.discount_function

@@ -34,9 +34,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from .core.images import OrnsteinUhlenbeckNoise
+from .core.exploration import OrnsteinUhlenbeckActionNoise
 from .core.networks import DeterministicActor, TwinQ, materialise
-from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
+from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
 from .core.td3 import TD3
 from .core.vae import CONV_CHANNELS, CONV_KERNELS, CONV_STRIDES, conv_layers, conv_output_size
@@ -309,9 +309,10 @@ class HERPixels(OffPolicyGoalMethod):
     task_kinds = frozenset({"image"})
     config_class = HERPixelsConfig
 
-    def __init__(self, task_id: str, config: HERPixelsConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
-        self.noise = OrnsteinUhlenbeckNoise(self.env.action_space.shape[0], config.ou_theta, config.ou_sigma)
+    def build_exploration(self) -> OrnsteinUhlenbeckActionNoise:
+        """RIG's exploration: μ(s, g) plus Ornstein-Uhlenbeck noise restarted every episode, clipped into the box."""
+        low, high = self.env.action_space.low, self.env.action_space.high
+        return OrnsteinUhlenbeckActionNoise(low, high, self.config.ou_theta, self.config.ou_sigma, self.rng)
 
     def build_buffer(self) -> ImageReplayBuffer:
         if not hasattr(self.task, "state_task"):
@@ -358,26 +359,5 @@ class HERPixels(OffPolicyGoalMethod):
             generator=self.generator,
             device=self.device,
             networks=(actor, critic),
+            exploration=self.exploration,
         )
-
-    def _run_episode(self) -> float:
-        self.noise.reset()  # OU noise starts from 0 every episode, as RIG's
-        return super()._run_episode()
-
-    def _exploration_action(self, observation: dict[str, np.ndarray], previous: np.ndarray | None) -> np.ndarray:
-        """RIG's exploration: μ(s, g) plus Ornstein-Uhlenbeck noise, clipped into the action bounds."""
-        mean_action = (
-            evaluation_action(self.learner, observation["observation"][None], observation["desired_goal"][None])[0]
-            .cpu()
-            .numpy()
-        )
-        return np.clip(
-            mean_action + self.noise.sample(self.rng), self.env.action_space.low, self.env.action_space.high
-        ).astype(np.float32)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "noise": self.noise.state.copy()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self.noise.state[:] = state["noise"]

@@ -33,16 +33,11 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 import torch
 
-from ..envs.core import reset_for_next_episode
+from .core.exploration import OrnsteinUhlenbeckActionNoise
 from .core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
-from .core.images import (
-    OrnsteinUhlenbeckNoise,
-    collect_random_images,
-    fit_latent_prior,
-    pretrain_vae,
-)
+from .core.images import collect_random_images, fit_latent_prior, pretrain_vae
 from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
-from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod, evaluation_action
+from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import RelabelConfig
 from .core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
 
@@ -150,7 +145,7 @@ class RIGAgent:
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         if self._goal_latent is None:
             raise RuntimeError("call reset() with the episode's first observation before act()")
-        action = evaluation_action(self._learner, self._encode(observation["observation"]), self._goal_latent)
+        action = self._learner.act(self._encode(observation["observation"]), self._goal_latent, explore=False)
         return action[0].cpu().numpy().astype(np.float64)
 
 
@@ -159,6 +154,20 @@ class RIG(OffPolicyGoalMethod):
     task_kinds = frozenset({"image"})
     config_class = RIGConfig
     representation: RepresentationFactory = ConvVAE  # L&R and DSAE swap in their autoencoders
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = (
+        "vae",
+        "vae_optimizer",
+        "dataset",
+        "goal_reward.prior_mean",
+        "goal_reward.prior_std",
+        "started",
+        "prior_fitted",
+        "pretraining_losses",
+        "vae_diagnostics",
+        "pickups",
+        "reports_pickups",
+        "coverage",
+    )
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -169,7 +178,6 @@ class RIG(OffPolicyGoalMethod):
         )
         self.vae.to(self.device)
         self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
-        self.noise = OrnsteinUhlenbeckNoise(self.env.action_space.shape[0], config.ou_theta, config.ou_sigma)
         self.dataset = np.zeros((0, *image_shape), dtype=np.uint8)  # D, collected at the first train() call
         self.started = False
         self.prior_fitted = False
@@ -179,6 +187,7 @@ class RIG(OffPolicyGoalMethod):
         self.coverage = GoalCoverage.for_task(self.task, self.buffer.num_slots * (self.buffer.max_episode_steps + 1))
         self.pickups = 0  # times the object left the table during exploration, on tasks whose info says so
         self.reports_pickups = False
+        self._vae_round_due = False  # within an episode: whether one of its steps ends a fine-tuning period
 
     # --- construction hooks of the shared loop -------------------------------------------------------------
 
@@ -203,6 +212,14 @@ class RIG(OffPolicyGoalMethod):
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Any:
         return super().build_learner(self.config.latent_dim, self.config.latent_dim)  # policy and Q on latents
+
+    def build_exploration(self) -> OrnsteinUhlenbeckActionNoise | None:
+        """Table C.1's exploration: μ(e(s), z_g) plus OU noise, clipped to the action box, where the shared loop
+        would add Gaussian noise (TD3); a SAC policy samples with no added noise (App. C.2.3.3)."""
+        if super().build_exploration() is None:
+            return None
+        low, high = self.env.action_space.low, self.env.action_space.high
+        return OrnsteinUhlenbeckActionNoise(low, high, self.config.ou_theta, self.config.ou_sigma, self.rng)
 
     # --- the VAE -----------------------------------------------------------------------------------------
 
@@ -337,58 +354,37 @@ class RIG(OffPolicyGoalMethod):
         """The episode's goal latent: RIG imagines it, z_g ~ p(z)."""
         return self.goal_reward.sample_goals(1, self.rng)[0].astype(np.float32)
 
-    def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
-        """Table C.1's exploration: μ(e(s), z_g) plus OU noise, clipped to the action box."""
-        mean_action = evaluation_action(self.learner, latent[None], goal_latent[None])[0].cpu().numpy()
-        return np.clip(
-            mean_action + self.noise.sample(self.rng), self.env.action_space.low, self.env.action_space.high
-        ).astype(np.float32)
-
-    def _run_episode(self) -> float:
-        config = self.config
-        observation, info = reset_for_next_episode(
-            self.env, int(self.rng.integers(2**31))
-        )  # reset-free tasks carry over
-        infos = [info]
-        goal_latent = self.exploration_goal(observation)
-        self.noise.reset()
-        images = [observation["observation"]]
+    def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The policy sees e(s), the encoder mean of the image; its log-variance is stored beside it."""
         means, log_variances = (part[0] for part in self.encode(observation["observation"][None]))
-        latents, variances, actions, total = [means], [log_variances], [], 0.0
-        trains_vae = False
-        for _ in range(self.horizon):
-            if self.env_steps < config.warmup_steps:
-                action = self.env.action_space.sample()
-            else:
-                action = self._policy_action(latents[-1], goal_latent)
-            observation, reward, terminated, truncated, info = self.env.step(action)
-            total += float(reward)
-            infos.append(info)
-            images.append(observation["observation"])
-            means, log_variances = (part[0] for part in self.encode(observation["observation"][None]))
-            latents.append(means)
-            variances.append(log_variances)
-            actions.append(action)
-            self.env_steps += 1
-            self._learn()
-            trains_vae |= self._vae_training_due()
-            if terminated or truncated:
-                break
-        latents_array = np.asarray(latents)
+        return {"observation": means, "log_variance": log_variances}
+
+    def after_step(self) -> None:
+        self._vae_round_due |= self._vae_training_due()
+
+    def store_episode(self, episode: Episode) -> None:
+        """The episode's latents (the policy's inputs and achieved goals) with its images and log-variances."""
+        latents = np.asarray([perceived["observation"] for perceived in episode.perceived])
         rows = {
-            "observation": latents_array,
-            "achieved_goal": latents_array,
-            "desired_goal": np.tile(goal_latent, (len(latents), 1)),
+            "observation": latents,
+            "achieved_goal": latents,
+            "desired_goal": np.tile(episode.goal, (len(latents), 1)),
         }
         self.buffer.add_episode(
-            rows, np.asarray(actions), images=np.asarray(images), log_variances=np.asarray(variances)
+            rows,
+            np.asarray(episode.actions),
+            images=episode.rows("observation"),
+            log_variances=np.asarray([perceived["log_variance"] for perceived in episode.perceived]),
         )
-        self._record_ground_truth(infos)
+
+    def end_episode(self, episode: Episode) -> None:
+        """Ground-truth diagnostics, the first prior fit (without pretraining) and a due VAE round (Alg. 2)."""
+        self._record_ground_truth([episode.reset_info, *episode.infos])
         if not self.prior_fitted:
-            self._fit_prior(np.asarray(images))
-        if trains_vae:
+            self._fit_prior(episode.rows("observation"))
+        if self._vae_round_due:
+            self._vae_round_due = False
             self._train_vae()
-        return total
 
     # --- evaluation and checkpoints -----------------------------------------------------------------------
 
@@ -419,34 +415,3 @@ class RIG(OffPolicyGoalMethod):
     def reconstruct(self, images: np.ndarray) -> np.ndarray:
         """Decoded encoder means of ``images``: the thesis's ĝ of Fig 3.2 (DSAE's are quarter-size grayscale)."""
         return _as_uint8(self._decode(self.encode(images)[0]))
-
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            **super().state_dict(),
-            "vae": copy.deepcopy(self.vae.state_dict()),
-            "vae_optimizer": copy.deepcopy(self.vae_optimizer.state_dict()),
-            "dataset": self.dataset.copy(),
-            "prior": (self.goal_reward.prior_mean.copy(), self.goal_reward.prior_std.copy()),
-            "noise": self.noise.state.copy(),
-            "started": self.started,
-            "prior_fitted": self.prior_fitted,
-            "pretraining_losses": self.pretraining_losses.copy(),
-            "vae_diagnostics": dict(self.vae_diagnostics),
-            "pickups": self.pickups,
-            "reports_pickups": self.reports_pickups,
-            "coverage": None if self.coverage is None else self.coverage.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self.vae.load_state_dict(state["vae"])
-        self.vae_optimizer.load_state_dict(state["vae_optimizer"])
-        self.dataset = np.asarray(state["dataset"], dtype=np.uint8)
-        self.goal_reward.prior_mean, self.goal_reward.prior_std = (np.array(part) for part in state["prior"])
-        self.noise.state[:] = state["noise"]
-        self.started, self.prior_fitted = bool(state["started"]), bool(state["prior_fitted"])
-        self.pretraining_losses = np.asarray(state["pretraining_losses"])
-        self.vae_diagnostics = dict(state["vae_diagnostics"])
-        self.pickups, self.reports_pickups = int(state["pickups"]), bool(state["reports_pickups"])
-        if self.coverage is not None:
-            self.coverage.load_state_dict(state["coverage"])

@@ -34,8 +34,9 @@ import numpy as np
 
 from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus, SkewedGoals
 from .core.latent_buffer import NextStates
+from .core.offpolicy import Episode
 from .core.replay import GoalSource, RelabelConfig
-from .core.sac import SAC, SACConfig
+from .core.sac import SACConfig
 from .core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
 from .rig import RIG, LatentGoalReward, RIGConfig
 
@@ -137,6 +138,7 @@ class SkewFit(RIG):
     goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedGoals
     #: A per-state term added to the relabelled reward (#-Exploration's counts, Hazan et al.'s entropy gradient).
     reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("sampler", "densities_seen", "skew_started", "goals", "bonus")
 
     def __init__(self, task_id: str, config: SkewFitConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -227,13 +229,6 @@ class SkewFit(RIG):
             return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
         return np.asarray(self.goals.exploration_goal(), dtype=np.float32)
 
-    def _policy_action(self, latent: np.ndarray, goal_latent: np.ndarray) -> np.ndarray:
-        """SAC samples its stochastic policy with no added noise (App. C.2.3.3); TD3 explores as RIG's."""
-        if not isinstance(self.learner, SAC):
-            return super()._policy_action(latent, goal_latent)
-        action = self.learner.act(latent[None], goal_latent[None], deterministic=False, generator=self.generator)
-        return action[0].cpu().numpy().astype(np.float32)
-
     def _vae_training_due(self) -> bool:
         """App. C.2.3.5's schedules: every ``vae_train_every`` steps, and with schedule 2 every
         ``vae_late_train_every`` steps after ``vae_late_start_steps``."""
@@ -258,12 +253,11 @@ class SkewFit(RIG):
         for part in self.parts:
             part.after_vae_round()  # e.g. bring goals kept as images into the new latent space
 
-    def _run_episode(self) -> float:
-        total = super()._run_episode()
+    def end_episode(self, episode: Episode) -> None:
+        super().end_episode(episode)
         self._refresh_densities()  # Alg. 9: p_skewed is rebuilt after each episode
         for part in self.parts:
             part.after_episode()
-        return total
 
     def train(self, units: int) -> dict[str, float]:
         for part in self.parts:
@@ -287,22 +281,3 @@ class SkewFit(RIG):
         for part in self.parts:
             arrays.update(part.recording())
         return arrays
-
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            **super().state_dict(),
-            "sampler": self.sampler.state_dict(),
-            "densities_seen": self.densities_seen,
-            "skew_started": self.skew_started,
-            "goal_proposer": self.goals.state_dict(),
-            "reward_bonus": None if self.bonus is None else self.bonus.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        self.sampler.load_state_dict(state["sampler"])
-        self.densities_seen = int(state["densities_seen"])
-        self.skew_started = bool(state["skew_started"])
-        self.goals.load_state_dict(state["goal_proposer"])
-        if self.bonus is not None:
-            self.bonus.load_state_dict(state["reward_bonus"])

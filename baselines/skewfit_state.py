@@ -27,7 +27,6 @@ number). The values the thesis leaves open are listed in fig-3.12's choice table
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,9 +35,8 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from ..envs.core import reset_for_next_episode
 from .core.goal_proposers import GoalProposer, MethodPart, RewardBonus
-from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
+from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig
 from .core.sac import SACConfig
 from .core.skew import grid_entropy, skew_log_probabilities
@@ -182,6 +180,18 @@ class SkewFitState(OffPolicyGoalMethod):
     config_class = SkewFitStateConfig
     #: Whether the run trains the VAE and estimates q̂; baselines whose goal proposal needs no density set it False.
     estimates_densities: ClassVar[bool] = True
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = (
+        "vae",
+        "vae_optimizer",
+        "vae_generator",
+        "vae_rounds",
+        "candidate_goals",
+        "candidate_log_densities",
+        "candidate_log_weights",
+        "vae_diagnostics",
+        "goals",
+        "bonus",
+    )
     #: The parts (``core/goal_proposers.py``), built from the method: where goals come from (p_skewed here) and an
     #: optional per-state term added to the relabelled reward.
     goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedStateGoals
@@ -225,6 +235,7 @@ class SkewFitState(OffPolicyGoalMethod):
         self.vae_diagnostics: dict[str, float] = {}
         self.density_seconds = 0.0  # wall time estimating densities in the current train() call
         self.vae_seconds = 0.0  # wall time training the VAE in the current train() call
+        self._vae_round_step: int | None = None  # within an episode: the step of a VAE round that falls in it
         # The parts; a part drawing from self.rng at construction (the SimHash projection, the GAN's seed) comes last.
         self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
         self.goals = self.goal_proposer(self)
@@ -375,44 +386,32 @@ class SkewFitState(OffPolicyGoalMethod):
 
     # --- the episode loop ------------------------------------------------------------------------------------
 
-    def _run_episode(self) -> float:
-        config = self.config
-        observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
-        goal = self.exploration_goal(observation)
-        observations, achieved = [observation["observation"]], [observation["achieved_goal"]]
-        actions, infos = [], []
-        round_step = None  # the step of a VAE round that falls in this episode
-        for _ in range(self.horizon):
-            if self.env_steps < config.warmup_steps:
-                action = self.env.action_space.sample()
-            else:  # the policy pursues the method's goal, not the task's
-                action = self._exploration_action(
-                    {**observation, "desired_goal": goal}, actions[-1] if actions else None
-                )
-            observation, _, terminated, truncated, info = self.env.step(action)
-            observations.append(observation["observation"])
-            achieved.append(observation["achieved_goal"])
-            actions.append(action)
-            infos.append(info)
-            self.env_steps += 1
-            self._learn()
-            if self.estimates_densities and self.env_steps % config.vae_train_every == 0:
-                round_step = self.env_steps
-            if terminated or truncated:
-                break
-        achieved_goals = np.asarray(achieved)
+    def after_step(self) -> None:
+        if self.estimates_densities and self.env_steps % self.config.vae_train_every == 0:
+            self._vae_round_step = self.env_steps
+
+    def store_episode(self, episode: Episode) -> None:
+        """The episode with the method's goal in place of the task's (the task's sampled goal is ignored)."""
+        achieved_goals = episode.rows("achieved_goal")
         rows = {
-            "observation": np.asarray(observations),
+            "observation": episode.rows("observation"),
             "achieved_goal": achieved_goals,
-            "desired_goal": np.tile(goal, (len(achieved_goals), 1)),
+            "desired_goal": np.tile(episode.goal, (len(achieved_goals), 1)),
         }
-        self.add_episode(rows, np.asarray(actions), infos)
+        self.add_episode(rows, np.asarray(episode.actions), episode.infos)
+
+    def end_episode(self, episode: Episode) -> None:
+        achieved_goals = episode.rows("achieved_goal")
         if self.skew_ready:  # before a round, so that its skewed batches see this episode
             self._add_candidates(achieved_goals[1:])
-        if round_step is not None:
+        if self._vae_round_step is not None:
+            round_step, self._vae_round_step = self._vae_round_step, None
             self._train_vae(round_step)
-        self.observe_episode(achieved_goals, goal, infos)
-        return float(np.sum(self.task.compute_reward(achieved_goals[1:], goal, {})))
+        self.observe_episode(achieved_goals, episode.goal, episode.infos)
+
+    def episode_return(self, episode: Episode) -> float:
+        """The return under the task's reward for the goal pursued (the method's, not the task's)."""
+        return float(np.sum(self.task.compute_reward(episode.rows("achieved_goal")[1:], episode.goal, {})))
 
     def train(self, units: int) -> dict[str, float]:
         for part in self.parts:
@@ -450,40 +449,7 @@ class SkewFitState(OffPolicyGoalMethod):
             arrays.update(part.recording())
         return arrays
 
-    def state_dict(self) -> dict[str, Any]:
-        return {
-            **super().state_dict(),
-            "vae": None if self.vae is None else copy.deepcopy(self.vae.state_dict()),
-            "vae_optimizer": None if self.vae_optimizer is None else copy.deepcopy(self.vae_optimizer.state_dict()),
-            "vae_generator": self.vae_generator.get_state(),
-            "vae_rounds": self.vae_rounds,
-            "candidate_goals": self.candidate_goals.copy(),
-            "candidate_log_densities": self.candidate_log_densities.copy(),
-            "candidate_log_weights": self.candidate_log_weights.copy(),
-            "vae_diagnostics": dict(self.vae_diagnostics),
-            "goal_proposer": self.goals.state_dict(),
-            "reward_bonus": None if self.bonus is None else self.bonus.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
-        if (state["vae"] is None) != (self.vae is None):
-            raise ValueError(
-                f"the checkpoint {'lacks' if state['vae'] is None else 'has'} a VAE, but "
-                f"{type(self).__name__}.estimates_densities is {self.estimates_densities}"
-            )
-        if self.vae is not None:
-            self.vae.load_state_dict(state["vae"])
-            self.vae_optimizer.load_state_dict(state["vae_optimizer"])
-        self.vae_generator.set_state(state["vae_generator"])
-        self.vae_rounds = int(state["vae_rounds"])
-        self.candidate_goals = np.asarray(state["candidate_goals"], dtype=np.float32).copy()
-        self.candidate_log_densities = np.asarray(state["candidate_log_densities"], dtype=np.float64).copy()
-        self.candidate_log_weights = np.asarray(state["candidate_log_weights"], dtype=np.float64).copy()
+    def after_load(self) -> None:
         self.skewed_probabilities = np.zeros(0)
         if len(self.candidate_goals):
             self._update_skewed_probabilities()
-        self.vae_diagnostics = dict(state["vae_diagnostics"])
-        self.goals.load_state_dict(state["goal_proposer"])
-        if self.bonus is not None:
-            self.bonus.load_state_dict(state["reward_bonus"])

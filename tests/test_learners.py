@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from goalbench.baselines.core.ddpg import DDPG, DDPGConfig
+from goalbench.baselines.core.exploration import GaussianActionNoise
 from goalbench.baselines.core.networks import (
     TanhGaussianActor,
     TransitionBatch,
@@ -24,10 +25,18 @@ OBS, GOAL, ACT = 2, 2, 2  # the contextual bandit below
 SMALL = (32, 32)
 
 
-def make(cls: type, seed: int = 0, **overrides: object) -> SAC | TD3 | DDPG:
+def make(cls: type, seed: int = 0, exploration: object = None, **overrides: object) -> SAC | TD3 | DDPG:
     config_class = {SAC: SACConfig, TD3: TD3Config, DDPG: DDPGConfig}[cls]
     config = config_class(**{"hidden_sizes": SMALL, **overrides})
-    return cls(OBS, GOAL, -np.ones(ACT), np.ones(ACT), config, generator=torch.Generator().manual_seed(seed))
+    return cls(
+        OBS,
+        GOAL,
+        -np.ones(ACT),
+        np.ones(ACT),
+        config,
+        generator=torch.Generator().manual_seed(seed),
+        exploration=exploration,
+    )
 
 
 def bandit_batch(n: int, generator: torch.Generator) -> TransitionBatch:
@@ -52,9 +61,7 @@ def random_batch(n: int, generator: torch.Generator) -> TransitionBatch:
 
 
 def evaluation_action(learner: SAC | TD3 | DDPG, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    if isinstance(learner, SAC):
-        return learner.act(observation, goal, deterministic=True)
-    return learner.act(observation, goal)
+    return learner.act(observation, goal, explore=False)
 
 
 def parameters(learner: SAC | TD3 | DDPG) -> list[torch.Tensor]:
@@ -179,9 +186,9 @@ def test_bad_inputs_are_rejected_with_clear_errors() -> None:
     with pytest.raises(ValueError, match="batch.reward"):
         make(SAC).update(wrong)
     with pytest.raises(ValueError, match="torch.Generator"):
-        make(SAC).act(torch.zeros(OBS), torch.zeros(GOAL), deterministic=False)
+        make(SAC).act(torch.zeros(OBS), torch.zeros(GOAL), explore=True)
     with pytest.raises(ValueError, match="torch.Generator"):
-        make(TD3).act(torch.zeros(OBS), torch.zeros(GOAL), noise_std=0.1)
+        make(TD3, exploration=GaussianActionNoise(0.1)).act(torch.zeros(OBS), torch.zeros(GOAL), explore=True)
 
 
 # ---------------------------------------------------------------------------------------------- equations
@@ -377,12 +384,12 @@ def test_tensors_live_on_the_given_device(cls: type) -> None:
         config_class(hidden_sizes=SMALL),
         generator=torch.Generator().manual_seed(0),
         device=device,
+        exploration=GaussianActionNoise(0.3),
     )
     modules = [learner.actor, learner.critic, learner.critic_target]
     assert all(t.device == device for m in modules for t in [*m.parameters(), *m.buffers()])
     observation, goal = np.zeros((3, OBS)), np.zeros((3, GOAL))  # numpy inputs are converted
-    exploring = {"deterministic": False} if cls is SAC else {"noise_std": 0.3}
-    action = learner.act(observation, goal, generator=torch.Generator().manual_seed(0), **exploring)
+    action = learner.act(observation, goal, explore=True, generator=torch.Generator().manual_seed(0))
     assert action.device == device and action.dtype == torch.float32 and action.shape == (3, ACT)
     assert torch.all(action.abs() <= 1.0)
     assert evaluation_action(learner, torch.zeros(OBS), torch.zeros(GOAL)).shape == (ACT,)
@@ -485,8 +492,8 @@ def test_ddpg_with_normalised_inputs_is_ddpg_on_normalised_batches() -> None:
     assert_same(parameters(normalised), parameters(plain))
     observation, goal = random_batch(5, data).observation, random_batch(5, data).desired_goal
     torch.testing.assert_close(
-        normalised.act(observation, goal),
-        plain.act(normalised.observation_normaliser(observation), normalised.goal_normaliser(goal)),
+        normalised.act(observation, goal, explore=False),
+        plain.act(normalised.observation_normaliser(observation), normalised.goal_normaliser(goal), explore=False),
         rtol=0,
         atol=0,
     )
@@ -528,6 +535,7 @@ def test_ddpg_normalisers_live_on_the_learners_device(device: str) -> None:
         DDPGConfig(hidden_sizes=SMALL, normalise_inputs=True),
         generator=torch.Generator().manual_seed(0),
         device=device,
+        exploration=GaussianActionNoise(0.3),
     )
     data = torch.Generator().manual_seed(0)
     shifted_statistics(learner, data)
@@ -536,7 +544,7 @@ def test_ddpg_normalisers_live_on_the_learners_device(device: str) -> None:
     batch = random_batch(16, data)
     learner.update(TransitionBatch(**{name: tensor.to(device) for name, tensor in batch.__dict__.items()}))
     action = learner.act(
-        np.zeros((3, OBS)), np.zeros((3, GOAL)), noise_std=0.3, generator=torch.Generator().manual_seed(0)
+        np.zeros((3, OBS)), np.zeros((3, GOAL)), explore=True, generator=torch.Generator().manual_seed(0)
     )
     assert action.device.type == device and action.shape == (3, ACT)
     moved = make(DDPG, normalise_inputs=True)

@@ -200,7 +200,7 @@ def test_without_densities_there_is_no_vae_and_goals_are_uniform_buffer_goals():
     np.testing.assert_array_equal(goals, method.buffer.sample_achieved_goals(5, method.rng))
     resumed = skewfit(UniformBufferGoals)
     resumed.load_state_dict(method.state_dict())
-    with pytest.raises(ValueError, match="lacks a VAE"):
+    with pytest.raises(ValueError, match="state lacks 'vae'"):
         skewfit().load_state_dict(method.state_dict())
 
 

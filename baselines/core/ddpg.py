@@ -16,8 +16,8 @@ network, the targets included, sees s, s′ and g normalised by running statisti
 updates and in :meth:`DDPG.act`. The statistics change only through :meth:`DDPG.update_input_statistics`, which the
 training loop calls after storing each episode (baselines' ``store_episode``), never in :meth:`DDPG.update`.
 
-Exploration noise is the caller's: ``act(..., noise_std=σ, generator=...)`` adds clipped Gaussian noise; OU noise
-belongs to the training loop, on top of ``act(..., noise_std=0)``.
+Exploration noise is an object the learner is given (``core/exploration.py``: Gaussian or Ornstein-Uhlenbeck);
+``act(..., explore=True, generator=...)`` adds it to μ, ``explore=False`` is μ itself.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     DeterministicActor,
@@ -72,7 +73,7 @@ class DDPGConfig:
 
 class DDPG(Checkpointable):
     """DDPG on goal-conditioned inputs; actions lie in [action_low, action_high]. Deterministic updates: the only
-    randomness is the caller's exploration noise in :meth:`act`."""
+    randomness is the exploration noise of :meth:`act`."""
 
     def __init__(
         self,
@@ -84,8 +85,10 @@ class DDPG(Checkpointable):
         *,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        exploration: ActionNoise | None = None,
     ) -> None:
         self.config = config
+        self.exploration = exploration
         self.device = torch.device(device)
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
@@ -150,20 +153,28 @@ class DDPG(Checkpointable):
         self.num_updates += 1
         return diagnostics
 
+    @torch.no_grad()
     def act(
         self,
         observation: torch.Tensor | np.ndarray,
         goal: torch.Tensor | np.ndarray,
         *,
-        noise_std: float = 0.0,
+        explore: bool,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """μ(s, g) plus Gaussian noise of std ``noise_std`` half action ranges (drawn with ``generator``), clipped
-        into the bounds, on the learner's device; ``noise_std=0`` is the evaluation action. Inputs are raw (normalised
-        here when ``normalise_inputs`` is on)."""
+        """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
+        ``generator``; none: μ itself) when ``explore``. Inputs are raw (normalised here when ``normalise_inputs`` is on)."""
         if self.observation_normaliser is not None:
             observation, goal = self.observation_normaliser(observation), self.goal_normaliser(goal)
-        return self.actor.exploration_action(observation, goal, noise_std=noise_std, generator=generator)
+        action = self.actor.act(observation, goal)
+        if not explore or self.exploration is None:
+            return action
+        return self.exploration(action, self.actor, generator)
+
+    @property
+    def normalises_inputs(self) -> bool:
+        """Whether the loop must call :meth:`update_input_statistics` after storing each episode."""
+        return self.config.normalise_inputs
 
     def update_input_statistics(self, observations: np.ndarray, goals: np.ndarray) -> None:
         """Add raw observations (..., observation_dim) and goals (..., goal_dim) to the normalisers' statistics

@@ -9,8 +9,8 @@
 3. ``fit_latent_prior``: the "fitted prior", a diagonal Gaussian on the encoder means of D, from which RIG
    samples exploration and relabelling goals instead of N(0, I).
 
-``OrnsteinUhlenbeckNoise`` is RIG's exploration noise too (θ = 0.15, σ = 0.3, Table C.1), on top of the policy's
-deterministic action. Every draw comes from a generator the caller passes, so datasets and runs are seeded.
+Step 1's Ornstein-Uhlenbeck actions are ``core/exploration.py``'s process, RIG's exploration noise too (θ = 0.15,
+σ = 0.3, Table C.1). Every draw comes from a generator the caller passes, so datasets and runs are seeded.
 """
 
 from __future__ import annotations
@@ -22,24 +22,8 @@ import numpy as np
 import torch
 
 from ... import envs  # noqa: F401  (registers the task ids)
+from .exploration import OrnsteinUhlenbeckNoise
 from .vae import Representation, images_to_tensor
-
-
-class OrnsteinUhlenbeckNoise:
-    """x ← x + θ(μ − x) + σ·ε per step, ε ~ N(0, I), starting at μ = 0 (rlkit's OU strategy, dt = 1)."""
-
-    def __init__(self, dim: int, theta: float = 0.15, sigma: float = 0.3) -> None:
-        if dim < 1 or theta < 0 or sigma < 0:
-            raise ValueError(f"need dim >= 1, theta >= 0 and sigma >= 0, got {dim}, {theta}, {sigma}")
-        self.theta, self.sigma = float(theta), float(sigma)
-        self.state = np.zeros(dim)
-
-    def reset(self) -> None:
-        self.state[:] = 0.0
-
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
-        self.state += self.theta * (0.0 - self.state) + self.sigma * rng.standard_normal(self.state.shape)
-        return self.state.copy()
 
 
 def collect_random_images(task_id: str, n: int, seed: int, *, reset_every: int = 100) -> np.ndarray:

@@ -173,6 +173,10 @@ class _BoundedActor(nn.Module):
         self.register_buffer("centre", centre.to(device), persistent=False)
         self.register_buffer("half_range", half_range.to(device), persistent=False)
 
+    def clamp(self, action: torch.Tensor) -> torch.Tensor:
+        """``action`` clipped into the action bounds (after adding noise)."""
+        return torch.maximum(torch.minimum(action, self.centre + self.half_range), self.centre - self.half_range)
+
 
 class TanhGaussianActor(_BoundedActor):
     """π(a | s, g): a = centre + half_range · tanh(u), u ~ N(μ(s, g), σ(s, g)²) (SAC, App. B.4.3).
@@ -218,33 +222,14 @@ class DeterministicActor(_BoundedActor):
     def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         return self.centre + self.half_range * torch.tanh(self.net(torch.cat([observation, goal], dim=-1)))
 
-    def clamp(self, action: torch.Tensor) -> torch.Tensor:
-        """``action`` clipped into the action bounds (after adding noise)."""
-        return torch.maximum(torch.minimum(action, self.centre + self.half_range), self.centre - self.half_range)
-
     @torch.no_grad()
-    def exploration_action(
-        self,
-        observation: torch.Tensor | np.ndarray,
-        goal: torch.Tensor | np.ndarray,
-        *,
-        noise_std: float,
-        generator: torch.Generator | None,
-    ) -> torch.Tensor:
-        """μ(s, g) plus Gaussian noise of std ``noise_std`` half action ranges (drawn with ``generator``), clipped
-        into the bounds; ``noise_std=0`` is the evaluation action. TD3 and DDPG act through this."""
-        if noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+    def act(self, observation: torch.Tensor | np.ndarray, goal: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """μ(s, g) of (batches of) arrays or tensors, on the actor's device (TD3 and DDPG act through this; their
+        exploration noise is added on top, ``core/exploration.py``)."""
         device = self.centre.device
         observation = torch.as_tensor(observation, dtype=torch.float32, device=device)
         goal = torch.as_tensor(goal, dtype=torch.float32, device=device)
-        action = self(observation, goal)
-        if noise_std == 0:
-            return action
-        if generator is None:
-            raise ValueError("exploration noise needs a torch.Generator (pass generator=..., or noise_std=0)")
-        noise = standard_normal(tuple(action.shape), generator, device)
-        return self.clamp(action + noise_std * self.half_range * noise)
+        return self(observation, goal)
 
 
 class TwinQ(nn.Module):

@@ -1,12 +1,17 @@
-"""The goal-conditioned off-policy training loop shared by HER and the thesis's deep methods.
+"""The goal-conditioned off-policy training loop shared by every deep goal-reaching method of the thesis.
 
-One budget unit is one environment step. Training runs whole episodes: each starts from a reset seeded by
-the method's own generator, acts with the learner's exploration policy (SAC's stochastic policy, or
-TD3/DDPG's deterministic policy plus Gaussian noise), and after ``warmup_steps`` random-action steps does
-``updates_per_step`` gradient steps per environment step (a fractional ratio accumulates as credit).
-Finished episodes go to the goal-relabelling replay buffer; with DDPG's ``normalise_inputs``, a relabelled sample
-of each stored episode (one transition per step) then updates the learner's input statistics, as OpenAI baselines
-HER's ``store_episode`` does.
+One budget unit is one environment step. Training runs whole episodes: each starts from a reset seeded by the
+method's own generator, acts with the learner's exploration action (``Learner.act(..., explore=True)``: SAC samples
+its stochastic policy; TD3/DDPG add their exploration noise, ``core/exploration.py``, to μ), and after
+``warmup_steps`` random-action steps does ``updates_per_step`` gradient steps per environment step (a fractional
+ratio accumulates as credit). Finished episodes go to the goal-relabelling replay buffer; with DDPG's
+``normalise_inputs``, a relabelled sample of each stored episode (one transition per step) then updates the
+learner's input statistics, as OpenAI baselines HER's ``store_episode`` does.
+
+Methods change the loop through hooks, never by rewriting it: the episode's goal (``exploration_goal``), what the
+policy sees of an observation (``perceive``: RIG's image latents), ``after_step``, how the episode is stored
+(``store_episode``) and what follows (``end_episode``: RIG's VAE rounds). Their checkpoints are the attributes each
+class names in ``checkpoint_attributes`` (``core/state.py``).
 
 Chunks end on episode boundaries, so the harness's evaluation and checkpoint points (multiples of
 ``eval_every`` steps) must be multiples of the horizon: then a checkpoint never has to capture a simulator
@@ -17,8 +22,9 @@ buffer and every generator are in the state).
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -28,13 +34,32 @@ from ... import envs  # noqa: F401  (registers the task ids)
 from ...benchmark.interfaces import Method, merge_nested_tables
 from ...envs.core import GoalTask, reset_for_next_episode
 from .ddpg import DDPG, DDPGConfig
+from .exploration import ActionNoise, GaussianActionNoise
 from .replay import EpisodeReplayBuffer, RelabelConfig
 from .sac import SAC, SACConfig
+from .state import checkpoint_attributes, load_attributes, save_attributes
 from .td3 import TD3, TD3Config
 
-Learner = SAC | TD3 | DDPG
-# learner name -> (class, config class); each learner's own config holds its batch size.
-LEARNERS: dict[str, tuple[type, type]] = {"sac": (SAC, SACConfig), "td3": (TD3, TD3Config), "ddpg": (DDPG, DDPGConfig)}
+
+@dataclass(frozen=True)
+class LearnerEntry:
+    """A learner the loop can build by name: its class, its config class (which holds its batch size) and the
+    exploration noise it gets from the loop's config."""
+
+    learner_class: type
+    config_class: type
+    exploration: Callable[[OffPolicyConfig], ActionNoise | None]
+
+
+def _gaussian(config: OffPolicyConfig) -> GaussianActionNoise:
+    return GaussianActionNoise(config.exploration_noise)
+
+
+LEARNERS: dict[str, LearnerEntry] = {
+    "sac": LearnerEntry(SAC, SACConfig, lambda config: None),  # a stochastic policy explores by sampling
+    "td3": LearnerEntry(TD3, TD3Config, _gaussian),
+    "ddpg": LearnerEntry(DDPG, DDPGConfig, _gaussian),
+}
 
 
 @dataclass
@@ -75,11 +100,24 @@ class OffPolicyConfig:
         return getattr(self, self.learner)
 
 
-def evaluation_action(learner: Learner, observation: np.ndarray, goal: np.ndarray) -> torch.Tensor:
-    """The deterministic action (SAC's policy mean; TD3/DDPG's μ without noise), as the thesis evaluates."""
-    if isinstance(learner, SAC):
-        return learner.act(observation, goal, deterministic=True)
-    return learner.act(observation, goal, noise_std=0.0)
+class Learner(Protocol):
+    """What the loop needs of a learner (SAC, TD3, DDPG and the methods' own SAC learners implement it)."""
+
+    #: Whether :meth:`update_input_statistics` must be called after storing each episode (DDPG's normalise_inputs).
+    normalises_inputs: bool
+
+    def act(
+        self, observation: Any, goal: Any, *, explore: bool, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """Actions (B, action_dim) for observations (B, ·) and goals (B, ·): the evaluation action when not
+        ``explore``, else the exploration action (its randomness from ``generator``)."""
+        ...
+
+    def update(self, batch: Any) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
 
 
 class PolicyAgent:
@@ -92,17 +130,56 @@ class PolicyAgent:
         pass
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        action = evaluation_action(self._learner, observation["observation"][None], observation["desired_goal"][None])
+        action = self._learner.act(observation["observation"][None], observation["desired_goal"][None], explore=False)
         return action[0].cpu().numpy().astype(np.float64)
 
 
+@dataclass
+class Episode:
+    """One training episode as the loop collected it, for the hooks that store it and learn from it."""
+
+    goal: np.ndarray  # the goal the policy pursued (``exploration_goal``)
+    reset_info: dict[str, Any]
+    observations: list[dict[str, np.ndarray]] = field(default_factory=list)  # s_0 .. s_T as the env gave them
+    perceived: list[dict[str, np.ndarray]] = field(default_factory=list)  # ``perceive`` of each observation
+    actions: list[np.ndarray] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)  # the env's rewards
+    infos: list[dict[str, Any]] = field(default_factory=list)  # the T step infos
+
+    def rows(self, key: str) -> np.ndarray:
+        """The stacked ``key`` entries of s_0 .. s_T, (T + 1, ·)."""
+        return np.asarray([observation[key] for observation in self.observations])
+
+
 class OffPolicyGoalMethod(Method):
-    """A goal-conditioned off-policy method: one learner, one relabelling buffer, the loop above."""
+    """A goal-conditioned off-policy method: one learner, one relabelling buffer, one episode loop.
+
+    The loop (:meth:`_run_episode`) is the same for every method; methods change it through hooks:
+    ``exploration_goal`` (the episode's goal), ``perceive`` (what the policy sees of an observation), ``after_step``,
+    ``store_episode`` (how a finished episode is stored), ``end_episode`` (what follows storing it) and
+    ``episode_return``; and build their parts with ``build_buffer``, ``relabelling_task``, ``build_learner`` and
+    ``build_exploration``. Checkpoints hold the attributes every class declares in ``checkpoint_attributes``.
+    """
 
     name = "off-policy-goal"
     config_class = OffPolicyConfig
     budget_unit = "env_steps"
     task_kinds = frozenset({"state"})
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = (
+        "env_steps",
+        "update_credit",
+        "learner",
+        "buffer",
+        "rng",
+        "generator",
+        "env.action_space.np_random",
+        "exploration",
+        "last_diagnostics",
+    )
+
+    #: A SAC subclass of the method's own (ODAC, UVD, DISCERN), built with SAC's config and then the method's
+    #: whole config; None builds ``config.learner`` from ``LEARNERS``.
+    sac_learner: type[SAC] | None = None
 
     def __init__(self, task_id: str, config: OffPolicyConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -117,6 +194,7 @@ class OffPolicyGoalMethod(Method):
         self.buffer.task = self.relabelling_task()  # sizes come from the task; rewards from the method's choice
         self.rng = np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)  # network initialisation and exploration noise
+        self.exploration = self.build_exploration()
         self.learner: Learner = self.build_learner(spaces["observation"].shape[0], spaces["desired_goal"].shape[0])
         self.batch_size = config.learner_config.batch_size
         self.env.action_space.seed(int(self.rng.integers(2**31)))
@@ -124,15 +202,22 @@ class OffPolicyGoalMethod(Method):
         self.update_credit = 0.0
         self.last_diagnostics: dict[str, float] = {}
 
-    #: A SAC subclass of the method's own (ODAC, UVD, DISCERN), built with SAC's config and then the method's
-    #: whole config; None builds ``config.learner`` from ``LEARNERS``.
-    sac_learner: type[SAC] | None = None
+    # --- construction hooks -----------------------------------------------------------------------------------
 
     def build_buffer(self) -> EpisodeReplayBuffer:
         """The relabelling replay buffer, sized from the task; methods that sample more from it override this."""
         return EpisodeReplayBuffer.for_task(
             self.task, capacity=self.config.buffer_capacity, relabel=self.config.relabel
         )
+
+    def relabelling_task(self) -> Any:
+        """What recomputes rewards for relabelled goals: the task itself unless a method defines its own reward."""
+        return self.task
+
+    def build_exploration(self) -> ActionNoise | None:
+        """The noise the learner adds when it explores: Gaussian for TD3 and DDPG (``exploration_noise``), none for
+        SAC, whose policy is stochastic."""
+        return LEARNERS[self.config.learner].exploration(self.config)
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Learner:
         """``sac_learner`` when the method has one, else the configured learner (``config.learner``)."""
@@ -148,8 +233,7 @@ class OffPolicyGoalMethod(Method):
                 generator=self.generator,
                 device=self.device,
             )
-        learner_class, _ = LEARNERS[self.config.learner]
-        return learner_class(
+        return LEARNERS[self.config.learner].learner_class(
             observation_dim,
             goal_dim,
             low,
@@ -157,11 +241,10 @@ class OffPolicyGoalMethod(Method):
             self.config.learner_config,
             generator=self.generator,
             device=self.device,
+            exploration=self.exploration,
         )
 
-    def relabelling_task(self) -> Any:
-        """What recomputes rewards for relabelled goals: the task itself unless a method defines its own reward."""
-        return self.task
+    # --- the loop and its hooks ---------------------------------------------------------------------------------
 
     @property
     def progress(self) -> int:
@@ -183,50 +266,76 @@ class OffPolicyGoalMethod(Method):
         }
 
     def _run_episode(self) -> float:
-        observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free tasks carry over
-        keys = ("observation", "achieved_goal", "desired_goal")
-        rows = {key: [observation[key]] for key in keys}
-        actions, infos, total = [], [], 0.0
+        observation, reset_info = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free: carry
+        episode = Episode(self.exploration_goal(observation), reset_info)
+        if self.exploration is not None:
+            self.exploration.reset()
+        episode.observations.append(observation)
+        episode.perceived.append(self.perceive(observation))
         for _ in range(self.horizon):
             if self.env_steps < self.config.warmup_steps:
                 action = self.env.action_space.sample()
             else:
-                action = self._exploration_action(observation, actions[-1] if actions else None)
+                action = self._exploration_action(episode)
             observation, reward, terminated, truncated, info = self.env.step(action)
-            total += float(reward)
-            infos.append(info)
-            for key in keys:
-                rows[key].append(observation[key])
-            actions.append(action)
+            episode.observations.append(observation)
+            episode.perceived.append(self.perceive(observation))
+            episode.actions.append(action)
+            episode.rewards.append(float(reward))
+            episode.infos.append(info)
             self.env_steps += 1
             self._learn()
+            self.after_step()
             if terminated or truncated:
                 break
-        self.add_episode({key: np.asarray(value) for key, value in rows.items()}, np.asarray(actions), infos)
-        if isinstance(self.learner, DDPG) and self.learner.config.normalise_inputs:
-            # Only when on: no draws from self.rng otherwise, so runs without it are unchanged.
-            sample = self.buffer.sample(len(actions), self.rng, latest_episode=True)
+        self.store_episode(episode)
+        if self.learner.normalises_inputs:
+            # Only then: no draws from self.rng otherwise, so runs without it are unchanged.
+            sample = self.buffer.sample(len(episode.actions), self.rng, latest_episode=True)
             self.learner.update_input_statistics(sample.observation, sample.desired_goal)
-        return total
+        self.end_episode(episode)
+        return self.episode_return(episode)
+
+    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """The goal the policy pursues this episode, from the reset's observation: the task's own goal by default."""
+        return observation["desired_goal"]
+
+    def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """What the method keeps of an observation; its "observation" entry is what the policy sees (RIG: the
+        latent of the image). By default the observation itself."""
+        return observation
+
+    def after_step(self) -> None:
+        """Called after every environment step and its learning (RIG checks whether a VAE round falls due)."""
+
+    def store_episode(self, episode: Episode) -> None:
+        """Store a finished episode: by default its observations as the env gave them (each with its own desired
+        goal), through ``add_episode``."""
+        rows = {key: episode.rows(key) for key in ("observation", "achieved_goal", "desired_goal")}
+        self.add_episode(rows, np.asarray(episode.actions), episode.infos)
 
     def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:
-        """Store a finished episode; methods whose reward comes from the step infos store it from them."""
+        """Store an episode's rows; methods whose reward comes from the step infos store it from them."""
         self.buffer.add_episode(rows, actions)
 
-    def _exploration_action(self, observation: dict[str, np.ndarray], previous: np.ndarray | None) -> np.ndarray:
-        """SAC samples its stochastic policy; TD3/DDPG add Gaussian noise to μ; optionally repeated or random
-        actions (``repeat_action_probability``, ``random_action_probability``; no draws when they are 0)."""
+    def end_episode(self, episode: Episode) -> None:
+        """Called after the episode is stored (RIG trains its VAE here); nothing by default."""
+
+    def episode_return(self, episode: Episode) -> float:
+        """The ``episode_return`` diagnostic: the sum of the env's rewards by default."""
+        return float(sum(episode.rewards))
+
+    def _exploration_action(self, episode: Episode) -> np.ndarray:
+        """The learner's exploration action on what the policy sees and the episode's goal; optionally repeated or
+        random actions (``repeat_action_probability``, ``random_action_probability``; no draws when they are 0)."""
         config = self.config
         repeat = config.repeat_action_probability
-        if previous is not None and repeat and self.rng.random() < repeat:
-            return previous
+        if episode.actions and repeat and self.rng.random() < repeat:
+            return episode.actions[-1]
         if config.random_action_probability and self.rng.random() < config.random_action_probability:
             return self.env.action_space.sample()
-        inputs = (observation["observation"][None], observation["desired_goal"][None])
-        if isinstance(self.learner, SAC):
-            action = self.learner.act(*inputs, deterministic=False, generator=self.generator)
-        else:
-            action = self.learner.act(*inputs, noise_std=self.config.exploration_noise, generator=self.generator)
+        observation = episode.perceived[-1]["observation"]
+        action = self.learner.act(observation[None], episode.goal[None], explore=True, generator=self.generator)
         return action[0].cpu().numpy()
 
     def _learn(self) -> None:
@@ -241,6 +350,8 @@ class OffPolicyGoalMethod(Method):
                 raise FloatingPointError(f"at env step {self.env_steps}: {error}") from error
             self.update_credit -= 1.0
 
+    # --- evaluation and checkpoints -----------------------------------------------------------------------------
+
     def agent(self) -> PolicyAgent:
         return PolicyAgent(self.learner)
 
@@ -248,23 +359,11 @@ class OffPolicyGoalMethod(Method):
         self.env.close()
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "env_steps": self.env_steps,
-            "update_credit": self.update_credit,
-            "learner": self.learner.state_dict(),
-            "buffer": self.buffer.state_dict(),
-            "rng": copy.deepcopy(self.rng.bit_generator.state),
-            "generator": self.generator.get_state(),
-            "action_space_rng": copy.deepcopy(self.env.action_space.np_random.bit_generator.state),
-            "last_diagnostics": dict(self.last_diagnostics),
-        }
+        return save_attributes(self, checkpoint_attributes(type(self)))
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.env_steps = int(state["env_steps"])
-        self.update_credit = float(state["update_credit"])
-        self.learner.load_state_dict(state["learner"])
-        self.buffer.load_state_dict(state["buffer"])
-        self.rng.bit_generator.state = copy.deepcopy(state["rng"])
-        self.generator.set_state(state["generator"])
-        self.env.action_space.np_random.bit_generator.state = copy.deepcopy(state["action_space_rng"])
-        self.last_diagnostics = dict(state["last_diagnostics"])
+        load_attributes(self, checkpoint_attributes(type(self)), state)
+        self.after_load()
+
+    def after_load(self) -> None:
+        """Recompute what derives from the loaded state (nothing by default)."""

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     TanhGaussianActor,
@@ -73,6 +74,8 @@ class SACConfig:
 class SAC(Checkpointable):
     """SAC on goal-conditioned inputs; actions lie in [action_low, action_high]."""
 
+    normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
+
     def __init__(
         self,
         observation_dim: int,
@@ -83,8 +86,11 @@ class SAC(Checkpointable):
         *,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        exploration: ActionNoise | None = None,
     ) -> None:
+        """``exploration``: noise added to the policy's samples when exploring (none: the sample as is, App. B.4.3)."""
         self.config = config
+        self.exploration = exploration
         self.device = torch.device(device)
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
@@ -173,19 +179,19 @@ class SAC(Checkpointable):
         observation: torch.Tensor | np.ndarray,
         goal: torch.Tensor | np.ndarray,
         *,
-        deterministic: bool,
+        explore: bool,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """Actions for (batches of) observations and goals, on the learner's device: the policy mean when
-        ``deterministic`` (evaluation), else a sample drawn with ``generator`` (exploration)."""
+        """Actions for (batches of) observations and goals, on the learner's device: the policy mean when not
+        ``explore`` (evaluation), else a sample drawn with ``generator``, plus the ``exploration`` noise if any."""
         observation = torch.as_tensor(observation, dtype=torch.float32, device=self.device)
         goal = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
-        if deterministic:
+        if not explore:
             return self.actor.mean_action(observation, goal)
         if generator is None:
-            raise ValueError("a stochastic action needs a torch.Generator (pass generator=..., or deterministic=True)")
+            raise ValueError("a stochastic action needs a torch.Generator (pass generator=..., or explore=False)")
         action, _ = self.actor.sample(observation, goal, generator)
-        return action
+        return action if self.exploration is None else self.exploration(action, self.actor, generator)
 
     def _parts(self) -> dict[str, Any]:
         """Everything the state holds, by name: what :func:`snapshot` copies and :func:`restore` loads."""

@@ -16,8 +16,8 @@ Both losses use the parameters from before the update (rlkit's TD3 computes the 
 the difference is one critic step), so one finite check guards both steps and a failing update raises
 ``FloatingPointError`` leaving the learner unchanged.
 
-Exploration noise is the caller's: ``act(..., noise_std=σ, generator=...)`` adds clipped Gaussian noise; OU noise
-(RIG) belongs to the training loop, on top of ``act(..., noise_std=0)``.
+Exploration noise is an object the learner is given (``core/exploration.py``: Gaussian, or RIG's
+Ornstein-Uhlenbeck); ``act(..., explore=True, generator=...)`` adds it to μ, ``explore=False`` is μ itself.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     DeterministicActor,
@@ -79,6 +80,8 @@ class TD3Config:
 class TD3(Checkpointable):
     """TD3 on goal-conditioned inputs; actions lie in [action_low, action_high]."""
 
+    normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
+
     def __init__(
         self,
         observation_dim: int,
@@ -89,11 +92,13 @@ class TD3(Checkpointable):
         *,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        exploration: ActionNoise | None = None,
         networks: tuple[DeterministicActor, TwinQ] | None = None,
     ) -> None:
         """``networks``: an actor and twin critics the caller built on ``device`` for these dims and bounds (HER on
         pixels' convolutional ones); None builds MLPs on concat(s, g) of ``config.hidden_sizes``."""
         self.config = config
+        self.exploration = exploration
         self.device = torch.device(device)
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
@@ -168,17 +173,21 @@ class TD3(Checkpointable):
         self.num_updates += 1
         return diagnostics
 
+    @torch.no_grad()
     def act(
         self,
         observation: torch.Tensor | np.ndarray,
         goal: torch.Tensor | np.ndarray,
         *,
-        noise_std: float = 0.0,
+        explore: bool,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """μ(s, g) plus Gaussian noise of std ``noise_std`` half action ranges (drawn with ``generator``), clipped
-        into the bounds, on the learner's device; ``noise_std=0`` is the evaluation action."""
-        return self.actor.exploration_action(observation, goal, noise_std=noise_std, generator=generator)
+        """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
+        ``generator``; none: μ itself) when ``explore``."""
+        action = self.actor.act(observation, goal)
+        if not explore or self.exploration is None:
+            return action
+        return self.exploration(action, self.actor, generator)
 
     def _parts(self) -> dict[str, Any]:
         """Everything the state holds, by name: what :func:`snapshot` copies and :func:`restore` loads."""
