@@ -10,7 +10,8 @@ Why this task: a straight-at-the-goal policy ends 0.0001 m from the goals of the
 0.185 m and random actions 0.165-0.189 m (three action seeds), so a policy that learned anything is clearly apart
 from one that did not, in a few hundred updates. The configs are small and short-sighted (γ = 0.8: the optimal
 reach is greedy), the same SAC settings for every SAC-based method. The measured numbers, over seeds 1, 2 and 3,
-are beside each case's margin; the margin is at most about two thirds of the smallest measured gap.
+are beside each case's margin; the margin is at most about two thirds of the smallest measured gap (RIG's:
+three quarters, see there).
 
 Left out: the tabular methods (``tabular-odac``, ``skewfit-idealised``: their own tests already compare with random
 behaviour), the Skew-Fit variants that only change its goal proposal or add a reward bonus, L&R and DSAE (Fig 3.3's
@@ -93,8 +94,10 @@ CASES = [
     # no relabelling), so it needs more episodes than the relabelling methods.
     Case("uvd", STATE_TASK, 1500, 0.05, {**STATE, "model_hidden_sizes": [32, 32]}),
     # 0.097 / 0.110 / 0.086 (mean 0.098); smallest gap 0.066. RL on the latents of a VAE pretrained on 100 random
-    # images (§3.1.2's number for Visual Reacher), not fine-tuned again within this short run.
-    Case("rig", IMAGE_TASK, 900, 0.04, RIG, marks=(requires_gl,)),
+    # images (§3.1.2's number for Visual Reacher), not fine-tuned again within this short run. The margin is tighter
+    # than two thirds of the gap: with its actor frozen (actor_lr 1e-12) RIG still ends at 0.133 (seed 1), 0.043
+    # below random, so the margin must exceed that (0.05: at most 0.126 m; seed 2's 0.110 is the closest pass).
+    Case("rig", IMAGE_TASK, 900, 0.05, RIG, marks=(requires_gl,)),
 ]
 
 
