@@ -26,6 +26,8 @@ Artifacts: ``reward_map``, ``max_action_reward_map`` and ``sparse_reward_map`` (
 
 from __future__ import annotations
 
+from typing import cast
+
 import gymnasium as gym
 import numpy as np
 from scipy.sparse import csr_array
@@ -49,13 +51,13 @@ def _start_and_goal(task: Box2DGridEnv) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
-    start, goal = _start_and_goal(gym.make(protocol.task_id).unwrapped)
+    start, goal = _start_and_goal(cast(Box2DGridEnv, gym.make(protocol.task_id).unwrapped))
     return fixed_start_and_goal_cases(protocol.seed, protocol.episodes, start, goal)
 
 
 def _add_reward_probe(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
     """(b) of the module docstring."""
-    task: Box2DGridEnv = gym.make(protocol.task_id).unwrapped
+    task = cast(Box2DGridEnv, gym.make(protocol.task_id).unwrapped)
     centres = task.cell_centres()
     goals = np.tile(_start_and_goal(task)[1], (len(centres), 1))
     reward = method.reward_function()
@@ -140,7 +142,7 @@ def _ascent_success(values: np.ndarray, neighbours: np.ndarray, goal: int) -> fl
 def _rank_correlation(values: np.ndarray, reference: np.ndarray) -> float:
     if np.ptp(values) == 0:
         return 0.0  # a constant map carries no rank information
-    return float(spearmanr(values, reference).statistic)
+    return float(spearmanr(values, reference).statistic)  # pyright: ignore[reportAttributeAccessIssue]  (SciPy's result type is untyped)
 
 
 def _to_grid(values: np.ndarray, cells: np.ndarray) -> np.ndarray:

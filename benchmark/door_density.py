@@ -29,7 +29,7 @@ with the task id, renders its training images through the same env; the smoke va
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -37,8 +37,9 @@ import torch
 
 from .. import envs  # noqa: F401  (registers the task ids)
 from ..envs.goal_sets import GOAL_SETS, load_goal_set
+from ..envs.image_goal import ImageGoalEnv
 from ..envs.sawyer_door import MAX_GOAL_ANGLE
-from .density import ImportanceSampledDensity
+from .density import GaussianLatentModel, ImportanceSampledDensity
 from .interfaces import CapabilityMissing, Method
 from .protocol import EvaluationProtocol, EvaluationResult
 
@@ -86,7 +87,7 @@ class DoorDensityProtocol(EvaluationProtocol):
     def images(self) -> np.ndarray:
         """The evaluation images (num_images, size, size, 3) uint8, rendered once per protocol instance."""
         if self._images is None:
-            task = gym.make(self.task_id).unwrapped
+            task = cast(ImageGoalEnv, gym.make(self.task_id).unwrapped)
             try:
                 self._images = np.stack([task.goal_image(state) for state in self.states])
             finally:
@@ -94,7 +95,7 @@ class DoorDensityProtocol(EvaluationProtocol):
         return self._images
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        model = method.density_model()
+        model: GaussianLatentModel | None = method.density_model()
         if model is None:
             raise CapabilityMissing(f"method {method.name!r} provides no density model for density evaluation")
         device = next(model.parameters()).device if isinstance(model, torch.nn.Module) else "cpu"

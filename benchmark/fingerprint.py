@@ -19,12 +19,15 @@ this module is what result bundles (``replicate submit`` / ``replicate verify``)
 from __future__ import annotations
 
 import hashlib
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
+
+if TYPE_CHECKING:
+    from ..envs.core import GoalTask
 
 FINGERPRINT_VERSION = 1  # bump when the procedure changes: fingerprints of different versions never compare
 STEPS = 40
@@ -55,7 +58,8 @@ def states_hash(states: Any, tolerance: float = TOLERANCE) -> str:
 def fingerprint(task_id: str) -> dict[str, Any]:
     """The fingerprint of ``task_id`` on this installation (its procedure: :data:`PROCEDURE`)."""
     outer = gym.make(task_id).unwrapped
-    env = getattr(outer, "state_task", outer)  # an image task's physics is its state task's (no rendering)
+    # an image task's physics is its state task's (no rendering); every goalbench task is a GoalTask
+    env = cast("GoalTask", getattr(outer, "state_task", outer))
     try:
         env.reset(seed=0, options={"goal": env.sample_goals(1, np.random.default_rng(0))[0]})
         rng = np.random.default_rng(int.from_bytes(hashlib.sha256(task_id.encode()).digest()[:8], "little"))

@@ -25,12 +25,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import gymnasium as gym
 import numpy as np
 
 from .interfaces import Agent, Method
+
+if TYPE_CHECKING:  # not at run time: the evaluators import no task module until they build a task
+    from ..envs.core import GoalTask
 
 
 @dataclass
@@ -96,17 +99,19 @@ class EvaluationProtocol(ABC):
         return f"{self.task_id}/eval-v{self.version}"
 
     @staticmethod
-    def cases_for(task_id: str, per_task: dict[str, int], kind: str) -> int:
+    def cases_for(task_id: str, per_task: Mapping[str, int], kind: str) -> int:
         """The number of cases (episodes, samples) a protocol uses on ``task_id``; other tasks are an error."""
         if task_id not in per_task:
             raise ValueError(f"no {kind} protocol for {task_id!r}; valid task ids: {sorted(per_task)}")
         return per_task[task_id]
 
-    def _set_episodic_task(self, task_id: str, per_task: dict[str, int], kind: str) -> None:
+    def _set_episodic_task(self, task_id: str, per_task: Mapping[str, int], kind: str) -> None:
         """Keep an episodic protocol's task id, episodes and horizon (from the registry: no MuJoCo model is built)."""
         self.episodes = self.cases_for(task_id, per_task, kind)
         self.task_id = task_id
-        self.horizon = gym.spec(task_id).max_episode_steps
+        horizon = gym.spec(task_id).max_episode_steps
+        assert horizon is not None, f"{task_id} is registered with a horizon (goalbench.envs.TASKS)"
+        self.horizon = horizon
 
     def parameters(self) -> dict[str, Any]:
         """Every number that defines the protocol besides its cases (episodes, horizon, thresholds...)."""
@@ -168,7 +173,7 @@ def rollout_goal_reaching(
     per-episode reset options, one row per goal (e.g. which objects a scene has); ``record`` names further
     ``evaluation_state()`` entries kept in each rollout, one row per step from the reset on (ground truth the
     metrics need beyond the achieved goal, e.g. the Fetch gripper)."""
-    task = env.unwrapped
+    task = cast("GoalTask", env.unwrapped)  # every goalbench task is a GoalTask
     per_episode: dict[str, list[float]] = {}
     rollouts = []
     for index, goal in enumerate(goals):

@@ -96,7 +96,9 @@ _UNIT_TOLERANCE = 1e-6
 def build_model() -> mujoco.MjModel:
     """Gym's Ant asset with the authors' physics: gear 120 on every motor, RK4, timestep 0.01."""
     root = ElementTree.fromstring(ASSET.read_text())
-    root.find("option").attrib.update(integrator="RK4", timestep=str(TIMESTEP))
+    option = root.find("option")
+    assert option is not None, "the Ant asset sets its physics in an <option> element"
+    option.attrib.update(integrator="RK4", timestep=str(TIMESTEP))
     for motor in root.iter("motor"):
         motor.set("gear", str(GEAR))
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))

@@ -90,10 +90,13 @@ def wall_clearance(xy: np.ndarray) -> np.ndarray:
 def build_model() -> mujoco.MjModel:
     """The thesis's Ant (``ant_full_state``'s physics) with the labyrinth's wall blocks and an overhead camera."""
     root = ElementTree.fromstring(ASSET.read_text())
-    root.find("option").attrib.update(integrator="RK4", timestep=str(TIMESTEP))
+    option = root.find("option")
+    assert option is not None, "the Ant asset sets its physics in an <option> element"
+    option.attrib.update(integrator="RK4", timestep=str(TIMESTEP))
     for motor in root.iter("motor"):
         motor.set("gear", str(GEAR))
     world = root.find("worldbody")
+    assert world is not None, "the Ant asset has a <worldbody>"
     for index, (x, y) in enumerate(WALL_CENTERS):
         # conaffinity 1: the ant's geoms (contype 1, conaffinity 0) collide with it, as with the floor.
         ElementTree.SubElement(

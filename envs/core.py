@@ -163,6 +163,7 @@ class WrappedGoalTask(GoalTask):
         if self.render_mode is None:
             return None
         image = self._inner.render()
+        assert image is None or isinstance(image, np.ndarray), "an rgb_array render is one frame"
         close_at_exit(self._inner)  # its viewer, now open, is closed at exit even if this task never is
         return image
 

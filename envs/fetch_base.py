@@ -53,6 +53,11 @@ class FetchGoalTask(WrappedGoalTask):
     success_distance: ClassVar[float]
     #: The body whose position is the goal ("object", "gripper"): ``goal_distance`` reports it by this name.
     goal_body: ClassVar[str]
+    #: The text the action check names the fourth action entry by (what the finger command does in this task).
+    finger_action: ClassVar[str]
+    # Gymnasium-Robotics builds its Fetch env class inside a factory (get_base_fetch_env), so no class names the
+    # inner env's attributes (initial_gripper_xpos, height_offset, goal, _get_obs, ...): typed Any.
+    _inner: Any
 
     def __init__(
         self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480

@@ -129,7 +129,9 @@ def generate_goal_set(name: str) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m goalbench.envs.goal_sets", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m goalbench.envs.goal_sets", description=(__doc__ or "").split("\n\n")[0]
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("list", help="the goal sets, their sizes and hashes")
     for command, text in (

@@ -34,15 +34,19 @@ the image tasks unchanged. The layout is never ambiguous: ``size`` is at least 8
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from .core import GoalTask, reset_for_next_episode
 
+if TYPE_CHECKING:  # not at run time: the state task's module is imported by its entry point
+    from .sawyer_scene import SawyerTask
 
-def _state_task_class(entry_point: str) -> type[GoalTask]:
+
+def _state_task_class(entry_point: str) -> Callable[..., SawyerTask]:
     module, _, name = entry_point.partition(":")
     return getattr(importlib.import_module(module), name)
 

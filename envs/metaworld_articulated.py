@@ -70,12 +70,13 @@ from __future__ import annotations
 
 import pickle
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import mujoco
 import numpy as np
 from gymnasium import spaces
 from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+from metaworld.sawyer_xyz_env import RenderMode, SawyerXYZEnv
 from metaworld.types import Task
 
 from .core import WrappedGoalTask, deprecated_alias
@@ -160,6 +161,8 @@ class MetaWorldArticulatedEnv(WrappedGoalTask):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}  # Meta-World: 5 frames of 2.5 ms per step
     scene: ArticulatedScene
+    observation_space: spaces.Dict
+    _inner: SawyerXYZEnv
     provides_benchmark_reward = True
 
     def __init__(
@@ -168,7 +171,8 @@ class MetaWorldArticulatedEnv(WrappedGoalTask):
         self._set_episode_settings(max_episode_steps, render_mode)
         scene = self.scene
         inner_class = ALL_V3_ENVIRONMENTS[scene.inner_env]
-        self._inner = inner_class(render_mode=render_mode, width=width, height=height)
+        # _set_episode_settings has checked render_mode: None or "rgb_array", one of Meta-World's RenderMode
+        self._inner = inner_class(render_mode=cast("RenderMode | None", render_mode), width=width, height=height)
         # Meta-World's public way to fix a task: freezing its placement draw makes the objects' positions fixed.
         self._inner.set_task(
             Task(
@@ -348,6 +352,7 @@ class MetaWorldArticulatedEnv(WrappedGoalTask):
 
     def _info(self) -> dict[str, Any]:
         distance = self.goal_distance(self._state(), self._goal)["distance"]
+        assert self._benchmark is not None, "info is asked for after a reset"
         reward, success = self._benchmark
         return {
             "is_success": bool(distance < SUCCESS_DISTANCE),

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import atexit
 import weakref
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import mujoco
 
 _open: weakref.WeakSet[Any] = weakref.WeakSet()
 _exit_hook_registered = False
@@ -31,7 +34,7 @@ def close_at_exit(closable: Any) -> None:
         _exit_hook_registered = True
 
 
-def open_renderer(model: Any, height: int, width: int) -> Any:
+def open_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
     """A ``mujoco.Renderer`` of ``model`` (``height`` × ``width`` pixels), closed at exit if still open then."""
     import mujoco  # here: the module itself stays light enough for goalbench.envs.core to import
 

@@ -148,7 +148,8 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
         vertex_start, face_start = model.mesh_vertadr[mesh], model.mesh_faceadr[mesh]
         vertices = model.mesh_vert[vertex_start : vertex_start + model.mesh_vertnum[mesh]].astype(np.float64)
         triangles = model.mesh_face[face_start : face_start + faces]
-        vertices, triangles = fast_simplification.simplify(vertices, triangles, 1.0 - max_faces / faces)
+        # a 2-tuple: the third entry (the collapses) comes only with return_collapses=True
+        vertices, triangles = fast_simplification.simplify(vertices, triangles, 1.0 - max_faces / faces)  # pyright: ignore[reportAssignmentType]
         corners = vertices[triangles]
         face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
         normals = np.zeros_like(vertices)
@@ -496,6 +497,11 @@ class SawyerTask(GoalTask):
     −distance (the ``distance`` of the task's ``goal_distance``, the authors' reward on every Sawyer task)."""
 
     scene: SawyerScene
+    view_camera: ViewCamera  # the agent's view (the authors' camera), what goalbench.envs.image_goal shows
+
+    def view_start_for_goal(self, goal: np.ndarray) -> np.ndarray:
+        """The state the scene is put in to photograph ``goal`` achieved (goalbench.envs.image_goal)."""
+        raise NotImplementedError
 
     def _set_view_settings(self, max_episode_steps: int, render_mode: str | None, width: int, height: int) -> None:
         """The episode settings and the size of ``render()`` images."""
