@@ -27,7 +27,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -35,8 +35,9 @@ import torch
 
 from .. import envs
 from ..baselines.her import HER, HERConfig
-from ..benchmark.interfaces import config_to_dict, make_config
+from ..benchmark.interfaces import Method, config_to_dict, make_config
 from ..benchmark.registry import protocol_for
+from ..envs.image_goal import ImageGoalEnv
 from .runner import git_commit, package_versions
 from .stats import Interval, stratified_bootstrap_ci
 
@@ -154,9 +155,8 @@ def _success_pair(steps: int, seed: int) -> tuple[float, float]:
     method.train(steps)
     model = sb3_model(seed)
     model.learn(steps)
-    return protocol.evaluate(method).metrics["success_final"], protocol.evaluate(_Evaluated(model)).metrics[
-        "success_final"
-    ]
+    sb3 = cast(Method, _Evaluated(model))  # the goal-reaching evaluator asks a method for its name and agent() only
+    return protocol.evaluate(method).metrics["success_final"], protocol.evaluate(sb3).metrics["success_final"]
 
 
 def success_after(steps: int, seeds: int, workers: int) -> list[tuple[float, float]]:
@@ -282,7 +282,7 @@ def render(args: argparse.Namespace) -> dict[str, Any]:
         "tasks": {},
     }
     for task_id in args.task or image_task_ids():
-        env = gym.make(task_id).unwrapped
+        env = cast(ImageGoalEnv, gym.make(task_id).unwrapped)
         try:
             env.reset(seed=0)
             scene, camera = env.state_task.scene, env.camera
@@ -337,7 +337,7 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="goalbench-bench", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="goalbench-bench", description=(__doc__ or "").split("\n\n")[0])
     sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
     her.add_argument(

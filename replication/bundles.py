@@ -94,7 +94,9 @@ def method_code(cls: type) -> dict[str, Any]:
     """sha256 over the method's source: its module's file and, when the module is in a package, every .py file of
     that package (subpackages included), each hashed and listed by its path within the package."""
     module = sys.modules[cls.__module__]
-    path = Path(inspect.getsourcefile(module) or module.__file__).resolve()
+    source = inspect.getsourcefile(module) or module.__file__
+    assert source is not None, f"{cls.__module__} is loaded from a file"
+    path = Path(source).resolve()
     package = module.__package__ or ""
     if package:
         package_file = getattr(sys.modules.get(package), "__file__", None)
@@ -255,7 +257,9 @@ def _per_episode(store: Store, run_id: str) -> dict[str, Any]:
     evaluations: dict[int, dict[str, list[float | None]]] = {}
     for name in names:
         for step in store.artifact_steps(run_id, name):
-            _, array = store.artifact(run_id, name, step)
+            found = store.artifact(run_id, name, step)
+            assert found is not None, "a step that artifact_steps lists"
+            _, array = found
             evaluations.setdefault(step, {})[name.removeprefix("per_episode/")] = [
                 _json_number(value) for value in array.astype(float).ravel()
             ]

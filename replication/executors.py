@@ -18,7 +18,7 @@ from .runner import Outcome, RunUnit, execute_run
 
 BACKENDS = ("local", "ray")
 
-OnDone = Callable[[RunUnit, Outcome], None]
+OnDone = Callable[[RunUnit, Outcome], object]  # its return value is ignored
 
 
 def _single_thread_environment() -> None:

@@ -279,9 +279,9 @@ def task_table(spec: Spec, rows: list[Row], task: str) -> tuple[str, str] | None
         metrics = [
             _summary(
                 [
-                    run.values[metric] * spec.table_scale.get(metric, 1.0)
+                    value * spec.table_scale.get(metric, 1.0)
                     for run in observed
-                    if run.values[metric] is not None
+                    if (value := run.values[metric]) is not None
                 ]
             )
             for metric in spec.table_metrics
@@ -301,7 +301,7 @@ def task_table(spec: Spec, rows: list[Row], task: str) -> tuple[str, str] | None
         means.append(
             None
             if headline is None
-            else _mean([run.values[headline[0]] for run in observed if run.values[headline[0]] is not None])
+            else _mean([value for run in observed if (value := run.values[headline[0]]) is not None])
         )
     if not lines:
         return None
@@ -326,7 +326,7 @@ def suite_table(spec: Spec, rows: list[Row]) -> tuple[str, str] | None:
         for metric in spec.table_metrics:
             scale = spec.table_scale.get(metric, 1.0)
             seed_means = [
-                float(np.mean([run.values[metric] for run in runs.values()])) * scale
+                float(np.mean([value for run in runs.values() if (value := run.values[metric]) is not None])) * scale
                 for runs in complete.values()
                 if all(run.finished and run.values[metric] is not None for run in runs.values())
             ]

@@ -28,6 +28,7 @@ import numpy as np
 import vl_convert
 from PIL import Image
 
+from ..benchmark.interfaces import MethodVariant
 from ..benchmark.registry import MethodNotFound, load_method
 from . import stats
 from .claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
@@ -396,6 +397,7 @@ def _thesis_points(
     task = figure.get("task") or (None if multi_task else table.spec.tasks[0])
     if multi_task and task is None:
         return []
+    assert task is not None  # a single-task table's task is its only one
     scale = table.spec.table_scale.get(figure["metric"], 1.0)
     points = []
     for variant in table.spec.variants:
@@ -495,7 +497,8 @@ def _heatmap(array: np.ndarray, title: str, markers: list[tuple[str, np.ndarray]
         layers.append(
             alt.Chart(alt.Data(values=marks)).mark_text(fontSize=16, color="white").encode(x=x, y=y, text="text:N")
         )
-    return alt.layer(*layers).properties(title=title, width=240, height=240)
+    # altair types layer() as LayerChart | FacetChart: a FacetChart only when given facet arguments, none here
+    return alt.layer(*layers).properties(title=title, width=240, height=240)  # pyright: ignore[reportReturnType]
 
 
 def _panels(table: ResultTable, figure: dict[str, Any]) -> list[dict[str, Any]]:
@@ -562,7 +565,7 @@ def _strip_image(strips: np.ndarray, reconstructions: np.ndarray | None) -> Imag
             images.append(Image.fromarray(np.squeeze(reconstructions[row])).convert("RGB").resize((width, height)))
         images += [Image.fromarray(frame) for frame in strips[row, 1:]]
         for column, image in enumerate(images):
-            cell = image.resize((width * STRIP_SCALE, height * STRIP_SCALE), Image.NEAREST)
+            cell = image.resize((width * STRIP_SCALE, height * STRIP_SCALE), Image.Resampling.NEAREST)
             sheet.paste(cell, (column * (width * STRIP_SCALE + gap), row * (height * STRIP_SCALE + gap)))
     return sheet
 
@@ -599,7 +602,7 @@ def _image_grid(images: np.ndarray, columns: int = 8) -> Image.Image:
     cell_width, cell_height = width * STRIP_SCALE + gap, height * STRIP_SCALE + gap
     sheet = Image.new("RGB", (min(count, columns) * cell_width, rows * cell_height), "white")
     for index, image in enumerate(images):
-        cell = Image.fromarray(image).resize((width * STRIP_SCALE, height * STRIP_SCALE), Image.NEAREST)
+        cell = Image.fromarray(image).resize((width * STRIP_SCALE, height * STRIP_SCALE), Image.Resampling.NEAREST)
         sheet.paste(cell, ((index % columns) * cell_width, (index // columns) * cell_height))
     return sheet
 
@@ -665,7 +668,9 @@ def method_choices(spec: Spec) -> list[list[str]]:
             cls = load_method(method)
         except MethodNotFound:
             continue  # an outside method: its choices are its author's to state
-        for klass in (*cls.__mro__, *cls.config_class.__mro__):
+        # A variant is its declaring module, then the classes of the method it builds.
+        declared = (cls, *cls.method.__mro__) if isinstance(cls, MethodVariant) else cls.__mro__
+        for klass in (*declared, *cls.config_class.__mro__):
             module = inspect.getmodule(klass)
             if module and module.__name__.startswith("goalbench.baselines") and method not in users.get(module, []):
                 users.setdefault(module, []).append(method)
@@ -717,7 +722,7 @@ def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
                 ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
                 error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
                 rows.append(
-                    ([task.removeprefix("goalbench/")] if multi_task else [])
+                    ([task.removeprefix("goalbench/")] if task is not None else [])  # None: single-task
                     + [
                         label,
                         metric + (f" ×{scale:g}" if scale != 1 else ""),

@@ -53,7 +53,7 @@ def iqm(values: npt.ArrayLike, axis: int | None = None) -> float | np.ndarray:
     As robust to outlier runs as the median, but it averages half the data,
     so it is much less noisy than the median when there are few seeds.
     """
-    result = trim_mean(np.asarray(values, dtype=float), 0.25, axis=axis)
+    result = trim_mean(np.asarray(values, dtype=float), 0.25, axis=axis)  # pyright: ignore[reportArgumentType]  (SciPy takes axis=None: all values; its stub says int)
     return float(result) if np.ndim(result) == 0 else result
 
 
@@ -327,13 +327,15 @@ def one_sample_test(values: npt.ArrayLike, *, confidence: float = 0.95) -> TestR
     """Student's one-sample t-test of mean(values) > 0: a threshold (values minus the bound) or a paired
     comparison (per-seed differences)."""
     x = _as_seeds(values, "values")
-    return _t_result(*(float(part) for part in t_parts(x)), (x.size,), confidence)
+    point, standard_error, df = (float(part) for part in t_parts(x))
+    return _t_result(point, standard_error, df, (x.size,), confidence)
 
 
 def welch_test(x: npt.ArrayLike, y: npt.ArrayLike, *, confidence: float = 0.95) -> TestResult:
     """Welch's t-test of mean(x) - mean(y) > 0 for independent arms (unequal variances allowed)."""
     x, y = _as_seeds(x, "x"), _as_seeds(y, "y")
-    return _t_result(*(float(part) for part in t_parts(x, y)), (x.size, y.size), confidence)
+    point, standard_error, df = (float(part) for part in t_parts(x, y))
+    return _t_result(point, standard_error, df, (x.size, y.size), confidence)
 
 
 def holm_adjust(p_values: npt.ArrayLike) -> np.ndarray:

@@ -32,7 +32,7 @@ import urllib.parse
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -421,7 +421,7 @@ class Store:
             member = self._connection.execute(
                 "SELECT spec_id, variant FROM members WHERE run_id = ? ORDER BY spec_id, variant LIMIT 1", (run_id,)
             ).fetchone()
-            spec_id, variant = member if member else ("", "")
+            spec_id, variant = cast(tuple[str, str], member) if member else ("", "")
         return RunRecord(
             run_id=row[0],
             spec_id=spec_id,
