@@ -28,12 +28,12 @@ leave open are listed in fig-3.14's and fig-3.12's choice tables.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import torch
 
-from ..benchmark.interfaces import make_config
+from ..benchmark.interfaces import MethodVariant, make_config
 from ..envs.ant_maze import SUCCESS_DISTANCE
 from .core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
 from .core.goal_proposers import GoalProposer
@@ -448,20 +448,23 @@ class LatentGANGoals(GANGoals):
         self.iteration_images = np.array(state["iteration_images"], dtype=np.uint8)
 
 
-class AutoGoalGAN(SkewFit):
-    """Skew-Fit's loop with the goal GAN in latent space as the goal proposer, no density estimated."""
+# Skew-Fit's loop with the goal GAN in latent space as the goal proposer, no density estimated (the VAE trains on
+# uniform buffer samples).
+AutoGoalGAN = MethodVariant(
+    SkewFit,
+    "autogoal-gan",
+    AutoGoalGANConfig,
+    __name__,
+    parts={"goal_proposer": LatentGANGoals, "estimates_densities": False},
+)
 
-    name = "autogoal-gan"
-    config_class = AutoGoalGANConfig
-    estimates_densities: ClassVar[bool] = False  # the VAE trains on uniform buffer samples; goals come from the GAN
-    goal_proposer = LatentGANGoals
 
-
-class AutoGoalGANState(SkewFitState):
-    """AutoGoal GAN on the state-based Ant labyrinth (Fig 3.12): a GAN over XY goals in the goal-space box; the
-    module docstring's "State version"."""
-
-    name = "autogoal-gan-state"
-    config_class = AutoGoalGANStateConfig
-    estimates_densities: ClassVar[bool] = False  # no VAE: goals come from the GAN
-    goal_proposer = GANGoals
+# AutoGoal GAN on the state-based Ant labyrinth (Fig 3.12): a GAN over XY goals in the goal-space box, no VAE; the
+# module docstring's "State version".
+AutoGoalGANState = MethodVariant(
+    SkewFitState,
+    "autogoal-gan-state",
+    AutoGoalGANStateConfig,
+    __name__,
+    parts={"goal_proposer": GANGoals, "estimates_densities": False},
+)

@@ -29,12 +29,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..benchmark.interfaces import MethodVariant
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Strategy, TensorBatch
@@ -245,24 +246,28 @@ class DISCERNImagesConfig(DISCERNGoalsConfig):
         self.discriminator()  # its checks (decoys fewer than the batch, a positive future fraction)
 
 
-class DISCERNImages(SkewFit):
-    """DISCERN on images: DISCERN-g's goal buffer and the discriminator's reward on VAE latents (module docstring)."""
+def discern_images_learner(
+    observation_dim: int,
+    goal_dim: int,
+    low: np.ndarray,
+    high: np.ndarray,
+    sac: SACConfig,
+    config: DISCERNImagesConfig,
+    *,
+    generator: torch.Generator,
+    device: str,
+) -> DISCERNLearner:
+    """DISCERN's learner with the discriminator's settings of ``config`` (RIG builds it on latents: policy, Q and ξ)."""
+    return DISCERNLearner(
+        observation_dim, goal_dim, low, high, sac, config.discriminator(), generator=generator, device=device
+    )
 
-    name = "discern-images"
-    config_class = DISCERNImagesConfig
-    estimates_densities: ClassVar[bool] = False
-    goal_proposer = GoalBufferGoals
 
-    def build_learner(self, observation_dim: int, goal_dim: int) -> DISCERNLearner:
-        low, high = self.env.action_space.low, self.env.action_space.high
-        latent_dim = self.config.latent_dim  # policy, Q and ξ all on latents, as RIG's
-        return DISCERNLearner(
-            latent_dim,
-            latent_dim,
-            low,
-            high,
-            self.config.sac,
-            self.config.discriminator(),
-            generator=self.generator,
-            device=self.device,
-        )
+# DISCERN on images: DISCERN-g's goal buffer and the discriminator's reward on VAE latents (module docstring).
+DISCERNImages = MethodVariant(
+    SkewFit,
+    "discern-images",
+    DISCERNImagesConfig,
+    __name__,
+    parts={"goal_proposer": GoalBufferGoals, "estimates_densities": False, "sac_learner": discern_images_learner},
+)

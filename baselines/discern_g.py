@@ -23,10 +23,11 @@ The sizes and probabilities are listed in fig-3.14's and fig-3.12's choice table
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
+from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import GoalProposer
 from .skewfit import SkewFit, SkewFitConfig
 from .skewfit_state import SkewFitState, SkewFitStateConfig
@@ -154,13 +155,14 @@ class GoalBufferGoals(GoalProposer):
         self.goal_buffer.load_state_dict(state)
 
 
-class DISCERNGoals(SkewFit):
-    """Skew-Fit's loop with DISCERN's goal buffer as the goal proposer, no density estimated."""
-
-    name = "discern-g"
-    config_class = DISCERNGoalsConfig
-    estimates_densities: ClassVar[bool] = False
-    goal_proposer = GoalBufferGoals
+# Skew-Fit's loop with DISCERN's goal buffer as the goal proposer, no density estimated.
+DISCERNGoals = MethodVariant(
+    SkewFit,
+    "discern-g",
+    DISCERNGoalsConfig,
+    __name__,
+    parts={"goal_proposer": GoalBufferGoals, "estimates_densities": False},
+)
 
 
 @dataclass
@@ -207,10 +209,11 @@ class GoalBufferStateGoals(GoalProposer):
         self.goal_buffer.load_state_dict(state)
 
 
-class DISCERNGoalsState(SkewFitState):
-    """DISCERN-g on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
-
-    name = "discern-g-state"
-    config_class = DISCERNGoalsStateConfig
-    estimates_densities: ClassVar[bool] = False
-    goal_proposer = GoalBufferStateGoals
+# DISCERN-g on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version".
+DISCERNGoalsState = MethodVariant(
+    SkewFitState,
+    "discern-g-state",
+    DISCERNGoalsStateConfig,
+    __name__,
+    parts={"goal_proposer": GoalBufferStateGoals, "estimates_densities": False},
+)

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..benchmark.interfaces import MethodVariant
 from .core.vae import SpatialAutoencoder
-from .lange_riedmiller import LangeRiedmiller, LangeRiedmillerConfig
+from .lange_riedmiller import LangeRiedmillerConfig
+from .rig import RIG
 
 
 @dataclass
@@ -25,7 +27,7 @@ class DSAEConfig(LangeRiedmillerConfig):
     latent_dim: int = 32  # 16 feature points (Finn et al.'s 32 coordinates)
 
 
-class DSAE(LangeRiedmiller):
-    name = "dsae"
-    config_class = DSAEConfig
-    representation = SpatialAutoencoder
+# L&R's loop (RIG pursuing the task's goal images) with the spatial autoencoder.
+DSAE = MethodVariant(
+    RIG, "dsae", DSAEConfig, __name__, parts={"representation": SpatialAutoencoder, "imagines_goals": False}
+)

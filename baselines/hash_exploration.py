@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import RewardBonus
 from .core.hash_count import SimHashCounter, count_bonus
 from .skewfit import SkewFit, SkewFitConfig
@@ -124,13 +125,14 @@ class HashCountBonus(RewardBonus):
         self.counted_episodes = int(state["counted_episodes"])
 
 
-class HashExploration(SkewFit):
-    """Skew-Fit's loop with RIG's prior goals and the SimHash count bonus, no density estimated."""
-
-    name = "hash-exploration"
-    config_class = HashExplorationConfig
-    estimates_densities = False  # RIG's goals and uniform VAE batches: no density is estimated
-    reward_bonus = HashCountBonus
+# Skew-Fit's loop with RIG's prior goals and the SimHash count bonus; uniform VAE batches, no density estimated.
+HashExploration = MethodVariant(
+    SkewFit,
+    "hash-exploration",
+    HashExplorationConfig,
+    __name__,
+    parts={"reward_bonus": HashCountBonus, "estimates_densities": False},
+)
 
 
 @dataclass
@@ -213,10 +215,12 @@ class HashStateBonus(RewardBonus):
         self.hash_scale = None if scale is None else np.asarray(scale, dtype=np.float64).copy()
 
 
-class HashExplorationState(SkewFitState):
-    """#-Exploration on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
-
-    name = "hash-exploration-state"
-    config_class = HashExplorationStateConfig
-    estimates_densities = False  # HER's uniform buffer goals: no VAE, no density
-    reward_bonus = HashStateBonus
+# #-Exploration on the state-based Ant labyrinth (Fig 3.12), HER's uniform buffer goals, no VAE, no density; the
+# module docstring's "State version".
+HashExplorationState = MethodVariant(
+    SkewFitState,
+    "hash-exploration-state",
+    HashExplorationStateConfig,
+    __name__,
+    parts={"reward_bonus": HashStateBonus, "estimates_densities": False},
+)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import RewardBonus
 from .skewfit import SkewFit, SkewFitConfig
 
@@ -85,9 +86,5 @@ class HazanBonus(RewardBonus):
         self.log_density_mean, self.log_density_std = (float(value) for value in state["log_density_statistics"])
 
 
-class Hazan(SkewFit):
-    """Skew-Fit with Hazan et al.'s entropy-gradient reward bonus."""
-
-    name = "hazan"
-    config_class = HazanConfig
-    reward_bonus = HazanBonus
+# Skew-Fit with Hazan et al.'s entropy-gradient reward bonus.
+Hazan = MethodVariant(SkewFit, "hazan", HazanConfig, __name__, parts={"reward_bonus": HazanBonus})

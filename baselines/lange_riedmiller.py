@@ -15,8 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
+from ..benchmark.interfaces import MethodVariant
 from .core.replay import RelabelConfig
 from .core.vae import ConvAutoencoder
 from .rig import RIG, RIGConfig
@@ -35,11 +34,11 @@ class LangeRiedmillerConfig(RIGConfig):
             raise ValueError(f"L&R's reward is the distance in code space (latent_distance), got {self.reward!r}")
 
 
-class LangeRiedmiller(RIG):
-    name = "lange-riedmiller"
-    config_class = LangeRiedmillerConfig
-    representation = ConvAutoencoder
-
-    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The task's own goal image for this episode, encoded."""
-        return self.encode(observation["desired_goal"][None])[0][0].astype(np.float32)
+# RIG with the autoencoder, pursuing the task's own goal image in each episode.
+LangeRiedmiller = MethodVariant(
+    RIG,
+    "lange-riedmiller",
+    LangeRiedmillerConfig,
+    __name__,
+    parts={"representation": ConvAutoencoder, "imagines_goals": False},
+)

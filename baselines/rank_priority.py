@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import rankdata
 
+from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import GoalProposer
 from .skewfit import SkewFit, SkewFitConfig
 from .skewfit_state import SkewFitState, SkewFitStateConfig
@@ -81,12 +82,8 @@ class RankGoals(GoalProposer):
         return method.buffer.latents_at(chosen).astype(np.float32)
 
 
-class RankPriority(SkewFit):
-    """Skew-Fit with the novelty-rank goal proposer."""
-
-    name = "rank-priority"
-    config_class = RankPriorityConfig
-    goal_proposer = RankGoals
+# Skew-Fit with the novelty-rank goal proposer.
+RankPriority = MethodVariant(SkewFit, "rank-priority", RankPriorityConfig, __name__, parts={"goal_proposer": RankGoals})
 
 
 @dataclass
@@ -115,9 +112,7 @@ class RankStateGoals(GoalProposer):
         return method.candidate_goals[rng.choice(len(method.candidate_goals), size=n, p=self.goal_probabilities)]
 
 
-class RankPriorityState(SkewFitState):
-    """Rank-Based Priority on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version"."""
-
-    name = "rank-priority-state"
-    config_class = RankPriorityStateConfig
-    goal_proposer = RankStateGoals
+# Rank-Based Priority on the state-based Ant labyrinth (Fig 3.12); the module docstring's "State version".
+RankPriorityState = MethodVariant(
+    SkewFitState, "rank-priority-state", RankPriorityStateConfig, __name__, parts={"goal_proposer": RankStateGoals}
+)

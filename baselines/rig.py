@@ -154,6 +154,9 @@ class RIG(OffPolicyGoalMethod):
     task_kinds = frozenset({"image"})
     config_class = RIGConfig
     representation: RepresentationFactory = ConvVAE  # L&R and DSAE swap in their autoencoders
+    #: False: each episode pursues the task's own goal image, encoded (L&R and DSAE, which have no prior to imagine
+    #: goals from); True: RIG's imagined goals.
+    imagines_goals: ClassVar[bool] = True
     checkpoint_attributes: ClassVar[tuple[str, ...]] = (
         "vae",
         "vae_optimizer",
@@ -351,7 +354,10 @@ class RIG(OffPolicyGoalMethod):
             self.pickups += int(np.sum(lifted[1:] & ~lifted[:-1]))
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The episode's goal latent: RIG imagines it, z_g ~ p(z)."""
+        """The episode's goal latent: RIG imagines it, z_g ~ p(z); without ``imagines_goals``, e(g) of the task's goal
+        image."""
+        if not self.imagines_goals:
+            return self.encode(observation["desired_goal"][None])[0][0].astype(np.float32)
         return self.goal_reward.sample_goals(1, self.rng)[0].astype(np.float32)
 
     def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -168,6 +168,59 @@ class Method(ABC):
         return None
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class MethodVariant:
+    """A method that is another method with other parts: data, not a subclass (composition over inheritance).
+
+    ``method`` is the class that trains; ``parts`` replace its part attributes (e.g. Skew-Fit's ``goal_proposer``,
+    RIG's ``representation``) on each instance it builds, set before the method's ``__init__`` runs, so that the
+    instance is built exactly as a subclass declaring them would be. Called like a method class, ``variant(task_id,
+    config, seed=..., device=...)``, and read like one by the harness (``name``, ``config_class``, ``budget_unit``,
+    ``task_kinds``, ``provides``). ``module`` is the module that declares it (its docstring describes it)."""
+
+    method: type[Method]
+    name: str
+    config_class: type
+    module: str
+    parts: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        unknown = sorted(part for part in self.parts if not hasattr(self.method, part))
+        if unknown:
+            raise ValueError(f"{self.method.__name__} has no parts named {unknown}; a variant only replaces parts")
+        if not issubclass(self.config_class, self.method.config_class):
+            raise TypeError(
+                f"{self.name}'s config_class {self.config_class.__name__} must extend "
+                f"{self.method.__name__}'s {self.method.config_class.__name__}"
+            )
+        object.__setattr__(self, "__module__", self.module)  # so that inspect.getmodule finds the declaring module
+
+    @property
+    def budget_unit(self) -> BudgetUnit:
+        return self.method.budget_unit
+
+    @property
+    def task_kinds(self) -> frozenset[TaskKind] | None:
+        return self.method.task_kinds
+
+    def provides(self, capability: str) -> bool:
+        return self.method.provides(capability)
+
+    def part(self, attribute: str) -> Any:
+        """The part ``attribute`` of the methods it builds: its own, else the method's."""
+        return self.parts[attribute] if attribute in self.parts else getattr(self.method, attribute)
+
+    def __call__(self, task_id: str, config: Any, *, seed: int, device: str = "cpu") -> Method:
+        if not isinstance(config, self.config_class):
+            raise TypeError(f"{self.name} expects a {self.config_class.__name__}, got {type(config).__name__}")
+        method = self.method.__new__(self.method)
+        method.name = self.name
+        for attribute, part in self.parts.items():
+            setattr(method, attribute, part)
+        method.__init__(task_id, config, seed=seed, device=device)
+        return method
+
+
 # The one rule for config overrides (spec tables, test configs, ``--method ...@CONFIG.toml``): a nested config table
 # (a learner's ``sac``/``td3``/``ddpg``, AutoGoal GAN's ``gan``) merges key by key onto the *method's* default of that
 # table (Skew-Fit-state's ``sac = { batch_size = 16 }`` keeps its Table C.5 discount and reward scale); a table whose

@@ -17,7 +17,7 @@ from typing import Any
 import gymnasium as gym
 
 from .. import envs  # registers the task ids that task_kind looks up
-from .interfaces import Method, TaskKind, make_config
+from .interfaces import Method, MethodVariant, TaskKind, make_config
 from .protocol import EvaluationProtocol
 
 BUILTIN_METHODS: dict[str, str] = {
@@ -111,10 +111,13 @@ def method_path(name_or_path: str) -> str:
     return name_or_path
 
 
-def load_method(name_or_path: str) -> type[Method]:
+def load_method(name_or_path: str) -> type[Method] | MethodVariant:
+    """The method class, or the :class:`MethodVariant` (a method with other parts), behind a name or import path."""
     cls = _import(method_path(name_or_path))
-    if not (isinstance(cls, type) and issubclass(cls, Method)):
-        raise MethodNotFound(f"{name_or_path!r} is not a subclass of goalbench.benchmark.interfaces.Method")
+    if not (isinstance(cls, MethodVariant) or (isinstance(cls, type) and issubclass(cls, Method))):
+        raise MethodNotFound(
+            f"{name_or_path!r} is neither a subclass of goalbench.benchmark.interfaces.Method nor a MethodVariant"
+        )
     return cls
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from ..benchmark.interfaces import Method
+from ..benchmark.interfaces import Method, MethodVariant
 from ..benchmark.registry import OutsideMethod, load_method, protocol_class, task_kind
 from .spec import Spec
 
@@ -57,7 +57,7 @@ def needed_capabilities(spec: Spec, task_id: str) -> dict[str, str]:
     return needed
 
 
-def method_mismatches(spec: Spec, scale: str, variant_key: str, cls: type[Method]) -> list[str]:
+def method_mismatches(spec: Spec, scale: str, variant_key: str, cls: type[Method] | MethodVariant) -> list[str]:
     """What keeps ``cls`` (as variant ``variant_key``) from running ``spec`` at ``scale``; empty when it fits."""
     problems = []
     if cls.budget_unit != spec.budget_unit:
@@ -75,9 +75,10 @@ def method_mismatches(spec: Spec, scale: str, variant_key: str, cls: type[Method
             )
         for capability, why in needed_capabilities(spec, task_id).items():
             if not cls.provides(capability):
+                trained = cls.method if isinstance(cls, MethodVariant) else cls  # the class to implement it on
                 problems.append(
                     f"{spec.id}: {variant_key} has no {capability}() ({why}); implement "
-                    f"{cls.__name__}.{capability}() or leave {spec.id} out"
+                    f"{trained.__name__}.{capability}() or leave {spec.id} out"
                 )
     return problems
 

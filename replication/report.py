@@ -28,6 +28,7 @@ import numpy as np
 import vl_convert
 from PIL import Image
 
+from ..benchmark.interfaces import MethodVariant
 from ..benchmark.registry import MethodNotFound, load_method
 from . import stats
 from .claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
@@ -667,7 +668,9 @@ def method_choices(spec: Spec) -> list[list[str]]:
             cls = load_method(method)
         except MethodNotFound:
             continue  # an outside method: its choices are its author's to state
-        for klass in (*cls.__mro__, *cls.config_class.__mro__):
+        # A variant is its declaring module, then the classes of the method it builds.
+        declared = (cls, *cls.method.__mro__) if isinstance(cls, MethodVariant) else cls.__mro__
+        for klass in (*declared, *cls.config_class.__mro__):
             module = inspect.getmodule(klass)
             if module and module.__name__.startswith("goalbench.baselines") and method not in users.get(module, []):
                 users.setdefault(module, []).append(method)

@@ -115,7 +115,7 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
 def test_defaults():
     config = HazanConfig()
     assert (config.bonus_weight, config.goal_source, config.alpha) == (0.1, "skewed", -1.0)
-    assert Hazan.estimates_densities
+    assert Hazan.part("estimates_densities")
 
 
 @pytest.mark.parametrize(
