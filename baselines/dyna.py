@@ -121,6 +121,9 @@ class TransitionModel(torch.nn.Module):
 class DynaLearner(ODACLearner):
     """ODAC's learner with a whole-state model whose k = 1 rollouts fill most of each batch."""
 
+    odac: DynaConfig
+    model: TransitionModel  # what build_model gives; Dyna always learns it (DynaConfig checks dynamics)
+
     def build_model(self, observation_dim: int, goal_dim: int, generator: torch.Generator) -> TransitionModel:
         return TransitionModel(
             observation_dim,

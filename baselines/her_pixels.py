@@ -307,6 +307,7 @@ class HERPixels(OffPolicyGoalMethod):
 
     name = "her-pixels"
     task_kinds = frozenset({"image"})
+    buffer: ImageReplayBuffer  # what build_buffer gives
     config_class = HERPixelsConfig
 
     def build_exploration(self) -> OrnsteinUhlenbeckActionNoise:

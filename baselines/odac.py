@@ -253,6 +253,7 @@ class ODACLearner(SAC):
 
     def model_loss(self, batch: TensorBatch) -> torch.Tensor:
         """Eq. 2.21 on the real transition: −log p_ψ of the next achieved goal (independent of the relabelled goal)."""
+        assert self.model is not None  # called only with learned dynamics
         return -self.model.log_prob(
             batch.observation, batch.action, batch.achieved_goal, batch.next_achieved_goal
         ).mean()
@@ -289,6 +290,7 @@ class ODACLearner(SAC):
                 f"{type(self).__name__} model_loss is {value}; the learner's state is unchanged by it"
             )
         diagnostics = super().update(self.critic_batch(batch))
+        assert self.model_optimizer is not None  # exists with the model
         self.model_optimizer.zero_grad(set_to_none=True)
         model_loss.backward()
         self.model_optimizer.step()
@@ -310,6 +312,7 @@ class ODAC(OffPolicyGoalMethod):
     name = "odac"
     config_class = ODACConfig
     sac_learner = ODACLearner
+    learner: ODACLearner  # built from sac_learner
 
     def reward_function(self) -> RewardFunction:
         """ODAC's derived reward r̂(s, a, g) now (thesis Fig B.4), on tasks whose observation is the achieved goal."""

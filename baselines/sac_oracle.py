@@ -55,6 +55,7 @@ class SACOracle(OffPolicyGoalMethod):
 
     def add_episode(self, rows: dict[str, np.ndarray], actions: np.ndarray, infos: list[dict[str, Any]]) -> None:
         if self.uses_benchmark_reward:
+            assert isinstance(self.buffer, StoredRewardReplayBuffer)  # build_buffer's, with a benchmark reward
             self.buffer.add_episode(rows, actions, [info["benchmark_reward"] for info in infos])
         else:
             self.buffer.add_episode(rows, actions)

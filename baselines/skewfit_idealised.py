@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -135,7 +135,7 @@ class IdealisedSkewFit(Method):
         if gym.spec(task_id).entry_point != f"{FourRoomsEnv.__module__}:{FourRoomsEnv.__name__}":
             raise ValueError(f"{self.name} needs a FourRooms task (goalbench/FourRooms-v1, -smoke-v1), got {task_id!r}")
         # The arena size comes from the task, so the method and the task's evaluator always agree on it.
-        self.env: FourRoomsEnv = gym.make(task_id).unwrapped
+        self.env: FourRoomsEnv = cast(FourRoomsEnv, gym.make(task_id).unwrapped)  # the entry point checked above
         env = self.env
         self.noise_std = config.goal_noise_std * env.size / MAIN_TEXT_SIZE
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -132,15 +132,17 @@ def door_task(task_id: str) -> ImageGoalEnv:
         raise ValueError(
             f"{task_id!r} is not a Visual Door image task; use goalbench/VisualDoorDensity-v1 (or its -smoke-v1)"
         )
-    return gym.make(task_id).unwrapped
+    return cast(ImageGoalEnv, gym.make(task_id).unwrapped)  # the entry point checked above
 
 
 def random_policy_images(task: ImageGoalEnv, n: int, episode_steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """``n`` images (n, H, W, 3) uint8 and their ground-truth states (n, 4) from episodes of ``episode_steps`` images
     starting at the door task's start, under Ornstein-Uhlenbeck random actions seeded by ``seed``."""
+    action_space = task.action_space
+    assert isinstance(action_space, gym.spaces.Box), "the door's actions are a box"
     rng = np.random.default_rng(seed)
-    noise = OrnsteinUhlenbeckNoise(task.action_space.shape[0])
-    low, high = task.action_space.low, task.action_space.high
+    noise = OrnsteinUhlenbeckNoise(action_space.shape[0])
+    low, high = action_space.low, action_space.high
     images, states = [], []
     while len(images) < n:
         observation, info = task.reset(
@@ -197,6 +199,7 @@ class GradientMoments:
             self._mean, self._squared_deviations = torch.zeros_like(gradient), torch.zeros_like(gradient)
         if gradient.shape != self._mean.shape:
             raise ValueError(f"gradients must all have {self._mean.numel()} entries, got {gradient.numel()}")
+        assert self._squared_deviations is not None  # set with _mean
         self.count += 1
         delta = gradient - self._mean
         self._mean += delta / self.count

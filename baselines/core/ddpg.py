@@ -34,7 +34,7 @@ from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     DeterministicActor,
-    TransitionBatch,
+    Transitions,
     TwinQ,
     adam,
     check_batch,
@@ -113,12 +113,13 @@ class DDPG(Checkpointable):
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
 
-    def update(self, batch: TransitionBatch) -> dict[str, float]:
+    def update(self, batch: Transitions) -> dict[str, float]:
         """One critic step, one actor step and the target updates; returns diagnostics."""
         check_batch(batch, self.observation_dim, self.goal_dim, self.action_dim)
         config = self.config
         observation, next_observation, goal = batch.observation, batch.next_observation, batch.desired_goal
         if self.observation_normaliser is not None:
+            assert self.goal_normaliser is not None  # the two normalisers exist together (normalise_inputs)
             observation = self.observation_normaliser(observation)
             next_observation = self.observation_normaliser(next_observation)
             goal = self.goal_normaliser(goal)
@@ -138,7 +139,7 @@ class DDPG(Checkpointable):
 
         # One device sync for the check and the diagnostics together.
         values = torch.stack([critic_loss, actor_loss, q.mean()]).tolist()
-        diagnostics = dict(zip(("critic_loss", "actor_loss", "q_mean"), values))
+        diagnostics: dict[str, float] = dict(zip(("critic_loss", "actor_loss", "q_mean"), values))
         raise_if_not_finite("DDPG", {"critic_loss": values[0], "actor_loss": values[1]}, batch)
 
         self.critic_optimizer.zero_grad(set_to_none=True)
@@ -165,6 +166,7 @@ class DDPG(Checkpointable):
         """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
         ``generator``; none: μ itself) when ``explore``. Inputs are raw (normalised here when ``normalise_inputs`` is on)."""
         if self.observation_normaliser is not None:
+            assert self.goal_normaliser is not None  # the two normalisers exist together (normalise_inputs)
             observation, goal = self.observation_normaliser(observation), self.goal_normaliser(goal)
         action = self.actor.act(observation, goal)
         if not explore or self.exploration is None:
@@ -183,6 +185,7 @@ class DDPG(Checkpointable):
             raise ValueError(
                 "this DDPG does not normalise its inputs (normalise_inputs is off): no statistics to update"
             )
+        assert self.goal_normaliser is not None  # the two normalisers exist together (normalise_inputs)
         self.observation_normaliser.update(observations)
         self.goal_normaliser.update(goals)
 

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from ... import envs  # noqa: F401  (registers the task ids)
+from ...envs.image_goal import ImageGoalEnv
 from .exploration import OrnsteinUhlenbeckNoise
 from .vae import Representation, images_to_tensor
 
@@ -33,11 +34,13 @@ def collect_random_images(task_id: str, n: int, seed: int, *, reset_every: int =
         raise ValueError(f"n and reset_every must be positive, got {n} and {reset_every}")
     env = gym.make(task_id)
     task = env.unwrapped
-    if not hasattr(task, "state_task"):
+    if not isinstance(task, ImageGoalEnv):
         raise ValueError(f"{task_id} is not an image task (goalbench.envs.image_goal.ImageGoalEnv)")
+    action_space = env.action_space
+    assert isinstance(action_space, gym.spaces.Box), "the image tasks' actions are a box"
     rng = np.random.default_rng(seed)
-    noise = OrnsteinUhlenbeckNoise(env.action_space.shape[0])
-    low, high = env.action_space.low, env.action_space.high
+    noise = OrnsteinUhlenbeckNoise(action_space.shape[0])
+    low, high = action_space.low, action_space.high
     images = []
     try:
         while len(images) < n:

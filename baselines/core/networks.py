@@ -24,7 +24,7 @@ import copy
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -51,7 +51,25 @@ class TransitionBatch:
     terminal: torch.Tensor  # (B,) float: 1.0 where s′ ends the episode, so the target does not bootstrap
 
 
-def check_batch(batch: TransitionBatch, observation_dim: int, goal_dim: int, action_dim: int) -> None:
+class Transitions(Protocol):
+    """What an update reads of a batch: :class:`TransitionBatch`'s six tensors (read-only), which the replay
+    buffer's ``TensorBatch`` has too."""
+
+    @property
+    def observation(self) -> torch.Tensor: ...
+    @property
+    def desired_goal(self) -> torch.Tensor: ...
+    @property
+    def action(self) -> torch.Tensor: ...
+    @property
+    def reward(self) -> torch.Tensor: ...
+    @property
+    def next_observation(self) -> torch.Tensor: ...
+    @property
+    def terminal(self) -> torch.Tensor: ...
+
+
+def check_batch(batch: Transitions, observation_dim: int, goal_dim: int, action_dim: int) -> None:
     """Raise ``ValueError`` unless the batch has the shapes a learner expects (a (B, 1) reward would broadcast
     silently against (B,) values)."""
     size = batch.observation.shape[0]
@@ -69,7 +87,7 @@ def check_batch(batch: TransitionBatch, observation_dim: int, goal_dim: int, act
             raise ValueError(f"batch.{name} has shape {actual}, expected {shape} (batch size {size})")
 
 
-def raise_if_not_finite(learner: str, losses: dict[str, float], batch: TransitionBatch) -> None:
+def raise_if_not_finite(learner: str, losses: dict[str, float], batch: Transitions) -> None:
     """Raise ``FloatingPointError`` naming every non-finite loss (and any non-finite batch tensor, the usual
     cause). The losses are floats the update returns anyway, so the check costs no extra device sync."""
     bad = [f"{name} is {value}" for name, value in losses.items() if not math.isfinite(value)]
@@ -120,6 +138,7 @@ def materialise(module: nn.Module, generator: torch.Generator, device: torch.dev
             if isinstance(layer, (nn.Linear, nn.Conv2d)):
                 bound = 1.0 / math.sqrt(layer.weight[0].numel())
                 layer.weight.uniform_(-bound, bound, generator=generator)
+                assert layer.bias is not None, "the suite's layers all have a bias"
                 layer.bias.uniform_(-bound, bound, generator=generator)
     module.to(device)
 
@@ -149,6 +168,8 @@ class _BoundedActor(nn.Module):
     as centre ± half_range (what both actors share)."""
 
     outputs_per_action: int
+    centre: torch.Tensor  # buffers (registered in __init__)
+    half_range: torch.Tensor
 
     def __init__(
         self,
@@ -284,7 +305,8 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     if len(target_parameters) != len(source_parameters):
         raise ValueError(f"target has {len(target_parameters)} parameter tensors, source {len(source_parameters)}")
     with torch.no_grad():
-        torch._foreach_lerp_(target_parameters, source_parameters, tau)
+        # torch's stub neither exports _foreach_lerp_ nor takes list[Parameter] (a list of Tensor subclasses) for it
+        torch._foreach_lerp_(target_parameters, source_parameters, tau)  # pyright: ignore[reportPrivateImportUsage, reportCallIssue, reportArgumentType]
 
 
 def check_learner_config(config: Any, positive: Sequence[str]) -> None:

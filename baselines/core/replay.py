@@ -47,10 +47,11 @@ import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, Protocol
+from typing import Any, Protocol, Self
 
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
 
 from ...benchmark.interfaces import replace_whole
 
@@ -233,7 +234,7 @@ class EpisodeReplayBuffer:
         self._episodes_added = 0
 
     @classmethod
-    def for_task(cls, task: Any, *, capacity: int, relabel: RelabelConfig, **extra: Any) -> EpisodeReplayBuffer:
+    def for_task(cls, task: Any, *, capacity: int, relabel: RelabelConfig, **extra: Any) -> Self:
         """A buffer sized from a GoalTask's spaces and horizon (pass ``env.unwrapped``); ``extra`` goes to a
         subclass's constructor."""
         spaces = task.observation_space.spaces
@@ -369,6 +370,7 @@ class EpisodeReplayBuffer:
             goal[rows] = self._checked_goals(self.task.sample_goals(len(rows), rng), len(rows), "task.sample_goals")
         rows = np.flatnonzero(strategy == Strategy.SAMPLER)
         if len(rows):
+            assert goal_sampler is not None  # checked above: a positive sampler fraction needs one
             goal[rows] = self._checked_goals(goal_sampler(len(rows), rng), len(rows), "goal_sampler")
 
         next_achieved_goal = self._achieved_goal_rows.take(state + 1, axis=0)
@@ -491,7 +493,7 @@ class StoredRewardReplayBuffer(EpisodeReplayBuffer):
         return super().nbytes + self._rewards.nbytes
 
     def add_episode(
-        self, observations: dict[str, np.ndarray], actions: np.ndarray, rewards: np.ndarray | None = None
+        self, observations: dict[str, np.ndarray], actions: np.ndarray, rewards: ArrayLike | None = None
     ) -> None:
         """As :meth:`EpisodeReplayBuffer.add_episode`, with ``rewards`` (T,): the reward of each transition."""
         if rewards is None:

@@ -33,7 +33,7 @@ from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     TanhGaussianActor,
-    TransitionBatch,
+    Transitions,
     TwinQ,
     adam,
     check_batch,
@@ -121,7 +121,7 @@ class SAC(Checkpointable):
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
 
-    def update(self, batch: TransitionBatch) -> dict[str, float]:
+    def update(self, batch: Transitions) -> dict[str, float]:
         """One gradient step on the critics, the actor and α, then the target update; returns diagnostics."""
         check_batch(batch, self.observation_dim, self.goal_dim, self.action_dim)
         config = self.config
@@ -164,7 +164,7 @@ class SAC(Checkpointable):
         self.num_updates += 1
         return diagnostics
 
-    def td_target(self, batch: TransitionBatch, alpha: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def td_target(self, batch: Transitions, alpha: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """The critics' regression target y (no gradient) and scalar diagnostics of it (none here; methods that
         derive their own reward and discount, such as ODAC, override this and report theirs)."""
         next_action, next_log_prob = self.actor.sample(batch.next_observation, batch.desired_goal, self.generator)

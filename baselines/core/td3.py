@@ -34,7 +34,7 @@ from .exploration import ActionNoise
 from .networks import (
     Checkpointable,
     DeterministicActor,
-    TransitionBatch,
+    Transitions,
     TwinQ,
     adam,
     check_batch,
@@ -131,7 +131,7 @@ class TD3(Checkpointable):
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
 
-    def update(self, batch: TransitionBatch) -> dict[str, float]:
+    def update(self, batch: Transitions) -> dict[str, float]:
         """One critic step (and, every ``policy_delay`` updates, an actor step and the target updates).
 
         Returns ``critic_loss`` and ``q_mean``, plus ``actor_loss`` on the updates that step the actor.
@@ -157,7 +157,7 @@ class TD3(Checkpointable):
             losses.append(actor_loss)
 
         # One device sync for the check and the diagnostics together.
-        diagnostics = dict(zip(("critic_loss", "q_mean", "actor_loss"), torch.stack(losses).tolist()))
+        diagnostics: dict[str, float] = dict(zip(("critic_loss", "q_mean", "actor_loss"), torch.stack(losses).tolist()))
         raise_if_not_finite("TD3", {name: value for name, value in diagnostics.items() if name != "q_mean"}, batch)
 
         self.critic_optimizer.zero_grad(set_to_none=True)

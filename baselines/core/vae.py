@@ -78,6 +78,7 @@ def _initialise(network: nn.Module, generator: torch.Generator) -> None:
             nn.init.kaiming_uniform_(module.weight, a=math.sqrt(5), generator=generator)
             fan_in = nn.init._calculate_fan_in_and_fan_out(module.weight)[0]
             bound = 1.0 / math.sqrt(fan_in)
+            assert module.bias is not None, "the suite's layers all have a bias"
             nn.init.uniform_(module.bias, -bound, bound, generator=generator)
 
 
@@ -94,26 +95,33 @@ class Representation(Protocol):
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log-variance of the code of images x, each (..., latent_dim); the mean is RIG's latent, and a
         deterministic code reports a log-variance of 0."""
+        ...
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         """The reconstruction from codes z (..., latent_dim), an image (..., C, h, w) on the inputs' [0, 1] scale,
         not clamped: (..., 3, H, W) for the VAEs, the downsampled grayscale target for ``SpatialAutoencoder``."""
+        ...
 
     def loss(self, x: torch.Tensor, beta: float, generator: torch.Generator) -> torch.Tensor:
         """Scalar loss to minimise on images x (batch, 3, H, W), averaged over the batch: the VAE's negative β-ELBO
         (posterior samples drawn from ``generator``), the autoencoders' reconstruction error (no β, no draws)."""
+        ...
 
     def parameters(self, recurse: bool = True) -> Iterator[nn.Parameter]:
         """``nn.Module``'s: what the optimiser trains; the first one's device is where inputs go."""
+        ...
 
     def to(self, device: torch.device | str) -> Representation:
         """``nn.Module``'s: moves the parameters to ``device`` in place."""
+        ...
 
     def state_dict(self) -> dict[str, Any]:
         """``nn.Module``'s: the parameters, for checkpoints."""
+        ...
 
     def load_state_dict(self, state_dict: Mapping[str, Any]) -> Any:
         """``nn.Module``'s: restores a ``state_dict``."""
+        ...
 
 
 class RepresentationFactory(Protocol):
@@ -124,6 +132,7 @@ class RepresentationFactory(Protocol):
     ) -> Representation:
         """A model of (3, image_size, image_size) images with ``latent_dim``-D codes; ``decoder_std`` is the fixed
         std of the Gaussian decoder, and every initial weight is drawn from ``generator``."""
+        ...
 
 
 class _GaussianVAE(nn.Module):
@@ -314,6 +323,9 @@ class SpatialAutoencoder(nn.Module):
     It is a ``Representation`` (``encode`` returns the points and a log-variance of 0, ``loss(x, beta, generator)``
     ignores β and draws nothing) so the L&R loop trains it unchanged.
     """
+
+    _grid_x: torch.Tensor  # buffers (registered in __init__): the feature maps' pixel coordinates
+    _grid_y: torch.Tensor
 
     def __init__(
         self, image_size: int, latent_dim: int, *, decoder_std: float = 1.0, generator: torch.Generator
