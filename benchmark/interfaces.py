@@ -214,9 +214,8 @@ class MethodVariant:
         if not isinstance(config, self.config_class):
             raise TypeError(f"{self.name} expects a {self.config_class.__name__}, got {type(config).__name__}")
         method = self.method.__new__(self.method)
-        method.name = self.name
-        for attribute, part in self.parts.items():
-            setattr(method, attribute, part)
+        for attribute, value in {"name": self.name, **self.parts}.items():
+            setattr(method, attribute, value)
         method.__init__(task_id, config, seed=seed, device=device)
         return method
 

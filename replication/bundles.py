@@ -46,7 +46,7 @@ from typing import Any
 
 from ..benchmark.fingerprint import compare as compare_fingerprints
 from ..benchmark.fingerprint import fingerprint
-from ..benchmark.interfaces import make_config
+from ..benchmark.interfaces import Method, MethodVariant, make_config
 from ..benchmark.protocol import ProtocolHashMismatch
 from ..benchmark.registry import PROTOCOLS, OutsideMethod, load_method, parse_outside_method, protocol_for
 from .executors import progress_display, run_local
@@ -90,7 +90,7 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-def method_code(cls: type) -> dict[str, Any]:
+def method_code(cls: type[Method] | MethodVariant) -> dict[str, Any]:
     """sha256 over the method's source: its module's file and, when the module is in a package, every .py file of
     that package (subpackages included), each hashed and listed by its path within the package."""
     module = sys.modules[cls.__module__]
@@ -356,7 +356,8 @@ def write_bundle(
         "method": {
             "path": outside.path,
             "key": outside.key,
-            "class": cls.__qualname__,
+            # A MethodVariant is data: the name it is declared under.
+            "class": cls.__qualname__ if isinstance(cls, type) else outside.path.rpartition(":")[2],
             "name": cls.name,
             "config_file": Path(outside.config_file).name if outside.config_file else None,
             "config_overrides": outside.config,
@@ -501,7 +502,7 @@ def load_bundle(folder: str | Path) -> dict[str, Any]:
 # -- verify ---------------------------------------------------------------------------------------------
 
 
-def _notes(manifest: dict[str, Any], cls: type) -> list[str]:
+def _notes(manifest: dict[str, Any], cls: type[Method] | MethodVariant) -> list[str]:
     """Differences that do not stop a re-evaluation but are worth knowing."""
     notes = []
     code = method_code(cls)
@@ -527,7 +528,9 @@ def _same(recorded: float | None, value: float) -> bool:
     return math.isclose(recorded, value, rel_tol=RELATIVE_TOLERANCE, abs_tol=ABSOLUTE_TOLERANCE)
 
 
-def reevaluate(folder: Path, manifest: dict[str, Any], run: dict[str, Any], cls: type) -> dict[str, float]:
+def reevaluate(
+    folder: Path, manifest: dict[str, Any], run: dict[str, Any], cls: type[Method] | MethodVariant
+) -> dict[str, float]:
     """The run's final state evaluated by this installation's fixed evaluator of its task: ``eval/`` metrics."""
     path = folder / run["files"]["final_state"]
     try:

@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..benchmark.interfaces import config_to_dict, make_config, merge_overrides
+from ..benchmark.interfaces import Method, MethodVariant, config_to_dict, make_config, merge_overrides
 from ..benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
 from .recording import write_evaluation_recording
 from .spec import Spec
@@ -122,7 +122,7 @@ def plan_runs(
     return units
 
 
-def _applicable(cls: type, overrides: dict[str, Any]) -> dict[str, Any]:
+def _applicable(cls: type[Method] | MethodVariant, overrides: dict[str, Any]) -> dict[str, Any]:
     """Scale- and task-wide overrides apply to the methods that have those keys (an outside method may not)."""
     fields = set(config_to_dict(make_config(cls.config_class, {})))
     return {key: value for key, value in overrides.items() if key in fields}
