@@ -28,10 +28,9 @@ from dataclasses import dataclass
 
 import torch
 
-from .core.networks import materialise, mlp
 from .core.offpolicy import OffPolicyGoalMethod
 from .core.replay import TensorBatch
-from .odac import ODAC, ODACConfig, ODACLearner, factorised_log_prob
+from .odac import ODAC, ODACConfig, ODACLearner, OffsetModel, factorised_log_prob
 
 
 @dataclass
@@ -49,35 +48,18 @@ class DynaConfig(ODACConfig):
             raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
 
 
-class TransitionModel(torch.nn.Module):
+class TransitionModel(OffsetModel):
     """p_ψ(s′, g′ | s, a): a factorised Laplace (or Gaussian, as ODAC's model on the task) over the next observation
     and the next achieved goal, each centred at the current one plus a learned offset."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        action_dim: int,
-        goal_dim: int,
-        hidden_sizes: tuple[int, ...],
-        log_scale_bound: float,
-        distribution: str,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str,
-    ) -> None:
-        super().__init__()
-        self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * (observation_dim + goal_dim)])
-        materialise(self.net, generator, torch.device(device))
-        self.observation_dim, self.goal_dim = observation_dim, goal_dim
-        self.log_scale_bound, self.distribution = log_scale_bound, distribution
+    predicts_observation = True
 
     def _location_and_log_scale(
         self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Location and log scale over [next observation, next achieved goal], each (B, obs_dim + goal_dim)."""
-        delta, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).chunk(2, dim=-1)
-        location = torch.cat([observation, achieved_goal], dim=-1) + delta
-        return location, self.log_scale_bound * torch.tanh(raw_log_scale)
+        offset, log_scale = self.offset_and_log_scale(observation, action)
+        return torch.cat([observation, achieved_goal], dim=-1) + offset, log_scale
 
     def log_prob(
         self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -93,9 +93,13 @@ class ODACConfig(OffPolicyConfig):
         self.model_hidden_sizes = tuple(int(size) for size in self.model_hidden_sizes)
 
 
-class GoalModel(torch.nn.Module):
-    """p_ψ(g′ | s, a) = Π_d D(g′_d; f(s)_d + μ_d(s, a), b_d(s, a)), D a Laplace or a Gaussian of std b: the next
-    achieved goal."""
+class OffsetModel(torch.nn.Module):
+    """A factorised Laplace or Gaussian (``distribution``) over next-step quantities from one MLP on concat(s, a): a
+    learned offset μ(s, a) to their current values and a log scale bounded to ±``log_scale_bound`` by a tanh. What
+    ODAC's goal model and Dyna's transition model share; ``predicts_observation`` says whether s′ is predicted
+    along with the next achieved goal g′ (the outputs are [s′, g′] then)."""
+
+    predicts_observation: ClassVar[bool]
 
     def __init__(
         self,
@@ -110,23 +114,36 @@ class GoalModel(torch.nn.Module):
         device: torch.device | str,
     ) -> None:
         super().__init__()
-        self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * goal_dim])
+        predicted_dim = goal_dim + (observation_dim if self.predicts_observation else 0)
+        self.net = mlp([observation_dim + action_dim, *hidden_sizes, 2 * predicted_dim])
         materialise(self.net, generator, torch.device(device))
-        self.goal_dim = goal_dim
+        self.observation_dim, self.goal_dim = observation_dim, goal_dim
         self.log_scale_bound, self.distribution = log_scale_bound, distribution
+
+    def offset_and_log_scale(
+        self, observation: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """μ(s, a) and the bounded log scale, each (B, predicted dims)."""
+        offset, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).chunk(2, dim=-1)
+        return offset, self.log_scale_bound * torch.tanh(raw_log_scale)
+
+
+class GoalModel(OffsetModel):
+    """p_ψ(g′ | s, a) = Π_d D(g′_d; f(s)_d + μ_d(s, a), b_d(s, a)), D a Laplace or a Gaussian of std b: the next
+    achieved goal."""
+
+    predicts_observation = False
 
     def log_prob(
         self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor, goal: torch.Tensor
     ) -> torch.Tensor:
         """log p_ψ(goal | s, a) summed over goal dimensions, shape (B,); ``achieved_goal`` is f(s)."""
-        mean_delta, raw_log_scale = self.net(torch.cat([observation, action], dim=-1)).split(self.goal_dim, dim=-1)
-        log_scale = self.log_scale_bound * torch.tanh(raw_log_scale)
+        mean_delta, log_scale = self.offset_and_log_scale(observation, action)
         return factorised_log_prob(self.distribution, goal, achieved_goal + mean_delta, log_scale)
 
     def mean_next(self, observation: torch.Tensor, action: torch.Tensor, achieved_goal: torch.Tensor) -> torch.Tensor:
         """The predicted next achieved goal f(s) + μ(s, a) (the model's location)."""
-        mean_delta = self.net(torch.cat([observation, action], dim=-1))[..., : self.goal_dim]
-        return achieved_goal + mean_delta
+        return achieved_goal + self.offset_and_log_scale(observation, action)[0]
 
 
 def laplace_log_prob(value: torch.Tensor, location: torch.Tensor, log_scale: torch.Tensor | float) -> torch.Tensor:

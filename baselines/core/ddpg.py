@@ -32,10 +32,9 @@ import torch
 
 from .exploration import ActionNoise
 from .networks import (
-    Checkpointable,
+    ActorCriticLearner,
     DeterministicActor,
     Transitions,
-    TwinQ,
     adam,
     check_batch,
     check_learner_config,
@@ -71,7 +70,7 @@ class DDPGConfig:
         check_learner_config(self, positive=("actor_lr", "critic_lr"))
 
 
-class DDPG(Checkpointable):
+class DDPG(ActorCriticLearner):
     """DDPG on goal-conditioned inputs; actions lie in [action_low, action_high]. Deterministic updates: the only
     randomness is the exploration noise of :meth:`act`."""
 
@@ -87,18 +86,12 @@ class DDPG(Checkpointable):
         device: torch.device | str = "cpu",
         exploration: ActionNoise | None = None,
     ) -> None:
+        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
         self.config = config
-        self.exploration = exploration
-        self.device = torch.device(device)
-        self.observation_dim = observation_dim
-        self.goal_dim = goal_dim
-        self.actor = DeterministicActor(
-            observation_dim, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator, device=device
+        self.actor, self.critic = self.build_networks(
+            DeterministicActor, action_low, action_high, config.hidden_sizes, generator=generator, num_q=1
         )
         self.action_dim = self.actor.action_dim
-        self.critic = TwinQ(
-            observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator, device=device, num_q=1
-        )
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
@@ -169,9 +162,7 @@ class DDPG(Checkpointable):
             assert self.goal_normaliser is not None  # the two normalisers exist together (normalise_inputs)
             observation, goal = self.observation_normaliser(observation), self.goal_normaliser(goal)
         action = self.actor.act(observation, goal)
-        if not explore or self.exploration is None:
-            return action
-        return self.exploration(action, self.actor, generator)
+        return self.with_exploration(action, self.actor, generator) if explore else action
 
     @property
     def normalises_inputs(self) -> bool:

@@ -24,12 +24,15 @@ import copy
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+if TYPE_CHECKING:
+    from .exploration import ActionNoise
 
 # [NS] The thesis does not state the bounds; these are rlkit's TanhGaussianPolicy values (also SB3's).
 LOG_STD_MIN = -20.0
@@ -197,6 +200,9 @@ class _BoundedActor(nn.Module):
     def clamp(self, action: torch.Tensor) -> torch.Tensor:
         """``action`` clipped into the action bounds (after adding noise)."""
         return torch.maximum(torch.minimum(action, self.centre + self.half_range), self.centre - self.half_range)
+
+
+BoundedActorT = TypeVar("BoundedActorT", bound=_BoundedActor)
 
 
 class TanhGaussianActor(_BoundedActor):
@@ -372,6 +378,64 @@ class Checkpointable:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         restore(type(self).__name__, self._parts(), state)
         self.num_updates = int(state["num_updates"])
+
+
+class ActorCriticLearner(Checkpointable):
+    """What SAC, TD3 and DDPG set up alike: the input sizes, the device, the exploration noise ``act`` adds, and a
+    bounded actor with critics on concat(s, g)."""
+
+    def __init__(
+        self, observation_dim: int, goal_dim: int, *, device: torch.device | str, exploration: ActionNoise | None
+    ) -> None:
+        self.exploration = exploration
+        self.device = torch.device(device)
+        self.observation_dim = observation_dim
+        self.goal_dim = goal_dim
+
+    def build_networks(
+        self,
+        actor_class: type[BoundedActorT],
+        action_low: Sequence[float] | np.ndarray,
+        action_high: Sequence[float] | np.ndarray,
+        hidden_sizes: Sequence[int],
+        *,
+        generator: torch.Generator,
+        num_q: int = 2,
+    ) -> tuple[BoundedActorT, TwinQ]:
+        """An actor and ``num_q`` critics of ``hidden_sizes``, the actor drawn first from ``generator``."""
+        actor = actor_class(
+            self.observation_dim,
+            self.goal_dim,
+            action_low,
+            action_high,
+            hidden_sizes,
+            generator=generator,
+            device=self.device,
+        )
+        critic = TwinQ(
+            self.observation_dim,
+            self.goal_dim,
+            actor.action_dim,
+            hidden_sizes,
+            generator=generator,
+            device=self.device,
+            num_q=num_q,
+        )
+        return actor, critic
+
+    def with_exploration(
+        self, action: torch.Tensor, actor: _BoundedActor, generator: torch.Generator | None
+    ) -> torch.Tensor:
+        """``action`` plus the ``exploration`` noise drawn with ``generator`` (none: ``action`` itself)."""
+        return action if self.exploration is None else self.exploration(action, actor, generator)
+
+
+def update_generator(generator: torch.Generator, device: torch.device) -> torch.Generator:
+    """A learner's own noise stream for its updates, seeded from the construction generator (one seed fixes
+    everything)."""
+    update_stream = torch.Generator(device=device)
+    update_stream.manual_seed(int(torch.randint(0, 2**62, (), generator=generator)))
+    return update_stream
 
 
 def adam(parameters: Iterable[torch.Tensor] | list[dict[str, Any]], lr: float) -> torch.optim.Adam:

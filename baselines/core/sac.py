@@ -31,15 +31,15 @@ import torch
 
 from .exploration import ActionNoise
 from .networks import (
-    Checkpointable,
+    ActorCriticLearner,
     TanhGaussianActor,
     Transitions,
-    TwinQ,
     adam,
     check_batch,
     check_learner_config,
     raise_if_not_finite,
     soft_update,
+    update_generator,
 )
 
 
@@ -71,7 +71,7 @@ class SACConfig:
         check_learner_config(self, positive=("actor_lr", "critic_lr", "alpha_lr", "initial_alpha"))
 
 
-class SAC(Checkpointable):
+class SAC(ActorCriticLearner):
     """SAC on goal-conditioned inputs; actions lie in [action_low, action_high]."""
 
     normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
@@ -89,18 +89,12 @@ class SAC(Checkpointable):
         exploration: ActionNoise | None = None,
     ) -> None:
         """``exploration``: noise added to the policy's samples when exploring (none: the sample as is, App. B.4.3)."""
+        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
         self.config = config
-        self.exploration = exploration
-        self.device = torch.device(device)
-        self.observation_dim = observation_dim
-        self.goal_dim = goal_dim
-        self.actor = TanhGaussianActor(
-            observation_dim, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator, device=device
+        self.actor, self.critic = self.build_networks(
+            TanhGaussianActor, action_low, action_high, config.hidden_sizes, generator=generator
         )
         self.action_dim = self.actor.action_dim
-        self.critic = TwinQ(
-            observation_dim, goal_dim, self.action_dim, config.hidden_sizes, generator=generator, device=device
-        )
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.target_entropy = -float(self.action_dim) if config.target_entropy is None else config.target_entropy
         initial_log_alpha = torch.tensor(np.log(config.initial_alpha), dtype=torch.float32, device=self.device)
@@ -114,9 +108,7 @@ class SAC(Checkpointable):
         if config.automatic_entropy_tuning:
             groups.append({"params": [self.log_alpha], "lr": config.alpha_lr})
         self.optimizer = adam(groups, config.critic_lr)
-        # The update's own noise stream, seeded from the construction generator so one seed fixes everything.
-        self.generator = torch.Generator(device=self.device)
-        self.generator.manual_seed(int(torch.randint(0, 2**62, (), generator=generator)))
+        self.generator = update_generator(generator, self.device)
         self.num_updates = 0
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
@@ -191,7 +183,7 @@ class SAC(Checkpointable):
         if generator is None:
             raise ValueError("a stochastic action needs a torch.Generator (pass generator=..., or explore=False)")
         action, _ = self.actor.sample(observation, goal, generator)
-        return action if self.exploration is None else self.exploration(action, self.actor, generator)
+        return self.with_exploration(action, self.actor, generator)
 
     def _parts(self) -> dict[str, Any]:
         """Everything the state holds, by name: what :func:`snapshot` copies and :func:`restore` loads."""

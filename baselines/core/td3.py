@@ -32,7 +32,7 @@ import torch
 
 from .exploration import ActionNoise
 from .networks import (
-    Checkpointable,
+    ActorCriticLearner,
     DeterministicActor,
     Transitions,
     TwinQ,
@@ -42,6 +42,7 @@ from .networks import (
     raise_if_not_finite,
     soft_update,
     standard_normal,
+    update_generator,
 )
 
 
@@ -77,7 +78,7 @@ class TD3Config:
             )
 
 
-class TD3(Checkpointable):
+class TD3(ActorCriticLearner):
     """TD3 on goal-conditioned inputs; actions lie in [action_low, action_high]."""
 
     normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
@@ -97,26 +98,11 @@ class TD3(Checkpointable):
     ) -> None:
         """``networks``: an actor and twin critics the caller built on ``device`` for these dims and bounds (HER on
         pixels' convolutional ones); None builds MLPs on concat(s, g) of ``config.hidden_sizes``."""
+        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
         self.config = config
-        self.exploration = exploration
-        self.device = torch.device(device)
-        self.observation_dim = observation_dim
-        self.goal_dim = goal_dim
         if networks is None:
-            actor = DeterministicActor(
-                observation_dim,
-                goal_dim,
-                action_low,
-                action_high,
-                config.hidden_sizes,
-                generator=generator,
-                device=device,
-            )
-            networks = (
-                actor,
-                TwinQ(
-                    observation_dim, goal_dim, actor.action_dim, config.hidden_sizes, generator=generator, device=device
-                ),
+            networks = self.build_networks(
+                DeterministicActor, action_low, action_high, config.hidden_sizes, generator=generator
             )
         self.actor, self.critic = networks
         self.action_dim = self.actor.action_dim
@@ -124,9 +110,7 @@ class TD3(Checkpointable):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
         self.critic_optimizer = adam(self.critic.parameters(), config.critic_lr)
-        # The update's own noise stream (target smoothing), seeded from the construction generator.
-        self.generator = torch.Generator(device=self.device)
-        self.generator.manual_seed(int(torch.randint(0, 2**62, (), generator=generator)))
+        self.generator = update_generator(generator, self.device)  # target policy smoothing's noise
         self.num_updates = 0
         self._actor_parameters = list(self.actor.parameters())
         self._critic_parameters = list(self.critic.parameters())
@@ -185,9 +169,7 @@ class TD3(Checkpointable):
         """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
         ``generator``; none: μ itself) when ``explore``."""
         action = self.actor.act(observation, goal)
-        if not explore or self.exploration is None:
-            return action
-        return self.exploration(action, self.actor, generator)
+        return self.with_exploration(action, self.actor, generator) if explore else action
 
     def _parts(self) -> dict[str, Any]:
         """Everything the state holds, by name: what :func:`snapshot` copies and :func:`restore` loads."""
