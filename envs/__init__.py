@@ -1,7 +1,8 @@
 """goalbench tasks, registered with Gymnasium under versioned ``goalbench/<Name>-v<N>`` ids.
 
 One row of ``TASKS`` per task holds its env, its horizon, its reduced-horizon ``-smoke`` variant for CI and its
-fixed evaluator. Importing this package registers them.
+fixed evaluator (a state task and its image-goal version: one ``with_image_version`` row). Importing this package
+registers them.
 
 Importing Gymnasium-Robotics (the Fetch tasks, the Ant labyrinth's map) prints a notice, kept in
 ``farama_notifications``, that its Adroit hand envs' rewards changed in 1.2.1; goalbench uses no Adroit env, so this
@@ -58,6 +59,37 @@ class Task:
     def registered(self) -> tuple[tuple[str, int], ...]:
         """(Gymnasium id, episode limit) of the full task and of its smoke variant."""
         return (self.task_id, self.horizon), (self.smoke_id, self.smoke_horizon)
+
+
+def with_image_version(
+    name: str,
+    image_name: str,
+    entry_point: str,
+    *,
+    horizon: int,
+    smoke_horizon: int,
+    protocol: str,
+    image_size: int,
+    kwargs: dict[str, Any] | None = None,
+) -> tuple[Task, Task]:
+    """A state task and its image-goal version (``ImageGoalEnv`` rendering that task at ``image_size`` px): same
+    horizons, same evaluator."""
+    state_kwargs = {} if kwargs is None else kwargs
+    image_kwargs: dict[str, Any] = {"state_task": entry_point}
+    if state_kwargs:
+        image_kwargs["state_kwargs"] = dict(state_kwargs)  # its own copy: the two rows share no dict
+    image_kwargs["size"] = image_size
+    return (
+        Task(name, entry_point, horizon=horizon, smoke_horizon=smoke_horizon, protocol=protocol, kwargs=state_kwargs),
+        Task(
+            image_name,
+            "goalbench.envs.image_goal:ImageGoalEnv",
+            horizon=horizon,
+            smoke_horizon=smoke_horizon,
+            protocol=protocol,
+            kwargs=image_kwargs,
+        ),
+    )
 
 
 TASKS: tuple[Task, ...] = (
@@ -156,122 +188,70 @@ TASKS: tuple[Task, ...] = (
     ),
     # RIG's Visual Reacher: the state task and its 48 px image version (smoke horizon 15: enough for the hand
     # to cover two thirds of its box).
-    Task(
+    *with_image_version(
         "SawyerReachXY-v1",
+        "VisualReacher-v1",
         "goalbench.envs.sawyer_reach:SawyerReachXYEnv",
         horizon=50,
         smoke_horizon=15,
         protocol="goalbench.benchmark.sawyer_reach:SawyerReachProtocol",
-    ),
-    Task(
-        "VisualReacher-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=50,
-        smoke_horizon=15,
-        protocol="goalbench.benchmark.sawyer_reach:SawyerReachProtocol",
-        kwargs={"state_task": "goalbench.envs.sawyer_reach:SawyerReachXYEnv", "size": 48},
+        image_size=48,
     ),
     # RIG's Visual Pusher: the state task (the authors' SawyerPushNIPS-v0 layout) and its 84 px image version,
     # RIG's resolution; horizon 100, the authors' RIG path length (smoke 20).
-    Task(
+    *with_image_version(
         "SawyerPushRIG-v1",
+        "VisualPusher-v1",
         "goalbench.envs.sawyer_push:SawyerPushEnv",
         horizon=100,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        image_size=84,
         kwargs={"layout": "rig"},
     ),
-    Task(
-        "VisualPusher-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
-        kwargs={
-            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
-            "state_kwargs": {"layout": "rig"},
-            "size": 84,
-        },
-    ),
     # Fig C.3's easier Visual Pusher: the goal space three quarters as wide.
-    Task(
+    *with_image_version(
         "SawyerPushRIGEasy-v1",
+        "VisualPusherEasy-v1",
         "goalbench.envs.sawyer_push:SawyerPushEnv",
         horizon=100,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
+        image_size=84,
         kwargs={"layout": "rig_easy"},
-    ),
-    Task(
-        "VisualPusherEasy-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
-        kwargs={
-            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
-            "state_kwargs": {"layout": "rig_easy"},
-            "size": 84,
-        },
     ),
     # Skew-Fit's Visual Pusher (App. C.2.4): its goal boxes, path length 50 (Table C.4), 48 px (App. C.2.3.5);
     # smoke 20, as RIG's pushers (enough to get behind the puck and start a push).
-    Task(
+    *with_image_version(
         "SawyerPushSkewFit-v1",
+        "VisualPusherSkewFit-v1",
         "goalbench.envs.sawyer_push:SawyerPushEnv",
         horizon=50,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol",
+        image_size=48,
         kwargs={"layout": "skewfit"},
     ),
-    Task(
-        "VisualPusherSkewFit-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=50,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol",
-        kwargs={
-            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
-            "state_kwargs": {"layout": "skewfit"},
-            "size": 48,
-        },
-    ),
     # RIG's Visual Multi-Object Pusher: two pucks, each with its goal in its own half (same horizon and size).
-    Task(
+    *with_image_version(
         "SawyerPushTwoPucks-v1",
+        "VisualMultiObjectPusher-v1",
         "goalbench.envs.sawyer_push:SawyerPushEnv",
         horizon=100,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol",
+        image_size=84,
         kwargs={"layout": "rig_two_pucks"},
     ),
-    Task(
-        "VisualMultiObjectPusher-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol",
-        kwargs={
-            "state_task": "goalbench.envs.sawyer_push:SawyerPushEnv",
-            "state_kwargs": {"layout": "rig_two_pucks"},
-            "size": 84,
-        },
-    ),
     # Visual Door (RIG, Skew-Fit): horizon 100 (Skew-Fit's), 48 px; smoke 20: enough to hook the handle and pull.
-    Task(
+    *with_image_version(
         "SawyerDoor-v1",
+        "VisualDoor-v1",
         "goalbench.envs.sawyer_door:SawyerDoorEnv",
         horizon=100,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
-    ),
-    Task(
-        "VisualDoor-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
-        kwargs={"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
+        image_size=48,
     ),
     # Fig C.7 / Table C.2's VAE-only study: Visual Door's image env under its own id, so that its fixed evaluator is
     # the density protocol (benchmark/door_density.py) and the method renders its training images through it.
@@ -284,41 +264,25 @@ TASKS: tuple[Task, ...] = (
         kwargs={"state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv", "size": 48},
     ),
     # Skew-Fit's door: the hand and the door are never reset between episodes (only the goal changes).
-    Task(
+    *with_image_version(
         "SawyerDoorResetFree-v1",
+        "VisualDoorResetFree-v1",
         "goalbench.envs.sawyer_door:SawyerDoorEnv",
         horizon=100,
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
+        image_size=48,
         kwargs={"reset_free": True},
     ),
-    Task(
-        "VisualDoorResetFree-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_presampled:SawyerDoorProtocol",
-        kwargs={
-            "state_task": "goalbench.envs.sawyer_door:SawyerDoorEnv",
-            "state_kwargs": {"reset_free": True},
-            "size": 48,
-        },
-    ),
     # Visual Pick and Place / Pickup: horizon 50 (Skew-Fit's), 48 px; smoke 15: enough to grasp and lift.
-    Task(
+    *with_image_version(
         "SawyerPickup-v1",
+        "VisualPickup-v1",
         "goalbench.envs.sawyer_pickup:SawyerPickupEnv",
         horizon=50,
         smoke_horizon=15,
         protocol="goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol",
-    ),
-    Task(
-        "VisualPickup-v1",
-        "goalbench.envs.image_goal:ImageGoalEnv",
-        horizon=50,
-        smoke_horizon=15,
-        protocol="goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol",
-        kwargs={"state_task": "goalbench.envs.sawyer_pickup:SawyerPickupEnv", "size": 48},
+        image_size=48,
     ),
 )
 
