@@ -38,7 +38,7 @@ from ..envs.ant_maze import SUCCESS_DISTANCE
 from .core.goal_gan import GoalGAN, GoalGANConfig, GoalReplay, label_intermediate_difficulty
 from .core.goal_proposers import GoalProposer
 from .rig import _as_uint8
-from .skewfit import SkewFit, SkewFitConfig
+from .skewfit import SkewFit, SkewFitConfig, UnskewedTraining
 from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 SUCCESS_CRITERIA: tuple[str, ...] = ("final", "any")
@@ -450,12 +450,11 @@ class LatentGANGoals(GANGoals):
 
 # Skew-Fit's loop with the goal GAN in latent space as the goal proposer, no density estimated (the VAE trains on
 # uniform buffer samples).
-AutoGoalGAN = MethodVariant(
-    SkewFit,
+AutoGoalGAN = SkewFit.variant(
     "autogoal-gan",
     AutoGoalGANConfig,
     __name__,
-    parts={"goal_proposer": LatentGANGoals, "estimates_densities": False},
+    parts={"goal_proposer": LatentGANGoals, "vae_training": UnskewedTraining},
 )
 
 

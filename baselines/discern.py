@@ -35,14 +35,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..benchmark.interfaces import MethodVariant
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Strategy, TensorBatch
 from .core.rewards import DistanceReward
 from .core.sac import SAC, SACConfig
 from .discern_g import DISCERNGoalsConfig, GoalBufferGoals
-from .skewfit import SkewFit
+from .skewfit import SkewFit, UnskewedTraining
 
 # Goal sources whose goal is a state achieved later in (or anywhere in) the row's own episode.
 HINDSIGHT_STRATEGIES = (Strategy.FUTURE, Strategy.FINAL, Strategy.EPISODE)
@@ -264,10 +263,9 @@ def discern_images_learner(
 
 
 # DISCERN on images: DISCERN-g's goal buffer and the discriminator's reward on VAE latents (module docstring).
-DISCERNImages = MethodVariant(
-    SkewFit,
+DISCERNImages = SkewFit.variant(
     "discern-images",
     DISCERNImagesConfig,
     __name__,
-    parts={"goal_proposer": GoalBufferGoals, "estimates_densities": False, "sac_learner": discern_images_learner},
+    parts={"goal_proposer": GoalBufferGoals, "vae_training": UnskewedTraining, "sac_learner": discern_images_learner},
 )

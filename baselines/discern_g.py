@@ -29,7 +29,7 @@ import numpy as np
 
 from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import GoalProposer
-from .skewfit import SkewFit, SkewFitConfig
+from .skewfit import SkewFit, SkewFitConfig, UnskewedTraining
 from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 
@@ -156,12 +156,11 @@ class GoalBufferGoals(GoalProposer):
 
 
 # Skew-Fit's loop with DISCERN's goal buffer as the goal proposer, no density estimated.
-DISCERNGoals = MethodVariant(
-    SkewFit,
+DISCERNGoals = SkewFit.variant(
     "discern-g",
     DISCERNGoalsConfig,
     __name__,
-    parts={"goal_proposer": GoalBufferGoals, "estimates_densities": False},
+    parts={"goal_proposer": GoalBufferGoals, "vae_training": UnskewedTraining},
 )
 
 

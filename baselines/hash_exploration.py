@@ -33,7 +33,7 @@ import numpy as np
 from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import RewardBonus
 from .core.hash_count import SimHashCounter, count_bonus
-from .skewfit import SkewFit, SkewFitConfig
+from .skewfit import SkewFit, SkewFitConfig, UnskewedTraining
 from .skewfit_state import SkewFitState, SkewFitStateConfig
 
 _LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114])  # ITU-R 601: RGB -> grayscale
@@ -126,12 +126,11 @@ class HashCountBonus(RewardBonus):
 
 
 # Skew-Fit's loop with RIG's prior goals and the SimHash count bonus; uniform VAE batches, no density estimated.
-HashExploration = MethodVariant(
-    SkewFit,
+HashExploration = SkewFit.variant(
     "hash-exploration",
     HashExplorationConfig,
     __name__,
-    parts={"reward_bonus": HashCountBonus, "estimates_densities": False},
+    parts={"reward_bonus": HashCountBonus, "vae_training": UnskewedTraining},
 )
 
 

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from ..benchmark.interfaces import MethodVariant
 from .core.goal_proposers import RewardBonus
 from .skewfit import SkewFit, SkewFitConfig
 
@@ -55,16 +54,16 @@ class HazanBonus(RewardBonus):
     def hazan_reward(self, rows: np.ndarray) -> np.ndarray:
         """r_Hazan of the stored states at ``rows`` of ``buffer.stored_images``, (n,) float64."""
         rows = np.asarray(rows, dtype=np.int64)
-        if not self.method.skew_started:
+        if not self.method.vae_data.skew_started:
             return np.zeros(len(rows))
-        return -(self.method.sampler.log_densities[rows] - self.log_density_mean) / self.log_density_std
+        return -(self.method.vae_data.sampler.log_densities[rows] - self.log_density_mean) / self.log_density_std
 
     def of_rows(self, rows: np.ndarray) -> np.ndarray:
         return self.method.config.bonus_weight * self.hazan_reward(rows)
 
     def update_density_statistics(self) -> None:
         """μ and σ of the cached log q̂ over the stored states (σ = 1 if they are all equal)."""
-        log_densities = self.method.sampler.log_densities[self.method.buffer.state_rows()]
+        log_densities = self.method.vae_data.sampler.log_densities[self.method.buffer.state_rows()]
         self.log_density_mean = float(log_densities.mean())
         std = float(log_densities.std())
         self.log_density_std = std if std > 0 else 1.0
@@ -87,4 +86,4 @@ class HazanBonus(RewardBonus):
 
 
 # Skew-Fit with Hazan et al.'s entropy-gradient reward bonus.
-Hazan = MethodVariant(SkewFit, "hazan", HazanConfig, __name__, parts={"reward_bonus": HazanBonus})
+Hazan = SkewFit.variant("hazan", HazanConfig, __name__, parts={"reward_bonus": HazanBonus})

@@ -75,15 +75,16 @@ class RankGoals(GoalProposer):
     def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
         method = self.method
         rows = method.buffer.state_rows()
-        if not method.skew_started:
+        skew = method.vae_data
+        if not skew.skew_started:
             chosen = rows[rng.integers(len(rows), size=n)]
         else:
-            chosen = rng.choice(rows, size=n, replace=True, p=rank_probabilities(method.sampler.log_densities[rows]))
+            chosen = rng.choice(rows, size=n, replace=True, p=rank_probabilities(skew.sampler.log_densities[rows]))
         return method.buffer.latents_at(chosen).astype(np.float32)
 
 
 # Skew-Fit with the novelty-rank goal proposer.
-RankPriority = MethodVariant(SkewFit, "rank-priority", RankPriorityConfig, __name__, parts={"goal_proposer": RankGoals})
+RankPriority = SkewFit.variant("rank-priority", RankPriorityConfig, __name__, parts={"goal_proposer": RankGoals})
 
 
 @dataclass

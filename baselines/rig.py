@@ -27,6 +27,7 @@ thesis leaves open are listed in the specs that run RIG (fig-3.3's "Unstated RIG
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
@@ -35,10 +36,11 @@ import torch
 
 from .core.exploration import OrnsteinUhlenbeckActionNoise
 from .core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
+from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus
 from .core.images import collect_random_images, fit_latent_prior, pretrain_vae
 from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
 from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
-from .core.replay import RelabelConfig
+from .core.replay import GoalSource, RelabelConfig
 from .core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
 
 RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
@@ -103,14 +105,42 @@ class RIGConfig(OffPolicyConfig):
 
 
 class LatentGoalReward(LatentDistanceReward):
-    """RIG's relabelling task: one of Fig 3.4's rewards on the next state, goals from the fitted prior."""
+    """RIG's relabelling task: one of Fig 3.4's rewards on the next state, goals from ``proposed_goals`` (the method's
+    goal proposer; the fitted prior without one), plus a per-state bonus when ``add_bonus`` is given (added from the
+    next states' buffer rows)."""
 
-    def __init__(self, kind: str, latent_dim: int, decode_goals: Any) -> None:
+    def __init__(
+        self,
+        kind: str,
+        latent_dim: int,
+        decode_goals: Any,
+        proposed_goals: GoalSource | None = None,
+        add_bonus: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         super().__init__(np.zeros(latent_dim), np.ones(latent_dim))  # N(0, I) until a prior is fitted
         self.kind = kind
         self._decode_goals = decode_goals  # latents (n, d) -> images (n, H, W, 3) float in [0, 1]
+        self._proposed_goals = proposed_goals  # (n, rng) -> goal latents (n, latent_dim)
+        self._add_bonus = add_bonus  # (goal reward (n,), next-state rows (n,)) -> reward with the bonus
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.sample_prior(n, rng) if self._proposed_goals is None else self._proposed_goals(n, rng)
+
+    def sample_prior(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` latents from the fitted prior q_G."""
+        return super().sample_goals(n, rng)
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        reward = self._goal_reward(achieved_goal, desired_goal, info)
+        if self._add_bonus is None:
+            return reward
+        if not isinstance(info, NextStates) or info.rows is None:
+            raise ValueError(
+                "a bonus reward needs the next states' buffer rows (a NextStates info from the latent buffer)"
+            )
+        return self._add_bonus(reward, info.rows)
+
+    def _goal_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         difference = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
         if self.kind == "latent_distance":
             return -np.linalg.norm(difference, axis=-1)
@@ -120,6 +150,39 @@ class LatentGoalReward(LatentDistanceReward):
             return -np.sqrt(np.sum(difference**2 * np.exp(-info.log_variance), axis=-1))
         decoded = self._decode_goals(np.asarray(desired_goal, np.float32))
         return -np.sqrt(np.square(info.images().astype(np.float32) / 255.0 - decoded).sum(axis=(-3, -2, -1)))
+
+
+class FineTuning(MethodPart):
+    """RIG's online VAE training (Alg. 2, step 4), a part of RIG: a round after each episode in which a step reached a
+    multiple of ``vae_train_every``, of ``vae_train_batches`` minibatches mixing D and the buffer's images by
+    ``vae_dataset_fraction``. Skew-Fit replaces it by its skewed training (``baselines/skewfit.py``).
+
+    RIG calls its hooks (no-ops here) before the other parts' (so that they see what it refreshed), but
+    ``before_vae_round`` after theirs; ``after_vae_round`` once the buffer is re-encoded and the prior refitted."""
+
+    #: Whether every goal comes from the fitted prior whatever the method's goal proposer (Skew-Fit's "prior" source).
+    prior_goals_only: bool = False
+
+    def round_due(self) -> bool:
+        """Whether the step just taken ends a VAE fine-tuning period (the round runs after the episode)."""
+        every = self.method.config.vae_train_every
+        return bool(every) and self.method.env_steps % every == 0
+
+    def round_batches(self) -> int:
+        """Minibatches in this round."""
+        return self.method.config.vae_train_batches
+
+    def training_images(self, n: int) -> np.ndarray:
+        """One minibatch: D and the buffer's images mixed by ``vae_dataset_fraction``."""
+        method = self.method
+        from_dataset = method.config.vae_dataset_fraction if len(method.dataset) else 0.0
+        n_dataset = int(method.rng.binomial(n, from_dataset))
+        return np.concatenate(
+            [
+                method.dataset[method.rng.integers(len(method.dataset), size=n_dataset)],
+                method.buffer.sample_images(n - n_dataset, method.rng),
+            ]
+        )
 
 
 def _as_uint8(images: np.ndarray) -> np.ndarray:
@@ -150,6 +213,10 @@ class RIGAgent:
 
 
 class RIG(OffPolicyGoalMethod):
+    """RIG, composed of parts that its variants replace (``MethodVariant``): the ``representation``, the online
+    ``vae_training`` (Skew-Fit's skewed training), the ``goal_proposer`` and an optional ``reward_bonus``
+    (``core/goal_proposers.py``; Fig 3.14's goal-proposal baselines)."""
+
     name = "rig"
     task_kinds = frozenset({"image"})
     config_class = RIGConfig
@@ -157,6 +224,12 @@ class RIG(OffPolicyGoalMethod):
     #: False: each episode pursues the task's own goal image, encoded (L&R and DSAE, which have no prior to imagine
     #: goals from); True: RIG's imagined goals.
     imagines_goals: ClassVar[bool] = True
+    #: The VAE's online training: when a round is due, its minibatches and what its hooks refresh.
+    vae_training: ClassVar[Callable[[Any], FineTuning]] = FineTuning
+    #: Where imagined goals come from: the exploration goals and the relabelling's "env" goals.
+    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = PriorGoals
+    #: A per-state term added to the relabelled reward (#-Exploration's counts, Hazan et al.'s entropy gradient).
+    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
     checkpoint_attributes: ClassVar[tuple[str, ...]] = (
         "vae",
         "vae_optimizer",
@@ -170,7 +243,11 @@ class RIG(OffPolicyGoalMethod):
         "pickups",
         "reports_pickups",
         "coverage",
+        "vae_data",
+        "goals",
+        "bonus",
     )
+    buffer: LatentReplayBuffer
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -191,6 +268,15 @@ class RIG(OffPolicyGoalMethod):
         self.pickups = 0  # times the object left the table during exploration, on tasks whose info says so
         self.reports_pickups = False
         self._vae_round_due = False  # within an episode: whether one of its steps ends a fine-tuning period
+        # The parts; one drawing from self.rng at construction (the SimHash projection, the GAN's seed) comes last.
+        self.vae_data = self.vae_training(self)
+        self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
+        self.goals = (PriorGoals if self.vae_data.prior_goals_only else self.goal_proposer)(self)
+
+    @property
+    def parts(self) -> tuple[MethodPart, ...]:
+        """The goal proposer and the reward bonus, whose hooks RIG calls (``vae_data``'s it calls on its own)."""
+        return (self.goals,) if self.bonus is None else (self.goals, self.bonus)
 
     # --- construction hooks of the shared loop -------------------------------------------------------------
 
@@ -211,7 +297,24 @@ class RIG(OffPolicyGoalMethod):
         )
 
     def relabelling_task(self) -> LatentGoalReward:
-        return LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode)
+        add_bonus = None if self.reward_bonus is None else self._add_bonus
+        return LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode, self.propose_goals, add_bonus)
+
+    def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        assert self.bonus is not None  # relabelling_task passes this only with a reward bonus
+        return self.bonus.add_to(goal_reward, rows)
+
+    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` goal latents (n, latent_dim) from the goal proposer: the relabelling's "env" goals (and the
+        exploration goals); only called once the buffer holds an episode."""
+        return self.goals.propose(n, rng)
+
+    def latest_episode_rows(self) -> np.ndarray:
+        """The rows of ``buffer.stored_images`` holding the episode stored last, s_0 .. s_T."""
+        rows_per_slot = self.buffer.max_episode_steps + 1
+        slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
+        rows = self.buffer.state_rows()
+        return rows[rows // rows_per_slot == slot]
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Any:
         return super().build_learner(self.config.latent_dim, self.config.latent_dim)  # policy and Q on latents
@@ -266,32 +369,16 @@ class RIG(OffPolicyGoalMethod):
         )
         self.prior_fitted = True
 
-    def _vae_training_due(self) -> bool:
-        """Whether the step just taken ends a VAE fine-tuning period (the round runs after the episode)."""
-        every = self.config.vae_train_every
-        return bool(every) and self.env_steps % every == 0
-
-    def _vae_training_batches(self) -> int:
-        """Minibatches in this fine-tuning round (Skew-Fit's schedule changes it over the run)."""
-        return self.config.vae_train_batches
-
-    def _vae_training_images(self, n: int) -> np.ndarray:
-        """One fine-tuning minibatch: D and the buffer's images mixed by ``vae_dataset_fraction``."""
-        from_dataset = self.config.vae_dataset_fraction if len(self.dataset) else 0.0
-        n_dataset = int(self.rng.binomial(n, from_dataset))
-        return np.concatenate(
-            [
-                self.dataset[self.rng.integers(len(self.dataset), size=n_dataset)],
-                self.buffer.sample_images(n - n_dataset, self.rng),
-            ]
-        )
-
     def _train_vae(self) -> None:
-        """Alg. 2's fine-tuning: minibatches mixing D and the buffer's images, then re-encode and refit the prior."""
+        """A round of online training (``vae_data``'s minibatches), then every stored latent re-encoded and the prior
+        refitted (Alg. 2)."""
         config = self.config
+        for part in self.parts:
+            part.before_vae_round()  # e.g. score the episode before its latents move
+        self.vae_data.before_vae_round()  # Skew-Fit: the batches must see the episode just stored
         losses = []
-        for _ in range(self._vae_training_batches()):
-            images = self._vae_training_images(config.vae_batch_size)
+        for _ in range(self.vae_data.round_batches()):
+            images = self.vae_data.training_images(config.vae_batch_size)
             loss = self.vae.loss(images_to_tensor(images, self.device), config.beta, self.generator)
             self.vae_optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -303,10 +390,16 @@ class RIG(OffPolicyGoalMethod):
             prior_images = np.concatenate([prior_images, self.dataset[: config.prior_images]])
         self._fit_prior(prior_images)
         self.vae_diagnostics = {**self.vae_diagnostics, "vae_loss": float(np.mean(losses))}
+        self.vae_data.after_vae_round()  # Skew-Fit: p_skewed from the new VAE
+        for part in self.parts:
+            part.after_vae_round()  # e.g. bring goals kept as images into the new latent space
 
     # --- training -------------------------------------------------------------------------------------------
 
     def train(self, units: int) -> dict[str, float]:
+        self.vae_data.start_train()
+        for part in self.parts:
+            part.start_train()
         if not self.started:
             self._start()
         pickups_before = self.pickups
@@ -314,7 +407,10 @@ class RIG(OffPolicyGoalMethod):
         diagnostics = self._exploration_diagnostics()
         if self.reports_pickups:  # Fig 3.15's slope: pickups per 1,000 exploration steps of this call
             diagnostics["pickup_rate"] = 1000.0 * (self.pickups - pickups_before) / units
-        return {**result, **self.vae_diagnostics, **diagnostics}
+        result = {**result, **self.vae_diagnostics, **diagnostics, **self.vae_data.diagnostics()}
+        for part in self.parts:
+            result.update(part.diagnostics())
+        return result
 
     def _exploration_diagnostics(self) -> dict[str, float]:
         """``goal_coverage_entropy``: of ``COVERAGE_SAMPLES`` goals as ``exploration_goal`` draws them, in ground-truth
@@ -354,11 +450,13 @@ class RIG(OffPolicyGoalMethod):
             self.pickups += int(np.sum(lifted[1:] & ~lifted[:-1]))
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The episode's goal latent: RIG imagines it, z_g ~ p(z); without ``imagines_goals``, e(g) of the task's goal
-        image."""
+        """The episode's goal latent: RIG imagines it, the goal proposer's (z_g ~ p(z) by default, and while the
+        buffer is empty); without ``imagines_goals``, e(g) of the task's goal image."""
         if not self.imagines_goals:
             return self.encode(observation["desired_goal"][None])[0][0].astype(np.float32)
-        return self.goal_reward.sample_goals(1, self.rng)[0].astype(np.float32)
+        if not len(self.buffer):
+            return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
+        return np.asarray(self.goals.exploration_goal(), dtype=np.float32)
 
     def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The policy sees e(s), the encoder mean of the image; its log-variance is stored beside it."""
@@ -366,7 +464,7 @@ class RIG(OffPolicyGoalMethod):
         return {"observation": means, "log_variance": log_variances}
 
     def after_step(self) -> None:
-        self._vae_round_due |= self._vae_training_due()
+        self._vae_round_due |= self.vae_data.round_due()
 
     def store_episode(self, episode: Episode) -> None:
         """The episode's latents (the policy's inputs and achieved goals) with its images and log-variances."""
@@ -391,6 +489,9 @@ class RIG(OffPolicyGoalMethod):
         if self._vae_round_due:
             self._vae_round_due = False
             self._train_vae()
+        self.vae_data.after_episode()  # Skew-Fit: Alg. 9 rebuilds p_skewed after each episode
+        for part in self.parts:
+            part.after_episode()
 
     # --- evaluation and checkpoints -----------------------------------------------------------------------
 
@@ -399,18 +500,21 @@ class RIG(OffPolicyGoalMethod):
 
     def recording(self) -> dict[str, np.ndarray]:
         """Stored images beside their reconstructions, decoded prior samples (what the policy imagines), and the
-        VAE's pretraining curve (its later losses are the store's ``train/vae_loss`` curve)."""
-        if len(self.buffer) == 0:
-            return {"vae_pretraining_losses": self.pretraining_losses.copy()} if len(self.pretraining_losses) else {}
-        rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
-        images = self.buffer.sample_images(8, rng)
-        imagined = _as_uint8(self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32)))
-        return {
-            "vae_images": images,
-            "vae_reconstructions": self.reconstruct(images),
-            "vae_imagined_goals": imagined,
-            "vae_pretraining_losses": self.pretraining_losses.copy(),
-        }
+        VAE's pretraining curve (its later losses are the store's ``train/vae_loss`` curve); then the parts' own."""
+        arrays = {}
+        if len(self.buffer):
+            rng = np.random.default_rng(0)  # a fixed draw: recordings never disturb training's generators
+            images = self.buffer.sample_images(8, rng)
+            arrays["vae_images"] = images
+            arrays["vae_reconstructions"] = self.reconstruct(images)
+            arrays["vae_imagined_goals"] = _as_uint8(
+                self._decode(self.goal_reward.sample_goals(8, rng).astype(np.float32))
+            )
+        if len(self.buffer) or len(self.pretraining_losses):
+            arrays["vae_pretraining_losses"] = self.pretraining_losses.copy()
+        for part in (self.vae_data, *self.parts):
+            arrays.update(part.recording())
+        return arrays
 
     def proposed_goal_images(self, n: int) -> np.ndarray | None:
         """``n`` exploration goals decoded (the images the policy is asked to reach; none before the first episode)."""

@@ -1,8 +1,9 @@
 """Skew-Fit: RIG with a skewed goal distribution (Pong, Dalal, Lin et al. 2020; thesis §3.2, Alg. 3 and 9,
 Eqs. 3.3-3.4, App. C.2.3, Table C.4).
 
-RIG's loop (``baselines/rig.py``) with Alg. 9's steps: the VAE is never pretrained but trained online on the replay
-buffer's images, the prior first fitted on the first episode, and goals and VAE batches come from
+RIG (``baselines/rig.py``) with Alg. 9's steps as its parts (``SkewedTraining`` for RIG's fine-tuning, ``SkewedGoals``):
+the VAE is never pretrained but trained online on the buffer's images, the prior fitted on the first episode, and
+goals and VAE batches come from
 
     p_skewed(s) = q̂(s)^α / Σ_{s'∈R} q̂(s')^α   over the stored states R,   α < 0,
     q̂(s) = E_{z~q(z|s)}[ p(s|z) p(z) / q(z|s) ]   (importance-sampled, N = ``num_latents`` = 10, App. C.2.3.1)
@@ -26,19 +27,18 @@ The values the thesis leaves open are listed in the specs that run Skew-Fit (fig
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus, SkewedGoals
-from .core.latent_buffer import NextStates
-from .core.offpolicy import Episode
-from .core.replay import GoalSource, RelabelConfig
+from ..benchmark.interfaces import MethodVariant
+from .core.goal_proposers import SkewedGoals
+from .core.replay import RelabelConfig
 from .core.sac import SACConfig
 from .core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
-from .rig import RIG, LatentGoalReward, RIGConfig
+from .core.state import load_attributes, save_attributes
+from .rig import RIG, FineTuning, RIGConfig
 
 GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
 
@@ -93,191 +93,131 @@ class SkewFitConfig(RIGConfig):
             raise ValueError(f"density_refresh_fraction must be in (0, 1], got {self.density_refresh_fraction}")
 
 
-class ProposedGoalReward(LatentGoalReward):
-    """RIG's relabelling task whose goals come from ``proposed_goals`` (the method's goal proposer) and whose reward
-    may carry a per-state bonus, added by ``add_bonus`` from the next states' buffer rows."""
+class SkewedTraining(FineTuning):
+    """Skew-Fit's part of RIG in place of RIG's fine-tuning (Alg. 9): p_skewed over the stored images, from a cache
+    of log q̂ (``sampler``) that it refreshes after every episode and around every VAE round, and the VAE trained on
+    SIR samples of it on App. C.2.3.5's schedules; with the "prior" ``goal_source``, every goal from RIG's prior."""
 
-    def __init__(
-        self,
-        kind: str,
-        latent_dim: int,
-        decode_goals: Any,
-        proposed_goals: GoalSource,
-        add_bonus: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-    ) -> None:
-        super().__init__(kind, latent_dim, decode_goals)
-        self._proposed_goals = proposed_goals  # (n, rng) -> goal latents (n, latent_dim)
-        self._add_bonus = add_bonus  # (goal reward (n,), next-state rows (n,)) -> reward with the bonus
-
-    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return self._proposed_goals(n, rng)
-
-    def sample_prior(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return super().sample_goals(n, rng)
-
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        if self._add_bonus is None:
-            return super().compute_reward(achieved_goal, desired_goal, info)
-        if not isinstance(info, NextStates) or info.rows is None:
-            raise ValueError(
-                "a bonus reward needs the next states' buffer rows (a NextStates info from the latent buffer)"
-            )
-        return self._add_bonus(super().compute_reward(achieved_goal, desired_goal, info), info.rows)
-
-
-class SkewFit(RIG):
-    """Skew-Fit on images, composed of a goal proposer and an optional reward bonus (``core/goal_proposers.py``):
-    the goal-proposal baselines of Fig 3.14 are this method with other parts, declared in their own modules."""
-
-    name = "skew-fit"
-    config_class = SkewFitConfig
-    #: Whether the run estimates q̂ over the buffer. The goal-proposal baselines of Fig 3.14 that need no density
-    #: (DISCERN-g, AutoGoal GAN, ...) set it False: their VAE is then trained on uniform buffer samples (α = 0).
+    #: Whether the run estimates q̂ over the buffer (``UnskewedTraining``: no).
     estimates_densities: ClassVar[bool] = True
-    #: Where goals come from when ``goal_source`` is "skewed" ("prior": ``PriorGoals``), built from the method.
-    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedGoals
-    #: A per-state term added to the relabelled reward (#-Exploration's counts, Hazan et al.'s entropy gradient).
-    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
-    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("sampler", "densities_seen", "skew_started", "goals", "bonus")
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("sampler", "densities_seen", "skew_started")
 
-    def __init__(self, task_id: str, config: SkewFitConfig, *, seed: int, device: str = "cpu") -> None:
-        super().__init__(task_id, config, seed=seed, device=device)
+    def __init__(self, method: Any) -> None:
+        super().__init__(method)
+        config: SkewFitConfig = method.config
         self.sampler = SkewedSampler(
-            self.vae,
+            method.vae,
             alpha=config.alpha,
             num_latents=config.num_latents,
             posterior_std=config.posterior_std,
             refresh_fraction=config.density_refresh_fraction,
             batch_size=config.density_batch_size,
-            device=self.device,
+            device=method.device,
         )
         self.densities_seen = 0  # buffer episodes the sampler has been told about (to mark overwritten rows)
         self.skew_started = False  # set at start_skew_steps: from then on the density cache covers the buffer
         self.density_seconds = 0.0  # wall time in density estimation during the current train() call
-        # The parts; a part drawing from self.rng at construction (the SimHash projection, the GAN's seed) comes last.
-        self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
-        self.goals = (PriorGoals if config.goal_source == "prior" else self.goal_proposer)(self)
-
-    @property
-    def parts(self) -> tuple[MethodPart, ...]:
-        return (self.goals,) if self.bonus is None else (self.goals, self.bonus)
-
-    def relabelling_task(self) -> ProposedGoalReward:
-        add_bonus = None if self.reward_bonus is None else self._add_bonus
-        return ProposedGoalReward(
-            self.config.reward, self.config.latent_dim, self._decode, self.propose_goals, add_bonus
-        )
-
-    def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        return self.bonus.add_to(goal_reward, rows)
+        self.train_started = 0.0  # when the current train() call started (perf_counter)
+        self.prior_goals_only = config.goal_source == "prior"
 
     # --- p_skewed ---------------------------------------------------------------------------------------------
 
-    def _refresh_densities(self) -> None:
+    def refresh(self) -> None:
         """From ``start_skew_steps`` on, bring the density cache up to the buffer (the module docstring's policy)."""
-        if self.env_steps < self.config.start_skew_steps:
+        method = self.method
+        if method.env_steps < method.config.start_skew_steps:
             return
         self.skew_started = True
         if not self.estimates_densities:
             return
         started = time.perf_counter()
-        rows_per_slot = self.buffer.max_episode_steps + 1
-        for episode in range(self.densities_seen, self.buffer.episodes_added):
-            rows = (episode % self.buffer.num_slots) * rows_per_slot + np.arange(rows_per_slot)
+        buffer = method.buffer
+        rows_per_slot = buffer.max_episode_steps + 1
+        for episode in range(self.densities_seen, buffer.episodes_added):
+            rows = (episode % buffer.num_slots) * rows_per_slot + np.arange(rows_per_slot)
             self.sampler.mark_stale(rows[rows < len(self.sampler)])  # an overwritten slot; new slots are appended
-        self.densities_seen = self.buffer.episodes_added
-        self.sampler.refresh(self.buffer.stored_images(), self.generator)
+        self.densities_seen = buffer.episodes_added
+        self.sampler.refresh(buffer.stored_images(), method.generator)
         self.density_seconds += time.perf_counter() - started
-        for part in self.parts:
+        for part in method.parts:
             part.after_density_refresh()
 
     def _skew_inputs(self) -> tuple[np.ndarray, np.ndarray]:
         """The state rows of ``buffer.stored_images`` and their SIR log weights under the current VAE (uniform
         before the skew)."""
-        rows = self.buffer.state_rows()
+        rows = self.method.buffer.state_rows()
         if not (self.skew_started and self.estimates_densities):
             return rows, np.zeros(len(rows))
         return rows, self.sampler.log_weights(rows)
 
-    def skewed_log_probabilities(self) -> tuple[np.ndarray, np.ndarray]:
+    def log_probabilities(self) -> tuple[np.ndarray, np.ndarray]:
         """The state rows of ``buffer.stored_images`` and their log p_skewed (uniform before the skew)."""
         rows, log_weights = self._skew_inputs()
         return rows, normalised_log_weights(log_weights)
 
-    def sample_skewed_rows(self, n: int, rng: np.random.Generator) -> np.ndarray:
+    def sample_rows(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """SIR: ``n`` rows of ``buffer.stored_images`` from p_skewed (uniform over states before the skew)."""
         rows, log_weights = self._skew_inputs()
         return rows[sample_log_weights(log_weights, n, rng)]
 
-    def latest_episode_rows(self) -> np.ndarray:
-        """The rows of ``buffer.stored_images`` holding the episode stored last, s_0 .. s_T."""
-        rows_per_slot = self.buffer.max_episode_steps + 1
-        slot = (self.buffer.episodes_added - 1) % self.buffer.num_slots
-        rows = self.buffer.state_rows()
-        return rows[rows // rows_per_slot == slot]
+    # --- the VAE's training -----------------------------------------------------------------------------------
 
-    def propose_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` goal latents (n, latent_dim) from the goal proposer: the relabelling's "env" goals (and the
-        exploration goals); only called once the buffer holds an episode."""
-        return self.goals.propose(n, rng)
-
-    # --- RIG's hooks ------------------------------------------------------------------------------------------
-
-    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """The goal proposer's (p_skewed's with the "skewed" source), or RIG's z_g ~ p(z) while the buffer is empty."""
-        if not len(self.buffer):
-            return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)
-        return np.asarray(self.goals.exploration_goal(), dtype=np.float32)
-
-    def _vae_training_due(self) -> bool:
+    def round_due(self) -> bool:
         """App. C.2.3.5's schedules: every ``vae_train_every`` steps, and with schedule 2 every
         ``vae_late_train_every`` steps after ``vae_late_start_steps``."""
-        config = self.config
-        if config.vae_late_train_every and self.env_steps > config.vae_late_start_steps:
-            return self.env_steps % config.vae_late_train_every == 0
-        return super()._vae_training_due()
+        config, env_steps = self.method.config, self.method.env_steps
+        if config.vae_late_train_every and env_steps > config.vae_late_start_steps:
+            return env_steps % config.vae_late_train_every == 0
+        return super().round_due()
 
-    def _vae_training_batches(self) -> int:
-        return self.config.vae_train_batches if self.skew_started else self.config.vae_initial_train_batches
+    def round_batches(self) -> int:
+        config = self.method.config
+        return config.vae_train_batches if self.skew_started else config.vae_initial_train_batches
 
-    def _vae_training_images(self, n: int) -> np.ndarray:
-        return self.buffer.stored_images()[self.sample_skewed_rows(n, self.rng)]
+    def training_images(self, n: int) -> np.ndarray:
+        return self.method.buffer.stored_images()[self.sample_rows(n, self.method.rng)]
 
-    def _train_vae(self) -> None:
-        for part in self.parts:
-            part.before_vae_round()  # e.g. score the episode before its latents move
-        self._refresh_densities()  # the batches must see the episode just stored
-        super()._train_vae()
+    def before_vae_round(self) -> None:
+        self.refresh()  # the batches must see the episode just stored
+
+    def after_vae_round(self) -> None:
         self.sampler.model_updated()
-        self._refresh_densities()  # p_skewed from the new VAE alone needs rows estimated under it
-        for part in self.parts:
-            part.after_vae_round()  # e.g. bring goals kept as images into the new latent space
+        self.refresh()  # p_skewed from the new VAE alone needs rows estimated under it
 
-    def end_episode(self, episode: Episode) -> None:
-        super().end_episode(episode)
-        self._refresh_densities()  # Alg. 9: p_skewed is rebuilt after each episode
-        for part in self.parts:
-            part.after_episode()
+    def after_episode(self, *episode: Any) -> None:
+        self.refresh()  # Alg. 9: p_skewed is rebuilt after each episode
 
-    def train(self, units: int) -> dict[str, float]:
-        for part in self.parts:
-            part.start_train()
-        started, self.density_seconds = time.perf_counter(), 0.0
-        result = super().train(units)
-        result["skew_time_share"] = self.density_seconds / (time.perf_counter() - started)
-        for part in self.parts:
-            result.update(part.diagnostics())
-        return result
+    # --- diagnostics and checkpoints --------------------------------------------------------------------------
 
-    # --- evaluation and checkpoints ---------------------------------------------------------------------------
+    def start_train(self) -> None:
+        self.train_started, self.density_seconds = time.perf_counter(), 0.0
+
+    def diagnostics(self) -> dict[str, float]:
+        return {"skew_time_share": self.density_seconds / (time.perf_counter() - self.train_started)}
 
     def recording(self) -> dict[str, np.ndarray]:
-        """RIG's recording plus stored images resampled from p_skewed (what the VAE is trained on and, with the
-        "skewed" source, the goals), and the parts' own."""
-        arrays = super().recording()
-        if len(self.buffer):
-            rows = self.sample_skewed_rows(8, np.random.default_rng(0))  # a fixed draw, as RIG's recording
-            arrays["skewed_images"] = self.buffer.stored_images()[rows]
-        for part in self.parts:
-            arrays.update(part.recording())
-        return arrays
+        """Stored images resampled from p_skewed (what the VAE is trained on and, with the "skewed" source, the
+        goals)."""
+        if not len(self.method.buffer):
+            return {}
+        rows = self.sample_rows(8, np.random.default_rng(0))  # a fixed draw, as RIG's recording
+        return {"skewed_images": self.method.buffer.stored_images()[rows]}
+
+    def state_dict(self) -> dict[str, Any]:
+        return save_attributes(self, self.checkpoint_attributes)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        load_attributes(self, self.checkpoint_attributes, state)
+
+
+class UnskewedTraining(SkewedTraining):
+    """Skew-Fit's schedule with no density estimated: the VAE trains on uniform buffer samples (α = 0), for the
+    goal-proposal baselines of Fig 3.14 that need no density (DISCERN-g, AutoGoal GAN, #-Exploration)."""
+
+    estimates_densities: ClassVar[bool] = False
+
+
+# RIG with the skewed training and goals from p_skewed; Fig 3.14's goal-proposal baselines are variants of it.
+SkewFit = MethodVariant(
+    RIG, "skew-fit", SkewFitConfig, __name__, parts={"vae_training": SkewedTraining, "goal_proposer": SkewedGoals}
+)

@@ -210,6 +210,13 @@ class MethodVariant:
         """The part ``attribute`` of the methods it builds: its own, else the method's."""
         return self.parts[attribute] if attribute in self.parts else getattr(self.method, attribute)
 
+    def variant(self, name: str, config_class: type, module: str, parts: dict[str, Any]) -> MethodVariant:
+        """A variant of this variant: the same method with this variant's parts updated by ``parts`` (Skew-Fit's
+        goal-proposal baselines are Skew-Fit with another goal proposer or a reward bonus)."""
+        if not issubclass(config_class, self.config_class):
+            raise TypeError(f"{name}'s config_class {config_class.__name__} must extend {self.config_class.__name__}")
+        return MethodVariant(self.method, name, config_class, module, {**self.parts, **parts})
+
     def __call__(self, task_id: str, config: Any, *, seed: int, device: str = "cpu") -> Method:
         if not isinstance(config, self.config_class):
             raise TypeError(f"{self.name} expects a {self.config_class.__name__}, got {type(config).__name__}")

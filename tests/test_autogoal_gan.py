@@ -138,7 +138,7 @@ def test_registry_and_defaults():
     assert load_method("autogoal-gan") is AutoGoalGAN
     config = AutoGoalGANConfig()
     assert (config.goal_source, config.success_min, config.success_max, config.old_goals) == ("skewed", 0.1, 0.9, 3)
-    assert not AutoGoalGAN.part("estimates_densities") and config.gan.noise_dim == 4
+    assert not AutoGoalGAN.part("vae_training").estimates_densities and config.gan.noise_dim == 4
 
 
 @pytest.mark.parametrize(

@@ -31,13 +31,13 @@ def test_rank_probabilities_favour_rare_states_by_rank_not_by_ratio():
 def test_rank_priority_proposes_stored_latents_by_novelty_rank():
     method = RankPriority(TASK, make_config(RankPriorityConfig, SMALL), seed=0)
     method.train(45)
-    assert method.skew_started and method.config.alpha == 0.0
+    assert method.vae_data.skew_started and method.config.alpha == 0.0
     rows = method.buffer.state_rows()
-    state = method.sampler.state_dict()
+    state = method.vae_data.sampler.state_dict()
     state["log_densities"][rows] = -1e4
     rare = rows[5]
     state["log_densities"][rare] = -2e4  # one state far rarer than the rest
-    method.sampler.load_state_dict(state)
+    method.vae_data.sampler.load_state_dict(state)
     goals = method.propose_goals(4000, np.random.default_rng(0))
     hits = np.mean(np.all(goals == method.buffer.latents_at([rare]).astype(np.float32), axis=1))
     # rank n of n rows with the other n − 1 tied at average rank n/2: p = n / (n + (n − 1) n / 2) = 2 / (n + 1)
@@ -51,7 +51,8 @@ def test_discern_g_goals_come_from_its_goal_buffer_and_follow_the_encoder():
         TASK, make_config(DISCERNGoalsConfig, {**SMALL, "goal_buffer_size": 8, "goal_submit_probability": 0.5}), seed=0
     )
     method.train(75)  # 5 episodes of 16 states: about 40 candidates for 8 entries
-    assert len(method.goals.goal_images) == 8 and method.sampler.log_densities.size == 0  # no density estimated
+    assert len(method.goals.goal_images) == 8
+    assert method.vae_data.sampler.log_densities.size == 0  # no density estimated
     goals = method.propose_goals(64, np.random.default_rng(1))
     assert all(any(np.array_equal(goal, entry) for entry in method.goals.goal_latents) for goal in goals)
     np.testing.assert_allclose(method.goals.goal_latents, method.encode(method.goals.goal_images)[0], atol=1e-5)

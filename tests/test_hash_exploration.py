@@ -183,7 +183,7 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
 def test_defaults():
     config = HashExplorationConfig()
     assert (config.goal_source, config.hash_bits, config.bonus_scale, config.learner) == ("prior", 256, 0.01, "sac")
-    assert not HashExploration.part("estimates_densities")
+    assert not HashExploration.part("vae_training").estimates_densities
 
 
 @pytest.mark.parametrize(

@@ -22,9 +22,9 @@ def hazan(seed: int = 0, **overrides) -> Hazan:
 
 
 def set_log_densities(method: Hazan, rows: np.ndarray, values: np.ndarray) -> None:
-    state = method.sampler.state_dict()
+    state = method.vae_data.sampler.state_dict()
     state["log_densities"][rows] = values
-    method.sampler.load_state_dict(state)
+    method.vae_data.sampler.load_state_dict(state)
 
 
 @requires_gl
@@ -33,12 +33,12 @@ def test_hazan_reward_is_zero_before_densities_then_lower_for_denser_states_and_
     method = hazan(bonus_weight=weight, start_skew_steps=45, vae_train_every=0)
     method.train(30)
     rows = method.buffer.state_rows()
-    assert not method.skew_started
+    assert not method.vae_data.skew_started
     np.testing.assert_array_equal(method.bonus.hazan_reward(rows), 0.0)  # no density estimated yet
     diagnostics = method.train(15)
-    assert method.skew_started  # from the refresh after the episode that reached start_skew_steps
+    assert method.vae_data.skew_started  # from the refresh after the episode that reached start_skew_steps
     rows = method.buffer.state_rows()
-    log_densities = method.sampler.log_densities[rows]
+    log_densities = method.vae_data.sampler.log_densities[rows]
     assert diagnostics["hazan_log_density_mean"] == pytest.approx(log_densities.mean())
     assert diagnostics["hazan_log_density_std"] == pytest.approx(log_densities.std())
 
@@ -105,7 +105,7 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     ):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
-    np.testing.assert_array_equal(whole.sampler.log_densities, resumed.sampler.log_densities)
+    np.testing.assert_array_equal(whole.vae_data.sampler.log_densities, resumed.vae_data.sampler.log_densities)
     assert (whole.bonus.log_density_mean, whole.bonus.log_density_std) == (
         resumed.bonus.log_density_mean,
         resumed.bonus.log_density_std,
@@ -115,7 +115,7 @@ def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
 def test_defaults():
     config = HazanConfig()
     assert (config.bonus_weight, config.goal_source, config.alpha) == (0.1, "skewed", -1.0)
-    assert Hazan.part("estimates_densities")
+    assert Hazan.part("vae_training").estimates_densities
 
 
 @pytest.mark.parametrize(

@@ -5,9 +5,10 @@ base method built with exactly the parts it declares, the base class itself left
 from __future__ import annotations
 
 import pytest
-from goalbench.baselines.core.goal_proposers import SkewedGoals
-from goalbench.baselines.rig import RIG
-from goalbench.baselines.skewfit import SkewFit
+from goalbench.baselines.core.goal_proposers import PriorGoals, SkewedGoals
+from goalbench.baselines.core.vae import ConvVAE
+from goalbench.baselines.rig import RIG, FineTuning, RIGConfig
+from goalbench.baselines.skewfit import SkewedTraining, SkewFit
 from goalbench.benchmark.interfaces import Method, MethodVariant, make_config
 from goalbench.benchmark.registry import BUILTIN_METHODS, load_method
 from helpers import build
@@ -24,19 +25,7 @@ def levels_below_method(cls: type[Method]) -> int:
     return cls.__mro__.index(Method)
 
 
-# Skew-Fit on images is still RIG's subclass, three levels below Method, and its image variants build it: its skewed
-# VAE training, density refresh and skew start are yet to become a part of RIG (Skew-Fit then a variant of RIG, as
-# L&R is). Strict: the mark must go when that lands.
-STILL_THREE_LEVELS = pytest.mark.xfail(strict=True, reason="SkewFit(RIG) is three levels below Method")
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(name, marks=[STILL_THREE_LEVELS] if trained_class(load_method(name)) is SkewFit else [])
-        for name in sorted(BUILTIN_METHODS)
-    ],
-)
+@pytest.mark.parametrize("name", sorted(BUILTIN_METHODS))
 def test_every_registered_method_is_at_most_two_levels_below_method(name):
     cls = trained_class(load_method(name))
     assert levels_below_method(cls) <= 2, [klass.__name__ for klass in cls.__mro__]
@@ -48,6 +37,7 @@ VARIANTS = sorted(name for name in BUILTIN_METHODS if isinstance(load_method(nam
 def test_the_variants_are_the_skew_fit_family_and_the_rig_baselines():
     assert VARIANTS == sorted(
         [
+            "skew-fit",
             "rank-priority",
             "discern-g",
             "discern-images",
@@ -65,8 +55,8 @@ def test_the_variants_are_the_skew_fit_family_and_the_rig_baselines():
 
 
 # What each declared part builds on the instance: the goal proposer its goals, the reward bonus its bonus, the
-# representation its VAE.
-BUILT_BY_PART = {"goal_proposer": "goals", "reward_bonus": "bonus", "representation": "vae"}
+# representation its VAE, the VAE training its vae_data.
+BUILT_BY_PART = {"goal_proposer": "goals", "reward_bonus": "bonus", "representation": "vae", "vae_training": "vae_data"}
 
 
 @pytest.mark.parametrize(
@@ -82,27 +72,41 @@ def test_a_variant_builds_its_method_with_the_parts_it_declares(name):
             assert getattr(method, attribute) is part, attribute
             assert getattr(variant.method, attribute) is not part, f"{attribute} leaked into the base class"
             if attribute in BUILT_BY_PART:
-                assert type(getattr(method, BUILT_BY_PART[attribute])) is part, attribute
+                # Skew-Fit's "prior" goal source (Table C.4's Pusher; #-Exploration) overrides the goal proposer.
+                prior_source = (
+                    attribute == "goal_proposer" and isinstance(method, RIG) and method.vae_data.prior_goals_only
+                )
+                assert type(getattr(method, BUILT_BY_PART[attribute])) is (PriorGoals if prior_source else part)
     finally:
         method.close()
     with pytest.raises(TypeError, match=variant.config_class.__name__):
         variant(task, make_config(variant.method.config_class, {}), seed=0)
 
 
-@pytest.mark.parametrize(("base", "name"), [(SkewFit, "skew-fit"), (RIG, "rig")])
+def test_skew_fit_is_rig_with_the_skewed_parts_and_its_variants_extend_it():
+    assert SkewFit.method is RIG
+    assert SkewFit.parts == {"vae_training": SkewedTraining, "goal_proposer": SkewedGoals}
+    for name in VARIANTS:  # a variant with Skew-Fit's config trains with (a subclass of) Skew-Fit's training
+        variant = load_method(name)
+        if issubclass(variant.config_class, SkewFit.config_class):
+            assert variant.method is RIG and issubclass(variant.parts["vae_training"], SkewedTraining), name
+    with pytest.raises(TypeError, match="must extend SkewFitConfig"):
+        SkewFit.variant("not-skew-fit", RIGConfig, __name__, {})
+
+
 @requires_gl
-def test_building_variants_leaves_their_base_method_as_it_was(base, name):
-    for variant_name in VARIANTS:
-        variant = load_method(variant_name)
-        if variant.method is base:
-            build(variant, *CASES[variant_name][:2]).close()
-    method = build(base, *CASES[name][:2])
+def test_building_variants_leaves_rig_and_skew_fit_as_they_were():
+    for name in VARIANTS:
+        variant = load_method(name)
+        if variant.method is RIG:
+            build(variant, *CASES[name][:2]).close()
+    rig, skew_fit = build(RIG, *CASES["rig"][:2]), build(SkewFit, *CASES["skew-fit"][:2])
     try:
-        assert method.name == name
-        assert type(method.vae) is base.representation
-        if base is SkewFit:
-            assert type(method.goals) is SkewedGoals and method.bonus is None and method.estimates_densities
-        else:
-            assert method.imagines_goals
+        assert rig.name == "rig" and type(rig.vae) is ConvVAE and rig.imagines_goals
+        assert type(rig.vae_data) is FineTuning and type(rig.goals) is PriorGoals and rig.bonus is None
+        assert skew_fit.name == "skew-fit" and type(skew_fit.vae) is ConvVAE and skew_fit.imagines_goals
+        assert type(skew_fit.vae_data) is SkewedTraining and type(skew_fit.goals) is SkewedGoals
+        assert skew_fit.bonus is None and skew_fit.vae_data.estimates_densities
     finally:
-        method.close()
+        rig.close()
+        skew_fit.close()

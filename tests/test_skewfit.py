@@ -8,6 +8,7 @@ import copy
 import numpy as np
 import pytest
 import torch
+from goalbench.baselines.rig import RIG
 from goalbench.baselines.skewfit import SkewFit, SkewFitConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method
@@ -18,26 +19,26 @@ TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states
 SMALL = {**SKEWFIT_SMALL, "num_latents": 4, "td3": {"hidden_sizes": [32, 32], "batch_size": 32}}  # SAC by default
 
 
-def skewfit(seed: int = 0, **overrides) -> SkewFit:
+def skewfit(seed: int = 0, **overrides) -> RIG:
     return SkewFit(TASK, make_config(SkewFitConfig, {**SMALL, **overrides}), seed=seed)
 
 
-def set_log_densities(method: SkewFit, rows: np.ndarray, values: np.ndarray) -> None:
-    state = method.sampler.state_dict()
+def set_log_densities(method: RIG, rows: np.ndarray, values: np.ndarray) -> None:
+    state = method.vae_data.sampler.state_dict()
     state["log_densities"][rows] = values
-    method.sampler.load_state_dict(state)
+    method.vae_data.sampler.load_state_dict(state)
 
 
 @requires_gl
 def test_smoke_run_skews_after_the_start_and_draws_goals_from_stored_latents():
     method = skewfit(vae_train_every=0, start_skew_steps=45)  # an untrained VAE keeps the stored latents fixed
     method.train(30)
-    assert not method.skew_started  # no density estimated before start_skew_steps
+    assert not method.vae_data.skew_started  # no density estimated before start_skew_steps
     diagnostics = method.train(30)
-    assert method.skew_started and 0.0 < diagnostics["skew_time_share"] < 1.0
+    assert method.vae_data.skew_started and 0.0 < diagnostics["skew_time_share"] < 1.0
     rows = method.buffer.state_rows()
-    assert len(rows) == 4 * 16 and len(method.sampler) == len(method.buffer.stored_images())
-    assert np.all(np.isfinite(method.sampler.log_densities[rows]))
+    assert len(rows) == 4 * 16 and len(method.vae_data.sampler) == len(method.buffer.stored_images())
+    assert np.all(np.isfinite(method.vae_data.sampler.log_densities[rows]))
     stored_latents = method.buffer.latents_at(rows[: 3 * 16])  # the goal of episode 4 is a state of episodes 1-3
     goal = method.buffer._desired_goals[3, 0]
     assert np.any(np.all(stored_latents == goal, axis=1))
@@ -51,8 +52,10 @@ def test_smoke_run_skews_after_the_start_and_draws_goals_from_stored_latents():
 def test_vae_rounds_and_overwritten_slots_keep_the_density_cache_current():
     method = skewfit(buffer_capacity=60, start_skew_steps=0, density_refresh_fraction=0.01)  # 4 slots of 16 rows
     diagnostics = method.train(75)  # episode 5 overwrites slot 0, first estimated under VAE version 0
-    assert np.isfinite(diagnostics["vae_loss"]) and method.sampler.model_version == 2  # rounds at steps 30 and 60
-    state = method.sampler.state_dict()
+    assert (
+        np.isfinite(diagnostics["vae_loss"]) and method.vae_data.sampler.model_version == 2
+    )  # rounds at steps 30 and 60
+    state = method.vae_data.sampler.state_dict()
     assert len(state["estimated_at"]) == 4 * 16 and np.all(state["estimated_at"] >= 0)
     assert (method.buffer.episodes_added - 1) % method.buffer.num_slots == 0
     np.testing.assert_array_equal(state["estimated_at"][:16], 2)  # all re-estimated; the rolling budget is 1 row
@@ -63,7 +66,7 @@ def test_vae_rounds_and_overwritten_slots_keep_the_density_cache_current():
 def test_alpha_zero_is_uniform_and_vae_batches_are_resampled_from_p_skewed():
     uniform = skewfit(alpha=0.0, start_skew_steps=0, vae_train_every=0)
     uniform.train(30)
-    rows, log_probabilities = uniform.skewed_log_probabilities()
+    rows, log_probabilities = uniform.vae_data.log_probabilities()
     np.testing.assert_allclose(log_probabilities, -np.log(len(rows)))
 
     method = skewfit(alpha=-1.0, start_skew_steps=0, vae_train_every=0)
@@ -75,9 +78,9 @@ def test_alpha_zero_is_uniform_and_vae_batches_are_resampled_from_p_skewed():
     set_log_densities(method, rows, -5000.0)
     set_log_densities(method, dense, -5000.0 + np.log(2.0))
     state = copy.deepcopy(method.rng.bit_generator.state)
-    images = method._vae_training_images(3000)
+    images = method.vae_data.training_images(3000)
     method.rng.bit_generator.state = state
-    drawn = method.sample_skewed_rows(3000, method.rng)
+    drawn = method.vae_data.sample_rows(3000, method.rng)
     np.testing.assert_array_equal(images, method.buffer.stored_images()[drawn])  # VAE batches are SIR draws
     assert np.isin(drawn, rows).all()
     assert np.mean(np.isin(drawn, dense)) == pytest.approx(1 / 3, abs=0.03)
@@ -113,7 +116,7 @@ def test_resuming_with_td3_equals_the_uninterrupted_run():
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
     np.testing.assert_array_equal(whole.buffer._desired_goals, resumed.buffer._desired_goals)
-    np.testing.assert_array_equal(whole.sampler.log_densities, resumed.sampler.log_densities)
+    np.testing.assert_array_equal(whole.vae_data.sampler.log_densities, resumed.vae_data.sampler.log_densities)
 
 
 def test_registry_and_defaults():

@@ -1,5 +1,5 @@
 """The parts a Skew-Fit-style method is composed of (thesis §3.2.4, Figs 3.12 and 3.14): a goal proposer and an
-optional reward bonus, passed to ``SkewFit`` (images) or ``SkewFitState`` (states) instead of subclassing them.
+optional reward bonus, passed to RIG (Skew-Fit on images) or ``SkewFitState`` (states) instead of subclassing them.
 
 A goal proposer says where the method's goals come from: the exploration goal of each episode and the goals the
 relabelling draws from the goal distribution (the buffer's ``env`` share on images, its ``sampler`` share on
@@ -86,7 +86,7 @@ class SkewedGoals(GoalProposer):
 
     def propose(self, n: int, rng: np.random.Generator) -> np.ndarray:
         method = self.method
-        return method.buffer.latents_at(method.sample_skewed_rows(n, rng)).astype(np.float32)
+        return method.buffer.latents_at(method.vae_data.sample_rows(n, rng)).astype(np.float32)
 
 
 class BonusStatistics:
