@@ -27,19 +27,12 @@ Artifacts: the per-episode arrays of every metric (and the map). Rollouts: each 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.box2d import DESIRED_GOAL, MAX_VELOCITY, NOISE_STD, START, SUCCESS_DISTANCE, in_blocked_square
 from .interfaces import CapabilityMissing, Method
-from .protocol import (
-    EvaluationProtocol,
-    EvaluationResult,
-    evaluate_cases,
-    fixed_start_and_goal_cases,
-)
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, fixed_start_and_goal_cases
 
 # task id -> number of episodes ([NS] in the thesis). The start and goal are fixed and the noise is small, so
 # episodes of a deterministic policy differ little: 20 suffice; the smoke variant keeps CI fast.
@@ -50,7 +43,31 @@ REWARD_GRID = np.linspace(-4.0, 4.0, 33)  # ball positions of the Fig B.4 reward
 NEAR_GOAL, FAR_FROM_GOAL = 2.0, 5.0
 
 
-class Box2DProtocol(EvaluationProtocol):
+def _add_reward_probe(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """The Fig B.4 reward probe of the module docstring, for a method that has a reward function."""
+    if not hasattr(method, "reward_function"):  # a stand-in with only ``agent()``
+        return
+    try:
+        reward = method.reward_function()
+    except CapabilityMissing:
+        return
+    points = np.stack(np.meshgrid(REWARD_GRID, REWARD_GRID), axis=-1).reshape(-1, 2)  # row-major, y rows
+    free = ~in_blocked_square(points)
+    values = np.full(len(points), np.nan)
+    values[free] = reward(
+        points[free], np.zeros((int(free.sum()), 2)), np.tile(np.array(DESIRED_GOAL), (int(free.sum()), 1))
+    )
+    reward_map = values.reshape(len(REWARD_GRID), len(REWARD_GRID))
+    result.artifacts["reward_map"] = reward_map
+    result.metrics.update(
+        reward_map_min=float(np.nanmin(values)),
+        reward_map_max=float(np.nanmax(values)),
+        reward_far_corner=float(values[0]),
+        **reward_slopes(reward_map),
+    )
+
+
+class Box2DProtocol(GoalReachingProtocol):
     version = 2
     seed = 2402  # fixed protocol seed (any constant; "24" for Fig 2.4)
     probes = {
@@ -63,51 +80,22 @@ class Box2DProtocol(EvaluationProtocol):
             "reward_slope_far",
         )
     }  # Fig B.4
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "Box2D")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=lambda protocol: fixed_start_and_goal_cases(
+            protocol.seed, protocol.episodes, np.array(START), np.array(DESIRED_GOAL)
+        ),
+        parameters=lambda protocol: {
             "max_velocity": MAX_VELOCITY,
             "noise_std": NOISE_STD,
             "reward_grid": REWARD_GRID.tolist(),
             "reward_probe_action": [0.0, 0.0],
             "reward_slope_regions": {"near_goal": NEAR_GOAL, "far_from_goal": FAR_FROM_GOAL},
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        return fixed_start_and_goal_cases(self.seed, self.episodes, np.array(START), np.array(DESIRED_GOAL))
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        result = evaluate_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
-        )
-        if not hasattr(method, "reward_function"):  # a stand-in with only ``agent()``
-            return result
-        try:
-            reward = method.reward_function()
-        except CapabilityMissing:
-            return result
-        points = np.stack(np.meshgrid(REWARD_GRID, REWARD_GRID), axis=-1).reshape(-1, 2)  # row-major, y rows
-        free = ~in_blocked_square(points)
-        values = np.full(len(points), np.nan)
-        values[free] = reward(
-            points[free], np.zeros((int(free.sum()), 2)), np.tile(np.array(DESIRED_GOAL), (int(free.sum()), 1))
-        )
-        reward_map = values.reshape(len(REWARD_GRID), len(REWARD_GRID))
-        result.artifacts["reward_map"] = reward_map
-        result.metrics.update(
-            reward_map_min=float(np.nanmin(values)),
-            reward_map_max=float(np.nanmax(values)),
-            reward_far_corner=float(values[0]),
-            **reward_slopes(reward_map),
-        )
-        return result
+        },
+        extra_metrics=(_add_reward_probe,),
+    )
 
 
 def reward_slopes(reward_map: np.ndarray) -> dict[str, float]:

@@ -255,36 +255,6 @@ def sampled_goal_cases(rng: np.random.Generator, goals: np.ndarray, start: np.nd
     }
 
 
-def evaluate_cases(
-    task_id: str,
-    method: Method,
-    cases: dict[str, np.ndarray],
-    *,
-    horizon: int,
-    success_threshold: float,
-    normalise: bool = True,
-    reset_options: tuple[str, ...] = (),
-) -> EvaluationResult:
-    """:func:`rollout_goal_reaching` of the method's agent over ``goals``/``start_states``/``episode_seeds``
-    cases on a fresh env; ``normalise`` adds the distance normalised by the initial one (ODAC's);
-    ``reset_options`` names further case arrays passed to each reset under their own names."""
-    env = gym.make(task_id)
-    try:
-        return rollout_goal_reaching(
-            env,
-            method.agent(),
-            goals=cases["goals"],
-            start_states=cases["start_states"],
-            episode_seeds=cases["episode_seeds"],
-            horizon=horizon,
-            success_threshold=success_threshold,
-            normalise=normalise,
-            reset_options={key: cases[key] for key in reset_options},
-        )
-    finally:
-        env.close()
-
-
 CaseDrawer = Callable[["GoalReachingProtocol"], dict[str, np.ndarray]]
 ResultHook = Callable[["GoalReachingProtocol", Method, EvaluationResult], None]
 
@@ -355,11 +325,22 @@ class GoalReachingProtocol(EvaluationProtocol):
         return self.declaration.cases(self)
 
     def evaluate(self, method: Method) -> EvaluationResult:
-        declaration, cases = self.declaration, self.cases()
+        result = self.run_episodes(method, self.cases())
+        for add_metrics in self.declaration.extra_metrics:
+            add_metrics(self, method, result)
+        return result
+
+    def run_episodes(
+        self, method: Method, cases: dict[str, np.ndarray], reset_options: tuple[str, ...] = ()
+    ) -> EvaluationResult:
+        """:func:`rollout_goal_reaching` of the method's agent over ``cases`` on a fresh env, goals and starts placed as
+        declared; ``reset_options`` names further case arrays passed to each reset under their own names (a further
+        test of an ``extra_metrics`` hook, e.g. which objects a scene holds)."""
+        declaration = self.declaration
         env = gym.make(self.task_id)
         try:
             task = env.unwrapped
-            result = rollout_goal_reaching(
+            return rollout_goal_reaching(
                 env,
                 method.agent(),
                 goals=declaration.episode_goals(task, cases, self.episodes),
@@ -368,13 +349,11 @@ class GoalReachingProtocol(EvaluationProtocol):
                 horizon=self.horizon,
                 success_threshold=declaration.success_threshold,
                 normalise=declaration.normalise,
+                reset_options={key: cases[key] for key in reset_options},
                 record=declaration.record,
             )
         finally:
             env.close()
-        for add_metrics in declaration.extra_metrics:
-            add_metrics(self, method, result)
-        return result
 
 
 def goal_offset_cases(sample_goal_offsets: Callable[[int, np.random.Generator], np.ndarray]) -> CaseDrawer:

@@ -18,6 +18,7 @@ any step ([NS]; the authors' threshold). Pickup test goals are 75% in the air (e
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -26,8 +27,7 @@ import numpy as np
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs import sawyer_door, sawyer_pickup
 from ..envs.goal_sets import GOAL_SETS, load_goal_set
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
+from .protocol import GoalReaching, GoalReachingProtocol, sampled_goal_cases
 
 # task id -> test episodes ([NS]): 50 door goals (RIG's other tasks use 50); 100 pickup goals, so that the 75/25
 # split is exact; 5 and 4 for the smoke ids.
@@ -44,54 +44,44 @@ PICKUP_EPISODES = {
 }
 
 
-class _PresampledGoalProtocol(EvaluationProtocol):
-    version = 1
-    goal_set: str
-    start_state: np.ndarray
-    success_threshold: float
-    episodes_per_task: dict[str, int]
+def presampled_goals(
+    goal_set: str, start_state: np.ndarray, success_threshold: float, episodes: Mapping[str, int]
+) -> GoalReaching:
+    """The declaration of a task evaluated on the first goals of its stored test set, each from ``start_state``;
+    the set's name, version and hash are hashed parameters."""
 
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, self.episodes_per_task, type(self).__name__)
+    def cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(protocol.seed)
+        return sampled_goal_cases(rng, load_goal_set(goal_set)[: protocol.episodes], start_state)
 
-    def parameters(self) -> dict[str, Any]:
-        spec = GOAL_SETS[self.goal_set]
+    def parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
+        spec = GOAL_SETS[goal_set]
         return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": self.success_threshold,
-            "normalise": False,
             "goal_set": f"{spec.name}-v{spec.version}",
             "goal_set_sha256": spec.sha256,
-            "image_size": gym.spec(self.task_id).kwargs.get("size"),
+            "image_size": gym.spec(protocol.task_id).kwargs.get("size"),
         }
 
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        return sampled_goal_cases(rng, load_goal_set(self.goal_set)[: self.episodes], self.start_state)
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(
-            self.task_id,
-            method,
-            self.cases(),
-            horizon=self.horizon,
-            success_threshold=self.success_threshold,
-            normalise=False,
-        )
+    return GoalReaching(
+        episodes=episodes,
+        success_threshold=success_threshold,
+        normalise=False,
+        cases=cases,
+        parameters=parameters,
+    )
 
 
-class SawyerDoorProtocol(_PresampledGoalProtocol):
+class SawyerDoorProtocol(GoalReachingProtocol):
+    version = 1
     seed = 3331  # fixed protocol seed (any constant; "3" for the RIG chapter)
-    goal_set = "sawyer_door_test"
-    start_state = sawyer_door.START_STATE
-    success_threshold = sawyer_door.SUCCESS_DISTANCE
-    episodes_per_task = DOOR_EPISODES
+    declaration = presampled_goals(
+        "sawyer_door_test", sawyer_door.START_STATE, sawyer_door.SUCCESS_DISTANCE, DOOR_EPISODES
+    )
 
 
-class SawyerPickupProtocol(_PresampledGoalProtocol):
+class SawyerPickupProtocol(GoalReachingProtocol):
+    version = 1
     seed = 3332
-    goal_set = "sawyer_pickup_test"
-    start_state = sawyer_pickup.START_STATE
-    success_threshold = sawyer_pickup.SUCCESS_DISTANCE
-    episodes_per_task = PICKUP_EPISODES
+    declaration = presampled_goals(
+        "sawyer_pickup_test", sawyer_pickup.START_STATE, sawyer_pickup.SUCCESS_DISTANCE, PICKUP_EPISODES
+    )

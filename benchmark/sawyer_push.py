@@ -21,6 +21,7 @@ Artifacts: the per-episode arrays of every metric. Rollouts: each episode's 4-D 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -34,6 +35,7 @@ from ..envs.sawyer_push import (
     LAYOUTS,
     START_STATE,
     SUCCESS_DISTANCE,
+    PushLayout,
     sample_layout_goals,
     sample_puck_starts,
     separated,
@@ -41,9 +43,11 @@ from ..envs.sawyer_push import (
 from ..envs.sawyer_scene import FRAME_SKIP, TIMESTEP
 from .interfaces import Method
 from .protocol import (
-    EvaluationProtocol,
+    CaseDrawer,
     EvaluationResult,
-    evaluate_cases,
+    GoalReaching,
+    GoalReachingProtocol,
+    ResultHook,
     fixed_start_and_goal_cases,
     sampled_goal_cases,
 )
@@ -52,32 +56,21 @@ from .protocol import (
 EPISODES = {"goalbench/SawyerPush-v1": 5, "goalbench/SawyerPush-smoke-v1": 2}
 
 
-class SawyerPushProtocol(EvaluationProtocol):
+class SawyerPushProtocol(GoalReachingProtocol):
     version = 1
     seed = 2405  # fixed protocol seed (any constant; "2" for ODAC's chapter)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "SawyerPush")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": True,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=True,
+        cases=lambda protocol: fixed_start_and_goal_cases(protocol.seed, protocol.episodes, START_STATE, DESIRED_GOAL),
+        parameters=lambda protocol: {
             "action_scale": ACTION_SCALE,
             "frame_skip": FRAME_SKIP,
             "timestep": TIMESTEP,
             "hand_height": HAND_HEIGHT,
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        return fixed_start_and_goal_cases(self.seed, self.episodes, START_STATE, DESIRED_GOAL)
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(
-            self.task_id, method, self.cases(), horizon=self.horizon, success_threshold=SUCCESS_DISTANCE
-        )
+        },
+    )
 
 
 # RIG's pushers and their state versions: 50 test goals ([NS]); 5 for the smoke ids.
@@ -96,12 +89,57 @@ RIG_EPISODES = {
 }
 
 
-def _layout_of(task_id: str) -> str:
-    kwargs = gym.spec(task_id).kwargs
-    return kwargs.get("layout") or kwargs["state_kwargs"]["layout"]
+def _layout(protocol: GoalReachingProtocol) -> PushLayout:
+    kwargs = gym.spec(protocol.task_id).kwargs
+    return LAYOUTS[kwargs.get("layout") or kwargs["state_kwargs"]["layout"]]
 
 
-class SawyerPushRIGProtocol(EvaluationProtocol):
+def _layout_parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
+    layout = _layout(protocol)
+    boxes = {
+        "hand_box": layout.hand_box,
+        "hand_goal_box": layout.hand_goal_box,
+        **(
+            {"puck_goal_box": layout.puck_goal_boxes[0]}
+            if layout.pucks == 1
+            else {f"puck_{index + 1}_goal_box": box for index, box in enumerate(layout.puck_goal_boxes)}
+        ),
+    }
+    return {
+        "action_scale": layout.action_scale,
+        "frame_skip": FRAME_SKIP,
+        "timestep": TIMESTEP,
+        "hand_height": HAND_HEIGHT,
+        **{name: [box[0].tolist(), box[1].tolist()] for name, box in boxes.items()},
+        "image_size": gym.spec(protocol.task_id).kwargs.get("size"),
+    }
+
+
+def _layout_goal_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    layout, rng = _layout(protocol), np.random.default_rng(protocol.seed)
+    cases = sampled_goal_cases(rng, sample_layout_goals(layout, protocol.episodes, rng), layout.start_state)
+    if layout.random_puck_starts:  # drawn after the goals and seeds, so one-puck cases are unchanged
+        cases["start_states"] = sample_puck_starts(layout, protocol.episodes, rng)
+    return cases
+
+
+def layout_goals(
+    episodes: Mapping[str, int],
+    cases: CaseDrawer = _layout_goal_cases,
+    extra_metrics: tuple[ResultHook, ...] = (),
+) -> GoalReaching:
+    """The declaration of a pusher evaluated on goals of its layout's own distribution, in metres (not normalised)."""
+    return GoalReaching(
+        episodes=episodes,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=False,
+        cases=cases,
+        parameters=_layout_parameters,
+        extra_metrics=extra_metrics,
+    )
+
+
+class SawyerPushRIGProtocol(GoalReachingProtocol):
     """Evaluator of RIG's Visual Pusher and Visual Multi-Object Pusher (thesis §3.1.2, Fig 3.3) and of their state
     versions.
 
@@ -117,56 +155,68 @@ class SawyerPushRIGProtocol(EvaluationProtocol):
 
     version = 1
     seed = 3104  # fixed protocol seed (any constant; "3" for the RIG chapter)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, RIG_EPISODES, "SawyerPushRIG")
-        self.layout = LAYOUTS[_layout_of(task_id)]
-
-    def parameters(self) -> dict[str, Any]:
-        boxes = {
-            "hand_box": self.layout.hand_box,
-            "hand_goal_box": self.layout.hand_goal_box,
-            **(
-                {"puck_goal_box": self.layout.puck_goal_boxes[0]}
-                if self.layout.pucks == 1
-                else {f"puck_{index + 1}_goal_box": box for index, box in enumerate(self.layout.puck_goal_boxes)}
-            ),
-        }
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": False,
-            "action_scale": self.layout.action_scale,
-            "frame_skip": FRAME_SKIP,
-            "timestep": TIMESTEP,
-            "hand_height": HAND_HEIGHT,
-            **{name: [box[0].tolist(), box[1].tolist()] for name, box in boxes.items()},
-            "image_size": gym.spec(self.task_id).kwargs.get("size"),
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        cases = sampled_goal_cases(rng, sample_layout_goals(self.layout, self.episodes, rng), self.layout.start_state)
-        if self.layout.random_puck_starts:  # drawn after the goals and seeds, so one-puck cases are unchanged
-            cases["start_states"] = sample_puck_starts(self.layout, self.episodes, rng)
-        return cases
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(
-            self.task_id,
-            method,
-            self.cases(),
-            horizon=self.horizon,
-            success_threshold=SUCCESS_DISTANCE,
-            normalise=False,
-        )
+    declaration = layout_goals(RIG_EPISODES)
 
 
-class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
+VARIABLE_OBJECTS = "variable_objects/"  # the prefix of the variable-object test's cases, metrics and artifacts
+
+
+def variable_object_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    """The variable-object test's episodes (:class:`SawyerPushTwoPucksProtocol`), from a seed of their own."""
+    layout, rng = _layout(protocol), np.random.default_rng(protocol.seed + 1)
+    goals, starts, present = [], [], []
+    counts = np.arange(protocol.episodes) % 3  # 0, 1, 2 pucks, in turn
+    for count in counts:
+        while True:
+            goal = sample_layout_goals(layout, 1, rng)[0]
+            start = sample_puck_starts(layout, 1, rng)[0]
+            shown = np.zeros(layout.pucks, dtype=bool)
+            shown[rng.choice(layout.pucks, size=count, replace=False)] = True
+            shown_goal = goal.copy()
+            for index in np.flatnonzero(~shown):  # an absent puck stays at its start
+                shown_goal[2 + 2 * index : 4 + 2 * index] = start[2 + 2 * index : 4 + 2 * index]
+            if separated(shown_goal):
+                break
+        goals.append(goal)
+        starts.append(start)
+        present.append(shown)
+    return {
+        "goals": np.array(goals),
+        "start_states": np.array(starts),
+        "present_pucks": np.array(present),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+def _with_variable_object_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    variable = variable_object_cases(protocol)
+    return {**_layout_goal_cases(protocol), **{VARIABLE_OBJECTS + key: value for key, value in variable.items()}}
+
+
+def _add_variable_object_test(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """Run the variable-object episodes and add their metrics, and the per-object distance of both tests."""
+    variable = variable_object_cases(protocol)
+    mixed = protocol.run_episodes(method, variable, reset_options=("present_pucks",))
+    pucks = _layout(protocol).pucks
+    puck_keys = [f"puck_{index + 1}_distance" for index in range(pucks)]
+    both_pucks = np.ones((protocol.episodes, pucks), dtype=bool)
+    for scored, shown, prefix in ((result, both_pucks, ""), (mixed, variable["present_pucks"], VARIABLE_OBJECTS)):
+        hand = scored.artifacts["per_episode/hand_distance"]
+        distances = np.stack([scored.artifacts[f"per_episode/{key}"] for key in puck_keys], axis=1)
+        objects = (hand + (distances * shown).sum(axis=1)) / (1 + shown.sum(axis=1))
+        result.metrics[f"{prefix}object_distance"] = float(objects.mean())
+        result.artifacts[f"{prefix}per_episode/object_distance"] = objects
+        if prefix:
+            result.metrics.update({prefix + key: value for key, value in mixed.metrics.items()})
+            result.artifacts.update({prefix + key: value for key, value in mixed.artifacts.items()})
+            result.artifacts[prefix + "present_pucks"] = shown
+    result.rollouts.extend(mixed.rollouts)
+
+
+class SawyerPushTwoPucksProtocol(GoalReachingProtocol):
     """The two-puck evaluator (version 2) with RIG's variable-object test (thesis Fig 3.6): the version-1 episodes
-    (both pucks), then as many again in which the scene holds 0, 1 or 2 pucks (a third each, which puck at random
-    for one), the policy trained with both.
+    (both pucks, RIG's pusher evaluator), then as many again in which the scene holds 0, 1 or 2 pucks (a third
+    each, which puck at random for one), the policy trained with both.
 
     An absent puck is hidden from the agent's view and the physics and its goal is where it stays
     (``present_pucks`` reset option of the task), so the distances count the present objects only. For a
@@ -177,72 +227,10 @@ class SawyerPushTwoPucksProtocol(SawyerPushRIGProtocol):
     """
 
     version = 2
-    VARIABLE = "variable_objects/"
-
-    def variable_cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed + 1)
-        goals, starts, present = [], [], []
-        counts = np.arange(self.episodes) % 3  # 0, 1, 2 pucks, in turn
-        for count in counts:
-            while True:
-                goal = sample_layout_goals(self.layout, 1, rng)[0]
-                start = sample_puck_starts(self.layout, 1, rng)[0]
-                shown = np.zeros(self.layout.pucks, dtype=bool)
-                shown[rng.choice(self.layout.pucks, size=count, replace=False)] = True
-                shown_goal = goal.copy()
-                for index in np.flatnonzero(~shown):  # an absent puck stays at its start
-                    shown_goal[2 + 2 * index : 4 + 2 * index] = start[2 + 2 * index : 4 + 2 * index]
-                if separated(shown_goal):
-                    break
-            goals.append(goal)
-            starts.append(start)
-            present.append(shown)
-        return {
-            "goals": np.array(goals),
-            "start_states": np.array(starts),
-            "present_pucks": np.array(present),
-            "episode_seeds": rng.integers(0, 2**31 - 1, size=self.episodes, dtype=np.int64),
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        return {**super().cases(), **{self.VARIABLE + key: value for key, value in self.variable_cases().items()}}
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        cases = self.cases()
-        base = {key: value for key, value in cases.items() if not key.startswith(self.VARIABLE)}
-        variable = {
-            key.removeprefix(self.VARIABLE): value for key, value in cases.items() if key.startswith(self.VARIABLE)
-        }
-        both = evaluate_cases(
-            self.task_id, method, base, horizon=self.horizon, success_threshold=SUCCESS_DISTANCE, normalise=False
-        )
-        mixed = evaluate_cases(
-            self.task_id,
-            method,
-            variable,
-            horizon=self.horizon,
-            success_threshold=SUCCESS_DISTANCE,
-            normalise=False,
-            reset_options=("present_pucks",),
-        )
-        puck_keys = [f"puck_{index + 1}_distance" for index in range(self.layout.pucks)]
-        present = {
-            "base": np.ones((self.episodes, self.layout.pucks), dtype=bool),
-            "variable": variable["present_pucks"],
-        }
-        metrics, artifacts = dict(both.metrics), dict(both.artifacts)
-        for name, result, prefix in (("base", both, ""), ("variable", mixed, self.VARIABLE)):
-            hand = result.artifacts["per_episode/hand_distance"]
-            pucks = np.stack([result.artifacts[f"per_episode/{key}"] for key in puck_keys], axis=1)
-            shown = present[name]
-            objects = (hand + (pucks * shown).sum(axis=1)) / (1 + shown.sum(axis=1))
-            metrics[f"{prefix}object_distance"] = float(objects.mean())
-            artifacts[f"{prefix}per_episode/object_distance"] = objects
-            if prefix:
-                metrics.update({prefix + key: value for key, value in result.metrics.items()})
-                artifacts.update({prefix + key: value for key, value in result.artifacts.items()})
-                artifacts[prefix + "present_pucks"] = shown
-        return EvaluationResult(metrics=metrics, artifacts=artifacts, rollouts=both.rollouts + mixed.rollouts)
+    seed = SawyerPushRIGProtocol.seed
+    declaration = layout_goals(
+        RIG_EPISODES, cases=_with_variable_object_cases, extra_metrics=(_add_variable_object_test,)
+    )
 
 
 # Skew-Fit's Visual Pusher and its state version: 50 test goals ([NS]; the authors evaluate 10 episodes of fresh
@@ -254,7 +242,7 @@ SKEWFIT_EPISODES = {
 }
 
 
-class SawyerPushSkewFitProtocol(SawyerPushRIGProtocol):
+class SawyerPushSkewFitProtocol(GoalReachingProtocol):
     """Evaluator of Skew-Fit's Visual Pusher (thesis Fig 3.14, App. C.2.4) and of its state version.
 
     Built as RIG's pusher evaluator, with a seed of its own: test goals from the layout's own distribution (the
@@ -270,7 +258,4 @@ class SawyerPushSkewFitProtocol(SawyerPushRIGProtocol):
 
     version = 1
     seed = 3214  # fixed protocol seed (any constant; "3" for the chapter, "14" for Fig 3.14)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, SKEWFIT_EPISODES, "SawyerPushSkewFit")
-        self.layout = LAYOUTS[_layout_of(task_id)]
+    declaration = layout_goals(SKEWFIT_EPISODES)

@@ -15,15 +15,12 @@ Not normalised: the thesis reports RIG's distances in metres.
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.sawyer_reach import ACTION_SCALE, HAND_HEIGHT, HAND_HIGH, HAND_LOW, START, SUCCESS_DISTANCE
-from .interfaces import Method
-from .protocol import EvaluationProtocol, EvaluationResult, evaluate_cases, sampled_goal_cases
+from .protocol import GoalReaching, GoalReachingProtocol, sampled_goal_cases
 
 # task id -> number of episodes ([NS] in the thesis): 50 test goals over the box; 5 for the smoke ids.
 EPISODES = {
@@ -36,35 +33,23 @@ EPISODES = {
 }
 
 
-class SawyerReachProtocol(EvaluationProtocol):
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    return sampled_goal_cases(rng, rng.uniform(HAND_LOW, HAND_HIGH, size=(protocol.episodes, 2)), START)
+
+
+class SawyerReachProtocol(GoalReachingProtocol):
     version = 1
     seed = 3103  # fixed protocol seed (any constant; "3" for the RIG chapter)
-
-    def __init__(self, task_id: str) -> None:
-        self._set_episodic_task(task_id, EPISODES, "SawyerReach")
-
-    def parameters(self) -> dict[str, Any]:
-        return {
-            "episodes": self.episodes,
-            "horizon": self.horizon,
-            "success_threshold": SUCCESS_DISTANCE,
-            "normalise": False,
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=SUCCESS_DISTANCE,
+        normalise=False,
+        cases=_cases,
+        parameters=lambda protocol: {
             "action_scale": ACTION_SCALE,
             "hand_height": HAND_HEIGHT,
             "hand_box": [HAND_LOW.tolist(), HAND_HIGH.tolist()],
-            "image_size": gym.spec(self.task_id).kwargs.get("size"),
-        }
-
-    def cases(self) -> dict[str, np.ndarray]:
-        rng = np.random.default_rng(self.seed)
-        return sampled_goal_cases(rng, rng.uniform(HAND_LOW, HAND_HIGH, size=(self.episodes, 2)), START)
-
-    def evaluate(self, method: Method) -> EvaluationResult:
-        return evaluate_cases(
-            self.task_id,
-            method,
-            self.cases(),
-            horizon=self.horizon,
-            success_threshold=SUCCESS_DISTANCE,
-            normalise=False,
-        )
+            "image_size": gym.spec(protocol.task_id).kwargs.get("size"),
+        },
+    )

@@ -6,7 +6,7 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushTwoPucksProtocol
+from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushTwoPucksProtocol, variable_object_cases
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
 from policies import PolicyMethod
 from rendering import requires_gl
@@ -159,7 +159,7 @@ def test_an_absent_puck_is_invisible_touches_nothing_and_adds_no_distance():
 def test_variable_object_episodes_hold_0_1_or_2_pucks_and_report_per_object_distances():
     protocol = SawyerPushTwoPucksProtocol("goalbench/SawyerPushTwoPucks-v1")
     protocol.verify()
-    cases = protocol.variable_cases()
+    cases = variable_object_cases(protocol)
     counts = cases["present_pucks"].sum(axis=1)
     assert np.bincount(counts).tolist() == [17, 17, 16] and cases["goals"].shape == (50, 6)
     idle = protocol.evaluate(PolicyMethod(lambda o: np.zeros(2)))
