@@ -2,8 +2,8 @@
 
 * ``log_density``: the VAE's importance-sampled marginal (App. C.2.3.1),
   q_φ(x) ≈ (1/N) Σ_i p(z_i) p_ψ(x|z_i) / q_θ(z_i|x), z_i ~ q_θ(z|x), p(z) = N(0, I), N = 10 by default, in log
-  space (logsumexp). p_ψ(x|z) is the model's own fixed-std Gaussian decoder summed over pixels, the likelihood
-  ``ConvVAE.loss`` trains, so the estimate is of the model that was fitted.
+  space (logsumexp): the benchmark's estimator (``benchmark/density.py``, version 1). p_ψ(x|z) is the model's own
+  fixed-std Gaussian decoder summed over pixels, the likelihood ``ConvVAE.loss`` trains.
 * ``skew_log_probabilities``: p_skewed ∝ w = q̂^α (Eq. 3.3-3.4) normalised in log space, softmax(α·log q̂): image
   log-densities are about −10^4, so q̂^α itself under- or overflows.
 * ``sample_skewed``: sampling importance resampling (SIR): buffer indices drawn with replacement from p_skewed,
@@ -25,33 +25,26 @@ Random draws take explicit generators (torch for the latent samples, numpy for r
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 import numpy as np
 import torch
 
+from ...benchmark.density import GaussianLatentModel, importance_sampled_log_density
 from .vae import images_to_tensor
 
-_LOG_2PI = math.log(2.0 * math.pi)
 
+class _FixedVariancePosterior:
+    """``model`` with the proposal N(mean, posterior_std² I) in place of its encoder's variance (``posterior_std``)."""
 
-class GaussianLatentModel(Protocol):
-    """What the density estimate needs of a VAE (``ConvVAE`` has it): a diagonal Gaussian encoder, a decoder mean and
-    the fixed std of the Gaussian decoder."""
-
-    decoder_std: float
+    def __init__(self, model: GaussianLatentModel, posterior_std: float) -> None:
+        self.model, self.decoder_std, self.log_var = model, model.decoder_std, 2.0 * math.log(posterior_std)
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean and log-variance of q(z|x), each (batch, latent_dim)."""
+        mean, _ = self.model.encode(x)
+        return mean, torch.full_like(mean, self.log_var)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        """Mean of p(x|z), one input-shaped tensor per latent: (batch, ...) for z (batch, latent_dim)."""
-
-
-def _gaussian_log_prob(x: torch.Tensor, mean: torch.Tensor, log_var: torch.Tensor | float) -> torch.Tensor:
-    """log N(x; mean, exp(log_var)) summed over the last axis."""
-    log_var = torch.as_tensor(log_var, dtype=mean.dtype, device=mean.device)
-    return -0.5 * torch.sum(_LOG_2PI + log_var + (x - mean) ** 2 / torch.exp(log_var), dim=-1)
+        return self.model.decode(z)
 
 
 def _check_density_options(num_latents: int, posterior_std: float | None) -> None:
@@ -73,17 +66,8 @@ def log_density(
     """Importance-sampled log q(x) of a batch x (batch, ...) under ``model``, (batch,), with ``num_latents`` samples
     per input from q(z|x), or from N(mean, posterior_std² I) when ``posterior_std`` is given."""
     _check_density_options(num_latents, posterior_std)
-    mean, log_var = model.encode(x)
-    if posterior_std is not None:
-        log_var = torch.full_like(mean, 2.0 * math.log(posterior_std))
-    # Drawn on the CPU generator and moved, as vae.py does, so a run is the same on every device.
-    noise = torch.randn((num_latents, *mean.shape), generator=generator, dtype=mean.dtype).to(mean.device)
-    z = mean + torch.exp(0.5 * log_var) * noise  # (N, batch, latent)
-    log_prior = _gaussian_log_prob(z, torch.zeros_like(z), 0.0)
-    log_proposal = _gaussian_log_prob(z, mean, log_var)
-    decoded = model.decode(z.reshape(-1, mean.shape[-1])).reshape(num_latents, len(x), -1)
-    log_likelihood = _gaussian_log_prob(x.reshape(len(x), -1), decoded, 2.0 * math.log(model.decoder_std))
-    return torch.logsumexp(log_prior + log_likelihood - log_proposal, dim=0) - math.log(num_latents)
+    proposal = model if posterior_std is None else _FixedVariancePosterior(model, posterior_std)
+    return importance_sampled_log_density(proposal, x, generator, num_latents)
 
 
 def image_log_densities(
