@@ -1,4 +1,5 @@
-"""Scaffolding shared by the method tests: small configs and a one-line way to build a method with them.
+"""Scaffolding shared by the tests: small configs and a one-line way to build a method with them, state comparisons,
+and the checks that several task tests run on their own task.
 
 pytest puts ``tests/`` on ``sys.path`` (rootdir-relative imports, no ``__init__.py``), so test files import this
 module as ``from helpers import ...``, as they import ``rendering`` and ``policies``.
@@ -6,12 +7,16 @@ module as ``from helpers import ...``, as they import ``rendering`` and ``polici
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from goalbench.benchmark.interfaces import Method, make_config
 from goalbench.benchmark.registry import load_method, protocol_for
+from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.sawyer_reach import HAND_HIGH, HAND_LOW
 from policies import PolicyMethod
 
@@ -28,6 +33,24 @@ SKEWFIT_SMALL: dict[str, Any] = {
     "start_skew_steps": 30,
     "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
 }
+
+# State Skew-Fit and the goal-proposal baselines built on it, on the Ant labyrinth smoke task (horizon 50): a VAE
+# round every episode from step 50, skewing from step 100, 4 latents, 32-unit networks.
+SKEWFIT_STATE_TASK = "goalbench/AntLabyrinth-smoke-v1"
+SKEWFIT_STATE_SMALL: dict[str, Any] = {
+    "warmup_steps": 50,
+    "buffer_capacity": 2_000,
+    "vae_train_every": 50,
+    "start_skew_steps": 100,
+    "vae_initial_train_batches": 10,
+    "vae_train_batches": 5,
+    "vae_batch_size": 32,
+    "vae_hidden_sizes": [32, 32],
+    "num_latents": 4,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+}
+# An unbalanced buffer of labyrinth goals (fill_unbalanced): a dense cluster around the start, a sparse far room.
+DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
 
 
 def build(method: str | type[Method], task_id: str, config: dict[str, Any], *, seed: int = 0) -> Method:
@@ -72,3 +95,108 @@ def evaluate_on_visual_reacher(task_id: str, method: Method) -> dict[str, float]
     assert 0.0 <= metrics["final_distance"] <= float(np.linalg.norm(HAND_HIGH - HAND_LOW)), metrics
     assert abs(metrics["final_distance"] - standing_still) > 1e-4, (metrics, standing_still)
     return metrics
+
+
+def assert_resume_equals_uninterrupted(make: Callable[[], Any], steps: int) -> tuple[Any, Any]:
+    """A Skew-Fit-family method (``make()``, seeded) trained ``steps`` after a resume from the state of another's
+    first ``steps`` ends as one trained ``2 * steps`` straight: the same diagnostics (all but the wall-time share
+    ``skew_time_share``), actor and VAE parameters and stored observations, bit for bit. Returns (straight,
+    resumed) for the method's own parts."""
+    straight = make()
+    straight.train(steps)
+    expected = straight.train(steps)
+    first = make()
+    first.train(steps)
+    resumed = make()
+    resumed.load_state_dict(first.state_dict())
+    diagnostics = resumed.train(steps)
+    assert {key: value for key, value in diagnostics.items() if key != "skew_time_share"} == {
+        key: value for key, value in expected.items() if key != "skew_time_share"
+    }
+    for a, b in zip(
+        [*straight.learner.actor.parameters(), *straight.vae.parameters()],
+        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
+        strict=True,
+    ):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    np.testing.assert_array_equal(straight.buffer._observations, resumed.buffer._observations)
+    return straight, resumed
+
+
+def fill_unbalanced(method: Any, rng: np.random.Generator) -> None:
+    """Ten episodes of labyrinth goals in ``method.buffer``: nine packed around the start, one spread over a far room
+    (a tenth of the goals), so that the start is over-represented."""
+    horizon = method.horizon
+    for episode in range(10):
+        if episode < 9:
+            goals = DENSE_CENTRE + 0.5 * rng.standard_normal((horizon + 1, 2))
+        else:
+            goals = rng.uniform(SPARSE_LOW, SPARSE_HIGH, size=(horizon + 1, 2))
+        rows = {
+            "observation": np.zeros((horizon + 1, 29)),
+            "achieved_goal": goals,
+            "desired_goal": np.zeros((horizon + 1, 2)),
+        }
+        method.buffer.add_episode(rows, np.zeros((horizon, 8)))
+
+
+def in_sparse_room(goals: np.ndarray) -> np.ndarray:
+    return np.all((goals >= SPARSE_LOW) & (goals <= SPARSE_HIGH), axis=1)
+
+
+def assert_renders_rgb_array(task_id: str, width: int, height: int) -> None:
+    """The task renders a (height, width, 3) uint8 image that is not blank in ``rgb_array`` mode, and nothing
+    without a render mode."""
+    task = gym.make(task_id, render_mode="rgb_array", width=width, height=height).unwrapped
+    task.reset(seed=0)
+    image = task.render()
+    assert image.shape == (height, width, 3) and image.dtype == np.uint8 and image.std() > 0
+    task.close()
+    assert gym.make(task_id).unwrapped.render() is None
+
+
+def assert_fetch_spaces_and_truncation(task_id: str, horizon: int) -> None:
+    """A Fetch task keeps the inner env's spaces (25-D observation, 3-D goals, 4-D action), is registered with
+    ``horizon``, never terminates and truncates at the horizon."""
+    env = gym.make(task_id)
+    task = env.unwrapped
+    assert env.spec is not None and env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
+    assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
+        "observation": (25,),
+        "achieved_goal": (3,),
+        "desired_goal": (3,),
+    }
+    assert env.action_space.shape == (4,)
+    task.reset(seed=0)
+    flags = [task.step(np.zeros(4, dtype=np.float32))[2:4] for _ in range(horizon)]
+    assert flags == [(False, False)] * (horizon - 1) + [(False, True)]
+
+
+def assert_steps_equal_the_inner_env(task_id: str, inner_id: str) -> None:
+    """A wrapped Fetch task steps as the Gymnasium-Robotics env ``inner_id`` it wraps, unchanged, and is seeded: 30
+    random actions from the same seed give the same observations and rewards, another seed another start."""
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(30, 4)).astype(np.float32)
+
+    def trace(env: Any, seed: int) -> list[np.ndarray]:
+        observation, _ = env.reset(seed=seed)
+        rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
+        for action in actions:
+            observation, reward, *_ = env.step(action)
+            rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
+        return rows
+
+    first, second = trace(gym.make(task_id).unwrapped, 3), trace(gym.make(task_id).unwrapped, 3)
+    assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
+    assert not np.array_equal(first[0], trace(gym.make(task_id).unwrapped, 4)[0])
+    assert all(np.array_equal(a, b) for a, b in zip(first, trace(gym.make(inner_id).unwrapped, 3), strict=True))
+
+
+def assert_each_refused(cases: list[tuple[str, Callable[[], object]]]) -> None:
+    """Each call raises a ValueError whose message matches its pattern (``re.search``, as ``pytest.raises``)."""
+    for pattern, call in cases:
+        try:
+            call()
+        except ValueError as error:
+            assert re.search(pattern, str(error)), f"{pattern!r} not in the error {str(error)!r}"
+        else:
+            raise AssertionError(f"no ValueError matching {pattern!r}")

@@ -21,6 +21,7 @@ from goalbench.envs.ant_full_state import (
     torso_up,
 )
 from goalbench.envs.core import OBSERVATION_KEYS
+from helpers import assert_each_refused, assert_renders_rgb_array
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -225,32 +226,26 @@ def test_reset_options_are_honoured_and_bad_input_is_rejected():
 
     not_unit = goal.copy()
     not_unit[3:7] *= 2.0
-    with pytest.raises(ValueError, match="'goal' must be a finite 15-D pose"):
-        task.reset(options={"goal": goal[:3]})
-    with pytest.raises(ValueError, match="'goal' must hold a unit quaternion"):
-        task.reset(options={"goal": not_unit})
-    with pytest.raises(ValueError, match="15-D pose .* or a 29-D qpos \\+ qvel"):
-        task.reset(options={"start_state": np.zeros(23)})
-    with pytest.raises(ValueError, match="'start_state' must hold a unit quaternion"):
-        task.reset(options={"start_state": not_unit})
-    with pytest.raises(ValueError, match="finite velocities"):
-        task.reset(options={"start_state": np.concatenate([start, np.full(14, np.nan)])})
-    with pytest.raises(ValueError, match="unknown reset option.*valid options"):
-        task.reset(options={"goal_pose": goal})
-    with pytest.raises(ValueError, match="finite array of shape \\(8,\\)"):
-        task.step(np.zeros(7))
-    with pytest.raises(ValueError, match="width and height"):
-        AntFullStateEnv(10, width=0)
+    assert_each_refused(
+        [
+            ("'goal' must be a finite 15-D pose", lambda: task.reset(options={"goal": goal[:3]})),
+            ("'goal' must hold a unit quaternion", lambda: task.reset(options={"goal": not_unit})),
+            ("15-D pose .* or a 29-D qpos \\+ qvel", lambda: task.reset(options={"start_state": np.zeros(23)})),
+            ("'start_state' must hold a unit quaternion", lambda: task.reset(options={"start_state": not_unit})),
+            (
+                "finite velocities",
+                lambda: task.reset(options={"start_state": np.concatenate([start, np.full(14, np.nan)])}),
+            ),
+            ("unknown reset option.*valid options", lambda: task.reset(options={"goal_pose": goal})),
+            ("finite array of shape \\(8,\\)", lambda: task.step(np.zeros(7))),
+            ("width and height", lambda: AntFullStateEnv(10, width=0)),
+        ]
+    )
 
 
 @requires_gl
 def test_rgb_array_rendering():
-    task = _task(render_mode="rgb_array", width=64, height=48)
-    task.reset(seed=0)
-    image = task.render()
-    assert image.shape == (48, 64, 3) and image.dtype == np.uint8 and image.std() > 0
-    task.close()
-    assert _task().render() is None
+    assert_renders_rgb_array(TASK, width=64, height=48)
 
 
 # --- evaluator -----------------------------------------------------------------------------------------

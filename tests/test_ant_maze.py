@@ -23,6 +23,7 @@ from goalbench.envs.ant_maze import (
 )
 from goalbench.envs.core import OBSERVATION_KEYS
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE_DIVERSE_G, RESET
+from helpers import assert_each_refused, assert_renders_rgb_array
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -193,38 +194,29 @@ def test_reset_options_are_honoured_and_bad_input_is_rejected():
     not_unit[3:7] *= 2.0
     in_wall = start.copy()
     in_wall[:2] = cell_center(1, 3)
-    with pytest.raises(ValueError, match="'goal' must be a finite 2-D torso XY"):
-        task.reset(options={"goal": np.zeros(3)})
-    with pytest.raises(ValueError, match="'goal' must be a finite 2-D torso XY"):
-        task.reset(options={"goal": np.array([np.nan, 0.0])})
-    with pytest.raises(ValueError, match="inside a wall or outside the maze"):
-        task.reset(options={"goal": cell_center(0, 0)})
-    with pytest.raises(ValueError, match="inside a wall or outside the maze"):
-        task.reset(options={"goal": np.array([30.0, 0.0])})
-    with pytest.raises(ValueError, match="15-D pose .* or a 29-D qpos \\+ qvel"):
-        task.reset(options={"start_state": np.zeros(23)})
-    with pytest.raises(ValueError, match="15-D pose .* or a 29-D qpos \\+ qvel"):
-        task.reset(options={"start_state": np.concatenate([start, np.full(14, np.inf)])})
-    with pytest.raises(ValueError, match="unit quaternion"):
-        task.reset(options={"start_state": not_unit})
-    with pytest.raises(ValueError, match="within 0.25 m of a wall or outside the maze"):
-        task.reset(options={"start_state": in_wall})
-    with pytest.raises(ValueError, match="unknown reset option.*valid options"):
-        task.reset(options={"target": goal})
-    with pytest.raises(ValueError, match="finite array of shape \\(8,\\)"):
-        task.step(np.zeros(7))
-    with pytest.raises(ValueError, match="width and height"):
-        AntLabyrinthEnv(10, width=0)
+    assert_each_refused(
+        [
+            ("'goal' must be a finite 2-D torso XY", lambda: task.reset(options={"goal": np.zeros(3)})),
+            ("'goal' must be a finite 2-D torso XY", lambda: task.reset(options={"goal": np.array([np.nan, 0.0])})),
+            ("inside a wall or outside the maze", lambda: task.reset(options={"goal": cell_center(0, 0)})),
+            ("inside a wall or outside the maze", lambda: task.reset(options={"goal": np.array([30.0, 0.0])})),
+            ("15-D pose .* or a 29-D qpos \\+ qvel", lambda: task.reset(options={"start_state": np.zeros(23)})),
+            (
+                "15-D pose .* or a 29-D qpos \\+ qvel",
+                lambda: task.reset(options={"start_state": np.concatenate([start, np.full(14, np.inf)])}),
+            ),
+            ("unit quaternion", lambda: task.reset(options={"start_state": not_unit})),
+            ("within 0.25 m of a wall or outside the maze", lambda: task.reset(options={"start_state": in_wall})),
+            ("unknown reset option.*valid options", lambda: task.reset(options={"target": goal})),
+            ("finite array of shape \\(8,\\)", lambda: task.step(np.zeros(7))),
+            ("width and height", lambda: AntLabyrinthEnv(10, width=0)),
+        ]
+    )
 
 
 @requires_gl
 def test_rgb_array_rendering_shows_the_maze_from_above():
-    task = _task(render_mode="rgb_array", width=64, height=64)
-    task.reset(seed=0)
-    image = task.render()
-    assert image.shape == (64, 64, 3) and image.dtype == np.uint8 and image.std() > 0
-    task.close()
-    assert _task().render() is None
+    assert_renders_rgb_array(TASK, width=64, height=64)
 
 
 # --- evaluator -----------------------------------------------------------------------------------------

@@ -8,8 +8,8 @@ import gymnasium_robotics
 import numpy as np
 import pytest
 from goalbench.benchmark.fetch_push import FetchPushProtocol
-from goalbench.envs.core import OBSERVATION_KEYS
 from goalbench.envs.fetch_push import FetchPushEnv
+from helpers import assert_fetch_spaces_and_truncation, assert_renders_rgb_array, assert_steps_equal_the_inner_env
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -52,37 +52,11 @@ def _push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
 
 @pytest.mark.parametrize("task_id,horizon", [(TASK, 50), (SMOKE, 10)])
 def test_spaces_and_truncation_at_the_horizon(task_id: str, horizon: int) -> None:
-    env = gym.make(task_id)
-    task = env.unwrapped
-    assert env.spec.max_episode_steps == horizon and task.max_episode_steps == horizon
-    assert {k: s.shape for k, s in env.observation_space.spaces.items()} == {
-        "observation": (25,),
-        "achieved_goal": (3,),
-        "desired_goal": (3,),
-    }
-    assert env.action_space.shape == (4,)
-    if task_id == SMOKE:
-        task.reset(seed=0)
-        flags = [task.step(np.zeros(4, dtype=np.float32))[2:4] for _ in range(horizon)]
-        assert flags == [(False, False)] * (horizon - 1) + [(False, True)]  # never terminates, truncates at 10
+    assert_fetch_spaces_and_truncation(task_id, horizon)
 
 
 def test_steps_equal_the_inner_env_and_are_seeded() -> None:
-    actions = np.random.default_rng(0).uniform(-1, 1, size=(30, 4)).astype(np.float32)
-
-    def trace(env: gym.Env, seed: int) -> list[np.ndarray]:
-        observation, _ = env.reset(seed=seed)
-        rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
-        for action in actions:
-            observation, reward, *_ = env.step(action)
-            rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
-        return rows
-
-    first, second = trace(_task(), 3), trace(_task(), 3)
-    assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
-    assert not np.array_equal(first[0], trace(_task(), 4)[0])
-    inner = gym.make("FetchPush-v4").unwrapped  # the task is the inner env, unchanged
-    assert all(np.array_equal(a, b) for a, b in zip(first, trace(inner, 3), strict=True))
+    assert_steps_equal_the_inner_env(TASK, "FetchPush-v4")
 
 
 def test_vectorised_reward_matches_a_loop_and_the_inner_env() -> None:
@@ -199,12 +173,7 @@ def test_scripted_pushing_beats_random_actions() -> None:
 
 @requires_gl
 def test_rgb_array_rendering() -> None:
-    task = _task(render_mode="rgb_array", width=64, height=48)
-    task.reset(seed=0)
-    image = task.render()
-    assert image.shape == (48, 64, 3) and image.dtype == np.uint8 and image.std() > 0
-    task.close()
-    assert _task().render() is None
+    assert_renders_rgb_array(TASK, width=64, height=48)
 
 
 # --- evaluator ---------------------------------------------------------------------------------------

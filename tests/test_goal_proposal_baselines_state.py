@@ -15,50 +15,18 @@ from goalbench.baselines.discern_g import DISCERNGoalsState, DISCERNGoalsStateCo
 from goalbench.baselines.hash_exploration import HashExplorationState, HashExplorationStateConfig
 from goalbench.baselines.rank_priority import RankPriorityState, RankPriorityStateConfig, rank_probabilities
 from goalbench.benchmark.interfaces import make_config
+from helpers import SKEWFIT_STATE_SMALL, SKEWFIT_STATE_TASK, fill_unbalanced, in_sparse_room
 
-TASK = "goalbench/AntLabyrinth-smoke-v1"  # horizon 50
-SMALL = {
-    "warmup_steps": 50,
-    "buffer_capacity": 2_000,
-    "vae_train_every": 50,
-    "start_skew_steps": 100,
-    "vae_initial_train_batches": 10,
-    "vae_train_batches": 5,
-    "vae_batch_size": 32,
-    "vae_hidden_sizes": [32, 32],
-    "num_latents": 4,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}
+TASK, SMALL = SKEWFIT_STATE_TASK, SKEWFIT_STATE_SMALL
 CONFIGS = {
     RankPriorityState: RankPriorityStateConfig,
     DISCERNGoalsState: DISCERNGoalsStateConfig,
     HashExplorationState: HashExplorationStateConfig,
 }
-DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
 
 
 def build(method_class: type, seed: int = 0, **overrides):
     return method_class(TASK, make_config(CONFIGS[method_class], {**SMALL, **overrides}), seed=seed)
-
-
-def fill_unbalanced(method, rng: np.random.Generator) -> None:
-    """Nine episodes of goals packed around the start, one spread over a far room (a tenth of the goals)."""
-    horizon = method.horizon
-    for episode in range(10):
-        if episode < 9:
-            goals = DENSE_CENTRE + 0.5 * rng.standard_normal((horizon + 1, 2))
-        else:
-            goals = rng.uniform(SPARSE_LOW, SPARSE_HIGH, size=(horizon + 1, 2))
-        rows = {
-            "observation": np.zeros((horizon + 1, 29)),
-            "achieved_goal": goals,
-            "desired_goal": np.zeros((horizon + 1, 2)),
-        }
-        method.buffer.add_episode(rows, np.zeros((horizon, 8)))
-
-
-def in_sparse_room(goals: np.ndarray) -> np.ndarray:
-    return np.all((goals >= SPARSE_LOW) & (goals <= SPARSE_HIGH), axis=1)
 
 
 # --- Rank-Based Priority -------------------------------------------------------------------------------------

@@ -87,8 +87,9 @@ def test_non_finite_loss_stops_with_the_step():
         method.train(10)
 
 
-def test_her_runs_through_the_harness(tmp_path):
-    unit = RunUnit(
+def her_run_unit(budget: int) -> RunUnit:
+    """A harness run of HER with the small config on the task, evaluated and checkpointed every 30 steps."""
+    return RunUnit(
         spec_id="test",
         variant="her",
         method=method_path("her"),
@@ -96,11 +97,15 @@ def test_her_runs_through_the_harness(tmp_path):
         seed=0,
         scale="smoke",
         config=config_to_dict(make_config(HERConfig, SMALL)),
-        budget=60,
+        budget=budget,
         eval_every=30,
         checkpoint_every=30,
         record=False,
     )
+
+
+def test_her_runs_through_the_harness(tmp_path):
+    unit = her_run_unit(budget=60)
     assert execute_run(unit, str(tmp_path / "o")) == "finished"
     store = Store(tmp_path / "o", create=False)
     steps, values = store.curve(unit.run_id, "eval/final_distance")
@@ -110,19 +115,7 @@ def test_her_runs_through_the_harness(tmp_path):
 def test_a_non_finite_update_fails_the_run_and_keeps_what_was_stored(tmp_path, monkeypatch):
     from goalbench.baselines.core.sac import SAC
 
-    unit = RunUnit(
-        spec_id="test",
-        variant="her",
-        method=method_path("her"),
-        task=TASK,
-        seed=0,
-        scale="smoke",
-        config=config_to_dict(make_config(HERConfig, SMALL)),
-        budget=90,
-        eval_every=30,
-        checkpoint_every=30,
-        record=False,
-    )
+    unit = her_run_unit(budget=90)
     original = SAC.update
 
     def poisoned(self, batch):

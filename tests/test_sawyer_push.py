@@ -15,6 +15,7 @@ from goalbench.envs.sawyer_push import (
     TABLE_LOW,
     SawyerPushEnv,
 )
+from helpers import assert_renders_rgb_array
 from policies import PolicyMethod, push_policy
 from rendering import requires_gl
 
@@ -202,11 +203,7 @@ def test_seeded_rollouts_repeat_exactly() -> None:
 
 @requires_gl
 def test_rgb_array_rendering() -> None:
-    env = gym.make(SMOKE, render_mode="rgb_array", width=64, height=48).unwrapped
-    env.reset(seed=0)
-    image = env.render()
-    assert image.shape == (48, 64, 3) and image.dtype == np.uint8 and image.std() > 0
-    env.close()
+    assert_renders_rgb_array(SMOKE, width=64, height=48)
 
 
 # --- evaluator ----------------------------------------------------------------------------------------

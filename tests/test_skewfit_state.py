@@ -13,45 +13,13 @@ from goalbench.baselines.core.replay import Strategy
 from goalbench.baselines.skewfit_state import SkewFitState, SkewFitStateConfig
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import protocol_for
+from helpers import SKEWFIT_STATE_SMALL, SKEWFIT_STATE_TASK, fill_unbalanced, in_sparse_room
 
-TASK = "goalbench/AntLabyrinth-smoke-v1"  # horizon 50
-SMALL = {
-    "warmup_steps": 50,
-    "buffer_capacity": 2_000,
-    "vae_train_every": 50,
-    "start_skew_steps": 100,
-    "vae_initial_train_batches": 10,
-    "vae_train_batches": 5,
-    "vae_batch_size": 32,
-    "vae_hidden_sizes": [32, 32],
-    "num_latents": 4,
-    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
-}
-DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
+TASK, SMALL = SKEWFIT_STATE_TASK, SKEWFIT_STATE_SMALL
 
 
 def skewfit(method_class: type = SkewFitState, seed: int = 0, **overrides) -> SkewFitState:
     return method_class(TASK, make_config(SkewFitStateConfig, {**SMALL, **overrides}), seed=seed)
-
-
-def fill_unbalanced(method: SkewFitState, rng: np.random.Generator) -> None:
-    """Nine episodes of goals packed around the start, one spread over a far room: the start is over-represented."""
-    horizon = method.horizon
-    for episode in range(10):
-        if episode < 9:
-            goals = DENSE_CENTRE + 0.5 * rng.standard_normal((horizon + 1, 2))
-        else:
-            goals = rng.uniform(SPARSE_LOW, SPARSE_HIGH, size=(horizon + 1, 2))
-        rows = {
-            "observation": np.zeros((horizon + 1, 29)),
-            "achieved_goal": goals,
-            "desired_goal": np.zeros((horizon + 1, 2)),
-        }
-        method.buffer.add_episode(rows, np.zeros((horizon, 8)))
-
-
-def in_sparse_room(goals: np.ndarray) -> np.ndarray:
-    return np.all((goals >= SPARSE_LOW) & (goals <= SPARSE_HIGH), axis=1)
 
 
 def test_p_skewed_puts_more_mass_per_goal_on_the_rarely_reached_room():
