@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from goalbench.baselines.core.goal_proposers import BonusStatistics
 from goalbench.baselines.core.hash_count import SimHashCounter, count_bonus
 from goalbench.baselines.core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
@@ -16,7 +15,7 @@ from goalbench.baselines.hash_exploration import (
     grayscale_vectors,
 )
 from goalbench.benchmark.interfaces import make_config
-from helpers import SKEWFIT_SMALL
+from helpers import SKEWFIT_SMALL, assert_resume_equals_uninterrupted
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
@@ -158,23 +157,7 @@ def test_overwritten_slots_get_the_new_states_cells_and_training_logs_the_ratio(
 
 @requires_gl
 def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
-    whole = hash_exploration(seed=3)
-    whole.train(30)
-    expected = whole.train(30)
-    first = hash_exploration(seed=3)
-    first.train(30)
-    resumed = hash_exploration(seed=3)
-    resumed.load_state_dict(first.state_dict())
-    resumed_diagnostics = resumed.train(30)
-    assert {key: value for key, value in resumed_diagnostics.items() if key != "skew_time_share"} == {
-        key: value for key, value in expected.items() if key != "skew_time_share"
-    }  # all but a wall-time share
-    for a, b in zip(
-        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
-        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
-    ):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
+    whole, resumed = assert_resume_equals_uninterrupted(lambda: hash_exploration(seed=3), 30)
     np.testing.assert_array_equal(whole.bonus.row_cells, resumed.bonus.row_cells)
     for key, value in whole.bonus.counter.state_dict().items():
         np.testing.assert_array_equal(value, resumed.bonus.counter.state_dict()[key])

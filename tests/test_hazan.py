@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from goalbench.baselines.core.goal_proposers import BonusStatistics
 from goalbench.baselines.core.latent_buffer import NextStates
 from goalbench.baselines.hazan import Hazan, HazanConfig
 from goalbench.benchmark.interfaces import make_config
-from helpers import SKEWFIT_SMALL
+from helpers import SKEWFIT_SMALL, assert_resume_equals_uninterrupted
 from rendering import requires_gl
 
 TASK = "goalbench/VisualReacher-smoke-v1"  # 48 px, horizon 15: 16 stored states per episode
@@ -88,23 +87,7 @@ def test_training_after_the_skew_logs_the_bonus_share():
 @requires_gl
 def test_resuming_from_a_checkpoint_equals_the_uninterrupted_run():
     overrides = {"seed": 3, "start_skew_steps": 15, "density_refresh_fraction": 0.3}
-    whole = hazan(**overrides)
-    whole.train(30)
-    expected = whole.train(30)
-    first = hazan(**overrides)
-    first.train(30)
-    resumed = hazan(**overrides)
-    resumed.load_state_dict(first.state_dict())
-    resumed_diagnostics = resumed.train(30)
-    assert {key: value for key, value in resumed_diagnostics.items() if key != "skew_time_share"} == {
-        key: value for key, value in expected.items() if key != "skew_time_share"
-    }  # all but a wall-time share
-    for a, b in zip(
-        [*whole.learner.actor.parameters(), *whole.vae.parameters()],
-        [*resumed.learner.actor.parameters(), *resumed.vae.parameters()],
-    ):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    np.testing.assert_array_equal(whole.buffer._observations, resumed.buffer._observations)
+    whole, resumed = assert_resume_equals_uninterrupted(lambda: hazan(**overrides), 30)
     np.testing.assert_array_equal(whole.vae_data.sampler.log_densities, resumed.vae_data.sampler.log_densities)
     assert (whole.bonus.log_density_mean, whole.bonus.log_density_std) == (
         resumed.bonus.log_density_mean,
