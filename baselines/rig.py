@@ -160,6 +160,7 @@ class FineTuning(MethodPart):
     RIG calls its hooks (no-ops here) before the other parts' (so that they see what it refreshed), but
     ``before_vae_round`` after theirs; ``after_vae_round`` once the buffer is re-encoded and the prior refitted."""
 
+    method: RIG
     #: Whether every goal comes from the fitted prior whatever the method's goal proposer (Skew-Fit's "prior" source).
     prior_goals_only: bool = False
 
@@ -225,11 +226,11 @@ class RIG(OffPolicyGoalMethod):
     #: goals from); True: RIG's imagined goals.
     imagines_goals: ClassVar[bool] = True
     #: The VAE's online training: when a round is due, its minibatches and what its hooks refresh.
-    vae_training: ClassVar[Callable[[Any], FineTuning]] = FineTuning
+    vae_training: ClassVar[type[FineTuning]] = FineTuning
     #: Where imagined goals come from: the exploration goals and the relabelling's "env" goals.
-    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = PriorGoals
+    goal_proposer: ClassVar[type[GoalProposer]] = PriorGoals
     #: A per-state term added to the relabelled reward (#-Exploration's counts, Hazan et al.'s entropy gradient).
-    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
+    reward_bonus: ClassVar[type[RewardBonus] | None] = None
     checkpoint_attributes: ClassVar[tuple[str, ...]] = (
         "vae",
         "vae_optimizer",
@@ -251,7 +252,9 @@ class RIG(OffPolicyGoalMethod):
 
     def __init__(self, task_id: str, config: RIGConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.goal_reward: LatentGoalReward = self.buffer.task  # the fitted prior lives in the relabelling task
+        goal_reward = self.buffer.task
+        assert isinstance(goal_reward, LatentGoalReward)  # relabelling_task's
+        self.goal_reward = goal_reward  # the fitted prior lives in the relabelling task
         image_shape = self.env.observation_space["observation"].shape
         self.vae: Representation = self.representation(
             image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator

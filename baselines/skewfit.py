@@ -38,6 +38,7 @@ from .core.replay import RelabelConfig
 from .core.sac import SACConfig
 from .core.skew import SkewedSampler, normalised_log_weights, sample_log_weights
 from .core.state import load_attributes, save_attributes
+from .core.vae import ConvVAE
 from .rig import RIG, FineTuning, RIGConfig
 
 GOAL_SOURCES: tuple[str, ...] = ("prior", "skewed")
@@ -102,9 +103,11 @@ class SkewedTraining(FineTuning):
     estimates_densities: ClassVar[bool] = True
     checkpoint_attributes: ClassVar[tuple[str, ...]] = ("sampler", "densities_seen", "skew_started")
 
-    def __init__(self, method: Any) -> None:
+    def __init__(self, method: RIG) -> None:
         super().__init__(method)
         config: SkewFitConfig = method.config
+        if not isinstance(method.vae, ConvVAE):
+            raise TypeError(f"Skew-Fit's densities need RIG's β-VAE (ConvVAE), got {type(method.vae).__name__}")
         self.sampler = SkewedSampler(
             method.vae,
             alpha=config.alpha,
