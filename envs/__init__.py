@@ -92,6 +92,23 @@ def with_image_version(
     )
 
 
+def sawyer_pusher(
+    name: str, image_name: str, layout: str, protocol: str, *, horizon: int = 100, image_size: int = 84
+) -> tuple[Task, Task]:
+    """A Sawyer pusher layout (``envs/sawyer_push.py``) and its image version, evaluated by the named protocol of
+    ``benchmark/sawyer_push.py``; smoke horizon 20, enough to get behind a puck and start a push."""
+    return with_image_version(
+        name,
+        image_name,
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=horizon,
+        smoke_horizon=20,
+        protocol=f"goalbench.benchmark.sawyer_push:{protocol}",
+        image_size=image_size,
+        kwargs={"layout": layout},
+    )
+
+
 TASKS: tuple[Task, ...] = (
     Task(
         "FourRooms-v1",
@@ -199,49 +216,22 @@ TASKS: tuple[Task, ...] = (
     ),
     # RIG's Visual Pusher: the state task (the authors' SawyerPushNIPS-v0 layout) and its 84 px image version,
     # RIG's resolution; horizon 100, the authors' RIG path length (smoke 20).
-    *with_image_version(
-        "SawyerPushRIG-v1",
-        "VisualPusher-v1",
-        "goalbench.envs.sawyer_push:SawyerPushEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
-        image_size=84,
-        kwargs={"layout": "rig"},
-    ),
+    *sawyer_pusher("SawyerPushRIG-v1", "VisualPusher-v1", "rig", "SawyerPushRIGProtocol"),
     # Fig C.3's easier Visual Pusher: the goal space three quarters as wide.
-    *with_image_version(
-        "SawyerPushRIGEasy-v1",
-        "VisualPusherEasy-v1",
-        "goalbench.envs.sawyer_push:SawyerPushEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushRIGProtocol",
-        image_size=84,
-        kwargs={"layout": "rig_easy"},
-    ),
+    *sawyer_pusher("SawyerPushRIGEasy-v1", "VisualPusherEasy-v1", "rig_easy", "SawyerPushRIGProtocol"),
     # Skew-Fit's Visual Pusher (App. C.2.4): its goal boxes, path length 50 (Table C.4), 48 px (App. C.2.3.5);
     # smoke 20, as RIG's pushers (enough to get behind the puck and start a push).
-    *with_image_version(
+    *sawyer_pusher(
         "SawyerPushSkewFit-v1",
         "VisualPusherSkewFit-v1",
-        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        "skewfit",
+        "SawyerPushSkewFitProtocol",
         horizon=50,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushSkewFitProtocol",
         image_size=48,
-        kwargs={"layout": "skewfit"},
     ),
     # RIG's Visual Multi-Object Pusher: two pucks, each with its goal in its own half (same horizon and size).
-    *with_image_version(
-        "SawyerPushTwoPucks-v1",
-        "VisualMultiObjectPusher-v1",
-        "goalbench.envs.sawyer_push:SawyerPushEnv",
-        horizon=100,
-        smoke_horizon=20,
-        protocol="goalbench.benchmark.sawyer_push:SawyerPushTwoPucksProtocol",
-        image_size=84,
-        kwargs={"layout": "rig_two_pucks"},
+    *sawyer_pusher(
+        "SawyerPushTwoPucks-v1", "VisualMultiObjectPusher-v1", "rig_two_pucks", "SawyerPushTwoPucksProtocol"
     ),
     # Visual Door (RIG, Skew-Fit): horizon 100 (Skew-Fit's), 48 px; smoke 20: enough to hook the handle and pull.
     *with_image_version(

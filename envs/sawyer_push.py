@@ -108,7 +108,7 @@ Reset options (how an evaluator pins an episode):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -174,6 +174,17 @@ class PushLayout:
 _TABLE = (TABLE_LOW, TABLE_HIGH)
 _RIG_AREA = (np.array([-0.2, 0.5]), np.array([0.2, 0.7]))
 _LEFT_HALF, _RIGHT_HALF = (np.array([-0.2, 0.5]), np.array([0.0, 0.7])), (np.array([0.0, 0.5]), np.array([0.2, 0.7]))
+_RIG = PushLayout(
+    hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
+    puck_boxes=(_RIG_AREA,),
+    hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
+    puck_goal_boxes=(_RIG_AREA,),
+    start_state=np.array([0.0, 0.5, 0.0, 0.6]),
+    fixed_goal=None,
+    action_scale=0.02,
+    separated_goals=True,
+    view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
+)
 LAYOUTS = {
     # ODAC's Sawyer Push (module docstring): the thesis's table, start and goal.
     "odac": PushLayout(
@@ -190,44 +201,18 @@ LAYOUTS = {
     # RIG's Visual Pusher under the pixels (the authors' multiworld SawyerPushNIPS-v0): mocap box
     # [−0.1, 0.1] × [0.5, 0.7], hand goals [−0.05, 0.05] × [0.55, 0.65], puck goals [−0.2, 0.2] × [0.5, 0.7],
     # the hand starting where the authors' reset clips to, (0, 0.5), the puck always at (0, 0.6), 2 cm per step.
-    "rig": PushLayout(
-        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
-        puck_boxes=(_RIG_AREA,),
-        hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
-        puck_goal_boxes=(_RIG_AREA,),
-        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
-        fixed_goal=None,
-        action_scale=0.02,
-        separated_goals=True,
-        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
-    ),
+    "rig": _RIG,
     # Fig C.3's "slightly easier" Visual Pusher: RIG's, with the goal space cut to three quarters laterally (x),
     # hand goals |x| <= 0.0375 and puck goals |x| <= 0.15 (App. C.1.1.3).
-    "rig_easy": PushLayout(
-        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
-        puck_boxes=(_RIG_AREA,),
+    "rig_easy": replace(
+        _RIG,
         hand_goal_box=(np.array([-0.0375, 0.55]), np.array([0.0375, 0.65])),
         puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
-        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
-        fixed_goal=None,
-        action_scale=0.02,
-        separated_goals=True,
-        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
     ),
     # Skew-Fit's Visual Pusher (thesis App. C.2.4; the authors' multiworld SawyerPushNIPSEasy-v0): the
-    # thesis's 10 × 10 cm hand goals and 30 × 20 cm puck goals around the puck's start column, in RIG's mocap box
-    # (module docstring: "skewfit"); the authors' start and 2 cm per unit action.
-    "skewfit": PushLayout(
-        hand_box=(np.array([-0.1, 0.5]), np.array([0.1, 0.7])),
-        puck_boxes=(_RIG_AREA,),
-        hand_goal_box=(np.array([-0.05, 0.55]), np.array([0.05, 0.65])),
-        puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),),
-        start_state=np.array([0.0, 0.5, 0.0, 0.6]),
-        fixed_goal=None,
-        action_scale=0.02,
-        separated_goals=True,
-        view_camera=CAMERAS["sawyer_init_camera_zoomed_in"],
-    ),
+    # thesis's 10 × 10 cm hand goals (RIG's) and 30 × 20 cm puck goals around the puck's start column, in RIG's
+    # mocap box (module docstring: "skewfit"); the authors' start and 2 cm per unit action.
+    "skewfit": replace(_RIG, puck_goal_boxes=((np.array([-0.15, 0.5]), np.array([0.15, 0.7])),)),
     # RIG's Visual Multi-Object Pusher (the authors' multiworld SawyerMultiobjectEnv): hand and pucks in
     # [−0.2, 0.2] × [0.5, 0.7], "each puck and respective goal ... in half of the workspace": puck 1 and its goal
     # in the left half (x ≤ 0), puck 2 and its goal in the right half; the pucks start anew at every reset.

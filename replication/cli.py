@@ -276,17 +276,7 @@ def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
     try:
         distinct: dict[str, RunUnit] = {}
         for unit in units:
-            store.ensure_run(
-                run_id=unit.run_id,
-                spec_id=unit.spec_id,
-                variant=unit.variant,
-                method=unit.method,
-                task=unit.task,
-                seed=unit.seed,
-                scale=unit.scale,
-                config=unit.config,
-                budget=unit.budget,
-            )
+            store.ensure_unit(unit)
             distinct.setdefault(unit.run_id, unit)
     finally:
         store.close()

@@ -194,17 +194,7 @@ def execute_run(unit: RunUnit, store_root: str) -> Outcome:
     torch.set_num_threads(1)
     store = Store(store_root)
     try:
-        store.ensure_run(
-            run_id=unit.run_id,
-            spec_id=unit.spec_id,
-            variant=unit.variant,
-            method=unit.method,
-            task=unit.task,
-            seed=unit.seed,
-            scale=unit.scale,
-            config=unit.config,
-            budget=unit.budget,
-        )
+        store.ensure_unit(unit)
         with store.run_lock(unit.run_id) as held:
             if not held:
                 return "busy"

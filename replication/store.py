@@ -32,9 +32,12 @@ import urllib.parse
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .runner import RunUnit  # the runner imports the store
 
 SCHEMA_VERSION = 2
 DATABASE_NAME = "results.sqlite"
@@ -407,6 +410,20 @@ class Store:
             )
             connection.execute("INSERT OR IGNORE INTO members VALUES (?, ?, ?)", (spec_id, variant, run_id))
         return self.run(run_id, spec_id=spec_id, variant=variant)
+
+    def ensure_unit(self, unit: RunUnit) -> RunRecord:
+        """:meth:`ensure_run` for a planned run unit: its row, a member of the unit's (spec, variant)."""
+        return self.ensure_run(
+            run_id=unit.run_id,
+            spec_id=unit.spec_id,
+            variant=unit.variant,
+            method=unit.method,
+            task=unit.task,
+            seed=unit.seed,
+            scale=unit.scale,
+            config=unit.config,
+            budget=unit.budget,
+        )
 
     def run(self, run_id: str, *, spec_id: str | None = None, variant: str | None = None) -> RunRecord:
         """The run as member (spec_id, variant); without them, as its first member."""
