@@ -53,6 +53,19 @@ SKEWFIT_STATE_SMALL: dict[str, Any] = {
 DENSE_CENTRE, SPARSE_LOW, SPARSE_HIGH = np.array([-10.0, 10.0]), np.array([6.0, -14.0]), np.array([14.0, -6.0])
 
 
+def run_row(**fields: Any) -> dict[str, Any]:
+    """The fields of a results-store run row (``Store.ensure_run`` less ``run_id``): ``fields``, and placeholders for
+    those a test does not name (spec fig-x, variant a, method m:M, task goalbench/T-v1, seed 0, quick, no config,
+    budget 2)."""
+    defaults = {"spec_id": "fig-x", "variant": "a", "method": "m:M", "task": "goalbench/T-v1", "seed": 0}
+    return {**defaults, "scale": "quick", "config": {}, "budget": 2, **fields}
+
+
+def ensure_run(store: Any, run_id: str, **fields: Any) -> Any:
+    """``store.ensure_run`` of a :func:`run_row`."""
+    return store.ensure_run(run_id=run_id, **run_row(**fields))
+
+
 def build(method: str | type[Method], task_id: str, config: dict[str, Any], *, seed: int = 0) -> Method:
     """A method (registry name or class) on ``task_id`` with ``config`` merged onto its defaults."""
     cls = load_method(method) if isinstance(method, str) else method

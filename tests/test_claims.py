@@ -8,6 +8,7 @@ import pytest
 from goalbench.replication.claims import ResultTable, evaluate_check, evaluate_claim, evaluate_claims
 from goalbench.replication.spec import SpecError, _parse
 from goalbench.replication.store import Store
+from helpers import ensure_run
 
 TASKS = ["goalbench/A-v1", "goalbench/B-v1"]
 METRIC = "eval/d"
@@ -37,17 +38,7 @@ def store_with(tmp_path, values, *, start=1.0, scale="quick", failed=(), spec_id
     for (variant, task), per_seed in values.items():
         for seed, value in enumerate(per_seed):
             run_id = f"{spec_id}-{variant}-{task}-{seed}-{scale}"
-            store.ensure_run(
-                run_id=run_id,
-                spec_id=spec_id,
-                variant=variant,
-                method="m",
-                task=task,
-                seed=seed,
-                scale=scale,
-                config={},
-                budget=2,
-            )
+            ensure_run(store, run_id, spec_id=spec_id, variant=variant, method="m", task=task, seed=seed, scale=scale)
             store.record(run_id, 0, {METRIC: start, "eval/other": 0.5}, {}, progress=0, wall_time_s=0)
             if (variant, task, seed) in failed:
                 store.mark_failed(run_id, "FloatingPointError: non-finite training diagnostics")
@@ -228,17 +219,7 @@ def test_lost_seeds_are_counted_and_counted_against_the_claim(tmp_path):
 
 def test_pending_seeds_are_not_lost(tmp_path):
     store = store_with(tmp_path, both_tasks(0.2, 0.8))
-    store.ensure_run(
-        run_id="late",
-        spec_id="fig-x",
-        variant="ours",
-        method="m",
-        task=TASKS[0],
-        seed=7,
-        scale="quick",
-        config={},
-        budget=2,
-    )
+    ensure_run(store, "late", variant="ours", method="m", task=TASKS[0], seed=7)
     result = evaluate_check(table_of(store), comparison("lower"))
     assert result.verdict == "reproduced" and result.lost == (0, 0) and "a 1 pending" in result.note
 

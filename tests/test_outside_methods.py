@@ -17,6 +17,7 @@ from goalbench.replication.outside import outside_comparisons
 from goalbench.replication.preflight import needed_capabilities, plan_mismatches
 from goalbench.replication.spec import SCALES, load_specs
 from goalbench.replication.store import Store
+from helpers import ensure_run
 
 SPECS = load_specs()
 HERE = Path(__file__).resolve().parent
@@ -289,17 +290,7 @@ def _synthetic_store(root: Path, outside_level: float) -> Store:
     for key, level in [(v.key, 0.5) for v in spec.variants] + [("mine:Method", outside_level)]:
         for seed in range(4):
             run_id = f"{key}-{seed}".replace(":", "-")
-            store.ensure_run(
-                run_id=run_id,
-                spec_id=spec.id,
-                variant=key,
-                method=key,
-                task=BOX2D,
-                seed=seed,
-                scale="quick",
-                config={},
-                budget=budget,
-            )
+            ensure_run(store, run_id, spec_id=spec.id, variant=key, method=key, task=BOX2D, seed=seed, budget=budget)
             for step, value in ((0, 1.0), (budget, level + 0.03 * rng.standard_normal())):
                 store.record(
                     run_id, step, {"eval/normalised_final_distance": value}, {}, progress=step, wall_time_s=0.0

@@ -27,6 +27,7 @@ from goalbench.replication import cli, exports
 from goalbench.replication.runner import RunUnit, execute_run, plan_runs
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store, StoreError
+from helpers import ensure_run
 
 NOBODY = 65534
 
@@ -50,16 +51,8 @@ def make_store(root: Path) -> Path:
     """Two finished runs (``done`` shared by two results), one pending; curves at steps 0 and 2 (the budget)."""
     store = Store(root)
     for run_id, seed in (("done", 0), ("also", 1), ("todo", 2)):
-        store.ensure_run(
-            run_id=run_id,
-            spec_id="fig-2.1",
-            variant="odac",
-            method="m:M",
-            task="goalbench/A-v1",
-            seed=seed,
-            scale="quick",
-            config={"lr": 0.1},
-            budget=2,
+        ensure_run(
+            store, run_id, spec_id="fig-2.1", variant="odac", task="goalbench/A-v1", seed=seed, config={"lr": 0.1}
         )
         store.record(
             run_id,
@@ -72,17 +65,7 @@ def make_store(root: Path) -> Path:
         store.record(run_id, 2, {"eval/d": 0.25 + seed}, {}, progress=2, wall_time_s=1.0)
         if run_id != "todo":
             store.mark_finished(run_id)
-    store.ensure_run(
-        run_id="done",
-        spec_id="table-2.1",
-        variant="odac",
-        method="m:M",
-        task="goalbench/A-v1",
-        seed=0,
-        scale="quick",
-        config={"lr": 0.1},
-        budget=2,
-    )
+    ensure_run(store, "done", spec_id="table-2.1", variant="odac", task="goalbench/A-v1", config={"lr": 0.1})
     store.close()
     return root
 
@@ -355,17 +338,7 @@ def test_check_reports_unfinished_failed_and_orphaned_runs_without_disturbing_a_
     root = make_store(tmp_path / "out")
     store = Store(root)
     for run_id in ("busy", "stale", "bad", "empty"):
-        store.ensure_run(
-            run_id=run_id,
-            spec_id="fig-2.1",
-            variant="odac",
-            method="m:M",
-            task="goalbench/A-v1",
-            seed=9,
-            scale="quick",
-            config={},
-            budget=2,
-        )
+        ensure_run(store, run_id, spec_id="fig-2.1", variant="odac", task="goalbench/A-v1", seed=9)
     for run_id in ("busy", "stale"):
         store.mark_started(run_id, versions={}, git_commit=None, host="h", protocol="p", protocol_hash="x")
     store.save_checkpoint("stale", {"step": 1})
