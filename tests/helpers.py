@@ -110,19 +110,24 @@ def evaluate_on_visual_reacher(task_id: str, method: Method) -> dict[str, float]
     return metrics
 
 
-def assert_resume_equals_uninterrupted(make: Callable[[], Any], steps: int) -> tuple[Any, Any]:
-    """A Skew-Fit-family method (``make()``, seeded) trained ``steps`` after a resume from the state of another's
-    first ``steps`` ends as one trained ``2 * steps`` straight: the same diagnostics (all but the wall-time share
-    ``skew_time_share``), actor and VAE parameters and stored observations, bit for bit. Returns (straight,
-    resumed) for the method's own parts."""
+def straight_and_resumed(make: Callable[[], Any], steps: int) -> tuple[Any, Any, dict, dict]:
+    """A method (``make()``, seeded) trained ``2 * steps`` straight, and one resumed from the state of another's first
+    ``steps`` and trained ``steps``: both, with the diagnostics of their last ``steps``."""
     straight = make()
     straight.train(steps)
-    expected = straight.train(steps)
-    first = make()
-    first.train(steps)
+    straight_tail = straight.train(steps)
+    interrupted = make()
+    interrupted.train(steps)
     resumed = make()
-    resumed.load_state_dict(first.state_dict())
-    diagnostics = resumed.train(steps)
+    resumed.load_state_dict(interrupted.state_dict())
+    return straight, resumed, straight_tail, resumed.train(steps)
+
+
+def assert_resume_equals_uninterrupted(make: Callable[[], Any], steps: int) -> tuple[Any, Any]:
+    """A Skew-Fit-family method trained after a resume ends as one trained straight (:func:`straight_and_resumed`):
+    the same diagnostics (all but the wall-time share ``skew_time_share``), actor and VAE parameters and stored
+    observations, bit for bit. Returns (straight, resumed) for the method's own parts."""
+    straight, resumed, expected, diagnostics = straight_and_resumed(make, steps)
     assert {key: value for key, value in diagnostics.items() if key != "skew_time_share"} == {
         key: value for key, value in expected.items() if key != "skew_time_share"
     }

@@ -11,6 +11,7 @@ from goalbench.benchmark.interfaces import config_to_dict, make_config
 from goalbench.benchmark.registry import method_path, protocol_for
 from goalbench.replication.runner import RunUnit, execute_run
 from goalbench.replication.store import Store
+from helpers import straight_and_resumed
 from policies import PolicyMethod, random_actions
 
 TASK = "goalbench/FetchPush-smoke-v1"  # horizon 10
@@ -42,16 +43,8 @@ def test_same_seed_gives_identical_training():
 
 @pytest.mark.parametrize("learner", ["sac", "td3", "ddpg"])
 def test_resume_from_state_dict_equals_uninterrupted(learner):
-    straight = her(1, learner=learner)
-    straight.train(100)
-    straight_tail = straight.train(100)
-
-    interrupted = her(1, learner=learner)
-    interrupted.train(100)
-    state = interrupted.state_dict()
-    resumed = her(1, learner=learner)
-    resumed.load_state_dict(state)
-    assert resumed.train(100) == straight_tail
+    straight, resumed, straight_tail, resumed_tail = straight_and_resumed(lambda: her(1, learner=learner), 100)
+    assert resumed_tail == straight_tail
     assert all(torch.equal(a, b) for a, b in zip(parameters(resumed), parameters(straight), strict=True))
     protocol = protocol_for(TASK)
     assert protocol.evaluate(resumed).metrics == protocol.evaluate(straight).metrics
@@ -225,15 +218,8 @@ def test_ddpg_input_statistics_come_from_each_stored_episode_with_relabelled_goa
 
 
 def test_ddpg_with_input_normalisation_resumes_exactly():
-    straight = her(1, **NORMALISED_DDPG)
-    straight.train(100)
-    straight_tail = straight.train(100)
-
-    interrupted = her(1, **NORMALISED_DDPG)
-    interrupted.train(100)
-    resumed = her(1, **NORMALISED_DDPG)
-    resumed.load_state_dict(interrupted.state_dict())
-    assert resumed.train(100) == straight_tail
+    straight, resumed, straight_tail, resumed_tail = straight_and_resumed(lambda: her(1, **NORMALISED_DDPG), 100)
+    assert resumed_tail == straight_tail
     assert all(torch.equal(a, b) for a, b in zip(parameters(resumed), parameters(straight), strict=True))
     for name in ("observation_normaliser", "goal_normaliser"):
         resumed_state, straight_state = (getattr(m.learner, name).state_dict() for m in (resumed, straight))
