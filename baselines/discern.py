@@ -39,7 +39,7 @@ from .core.networks import adam, materialise, mlp
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Strategy, TensorBatch
 from .core.rewards import DistanceReward
-from .core.sac import SAC, SACConfig
+from .core.sac import SAC
 from .discern_g import DISCERNGoalsConfig, GoalBufferGoals
 from .skewfit import SkewFit, UnskewedTraining
 
@@ -142,22 +142,20 @@ def clipped_log_likelihood_reward(logits: torch.Tensor) -> torch.Tensor:
 class DISCERNLearner(SAC):
     """SAC on the discriminator's clipped log-likelihood reward, with the discriminator trained alongside."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Any,
-        action_high: Any,
-        config: SACConfig,
-        discern: DISCERNConfig,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-    ) -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
+    def __init__(self, discern: DISCERNConfig, *sac_arguments: Any, **sac_keywords: Any) -> None:
+        """``discern``: the method's settings; then :class:`SAC`'s arguments (its config included)."""
         self.discern = discern
+        super().__init__(*sac_arguments, **sac_keywords)
+
+    def set_up(self, generator: torch.Generator) -> None:
+        super().set_up(generator)
+        discern = self.discern
         self.embedding = GoalEmbedding(
-            goal_dim, discern.embedding_hidden_sizes, discern.embedding_dim, generator=generator, device=device
+            self.goal_dim,
+            discern.embedding_hidden_sizes,
+            discern.embedding_dim,
+            generator=generator,
+            device=self.device,
         )
         self.embedding_optimizer = adam(self.embedding.parameters(), discern.discriminator_lr)
         self._hindsight_codes = torch.tensor([int(code) for code in HINDSIGHT_STRATEGIES], device=self.device)
@@ -245,21 +243,9 @@ class DISCERNImagesConfig(DISCERNGoalsConfig):
         self.discriminator()  # its checks (decoys fewer than the batch, a positive future fraction)
 
 
-def discern_images_learner(
-    observation_dim: int,
-    goal_dim: int,
-    low: np.ndarray,
-    high: np.ndarray,
-    sac: SACConfig,
-    config: DISCERNImagesConfig,
-    *,
-    generator: torch.Generator,
-    device: str,
-) -> DISCERNLearner:
+def discern_images_learner(config: DISCERNImagesConfig, *sac_arguments: Any, **sac_keywords: Any) -> DISCERNLearner:
     """DISCERN's learner with the discriminator's settings of ``config`` (RIG builds it on latents: policy, Q and ξ)."""
-    return DISCERNLearner(
-        observation_dim, goal_dim, low, high, sac, config.discriminator(), generator=generator, device=device
-    )
+    return DISCERNLearner(config.discriminator(), *sac_arguments, **sac_keywords)
 
 
 # DISCERN on images: DISCERN-g's goal buffer and the discriminator's reward on VAE latents (module docstring).

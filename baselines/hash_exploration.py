@@ -166,7 +166,7 @@ class HashStateBonus(RewardBonus):
 
     def hash_inputs(self, states: np.ndarray) -> np.ndarray:
         """g(s) of states (n, obs_dim): standardised by the first episode's statistics, float64."""
-        if self.hash_centre is None:
+        if self.hash_centre is None or self.hash_scale is None:  # fixed together, from the first episode
             raise ValueError("g(s) is defined once the first episode is stored (its states fix the centre and scale)")
         return (np.asarray(states, dtype=np.float64) - self.hash_centre) / self.hash_scale
 

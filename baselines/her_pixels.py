@@ -206,7 +206,7 @@ class ImageReplayBuffer(EpisodeReplayBuffer):
         max_episode_steps: int,
         action_dim: int,
         relabel: RelabelConfig,
-        image_shape: tuple[int, int, int],
+        image_shape: tuple[int, ...],
     ) -> None:
         super().__init__(
             None,
@@ -312,7 +312,7 @@ class HERPixels(OffPolicyGoalMethod):
 
     def build_exploration(self) -> OrnsteinUhlenbeckActionNoise:
         """RIG's exploration: μ(s, g) plus Ornstein-Uhlenbeck noise restarted every episode, clipped into the box."""
-        low, high = self.env.action_space.low, self.env.action_space.high
+        low, high = self.action_space.low, self.action_space.high
         return OrnsteinUhlenbeckActionNoise(low, high, self.config.ou_theta, self.config.ou_sigma, self.rng)
 
     def build_buffer(self) -> ImageReplayBuffer:
@@ -324,9 +324,9 @@ class HERPixels(OffPolicyGoalMethod):
         return ImageReplayBuffer(
             capacity=self.config.buffer_capacity,
             max_episode_steps=self.horizon,
-            action_dim=self.env.action_space.shape[0],
+            action_dim=self.action_space.shape[0],
             relabel=self.config.relabel,
-            image_shape=self.env.observation_space["observation"].shape,
+            image_shape=self.observation_box("observation").shape,
         )
 
     def relabelling_task(self) -> StoredImageTask:
@@ -335,8 +335,8 @@ class HERPixels(OffPolicyGoalMethod):
     def build_learner(self, observation_dim: int, goal_dim: int) -> TD3:
         """TD3 with the convolutional actor and critics, on flat image rows (the loop's dims are the images'
         first axis, so they are recomputed here)."""
-        config, low, high = self.config, self.env.action_space.low, self.env.action_space.high
-        image_shape = self.env.observation_space["observation"].shape
+        config, low, high = self.config, self.action_space.low, self.action_space.high
+        image_shape = self.observation_box("observation").shape
         encoder = lambda: StackedImageEncoder(
             image_shape[0],
             config.conv_channels,

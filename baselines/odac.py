@@ -36,7 +36,7 @@ from ..envs.core import PointGoalTask
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import TensorBatch
-from .core.sac import SAC, SACConfig
+from .core.sac import SAC
 
 _LOG_2 = math.log(2.0)
 _LOG_2PI = math.log(2.0 * math.pi)
@@ -176,23 +176,17 @@ def bernoulli_kl(q: torch.Tensor, p: float) -> torch.Tensor:
 class ODACLearner(SAC):
     """SAC with ODAC's derived reward and learned discount (module docstring) and its dynamics model."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Any,
-        action_high: Any,
-        config: SACConfig,
-        odac: ODACConfig,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-    ) -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
+    def __init__(self, odac: ODACConfig, *sac_arguments: Any, **sac_keywords: Any) -> None:
+        """``odac``: the method's settings; then :class:`SAC`'s arguments (its config included)."""
         self.odac = odac
+        super().__init__(*sac_arguments, **sac_keywords)
+
+    def set_up(self, generator: torch.Generator) -> None:
+        super().set_up(generator)
+        odac = self.odac
         self.logit_prior = math.log(odac.prior_continue / (1.0 - odac.prior_continue))
         if odac.dynamics == "learned":
-            self.model: GoalModel | None = self.build_model(observation_dim, goal_dim, generator)
+            self.model: GoalModel | None = self.build_model(self.observation_dim, self.goal_dim, generator)
             self.model_optimizer: torch.optim.Adam | None = adam(self.model.parameters(), odac.model_lr)
         else:
             self.model, self.model_optimizer = None, None

@@ -255,7 +255,7 @@ class RIG(OffPolicyGoalMethod):
         goal_reward = self.buffer.task
         assert isinstance(goal_reward, LatentGoalReward)  # relabelling_task's
         self.goal_reward = goal_reward  # the fitted prior lives in the relabelling task
-        image_shape = self.env.observation_space["observation"].shape
+        image_shape = self.image_shape
         self.vae: Representation = self.representation(
             image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
         )
@@ -294,10 +294,16 @@ class RIG(OffPolicyGoalMethod):
             capacity=config.buffer_capacity,
             max_episode_steps=self.horizon,
             latent_dim=config.latent_dim,
-            action_dim=self.env.action_space.shape[0],
+            action_dim=self.action_space.shape[0],
             relabel=config.relabel,
-            image_shape=self.env.observation_space["observation"].shape,
+            image_shape=self.image_shape,
         )
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        """(H, W, 3) of the task's camera images."""
+        height, width, channels = self.observation_box("observation").shape
+        return height, width, channels
 
     def relabelling_task(self) -> LatentGoalReward:
         add_bonus = None if self.reward_bonus is None else self._add_bonus
@@ -327,7 +333,7 @@ class RIG(OffPolicyGoalMethod):
         would add Gaussian noise (TD3); a SAC policy samples with no added noise (App. C.2.3.3)."""
         if super().build_exploration() is None:
             return None
-        low, high = self.env.action_space.low, self.env.action_space.high
+        low, high = self.action_space.low, self.action_space.high
         return OrnsteinUhlenbeckActionNoise(low, high, self.config.ou_theta, self.config.ou_sigma, self.rng)
 
     # --- the VAE -----------------------------------------------------------------------------------------

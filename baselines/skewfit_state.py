@@ -193,15 +193,16 @@ class SkewFitState(OffPolicyGoalMethod):
         "bonus",
     )
     #: The parts (``core/goal_proposers.py``), built from the method: where goals come from (p_skewed here) and an
-    #: optional per-state term added to the relabelled reward.
-    goal_proposer: ClassVar[Callable[[Any], GoalProposer]] = SkewedStateGoals
-    reward_bonus: ClassVar[Callable[[Any], RewardBonus] | None] = None
+    #: optional per-state term added to the relabelled reward. Instance attributes (a variant sets them on each
+    #: instance it builds), so a function part is not bound as a method.
+    goal_proposer: Callable[[Any], GoalProposer] = SkewedStateGoals
+    reward_bonus: Callable[[Any], RewardBonus] | None = None
 
     buffer: GoalProposalReplayBuffer
 
     def __init__(self, task_id: str, config: SkewFitStateConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        space = self.env.observation_space["achieved_goal"]
+        space = self.observation_box("achieved_goal")
         self.goal_low, self.goal_high = (np.asarray(bound, dtype=np.float64) for bound in (space.low, space.high))
         if not (
             np.all(np.isfinite(self.goal_low))
@@ -254,6 +255,7 @@ class SkewFitState(OffPolicyGoalMethod):
         return buffer
 
     def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        assert self.bonus is not None  # build_buffer hooks this only with a reward bonus
         return self.bonus.add_to(goal_reward, rows)
 
     # --- the goal distribution -------------------------------------------------------------------------------
@@ -317,6 +319,7 @@ class SkewFitState(OffPolicyGoalMethod):
 
     def _log_densities(self, goals: np.ndarray) -> np.ndarray:
         """log q̂ of goals (n, goal_dim), float64 (n,), timed into ``density_seconds``."""
+        assert self.vae is not None  # only a method that estimates densities asks for them
         started = time.perf_counter()
         size = self.config.density_batch_size
         values = [
@@ -358,6 +361,7 @@ class SkewFitState(OffPolicyGoalMethod):
 
     def _train_vae(self, round_step: int) -> None:
         """One round of schedule 3 (uniform MLE before ``start_skew_steps``, SIR from p_skewed after), then q̂ anew."""
+        assert self.vae is not None and self.vae_optimizer is not None  # built together, when estimating densities
         config = self.config
         started = time.perf_counter()
         skewed = round_step >= config.start_skew_steps

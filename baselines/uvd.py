@@ -35,7 +35,7 @@ import torch
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import Batch, EpisodeReplayBuffer, GoalSource, RelabelConfig, TensorBatch
-from .core.sac import SAC, SACConfig
+from .core.sac import SAC
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -199,22 +199,17 @@ class MixtureGoalDensity(torch.nn.Module):
 class UVDLearner(SAC):
     """SAC whose target is UVD's max of the bootstrapped value and the density model's short-horizon value."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Any,
-        action_high: Any,
-        config: SACConfig,
-        uvd: UVDConfig,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-    ) -> None:
-        super().__init__(observation_dim, goal_dim, action_low, action_high, config, generator=generator, device=device)
+    def __init__(self, uvd: UVDConfig, *sac_arguments: Any, **sac_keywords: Any) -> None:
+        """``uvd``: the method's settings; then :class:`SAC`'s arguments (its config included)."""
+        self.uvd = uvd
+        super().__init__(*sac_arguments, **sac_keywords)
+
+    def set_up(self, generator: torch.Generator) -> None:
+        super().set_up(generator)
+        uvd = self.uvd
         self.density_scale = uvd.density_scale
         self.model = MixtureGoalDensity(
-            observation_dim, goal_dim, self.action_dim, uvd, generator=generator, device=device
+            self.observation_dim, self.goal_dim, self.action_dim, uvd, generator=generator, device=self.device
         )
         self.model_optimizer = adam(self.model.parameters(), uvd.model_lr)
 

@@ -38,9 +38,11 @@ class Agent(Protocol):
 
     def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
         """Start an episode of ``horizon`` steps (TDM-style agents derive their τ input from it)."""
+        ...
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The evaluation action (the policy mean or mode, as the thesis evaluates)."""
+        ...
 
 
 @runtime_checkable
@@ -49,6 +51,7 @@ class GoalSampler(Protocol):
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` goals, shape ``(n, goal_dim)``, in the task's goal space."""
+        ...
 
 
 @runtime_checkable
@@ -57,6 +60,7 @@ class RewardFunction(Protocol):
 
     def __call__(self, states: np.ndarray, actions: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Rewards of shape ``(batch,)``."""
+        ...
 
 
 @runtime_checkable
@@ -73,6 +77,7 @@ class DiscountFunction(Protocol):
         goals: np.ndarray,
     ) -> np.ndarray:
         """Discounts of shape ``(batch,)``, in [0, 1]."""
+        ...
 
 
 class CapabilityMissing(RuntimeError):
@@ -283,6 +288,7 @@ def _resolved(default: Any, value: Any) -> Any:
         return value
     if not _merges(default, value):
         return make_config(type(default), value)
+    assert not isinstance(default, type)  # a field's default is a config instance, not a class
     _check_keys(type(default), value)
     changes = {name: _resolved(getattr(default, name), nested) for name, nested in value.items()}
     return dataclasses.replace(default, **changes)

@@ -94,6 +94,10 @@ class EvaluationProtocol(ABC):
     capabilities: ClassVar[tuple[str, ...]] = ("agent",)
     probes: ClassVar[dict[str, tuple[str, ...]]] = {}
 
+    @abstractmethod
+    def __init__(self, task_id: str) -> None:
+        """The evaluator of ``task_id``, one of the tasks it serves (the registry builds it so)."""
+
     @property
     def protocol_id(self) -> str:
         return f"{self.task_id}/eval-v{self.version}"

@@ -163,7 +163,10 @@ def protocol_class(task_id: str) -> type[EvaluationProtocol]:
     """The evaluator class of ``task_id`` (its capabilities and probes are class attributes: nothing is built)."""
     if task_id not in PROTOCOLS:
         raise ValueError(f"no evaluation protocol for task {task_id!r}; tasks with one: {sorted(PROTOCOLS)}")
-    return _import(PROTOCOLS[task_id])
+    cls = _import(PROTOCOLS[task_id])
+    if not (isinstance(cls, type) and issubclass(cls, EvaluationProtocol)):
+        raise TypeError(f"{PROTOCOLS[task_id]!r}, the protocol of {task_id!r}, is not an EvaluationProtocol subclass")
+    return cls
 
 
 def protocol_for(task_id: str) -> EvaluationProtocol:

@@ -192,7 +192,7 @@ def update_gflops(repeats: int = 200) -> dict[str, float]:
     started = time.perf_counter()
     for _ in range(repeats):
         for left, right in operands:
-            left @ right
+            _ = left @ right  # only timed
     matmul_seconds = (time.perf_counter() - started) / repeats
     matmul_flops = sum(2 * m * k * n for m, k, n in shapes)
     return {

@@ -23,17 +23,16 @@ Exploration noise is an object the learner is given (``core/exploration.py``: Ga
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from .exploration import ActionNoise
 from .networks import (
     ActorCriticLearner,
     DeterministicActor,
+    Inputs,
     Transitions,
     adam,
     check_batch,
@@ -74,37 +73,23 @@ class DDPG(ActorCriticLearner):
     """DDPG on goal-conditioned inputs; actions lie in [action_low, action_high]. Deterministic updates: the only
     randomness is the exploration noise of :meth:`act`."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Sequence[float] | np.ndarray,
-        action_high: Sequence[float] | np.ndarray,
-        config: DDPGConfig,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-        exploration: ActionNoise | None = None,
-    ) -> None:
-        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
-        self.config = config
-        self.actor, self.critic = self.build_networks(
-            DeterministicActor, action_low, action_high, config.hidden_sizes, generator=generator, num_q=1
-        )
-        self.action_dim = self.actor.action_dim
+    actor_class = DeterministicActor
+    num_q = 1
+    actor: DeterministicActor
+    config: DDPGConfig
+
+    def set_up(self, generator: torch.Generator) -> None:
+        """The actor's target, an optimiser each and, with ``normalise_inputs``, the input normalisers (DDPG draws
+        nothing more: its updates are deterministic)."""
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
-        self.critic_optimizer = adam(self.critic.parameters(), config.critic_lr)
-        self.num_updates = 0
+        self.actor_optimizer = adam(self.actor.parameters(), self.config.actor_lr)
+        self.critic_optimizer = adam(self.critic.parameters(), self.config.critic_lr)
         # One normaliser per input, shared by the networks and their targets (as baselines' o_stats and g_stats).
         self.observation_normaliser: RunningNormaliser | None = None
         self.goal_normaliser: RunningNormaliser | None = None
-        if config.normalise_inputs:
-            self.observation_normaliser = RunningNormaliser(observation_dim, device=device)
-            self.goal_normaliser = RunningNormaliser(goal_dim, device=device)
-        self._actor_parameters = list(self.actor.parameters())
-        self._critic_parameters = list(self.critic.parameters())
+        if self.config.normalise_inputs:
+            self.observation_normaliser = RunningNormaliser(self.observation_dim, device=self.device)
+            self.goal_normaliser = RunningNormaliser(self.goal_dim, device=self.device)
 
     def update(self, batch: Transitions) -> dict[str, float]:
         """One critic step, one actor step and the target updates; returns diagnostics."""
@@ -149,12 +134,7 @@ class DDPG(ActorCriticLearner):
 
     @torch.no_grad()
     def act(
-        self,
-        observation: torch.Tensor | np.ndarray,
-        goal: torch.Tensor | np.ndarray,
-        *,
-        explore: bool,
-        generator: torch.Generator | None = None,
+        self, observation: Inputs, goal: Inputs, *, explore: bool, generator: torch.Generator | None = None
     ) -> torch.Tensor:
         """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
         ``generator``; none: μ itself) when ``explore``. Inputs are raw (normalised here when ``normalise_inputs`` is on)."""

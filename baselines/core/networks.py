@@ -42,6 +42,10 @@ _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 _LOG_2 = math.log(2.0)
 
 
+# What a learner's ``act`` takes for observations and goals: tensors or arrays, (B, ·) or (·).
+Inputs = torch.Tensor | np.ndarray
+
+
 @dataclass(frozen=True)
 class TransitionBatch:
     """A batch of goal-conditioned transitions (s, g, a, r, s′, terminal), all on the learner's device."""
@@ -381,16 +385,58 @@ class Checkpointable:
 
 
 class ActorCriticLearner(Checkpointable):
-    """What SAC, TD3 and DDPG set up alike: the input sizes, the device, the exploration noise ``act`` adds, and a
-    bounded actor with critics on concat(s, g)."""
+    """What SAC, TD3 and DDPG set up alike, in this order: the config, the input sizes, the device, the exploration
+    noise ``act`` adds, a bounded actor of ``actor_class`` with ``num_q`` critics on concat(s, g) (drawn from
+    ``generator``, the actor first), the critics' target and the diagnostics' update count. Each learner builds the
+    rest (its other targets, optimisers, noise stream) in :meth:`set_up`, as SB3's ``OffPolicyAlgorithm`` leaves
+    ``_setup_model`` to SAC and TD3."""
+
+    actor_class: type[_BoundedActor]
+    num_q = 2
+    actor: _BoundedActor
+    critic: TwinQ
 
     def __init__(
-        self, observation_dim: int, goal_dim: int, *, device: torch.device | str, exploration: ActionNoise | None
+        self,
+        observation_dim: int,
+        goal_dim: int,
+        action_low: Sequence[float] | np.ndarray,
+        action_high: Sequence[float] | np.ndarray,
+        config: Any,
+        *,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+        exploration: ActionNoise | None = None,
+        networks: tuple[_BoundedActor, TwinQ] | None = None,
     ) -> None:
+        """``config``: the learner's config (``hidden_sizes`` and the learning rates). ``exploration``: the noise
+        ``act(..., explore=True)`` adds (none: the policy's own action). ``networks``: an actor and critics the
+        caller built on ``device`` for these dims and bounds (HER on pixels' convolutional ones); None builds MLPs
+        of ``config.hidden_sizes``."""
+        self.config = config
         self.exploration = exploration
         self.device = torch.device(device)
         self.observation_dim = observation_dim
         self.goal_dim = goal_dim
+        if networks is None:
+            networks = self.build_networks(
+                self.actor_class, action_low, action_high, config.hidden_sizes, generator=generator, num_q=self.num_q
+            )
+        self.actor, self.critic = networks
+        self.action_dim = self.actor.action_dim
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.num_updates = 0
+        self._actor_parameters = list(self.actor.parameters())
+        self._critic_parameters = list(self.critic.parameters())
+        self.set_up(generator)
+
+    def set_up(self, generator: torch.Generator) -> None:
+        """Build what only this learner has (after the networks, from the same ``generator``)."""
+        raise NotImplementedError
+
+    def update_input_statistics(self, observations: np.ndarray, goals: np.ndarray) -> None:
+        """Only a learner that normalises its inputs (DDPG's ``normalise_inputs``) keeps input statistics."""
+        raise ValueError(f"{type(self).__name__} does not normalise its inputs: no statistics to update")
 
     def build_networks(
         self,

@@ -115,6 +115,10 @@ class Learner(Protocol):
 
     def update(self, batch: Any) -> dict[str, float]: ...
 
+    def update_input_statistics(self, observations: np.ndarray, goals: np.ndarray) -> None:
+        """Add raw observations and goals to the input normalisers' statistics (only if ``normalises_inputs``)."""
+        ...
+
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
@@ -177,9 +181,9 @@ class OffPolicyGoalMethod(Method):
         "last_diagnostics",
     )
 
-    #: A SAC subclass of the method's own (ODAC, UVD, DISCERN), built with SAC's config and then the method's
-    #: whole config; None builds ``config.learner`` from ``LEARNERS``.
-    sac_learner: type[SAC] | None = None
+    #: A SAC subclass of the method's own (ODAC, UVD, DISCERN), built from the method's whole config and then SAC's
+    #: arguments; None builds ``config.learner`` from ``LEARNERS``.
+    sac_learner: Callable[..., SAC] | None = None
 
     def __init__(self, task_id: str, config: OffPolicyConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
@@ -188,19 +192,38 @@ class OffPolicyGoalMethod(Method):
         if not isinstance(task, GoalTask):
             raise ValueError(f"{self.name} needs a goalbench GoalTask, got {type(task).__name__} for {task_id!r}")
         self.task: GoalTask = task
-        self.horizon = int(self.env.spec.max_episode_steps)
-        spaces = self.env.observation_space
+        spec = self.env.spec
+        if spec is None or spec.max_episode_steps is None:
+            raise ValueError(f"{self.name} trains whole episodes: {task_id!r} must be registered with a horizon")
+        self.horizon = int(spec.max_episode_steps)
         self.buffer = self.build_buffer()
         self.buffer.task = self.relabelling_task()  # sizes come from the task; rewards from the method's choice
         self.rng = np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)  # network initialisation and exploration noise
         self.exploration = self.build_exploration()
-        self.learner: Learner = self.build_learner(spaces["observation"].shape[0], spaces["desired_goal"].shape[0])
+        observation_dim, goal_dim = (self.observation_box(key).shape[0] for key in ("observation", "desired_goal"))
+        self.learner: Learner = self.build_learner(observation_dim, goal_dim)
         self.batch_size = config.learner_config.batch_size
         self.env.action_space.seed(int(self.rng.integers(2**31)))
         self.env_steps = 0
         self.update_credit = 0.0
         self.last_diagnostics: dict[str, float] = {}
+
+    @property
+    def action_space(self) -> gym.spaces.Box:
+        """The task's action box (a goal task acts in a box)."""
+        space = self.env.action_space
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"{self.name} needs a Box action space, got {space} for {self.task_id!r}")
+        return space
+
+    def observation_box(self, key: str) -> gym.spaces.Box:
+        """The box of one entry of the task's observation dict ("observation", "achieved_goal", "desired_goal")."""
+        spaces = self.env.observation_space
+        space = spaces[key] if isinstance(spaces, gym.spaces.Dict) else None
+        if not isinstance(space, gym.spaces.Box):
+            raise TypeError(f"{self.name} needs a dict of boxes as observations, got {spaces} for {self.task_id!r}")
+        return space
 
     # --- construction hooks -----------------------------------------------------------------------------------
 
@@ -221,15 +244,15 @@ class OffPolicyGoalMethod(Method):
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> Learner:
         """``sac_learner`` when the method has one, else the configured learner (``config.learner``)."""
-        low, high = self.env.action_space.low, self.env.action_space.high
+        low, high = self.action_space.low, self.action_space.high
         if self.sac_learner is not None:
             return self.sac_learner(
+                self.config,
                 observation_dim,
                 goal_dim,
                 low,
                 high,
                 self.config.sac,
-                self.config,
                 generator=self.generator,
                 device=self.device,
             )

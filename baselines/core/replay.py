@@ -180,7 +180,7 @@ class EpisodeReplayBuffer:
 
     def __init__(
         self,
-        task: RelabelTask,
+        task: RelabelTask | None,
         *,
         capacity: int,
         max_episode_steps: int,
@@ -204,7 +204,7 @@ class EpisodeReplayBuffer:
             )
         if not isinstance(relabel, RelabelConfig):
             raise TypeError(f"relabel must be a RelabelConfig, got {type(relabel).__name__}")
-        self.task = task
+        self._task = task
         self.relabel = relabel
         self.max_episode_steps = int(max_episode_steps)
         self.observation_dim, self.goal_dim, self.action_dim = int(observation_dim), int(goal_dim), int(action_dim)
@@ -254,6 +254,18 @@ class EpisodeReplayBuffer:
     def __len__(self) -> int:
         """Stored transitions."""
         return int(self._cumulative[-1])
+
+    @property
+    def task(self) -> RelabelTask:
+        """What recomputes rewards, terminals and goals for relabelled rows. A method whose task needs the buffer
+        itself (HER on pixels' stored images, RIG's latents) builds the buffer with None and sets it before use."""
+        if self._task is None:
+            raise RuntimeError("the replay buffer's relabelling task is not set yet (set buffer.task)")
+        return self._task
+
+    @task.setter
+    def task(self, task: RelabelTask) -> None:
+        self._task = task
 
     @property
     def num_episodes(self) -> int:

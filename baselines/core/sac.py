@@ -21,17 +21,15 @@ generator and kept in :meth:`state_dict`); :meth:`act` takes the caller's genera
 
 from __future__ import annotations
 
-import copy
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from .exploration import ActionNoise
 from .networks import (
     ActorCriticLearner,
+    Inputs,
     TanhGaussianActor,
     Transitions,
     adam,
@@ -72,30 +70,17 @@ class SACConfig:
 
 
 class SAC(ActorCriticLearner):
-    """SAC on goal-conditioned inputs; actions lie in [action_low, action_high]."""
+    """SAC on goal-conditioned inputs; actions lie in [action_low, action_high]. It explores by sampling its policy
+    (App. B.4.3); an ``exploration`` noise, if given, is added to the sample."""
 
     normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
+    actor_class = TanhGaussianActor
+    actor: TanhGaussianActor
+    config: SACConfig
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Sequence[float] | np.ndarray,
-        action_high: Sequence[float] | np.ndarray,
-        config: SACConfig,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-        exploration: ActionNoise | None = None,
-    ) -> None:
-        """``exploration``: noise added to the policy's samples when exploring (none: the sample as is, App. B.4.3)."""
-        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
-        self.config = config
-        self.actor, self.critic = self.build_networks(
-            TanhGaussianActor, action_low, action_high, config.hidden_sizes, generator=generator
-        )
-        self.action_dim = self.actor.action_dim
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+    def set_up(self, generator: torch.Generator) -> None:
+        """α (tuned towards ``target_entropy`` or fixed), one optimiser and the update's noise stream."""
+        config = self.config
         self.target_entropy = -float(self.action_dim) if config.target_entropy is None else config.target_entropy
         initial_log_alpha = torch.tensor(np.log(config.initial_alpha), dtype=torch.float32, device=self.device)
         self.log_alpha = initial_log_alpha.requires_grad_(config.automatic_entropy_tuning)
@@ -109,9 +94,6 @@ class SAC(ActorCriticLearner):
             groups.append({"params": [self.log_alpha], "lr": config.alpha_lr})
         self.optimizer = adam(groups, config.critic_lr)
         self.generator = update_generator(generator, self.device)
-        self.num_updates = 0
-        self._actor_parameters = list(self.actor.parameters())
-        self._critic_parameters = list(self.critic.parameters())
 
     def update(self, batch: Transitions) -> dict[str, float]:
         """One gradient step on the critics, the actor and α, then the target update; returns diagnostics."""
@@ -167,12 +149,7 @@ class SAC(ActorCriticLearner):
 
     @torch.no_grad()
     def act(
-        self,
-        observation: torch.Tensor | np.ndarray,
-        goal: torch.Tensor | np.ndarray,
-        *,
-        explore: bool,
-        generator: torch.Generator | None = None,
+        self, observation: Inputs, goal: Inputs, *, explore: bool, generator: torch.Generator | None = None
     ) -> torch.Tensor:
         """Actions for (batches of) observations and goals, on the learner's device: the policy mean when not
         ``explore`` (evaluation), else a sample drawn with ``generator``, plus the ``exploration`` noise if any."""

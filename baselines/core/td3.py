@@ -23,19 +23,16 @@ Ornstein-Uhlenbeck); ``act(..., explore=True, generator=...)`` adds it to μ, ``
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import torch
 
-from .exploration import ActionNoise
 from .networks import (
     ActorCriticLearner,
     DeterministicActor,
+    Inputs,
     Transitions,
-    TwinQ,
     adam,
     check_batch,
     check_learner_config,
@@ -82,38 +79,16 @@ class TD3(ActorCriticLearner):
     """TD3 on goal-conditioned inputs; actions lie in [action_low, action_high]."""
 
     normalises_inputs = False  # no input statistics for the loop to update (DDPG's ``normalise_inputs``)
+    actor_class = DeterministicActor
+    actor: DeterministicActor
+    config: TD3Config
 
-    def __init__(
-        self,
-        observation_dim: int,
-        goal_dim: int,
-        action_low: Sequence[float] | np.ndarray,
-        action_high: Sequence[float] | np.ndarray,
-        config: TD3Config,
-        *,
-        generator: torch.Generator,
-        device: torch.device | str = "cpu",
-        exploration: ActionNoise | None = None,
-        networks: tuple[DeterministicActor, TwinQ] | None = None,
-    ) -> None:
-        """``networks``: an actor and twin critics the caller built on ``device`` for these dims and bounds (HER on
-        pixels' convolutional ones); None builds MLPs on concat(s, g) of ``config.hidden_sizes``."""
-        super().__init__(observation_dim, goal_dim, device=device, exploration=exploration)
-        self.config = config
-        if networks is None:
-            networks = self.build_networks(
-                DeterministicActor, action_low, action_high, config.hidden_sizes, generator=generator
-            )
-        self.actor, self.critic = networks
-        self.action_dim = self.actor.action_dim
+    def set_up(self, generator: torch.Generator) -> None:
+        """The actor's target, an optimiser each and target policy smoothing's noise stream."""
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_optimizer = adam(self.actor.parameters(), config.actor_lr)
-        self.critic_optimizer = adam(self.critic.parameters(), config.critic_lr)
-        self.generator = update_generator(generator, self.device)  # target policy smoothing's noise
-        self.num_updates = 0
-        self._actor_parameters = list(self.actor.parameters())
-        self._critic_parameters = list(self.critic.parameters())
+        self.actor_optimizer = adam(self.actor.parameters(), self.config.actor_lr)
+        self.critic_optimizer = adam(self.critic.parameters(), self.config.critic_lr)
+        self.generator = update_generator(generator, self.device)
 
     def update(self, batch: Transitions) -> dict[str, float]:
         """One critic step (and, every ``policy_delay`` updates, an actor step and the target updates).
@@ -159,12 +134,7 @@ class TD3(ActorCriticLearner):
 
     @torch.no_grad()
     def act(
-        self,
-        observation: torch.Tensor | np.ndarray,
-        goal: torch.Tensor | np.ndarray,
-        *,
-        explore: bool,
-        generator: torch.Generator | None = None,
+        self, observation: Inputs, goal: Inputs, *, explore: bool, generator: torch.Generator | None = None
     ) -> torch.Tensor:
         """μ(s, g) on the learner's device (the evaluation action), plus the ``exploration`` noise (drawn with
         ``generator``; none: μ itself) when ``explore``."""
