@@ -190,6 +190,18 @@ def assert_fetch_spaces_and_truncation(task_id: str, horizon: int) -> None:
     assert flags == [(False, False)] * (horizon - 1) + [(False, True)]
 
 
+def assert_sparse_reward_of_the_inner_env(task: Any, inner: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A Fetch task's vectorised reward on 200 of its goals and achieved goals around them (both sides of the 5 cm
+    threshold) takes both sparse values, 0 and −1, and equals the inner env's. Returns (achieved, goals, rewards)."""
+    rng = np.random.default_rng(1)
+    goals = task.sample_goals(200, rng)
+    achieved = goals + rng.normal(scale=0.04, size=goals.shape)
+    rewards = task.compute_reward(achieved, goals, {})
+    assert set(np.unique(rewards)) == {-1.0, 0.0}
+    np.testing.assert_array_equal(rewards, inner.compute_reward(achieved, goals, {}))
+    return achieved, goals, rewards
+
+
 def assert_steps_equal_the_inner_env(task_id: str, inner_id: str) -> None:
     """A wrapped Fetch task steps as the Gymnasium-Robotics env ``inner_id`` it wraps, unchanged, and is seeded: 30
     random actions from the same seed give the same observations and rewards, another seed another start."""

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 from goalbench.benchmark.fetch_pick_and_place import FetchPickAndPlaceProtocol
 from goalbench.envs.fetch_pick_and_place import FetchPickAndPlaceEnv
-from helpers import assert_fetch_spaces_and_truncation, assert_renders_rgb_array, assert_steps_equal_the_inner_env
+from helpers import (
+    assert_fetch_spaces_and_truncation,
+    assert_renders_rgb_array,
+    assert_sparse_reward_of_the_inner_env,
+    assert_steps_equal_the_inner_env,
+)
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -144,13 +149,7 @@ def test_a_pinned_goal_replaces_the_drawn_one_and_bad_options_are_refused() -> N
 
 def test_vectorised_reward_matches_the_inner_env() -> None:
     task = _task()
-    inner = gym.make("FetchPickAndPlace-v4").unwrapped
-    rng = np.random.default_rng(1)
-    goals = task.sample_goals(200, rng)
-    achieved = goals + rng.normal(scale=0.04, size=goals.shape)  # both sides of the 5 cm threshold
-    rewards = task.compute_reward(achieved, goals, {})
-    assert set(np.unique(rewards)) == {-1.0, 0.0}
-    np.testing.assert_array_equal(rewards, inner.compute_reward(achieved, goals, {}))
+    achieved, goals, _ = assert_sparse_reward_of_the_inner_env(task, gym.make("FetchPickAndPlace-v4").unwrapped)
     components = task.goal_distance(achieved, goals)
     np.testing.assert_array_equal(components["object"], components["distance"])
 

@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 from goalbench.benchmark.fetch_push import FetchPushProtocol
 from goalbench.envs.fetch_push import FetchPushEnv
-from helpers import assert_fetch_spaces_and_truncation, assert_renders_rgb_array, assert_steps_equal_the_inner_env
+from helpers import (
+    assert_fetch_spaces_and_truncation,
+    assert_renders_rgb_array,
+    assert_sparse_reward_of_the_inner_env,
+    assert_steps_equal_the_inner_env,
+)
 from policies import PolicyMethod
 from rendering import requires_gl
 
@@ -60,19 +65,13 @@ def test_steps_equal_the_inner_env_and_are_seeded() -> None:
 
 
 def test_vectorised_reward_matches_a_loop_and_the_inner_env() -> None:
-    task = _task()
-    inner = gym.make("FetchPush-v4").unwrapped
-    rng = np.random.default_rng(1)
-    goals = task.sample_goals(200, rng)
-    achieved = goals + rng.normal(scale=0.04, size=goals.shape)  # both sides of the 5 cm threshold
-    rewards = task.compute_reward(achieved, goals, {})
-    assert set(np.unique(rewards)) == {-1.0, 0.0}
+    task, inner = _task(), gym.make("FetchPush-v4").unwrapped
+    achieved, goals, rewards = assert_sparse_reward_of_the_inner_env(task, inner)
     distance = np.linalg.norm(achieved - goals, axis=-1)
     np.testing.assert_array_equal(rewards, np.where(distance <= 0.05, 0.0, -1.0))
     np.testing.assert_array_equal(
         rewards, [task.compute_reward(a, g, {}) for a, g in zip(achieved, goals, strict=True)]
     )
-    np.testing.assert_array_equal(rewards, inner.compute_reward(achieved, goals, {}))
     np.testing.assert_array_equal(
         task.compute_reward(achieved.reshape(10, 20, 3), goals.reshape(10, 20, 3), {}), rewards.reshape(10, 20)
     )
