@@ -34,6 +34,13 @@ def replicate(*args: str) -> int:
     return cli.main(list(args))
 
 
+def replicate_box2d_smoke(out: Path, seeds: int, *methods: str) -> int:
+    """``replicate run fig-2.4`` on Box 2D at smoke scale with the outside ``methods`` beside the spec's (one job, no
+    recordings)."""
+    run = ["fig-2.4", "--scale", "smoke", "--seeds", str(seeds), "--task", BOX2D, "--jobs", "1", "--no-recordings"]
+    return replicate(*run, *[argument for method in methods for argument in ("--method", method)], "--out", str(out))
+
+
 @pytest.fixture(scope="module")
 def box2d_trial(tmp_path_factory):
     """Fig 2.4 restricted to Box 2D at smoke scale, 3 seeds, with two scripted outside methods."""
@@ -42,27 +49,7 @@ def box2d_trial(tmp_path_factory):
     sys.path.insert(0, str(HERE))
     out = tmp_path_factory.mktemp("trial") / "o"
     try:
-        assert (
-            replicate(
-                "fig-2.4",
-                "--scale",
-                "smoke",
-                "--seeds",
-                "3",
-                "--task",
-                BOX2D,
-                "--jobs",
-                "1",
-                "--no-recordings",
-                "--method",
-                GREEDY,
-                "--method",
-                RANDOM,
-                "--out",
-                str(out),
-            )
-            == 0
-        )
+        assert replicate_box2d_smoke(out, 3, GREEDY, RANDOM) == 0
     finally:
         sys.path.remove(str(HERE))
     return out
@@ -198,25 +185,7 @@ def test_method_config_comes_from_a_toml_file_and_is_validated(tmp_path, capsys)
     outside = parse_outside_method(f"{GREEDY}@{good}")
     assert outside.config == {"gain": 0.5, "action_noise": 0.1} and outside.key == f"{GREEDY}@noisy.toml"
     out = tmp_path / "o"
-    assert (
-        replicate(
-            "fig-2.4",
-            "--scale",
-            "smoke",
-            "--seeds",
-            "1",
-            "--task",
-            BOX2D,
-            "--jobs",
-            "1",
-            "--no-recordings",
-            "--method",
-            f"{GREEDY}@{good}",
-            "--out",
-            str(out),
-        )
-        == 0
-    )
+    assert replicate_box2d_smoke(out, 1, f"{GREEDY}@{good}") == 0
     store = Store(out, create=False)
     try:
         configs = [run.config for run in store.runs("fig-2.4") if run.variant == outside.key]
@@ -255,25 +224,7 @@ def test_a_missing_module_says_to_set_pythonpath(capsys, tmp_path):
 
 def test_a_crashing_run_is_a_lost_seed_and_the_command_goes_on(tmp_path, capsys):
     out = tmp_path / "o"
-    assert (
-        replicate(
-            "fig-2.4",
-            "--scale",
-            "smoke",
-            "--seeds",
-            "2",
-            "--task",
-            BOX2D,
-            "--jobs",
-            "1",
-            "--no-recordings",
-            "--method",
-            "outside_methods:Explodes",
-            "--out",
-            str(out),
-        )
-        == 0
-    )
+    assert replicate_box2d_smoke(out, 2, "outside_methods:Explodes") == 0
     captured = capsys.readouterr()
     assert "simulated crash in the user's training loop" in captured.err
     assert "runs: 1 failed, 11 finished" in captured.out
