@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 from goalbench.envs.sawyer_pickup import ACTION_SCALE, HAND_HIGH, HAND_LOW, held
-from goalbench.envs.sawyer_push import TABLE_HIGH, TABLE_LOW
+from goalbench.envs.sawyer_push import TABLE_HIGH, TABLE_LOW, PushLayout
 
 Policy = Callable[[dict[str, np.ndarray]], np.ndarray]
 
@@ -77,6 +77,31 @@ def push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
         else:  # beside or in front: go around the puck's side to behind it
             target = np.clip(puck + np.copysign(0.08, lateral) * normal - 0.06 * direction, TABLE_LOW, TABLE_HIGH)
     return np.clip((target - hand) / 0.03, -1.0, 1.0)
+
+
+def layout_push_policy(layout: PushLayout) -> Policy:
+    """RIG's and Skew-Fit's one-puck pushers, scripted (state version): go around the puck to behind it, line up, push
+    it onto its goal, in the layout's action units within its hand box; the hand centre pushes from about 5.5 cm
+    behind the puck's."""
+
+    def policy(observation: dict[str, np.ndarray]) -> np.ndarray:
+        hand, puck = observation["observation"][:2], observation["observation"][2:]
+        puck_goal = observation["desired_goal"][2:]
+        to_goal = puck_goal - puck
+        if np.linalg.norm(to_goal) < 0.015:
+            return np.zeros(2)
+        direction = to_goal / np.linalg.norm(to_goal)
+        normal = np.array([-direction[1], direction[0]])
+        along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
+        if along < -0.05 and abs(lateral) < 0.01:  # behind and in line: push
+            target = puck_goal - 0.055 * direction
+        elif along < -0.05:  # behind but off the line: line up
+            target = puck - 0.065 * direction
+        else:  # beside or in front: around the puck's side
+            target = puck + np.copysign(0.08, lateral) * normal - 0.06 * direction
+        return np.clip((np.clip(target, *layout.hand_box) - hand) / layout.action_scale, -1.0, 1.0)
+
+    return policy
 
 
 def toward(position: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:

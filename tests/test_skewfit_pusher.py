@@ -9,7 +9,7 @@ import pytest
 from goalbench.benchmark.registry import protocol_for
 from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushSkewFitProtocol
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
-from policies import PolicyMethod
+from policies import PolicyMethod, layout_push_policy
 from rendering import requires_gl
 
 STATE, STATE_SMOKE = "goalbench/SawyerPushSkewFit-v1", "goalbench/SawyerPushSkewFit-smoke-v1"
@@ -18,28 +18,7 @@ SKEWFIT = LAYOUTS["skewfit"]
 HAND_GOAL_BOX = (np.array([-0.05, 0.55]), np.array([0.05, 0.65]))  # the thesis's 10 × 10 cm
 PUCK_GOAL_BOX = (np.array([-0.15, 0.5]), np.array([0.15, 0.7]))  # 30 × 20 cm
 START = np.array([0.0, 0.5, 0.0, 0.6])
-
-
-def push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
-    """Scripted (state version): go around the puck to behind it, line up, push it onto its goal.
-
-    Actions are hand displacements in units of 2 cm; the hand centre pushes from about 5.5 cm behind the puck's.
-    """
-    hand, puck = observation["observation"][:2], observation["observation"][2:]
-    puck_goal = observation["desired_goal"][2:]
-    to_goal = puck_goal - puck
-    if np.linalg.norm(to_goal) < 0.015:
-        return np.zeros(2)
-    direction = to_goal / np.linalg.norm(to_goal)
-    normal = np.array([-direction[1], direction[0]])
-    along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
-    if along < -0.05 and abs(lateral) < 0.01:  # behind and in line: push
-        target = puck_goal - 0.055 * direction
-    elif along < -0.05:  # behind but off the line: line up
-        target = puck - 0.065 * direction
-    else:  # beside or in front: around the puck's side
-        target = puck + np.copysign(0.08, lateral) * normal - 0.06 * direction
-    return np.clip((np.clip(target, *SKEWFIT.hand_box) - hand) / SKEWFIT.action_scale, -1.0, 1.0)
+push_policy = layout_push_policy(SKEWFIT)
 
 
 def idle_policy(observation: dict[str, np.ndarray]) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from goalbench.benchmark.sawyer_push import SawyerPushRIGProtocol, SawyerPushTwoPucksProtocol, variable_object_cases
 from goalbench.envs.sawyer_push import LAYOUTS, MIN_START_SEPARATION, sample_layout_goals
-from policies import PolicyMethod
+from policies import PolicyMethod, layout_push_policy
 from rendering import requires_gl
 
 STATE = "goalbench/SawyerPushRIG-v1"
@@ -16,26 +16,7 @@ IMAGE = "goalbench/VisualPusher-v1"
 RIG = LAYOUTS["rig"]
 
 
-def rig_push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
-    """Scripted (state version): get behind the puck, push it towards its goal, in 2 cm action units."""
-    hand, puck, puck_goal = (
-        observation["observation"][:2],
-        observation["observation"][2:],
-        observation["desired_goal"][2:],
-    )
-    to_goal = puck_goal - puck
-    if np.linalg.norm(to_goal) < 0.015:
-        return np.zeros(2)
-    direction = to_goal / np.linalg.norm(to_goal)
-    normal = np.array([-direction[1], direction[0]])
-    along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
-    if along < -0.05 and abs(lateral) < 0.01:
-        target = puck_goal - 0.055 * direction
-    elif along < -0.05:
-        target = puck - 0.065 * direction
-    else:
-        target = puck + np.copysign(0.08, lateral) * normal - 0.06 * direction
-    return np.clip((np.clip(target, *RIG.hand_box) - hand) / RIG.action_scale, -1.0, 1.0)
+rig_push_policy = layout_push_policy(RIG)
 
 
 def test_the_authors_start_and_step_size():
