@@ -202,18 +202,27 @@ def assert_sparse_reward_of_the_inner_env(task: Any, inner: Any) -> tuple[np.nda
     return achieved, goals, rewards
 
 
+def observation_rows(
+    env: Any, seed: int, policy: Callable[[dict[str, np.ndarray]], np.ndarray], steps: int, options: Any = None
+) -> list[np.ndarray]:
+    """A seeded episode of ``steps`` steps as rows: the reset's observation (every key, flattened), then each step's
+    with its reward."""
+    observation, _ = env.reset(seed=seed, options=options)
+    rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
+    for _ in range(steps):
+        observation, reward, *_ = env.step(policy(observation))
+        rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
+    return rows
+
+
 def assert_steps_equal_the_inner_env(task_id: str, inner_id: str) -> None:
     """A wrapped Fetch task steps as the Gymnasium-Robotics env ``inner_id`` it wraps, unchanged, and is seeded: 30
     random actions from the same seed give the same observations and rewards, another seed another start."""
     actions = np.random.default_rng(0).uniform(-1, 1, size=(30, 4)).astype(np.float32)
 
     def trace(env: Any, seed: int) -> list[np.ndarray]:
-        observation, _ = env.reset(seed=seed)
-        rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
-        for action in actions:
-            observation, reward, *_ = env.step(action)
-            rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
-        return rows
+        replay = iter(actions)
+        return observation_rows(env, seed, lambda observation: next(replay), len(actions))
 
     first, second = trace(gym.make(task_id).unwrapped, 3), trace(gym.make(task_id).unwrapped, 3)
     assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))

@@ -20,9 +20,8 @@ from goalbench.envs.ant_full_state import (
     settle,
     torso_up,
 )
-from goalbench.envs.core import OBSERVATION_KEYS
-from helpers import assert_each_refused, assert_renders_rgb_array
-from policies import PolicyMethod
+from helpers import assert_each_refused, assert_renders_rgb_array, observation_rows
+from policies import PolicyMethod, random_actions
 from rendering import requires_gl
 
 TASK = "goalbench/AntFullState-v1"
@@ -32,11 +31,6 @@ UPSIDE_DOWN = np.array([0.0, 0.0, 0.6, 0.0, 1.0, 0.0, 0.0] + [0.0, 0.6, 0.0, -0.
 
 def _task(task_id: str = TASK, **kwargs) -> AntFullStateEnv:
     return gym.make(task_id, **kwargs).unwrapped
-
-
-def _random_policy(seed: int):
-    rng = np.random.default_rng(seed)
-    return lambda observation: rng.uniform(-1.0, 1.0, 8).astype(np.float32)
 
 
 def _at_rest_after(task: AntFullStateEnv, pose: np.ndarray, steps: int) -> float:
@@ -92,7 +86,7 @@ def test_no_termination_when_the_ant_is_flipped_over():
     task = _task()
     task.reset(seed=0, options={"start_state": UPSIDE_DOWN})
     assert torso_up(task.data.qpos) == pytest.approx(-1.0)
-    policy = _random_policy(0)
+    policy = random_actions(8, 0)
     steps = 0
     while True:
         observation, _, terminated, truncated, _ = task.step(policy(None))
@@ -186,13 +180,7 @@ def test_reset_noise_is_ant_v3s():
 
 def test_seeding_is_deterministic_and_pinned_episodes_do_not_depend_on_history():
     def trace(task: AntFullStateEnv, seed: int, options=None) -> np.ndarray:
-        observation, _ = task.reset(seed=seed, options=options)
-        rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
-        policy = _random_policy(5)
-        for _ in range(30):
-            observation, reward, *_ = task.step(policy(observation))
-            rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
-        return np.concatenate(rows)
+        return np.concatenate(observation_rows(task, seed, random_actions(8, 5), 30, options))
 
     task = _task()
     first = trace(task, 3)
@@ -266,8 +254,8 @@ def test_protocol_cases_and_hashes():
 
 def test_protocol_is_deterministic_and_pins_the_task_start_and_goal():
     protocol = AntFullStateProtocol(SMOKE)
-    first = protocol.evaluate(PolicyMethod(_random_policy(0)))
-    second = protocol.evaluate(PolicyMethod(_random_policy(0)))
+    first = protocol.evaluate(PolicyMethod(random_actions(8, 0)))
+    second = protocol.evaluate(PolicyMethod(random_actions(8, 0)))
     assert first.metrics == second.metrics
     assert set(first.metrics) == {
         "final_distance",
@@ -306,7 +294,7 @@ def test_evaluator_separates_a_pose_held_at_the_goal_from_random_actions():
     held = rollout_goal_reaching(
         env, PolicyMethod(lambda observation: np.zeros(8)).agent(), start_states=goals, **common
     )
-    random = rollout_goal_reaching(env, PolicyMethod(_random_policy(1)).agent(), start_states=None, **common)
+    random = rollout_goal_reaching(env, PolicyMethod(random_actions(8, 1)).agent(), start_states=None, **common)
     assert held.metrics["final_distance"] < 1e-4 and held.metrics["success_final"] == 1.0
     assert random.metrics["success_any"] == 0.0
     assert 0.85 < random.metrics["normalised_final_distance"] < 1.15
@@ -325,7 +313,7 @@ class _UprightDiscount(PolicyMethod):
 def test_discount_probe_averages_over_upright_and_flipped_transitions_and_keeps_a_flipping_example():
     """Fig B.3's probe on two episodes: one from the true start (stays upright), one started on its back."""
     env = gym.make(SMOKE)
-    method = _UprightDiscount(_random_policy(0))
+    method = _UprightDiscount(random_actions(8, 0))
     goal = env.unwrapped.desired_goal
     upright_start = env.unwrapped.reset(seed=0)[0]["achieved_goal"]
     result = rollout_goal_reaching(

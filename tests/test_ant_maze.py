@@ -21,10 +21,9 @@ from goalbench.envs.ant_maze import (
     cell_center,
     wall_clearance,
 )
-from goalbench.envs.core import OBSERVATION_KEYS
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE_DIVERSE_G, RESET
-from helpers import assert_each_refused, assert_renders_rgb_array
-from policies import PolicyMethod
+from helpers import assert_each_refused, assert_renders_rgb_array, observation_rows
+from policies import PolicyMethod, random_actions
 from rendering import requires_gl
 
 TASK = "goalbench/AntLabyrinth-v1"
@@ -34,11 +33,6 @@ FREE_CELLS = [(i, j) for i, row in enumerate(MAZE) for j, wall in enumerate(row)
 
 def _task(task_id: str = TASK, **kwargs) -> AntLabyrinthEnv:
     return gym.make(task_id, **kwargs).unwrapped
-
-
-def _random_policy(seed: int):
-    rng = np.random.default_rng(seed)
-    return lambda observation: rng.uniform(-1.0, 1.0, 8).astype(np.float32)
 
 
 def _cell_of(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +89,7 @@ def test_spaces_observation_and_truncation_only_at_the_horizon(task_id, horizon)
     }
     assert env.action_space.shape == (8,)
     task.reset(seed=1)
-    policy = _random_policy(1)
+    policy = random_actions(8, 1)
     flags = []
     for _ in range(horizon):
         observation, reward, terminated, truncated, _ = task.step(policy(None))
@@ -128,7 +122,7 @@ def test_walls_stop_an_ant_thrown_at_them(start, velocity, face):
 def test_a_random_policy_stays_in_the_free_space_for_a_whole_episode():
     task = _task()
     observation, _ = task.reset(seed=3)
-    policy = _random_policy(3)
+    policy = random_actions(8, 3)
     clearance = []
     for _ in range(task.max_episode_steps):
         observation, *_ = task.step(policy(observation))
@@ -159,13 +153,7 @@ def test_sampled_goals_lie_in_free_cells_away_from_walls_and_cover_the_maze():
 
 def test_seeding_is_deterministic_and_pinned_episodes_do_not_depend_on_history():
     def trace(task: AntLabyrinthEnv, seed: int, options=None) -> np.ndarray:
-        observation, _ = task.reset(seed=seed, options=options)
-        rows = [np.concatenate([observation[k] for k in OBSERVATION_KEYS])]
-        policy = _random_policy(5)
-        for _ in range(30):
-            observation, reward, *_ = task.step(policy(observation))
-            rows.append(np.concatenate([observation[k] for k in OBSERVATION_KEYS] + [[reward]]))
-        return np.concatenate(rows)
+        return np.concatenate(observation_rows(task, seed, random_actions(8, 5), 30, options))
 
     task = _task()
     first = trace(task, 3)
