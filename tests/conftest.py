@@ -29,6 +29,17 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "slow: trains for minutes; CI runs it, -m 'not slow' skips it locally")
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) a test file runs on one worker,
+    so a module-scoped fixture is built once; every test reading ``smoke_results`` shares one group, so each
+    chapter's smoke runs are trained once per suite, not once per worker."""
+    for item in items:
+        fixtures = getattr(item, "fixturenames", ())
+        group = "smoke-results" if "smoke_results" in fixtures else item.path.name
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @dataclass(frozen=True)
 class SmokeResult:
     """A store holding every run of one ``replicate`` target at smoke scale, its report, and what the command
