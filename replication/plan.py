@@ -1,0 +1,688 @@
+"""``replicate plan``: what a target costs before anything trains.
+
+A plan lists the distinct runs a target needs (results that share a run count it once), which of them a store
+already holds finished, their estimated CPU-hours and the wall time at ``--jobs`` (each run uses one core), and
+the peak memory of one run, so that ``--jobs`` can be lowered before the machine runs out of memory.
+
+Estimates come from measured runs only, never from a guess. A run's cost is, in this order of preference:
+the mean wall time of finished runs with the same method, task, scale, budget and config (other seeds); else
+the method × task × scale unit cost (wall seconds per budget unit, summed over the finished runs of that
+method on that task at that scale) times the run's budget. Measurements come from the store itself (this
+machine), the committed reference records (``results/runs/*.json``), then the shipped table
+(``results/reference/unit_costs.json``, written by ``python -m goalbench.replication.plan``); each estimate
+says which it used and on which host the runs were measured. A run no measurement covers is "unknown", and is
+counted as such.
+
+With a budget (CPU-hours), the plan picks whole claims: the claim whose runs not yet finished cost least goes
+first, then the next cheapest given the runs already picked (shared runs count once), while they fit; a claim
+whose runs do not all fit, or whose cost is unknown, is not started, since part of a claim settles nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import heapq
+import json
+import os
+import socket
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..benchmark.registry import task_kind
+from .claims import check_operands
+from .runner import RunUnit, plan_runs
+from .spec import Spec, expand_learned
+from .store import Store, StoreError
+
+UNIT_COSTS = "unit_costs.json"  # in goalbench.results' reference/ folder
+MB = 1024.0 * 1024.0
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One finished run's cost, and where it was measured."""
+
+    run_id: str
+    method: str
+    task: str
+    scale: str
+    budget: int
+    config: str  # digest of the run's config
+    wall_time_s: float
+    host: str | None
+    origin: str  # "store", "records" or "shipped"
+    peak_rss_mb: float | None = None
+
+
+@dataclass(frozen=True)
+class Estimate:
+    seconds: float | None  # None: no measurement covers this run
+    origin: str  # "store", "records", "shipped" or "unknown"
+    basis: str  # "same config, N runs" or "unit cost, N runs"
+    hosts: tuple[str, ...] = ()
+
+    @property
+    def label(self) -> str:
+        if self.seconds is None:
+            return "unknown"
+        return f"{self.origin}, {self.basis}, host {', '.join(self.hosts) or 'unknown'}"
+
+
+def config_digest(config: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> list[Measurement]:
+    """The finished runs of a store, each once (a run shared by several results has several memberships)."""
+    store = Store(root, read_only=True)
+    try:
+        runs = {run.run_id: run for run in store.runs() if run.status == "finished" and run.wall_time_s > 0}
+    finally:
+        store.close()
+    return [
+        Measurement(
+            run_id=run.run_id,
+            method=run.method,
+            task=run.task,
+            scale=run.scale,
+            budget=run.budget,
+            config=config_digest(run.config),
+            wall_time_s=run.wall_time_s,
+            host=run.host,
+            origin=origin,
+            peak_rss_mb=getattr(run, "peak_rss_mb", None),
+        )
+        for run in runs.values()
+    ]
+
+
+def _from_record(record: dict[str, Any], origin: str) -> Measurement:
+    config = record["config"]
+    return Measurement(
+        run_id=record["run_id"],
+        method=record["method"],
+        task=record["task"],
+        scale=record["scale"],
+        budget=int(record["budget"]),
+        config=config if isinstance(config, str) else config_digest(config),
+        wall_time_s=float(record["wall_time_s"]),
+        host=record.get("host"),
+        origin=origin,
+        peak_rss_mb=record.get("peak_rss_mb"),
+    )
+
+
+def record_measurements(folder: str | os.PathLike[str]) -> list[Measurement]:
+    """The committed reference records (one JSON file per finished run, written by ``replicate export``)."""
+    paths = sorted(Path(folder).glob("*.json")) if Path(folder).is_dir() else []
+    return [_from_record(json.loads(path.read_text()), "records") for path in paths]
+
+
+def shipped_table() -> dict[str, Any]:
+    path = resources.files("goalbench.results").joinpath("reference", UNIT_COSTS)
+    return json.loads(path.read_text()) if path.is_file() else {"runs": [], "peak_memory_mb": {}}
+
+
+def shipped_measurements(table: dict[str, Any] | None = None) -> list[Measurement]:
+    return [_from_record(row, "shipped") for row in (shipped_table() if table is None else table)["runs"]]
+
+
+def default_records_folder() -> Path:
+    return Path(str(resources.files("goalbench.results").joinpath("runs")))
+
+
+class CostModel:
+    """Estimates from measurements, preferring the store's, then the records', then the shipped table's; a run
+    measured in several of them counts once, in the first."""
+
+    def __init__(self, measurements: Iterable[Measurement], peak_memory_mb: dict[str, Any] | None = None) -> None:
+        seen: dict[str, Measurement] = {}
+        for measurement in measurements:
+            seen.setdefault(measurement.run_id, measurement)
+        self.measurements = list(seen.values())
+        self.peak_memory_mb = peak_memory_mb or {}
+
+    def estimate(self, unit: RunUnit, exclude: frozenset[str] = frozenset()) -> Estimate:
+        """``unit``'s wall time (one core); ``exclude`` leaves runs out (leave-one-out checks of the model)."""
+        same_kind = [
+            m
+            for m in self.measurements
+            if (m.method, m.task, m.scale) == (unit.method, unit.task, unit.scale) and m.run_id not in exclude
+        ]
+        digest = config_digest(unit.config)
+        for origin in ("store", "records", "shipped"):
+            same = [m for m in same_kind if m.origin == origin and (m.budget, m.config) == (unit.budget, digest)]
+            if same:
+                seconds = sum(m.wall_time_s for m in same) / len(same)
+                return Estimate(seconds, origin, f"same config, {len(same)} runs", _hosts(same))
+        for origin in ("store", "records", "shipped"):
+            kind = [m for m in same_kind if m.origin == origin]
+            if kind:
+                per_unit = sum(m.wall_time_s for m in kind) / sum(m.budget for m in kind)
+                return Estimate(per_unit * unit.budget, origin, f"unit cost, {len(kind)} runs", _hosts(kind))
+        return Estimate(None, "unknown", "")
+
+    def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
+        """A run's peak resident memory (MB): the most measured on runs of its method and task, else the shipped
+        value of its task kind (image, state, tabular), else unknown."""
+        measured = [
+            m.peak_rss_mb
+            for m in self.measurements
+            if m.peak_rss_mb is not None and (m.method, m.task) == (unit.method, unit.task)
+        ]
+        if measured:
+            return max(measured), f"measured ({len(measured)} runs)"
+        family = self.peak_memory_mb.get(task_kind(unit.task))
+        if family is not None:
+            return float(family["mb"]), f"shipped, {task_kind(unit.task)} tasks"
+        return None, "unknown"
+
+
+def _hosts(measurements: Sequence[Measurement]) -> tuple[str, ...]:
+    return tuple(sorted({m.host or "unknown" for m in measurements}))
+
+
+def cost_model(store_root: str | os.PathLike[str] | None, records: str | os.PathLike[str] | None = None) -> CostModel:
+    """The store's measurements (when it exists), the committed records', the shipped table's."""
+    measurements: list[Measurement] = []
+    if store_root is not None and (Path(store_root) / "results.sqlite").exists():
+        measurements += store_measurements(store_root)
+    measurements += record_measurements(default_records_folder() if records is None else records)
+    table = shipped_table()
+    return CostModel(measurements + shipped_measurements(table), table.get("peak_memory_mb", {}))
+
+
+def wall_time(seconds: Sequence[float], jobs: int) -> float:
+    """The wall time of runs taken in this order by ``jobs`` workers, each starting the next run when it is free
+    (how the local pool and Ray hand them out)."""
+    free_at = [0.0] * max(1, min(jobs, len(seconds)))
+    for duration in seconds:
+        heapq.heappush(free_at, heapq.heappop(free_at) + duration)
+    return max(free_at) if seconds else 0.0
+
+
+def finished_run_ids(store_root: str | os.PathLike[str] | None) -> set[str]:
+    if store_root is None or not (Path(store_root) / "results.sqlite").exists():
+        return set()
+    store = Store(store_root, read_only=True)
+    try:
+        return {run_id for run_id in store.run_ids("finished")}
+    finally:
+        store.close()
+
+
+# -- claims ------------------------------------------------------------------------------------------------
+
+
+def claim_operands(claim: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every operand a claim reads, its ``learned`` conditions' included."""
+    operands = []
+    for check in claim.get("checks", []):
+        operands += check_operands(check)
+        if "learned" in check:
+            operands += check_operands(expand_learned(check))
+    return operands
+
+
+def claim_units(
+    spec: Spec, claim: dict[str, Any], units_of: dict[str, list[RunUnit]], specs: dict[str, Spec], scale: str
+) -> list[RunUnit]:
+    """The runs a claim needs: for each operand, its variant's runs on its task (default: all the spec's tasks) in
+    its spec (default: the claim's own). ``units_of`` maps a spec id to its planned units."""
+    wanted: dict[str, RunUnit] = {}
+    for operand in claim_operands(claim):
+        source = specs[operand.get("spec", spec.id)]
+        tasks = [operand["task"]] if "task" in operand else list(source.tasks)
+        names = {source.task_for(task, scale, operand["variant"]) for task in tasks}
+        for unit in units_of[source.id]:
+            if unit.variant == operand["variant"] and unit.task in names:
+                wanted.setdefault(unit.run_id, unit)
+    return list(wanted.values())
+
+
+@dataclass(frozen=True)
+class ClaimCost:
+    spec_id: str
+    claim_id: str
+    units: tuple[RunUnit, ...]
+
+
+def choose_claims(
+    claims: Sequence[ClaimCost], cost: dict[str, float | None], done: set[str], budget_s: float
+) -> tuple[list[ClaimCost], list[tuple[ClaimCost, str]]]:
+    """Whole claims within ``budget_s``: repeatedly the claim whose runs not yet done or chosen cost least, while
+    it fits. Returns the chosen claims (in order) and each claim left out with why."""
+    chosen: list[ClaimCost] = []
+    picked: set[str] = set(done)
+    spent = 0.0
+    left = list(claims)
+    while left:
+        priced = []
+        for claim in left:
+            missing = [u.run_id for u in claim.units if u.run_id not in picked]
+            if any(cost[run_id] is None for run_id in missing):
+                continue
+            priced.append((sum(cost[run_id] or 0.0 for run_id in missing), claim.claim_id, claim, missing))
+        fitting = [entry for entry in priced if spent + entry[0] <= budget_s]
+        if not fitting:
+            break
+        extra, _, claim, missing = min(fitting, key=lambda entry: (entry[0], entry[1]))
+        chosen.append(claim)
+        picked.update(missing)
+        spent += extra
+        left.remove(claim)
+    reasons = []
+    for claim in left:
+        missing = [u.run_id for u in claim.units if u.run_id not in picked]
+        unknown = sum(cost[run_id] is None for run_id in missing)
+        if unknown:
+            reasons.append((claim, f"{unknown} of its runs have no cost estimate"))
+        else:
+            extra = sum(cost[run_id] or 0.0 for run_id in missing)
+            reasons.append((claim, f"needs {extra / 3600:.2f} more CPU-hours; {(budget_s - spent) / 3600:.2f} left"))
+    return chosen, reasons
+
+
+# -- memory ------------------------------------------------------------------------------------------------
+
+
+def available_memory_mb() -> float | None:
+    """Memory the runs can use: MemAvailable from /proc/meminfo, else the physical memory (os.sysconf)."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / MB
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def fitting_jobs(jobs: int, peak_mb: float | None, available_mb: float | None) -> tuple[int, str | None]:
+    """``jobs`` lowered so that that many runs of ``peak_mb`` each fit in ``available_mb``, with the reason."""
+    if peak_mb is None or available_mb is None or peak_mb <= 0:
+        return jobs, None
+    fits = max(1, int(available_mb // peak_mb))
+    if fits >= jobs:
+        return jobs, None
+    return fits, (
+        f"--jobs {jobs} lowered to {fits}: a run needs up to {peak_mb / 1024:.1f} GB resident and "
+        f"{available_mb / 1024:.1f} GB are available, so {jobs} at once would not fit"
+    )
+
+
+# -- the plan ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Plan:
+    units_of: dict[str, list[RunUnit]]  # spec id -> its planned units (shared runs appear under each result)
+    distinct: list[RunUnit]  # each run once, in the order they would run
+    finished: set[str]
+    estimates: dict[str, Estimate]
+    jobs: int
+    jobs_note: str | None
+    peak_mb: dict[str, tuple[float | None, str]]
+    model: CostModel
+
+    def seconds(self, units: Iterable[RunUnit]) -> tuple[float, int]:
+        """Estimated CPU seconds of the units not finished, and how many of them have no estimate."""
+        total, unknown = 0.0, 0
+        for unit in units:
+            if unit.run_id in self.finished:
+                continue
+            estimate = self.estimates[unit.run_id].seconds
+            if estimate is None:
+                unknown += 1
+            else:
+                total += estimate
+        return total, unknown
+
+    def wall(self, units: Iterable[RunUnit]) -> float:
+        pending = [self.estimates[u.run_id].seconds for u in units if u.run_id not in self.finished]
+        return wall_time([s for s in pending if s is not None], self.jobs)
+
+    def cost(self) -> dict[str, float | None]:
+        return {unit.run_id: self.estimates[unit.run_id].seconds for unit in self.distinct}
+
+
+def make_plan(
+    units_of: dict[str, list[RunUnit]],
+    jobs: int,
+    model: CostModel,
+    finished: set[str],
+    available_mb: float | None = None,
+) -> Plan:
+    """The plan of the runs ``units_of`` lists per result; ``--jobs`` lowered where the runs would not fit in
+    ``available_mb``."""
+    distinct: dict[str, RunUnit] = {}
+    for planned in units_of.values():
+        for unit in planned:
+            distinct.setdefault(unit.run_id, unit)
+    estimates = {run_id: model.estimate(unit) for run_id, unit in distinct.items()}
+    peaks = {run_id: model.peak_memory(unit) for run_id, unit in distinct.items()}
+    pending = [peaks[run_id][0] for run_id in distinct if run_id not in finished]
+    known = [mb for mb in pending if mb is not None]
+    lowered, note = fitting_jobs(jobs, max(known) if known else None, available_mb)
+    return Plan(units_of, list(distinct.values()), finished, estimates, lowered, note, peaks, model)
+
+
+def spec_units(specs: Sequence[Spec], scale: str, seeds: int | None) -> dict[str, list[RunUnit]]:
+    return {spec.id: plan_runs(spec, scale, seeds or spec.default_seeds(scale), record=False) for spec in specs}
+
+
+@dataclass
+class RunEstimate:
+    """What ``replicate run`` prints before it starts, and its estimate of the time left while it works."""
+
+    plan: Plan
+    lines: list[str]
+
+    def remaining(self, units: Sequence[RunUnit], done: set[str]) -> str:
+        left = [u for u in units if u.run_id not in done and u.run_id not in self.plan.finished]
+        seconds = [self.plan.estimates[u.run_id].seconds for u in left]
+        known = [s for s in seconds if s is not None]
+        unknown = len(seconds) - len(known)
+        text = f"planned {_duration(wall_time(known, self.plan.jobs))} left"
+        return text + (f" (+{unknown} runs of unknown cost)" if unknown else "")
+
+
+def run_estimate(
+    target: str, units: Sequence[RunUnit], scale: str, jobs: int, store_root: str | os.PathLike[str]
+) -> RunEstimate:
+    """The plan of the runs ``replicate run`` is about to start (grouped by the result that planned them)."""
+    units_of: dict[str, list[RunUnit]] = {}
+    for unit in units:
+        units_of.setdefault(unit.spec_id, []).append(unit)
+    plan = make_plan(units_of, jobs, cost_model(store_root), finished_run_ids(store_root), available_memory_mb())
+    return RunEstimate(plan, describe(plan, f"estimate: {target} at scale {scale}, store {store_root}"))
+
+
+def _hours(seconds: float) -> str:
+    hours = seconds / 3600
+    return "0" if hours == 0 else "<0.01" if hours < 0.01 else f"{hours:.2f}"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    minutes = int(round(seconds / 60))
+    return f"{minutes // 60}h{minutes % 60:02d}m"
+
+
+def _short(name: str) -> str:
+    return name.rsplit(":", 1)[-1].removeprefix("goalbench/")
+
+
+def describe(plan: Plan, title: str) -> list[str]:
+    """The plan as text: per result and in total, then the estimates' sources, memory and the unknowns."""
+    lines = [title, f"{'result':<12} {'runs':>5} {'finished':>8} {'to run':>6} {'CPU-h':>7} {'wall':>8} {'unknown':>7}"]
+    for spec_id, units in plan.units_of.items():
+        seconds, unknown = plan.seconds(units)
+        done = sum(u.run_id in plan.finished for u in units)
+        lines.append(
+            f"{spec_id:<12} {len(units):>5} {done:>8} {len(units) - done:>6} {_hours(seconds):>7} "
+            f"{_duration(plan.wall(units)):>8} {unknown:>7}"
+        )
+    seconds, unknown = plan.seconds(plan.distinct)
+    done = sum(u.run_id in plan.finished for u in plan.distinct)
+    lines.append(
+        f"{'total':<12} {len(plan.distinct):>5} {done:>8} {len(plan.distinct) - done:>6} {_hours(seconds):>7} "
+        f"{_duration(plan.wall(plan.distinct)):>8} {unknown:>7}   (distinct runs: a shared run counts once)"
+    )
+    if unknown:
+        lines.append(f"CPU-hours and wall time cover the runs with an estimate; {unknown} runs have none (unknown).")
+    lines.append(f"wall time at --jobs {plan.jobs} (one core per run)")
+    if plan.jobs_note:
+        lines.append(plan.jobs_note)
+    pending = [u for u in plan.distinct if u.run_id not in plan.finished]
+    sources: dict[str, int] = {}
+    for unit in pending:
+        estimate = plan.estimates[unit.run_id]
+        key = "unknown" if estimate.seconds is None else f"{estimate.origin} ({estimate.basis.split(',')[0]})"
+        sources[key] = sources.get(key, 0) + 1
+    if sources:
+        lines.append(
+            "estimate sources of the runs to run: " + ", ".join(f"{n} {k}" for k, n in sorted(sources.items()))
+        )
+    groups: dict[tuple[str, str, int], list[RunUnit]] = {}
+    for unit in pending:
+        groups.setdefault((unit.method, unit.task, unit.budget), []).append(unit)
+    if groups:
+        lines.append("per method × task (to run): runs, CPU-h, peak memory per run, estimate source")
+    for (method, task, budget), members in groups.items():
+        seconds, unknown = plan.seconds(members)
+        peak, peak_source = plan.peak_mb[members[0].run_id]
+        memory = "unknown" if peak is None else f"{peak / 1024:.1f} GB ({peak_source})"
+        cost = "unknown" if unknown == len(members) else _hours(seconds)
+        lines.append(
+            f"  {_short(method)} on {_short(task)} (budget {budget}): {len(members)} runs, {cost} CPU-h, "
+            f"{memory}, {plan.estimates[members[0].run_id].label}"
+        )
+    return lines
+
+
+def find_claim(specs: dict[str, Spec], claim_id: str) -> tuple[Spec, dict[str, Any]]:
+    for spec in specs.values():
+        for claim in spec.claims:
+            if claim["id"] == claim_id:
+                return spec, claim
+    raise StoreError(f"no claim {claim_id!r}; claims: {sorted(c['id'] for s in specs.values() for c in s.claims)}")
+
+
+def units_for_claims(
+    claim_ids: Sequence[str],
+    selected: Sequence[Spec],
+    specs: dict[str, Spec],
+    scale: str,
+    make_units: Callable[[Spec], list[RunUnit]],
+) -> list[RunUnit]:
+    """The runs the named claims of the selected results need (a claim may read another result's runs too), each
+    once, in the order of the results' own plans; ``make_units`` plans one spec."""
+    units_of = {spec.id: make_units(spec) for spec in selected}
+    wanted: dict[str, RunUnit] = {}
+    for claim_id in claim_ids:
+        spec, claim = find_claim(specs, claim_id)
+        if spec.id not in units_of:
+            raise StoreError(f"--claim {claim_id} is a claim of {spec.id}, which the target does not include")
+        for operand in claim_operands(claim):
+            other = operand.get("spec", spec.id)
+            if other not in units_of:
+                units_of[other] = make_units(specs[other])
+        for unit in claim_units(spec, claim, units_of, specs, scale):
+            wanted.setdefault(unit.run_id, unit)
+    return [unit for units in units_of.values() for unit in units if wanted.pop(unit.run_id, None) is not None]
+
+
+def within_budget(
+    units: Sequence[RunUnit], estimates: dict[str, Estimate], finished: set[str], budget_hours: float
+) -> tuple[list[RunUnit], list[str]]:
+    """The runs that fit ``budget_hours`` of estimated CPU time, taken in order; a run that would not fit, or whose
+    cost is unknown, is not started (a finished one costs nothing and is kept). Returns them and why each other was
+    left out."""
+    kept, left_out, spent = [], [], 0.0
+    for unit in units:
+        if unit.run_id in finished:
+            kept.append(unit)
+            continue
+        seconds = estimates[unit.run_id].seconds
+        name = f"{unit.run_id} ({unit.variant}, {_short(unit.task)}, seed {unit.seed})"
+        if seconds is None:
+            left_out.append(f"{name}: no cost estimate, so it may not fit --budget")
+        elif spent + seconds > budget_hours * 3600:
+            left_out.append(f"{name}: needs {_hours(seconds)} CPU-h, {_hours(budget_hours * 3600 - spent)} left")
+        else:
+            kept.append(unit)
+            spent += seconds
+    return kept, left_out
+
+
+def budget_selection(
+    plan: Plan, specs: dict[str, Spec], selected: Sequence[Spec], scale: str, seeds: int | None, budget_hours: float
+) -> tuple[list[ClaimCost], list[tuple[ClaimCost, str]]]:
+    """The whole claims of the selected results that ``budget_hours`` settles (see :func:`choose_claims`)."""
+
+    def make_units(spec: Spec) -> list[RunUnit]:
+        if spec.id in plan.units_of:
+            return plan.units_of[spec.id]
+        return spec_units([spec], scale, seeds)[spec.id]
+
+    claims = [
+        ClaimCost(spec.id, claim["id"], tuple(units_for_claims([claim["id"]], selected, specs, scale, make_units)))
+        for spec in selected
+        for claim in spec.claims
+    ]
+    cost = plan.cost()
+    for claim in claims:  # a claim reading a result outside the target: its runs' estimates too
+        for unit in claim.units:
+            if unit.run_id not in cost:
+                cost[unit.run_id] = plan.model.estimate(unit).seconds
+    return choose_claims(claims, cost, plan.finished, budget_hours * 3600)
+
+
+def _relatives(plan: Plan, unit: RunUnit, *, same_config: bool) -> frozenset[str]:
+    """The run itself, or with ``same_config`` every measured run of its method, task, scale, budget and config."""
+    if not same_config:
+        return frozenset({unit.run_id})
+    digest = config_digest(unit.config)
+    return frozenset(
+        m.run_id
+        for m in plan.model.measurements
+        if (m.method, m.task, m.scale, m.budget, m.config) == (unit.method, unit.task, unit.scale, unit.budget, digest)
+    ) | {unit.run_id}
+
+
+def leave_out_check(plan: Plan, measured: dict[str, float]) -> list[str]:
+    """Each finished run's estimate made without it against its measured wall time: leaving out the run alone
+    (its other seeds estimate it; summed over all seeds of a config this reproduces the measured total, so the
+    per-run spread is what it tells), and leaving out every seed of its config (the estimate a config never run
+    before gets: the method × task unit cost of other configs or sources, or unknown)."""
+    lines = ["estimate vs measured, finished runs of the plan (ratio = estimated / measured wall time):"]
+    finished = [unit for unit in plan.distinct if unit.run_id in measured]
+    for same_config, title in ((False, "leaving out the run"), (True, "leaving out every seed of its config")):
+        estimated = {
+            unit.run_id: plan.model.estimate(unit, exclude=_relatives(plan, unit, same_config=same_config)).seconds
+            for unit in finished
+        }
+        lines.append(f" {title}:")
+        for name, units in [*plan.units_of.items(), ("total", plan.distinct)]:
+            ids = sorted({u.run_id for u in units if u.run_id in estimated})
+            known = [run_id for run_id in ids if estimated[run_id] is not None]
+            if not ids:
+                continue
+            guess = sum(estimated[run_id] or 0.0 for run_id in known)
+            truth = sum(measured[run_id] for run_id in known)
+            ratios = sorted((estimated[run_id] or 0.0) / measured[run_id] for run_id in known if measured[run_id] > 0)
+            spread = (
+                f", per run {ratios[len(ratios) // 10]:.2f}..{ratios[(len(ratios) * 9) // 10]:.2f} (10-90%)"
+                if ratios
+                else ""
+            )
+            total = f"ratio {guess / truth:.2f}" if truth > 0 else "ratio n/a"
+            lines.append(
+                f"  {name:<12} {len(known)} runs: estimated {_hours(guess)} CPU-h, measured {_hours(truth)}, {total}"
+                + spread
+                + (f"; {len(ids) - len(known)} runs unknown" if len(known) < len(ids) else "")
+            )
+    return lines
+
+
+def measured_wall_times(store_root: str | os.PathLike[str]) -> dict[str, float]:
+    return {m.run_id: m.wall_time_s for m in store_measurements(store_root)}
+
+
+def command_plan(args: argparse.Namespace, specs: dict[str, Spec], selected: list[Spec]) -> int:
+    units_of = spec_units(selected, args.scale, args.seeds)
+    plan = make_plan(units_of, args.jobs, cost_model(args.out), finished_run_ids(args.out), available_memory_mb())
+    seeds = f"{args.seeds} seeds" if args.seeds else "the specs' seeds"
+    for line in describe(plan, f"plan: {args.target} at scale {args.scale}, {seeds}, store {args.out}"):
+        print(line)
+    if args.check:
+        for line in leave_out_check(plan, measured_wall_times(args.out) if plan.finished else {}):
+            print(line)
+    if args.budget is None:
+        return 0
+    chosen, left_out = budget_selection(plan, specs, selected, args.scale, args.seeds, args.budget)
+    runs = {u.run_id: u for claim in chosen for u in claim.units if u.run_id not in plan.finished}
+    seconds, _ = plan.seconds(runs.values())
+    print(
+        f"budget {args.budget:g} CPU-hours: {len(chosen)} whole claims, {len(runs)} runs to run, "
+        f"{_hours(seconds)} CPU-hours, {_duration(wall_time([plan.estimates[r].seconds or 0.0 for r in runs], plan.jobs))} "
+        f"at --jobs {plan.jobs}"
+    )
+    for claim in chosen:
+        print(f"  {claim.claim_id} ({claim.spec_id})")
+    for claim, why in left_out:
+        print(f"  not started: {claim.claim_id} ({claim.spec_id}): {why}")
+    if chosen:
+        claims = " ".join(f"--claim {claim.claim_id}" for claim in chosen)
+        seeds_option = f" --seeds {args.seeds}" if args.seeds else ""
+        print(
+            f"command: replicate run {args.target} --scale {args.scale}{seeds_option} {claims} "
+            f"--jobs {plan.jobs} --budget {args.budget:g} --out {args.out}"
+        )
+    return 0
+
+
+# -- the shipped table -------------------------------------------------------------------------------------
+
+
+def write_table(stores: Sequence[str], peak_memory: dict[str, Any], target: str) -> int:
+    """The shipped table from measured runs: one row per finished run of the stores (method, task, scale, budget,
+    config digest, wall time, host, peak memory where stored), with the per-task-kind peak memory given."""
+    measured: dict[str, Measurement] = {}
+    for root in stores:
+        for measurement in store_measurements(root):
+            measured.setdefault(measurement.run_id, measurement)
+    table = {
+        "about": "Wall time of finished goalbench runs, one core each (torch.set_num_threads(1)), for "
+        "'replicate plan' when neither the store nor the committed records measured a run's kind. "
+        "Written by 'python -m goalbench.replication.plan --write-table'; never edited by hand.",
+        "machine": {"host": socket.gethostname(), "cpus": os.cpu_count()},
+        "peak_memory_mb": peak_memory,
+        "runs": [
+            {
+                "run_id": m.run_id,
+                "method": m.method,
+                "task": m.task,
+                "scale": m.scale,
+                "budget": m.budget,
+                "config": m.config,
+                "wall_time_s": round(m.wall_time_s, 3),
+                "host": m.host,
+                "peak_rss_mb": m.peak_rss_mb,
+            }
+            for m in sorted(measured.values(), key=lambda m: (m.scale, m.method, m.task, m.run_id))
+        ],
+    }
+    rows = ",\n  ".join(json.dumps(row, sort_keys=True) for row in table.pop("runs"))
+    head = json.dumps(table, indent=1, sort_keys=True)[:-2]  # one run a line keeps the table readable and diffable
+    Path(target).write_text(f'{head},\n "runs": [\n  {rows}\n ]\n}}\n')
+    print(f"{target}: {len(measured)} runs from {len(stores)} stores")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m goalbench.replication.plan", description=write_table.__doc__)
+    parser.add_argument("stores", nargs="+", help="results folders with finished runs (opened read-only)")
+    parser.add_argument("--write-table", required=True, metavar="FILE", help="e.g. results/reference/unit_costs.json")
+    parser.add_argument(
+        "--peak-memory",
+        required=True,
+        metavar="FILE",
+        help='JSON {"image": {"mb": ..., "measured": "..."}, "state": ..., "tabular": ...} of measured peaks',
+    )
+    args = parser.parse_args(argv)
+    return write_table(args.stores, json.loads(Path(args.peak_memory).read_text()), args.write_table)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

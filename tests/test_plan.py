@@ -1,0 +1,231 @@
+"""``replicate plan``: estimates from measured runs only, whole claims within a budget, memory-bound --jobs, and
+``replicate run``'s estimate, --claim and --budget."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from goalbench.replication import cli, plan
+from goalbench.replication.plan import ClaimCost, CostModel, Measurement, config_digest
+from goalbench.replication.runner import RunUnit, plan_runs
+from goalbench.replication.spec import load_specs
+from goalbench.replication.store import Store
+
+SPECS = load_specs()
+
+
+def unit(seed: int = 0, *, budget: int = 100, config: dict | None = None, task: str = "goalbench/Box2D-v1") -> RunUnit:
+    return RunUnit(
+        spec_id="fig-x",
+        variant="a",
+        method="goalbench.baselines.odac:ODAC",
+        task=task,
+        seed=seed,
+        scale="quick",
+        config=config or {"lr": 1},
+        budget=budget,
+        eval_every=10,
+        checkpoint_every=10,
+    )
+
+
+def measured(of: RunUnit, seconds: float, origin: str, host: str = "vm", peak: float | None = None) -> Measurement:
+    return Measurement(
+        of.run_id, of.method, of.task, of.scale, of.budget, config_digest(of.config), seconds, host, origin, peak
+    )
+
+
+def test_same_config_beats_unit_cost_and_the_store_beats_records_and_the_table():
+    seed0, seed1, other = unit(0), unit(1), unit(0, budget=50, config={"lr": 2})
+    model = CostModel([measured(seed1, 30.0, "shipped"), measured(other, 10.0, "store")])
+    same = model.estimate(seed0)  # another seed of the same config, though only in the shipped table
+    assert (same.seconds, same.origin, same.basis) == (30.0, "shipped", "same config, 1 runs")
+    model = CostModel(
+        [measured(seed1, 30.0, "records"), measured(seed1, 99.0, "shipped"), measured(other, 10.0, "store")]
+    )
+    assert model.estimate(seed0).seconds == 30.0  # a run in two sources counts once, from the first
+    model = CostModel([measured(other, 10.0, "store"), measured(unit(5, budget=25, config={"x": 3}), 100.0, "records")])
+    per_unit = model.estimate(seed0)  # no same config: the store's unit cost, 10 s / 50 units, times 100 units
+    assert (per_unit.seconds, per_unit.origin, per_unit.basis) == (20.0, "store", "unit cost, 1 runs")
+    assert per_unit.label == "store, unit cost, 1 runs, host vm"
+
+
+def test_no_measurement_of_the_method_task_and_scale_is_unknown_never_a_number():
+    model = CostModel([measured(unit(1), 30.0, "store")])
+    elsewhere = model.estimate(unit(0, task="goalbench/SawyerPush-v1"))
+    assert (elsewhere.seconds, elsewhere.label) == (None, "unknown")
+    smoke = model.estimate(replace(unit(0), scale="smoke"))
+    assert smoke.seconds is None
+    # Leaving the only measurement out leaves nothing.
+    assert model.estimate(unit(1), exclude=frozenset({unit(1).run_id})).seconds is None
+
+
+def test_wall_time_hands_runs_out_in_order_to_the_free_worker():
+    assert plan.wall_time([3.0, 1.0, 1.0, 1.0], 2) == 3.0
+    assert plan.wall_time([1.0, 1.0, 1.0, 3.0], 2) == 4.0
+    assert plan.wall_time([2.0, 2.0], 1) == 4.0
+    assert plan.wall_time([], 4) == 0.0
+
+
+def claim(name: str, *units: RunUnit) -> ClaimCost:
+    return ClaimCost("fig-x", name, units)
+
+
+def test_budget_takes_the_cheapest_whole_claims_with_shared_runs_counted_once():
+    a, b, c, d = (unit(seed) for seed in range(4))
+    cost = {a.run_id: 100.0, b.run_id: 100.0, c.run_id: 150.0, d.run_id: None}
+    claims = [claim("big", a, c), claim("small", a), claim("pair", a, b), claim("unknown", d)]
+    chosen, left = plan.choose_claims(claims, cost, set(), budget_s=200.0)
+    # small (100), then pair costs only b (100 more; a is picked); big would need c: 150 > 0 left.
+    assert [x.claim_id for x in chosen] == ["small", "pair"]
+    reasons = dict((x.claim_id, why) for x, why in left)
+    assert "0.04 more CPU-hours" in reasons["big"] and "no cost estimate" in reasons["unknown"]
+    # A finished run costs nothing: with c finished, big costs what small does (a; ties go by claim id), then
+    # small and pair ride on a and b.
+    chosen, _ = plan.choose_claims(claims, cost, {c.run_id}, budget_s=200.0)
+    assert [x.claim_id for x in chosen] == ["big", "small", "pair"]
+    # A claim that does not fit whole is not started at all.
+    chosen, left = plan.choose_claims([claim("big", a, c)], cost, set(), budget_s=200.0)
+    assert chosen == [] and len(left) == 1
+
+
+def test_jobs_are_lowered_where_the_runs_would_not_fit_in_memory():
+    assert plan.fitting_jobs(4, 5000.0, 12000.0)[0] == 2
+    jobs, why = plan.fitting_jobs(4, 5000.0, 12000.0)
+    assert why is not None and "--jobs 4 lowered to 2" in why and "4.9 GB" in why and "11.7 GB" in why
+    assert plan.fitting_jobs(2, 5000.0, 12000.0) == (2, None)
+    assert plan.fitting_jobs(3, 5000.0, 1000.0)[0] == 1  # one run is always allowed
+    assert plan.fitting_jobs(3, None, 1000.0) == (3, None)  # unknown memory: left as asked
+    assert plan.available_memory_mb() > 0
+
+
+def test_peak_memory_comes_from_measured_runs_else_the_shipped_task_kind():
+    seed0 = unit(0)
+    model = CostModel([measured(unit(1), 30.0, "store", peak=900.0)], {"state": {"mb": 374}})
+    assert model.peak_memory(seed0) == (900.0, "measured (1 runs)")
+    assert CostModel([], {"state": {"mb": 374}}).peak_memory(seed0) == (374.0, "shipped, state tasks")
+    assert CostModel([], {}).peak_memory(seed0) == (None, "unknown")
+
+
+def test_the_shipped_table_has_measured_quick_and_smoke_runs_and_a_peak_per_task_kind():
+    table = plan.shipped_table()
+    scales = {row["scale"] for row in table["runs"]}
+    assert {"quick", "smoke"} <= scales
+    assert all(row["wall_time_s"] > 0 and row["host"] for row in table["runs"])
+    assert set(table["peak_memory_mb"]) == {"image", "state", "tabular"}
+    assert table["machine"]["cpus"] >= 1
+
+
+def test_a_claim_needs_the_runs_of_its_operands_only():
+    spec = SPECS["fig-3.11"]
+    units_of = {spec.id: plan_runs(spec, "smoke", 2, record=False)}
+    claim_a = next(c for c in spec.claims if c["id"] == "C-3.11a")  # alpha=0, with alpha=-1's rise as learned
+    units = plan.claim_units(spec, claim_a, units_of, SPECS, "smoke")
+    assert {u.variant for u in units} == {"alpha=0", "alpha=-1"}
+    assert len(units) == 2 * len(spec.tasks) * 2
+    assert {u.variant for u in units_of[spec.id]} > {"alpha=0", "alpha=-1"}
+
+
+def finished_store(root: Path, units: list[RunUnit], seconds: float) -> None:
+    store = Store(root)
+    try:
+        for one in units:
+            store.ensure_unit(one)
+            store.record(one.run_id, one.budget, {"eval/x": 1.0}, {}, progress=one.budget, wall_time_s=seconds)
+            store.mark_finished(one.run_id)
+    finally:
+        store.close()
+
+
+def test_within_budget_starts_only_the_runs_that_fit_in_order():
+    a, b, c, d, done = (unit(seed) for seed in range(5))
+    estimates = {
+        a.run_id: plan.Estimate(100.0, "store", ""),
+        b.run_id: plan.Estimate(300.0, "store", ""),
+        c.run_id: plan.Estimate(None, "unknown", ""),
+        d.run_id: plan.Estimate(50.0, "store", ""),
+        done.run_id: plan.Estimate(10_000.0, "store", ""),
+    }
+    kept, left = plan.within_budget([done, a, b, c, d], estimates, {done.run_id}, budget_hours=200 / 3600)
+    assert kept == [done, a, d]  # b would overrun, c's cost is unknown; d still fits after them
+    assert len(left) == 2 and "no cost estimate" in left[1] and "needs 0.08 CPU-h" in left[0]
+
+
+def test_run_with_a_budget_below_every_run_starts_nothing_then_a_fitting_one_runs_all(tmp_path, capsys):
+    out = tmp_path / "store"
+    arguments = ["run", "fig-2.1", "--scale", "smoke", "--seeds", "2", "--jobs", "1", "--no-recordings"]
+    assert cli.main([*arguments, "--budget", "0.00001", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "estimate: fig-2.1 at scale smoke" in printed and "2 shipped (same config)" in printed
+    assert printed.count("not started (--budget 1e-05)") == 2
+    assert plan.finished_run_ids(out) == set()
+    assert cli.main([*arguments, "--budget", "1", "--out", str(out)]) == 0
+    assert "not started" not in capsys.readouterr().out
+    assert len(plan.finished_run_ids(out)) == 2
+
+
+def test_plan_reads_the_store_and_its_budget_command_runs_the_chosen_claims(tmp_path, capsys):
+    out = str(tmp_path / "store")
+    base = ["--scale", "smoke", "--jobs", "1", "--out", out]
+    assert cli.main(["run", "fig-3.11", "--seeds", "1", "--no-recordings", *base]) == 0
+    capsys.readouterr()
+    assert cli.main(["plan", "fig-3.11", "--seeds", "2", *base, "--budget", "1"]) == 0
+    printed = capsys.readouterr().out
+    row = next(line.split() for line in printed.splitlines() if line.startswith("fig-3.11"))
+    assert row[:4] == ["fig-3.11", "10", "5", "5"]  # runs, finished (seed 0), to run (seed 1)
+    assert "5 store (same config)" in printed  # seed 1 from seed 0 of the same config, measured here
+    command = next(line for line in printed.splitlines() if line.startswith("command: replicate run"))
+    claims = [c["id"] for c in SPECS["fig-3.11"].claims]
+    assert all(f"--claim {claim_id}" in command for claim_id in claims)
+    assert cli.main([*command.removeprefix("command: replicate ").split(), "--no-recordings"]) == 0
+    capsys.readouterr()
+    needed = plan.units_for_claims(
+        claims, [SPECS["fig-3.11"]], SPECS, "smoke", lambda spec: plan_runs(spec, "smoke", 2, record=False)
+    )
+    assert {u.run_id for u in needed} <= plan.finished_run_ids(out)
+
+
+def test_run_with_a_claim_runs_only_that_claims_runs(tmp_path, capsys):
+    out = tmp_path / "store"
+    assert (
+        cli.main(
+            [
+                "run",
+                "fig-3.11",
+                "--scale",
+                "smoke",
+                "--seeds",
+                "1",
+                "--jobs",
+                "1",
+                "--no-recordings",
+                "--claim",
+                "C-3.11a",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    store = Store(out, read_only=True)
+    try:
+        assert {run.variant for run in store.runs()} == {"alpha=0", "alpha=-1"}
+    finally:
+        store.close()
+    assert cli.main(["run", "fig-3.11", "--scale", "smoke", "--claim", "C-9.9z", "--out", str(out)]) == 2
+    assert "no claim 'C-9.9z'" in capsys.readouterr().err
+
+
+def test_plan_check_compares_estimates_with_the_measured_runs(tmp_path, capsys):
+    out = tmp_path / "store"
+    twice = [replace(unit(seed), scale="paper") for seed in (0, 1)]  # no paper-scale run is measured anywhere else
+    finished_store(out, twice, 40.0)
+    model = plan.cost_model(out, records=tmp_path / "no-records")
+    built = plan.make_plan({"fig-x": twice}, 1, model, plan.finished_run_ids(out))
+    lines = plan.leave_out_check(built, plan.measured_wall_times(out))
+    # Each run estimated from the other seed alone: 40 s each; leaving out the config leaves nothing known here.
+    assert any(line.split()[:2] == ["total", "2"] and "ratio 1.00" in line for line in lines)
+    assert any(line.strip().startswith("total") and "2 runs unknown" in line for line in lines)
+    assert model.estimate(twice[0]).seconds == 40.0
