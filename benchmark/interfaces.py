@@ -98,6 +98,9 @@ class Method(ABC):
     budget_unit: ClassVar[BudgetUnit]
     # The kinds of task the method can train on; None: any. The harness refuses other tasks before training.
     task_kinds: ClassVar[frozenset[TaskKind] | None] = None
+    # Raised by one whenever a change to the method changes what its runs compute (same config and seed, other
+    # numbers): every run records it, and runs made under an older version are stale, left out of verdicts.
+    behaviour_version: ClassVar[int] = 1
 
     @classmethod
     def provides(cls, capability: str) -> bool:
@@ -181,13 +184,16 @@ class MethodVariant:
     RIG's ``representation``) on each instance it builds, set before the method's ``__init__`` runs, so that the
     instance is built exactly as a subclass declaring them would be. Called like a method class, ``variant(task_id,
     config, seed=..., device=...)``, and read like one by the harness (``name``, ``config_class``, ``budget_unit``,
-    ``task_kinds``, ``provides``). ``module`` is the module that declares it (its docstring describes it)."""
+    ``task_kinds``, ``provides``, ``behaviour_version``). ``module`` is the module that declares it (its docstring
+    describes it). ``behaviour_changes`` counts the changes of its own parts' behaviour: its behaviour version is its
+    method's plus those, so a change to either makes its older runs stale."""
 
     method: type[Method]
     name: str
     config_class: type
     module: str
     parts: dict[str, Any] = dataclasses.field(default_factory=dict)
+    behaviour_changes: int = 0
 
     def __post_init__(self) -> None:
         unknown = sorted(part for part in self.parts if not hasattr(self.method, part))
@@ -208,6 +214,10 @@ class MethodVariant:
     def task_kinds(self) -> frozenset[TaskKind] | None:
         return self.method.task_kinds
 
+    @property
+    def behaviour_version(self) -> int:
+        return self.method.behaviour_version + self.behaviour_changes
+
     def provides(self, capability: str) -> bool:
         return self.method.provides(capability)
 
@@ -220,7 +230,7 @@ class MethodVariant:
         goal-proposal baselines are Skew-Fit with another goal proposer or a reward bonus)."""
         if not issubclass(config_class, self.config_class):
             raise TypeError(f"{name}'s config_class {config_class.__name__} must extend {self.config_class.__name__}")
-        return MethodVariant(self.method, name, config_class, module, {**self.parts, **parts})
+        return MethodVariant(self.method, name, config_class, module, {**self.parts, **parts}, self.behaviour_changes)
 
     def __call__(self, task_id: str, config: Any, *, seed: int, device: str = "cpu") -> Method:
         if not isinstance(config, self.config_class):

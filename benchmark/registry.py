@@ -121,6 +121,11 @@ def load_method(name_or_path: str) -> type[Method] | MethodVariant:
     return cls
 
 
+def behaviour_version(name_or_path: str) -> int:
+    """The behaviour version the method behind a name or import path declares now (``Method.behaviour_version``)."""
+    return load_method(name_or_path).behaviour_version
+
+
 @dataclass(frozen=True)
 class OutsideMethod:
     """A method added to a result from outside the spec (``--method MODULE:CLASS[@CONFIG.toml]``): its import path

@@ -29,6 +29,10 @@ Lost seeds are counted, never silently dropped: a run that failed or diverged, o
 value at the step, is a lost seed of its arm. The test that the claim holds imputes each lost seed at the value
 least favourable to the claim among all observed values of the check, the test that it fails at the most
 favourable, so a verdict never rests on the survivors alone. Runs not finished yet are pending, not lost.
+
+A finished or failed run made under an older behaviour version than its method declares now
+(``Method.behaviour_version``) is stale: the method has changed what it computes since, so the run is left out of
+every verdict, neither observed nor lost, and shown as stale.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from ..benchmark.registry import MethodNotFound, behaviour_version
 from . import stats
 from .spec import Spec, expand_learned, load_specs
 from .store import RunRecord, Store
@@ -77,6 +82,21 @@ class Arm:
     pending: list[int]  # seeds whose runs have not finished yet
 
 
+def declared_behaviour_version(method: str) -> int | None:
+    """The behaviour version the method declares now; None when it cannot be loaded here (then no run of it is
+    taken for stale)."""
+    try:
+        return behaviour_version(method)
+    except MethodNotFound:
+        return None
+
+
+def is_stale(run: RunRecord) -> bool:
+    """Whether the run was made (finished or failed) under an older behaviour version than its method declares."""
+    declared = declared_behaviour_version(run.method)
+    return run.status in ("finished", "failed") and declared is not None and run.behaviour_version < declared
+
+
 def _loss_reason(run: RunRecord) -> str:
     return "diverged" if (run.error or "").startswith("FloatingPointError") else "failed"
 
@@ -88,9 +108,12 @@ class ResultTable:
         self.store, self.spec, self.scale = store, spec, scale
         self._others: dict[str, ResultTable] = {}
         self.runs: dict[str, list[RunRecord]] = {}  # finished runs per variant
-        self.all_runs: dict[str, list[RunRecord]] = {}  # every run per variant, whatever its status
+        self.all_runs: dict[str, list[RunRecord]] = {}  # every current run per variant, whatever its status
+        self.stale: dict[str, list[RunRecord]] = {}  # runs of an older behaviour version, left out of the others
         for run in store.runs(spec.id):
-            if run.scale == scale:
+            if run.scale == scale and is_stale(run):
+                self.stale.setdefault(run.variant, []).append(run)
+            elif run.scale == scale:
                 self.all_runs.setdefault(run.variant, []).append(run)
                 if run.status == "finished":
                     self.runs.setdefault(run.variant, []).append(run)
@@ -99,7 +122,7 @@ class ResultTable:
     def outside(self) -> list[str]:
         """The variants stored for this result that its spec does not define: outside methods (``--method``)."""
         own = {variant.key for variant in self.spec.variants}
-        return sorted(key for key in self.all_runs if key not in own)
+        return sorted(key for key in {**self.all_runs, **self.stale} if key not in own)
 
     def columns(self) -> list[tuple[str, str]]:
         """(variant key, label) of every variant to show: the spec's, then the outside methods, marked as such."""

@@ -1,7 +1,9 @@
 """``replicate export STORE --to DIR``: a results store's finished runs in files other tools read.
 
 ``--format json`` (the default) writes one ``<run_id>.json`` record per run (config, provenance, memberships,
-every scalar curve): the reference runs committed in ``results/runs``. ``--format csv`` writes two tables,
+the method's behaviour version, every scalar curve, the physics fingerprint of the task on the exporting
+installation, :mod:`goalbench.benchmark.fingerprint`, and ``content_hash``, the sha256 of all the rest: see
+:func:`content_hash`): the reference runs committed in ``results/runs``, which ``replicate import`` reads back. ``--format csv`` writes two tables,
 plain CSV with a header row: ``curves.csv``, one row per point of every curve of every run membership, and
 ``final_values.csv``, one row per run membership and metric at the run's final step (its budget, the step
 the claims read as "final"). ``--format parquet`` writes the same tables as ``.parquet`` where pyarrow is
@@ -13,6 +15,7 @@ the store read-only and never overwrites a file that differs from what it would 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
@@ -20,6 +23,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+
+from ..benchmark.fingerprint import fingerprint
 from .store import RunRecord, Store, StoreError, publish_new_file
 
 FORMATS = ("json", "csv", "parquet")
@@ -133,11 +139,35 @@ def _export_tables(store: Store, runs: list[RunRecord], folder: Path, fmt: str) 
     return len(encoded) - len(kept), len(kept)
 
 
+def content_hash(record: dict[str, Any]) -> str:
+    """The sha256 of a record's content: every field but ``content_hash`` itself, as sorted compact JSON (floats
+    as Python writes them, which read back to the same numbers), so any edit of a value changes it."""
+    content = {key: value for key, value in record.items() if key != "content_hash"}
+    return hashlib.sha256(
+        json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    ).hexdigest()
+
+
+def encode_record(record: dict[str, Any]) -> bytes:
+    """A record file's bytes: the record with its content hash, as indented sorted JSON."""
+    return (json.dumps({**record, "content_hash": content_hash(record)}, indent=1, sort_keys=True) + "\n").encode()
+
+
 def _export_records(store: Store, run_ids: list[str], folder: Path) -> tuple[int, int]:
     """One ``<run_id>.json`` per run; (records written, records already there)."""
     written = kept = 0
+    fingerprints: dict[str, dict[str, Any]] = {}
     for run_id in run_ids:
-        data = (json.dumps(store.export_run(run_id), indent=1, sort_keys=True) + "\n").encode()
+        record = store.export_run(run_id)
+        if record["task"] not in fingerprints:
+            try:
+                fingerprints[record["task"]] = fingerprint(record["task"])
+            except gym.error.Error as error:
+                raise StoreError(
+                    f"run {run_id}: cannot take the physics fingerprint of its task {record['task']} on this "
+                    f"installation ({error}); a record carries it, so the run cannot be exported here"
+                ) from error
+        data = encode_record({**record, "fingerprint": fingerprints[record["task"]]})
         path = folder / f"{run_id}.json"
         if path.exists():
             if path.read_bytes() != data:

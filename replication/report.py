@@ -31,7 +31,7 @@ from PIL import Image
 from ..benchmark.interfaces import MethodVariant
 from ..benchmark.registry import MethodNotFound, load_method
 from . import stats
-from .claims import CheckResult, ClaimResult, ResultTable, evaluate_claims
+from .claims import CheckResult, ClaimResult, ResultTable, declared_behaviour_version, evaluate_claims
 from .outside import Comparison, outside_comparisons
 from .spec import Spec, load_planned, load_specs
 from .store import Store
@@ -289,13 +289,19 @@ def _comparison_rows(comparisons: list[Comparison]) -> Section:
 
 
 def seeds_table(table: ResultTable) -> Section:
-    """Per variant and task: the runs planned, finished, failed, diverged and not finished yet."""
+    """Per variant and task: the runs planned, finished, failed, diverged and not finished yet, and the stale runs
+    (an older behaviour version of the method: left out of the verdicts), where there are any."""
     header = ["variant", "task", "planned", "finished", "failed", "diverged", "pending"]
+    with_stale = any(table.stale.values())
     rows = []
     for key, label in table.columns():
         by_task: dict[str, list[Any]] = {}
         for run in table.all_runs.get(key, []):
             by_task.setdefault(run.task, []).append(run)
+        stale: dict[str, int] = {}
+        for run in table.stale.get(key, []):
+            stale[run.task] = stale.get(run.task, 0) + 1
+            by_task.setdefault(run.task, [])
         for task, runs in sorted(by_task.items()):
             failed = [run for run in runs if run.status == "failed"]
             diverged = sum(1 for run in failed if (run.error or "").startswith("FloatingPointError"))
@@ -309,9 +315,26 @@ def seeds_table(table: ResultTable) -> Section:
                     str(len(failed) - diverged),
                     str(diverged),
                     str(len(runs) - finished - len(failed)),
+                    *([str(stale.get(task, 0))] if with_stale else []),
                 ]
             )
-    return _table(header, rows)
+    return _table(header + ["stale"] * with_stale, rows)
+
+
+def stale_note(table: ResultTable) -> str | None:
+    """What the stale runs of a result are, in a sentence; None when it has none."""
+    runs = [run for variant_runs in table.stale.values() for run in variant_runs]
+    if not runs:
+        return None
+    versions = sorted({(run.method, run.behaviour_version) for run in runs})
+    made = "; ".join(
+        f"{method.rpartition(':')[2]} version {version} (it declares {declared_behaviour_version(method)} now)"
+        for method, version in versions
+    )
+    return (
+        f"{len(runs)} stale run{'s' * (len(runs) != 1)}, made under an older behaviour version of the method "
+        f"({made}): left out of every verdict, curve and table below; rerun them with this goalbench."
+    )
 
 
 def lost_rows(table: ResultTable) -> list[list[str]]:
@@ -816,6 +839,10 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         f"<p>Source: {html.escape(spec.source)}. Scale <b>{scale}</b> ({html.escape(budget_text)}; "
         f"{html.escape(settings.note)}). Seeds: {len(seeds)}.</p>",
     ]
+    stale = stale_note(table)
+    if stale:
+        md += [f"> **Stale:** {stale}", ""]
+        body.append(f"<p class='note'><b>Stale:</b> {html.escape(stale)}</p>")
     if scale == "smoke":
         warning = "Smoke scale checks the plumbing only: no claim is evaluated; the effects are shown for debugging."
         md += [f"> {warning}", ""]

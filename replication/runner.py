@@ -64,16 +64,18 @@ class RunUnit:
     device: str = "cpu"
     record: bool = True
     keep_final_state: bool = False  # keep the method's state at the budget in the store's final/ (result bundles)
+    behaviour_version: int = 1  # the method's (Method.behaviour_version) when planned
     run_id: str = field(init=False)
 
     def __post_init__(self) -> None:
         # Recording or not does not change the numbers, so it is not part of the identity; the device does.
         # Nor does keeping the final state, nor the spec and variant that plan it: results that plan one run share it.
-        identity = {
-            f.name: getattr(self, f.name)
-            for f in fields(self)
-            if f.name not in ("run_id", "record", "keep_final_state", "spec_id", "variant")
-        }
+        # A method's later behaviour version is a new run (its older runs stay stored, stale); version 1 is left out,
+        # so the ids of runs made before methods declared versions stay what they were.
+        left_out = ("run_id", "record", "keep_final_state", "spec_id", "variant") + ("behaviour_version",) * (
+            self.behaviour_version == 1
+        )
+        identity = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in left_out}
         digest = hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
         object.__setattr__(self, "run_id", digest[:16])
 
@@ -117,6 +119,7 @@ def plan_runs(
                         checkpoint_every=budget.checkpoint_every,
                         device=device,
                         record=record,
+                        behaviour_version=cls.behaviour_version,
                     )
                 )
     return units
@@ -217,6 +220,7 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
         host=socket.gethostname(),
         protocol=protocol.protocol_id,
         protocol_hash=protocol.content_hash(),
+        behaviour_version=unit.behaviour_version,
     )
     checkpoint = store.load_checkpoint(unit.run_id)
     last_checkpoint = None

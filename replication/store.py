@@ -69,7 +69,8 @@ CREATE TABLE IF NOT EXISTS runs (
     finished_at REAL,
     wall_time_s REAL NOT NULL DEFAULT 0,
     progress INTEGER NOT NULL DEFAULT 0,
-    error TEXT
+    error TEXT,
+    behaviour_version INTEGER
 );
 CREATE TABLE IF NOT EXISTS members (
     spec_id TEXT NOT NULL,
@@ -120,6 +121,7 @@ class RunRecord:
     protocol: str | None
     protocol_hash: str | None
     error: str | None
+    behaviour_version: int = 1  # the method's behaviour version it was made under; NULL (older stores) is 1
 
 
 def _encode_array(array: np.ndarray) -> bytes:
@@ -287,6 +289,7 @@ class Store:
             connection = _connect_read_only(database) if read_only else self._connect(database)
             self._connection = connection
             self._check_schema()
+            self._has_behaviour_column = self._behaviour_column(add=not read_only)
             if not read_only:  # only in a store known to be goalbench's
                 for folder in _SUBFOLDERS:
                     (self.root / folder).mkdir(exist_ok=True)
@@ -372,6 +375,20 @@ class Store:
         found_tables = f"tables {sorted(tables)}" if tables else "it has no tables"
         raise StoreError(f"{database} is not a goalbench store ({found_tables}); left untouched")
 
+    def _behaviour_column(self, *, add: bool) -> bool:
+        """Whether ``runs`` has the ``behaviour_version`` column; with ``add``, add it to a store made before it
+        existed (a nullable column: rows made before it read as version 1, and older code still reads the store)."""
+
+        def present() -> bool:
+            return any(row[1] == "behaviour_version" for row in self._connection.execute("PRAGMA table_info(runs)"))
+
+        if present() or not add:
+            return present()
+        with self.transaction() as connection:
+            if not present():  # another process may have added it meanwhile
+                connection.execute("ALTER TABLE runs ADD COLUMN behaviour_version INTEGER")
+        return True
+
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
         self._connection.execute("BEGIN IMMEDIATE")
@@ -427,9 +444,10 @@ class Store:
 
     def run(self, run_id: str, *, spec_id: str | None = None, variant: str | None = None) -> RunRecord:
         """The run as member (spec_id, variant); without them, as its first member."""
+        behaviour = "behaviour_version" if self._has_behaviour_column else "NULL"
         row = self._connection.execute(
-            "SELECT run_id, method, task, seed, scale, config, budget, status, progress,"
-            " wall_time_s, versions, git_commit, host, protocol, protocol_hash, error FROM runs WHERE run_id = ?",
+            "SELECT run_id, method, task, seed, scale, config, budget, status, progress, wall_time_s, versions,"
+            f" git_commit, host, protocol, protocol_hash, error, {behaviour} FROM runs WHERE run_id = ?",
             (run_id,),
         ).fetchone()
         if row is None:
@@ -458,6 +476,7 @@ class Store:
             protocol=row[13],
             protocol_hash=row[14],
             error=row[15],
+            behaviour_version=1 if row[16] is None else row[16],
         )
 
     def runs(self, spec_id: str | None = None) -> list[RunRecord]:
@@ -468,6 +487,10 @@ class Store:
             query, arguments = query + " WHERE m.spec_id = ?", (spec_id,)
         rows = self._connection.execute(query + " ORDER BY m.spec_id, m.variant, r.task, r.seed", arguments).fetchall()
         return [self.run(run_id, spec_id=spec, variant=variant) for spec, variant, run_id in rows]
+
+    def memberships(self) -> list[tuple[str, str, str]]:
+        """Every (spec, variant, run) membership."""
+        return [tuple(row) for row in self._connection.execute("SELECT spec_id, variant, run_id FROM members")]
 
     def spec_ids(self) -> list[str]:
         return [row[0] for row in self._connection.execute("SELECT DISTINCT spec_id FROM members ORDER BY spec_id")]
@@ -520,12 +543,23 @@ class Store:
         host: str,
         protocol: str,
         protocol_hash: str,
+        behaviour_version: int,
     ) -> None:
         with self.transaction() as connection:
             connection.execute(
                 "UPDATE runs SET status='running', versions=?, git_commit=?, host=?, protocol=?, protocol_hash=?,"
-                " started_at=COALESCE(started_at, ?), error=NULL WHERE run_id=? AND status != 'finished'",
-                (json.dumps(versions, sort_keys=True), git_commit, host, protocol, protocol_hash, time.time(), run_id),
+                " behaviour_version=?, started_at=COALESCE(started_at, ?), error=NULL"
+                " WHERE run_id=? AND status != 'finished'",
+                (
+                    json.dumps(versions, sort_keys=True),
+                    git_commit,
+                    host,
+                    protocol,
+                    protocol_hash,
+                    behaviour_version,
+                    time.time(),
+                    run_id,
+                ),
             )
 
     def mark_finished(self, run_id: str) -> None:
@@ -654,9 +688,58 @@ class Store:
             "git_commit": run.git_commit,
             "host": run.host,
             "wall_time_s": run.wall_time_s,
+            "behaviour_version": run.behaviour_version,
             "curves": curves,
             "arrays_left_out": arrays,
         }
+
+    def add_records(self, new: list[dict[str, Any]], memberships: list[tuple[str, str, str]]) -> None:
+        """Store exported run records (``replicate import``) in one transaction: each new record's finished row and
+        curves, and the (spec, variant, run) ``memberships``. A run id already stored is refused, whole: the caller
+        decides what is new."""
+        now = time.time()
+        with self.transaction() as connection:
+            for record in new:
+                try:
+                    connection.execute(
+                        "INSERT INTO runs (run_id, method, task, seed, scale, config, budget, status, protocol,"
+                        " protocol_hash, versions, git_commit, host, created_at, started_at, finished_at, wall_time_s,"
+                        " progress, behaviour_version) VALUES (?, ?, ?, ?, ?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?,"
+                        " ?, ?, ?, ?)",
+                        (
+                            record["run_id"],
+                            record["method"],
+                            record["task"],
+                            record["seed"],
+                            record["scale"],
+                            json.dumps(record["config"], sort_keys=True),
+                            record["budget"],
+                            record["protocol"],
+                            record["protocol_hash"],
+                            json.dumps(record["versions"], sort_keys=True),
+                            record["git_commit"],
+                            record["host"],
+                            now,
+                            now,
+                            now,
+                            record["wall_time_s"],
+                            record["budget"],
+                            record["behaviour_version"],
+                        ),
+                    )
+                except sqlite3.IntegrityError as error:
+                    raise StoreError(
+                        f"run {record['run_id']} is already in {self.root}; nothing was imported"
+                    ) from error
+                connection.executemany(
+                    "INSERT INTO curves VALUES (?, ?, ?, ?)",
+                    [
+                        (record["run_id"], step, name, value)
+                        for name, points in record["curves"].items()
+                        for step, value in points
+                    ],
+                )
+            connection.executemany("INSERT OR IGNORE INTO members VALUES (?, ?, ?)", memberships)
 
     # -- checkpoints and locks ---------------------------------------------------------------------
 

@@ -5,13 +5,15 @@ the runs not finished (pending, running, failed with their error) and whether a 
 checkpoints that belong to no run, and finished runs without curves. Problems (exit status 1): an integrity
 failure, failed runs, checkpoints without a run, finished runs without curves and memberships without a run.
 Runs still pending, in progress, or interrupted (running, with no process holding them: the next
-``replicate run`` resumes them) are listed but are no problem.
+``replicate run`` resumes them) are listed but are no problem, and so are stale runs (made under an older behaviour
+version than their method declares now: left out of verdicts, :func:`goalbench.replication.claims.is_stale`).
 """
 
 from __future__ import annotations
 
 import os
 
+from .claims import declared_behaviour_version, is_stale
 from .store import DATABASE_NAME, SCHEMA_VERSION, Store
 
 SHOWN = 20  # entries listed per section; the rest are counted
@@ -82,6 +84,12 @@ def check_store(store: Store) -> tuple[list[str], list[str]]:
     sections["finished runs without curves"] = store.finished_runs_without_curves()
     sections["memberships without a run"] = [
         f"{spec} {variant}: {run_id}" for spec, variant, run_id in store.members_without_run()
+    ]
+    sections["stale (an older behaviour version of the method: left out of verdicts)"] = [
+        f"{run.run_id} ({run.spec_id} {run.variant}, {run.task}, seed {run.seed}, {run.scale}, {run.status}): made "
+        f"under behaviour version {run.behaviour_version}, {run.method} declares {declared_behaviour_version(run.method)}"
+        for run in (store.run(run_id) for run_id in ids["finished"] + ids["failed"])
+        if is_stale(run)
     ]
     for title, entries in sections.items():
         lines += _listed(title, entries)

@@ -25,7 +25,9 @@ RUN = dict(
 def test_run_row_is_created_once_and_never_replaced(tmp_path):
     store = Store(tmp_path / "out")
     store.ensure_run(run_id="r1", **RUN)
-    store.mark_started("r1", versions={"numpy": "2"}, git_commit="abc", host="h", protocol="p", protocol_hash="x")
+    store.mark_started(
+        "r1", versions={"numpy": "2"}, git_commit="abc", host="h", protocol="p", protocol_hash="x", behaviour_version=1
+    )
     store.mark_finished("r1")
     again = store.ensure_run(run_id="r1", **{**RUN, "config": {"lr": 99.0}})
     assert again.status == "finished"
@@ -124,7 +126,13 @@ def _same_run_writer(root: str, worker: int, barrier: Any) -> None:
     barrier.wait()
     store.ensure_run(run_id="shared", **{**RUN, "spec_id": f"fig-{worker}", "config": {"lr": float(worker)}})
     store.mark_started(
-        "shared", versions={"writer": str(worker)}, git_commit=None, host="h", protocol="p", protocol_hash="x"
+        "shared",
+        versions={"writer": str(worker)},
+        git_commit=None,
+        host="h",
+        protocol="p",
+        protocol_hash="x",
+        behaviour_version=1,
     )
     for step in range(STEPS):
         barrier.wait()
@@ -179,7 +187,7 @@ def test_export_writes_finished_runs_as_json_records_and_never_overwrites(tmp_pa
             spec_id="fig-x",
             variant="v",
             method="m",
-            task="goalbench/A-v1",
+            task="goalbench/Box2DGrid-v1",  # a registered task: a record carries its physics fingerprint
             seed=1,
             scale="quick",
             config={"lr": 0.1},

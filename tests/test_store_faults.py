@@ -47,13 +47,15 @@ def snapshot(folder: Path) -> dict[str, bytes | None]:
     }
 
 
+TASK = "goalbench/Box2DGrid-v1"
+
+
 def make_store(root: Path) -> Path:
-    """Two finished runs (``done`` shared by two results), one pending; curves at steps 0 and 2 (the budget)."""
+    """Two finished runs (``done`` shared by two results), one pending; curves at steps 0 and 2 (the budget). The task
+    is a registered one: an exported record carries its physics fingerprint."""
     store = Store(root)
     for run_id, seed in (("done", 0), ("also", 1), ("todo", 2)):
-        ensure_run(
-            store, run_id, spec_id="fig-2.1", variant="odac", task="goalbench/A-v1", seed=seed, config={"lr": 0.1}
-        )
+        ensure_run(store, run_id, spec_id="fig-2.1", variant="odac", task=TASK, seed=seed, config={"lr": 0.1})
         store.record(
             run_id,
             0,
@@ -65,7 +67,7 @@ def make_store(root: Path) -> Path:
         store.record(run_id, 2, {"eval/d": 0.25 + seed}, {}, progress=2, wall_time_s=1.0)
         if run_id != "todo":
             store.mark_finished(run_id)
-    ensure_run(store, "done", spec_id="table-2.1", variant="odac", task="goalbench/A-v1", config={"lr": 0.1})
+    ensure_run(store, "done", spec_id="table-2.1", variant="odac", task=TASK, config={"lr": 0.1})
     store.close()
     return root
 
@@ -340,7 +342,9 @@ def test_check_reports_unfinished_failed_and_orphaned_runs_without_disturbing_a_
     for run_id in ("busy", "stale", "bad", "empty"):
         ensure_run(store, run_id, spec_id="fig-2.1", variant="odac", task="goalbench/A-v1", seed=9)
     for run_id in ("busy", "stale"):
-        store.mark_started(run_id, versions={}, git_commit=None, host="h", protocol="p", protocol_hash="x")
+        store.mark_started(
+            run_id, versions={}, git_commit=None, host="h", protocol="p", protocol_hash="x", behaviour_version=1
+        )
     store.save_checkpoint("stale", {"step": 1})
     store.mark_failed("bad", "FloatingPointError: non-finite training diagnostics at step 4")
     store.mark_finished("empty")
@@ -498,7 +502,7 @@ def test_export_csv_writes_every_point_of_every_membership_and_the_final_values(
         "spec": "table-2.1",
         "variant": "odac",
         "method": "m:M",
-        "task": "goalbench/A-v1",
+        "task": TASK,
         "seed": "0",
         "scale": "quick",
         "metric": "eval/d",
