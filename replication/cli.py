@@ -19,6 +19,7 @@ import sys
 from collections import Counter
 
 from ..benchmark.registry import MethodNotFound, parse_outside_method, task_kind
+from . import plan
 from .executors import BACKENDS, progress_display, run_local, run_ray
 from .exports import export_store
 from .preflight import needed_capabilities, plan_mismatches
@@ -28,7 +29,7 @@ from .spec import SCALES, Spec, chapters, load_planned, load_specs
 from .store import Store, StoreError, report_folder
 from .store_check import command_check, in_progress_note
 
-SUBCOMMANDS = ("run", "list", "report", "export", "import", "submit", "verify", "leaderboard", "check")
+SUBCOMMANDS = ("run", "plan", "list", "report", "export", "import", "submit", "verify", "leaderboard", "check")
 DEFAULT_OUT = "goalbench-results"
 
 
@@ -43,6 +44,16 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be above 0, got {value}")
     return value
 
 
@@ -65,7 +76,7 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(
-        dest="command", metavar="{run,list,report,export,import,submit,verify,leaderboard,check}"
+        dest="command", metavar="{run,plan,list,report,export,import,submit,verify,leaderboard,check}"
     )
     run = sub.add_parser(
         "run",
@@ -110,6 +121,43 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     )
     run.add_argument("--device", default="cpu", help="torch device for the methods: cpu (default) or cuda")
     run.add_argument("--no-recordings", action="store_true", help="skip the rerun .rrd recordings")
+    run.add_argument(
+        "--claim",
+        action="append",
+        default=[],
+        metavar="CLAIM_ID",
+        help="run only the runs this claim of the results needs (e.g. C-3.11a; 'replicate plan --budget' "
+        "prints them); may repeat",
+    )
+    run.add_argument(
+        "--budget",
+        type=_positive_float,
+        metavar="CPU_HOURS",
+        help="start only the runs whose estimated cost fits this many CPU-hours (see 'replicate plan')",
+    )
+    plan = sub.add_parser(
+        "plan",
+        help="the runs a target needs, which are finished, their estimated CPU-hours, wall time and memory",
+    )
+    plan.add_argument("target", help="result id, chapter or 'all', as for run")
+    plan.add_argument("--scale", choices=SCALES, default="quick", help="smoke, quick or paper (default quick)")
+    plan.add_argument("--seeds", type=_positive_int, help="seeds per variant (default: the spec's own count)")
+    plan.add_argument(
+        "--jobs", type=_positive_int, default=os.cpu_count() or 1, help="parallel runs (default: the number of cores)"
+    )
+    plan.add_argument(
+        "--budget",
+        type=_positive_float,
+        metavar="CPU_HOURS",
+        help="pick the whole claims these CPU-hours settle, cheapest first, and print the command that runs them",
+    )
+    plan.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default ./{DEFAULT_OUT}); only read")
+    plan.add_argument(
+        "--check",
+        action="store_true",
+        help="compare the estimates with the wall time of the runs already finished in --out (each run left "
+        "out of its own estimate)",
+    )
     listing = sub.add_parser("list", help="list every thesis result with its status")
     listing.add_argument(
         "--capabilities",
@@ -220,6 +268,13 @@ def resolve_target(target: str, specs: dict[str, Spec]) -> tuple[list[Spec], lis
     )
 
 
+def _implemented(target: str, specs: dict[str, Spec]) -> list[Spec]:
+    selected, not_implemented = resolve_target(target, specs)
+    if not_implemented:
+        print(f"Not implemented yet, so not planned: {', '.join(not_implemented)}")
+    return selected
+
+
 def command_list(specs: dict[str, Spec]) -> int:
     planned = load_planned()
     for chapter, ids in chapters(specs, planned).items():
@@ -318,22 +373,47 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             device=args.device,
             record=not args.no_recordings,
         )
+    if args.claim:
+        units = plan.units_for_claims(
+            args.claim,
+            selected,
+            specs,
+            args.scale,
+            lambda spec: plan_runs(
+                spec,
+                args.scale,
+                args.seeds or spec.default_seeds(args.scale),
+                extra_methods=outside,
+                device=args.device,
+                record=not args.no_recordings,
+            ),
+        )
     if args.task:
         units = _only_tasks(units, args.task, selected, args.scale)
+    estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out)
+    print("\n".join(estimate.lines))
+    jobs = estimate.plan.jobs  # lowered where the runs would not fit in memory
+    if args.budget is not None:
+        units, left_out = plan.within_budget(units, estimate.plan.estimates, estimate.plan.finished, args.budget)
+        for line in left_out:
+            print(f"not started (--budget {args.budget:g}): {line}")
     units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
     with progress_display(len(units)) as progress:
-        bar = progress.add_task(f"{args.target} ({args.scale})", total=len(units))
+        title = f"{args.target} ({args.scale})"
+        bar = progress.add_task(f"{title}, {estimate.remaining(units, set())}", total=len(units))
+        done: set[str] = set()
 
         def on_done(unit: RunUnit, outcome: str) -> None:
             outcomes[outcome] += 1
-            progress.advance(bar)
+            done.add(unit.run_id)
+            progress.update(bar, advance=1, description=f"{title}, {estimate.remaining(units, done)}")
 
         try:
             if args.backend == "ray":
-                run_ray(units, args.out, args.jobs, on_done, args.address)
+                run_ray(units, args.out, jobs, on_done, args.address)
             else:
-                run_local(units, args.out, args.jobs, on_done)
+                run_local(units, args.out, jobs, on_done)
         except KeyboardInterrupt:
             print(
                 "\nInterrupted: finished runs and checkpoints are kept; rerun the same command to resume.",
@@ -389,6 +469,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "run":
             return command_run(args, specs)
+        if args.command == "plan":
+            return plan.command_plan(args, specs, _implemented(args.target, specs))
         if args.command == "export":
             return command_export(args.out, args.to, args.format)
         if args.command == "import":
