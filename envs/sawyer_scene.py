@@ -59,6 +59,7 @@ were bottom-up (upside down), which changes nothing a method can learn.
 from __future__ import annotations
 
 import copy
+import hashlib
 from abc import abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -139,23 +140,14 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
     ``mesh_normal`` in the compiled mesh frame, so every geom keeps its pose and the model can still render the
     states of the full model's ``MjData``. Only for a model that is rendered, never simulated (collision data
     is left as it was). Call before a renderer is made from it: renderers upload meshes once."""
-    import fast_simplification  # only agent views need it
-
     for mesh in range(model.nmesh):
         faces = int(model.mesh_facenum[mesh])
         if faces <= max_faces:
             continue
         vertex_start, face_start = model.mesh_vertadr[mesh], model.mesh_faceadr[mesh]
-        vertices = model.mesh_vert[vertex_start : vertex_start + model.mesh_vertnum[mesh]].astype(np.float64)
+        vertices = model.mesh_vert[vertex_start : vertex_start + model.mesh_vertnum[mesh]]
         triangles = model.mesh_face[face_start : face_start + faces]
-        # a 2-tuple: the third entry (the collapses) comes only with return_collapses=True
-        vertices, triangles = fast_simplification.simplify(vertices, triangles, 1.0 - max_faces / faces)  # pyright: ignore[reportAssignmentType]
-        corners = vertices[triangles]
-        face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
-        normals = np.zeros_like(vertices)
-        for corner in range(3):
-            np.add.at(normals, triangles[:, corner], face_normals)
-        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        vertices, normals, triangles = _decimated(vertices, triangles, max_faces)
         normal_start = model.mesh_normaladr[mesh]
         model.mesh_vert[vertex_start : vertex_start + len(vertices)] = vertices
         model.mesh_normal[normal_start : normal_start + len(vertices)] = normals
@@ -163,6 +155,35 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
         model.mesh_facenormal[face_start : face_start + len(triangles)] = triangles
         model.mesh_vertnum[mesh] = model.mesh_normalnum[mesh] = len(vertices)
         model.mesh_facenum[mesh] = len(triangles)
+
+
+# Decimations already made in this process, by the mesh's bytes and the face target: every scene (a run builds
+# several, for training and evaluation) has the same arm, and decimating it is most of a scene's construction.
+_DECIMATIONS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _decimated(
+    vertices: np.ndarray, triangles: np.ndarray, max_faces: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The decimated mesh's vertices, smooth vertex normals and triangles (read-only arrays, shared between
+    the scenes that use the same mesh)."""
+    key = hashlib.sha256(vertices.tobytes() + triangles.tobytes() + str(max_faces).encode()).digest()
+    if key not in _DECIMATIONS:
+        import fast_simplification  # only agent views need it
+
+        faces = len(triangles)
+        # a 2-tuple: the third entry (the collapses) comes only with return_collapses=True
+        decimated, kept = fast_simplification.simplify(vertices.astype(np.float64), triangles, 1.0 - max_faces / faces)  # pyright: ignore[reportAssignmentType]
+        corners = decimated[kept]
+        face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])  # area-weighted
+        normals = np.zeros_like(decimated)
+        for corner in range(3):
+            np.add.at(normals, kept[:, corner], face_normals)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        for array in (decimated, normals, kept):
+            array.setflags(write=False)
+        _DECIMATIONS[key] = (decimated, normals, kept)
+    return _DECIMATIONS[key]
 
 
 def _metaworld_assets() -> str:
