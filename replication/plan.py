@@ -332,6 +332,7 @@ class Plan:
     jobs_note: str | None
     peak_mb: dict[str, tuple[float | None, str]]
     model: CostModel
+    in_records: set[str]  # runs not finished in the store but in the committed reference records
 
     def seconds(self, units: Iterable[RunUnit]) -> tuple[float, int]:
         """Estimated CPU seconds of the units not finished, and how many of them have no estimate."""
@@ -372,7 +373,8 @@ def make_plan(
     pending = [peaks[run_id][0] for run_id in distinct if run_id not in finished]
     known = [mb for mb in pending if mb is not None]
     lowered, note = fitting_jobs(jobs, max(known) if known else None, available_mb)
-    return Plan(units_of, list(distinct.values()), finished, estimates, lowered, note, peaks, model)
+    in_records = {m.run_id for m in model.measurements if m.origin == "records"} & set(distinct) - finished
+    return Plan(units_of, list(distinct.values()), finished, estimates, lowered, note, peaks, model, in_records)
 
 
 def spec_units(specs: Sequence[Spec], scale: str, seeds: int | None) -> dict[str, list[RunUnit]]:
@@ -441,6 +443,11 @@ def describe(plan: Plan, title: str) -> list[str]:
     if unknown:
         lines.append(f"CPU-hours and wall time cover the runs with an estimate; {unknown} runs have none (unknown).")
     lines.append(f"wall time at --jobs {plan.jobs} (one core per run)")
+    if plan.in_records:
+        lines.append(
+            f"{len(plan.in_records)} of the runs to run are in the committed reference records: "
+            f"'replicate import {default_records_folder()} --out STORE' merges them instead"
+        )
     if plan.jobs_note:
         lines.append(plan.jobs_note)
     pending = [u for u in plan.distinct if u.run_id not in plan.finished]

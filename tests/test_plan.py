@@ -229,3 +229,16 @@ def test_plan_check_compares_estimates_with_the_measured_runs(tmp_path, capsys):
     assert any(line.split()[:2] == ["total", "2"] and "ratio 1.00" in line for line in lines)
     assert any(line.strip().startswith("total") and "2 runs unknown" in line for line in lines)
     assert model.estimate(twice[0]).seconds == 40.0
+
+
+def test_a_run_in_the_committed_records_is_shown_as_importable_and_a_store_run_as_finished(tmp_path):
+    in_records, in_store, neither = unit(0), unit(1), unit(2)
+    model = CostModel([measured(in_store, 40.0, "store"), measured(in_records, 50.0, "records")])
+    built = plan.make_plan({"fig-x": [in_records, in_store, neither]}, 2, model, {in_store.run_id})
+    assert built.in_records == {in_records.run_id}
+    lines = plan.describe(built, "title")
+    # 2 left, each 40 s (the store's run of the same config comes first), side by side at --jobs 2
+    assert lines[2].split() == ["fig-x", "3", "1", "2", "0.02", "40s", "0"]
+    assert any(line.startswith("1 of the runs to run are in the committed reference records") for line in lines)
+    imported = plan.make_plan({"fig-x": [in_records, neither]}, 2, model, {in_records.run_id})  # once imported
+    assert imported.in_records == set()
