@@ -19,7 +19,7 @@ from goalbench.replication.claims import ResultTable, evaluate_claims, is_stale
 from goalbench.replication.claims_table import table_rows
 from goalbench.replication.imports import import_records
 from goalbench.replication.report import spec_report
-from goalbench.replication.runner import plan_runs
+from goalbench.replication.runner import execute_run, plan_runs
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store
 from goalbench.replication.store_check import check_store
@@ -77,6 +77,21 @@ def test_a_newer_behaviour_version_plans_new_run_ids_and_version_one_keeps_the_o
     after = plan_runs(spec, "quick", 5)
     assert {unit.behaviour_version for unit in after} == {2}
     assert not {unit.run_id for unit in after} & {unit.run_id for unit in before}
+
+
+def test_a_run_records_the_behaviour_version_it_was_planned_and_trained_under(tmp_path, monkeypatch):
+    monkeypatch.setattr(TabularODAC, "behaviour_version", 2)
+    unit = plan_runs(load_specs()["fig-2.1"], "smoke", 1, record=False)[0]
+    store = Store(tmp_path / "store")
+    store.ensure_unit(unit)
+    store.close()
+    assert execute_run(unit, str(tmp_path / "store")) == "finished"
+    store = Store(tmp_path / "store", read_only=True)
+    try:
+        assert store.run(unit.run_id).behaviour_version == 2 and store.export_run(unit.run_id)["behaviour_version"] == 2
+        assert not is_stale(store.run(unit.run_id))
+    finally:
+        store.close()
 
 
 def test_a_variant_is_stale_when_its_method_or_its_own_parts_change(monkeypatch):
