@@ -35,7 +35,7 @@ from typing import Any
 
 from ..benchmark.registry import task_kind
 from .claims import check_operands
-from .runner import RunUnit, plan_runs
+from .runner import RunUnit, execute_run, peak_memory_mb, plan_runs, reset_peak_memory
 from .spec import Spec, expand_learned
 from .store import Store, StoreError
 
@@ -642,19 +642,56 @@ def command_plan(args: argparse.Namespace, specs: dict[str, Spec], selected: lis
 # -- the shipped table -------------------------------------------------------------------------------------
 
 
-def write_table(stores: Sequence[str], peak_memory: dict[str, Any], target: str) -> int:
+def measure_peak(spec: Spec, variant: str, task: str, scale: str, store_root: str) -> dict[str, Any]:
+    """Train seed 0 of ``variant`` on ``task`` (the spec's id) in this process and return its peak resident memory
+    (a fresh process per measurement: ru_maxrss where the peak cannot be reset)."""
+    wanted = spec.task_for(task, scale, variant)
+    unit = next(u for u in plan_runs(spec, scale, 1, record=False) if (u.variant, u.task) == (variant, wanted))
+    reset = reset_peak_memory()
+    outcome = execute_run(unit, store_root)
+    if outcome != "finished":
+        raise StoreError(f"{unit.run_id} in {store_root}: {outcome}; measure in a new folder")
+    return {
+        "method": unit.method,
+        "task": unit.task,
+        "scale": scale,
+        "kind": task_kind(unit.task),
+        "peak_mb": round(peak_memory_mb(reset), 1),
+        "how": "VmHWM" if reset else "ru_maxrss",
+    }
+
+
+def peak_memory_by_kind(peaks: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per task kind, the largest measured peak and the runs it was measured on."""
+    by_kind: dict[str, list[dict[str, Any]]] = {}
+    for peak in peaks:
+        by_kind.setdefault(peak["kind"], []).append(peak)
+    return {
+        kind: {
+            "mb": max(p["peak_mb"] for p in measured),
+            "measured": "; ".join(
+                f"{_short(p['method'])} on {_short(p['task'])} ({p['scale']}): {p['peak_mb']:g} MB {p['how']}"
+                for p in measured
+            ),
+        }
+        for kind, measured in sorted(by_kind.items())
+    }
+
+
+def write_table(stores: Sequence[str], peaks: Sequence[dict[str, Any]], target: str) -> int:
     """The shipped table from measured runs: one row per finished run of the stores (method, task, scale, budget,
-    config digest, wall time, host, peak memory where stored), with the per-task-kind peak memory given."""
+    config digest, wall time, host, peak memory where stored), and the peak memory per task kind."""
     measured: dict[str, Measurement] = {}
     for root in stores:
         for measurement in store_measurements(root):
             measured.setdefault(measurement.run_id, measurement)
     table = {
         "about": "Wall time of finished goalbench runs, one core each (torch.set_num_threads(1)), for "
-        "'replicate plan' when neither the store nor the committed records measured a run's kind. "
-        "Written by 'python -m goalbench.replication.plan --write-table'; never edited by hand.",
+        "'replicate plan' when neither the store nor the committed records measured a run's kind, and the "
+        "peak resident memory of one run per task kind. Written by 'python -m goalbench.replication.plan "
+        "table'; never edited by hand.",
         "machine": {"host": socket.gethostname(), "cpus": os.cpu_count()},
-        "peak_memory_mb": peak_memory,
+        "peak_memory_mb": peak_memory_by_kind(peaks),
         "runs": [
             {
                 "run_id": m.run_id,
@@ -673,22 +710,37 @@ def write_table(stores: Sequence[str], peak_memory: dict[str, Any], target: str)
     rows = ",\n  ".join(json.dumps(row, sort_keys=True) for row in table.pop("runs"))
     head = json.dumps(table, indent=1, sort_keys=True)[:-2]  # one run a line keeps the table readable and diffable
     Path(target).write_text(f'{head},\n "runs": [\n  {rows}\n ]\n}}\n')
-    print(f"{target}: {len(measured)} runs from {len(stores)} stores")
+    print(f"{target}: {len(measured)} runs from {len(stores)} stores, peaks of {len(peaks)} runs")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m goalbench.replication.plan", description=write_table.__doc__)
-    parser.add_argument("stores", nargs="+", help="results folders with finished runs (opened read-only)")
-    parser.add_argument("--write-table", required=True, metavar="FILE", help="e.g. results/reference/unit_costs.json")
-    parser.add_argument(
-        "--peak-memory",
-        required=True,
-        metavar="FILE",
-        help='JSON {"image": {"mb": ..., "measured": "..."}, "state": ..., "tabular": ...} of measured peaks',
+    parser = argparse.ArgumentParser(
+        prog="python -m goalbench.replication.plan", description="Measure runs for replicate plan's shipped table."
     )
+    sub = parser.add_subparsers(dest="command", required=True)
+    peak = sub.add_parser("peak", help=measure_peak.__doc__)
+    peak.add_argument("result", help="result id, e.g. fig-3.3")
+    peak.add_argument("variant", help="variant key, e.g. rig")
+    peak.add_argument("task", help="the result's task id, e.g. goalbench/VisualReacher-v1")
+    peak.add_argument("--scale", choices=("smoke", "quick", "paper"), default="smoke")
+    peak.add_argument("--store", required=True, help="a new folder for the run")
+    peak.add_argument("--to", required=True, metavar="FILE", help="JSON lines file the measurement is appended to")
+    table = sub.add_parser("table", help=write_table.__doc__)
+    table.add_argument("stores", nargs="+", help="results folders with finished runs (opened read-only)")
+    table.add_argument("--peaks", required=True, metavar="FILE", help="JSON lines written by the peak command")
+    table.add_argument("--to", required=True, metavar="FILE", help="e.g. results/reference/unit_costs.json")
     args = parser.parse_args(argv)
-    return write_table(args.stores, json.loads(Path(args.peak_memory).read_text()), args.write_table)
+    if args.command == "peak":
+        from .spec import load_specs
+
+        measurement = measure_peak(load_specs()[args.result], args.variant, args.task, args.scale, args.store)
+        with open(args.to, "a") as handle:
+            handle.write(json.dumps(measurement, sort_keys=True) + "\n")
+        print(json.dumps(measurement))
+        return 0
+    peaks = [json.loads(line) for line in Path(args.peaks).read_text().splitlines() if line.strip()]
+    return write_table(args.stores, peaks, args.to)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import resource
 import socket
 import subprocess
 import sys
@@ -188,6 +189,28 @@ def _evaluate_and_record(
         path = store.recording_dir(unit.run_id) / f"eval-{step:06d}.rrd"
         write_evaluation_recording(path, run_id=unit.run_id, step=step, result=result, method_arrays=method.recording())
     return elapsed
+
+
+def reset_peak_memory() -> bool:
+    """Start this process's peak resident memory afresh, so a pool worker that ran other runs before measures
+    this run alone (Linux: writing 5 to clear_refs resets VmHWM); False where that is not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as handle:
+            handle.write("5")
+    except OSError:
+        return False
+    return True
+
+
+def peak_memory_mb(reset: bool) -> float:
+    """The peak resident memory since :func:`reset_peak_memory` (VmHWM), else since the process started
+    (ru_maxrss, kilobytes on Linux): an upper bound for a process that ran other runs before."""
+    if reset:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def execute_run(unit: RunUnit, store_root: str) -> Outcome:

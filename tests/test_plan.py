@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+import pytest
 from goalbench.replication import cli, plan
 from goalbench.replication.plan import ClaimCost, CostModel, Measurement, config_digest
-from goalbench.replication.runner import RunUnit, plan_runs
+from goalbench.replication.runner import RunUnit, peak_memory_mb, plan_runs, reset_peak_memory
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store
 
@@ -242,3 +245,30 @@ def test_a_run_in_the_committed_records_is_shown_as_importable_and_a_store_run_a
     assert any(line.startswith("1 of the runs to run are in the committed reference records") for line in lines)
     imported = plan.make_plan({"fig-x": [in_records, neither]}, 2, model, {in_records.run_id})  # once imported
     assert imported.in_records == set()
+
+
+def test_peak_memory_is_reset_per_run():
+    if not reset_peak_memory():
+        pytest.skip("this kernel cannot reset the peak resident memory (/proc/self/clear_refs)")
+    before = peak_memory_mb(True)
+    block = np.ones(64 * 1024 * 1024 // 8)  # 64 MB, touched
+    grown = peak_memory_mb(True)
+    del block
+    assert grown - before > 50
+    assert reset_peak_memory()
+    assert peak_memory_mb(True) < grown - 50  # the next run does not inherit this one's peak
+
+
+def test_a_measured_peak_lands_in_the_table_under_its_task_kind(tmp_path):
+    peak = plan.measure_peak(SPECS["fig-2.1"], "odac", "goalbench/Box2DGrid-v1", "smoke", str(tmp_path / "store"))
+    assert (peak["kind"], peak["task"], peak["scale"]) == ("tabular", "goalbench/Box2DGrid-smoke-v1", "smoke")
+    assert 50 < peak["peak_mb"] < 100_000  # this process: Python, torch and the run
+    image = {**peak, "kind": "image", "peak_mb": 900.0}
+    by_kind = plan.peak_memory_by_kind([peak, image, {**image, "peak_mb": 1200.0}])
+    assert by_kind["image"]["mb"] == 1200.0 and by_kind["tabular"]["mb"] == peak["peak_mb"]
+    assert by_kind["image"]["measured"].count("TabularODAC on Box2DGrid-smoke-v1 (smoke)") == 2
+    table = tmp_path / "unit_costs.json"
+    plan.write_table([str(tmp_path / "store")], [peak], str(table))
+    written = json.loads(table.read_text())
+    assert [row["task"] for row in written["runs"]] == ["goalbench/Box2DGrid-smoke-v1"]
+    assert written["peak_memory_mb"]["tabular"]["mb"] == peak["peak_mb"]
