@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 
 from .claims import ClaimResult, ResultTable, evaluate_claims
-from .imports import import_records
+from .imports import import_records, reference_records_folder
 from .report import VERDICT_MARK
 from .spec import SCALES, load_specs
 from .store import Store
@@ -81,7 +81,9 @@ def replace_between_markers(text: str, table: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m goalbench.replication.claims_table", description=__doc__)
-    parser.add_argument("--records", default="results/runs", help="folder of run records (default results/runs)")
+    parser.add_argument(
+        "--records", default=str(reference_records_folder()), help="folder of run records (default results/runs)"
+    )
     parser.add_argument("--readme", default="README.md", help="the README to write (default README.md)")
     parser.add_argument("--check", action="store_true", help="change nothing; exit 1 when the README's table is old")
     args = parser.parse_args(argv)

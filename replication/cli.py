@@ -275,15 +275,28 @@ def _implemented(target: str, specs: dict[str, Spec]) -> list[Spec]:
     return selected
 
 
+def _reference_text(reference: tuple[Counter[str], int] | None) -> str:
+    """The committed reference runs of a result, e.g. "; reference runs: 20 quick (4 stale)"."""
+    if reference is None:
+        return "; no reference runs"
+    scales, stale = reference
+    counts = ", ".join(f"{count} {scale}" for scale, count in sorted(scales.items()))
+    return f"; reference runs: {counts}" + (f" ({stale} stale: left out of verdicts)" if stale else "")
+
+
 def command_list(specs: dict[str, Spec]) -> int:
+    from .imports import reference_runs_per_result
+
     planned = load_planned()
+    references = reference_runs_per_result()
     for chapter, ids in chapters(specs, planned).items():
         print(chapter)
         for result_id in ids:
             if result_id in specs:
                 spec = specs[result_id]
                 print(
-                    f"  {result_id:<18} implemented  {spec.title} ({len(spec.variants)} variants, {spec.seeds} seeds)"
+                    f"  {result_id:<18} implemented  {spec.title} ({len(spec.variants)} variants, {spec.seeds} seeds"
+                    f"{_reference_text(references.get(result_id))})"
                 )
             elif planned[result_id].not_reproducible:
                 result = planned[result_id]

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections import Counter
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +27,37 @@ from ..benchmark.registry import MethodNotFound, protocol_for
 from ..benchmark.registry import behaviour_version as declared_behaviour_version
 from .exports import content_hash
 from .store import SCHEMA_VERSION, Store, StoreError
+
+
+def reference_records_folder() -> Path:
+    """``results/runs``: goalbench's committed reference runs."""
+    return Path(str(resources.files("goalbench.results").joinpath("runs")))
+
+
+def reference_runs_per_result(folder: str | os.PathLike[str] | None = None) -> dict[str, tuple[Counter[str], int]]:
+    """Per result id, the reference records that belong to it (how many at each scale) and how many of them are
+    stale (an older behaviour version than their method declares now). Read as they are, not checked: ``replicate
+    import`` checks them."""
+    root = reference_records_folder() if folder is None else Path(folder)
+    found: dict[str, tuple[Counter[str], int]] = {}
+    for path in sorted(root.glob("*.json")) if root.is_dir() else []:
+        record = json.loads(path.read_text())
+        declared = installation_version(record["method"])
+        stale = isinstance(declared, int) and record.get("behaviour_version", 1) < declared
+        for spec_id in sorted({spec_id for spec_id, _ in record["members"]}):
+            scales, stale_count = found.get(spec_id, (Counter(), 0))
+            scales[record["scale"]] += 1
+            found[spec_id] = (scales, stale_count + stale)
+    return found
+
+
+def installation_version(method: str) -> int | str:
+    """The behaviour version ``method`` declares here, or why it cannot be loaded."""
+    try:
+        return declared_behaviour_version(method)
+    except MethodNotFound as error:
+        return f"its method cannot be loaded here ({error})"
+
 
 # Each record field and the JSON type it must have (an int is also a float where a float is wanted).
 RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
@@ -81,10 +114,7 @@ class _Installation:
     def behaviour_version(self, method: str) -> int | str:
         """The version the method declares now, or why it cannot be loaded."""
         if method not in self._behaviours:
-            try:
-                self._behaviours[method] = declared_behaviour_version(method)
-            except MethodNotFound as error:
-                self._behaviours[method] = f"its method cannot be loaded here ({error})"
+            self._behaviours[method] = installation_version(method)
         return self._behaviours[method]
 
 

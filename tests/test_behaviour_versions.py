@@ -17,6 +17,7 @@ from goalbench.baselines.tabular_odac import TabularODAC
 from goalbench.benchmark.interfaces import MethodVariant
 from goalbench.replication.claims import ResultTable, evaluate_claims, is_stale
 from goalbench.replication.claims_table import table_rows
+from goalbench.replication.cli import main
 from goalbench.replication.imports import import_records
 from goalbench.replication.report import spec_report
 from goalbench.replication.runner import execute_run, plan_runs
@@ -120,3 +121,14 @@ def test_a_store_made_before_behaviour_versions_reads_them_as_version_one(fig_2_
     connection = sqlite3.connect(root / "results.sqlite")
     assert connection.execute("SELECT DISTINCT behaviour_version FROM runs").fetchall() == [(None,)]
     connection.close()
+
+
+def test_replicate_list_counts_each_results_reference_runs_and_the_stale_ones(monkeypatch, capsys):
+    assert main(["list"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    assert lines["fig-2.1"].endswith("5 seeds; reference runs: 5 quick)") and "no reference runs" in lines["fig-3.3"]
+    monkeypatch.setattr(TabularODAC, "behaviour_version", 2)
+    assert main(["list"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    assert lines["fig-2.1"].endswith("reference runs: 5 quick (5 stale: left out of verdicts))")
+    assert "stale" not in lines["fig-2.4"]
