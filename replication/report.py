@@ -161,7 +161,7 @@ def summary_table(results: list[ClaimResult]) -> Section:
                 )
             )
         )
-        row = [claim.id, claim.text, VERDICT_MARK[claim.verdict], effect, _arms_text(claim)]
+        row = [claim.id, claim.text, VERDICT_MARK[claim.verdict], effect, seeds_per_arm(claim)]
         rows.append(row)
         cells_html.append(
             "<tr>"
@@ -950,7 +950,7 @@ def _page(title: str, body: str) -> str:
     )
 
 
-def _arms_text(claim: ClaimResult) -> str:
+def seeds_per_arm(claim: ClaimResult) -> str:
     """The fewest and most observed seeds per arm over the claim's checks, and the seeds they lost."""
     counts = [n for check in claim.checks for n in check.n]
     lost = sum(n for check in claim.checks for n in check.lost)
@@ -986,7 +986,7 @@ def write_report(store_root: str | Path, report_dir: str | Path | None = None) -
                     (
                         stem,
                         claim.verdict,
-                        [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict], _arms_text(claim)],
+                        [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict], seeds_per_arm(claim)],
                         claim.text,
                     )
                     for claim in claims

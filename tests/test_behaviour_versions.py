@@ -64,7 +64,7 @@ def test_runs_of_an_older_behaviour_version_are_stale_and_left_out_of_verdicts(f
             for line in lines
         )
         rows = [row for row in table_rows(store) if row[1] == "fig-2.1"]
-        assert rows and all(row[5] == "5" and row[4] == "0" for row in rows)
+        assert rows and all(row[5] == "5" and row[4] == "none yet" for row in rows)
     finally:
         store.close()
 
