@@ -157,6 +157,8 @@ def simplify_view_meshes(model: mujoco.MjModel, max_faces: int) -> None:
         model.mesh_facenum[mesh] = len(triangles)
 
 
+# Scenes already built and settled in this process (model, settled data, agent-view model), by what builds them.
+_SETTLED_SCENES: dict[tuple[Any, ...], tuple[mujoco.MjModel, mujoco.MjData, mujoco.MjModel]] = {}
 # Decimations already made in this process, by the mesh's bytes and the face target: every scene (a run builds
 # several, for training and evaluation) has the same arm, and decimating it is most of a scene's construction.
 _DECIMATIONS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -298,34 +300,51 @@ class SawyerScene:
             timestep=timestep,
             weld_solref=weld_solref,
         )
-        self.model = _compiled_with_hand_boxes(xml, hand_boxes) if hand_boxes else mujoco.MjModel.from_xml_string(xml)
+        self._finger_positions = _finger_positions(finger_half_gap)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._view_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        # Sites (goal markers) are never drawn in an agent's view: the goal is given as an image of its own.
+        self._view_option = mujoco.MjvOption()
+        self._view_option.sitegroup[:] = 0
+        self._shown_defaults: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+        self.rest_hand_position = self._checked_hand_position(rest_hand_position, "rest_hand_position")
+
+        # Built and settled once per process for each scene; later instances start from copies, the same
+        # states bit for bit (a run builds about ten scenes for training and evaluation).
+        key = (xml, hand_boxes, claws, float(finger_half_gap), self.action_scale, self.rest_hand_position.tobytes())
+        if key not in _SETTLED_SCENES:
+            self._build_and_settle(xml, hand_boxes, claws)
+            _SETTLED_SCENES[key] = (copy.copy(self.model), copy.copy(self.data), copy.copy(self._view_model))
+        model, data, view_model = _SETTLED_SCENES[key]
+        self._use_model(copy.copy(model))
+        self.data, self._view_model = copy.copy(data), copy.copy(view_model)
+        self._rest_qpos = self.data.qpos[self._arm_qpos].copy()
+
+    def _use_model(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._hand_body = model.body("hand").id
+        self._arm_qpos = np.array([model.joint(name).qposadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
+        self._arm_dofs = np.array([model.joint(name).dofadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
+
+    def _build_and_settle(self, xml: str, hand_boxes: tuple[HandBox, ...], claws: bool) -> None:
+        """Compile the scene, make its agent-view model, and settle the arm at its rest configuration."""
+        self._use_model(
+            _compiled_with_hand_boxes(xml, hand_boxes) if hand_boxes else mujoco.MjModel.from_xml_string(xml)
+        )
         if not claws:
             self._remove_claws()
         self.data = mujoco.MjData(self.model)
-        self._hand_body = self.model.body("hand").id
-        self._arm_qpos = np.array([self.model.joint(name).qposadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
-        self._arm_dofs = np.array([self.model.joint(name).dofadr[0] for name in ARM_JOINTS + FINGER_JOINTS])
-        self._finger_positions = _finger_positions(finger_half_gap)
         self._compensate_arm_gravity()
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        self._view_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         # Agent views render without multisampling, a model-level setting: a copy of the model keeps the
         # ``render()`` images as they were (the copy shares nothing with the simulated model's state).
         self._view_model = copy.copy(self.model)
         self._view_model.vis.quality.offsamples = 0
         simplify_view_meshes(self._view_model, VIEW_MESH_FACES)
-        # Sites (goal markers) are never drawn in an agent's view: the goal is given as an image of its own.
-        self._view_option = mujoco.MjvOption()
-        self._view_option.sitegroup[:] = 0
-        self._shown_defaults: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
-
-        self.rest_hand_position = self._checked_hand_position(rest_hand_position, "rest_hand_position")
         mujoco.mj_resetData(self.model, self.data)
         self._hold_fingers()
         mujoco.mj_forward(self.model, self.data)
         self.data.mocap_pos[0] = self.hand_position()  # start the drive where the hand is at zero angles
         self._drive_without_contacts(self.rest_hand_position, REST_SETTLE_STEPS)
-        self._rest_qpos = self.data.qpos[self._arm_qpos].copy()
 
     # --- state ---------------------------------------------------------------------------------------
 
