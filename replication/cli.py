@@ -1,6 +1,8 @@
 """``replicate``: run thesis results, list them, and write reports.
 
 replicate list
+replicate plan chapter3 --scale quick               (runs, CPU-hours, wall time, memory; nothing trains)
+replicate plan all --scale quick --budget 1         (the whole claims 1 CPU-hour settles, and the command)
 replicate fig-3.11 --seeds 9 --scale quick          (same as: replicate run fig-3.11 ...)
 replicate chapter3 --seeds 5 --out goalbench-results/ch3 --jobs 2 --backend ray
 replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
