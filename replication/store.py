@@ -48,7 +48,16 @@ _SQLITE_HEADER = b"SQLite format 3\x00"
 _SQLITE_DAMAGED = (11, 26)  # SQLITE_CORRUPT, SQLITE_NOTADB
 _SQLITE_CANNOT_OPEN = (8, 14)  # SQLITE_READONLY (a read-only folder), SQLITE_CANTOPEN
 
-_SCHEMA = """
+# Runs that came from exported records (``replicate import``): their record's hash and the arrays it left out.
+_IMPORTS_TABLE = """
+CREATE TABLE IF NOT EXISTS imports (
+    run_id TEXT PRIMARY KEY REFERENCES runs(run_id),
+    content_hash TEXT NOT NULL,
+    arrays_left_out INTEGER NOT NULL
+);
+"""
+_SCHEMA = (
+    """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs (
     run_id TEXT PRIMARY KEY,
@@ -93,6 +102,8 @@ CREATE TABLE IF NOT EXISTS artifacts (
     PRIMARY KEY (run_id, step, name)
 );
 """
+    + _IMPORTS_TABLE
+)
 
 
 class StoreError(RuntimeError):
@@ -289,7 +300,7 @@ class Store:
             connection = _connect_read_only(database) if read_only else self._connect(database)
             self._connection = connection
             self._check_schema()
-            self._has_behaviour_column = self._behaviour_column(add=not read_only)
+            self._has_behaviour_column, self._has_imports = self._additions(add=not read_only)
             if not read_only:  # only in a store known to be goalbench's
                 for folder in _SUBFOLDERS:
                     (self.root / folder).mkdir(exist_ok=True)
@@ -375,19 +386,26 @@ class Store:
         found_tables = f"tables {sorted(tables)}" if tables else "it has no tables"
         raise StoreError(f"{database} is not a goalbench store ({found_tables}); left untouched")
 
-    def _behaviour_column(self, *, add: bool) -> bool:
-        """Whether ``runs`` has the ``behaviour_version`` column; with ``add``, add it to a store made before it
-        existed (a nullable column: rows made before it read as version 1, and older code still reads the store)."""
+    def _additions(self, *, add: bool) -> tuple[bool, bool]:
+        """Whether the store has what goalbench added after its schema version: the ``runs.behaviour_version``
+        column and the ``imports`` table (runs that came from records, ``replicate import``). With ``add``, a store
+        made before them gets them (a nullable column: rows made before it read as version 1; older code still reads
+        the store)."""
 
-        def present() -> bool:
-            return any(row[1] == "behaviour_version" for row in self._connection.execute("PRAGMA table_info(runs)"))
+        def present() -> tuple[bool, bool]:
+            columns = {row[1] for row in self._connection.execute("PRAGMA table_info(runs)")}
+            tables = {row[0] for row in self._connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            return "behaviour_version" in columns, "imports" in tables
 
-        if present() or not add:
+        if all(present()) or not add:
             return present()
         with self.transaction() as connection:
-            if not present():  # another process may have added it meanwhile
+            column, table = present()  # another process may have added them meanwhile
+            if not column:
                 connection.execute("ALTER TABLE runs ADD COLUMN behaviour_version INTEGER")
-        return True
+            if not table:
+                connection.execute(_IMPORTS_TABLE)
+        return True, True
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -672,6 +690,7 @@ class Store:
                 [int(step), None if np.isnan(value) else float(value)] for step, value in zip(steps, values)
             ]
         arrays = self._connection.execute("SELECT COUNT(*) FROM artifacts WHERE run_id=?", (run_id,)).fetchone()[0]
+        arrays += self.imported_runs().get(run_id, ("", 0))[1]  # an imported run's arrays stayed in its record's store
         return {
             "schema": SCHEMA_VERSION,
             "run_id": run.run_id,
@@ -695,8 +714,8 @@ class Store:
 
     def add_records(self, new: list[dict[str, Any]], memberships: list[tuple[str, str, str]]) -> None:
         """Store exported run records (``replicate import``) in one transaction: each new record's finished row and
-        curves, and the (spec, variant, run) ``memberships``. A run id already stored is refused, whole: the caller
-        decides what is new."""
+        curves, the record each came from (``imports``), and the (spec, variant, run) ``memberships``. A run id already
+        stored is refused, whole: the caller decides what is new."""
         now = time.time()
         with self.transaction() as connection:
             for record in new:
@@ -739,7 +758,19 @@ class Store:
                         for step, value in points
                     ],
                 )
+                connection.execute(
+                    "INSERT INTO imports VALUES (?, ?, ?)",
+                    (record["run_id"], record["content_hash"], record["arrays_left_out"]),
+                )
             connection.executemany("INSERT OR IGNORE INTO members VALUES (?, ?, ?)", memberships)
+
+    def imported_runs(self) -> dict[str, tuple[str, int]]:
+        """The runs that came from records (``replicate import``): run id -> (the record's content hash, the arrays
+        its record left out)."""
+        if not self._has_imports:
+            return {}
+        rows = self._connection.execute("SELECT run_id, content_hash, arrays_left_out FROM imports")
+        return {row[0]: (row[1], row[2]) for row in rows}
 
     # -- checkpoints and locks ---------------------------------------------------------------------
 

@@ -111,15 +111,18 @@ def test_a_store_made_before_behaviour_versions_reads_them_as_version_one(fig_2_
     shutil.copytree(fig_2_1_store, root)
     connection = sqlite3.connect(root / "results.sqlite")
     connection.execute("ALTER TABLE runs DROP COLUMN behaviour_version")
+    connection.execute("DROP TABLE imports")
+    connection.commit()
     connection.close()
     read_only = Store(root, read_only=True)  # reads it as it is
     try:
-        assert {run.behaviour_version for run in read_only.runs()} == {1}
+        assert {run.behaviour_version for run in read_only.runs()} == {1} and read_only.imported_runs() == {}
     finally:
         read_only.close()
-    Store(root).close()  # a writable open adds the column; its rows stay version 1
+    Store(root).close()  # a writable open adds the column and the table; its rows stay version 1
     connection = sqlite3.connect(root / "results.sqlite")
     assert connection.execute("SELECT DISTINCT behaviour_version FROM runs").fetchall() == [(None,)]
+    assert connection.execute("SELECT COUNT(*) FROM imports").fetchone() == (0,)
     connection.close()
 
 

@@ -78,14 +78,18 @@ def test_import_stores_the_runs_and_importing_twice_changes_nothing(records, tmp
         assert [run.status for run in runs] == ["finished"] * 5 and sorted(run.seed for run in runs) == list(range(5))
     finally:
         store.close()
-    # exported again, each record is the committed one: only the arrays (never imported) are not counted
+    # exported again, each record is the committed one, byte for byte (the arrays it left out are still counted)
     export_store(store_root, tmp_path / "again")
+    assert sorted(path.name for path in (tmp_path / "again").iterdir()) == [path.name for path in FIG_2_1]
     for path in FIG_2_1:
-        original, again = _read(path), _read(tmp_path / "again" / path.name)
-        assert again["arrays_left_out"] == 0
-        for record in (original, again):
-            del record["arrays_left_out"], record["content_hash"]
-        assert again == original
+        assert (tmp_path / "again" / path.name).read_bytes() == path.read_bytes(), path.name
+    store = Store(store_root, read_only=True)
+    try:
+        assert store.imported_runs() == {
+            path.stem: (_read(path)["content_hash"], _read(path)["arrays_left_out"]) for path in FIG_2_1
+        }
+    finally:
+        store.close()
 
 
 def test_import_adds_a_membership_to_a_run_already_there(records, tmp_path):
