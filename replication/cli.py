@@ -405,7 +405,7 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
         )
     if args.task:
         units = _only_tasks(units, args.task, selected, args.scale)
-    estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out)
+    estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out, on_this_machine=not args.address)
     print("\n".join(estimate.lines))
     jobs = estimate.plan.jobs  # lowered where the runs would not fit in memory
     if args.budget is not None:

@@ -398,13 +398,21 @@ class RunEstimate:
 
 
 def run_estimate(
-    target: str, units: Sequence[RunUnit], scale: str, jobs: int, store_root: str | os.PathLike[str]
+    target: str,
+    units: Sequence[RunUnit],
+    scale: str,
+    jobs: int,
+    store_root: str | os.PathLike[str],
+    *,
+    on_this_machine: bool = True,
 ) -> RunEstimate:
-    """The plan of the runs ``replicate run`` is about to start (grouped by the result that planned them)."""
+    """The plan of the runs ``replicate run`` is about to start (grouped by the result that planned them); runs on
+    a cluster (``on_this_machine`` False) keep their --jobs, since this machine's memory does not bound them."""
     units_of: dict[str, list[RunUnit]] = {}
     for unit in units:
         units_of.setdefault(unit.spec_id, []).append(unit)
-    plan = make_plan(units_of, jobs, cost_model(store_root), finished_run_ids(store_root), available_memory_mb())
+    available = available_memory_mb() if on_this_machine else None
+    plan = make_plan(units_of, jobs, cost_model(store_root), finished_run_ids(store_root), available)
     return RunEstimate(plan, describe(plan, f"estimate: {target} at scale {scale}, store {store_root}"))
 
 

@@ -272,3 +272,11 @@ def test_a_measured_peak_lands_in_the_table_under_its_task_kind(tmp_path):
     written = json.loads(table.read_text())
     assert [row["task"] for row in written["runs"]] == ["goalbench/Box2DGrid-smoke-v1"]
     assert written["peak_memory_mb"]["tabular"]["mb"] == peak["peak_mb"]
+
+
+def test_run_lowers_jobs_to_this_machines_memory_but_not_for_a_cluster(tmp_path):
+    units = plan_runs(SPECS["fig-2.1"], "smoke", 2, record=False)
+    here = plan.run_estimate("fig-2.1", units, "smoke", 100_000, tmp_path / "store")
+    assert here.plan.jobs < 100_000 and "--jobs 100000 lowered to" in "\n".join(here.lines)
+    cluster = plan.run_estimate("fig-2.1", units, "smoke", 100_000, tmp_path / "store", on_this_machine=False)
+    assert cluster.plan.jobs == 100_000 and not any("lowered" in line for line in cluster.lines)
