@@ -9,6 +9,7 @@ replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to t
 replicate report goalbench-results/ch3
 replicate export goalbench-results/ch3 --to results/runs   (finished runs as JSON records, one per run)
 replicate export goalbench-results/ch3 --to tables --format csv   (curves.csv and final_values.csv)
+replicate import results/runs --out goalbench-results/reference  (the committed reference runs into a store)
 replicate report goalbench-results/ch3 --report-dir /tmp/ch3-report   (a read-only store)
 replicate check goalbench-results/ch3                      (integrity and runs; changes nothing)
 """
