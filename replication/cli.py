@@ -415,7 +415,7 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             print(f"not started (--budget {args.budget:g}): {line}")
     units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
-    with progress_display(len(units)) as progress:
+    with progress_display(len(units)) as progress, plan.following(progress, units, specs, args.out):
         title = f"{args.target} ({args.scale})"
         bar = progress.add_task(f"{title}, {estimate.remaining(units, set())}", total=len(units))
         done: set[str] = set()

@@ -21,17 +21,22 @@ whose runs do not all fit, or whose cost is unknown, is not started, since part 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import heapq
 import json
 import os
 import socket
+import sqlite3
 import sys
-from collections.abc import Callable, Iterable, Sequence
+import threading
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+from rich.progress import Progress, TaskID
 
 from ..benchmark.registry import task_kind
 from .claims import check_operands
@@ -414,6 +419,87 @@ def run_estimate(
     available = available_memory_mb() if on_this_machine else None
     plan = make_plan(units_of, jobs, cost_model(store_root), finished_run_ids(store_root), available)
     return RunEstimate(plan, describe(plan, f"estimate: {target} at scale {scale}, store {store_root}"))
+
+
+def headline_metric(spec: Spec) -> str | None:
+    """The metric a result's table or first figure shows, to follow a run by."""
+    metrics = [*spec.table_metrics, *(figure["metric"] for figure in spec.figures if "metric" in figure)]
+    return metrics[0] if metrics else None
+
+
+@dataclass(frozen=True)
+class RunProgress:
+    run_id: str
+    progress: int
+    budget: int
+    text: str
+
+
+def runs_in_progress(
+    store_root: str | os.PathLike[str], units: Sequence[RunUnit], specs: dict[str, Spec]
+) -> list[RunProgress]:
+    """The runs of ``units`` a process is training now, each with its budget units done and its result's headline
+    metric at the last evaluation (the workers write both to the store after each evaluation)."""
+    if not (Path(store_root) / "results.sqlite").exists():
+        return []
+    wanted = {unit.run_id: unit for unit in units}
+    store = Store(store_root, read_only=True)
+    try:
+        found = []
+        for run_id in store.runs_in_progress():
+            if run_id not in wanted:
+                continue
+            unit, run = wanted[run_id], store.run(run_id)
+            spec = specs[unit.spec_id]
+            text = f"{unit.variant} on {_short(unit.task)}, seed {unit.seed}: {run.progress}/{run.budget} {spec.budget_unit}"
+            metric = headline_metric(spec)
+            values = store.curve(run_id, metric)[1] if metric else []
+            if len(values):
+                text += f", {metric} {values[-1]:.4g}"
+            found.append(RunProgress(run_id, run.progress, run.budget, text))
+        return found
+    finally:
+        store.close()
+
+
+@contextlib.contextmanager
+def following(
+    progress: Progress,
+    units: Sequence[RunUnit],
+    specs: dict[str, Spec],
+    store_root: str | os.PathLike[str],
+    every_s: float = 5.0,
+) -> Iterator[None]:
+    """A row in ``progress`` per run being trained (units done of its budget and its current metric), refreshed every
+    ``every_s`` seconds from the store by a thread, and removed when the run is no longer in progress."""
+    stop = threading.Event()
+    rows: dict[str, TaskID] = {}
+
+    def refresh() -> None:
+        current = {run.run_id: run for run in runs_in_progress(store_root, units, specs)}
+        for run_id in [r for r in rows if r not in current]:
+            progress.remove_task(rows.pop(run_id))
+        for run_id, run in current.items():
+            if run_id not in rows:
+                rows[run_id] = progress.add_task(f"  {run.text}", total=run.budget)
+            progress.update(rows[run_id], completed=run.progress, description=f"  {run.text}")
+
+    def loop() -> None:
+        while not stop.wait(every_s):
+            try:
+                refresh()
+            except (StoreError, sqlite3.Error):  # a store being created or busy: try again next time
+                continue
+
+    thread = threading.Thread(target=loop, name="replicate-follow", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        for task in rows.values():
+            progress.remove_task(task)
 
 
 def _hours(seconds: float) -> str:

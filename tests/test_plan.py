@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from goalbench.replication.plan import ClaimCost, CostModel, Measurement, config
 from goalbench.replication.runner import RunUnit, peak_memory_mb, plan_runs, reset_peak_memory
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store
+from rich.progress import Progress
 
 SPECS = load_specs()
 
@@ -280,3 +282,26 @@ def test_run_lowers_jobs_to_this_machines_memory_but_not_for_a_cluster(tmp_path)
     assert here.plan.jobs < 100_000 and "--jobs 100000 lowered to" in "\n".join(here.lines)
     cluster = plan.run_estimate("fig-2.1", units, "smoke", 100_000, tmp_path / "store", on_this_machine=False)
     assert cluster.plan.jobs == 100_000 and not any("lowered" in line for line in cluster.lines)
+
+
+def test_a_run_being_trained_shows_its_units_done_and_its_current_metric(tmp_path):
+    root = tmp_path / "store"
+    one = plan_runs(SPECS["fig-3.11"], "smoke", 1, record=False)[0]
+    store = Store(root)
+    try:
+        store.ensure_unit(one)
+        store.record(one.run_id, 1, {"eval/goal_entropy": 1.25}, {}, progress=1, wall_time_s=1.0)
+        assert plan.runs_in_progress(root, [one], SPECS) == []  # nobody holds it
+        with store.run_lock(one.run_id):
+            [row] = plan.runs_in_progress(root, [one], SPECS)
+            assert row.text == f"{one.variant} on FourRooms-smoke-v1, seed 0: 1/2 iterations, eval/goal_entropy 1.25"
+            progress = Progress(disable=True)
+            with plan.following(progress, [one], SPECS, root, every_s=0.01):
+                deadline = time.monotonic() + 10
+                while not progress.tasks and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                [task] = progress.tasks
+                assert (task.completed, task.total, task.description) == (1, 2, f"  {row.text}")
+            assert progress.tasks == []
+    finally:
+        store.close()
