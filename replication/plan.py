@@ -68,7 +68,7 @@ class Measurement:
 class Estimate:
     seconds: float | None  # None: no measurement covers this run
     origin: str  # "store", "records", "shipped" or "unknown"
-    basis: str  # "same config, N runs" or "unit cost, N runs"
+    basis: str  # "same config, N runs" or "unit cost of other configs or budgets, N runs"
     hosts: tuple[str, ...] = ()
 
     @property
@@ -169,7 +169,12 @@ class CostModel:
             kind = [m for m in same_kind if m.origin == origin]
             if kind:
                 per_unit = sum(m.wall_time_s for m in kind) / sum(m.budget for m in kind)
-                return Estimate(per_unit * unit.budget, origin, f"unit cost, {len(kind)} runs", _hosts(kind))
+                return Estimate(
+                    per_unit * unit.budget,
+                    origin,
+                    f"unit cost of other configs or budgets, {len(kind)} runs",
+                    _hosts(kind),
+                )
         return Estimate(None, "unknown", "")
 
     def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
@@ -665,7 +670,7 @@ def leave_out_check(plan: Plan, measured: dict[str, float]) -> list[str]:
     """Each finished run's estimate made without it against its measured wall time: leaving out the run alone
     (its other seeds estimate it; summed over all seeds of a config this reproduces the measured total, so the
     per-run spread is what it tells), and leaving out every seed of its config (the estimate a config never run
-    before gets: the method × task unit cost of other configs or sources, or unknown)."""
+    before gets: the method × task unit cost of other configs or budgets or sources, or unknown)."""
     lines = ["estimate vs measured, finished runs of the plan (ratio = estimated / measured wall time):"]
     finished = [unit for unit in plan.distinct if unit.run_id in measured]
     for same_config, title in ((False, "leaving out the run"), (True, "leaving out every seed of its config")):

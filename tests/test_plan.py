@@ -52,8 +52,12 @@ def test_same_config_beats_unit_cost_and_the_store_beats_records_and_the_table()
     assert model.estimate(seed0).seconds == 30.0  # a run in two sources counts once, from the first
     model = CostModel([measured(other, 10.0, "store"), measured(unit(5, budget=25, config={"x": 3}), 100.0, "records")])
     per_unit = model.estimate(seed0)  # no same config: the store's unit cost, 10 s / 50 units, times 100 units
-    assert (per_unit.seconds, per_unit.origin, per_unit.basis) == (20.0, "store", "unit cost, 1 runs")
-    assert per_unit.label == "store, unit cost, 1 runs, host vm"
+    assert (per_unit.seconds, per_unit.origin, per_unit.basis) == (
+        20.0,
+        "store",
+        "unit cost of other configs or budgets, 1 runs",
+    )
+    assert per_unit.label == "store, unit cost of other configs or budgets, 1 runs, host vm"
 
 
 def test_no_measurement_of_the_method_task_and_scale_is_unknown_never_a_number():
