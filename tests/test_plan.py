@@ -166,7 +166,8 @@ def test_run_with_a_budget_below_every_run_starts_nothing_then_a_fitting_one_run
     arguments = ["run", "fig-2.1", "--scale", "smoke", "--seeds", "2", "--jobs", "1", "--no-recordings"]
     assert cli.main([*arguments, "--budget", "0.00001", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "estimate: fig-2.1 at scale smoke" in printed and "2 shipped (same config)" in printed
+    # Measured smoke runs ship with the package, so both runs have an estimate, and 0.036 s fits neither.
+    assert "estimate: fig-2.1 at scale smoke" in printed and "2 shipped (" in printed
     assert printed.count("not started (--budget 1e-05)") == 2
     assert plan.finished_run_ids(out) == set()
     assert cli.main([*arguments, "--budget", "1", "--out", str(out)]) == 0
