@@ -83,10 +83,12 @@ def config_digest(config: dict[str, Any]) -> str:
 
 
 def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> list[Measurement]:
-    """The finished runs of a store, each once (a run shared by several results has several memberships)."""
+    """The finished runs of a store, each once (a run shared by several results has several memberships); runs it
+    imported from records (``replicate import``) were measured elsewhere, so they count as records."""
     store = Store(root, read_only=True)
     try:
         runs = {run.run_id: run for run in store.runs() if run.status == "finished" and run.wall_time_s > 0}
+        imported = set(store.imported_runs())
     finally:
         store.close()
     return [
@@ -99,7 +101,7 @@ def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> l
             config=config_digest(run.config),
             wall_time_s=run.wall_time_s,
             host=run.host,
-            origin=origin,
+            origin="records" if run.run_id in imported else origin,
             peak_rss_mb=getattr(run, "peak_rss_mb", None),
         )
         for run in runs.values()

@@ -310,3 +310,18 @@ def test_a_run_being_trained_shows_its_units_done_and_its_current_metric(tmp_pat
             assert progress.tasks == []
     finally:
         store.close()
+
+
+def test_runs_imported_from_records_count_as_records_not_as_measured_here(tmp_path, capsys):
+    from goalbench.replication.imports import import_records
+
+    made, imported = tmp_path / "made", tmp_path / "imported"
+    arguments = ["run", "fig-2.1", "--scale", "smoke", "--seeds", "1", "--jobs", "1", "--no-recordings"]
+    assert cli.main([*arguments, "--out", str(made)]) == 0
+    assert cli.main(["export", str(made), "--to", str(tmp_path / "records")]) == 0
+    import_records(tmp_path / "records", imported)
+    capsys.readouterr()
+    assert [m.origin for m in plan.store_measurements(made)] == ["store"]
+    [measurement] = plan.store_measurements(imported)
+    assert measurement.origin == "records"
+    assert plan.finished_run_ids(imported) == {measurement.run_id}  # finished all the same: nothing to run
