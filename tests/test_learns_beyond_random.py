@@ -15,11 +15,21 @@ three quarters, see there).
 
 Left out: the tabular methods (``tabular-odac``, ``skewfit-idealised``: their own tests already compare with random
 behaviour), the Skew-Fit variants that only change its goal proposal or add a reward bonus, L&R and DSAE (Fig 3.3's
-representation baselines) and the VAE-only study (no agent). Two methods did not beat random within this file's
-budget, so they have no case here rather than one that could not pass: HER on pixels (TD3 on the images, seed 1)
-ends every test episode in one corner of the hand box, 0.298 m, at 600-1500 steps; Skew-Fit reached 0.153 m at
-900 steps and 0.123 m at 1500 from an untrained VAE (SAC, seed 1), and 0.256 m (SAC) or 0.285-0.298 m (TD3, seeds
-1-3) from RIG's pretrained VAE at 900 steps.
+representation baselines) and the VAE-only study (no agent). Two methods did not beat random by a margin within
+this file's budget (about a minute), so they have no case rather than one that could not pass. Final distances at
+seeds 1 / 2 / 3, random actions 0.176 m:
+
+* Skew-Fit (900 steps, the SAC above, a VAE round every 150 steps, skew from step 300): with Table C.4's α = −1,
+  p_skewed collapses onto one or two stored states (effective sample size 1.0-2.3 of 960 rows: this β = 0.01 VAE's
+  log q̂ spreads over 32 nats (s.d.; re-estimation noise 1.3), so q̂^−1 is a point mass), and every goal and VAE
+  batch is that state: 0.156 / 0.174 / 0.232 from an untrained VAE. With α = −0.1 the skew is too weak to leave the
+  start's edge of the box (the goals' mean y 0.56-0.58 m in a 0.55-0.75 m box; the test goals are uniform):
+  0.138 / 0.153 / 0.265. With α = −0.1, RIG's pretrained VAE and the prior as goal source (Table C.4's Pusher
+  choice): 0.105 / 0.121 / 0.190 (TD3 as RIG's, seed 3: 0.137, no better than RIG with a frozen actor, 0.133).
+* HER on pixels (600 steps, TD3 as RIG's with [8, 16, 16] convolutions, γ = 0.8, rewards ×0.1, one update a step):
+  0.298 / 0.298 / 0.298, every test episode in one corner. The actor's own image encoder drifts until its output
+  no longer depends on the images (pre-tanh means 31 / −22, s.d. 0.4 over a batch, seed 1; the untrained policy
+  ends 0.197 m away); with actor lr 1e-4, 0.287 (seed 1); RIG's convolutions and unscaled rewards, 0.298 (seed 1).
 """
 
 from __future__ import annotations
