@@ -25,12 +25,14 @@ seeds 1 / 2 / 3, random actions 0.176 m:
   batch is that state: 0.156 / 0.174 / 0.232 from an untrained VAE. With α = −0.1 the skew is too weak to leave the
   start's edge of the box (the goals' mean y 0.56-0.58 m in a 0.55-0.75 m box; the test goals are uniform):
   0.138 / 0.153 / 0.265. With no skew (α = 0, uniform buffer goals), 0.116 / 0.191 / 0.179: within this budget a
-  VAE trained from scratch on the buffer's images fails with or without the skew. With α = −0.1, RIG's pretrained VAE and the prior as goal source (Table C.4's Pusher
-  choice): 0.105 / 0.121 / 0.190 (TD3 as RIG's, seed 3: 0.137, no better than RIG with a frozen actor, 0.133).
-* HER on pixels (600 steps, TD3 as RIG's with [8, 16, 16] convolutions, γ = 0.8, rewards ×0.1, one update a step):
-  0.298 / 0.298 / 0.298, every test episode in one corner. The actor's own image encoder drifts until its output
-  no longer depends on the images (pre-tanh means 31 / −22, s.d. 0.4 over a batch, seed 1; the untrained policy
-  ends 0.197 m away); with actor lr 1e-4, 0.287 (seed 1); RIG's convolutions and unscaled rewards, 0.298 (seed 1).
+  VAE trained from scratch on the buffer's images fails with or without the skew. With α = −0.1, RIG's pretrained
+  VAE and the prior as goal source (Table C.4's Pusher choice): 0.105 / 0.121 / 0.190 (TD3 as RIG's, seed 3:
+  0.137, no better than RIG with a frozen actor, 0.133).
+* HER on pixels (600 steps, TD3 with [8, 16, 16] convolutions, [64, 64] heads, batch 64, γ = 0.8, rewards ×0.1,
+  one update a step): 0.298 / 0.298 / 0.298, every test episode in one corner. The actor's own image encoder
+  drifts until its output no longer depends on the images (pre-tanh means 31 / −22, s.d. 0.4 over a batch, at 450
+  steps, seed 1; the untrained policy ends 0.197 m away); with actor lr 1e-4, 0.287 (seed 1); RIG's convolutions
+  and unscaled rewards, 0.298 (seed 1).
 """
 
 from __future__ import annotations
