@@ -23,8 +23,8 @@ seeds 1 / 2 / 3, random actions 0.176 m:
   p_skewed collapses onto one or two stored states (effective sample size 1.0-2.3 of 960 rows: this β = 0.01 VAE's
   log q̂ spreads over 32 nats (s.d.; re-estimation noise 1.3), so q̂^−1 is a point mass), and every goal and VAE
   batch is that state: 0.156 / 0.174 / 0.232 from an untrained VAE (β = 1: 14 nats, still one state; 0.298 at
-  seed 1). With α = −0.1 the skew is too weak to leave the
-  start's edge of the box (the goals' mean y 0.56-0.58 m in a 0.55-0.75 m box; the test goals are uniform):
+  seed 1). With α = −0.1 the skew is too weak to leave the start's edge of the box (the goals' mean y 0.56-0.58 m
+  in a 0.55-0.75 m box; the test goals are uniform):
   0.138 / 0.153 / 0.265. With no skew (α = 0, uniform buffer goals), 0.116 / 0.191 / 0.179: within this budget a
   VAE trained from scratch on the buffer's images fails with or without the skew. With α = −0.1, RIG's pretrained
   VAE and the prior as goal source (Table C.4's Pusher choice): 0.105 / 0.121 / 0.190 (TD3 as RIG's, seed 3:
