@@ -33,11 +33,12 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) a test file runs on one worker,
     so a module-scoped fixture is built once; every test reading ``smoke_results`` shares one group, so each
-    chapter's smoke runs are trained once per suite, not once per worker."""
+    chapter's smoke runs are trained once per suite, not once per worker. That group, the longest, goes first:
+    groups are handed to workers in collection order."""
+    reads_smoke = {item: "smoke_results" in getattr(item, "fixturenames", ()) for item in items}
     for item in items:
-        fixtures = getattr(item, "fixturenames", ())
-        group = "smoke-results" if "smoke_results" in fixtures else item.path.name
-        item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group("smoke-results" if reads_smoke[item] else item.path.name))
+    items.sort(key=lambda item: not reads_smoke[item])  # stable: every other test keeps its order
 
 
 @dataclass(frozen=True)
