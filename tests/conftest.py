@@ -34,7 +34,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) a test file runs on one worker,
     so a module-scoped fixture is built once; every test reading ``smoke_results`` shares one group, so each
     chapter's smoke runs are trained once per suite, not once per worker. That group, the longest, goes first:
-    groups are handed to workers in collection order."""
+    groups are handed to workers in collection order (with --no-loadscope-reorder)."""
     reads_smoke = {item: "smoke_results" in getattr(item, "fixturenames", ()) for item in items}
     for item in items:
         item.add_marker(pytest.mark.xdist_group("smoke-results" if reads_smoke[item] else item.path.name))
