@@ -4,15 +4,16 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 from goalbench.replication import cli, plan
 from goalbench.replication.plan import ClaimCost, CostModel, Measurement, config_digest
-from goalbench.replication.runner import RunUnit, peak_memory_mb, plan_runs, reset_peak_memory
+from goalbench.replication.runner import RunUnit, plan_runs
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store
 from rich.progress import Progress
@@ -254,16 +255,28 @@ def test_a_run_in_the_committed_records_is_shown_as_importable_and_a_store_run_a
     assert imported.in_records == set()
 
 
+PEAK_PROBE = """
+import numpy as np
+from goalbench.replication.runner import peak_memory_mb, reset_peak_memory
+if not reset_peak_memory():
+    raise SystemExit(3)
+before = peak_memory_mb(True)
+block = np.ones(64 * 1024 * 1024 // 8)  # 64 MB, touched
+grown = peak_memory_mb(True)
+del block
+assert grown - before > 50, (before, grown)
+assert reset_peak_memory()
+assert peak_memory_mb(True) < grown - 50, grown  # the next run does not inherit this one's peak
+"""
+
+
 def test_peak_memory_is_reset_per_run():
-    if not reset_peak_memory():
+    # In a fresh process: a long-lived one (a test worker) may serve the block from memory it freed earlier and
+    # still holds, so its resident size would not grow.
+    probe = subprocess.run([sys.executable, "-c", PEAK_PROBE], capture_output=True, text=True, timeout=300)
+    if probe.returncode == 3:
         pytest.skip("this kernel cannot reset the peak resident memory (/proc/self/clear_refs)")
-    before = peak_memory_mb(True)
-    block = np.ones(64 * 1024 * 1024 // 8)  # 64 MB, touched
-    grown = peak_memory_mb(True)
-    del block
-    assert grown - before > 50
-    assert reset_peak_memory()
-    assert peak_memory_mb(True) < grown - 50  # the next run does not inherit this one's peak
+    assert probe.returncode == 0, probe.stderr
 
 
 def test_a_measured_peak_lands_in_the_table_under_its_task_kind(tmp_path):
