@@ -1,7 +1,8 @@
 """``replicate export STORE --to DIR``: a results store's finished runs in files other tools read.
 
 ``--format json`` (the default) writes one ``<run_id>.json`` record per run (config, provenance, memberships,
-the method's behaviour version, every scalar curve, the physics fingerprint of the task on the exporting
+the method's behaviour version, the run's peak resident memory ``peak_rss_mb`` where it was measured (records
+made before runs measured it lack the field), every scalar curve, the physics fingerprint of the task on the exporting
 installation, :mod:`goalbench.benchmark.fingerprint`, and ``content_hash``, the sha256 of all the rest: see
 :func:`content_hash`): the reference runs committed in ``results/runs``, which ``replicate import`` reads back. ``--format csv`` writes two tables,
 plain CSV with a header row: ``curves.csv``, one row per point of every curve of every run membership, and
@@ -141,7 +142,8 @@ def _export_tables(store: Store, runs: list[RunRecord], folder: Path, fmt: str) 
 
 def content_hash(record: dict[str, Any]) -> str:
     """The sha256 of a record's content: every field but ``content_hash`` itself, as sorted compact JSON (floats
-    as Python writes them, which read back to the same numbers), so any edit of a value changes it."""
+    as Python writes them, which read back to the same numbers), so any edit of a value changes it. A field a record
+    lacks is not hashed: records made before runs measured ``peak_rss_mb`` keep their hash."""
     content = {key: value for key, value in record.items() if key != "content_hash"}
     return hashlib.sha256(
         json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()

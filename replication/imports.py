@@ -9,7 +9,8 @@ not mean the same thing), when the physics fingerprint it carries is not this in
 method declares here. A record of a run the store already holds is accepted only when the stored run is the same
 finished run (same config, provenance and curves): then only memberships it lacks are added, so importing twice
 changes nothing, and a stored run is never replaced. Records made under an older behaviour version than their
-method declares now are imported and stay stale: shown as such, left out of verdicts.
+method declares now are imported and stay stale: shown as such, left out of verdicts. A record made before runs
+measured their peak memory lacks ``peak_rss_mb`` and imports as unmeasured.
 """
 
 from __future__ import annotations
@@ -82,9 +83,13 @@ RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
     "fingerprint": dict,
     "content_hash": str,
 }
+# Fields a record may lack (absent: not measured; records made before runs measured them lack them), and their types.
+OPTIONAL_FIELDS: dict[str, type | tuple[type, ...]] = {"peak_rss_mb": (int, float)}
 # What must agree between a record and the stored run of the same id (memberships may grow; arrays are not imported).
 _COMPARED = [
-    name for name in RECORD_FIELDS if name not in ("members", "arrays_left_out", "fingerprint", "content_hash")
+    name
+    for name in [*RECORD_FIELDS, *OPTIONAL_FIELDS]
+    if name not in ("members", "arrays_left_out", "fingerprint", "content_hash")
 ]
 
 
@@ -127,10 +132,12 @@ def _shape_problems(record: Any) -> list[str]:
             " (exported before records carried a content hash: export it again)" if missing == ["content_hash"] else ""
         )
         return [f"it lacks the fields {missing}{hint}; a run record has {list(RECORD_FIELDS)}"]
+    typed = {**RECORD_FIELDS, **{name: kind for name, kind in OPTIONAL_FIELDS.items() if name in record}}
     problems = [
         f"its {name} is a {type(record[name]).__name__}, it must be a "
         + " or ".join(t.__name__ for t in (kind if isinstance(kind, tuple) else (kind,)))
-        for name, kind in RECORD_FIELDS.items()
+        + (" (or the field left out)" if name in OPTIONAL_FIELDS else "")
+        for name, kind in typed.items()
         if not isinstance(record[name], kind) or (isinstance(record[name], bool) and kind is int)
     ]
     if not problems and not all(
@@ -239,7 +246,7 @@ def _conflicts(store: Store, records: list[tuple[Path, dict[str, Any]]]) -> tupl
                 "(import into another --out store)"
             )
         else:
-            differing = [name for name in _COMPARED if stored[name] != record[name]]
+            differing = [name for name in _COMPARED if stored.get(name) != record.get(name)]
             if differing:
                 problems.append(
                     f"{path.name}: {store.root} holds a different run {run_id} (it differs in "

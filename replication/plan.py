@@ -2,7 +2,9 @@
 
 A plan lists the distinct runs a target needs (results that share a run count it once), which of them a store
 already holds finished, their estimated CPU-hours and the wall time at ``--jobs`` (each run uses one core), and
-the peak memory of one run, so that ``--jobs`` can be lowered before the machine runs out of memory.
+the peak memory of one run, so that ``--jobs`` can be lowered before the machine runs out of memory: the most
+resident memory measured on runs of the same method, task and scale (each run stores its own, ``peak_rss_mb``),
+else the shipped peak of its task kind; each says which.
 
 Estimates come from measured runs only, never from a guess. A run's cost is, in this order of preference:
 the mean wall time of finished runs with the same method, task, scale, budget and config (other seeds); else
@@ -180,15 +182,18 @@ class CostModel:
         return Estimate(None, "unknown", "")
 
     def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
-        """A run's peak resident memory (MB): the most measured on runs of its method and task, else the shipped
-        value of its task kind (image, state, tabular), else unknown."""
-        measured = [
-            m.peak_rss_mb
+        """A run's peak resident memory (MB) and where it comes from: the most measured on runs of its method, task
+        and scale (the scale sizes the buffers), from the store, else the records, else the shipped table's runs;
+        else the shipped value of its task kind (image, state, tabular); else unknown."""
+        same_kind = [
+            m
             for m in self.measurements
-            if m.peak_rss_mb is not None and (m.method, m.task) == (unit.method, unit.task)
+            if m.peak_rss_mb is not None and (m.method, m.task, m.scale) == (unit.method, unit.task, unit.scale)
         ]
-        if measured:
-            return max(measured), f"measured ({len(measured)} runs)"
+        for origin in ("store", "records", "shipped"):
+            measured = [m.peak_rss_mb for m in same_kind if m.origin == origin and m.peak_rss_mb is not None]
+            if measured:
+                return max(measured), f"measured, {origin}: {len(measured)} runs of this method, task and scale"
         family = self.peak_memory_mb.get(task_kind(unit.task))
         if family is not None:
             return float(family["mb"]), f"shipped, {task_kind(unit.task)} tasks"

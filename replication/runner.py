@@ -4,7 +4,9 @@ The harness drives the loop: it trains the method in chunks of ``eval_every`` bu
 task's fixed evaluator after each chunk (and once before training), records curves, artifacts and a
 rerun recording, and checkpoints every ``checkpoint_every`` units. A run killed at any point resumes from
 its last checkpoint; what it had written after that checkpoint is discarded and written again, and since
-every RNG is in the checkpoint the resumed curve equals the uninterrupted one.
+every RNG is in the checkpoint the resumed curve equals the uninterrupted one. Each record and checkpoint also
+raises the run's stored peak resident memory (``peak_rss_mb``, measured from the run's start in its worker), so a
+resumed run keeps the most of its segments.
 """
 
 from __future__ import annotations
@@ -170,8 +172,10 @@ def _evaluate_and_record(
     diagnostics: dict[str, float],
     started: float,
     elapsed_before: float,
+    peak_reset: bool,
 ) -> float:
-    """Evaluate, record and return the run's wall time so far (training and evaluation since ``started``)."""
+    """Evaluate, record (with the process's peak memory, see :func:`peak_memory_mb`) and return the run's wall time
+    so far (training and evaluation since ``started``)."""
     result = protocol.evaluate(method)
     if "rollout_strips" in result.artifacts:  # Fig 3.2: each strip's goal image beside the method's reconstruction
         reconstructions = method.reconstruct(result.artifacts["rollout_strips"][:, 0])
@@ -184,7 +188,15 @@ def _evaluate_and_record(
     scalars = {f"train/{name}": value for name, value in diagnostics.items()}
     scalars.update({f"eval/{name}": value for name, value in result.metrics.items()})
     step = method.progress
-    store.record(unit.run_id, step, scalars, result.artifacts, progress=step, wall_time_s=elapsed)
+    store.record(
+        unit.run_id,
+        step,
+        scalars,
+        result.artifacts,
+        progress=step,
+        wall_time_s=elapsed,
+        peak_rss_mb=peak_memory_mb(peak_reset),
+    )
     if unit.record:
         path = store.recording_dir(unit.run_id) / f"eval-{step:06d}.rrd"
         write_evaluation_recording(path, run_id=unit.run_id, step=step, result=result, method_arrays=method.recording())
@@ -232,6 +244,8 @@ def execute_run(unit: RunUnit, store_root: str) -> Outcome:
 
 
 def _train(store: Store, unit: RunUnit) -> Outcome:
+    # Before the method is built: its buffers (an image method's are sized for their full capacity) are the run's.
+    peak_reset = reset_peak_memory()
     cls = load_method(unit.method)
     method = cls(unit.task, make_config(cls.config_class, unit.config), seed=unit.seed, device=unit.device)
     protocol = protocol_for(unit.task)
@@ -250,7 +264,7 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
     try:
         if checkpoint is None:
             store.discard_after(unit.run_id, -1)
-            elapsed = _evaluate_and_record(store, unit, method, protocol, {}, time.perf_counter(), 0.0)
+            elapsed = _evaluate_and_record(store, unit, method, protocol, {}, time.perf_counter(), 0.0, peak_reset)
         else:
             method.load_state_dict(checkpoint["method"])
             elapsed = checkpoint["wall_time_s"]
@@ -262,12 +276,14 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
             _check_finite(diagnostics, method.progress)
             if unit.keep_final_state and method.progress >= unit.budget:  # the state the last evaluation sees
                 store.save_final_state(unit.run_id, method.state_dict())
-            elapsed = _evaluate_and_record(store, unit, method, protocol, diagnostics, started, elapsed)
+            elapsed = _evaluate_and_record(store, unit, method, protocol, diagnostics, started, elapsed, peak_reset)
             if method.progress % unit.checkpoint_every == 0 or method.progress >= unit.budget:
                 store.save_checkpoint(unit.run_id, {"method": method.state_dict(), "wall_time_s": elapsed})
+                store.raise_peak_memory(unit.run_id, peak_memory_mb(peak_reset))  # pickling the state takes memory
                 last_checkpoint = method.progress
         if unit.keep_final_state and not store.final_state_path(unit.run_id).exists():  # resumed at the budget
             store.save_final_state(unit.run_id, method.state_dict())
+        store.raise_peak_memory(unit.run_id, peak_memory_mb(peak_reset))
     except Exception as error:
         kept = "no checkpoint yet" if last_checkpoint is None else f"last good checkpoint at step {last_checkpoint}"
         message = f"{type(error).__name__}: {error} ({kept}; results up to it are kept)"

@@ -56,6 +56,10 @@ CREATE TABLE IF NOT EXISTS imports (
     arrays_left_out INTEGER NOT NULL
 );
 """
+# Columns of ``runs`` added after its schema version (see Store._additions), with their SQL types.
+_ADDED_COLUMNS = {"behaviour_version": "INTEGER", "peak_rss_mb": "REAL"}
+# The run's peak resident memory raised to a new measurement: a resumed run keeps the most of its segments.
+_RAISE_PEAK = "peak_rss_mb = MAX(COALESCE(peak_rss_mb, 0), ?)"
 _SCHEMA = (
     """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -79,7 +83,8 @@ CREATE TABLE IF NOT EXISTS runs (
     wall_time_s REAL NOT NULL DEFAULT 0,
     progress INTEGER NOT NULL DEFAULT 0,
     error TEXT,
-    behaviour_version INTEGER
+    behaviour_version INTEGER,
+    peak_rss_mb REAL
 );
 CREATE TABLE IF NOT EXISTS members (
     spec_id TEXT NOT NULL,
@@ -133,6 +138,7 @@ class RunRecord:
     protocol_hash: str | None
     error: str | None
     behaviour_version: int = 1  # the method's behaviour version it was made under; NULL (older stores) is 1
+    peak_rss_mb: float | None = None  # the most resident memory its process held while training it; None: unmeasured
 
 
 def _encode_array(array: np.ndarray) -> bytes:
@@ -300,7 +306,7 @@ class Store:
             connection = _connect_read_only(database) if read_only else self._connect(database)
             self._connection = connection
             self._check_schema()
-            self._has_behaviour_column, self._has_imports = self._additions(add=not read_only)
+            self._added_columns, self._has_imports = self._additions(add=not read_only)
             if not read_only:  # only in a store known to be goalbench's
                 for folder in _SUBFOLDERS:
                     (self.root / folder).mkdir(exist_ok=True)
@@ -386,26 +392,28 @@ class Store:
         found_tables = f"tables {sorted(tables)}" if tables else "it has no tables"
         raise StoreError(f"{database} is not a goalbench store ({found_tables}); left untouched")
 
-    def _additions(self, *, add: bool) -> tuple[bool, bool]:
-        """Whether the store has what goalbench added after its schema version: the ``runs.behaviour_version``
-        column and the ``imports`` table (runs that came from records, ``replicate import``). With ``add``, a store
-        made before them gets them (a nullable column: rows made before it read as version 1; older code still reads
-        the store)."""
+    def _additions(self, *, add: bool) -> tuple[frozenset[str], bool]:
+        """Which of what goalbench added after its schema version the store has: the columns ``_ADDED_COLUMNS`` of
+        ``runs`` (``behaviour_version``, ``peak_rss_mb``), and whether it has the ``imports`` table (runs that came
+        from records, ``replicate import``). With ``add``, a store made before them gets them (nullable columns: rows
+        made before them read as version 1 and an unmeasured peak; older code still reads the store)."""
 
-        def present() -> tuple[bool, bool]:
+        def present() -> tuple[frozenset[str], bool]:
             columns = {row[1] for row in self._connection.execute("PRAGMA table_info(runs)")}
             tables = {row[0] for row in self._connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-            return "behaviour_version" in columns, "imports" in tables
+            return frozenset(_ADDED_COLUMNS) & columns, "imports" in tables
 
-        if all(present()) or not add:
-            return present()
+        columns, table = present()
+        if (len(columns) == len(_ADDED_COLUMNS) and table) or not add:
+            return columns, table
         with self.transaction() as connection:
-            column, table = present()  # another process may have added them meanwhile
-            if not column:
-                connection.execute("ALTER TABLE runs ADD COLUMN behaviour_version INTEGER")
+            columns, table = present()  # another process may have added them meanwhile
+            for column, kind in _ADDED_COLUMNS.items():
+                if column not in columns:
+                    connection.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
             if not table:
                 connection.execute(_IMPORTS_TABLE)
-        return True, True
+        return frozenset(_ADDED_COLUMNS), True
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -462,10 +470,10 @@ class Store:
 
     def run(self, run_id: str, *, spec_id: str | None = None, variant: str | None = None) -> RunRecord:
         """The run as member (spec_id, variant); without them, as its first member."""
-        behaviour = "behaviour_version" if self._has_behaviour_column else "NULL"
+        added = ", ".join(column if column in self._added_columns else "NULL" for column in _ADDED_COLUMNS)
         row = self._connection.execute(
             "SELECT run_id, method, task, seed, scale, config, budget, status, progress, wall_time_s, versions,"
-            f" git_commit, host, protocol, protocol_hash, error, {behaviour} FROM runs WHERE run_id = ?",
+            f" git_commit, host, protocol, protocol_hash, error, {added} FROM runs WHERE run_id = ?",
             (run_id,),
         ).fetchone()
         if row is None:
@@ -495,6 +503,7 @@ class Store:
             protocol_hash=row[14],
             error=row[15],
             behaviour_version=1 if row[16] is None else row[16],
+            peak_rss_mb=row[17],
         )
 
     def runs(self, spec_id: str | None = None) -> list[RunRecord]:
@@ -599,8 +608,10 @@ class Store:
         *,
         progress: int,
         wall_time_s: float,
+        peak_rss_mb: float | None = None,
     ) -> None:
-        """Write one step's scalars and arrays and the run's progress in a single transaction."""
+        """Write one step's scalars and arrays and the run's progress in a single transaction; ``peak_rss_mb`` (the
+        training process's peak resident memory so far) raises the run's stored peak."""
         with self.transaction() as connection:
             connection.executemany(
                 "INSERT OR REPLACE INTO curves VALUES (?, ?, ?, ?)",
@@ -610,9 +621,21 @@ class Store:
                 "INSERT OR REPLACE INTO artifacts VALUES (?, ?, ?, ?)",
                 [(run_id, step, name, _encode_array(array)) for name, array in arrays.items()],
             )
-            connection.execute(
-                "UPDATE runs SET progress=?, wall_time_s=? WHERE run_id=?", (progress, wall_time_s, run_id)
-            )
+            if peak_rss_mb is None:
+                connection.execute(
+                    "UPDATE runs SET progress=?, wall_time_s=? WHERE run_id=?", (progress, wall_time_s, run_id)
+                )
+            else:
+                connection.execute(
+                    f"UPDATE runs SET progress=?, wall_time_s=?, {_RAISE_PEAK} WHERE run_id=?",
+                    (progress, wall_time_s, peak_rss_mb, run_id),
+                )
+
+    def raise_peak_memory(self, run_id: str, peak_rss_mb: float) -> None:
+        """Raise the run's stored peak resident memory to ``peak_rss_mb`` if that is more (after a checkpoint, and at
+        the end of a run's segment)."""
+        with self.transaction() as connection:
+            connection.execute(f"UPDATE runs SET {_RAISE_PEAK} WHERE run_id=?", (peak_rss_mb, run_id))
 
     def discard_after(self, run_id: str, step: int) -> None:
         """Drop what a killed run wrote after its last checkpoint; the resumed run writes it again."""
@@ -675,8 +698,10 @@ class Store:
         ]
 
     def export_run(self, run_id: str) -> dict[str, Any]:
-        """A finished run as a text record: its identity, config, provenance, memberships and every scalar curve
-        (arrays are left out and counted), so reference runs can live in the repository as JSON."""
+        """A finished run as a text record: its identity, config, provenance, memberships, its peak resident memory
+        where it was measured (``peak_rss_mb``; records made before runs measured it lack the field, and an imported
+        run exports as its record, byte for byte) and every scalar curve (arrays are left out and counted), so
+        reference runs can live in the repository as JSON."""
         run = self.run(run_id)
         if run.status != "finished":
             raise StoreError(f"run {run_id} is {run.status}: only finished runs are exported")
@@ -710,7 +735,7 @@ class Store:
             "behaviour_version": run.behaviour_version,
             "curves": curves,
             "arrays_left_out": arrays,
-        }
+        } | ({} if run.peak_rss_mb is None else {"peak_rss_mb": run.peak_rss_mb})
 
     def add_records(self, new: list[dict[str, Any]], memberships: list[tuple[str, str, str]]) -> None:
         """Store exported run records (``replicate import``) in one transaction: each new record's finished row and
@@ -723,8 +748,8 @@ class Store:
                     connection.execute(
                         "INSERT INTO runs (run_id, method, task, seed, scale, config, budget, status, protocol,"
                         " protocol_hash, versions, git_commit, host, created_at, started_at, finished_at, wall_time_s,"
-                        " progress, behaviour_version) VALUES (?, ?, ?, ?, ?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?,"
-                        " ?, ?, ?, ?)",
+                        " progress, behaviour_version, peak_rss_mb) VALUES (?, ?, ?, ?, ?, ?, ?, 'finished', ?, ?, ?, ?,"
+                        " ?, ?, ?, ?, ?, ?, ?, ?)",
                         (
                             record["run_id"],
                             record["method"],
@@ -744,6 +769,7 @@ class Store:
                             record["wall_time_s"],
                             record["budget"],
                             record["behaviour_version"],
+                            record.get("peak_rss_mb"),  # records made before runs measured it lack it
                         ),
                     )
                 except sqlite3.IntegrityError as error:

@@ -92,6 +92,45 @@ def test_import_stores_the_runs_and_importing_twice_changes_nothing(records, tmp
         store.close()
 
 
+def test_a_record_made_before_runs_measured_their_peak_memory_imports_as_unmeasured(records, tmp_path):
+    assert all("peak_rss_mb" not in _read(path) for path in FIG_2_1)  # as committed, and still verified by hash
+    import_records(records, tmp_path / "store")
+    store = Store(tmp_path / "store", read_only=True)
+    try:
+        assert {run.peak_rss_mb for run in store.runs()} == {None}
+    finally:
+        store.close()
+
+
+def test_a_trained_runs_peak_memory_goes_through_export_and_import(tmp_path, capsys):
+    made, imported = tmp_path / "made", tmp_path / "imported"
+    arguments = ["run", "fig-2.1", "--scale", "smoke", "--seeds", "1", "--jobs", "1", "--no-recordings"]
+    assert main([*arguments, "--out", str(made)]) == 0
+    store = Store(made, read_only=True)
+    try:
+        [run] = store.runs()
+        assert run.peak_rss_mb is not None and 50 < run.peak_rss_mb < 100_000  # Python, torch and the run, in MB
+    finally:
+        store.close()
+    export_store(made, tmp_path / "records")
+    [path] = (tmp_path / "records").glob("*.json")
+    assert _read(path)["peak_rss_mb"] == run.peak_rss_mb
+    import_records(tmp_path / "records", imported)
+    capsys.readouterr()
+    store = Store(imported, read_only=True)
+    try:
+        assert store.run(run.run_id).peak_rss_mb == run.peak_rss_mb
+    finally:
+        store.close()
+    export_store(imported, tmp_path / "again")
+    assert (tmp_path / "again" / path.name).read_bytes() == path.read_bytes()
+    record = _read(path)
+    record["peak_rss_mb"] = "a lot"
+    _rewrite(path, record)
+    with pytest.raises(StoreError, match=r"its peak_rss_mb is a str, it must be a int or float \(or the field left"):
+        import_records(tmp_path / "records", tmp_path / "refused")
+
+
 def test_import_adds_a_membership_to_a_run_already_there(records, tmp_path):
     store_root = tmp_path / "store"
     import_records(records, store_root)

@@ -110,10 +110,23 @@ def test_jobs_are_lowered_where_the_runs_would_not_fit_in_memory():
     assert plan.available_memory_mb() > 0
 
 
-def test_peak_memory_comes_from_measured_runs_else_the_shipped_task_kind():
+def test_peak_memory_comes_from_measured_runs_of_the_scale_else_the_shipped_task_kind():
     seed0 = unit(0)
-    model = CostModel([measured(unit(1), 30.0, "store", peak=900.0)], {"state": {"mb": 374}})
-    assert model.peak_memory(seed0) == (900.0, "measured (1 runs)")
+    shipped = {"state": {"mb": 374}}
+    model = CostModel([measured(unit(1), 30.0, "store", peak=900.0)], shipped)
+    assert model.peak_memory(seed0) == (900.0, "measured, store: 1 runs of this method, task and scale")
+    model = CostModel(
+        [
+            measured(unit(1), 30.0, "records", peak=700.0),
+            measured(unit(2), 30.0, "records", peak=800.0),
+            measured(unit(3), 30.0, "shipped", peak=5000.0),
+            measured(unit(4), 30.0, "store"),  # measured before runs measured their peak
+            measured(replace(unit(5), scale="paper"), 30.0, "store", peak=9000.0),  # another scale: other buffers
+        ],
+        shipped,
+    )
+    assert model.peak_memory(seed0) == (800.0, "measured, records: 2 runs of this method, task and scale")
+    assert CostModel([measured(unit(1), 30.0, "store")], shipped).peak_memory(seed0) == (374.0, "shipped, state tasks")
     assert CostModel([], {"state": {"mb": 374}}).peak_memory(seed0) == (374.0, "shipped, state tasks")
     assert CostModel([], {}).peak_memory(seed0) == (None, "unknown")
 
@@ -277,6 +290,34 @@ def test_peak_memory_is_reset_per_run():
     if probe.returncode == 3:
         pytest.skip("this kernel cannot reset the peak resident memory (/proc/self/clear_refs)")
     assert probe.returncode == 0, probe.stderr
+
+
+RUN_PEAK_PROBE = """
+import sys
+import numpy as np
+from goalbench.replication.runner import execute_run, plan_runs, reset_peak_memory
+from goalbench.replication.spec import load_specs
+from goalbench.replication.store import Store
+if not reset_peak_memory():
+    raise SystemExit(3)
+block = np.ones(1024 * 1024 * 1024 // 8)  # 1 GB, touched, then handed back: an earlier run of this worker
+del block
+unit = plan_runs(load_specs()["fig-2.1"], "smoke", 1, record=False)[0]
+assert execute_run(unit, sys.argv[1]) == "finished"
+store = Store(sys.argv[1], read_only=True)
+print(store.run(unit.run_id).peak_rss_mb)
+"""
+
+
+def test_a_run_stores_its_own_peak_memory_not_its_workers_earlier_one(tmp_path):
+    probe = subprocess.run(
+        [sys.executable, "-c", RUN_PEAK_PROBE, str(tmp_path / "store")], capture_output=True, text=True, timeout=300
+    )
+    if probe.returncode == 3:
+        pytest.skip("this kernel cannot reset the peak resident memory (/proc/self/clear_refs)")
+    assert probe.returncode == 0, probe.stderr
+    peak = float(probe.stdout.split()[-1])
+    assert 50 < peak < 1000, peak  # Python, torch and a tabular run: far below the 1 GB before it
 
 
 def test_a_measured_peak_lands_in_the_table_under_its_task_kind(tmp_path):

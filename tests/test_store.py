@@ -64,6 +64,48 @@ def test_curves_and_artifacts_round_trip_and_discard_after(tmp_path):
     assert store.artifact("r1", "map", 3) is None
 
 
+def test_a_runs_peak_memory_keeps_the_most_of_its_measurements(tmp_path):
+    store = Store(tmp_path / "out")
+    store.ensure_run(run_id="r1", **RUN)
+    assert store.run("r1").peak_rss_mb is None  # not measured yet
+    store.record("r1", 0, {"eval/x": 1.0}, {}, progress=0, wall_time_s=0, peak_rss_mb=300.0)
+    store.raise_peak_memory("r1", 200.0)  # a resumed segment that needed less keeps the first one's peak
+    store.record("r1", 1, {"eval/x": 1.0}, {}, progress=1, wall_time_s=1)  # a record without a measurement
+    assert store.run("r1").peak_rss_mb == 300.0
+    store.record("r1", 2, {"eval/x": 1.0}, {}, progress=2, wall_time_s=2, peak_rss_mb=450.0)
+    assert store.run("r1").peak_rss_mb == 450.0
+    store.close()
+
+
+def test_a_store_made_before_runs_measured_their_peak_memory_opens_with_all_its_data(tmp_path):
+    root = tmp_path / "old"
+    store = Store(root)
+    store.ensure_run(run_id="r1", **RUN)
+    store.record("r1", 0, {"eval/x": 2.0}, {"map": np.ones((2, 2))}, progress=0, wall_time_s=5.0)
+    store.mark_finished("r1")
+    store.close()
+    with sqlite3.connect(root / "results.sqlite") as connection:
+        connection.execute("ALTER TABLE runs DROP COLUMN peak_rss_mb")
+    connection.close()
+    read_only = Store(root, read_only=True)  # read as it is, changing nothing
+    try:
+        run = read_only.run("r1")
+        assert (run.status, run.wall_time_s, run.peak_rss_mb) == ("finished", 5.0, None)
+        assert read_only.curve("r1", "eval/x")[1].tolist() == [2.0] and "peak_rss_mb" not in read_only.export_run("r1")
+    finally:
+        read_only.close()
+    with sqlite3.connect(root / "results.sqlite") as connection:
+        assert "peak_rss_mb" not in {row[1] for row in connection.execute("PRAGMA table_info(runs)")}
+    connection.close()
+    store = Store(root)  # a writable open adds the column; the run keeps its data and reads as unmeasured
+    try:
+        assert store.run("r1").peak_rss_mb is None and store.artifact("r1", "map")[1].tolist() == [[1, 1], [1, 1]]
+        store.raise_peak_memory("r1", 120.0)
+        assert store.run("r1").peak_rss_mb == 120.0
+    finally:
+        store.close()
+
+
 def test_incompatible_store_is_refused_and_left_untouched(tmp_path):
     folder = tmp_path / "out"
     Store(folder).close()
