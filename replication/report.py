@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import ast
 import base64
+import contextlib
 import html
 import inspect
 import io
 import json
 import re
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -32,9 +35,10 @@ from ..benchmark.interfaces import MethodVariant
 from ..benchmark.registry import MethodNotFound, load_method
 from . import stats
 from .claims import CheckResult, ClaimResult, ResultTable, declared_behaviour_version, evaluate_claims
+from .imports import import_records
 from .outside import Comparison, outside_comparisons
 from .spec import Spec, load_planned, load_specs
-from .store import Store
+from .store import Store, StoreError
 
 STRIP_SCALE = 2  # strips' cells are drawn at twice the images' size
 VERDICT_WORDS = {
@@ -135,39 +139,43 @@ def verdict_badge(verdict: str) -> str:
     return f"<span class='verdict {verdict.replace(' ', '-')}'>{html.escape(VERDICT_WORDS[verdict])}</span>"
 
 
-def summary_table(results: list[ClaimResult]) -> Section:
-    """One row per claim: its id, the thesis's sentence, the verdict, the deciding check's effect, seeds per arm."""
-    header = [
-        "claim",
-        "the thesis says",
-        "verdict",
-        "effect [95% t-interval] of the deciding check",
-        "seeds per arm (lost)",
-    ]
+def _effect_text(claim: ClaimResult) -> str:
+    deciding = _deciding_check(claim)
+    if deciding is None:
+        return "no data yet"
+    if len(claim.checks) <= 1:
+        return _format_interval(deciding.effect)
+    which = f"weakest of {len(claim.checks)} checks" if claim.combine == "all" else f"strongest of {len(claim.checks)}"
+    return f"{_format_interval(deciding.effect)} ({which})"
+
+
+def _prefixed(label: str, name: str) -> str:
+    return f"{label}: {name}" if label else name
+
+
+def summary_table(sets: list[tuple[str, list[ClaimResult]]]) -> Section:
+    """One row per claim: its id and the thesis's sentence, then for each set of runs (labelled when there are
+    several, e.g. goalbench's reference runs and yours) the verdict, the deciding check's effect and the seeds per
+    arm. The sets hold the same claims in the same order (the spec's)."""
+    header = ["claim", "the thesis says"]
+    for label, _ in sets:
+        header += [
+            _prefixed(label, "verdict"),
+            _prefixed(label, "effect [95% t-interval] of the deciding check"),
+            _prefixed(label, "seeds per arm (lost)"),
+        ]
     rows, cells_html = [], []
-    for claim in results:
-        deciding = _deciding_check(claim)
-        effect = (
-            "no data yet"
-            if deciding is None
-            else (
-                f"{_format_interval(deciding.effect)}"
-                + (
-                    f" (weakest of {len(claim.checks)} checks)"
-                    if claim.combine == "all" and len(claim.checks) > 1
-                    else f" (strongest of {len(claim.checks)})"
-                    if len(claim.checks) > 1
-                    else ""
-                )
-            )
-        )
-        row = [claim.id, claim.text, VERDICT_MARK[claim.verdict], effect, seeds_per_arm(claim)]
+    for index, claim in enumerate(sets[0][1]):
+        row, verdicts = [claim.id, claim.text], {}
+        for _, claims in sets:
+            verdicts[len(row)] = claims[index].verdict
+            row += [VERDICT_MARK[claims[index].verdict], _effect_text(claims[index]), seeds_per_arm(claims[index])]
         rows.append(row)
         cells_html.append(
             "<tr>"
             + "".join(
-                f"<td>{html.escape(cell)}</td>" if index != 2 else f"<td>{verdict_badge(claim.verdict)}</td>"
-                for index, cell in enumerate(row)
+                f"<td>{verdict_badge(verdicts[column])}</td>" if column in verdicts else f"<td>{html.escape(cell)}</td>"
+                for column, cell in enumerate(row)
             )
             + "</tr>"
         )
@@ -431,10 +439,21 @@ def _thesis_points(
     return points
 
 
-def curve_figure(table: ResultTable, figure: dict[str, Any], reference: dict[str, Any] | None = None) -> str | None:
-    """Mean curves with their band over seeds, one colour per variant (outside methods dashed), the thesis's
-    final values as diamonds where it states numbers, and the spec's reference lines."""
+def curve_figure(
+    table: ResultTable,
+    figure: dict[str, Any],
+    reference: dict[str, Any] | None = None,
+    reference_runs: ResultTable | None = None,
+) -> str | None:
+    """Mean curves with their band over seeds, one colour per variant (outside methods dashed, goalbench's reference
+    runs dotted, labelled "(reference runs)"), the thesis's final values as diamonds where it states numbers, and
+    the spec's reference lines."""
     rows = _curve_rows(table, figure["metric"], figure.get("task"), figure.get("band", "std"))
+    if reference_runs is not None:
+        rows += [
+            {**row, "variant": f"{row['variant']} (reference runs)", "source": "reference"}
+            for row in _curve_rows(reference_runs, figure["metric"], figure.get("task"), figure.get("band", "std"))
+        ]
     if not rows:
         return None
     integer_steps = table.spec.budget_unit == "iterations"
@@ -469,11 +488,11 @@ def curve_figure(table: ResultTable, figure: dict[str, Any], reference: dict[str
             strokeDash=alt.StrokeDash(
                 "source:N",
                 title="method",
-                scale=alt.Scale(domain=["spec", "outside"], range=[[1, 0], [6, 3]]),
+                scale=alt.Scale(domain=["spec", "outside", "reference"], range=[[1, 0], [6, 3], [2, 2]]),
                 legend=None,
             ),
         )
-    )  # the labels already say "(outside)"
+    )  # the labels already say "(outside)" or "(reference runs)"
     layers = [band, line]
     points = _thesis_points(table, figure, reference or {}, rows)
     if points:
@@ -716,48 +735,57 @@ def _thesis_value(reference: dict[str, Any], task: str, variant: str, metric: st
     return str(values.get(variant, {}).get(metric, reference.get("not_stated", "not stated")))
 
 
-def final_table(table: ResultTable, reference: dict[str, Any]) -> Section:
-    """Final values per task, variant and metric: mean (standard error) in the thesis's units (the spec's
-    ``table_scale``, e.g. Table 2.1's ×100) beside the thesis's verbatim number, then the spread and the 95%
-    t-interval of the mean (the interval the verdicts use). Standard deviations and errors use ddof 1."""
-    spec, metrics = table.spec, table.spec.table_metrics
+def _final_cells(table: ResultTable, key: str, metric: str, task: str | None) -> dict[str, str] | None:
+    """The final values of one variant and metric (on one task): seeds, mean (s.e.), mean ± std, IQM and the 95%
+    t-interval of the mean, in the thesis's units; None when no finished run has them."""
+    scale = table.spec.table_scale.get(metric, 1.0)
+    values = table.values(key, metric, "final", task) * scale
+    if values.size == 0:
+        return None
+    seeds = values.shape[0]
+    ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
+    error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
+    return {
+        "seeds": str(seeds),
+        "mean (s.e.)": f"{values.mean():.3g} ({error:.2g})",
+        "mean ± std": f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
+        "IQM": f"{stats.iqm(values):.4g}",
+        "95% t-interval of mean": "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]",
+    }
+
+
+def final_table(tables: list[tuple[str, ResultTable]], reference: dict[str, Any]) -> Section:
+    """Final values per task, variant and metric: the thesis's verbatim number, then for each set of runs (labelled
+    when there are several: goalbench's reference runs and yours) mean (standard error) in the thesis's units (the
+    spec's ``table_scale``, e.g. Table 2.1's ×100), the spread and the 95% t-interval of the mean (the interval the
+    verdicts use). Standard deviations and errors use ddof 1."""
+    spec, metrics = tables[0][1].spec, tables[0][1].spec.table_metrics
     multi_task = len(spec.tasks) > 1
-    header = ["task"] * multi_task + [
-        "variant",
-        "metric",
-        "seeds",
-        "mean (s.e.)",
-        "thesis",
-        "mean ± std",
-        "IQM",
-        "95% t-interval of mean",
-    ]
-    rows = []
+    shown = ["seeds", "mean (s.e.)", "mean ± std", "IQM", "95% t-interval of mean"]
+    if len(tables) > 1:  # side by side, the spread columns would crowd out the comparison
+        shown = ["seeds", "mean (s.e.)", "95% t-interval of mean"]
+    header = ["task"] * multi_task + ["variant", "metric", "thesis"]
+    header += [_prefixed(label, name) for label, _ in tables for name in shown]
+    columns = list(dict.fromkeys(column for _, table in tables for column in table.columns()))
     own = {variant.key for variant in spec.variants}
+    rows = []
     for task in spec.tasks if multi_task else [None]:
-        for key, label in table.columns():
+        for key, label in columns:
             for metric in metrics:
-                scale = spec.table_scale.get(metric, 1.0)
-                values = table.values(key, metric, "final", task) * scale
-                if values.size == 0:
+                found = [_final_cells(table, key, metric, task) for _, table in tables]
+                if all(cells is None for cells in found):
                     continue
-                seeds = values.shape[0]
-                ci = stats.mean_interval(values.mean(axis=1)) if seeds >= 2 else None
-                error = values.std(ddof=1) / np.sqrt(seeds) if seeds >= 2 else float("nan")
+                scale = spec.table_scale.get(metric, 1.0)
                 rows.append(
                     ([task.removeprefix("goalbench/")] if task is not None else [])  # None: single-task
                     + [
                         label,
                         metric + (f" ×{scale:g}" if scale != 1 else ""),
-                        str(seeds),
-                        f"{values.mean():.3g} ({error:.2g})",
                         _thesis_value(reference, task or "", key, metric, multi_task)
                         if key in own
                         else "— (outside method)",
-                        f"{values.mean():.4g} ± {values.std(ddof=1) if seeds >= 2 else float('nan'):.3g}",
-                        f"{stats.iqm(values):.4g}",
-                        "n/a" if ci is None else f"[{ci.low:.4g}, {ci.high:.4g}]",
                     ]
+                    + [cells[name] if cells else "—" for cells in found for name in shown]
                 )
     return _table(header, rows)
 
@@ -819,41 +847,128 @@ def provenance_table(table: ResultTable) -> Section:
     return section
 
 
-def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str, str, list[ClaimResult]]:
-    table = ResultTable(store, spec, scale)
+def _svg_figure(folder: Path, name: str, title: str, svg: str, sources: list[str]) -> tuple[list[str], list[str]]:
+    """The chart written to ``name``.svg, as Markdown and HTML lines."""
+    (folder / f"{name}.svg").write_text(svg)
+    md = [f"![{title}]({name}.svg)", "", *[f"- {source}" for source in sources], ""]
+    return md, [f"<figure>{svg}<figcaption>{html.escape('; '.join(sources))}</figcaption></figure>"]
+
+
+def _image_figure(
+    folder: Path, name: str, title: str, sheets: list[tuple[str, bytes]], sources: list[str]
+) -> tuple[list[str], list[str]]:
+    """PNG sheets written to ``name``-N.png, as Markdown and HTML (the HTML embeds them)."""
+    md, body = [f"**{title}**", ""], [f"<h3>{html.escape(title)}</h3>"]
+    for number, ((label, png), source) in enumerate(zip(sheets, sources)):
+        (folder / f"{name}-{number + 1}.png").write_bytes(png)
+        md += [f"![{label}]({name}-{number + 1}.png)", "", f"- {source}", ""]
+        body.append(
+            f'<figure><img alt="{html.escape(label)}" src="data:image/png;base64,'
+            f'{base64.b64encode(png).decode()}"><figcaption>{html.escape(source)}</figcaption></figure>'
+        )
+    return md, body
+
+
+REFERENCE_LABEL = "reference runs"
+YOUR_LABEL = "your runs"
+REFERENCE_NOTE = " (goalbench's reference runs)"
+
+
+@dataclass
+class RunSet:
+    """The runs of a spec at one scale from one origin, with their verdicts: the user's own store, or goalbench's
+    committed reference runs (``results/runs``). Verdicts are computed per set, never over both."""
+
+    label: str  # "" when the user's runs are the only set, so the page reads as before
+    table: ResultTable
+    claims: list[ClaimResult]
+    reference: bool
+
+
+def holds(store: Store, spec_id: str, scale: str) -> bool:
+    return any(run.scale == scale for run in store.runs(spec_id))
+
+
+def run_sets(store: Store, spec: Spec, scale: str, reference_runs: Store | None = None) -> list[RunSet]:
+    """Goalbench's reference runs of the spec at ``scale`` (when given and it holds some), then the user's runs
+    (when they hold some, or when there is nothing else)."""
+    sets = []
+    if reference_runs is not None and holds(reference_runs, spec.id, scale):
+        table = ResultTable(reference_runs, spec, scale)
+        sets.append(RunSet(REFERENCE_LABEL, table, evaluate_claims(reference_runs, spec, scale), True))
+    if not sets or holds(store, spec.id, scale):
+        label = YOUR_LABEL if sets else ""
+        sets.append(RunSet(label, ResultTable(store, spec, scale), evaluate_claims(store, spec, scale), False))
+    return sets
+
+
+def _commits(table: ResultTable) -> str:
+    commits = sorted({(run.git_commit or "unknown")[:7] for runs in table.runs.values() for run in runs})
+    return ", ".join(commits) or "none finished"
+
+
+def _set_line(run_set: RunSet) -> str:
+    seeds = len({run.seed for runs in run_set.table.runs.values() for run in runs})
+    if run_set.reference:
+        return (
+            f"Reference runs: goalbench's own runs, committed in results/runs (not yours): {seeds} seeds per variant "
+            f"at most, trained at commit {_commits(run_set.table)}; their verdicts are computed apart from yours."
+        )
+    return f"{'Your runs: ' if run_set.label else 'Seeds: '}{seeds} finished per variant at most."
+
+
+def _titled(run_set: RunSet, title: str) -> str:
+    return f"{title} ({run_set.label})" if run_set.label else title
+
+
+def spec_report(
+    store: Store, spec: Spec, scale: str, folder: Path, reference_runs: Store | None = None
+) -> tuple[str, str, list[RunSet]]:
+    """The page of one spec at one scale, as Markdown and HTML, and the run sets its verdicts came from: goalbench's
+    reference runs beside the user's runs when ``reference_runs`` holds some of this spec at this scale."""
+    sets = run_sets(store, spec, scale, reference_runs)
+    yours = next((run_set for run_set in sets if not run_set.reference), None)
     reference = reference_numbers(spec)
-    claims = evaluate_claims(store, spec, scale)
-    seeds = sorted({run.seed for runs in table.runs.values() for run in runs})
     settings = spec.scales[scale]
     budgets = ", ".join(f"{task} {settings.budget_for(task).budget}" for task in spec.tasks)
     budget_text = f"{budgets} {spec.budget_unit}" if settings.task_budgets else f"{settings.budget} {spec.budget_unit}"
+    lines = [_set_line(run_set) for run_set in sets]
+    if yours is None:
+        lines.append("You have no runs of this result at this scale: everything below is goalbench's reference runs.")
     md = [
         f"# {spec.id}: {spec.title}",
         "",
-        f"Source: {spec.source}. Scale **{scale}** ({budget_text}; {settings.note}). "
-        f"Seeds: {len(seeds)} finished per variant at most.",
+        f"Source: {spec.source}. Scale **{scale}** ({budget_text}; {settings.note}).",
         "",
     ]
+    md += [*lines, ""]
     body = [
         f"<h1>{html.escape(spec.id)}: {html.escape(spec.title)}</h1>",
         f"<p>Source: {html.escape(spec.source)}. Scale <b>{scale}</b> ({html.escape(budget_text)}; "
-        f"{html.escape(settings.note)}). Seeds: {len(seeds)}.</p>",
+        f"{html.escape(settings.note)}).</p>",
+        *[f"<p>{html.escape(line)}</p>" for line in lines],
     ]
-    stale = stale_note(table)
-    if stale:
-        md += [f"> **Stale:** {stale}", ""]
-        body.append(f"<p class='note'><b>Stale:</b> {html.escape(stale)}</p>")
+    for run_set in sets:
+        stale = stale_note(run_set.table)
+        if stale:
+            md += [f"> **Stale{f' ({run_set.label})' if run_set.label else ''}:** {stale}", ""]
+            body.append(f"<p class='note'><b>Stale:</b> {html.escape(stale)}</p>")
     if scale == "smoke":
         warning = "Smoke scale checks the plumbing only: no claim is evaluated; the effects are shown for debugging."
         md += [f"> {warning}", ""]
         body.append(f"<p><i>{html.escape(warning)}</i></p>")
-    section = summary_table(claims)
+    section = summary_table([(run_set.label, run_set.claims) for run_set in sets])
     md += ["## Claims", "", section.markdown]
     body += ["<h2>Claims</h2>", section.html]
-    section = claims_section(claims)
-    md += ["### Checks behind each verdict", "", section.markdown, f"> {METHODS_NOTE}", ""]
-    body += ["<h3>Checks behind each verdict</h3>", section.html, f"<p class='note'>{html.escape(METHODS_NOTE)}</p>"]
-    if table.outside:
+    for run_set in sets:
+        title = _titled(run_set, "Checks behind each verdict")
+        section = claims_section(run_set.claims)
+        md += [f"### {title}", "", section.markdown]
+        body += [f"<h3>{html.escape(title)}</h3>", section.html]
+    md += [f"> {METHODS_NOTE}", ""]
+    body.append(f"<p class='note'>{html.escape(METHODS_NOTE)}</p>")
+    if yours is not None and yours.table.outside:
+        table = yours.table
         intro = (
             f"Outside methods ({', '.join(table.outside)}) trained on the same tasks, budgets and fixed evaluators; "
             "each is compared with each of the spec's variants on the final value of every table metric that has "
@@ -865,51 +980,45 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         section = comparisons_section(outside_comparisons(table))
         md += ["## Outside methods against the thesis's", "", intro, "", section.markdown]
         body += ["<h2>Outside methods against the thesis's</h2>", f"<p>{html.escape(intro)}</p>", section.html]
-    section = seeds_table(table)
-    md += ["## Seeds: planned, finished, lost", "", section.markdown]
-    body += ["<h2>Seeds: planned, finished, lost</h2>", section.html]
+    for run_set in sets:
+        title = _titled(run_set, "Seeds: planned, finished, lost")
+        section = seeds_table(run_set.table)
+        md += [f"## {title}", "", section.markdown]
+        body += [f"<h2>{html.escape(title)}</h2>", section.html]
     if reference.get("note"):
         md += [f"Thesis reference: {reference['note']}", ""]
         body.append(f"<p>Thesis reference: {html.escape(reference['note'])}</p>")
-    section = final_table(table, reference)
+    section = final_table([(run_set.label, run_set.table) for run_set in sets], reference)
     md += ["## Final values beside the thesis", "", section.markdown]
     body += ["<h2>Final values beside the thesis</h2>", section.html]
     md += ["## Figures", ""]
     body.append("<h2>Figures</h2>")
+    # A curve draws the user's runs with the reference runs' curves beside them; images, heat maps and traces need
+    # stored arrays, which only the user's own runs have (a run record carries curves only).
+    drawn = yours if yours is not None and any(yours.table.runs.values()) else sets[0]
+    beside = next((s.table for s in sets if s.reference), None) if not drawn.reference else None
+    missing = "not in the reference runs (their records carry curves, not arrays)" if drawn.reference else "no data yet"
     for index, figure in enumerate(spec.figures):
-        sources: list[str] = []
-        if figure["kind"] in IMAGE_FIGURES:
-            sheets, sources = IMAGE_FIGURES[figure["kind"]](table, figure)
-            if not sheets:
-                md += [f"*{figure['title']}: no data yet.*", ""]
-                continue
-            md += [f"**{figure['title']}**", ""]
-            body.append(f"<h3>{html.escape(figure['title'])}</h3>")
-            for number, ((label, png), source) in enumerate(zip(sheets, sources)):
-                name = f"{spec.id}-{scale}-figure-{index + 1}-{number + 1}.png"
-                (folder / name).write_bytes(png)
-                md += [f"![{label}]({name})", "", f"- {source}", ""]
-                body.append(
-                    f'<figure><img alt="{html.escape(label)}" src="data:image/png;base64,'
-                    f'{base64.b64encode(png).decode()}"><figcaption>{html.escape(source)}</figcaption></figure>'
-                )
-            continue
+        name = f"{spec.id}-{scale}-figure-{index + 1}"
+        md_part, html_part = [f"*{figure['title']}: {missing}.*", ""], []
         if figure["kind"] == "curve":
-            svg = curve_figure(table, figure, reference)
-            sources = [
-                f"{BAND_TEXT[figure.get('band', 'std')]} of {figure['metric']} from the runs listed under Provenance"
-            ]
-        elif figure["kind"] == "trace":
-            svg, sources = trace_figure(table, figure)
-        else:  # heatmaps (spec.FIGURE_KINDS)
-            svg, sources = heatmap_figure(table, figure)
-        if svg is None:
-            md += [f"*{figure['title']}: no data yet.*", ""]
-            continue
-        name = f"{spec.id}-{scale}-figure-{index + 1}.svg"
-        (folder / name).write_text(svg)
-        md += [f"![{figure['title']}]({name})", "", *[f"- {s}" for s in sources], ""]
-        body += [f"<figure>{svg}<figcaption>{html.escape('; '.join(sources))}</figcaption></figure>"]
+            svg = curve_figure(drawn.table, figure, reference, beside)
+            whose = REFERENCE_NOTE if drawn.reference else ", goalbench's reference runs dotted" * (beside is not None)
+            band = BAND_TEXT[figure.get("band", "std")]
+            sources = [f"{band} of {figure['metric']} from the runs listed under Provenance{whose}"]
+            if svg is not None:
+                md_part, html_part = _svg_figure(folder, name, figure["title"], svg, sources)
+        elif figure["kind"] in IMAGE_FIGURES:
+            sheets, sources = IMAGE_FIGURES[figure["kind"]](drawn.table, figure)
+            if sheets:
+                md_part, html_part = _image_figure(folder, name, figure["title"], sheets, sources)
+        else:
+            maker = trace_figure if figure["kind"] == "trace" else heatmap_figure  # spec.FIGURE_KINDS
+            svg, sources = maker(drawn.table, figure)
+            if svg is not None:
+                md_part, html_part = _svg_figure(folder, name, figure["title"], svg, sources)
+        md += md_part
+        body += html_part
     for title, entries in (
         ("Deviations from the thesis", spec.deviations),
         ("Choices where the thesis is silent", spec.choices),
@@ -926,10 +1035,12 @@ def spec_report(store: Store, spec: Spec, scale: str, folder: Path) -> tuple[str
         body += [f"<h2>{html.escape(title)}</h2>", section.html]
     if settings.note:
         md += [f"Scale note: {settings.note}", ""]
-    section = provenance_table(table)
-    md += ["## Provenance", "", section.markdown]
-    body += ["<h2>Provenance</h2>", section.html]
-    return "\n".join(md), "\n".join(body), claims
+    for run_set in sets:
+        title = _titled(run_set, "Provenance")
+        section = provenance_table(run_set.table)
+        md += [f"## {title}", "", section.markdown]
+        body += [f"<h2>{html.escape(title)}</h2>", section.html]
+    return "\n".join(md), "\n".join(body), sets
 
 
 _STYLE = (
@@ -960,84 +1071,173 @@ def seeds_per_arm(claim: ClaimResult) -> str:
     return spread + (f" ({lost} lost over the checks)" if lost else "")
 
 
-def write_report(store_root: str | Path, report_dir: str | Path | None = None) -> Path:
+@contextlib.contextmanager
+def reference_store(records: str | Path | None, scales: set[str]) -> Iterator[tuple[Store | None, str | None]]:
+    """goalbench's committed reference runs (the run records in ``records``, e.g. ``results/runs``) at ``scales``,
+    imported into a temporary store; with a note when there are none or they cannot be read (then no store: a
+    damaged record leaves the user's report as it was). ``replicate import`` checks each record."""
+    if records is None:
+        yield None, None
+        return
+    folder = Path(records)
+    picked = []
+    for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+        try:
+            if json.loads(path.read_text()).get("scale") in scales:
+                picked.append(path)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            picked.append(path)  # the import names what is wrong with it
+    if not picked:
+        yield None, None
+        return
+    with tempfile.TemporaryDirectory(prefix="goalbench-reference-runs-") as scratch:
+        chosen = Path(scratch) / "records"
+        chosen.mkdir()
+        for path in picked:
+            (chosen / path.name).symlink_to(path.resolve())
+        try:
+            import_records(chosen, Path(scratch) / "store")
+        except StoreError as error:
+            yield None, f"the reference runs in {folder} are not shown: {error}"
+            return
+        store = Store(Path(scratch) / "store", read_only=True)
+        try:
+            yield store, None
+        finally:
+            store.close()
+
+
+def _index_cells(claims: dict[str, ClaimResult], labels: list[str]) -> tuple[list[str], dict[int, str]]:
+    """Per run set (in ``labels``' order): the claim's verdict and seeds, or "no runs"; and which cells are verdicts
+    (their column offset: the HTML draws them as badges)."""
+    cells, verdicts = [], {}
+    for label in labels:
+        claim = claims.get(label)
+        if claim is None:
+            cells += ["no runs", ""]
+        else:
+            verdicts[len(cells)] = claim.verdict
+            cells += [VERDICT_MARK[claim.verdict], seeds_per_arm(claim)]
+    return cells, verdicts
+
+
+def write_report(
+    store_root: str | Path, report_dir: str | Path | None = None, reference_records: str | Path | None = None
+) -> Path:
     """Write ``index.md``, ``index.html`` and one pair per spec and scale into ``report_dir`` (default: the store's
-    ``report/``); return the folder."""
+    ``report/``); return the folder. With ``reference_records`` (a folder of run records, e.g. ``results/runs``), the
+    report also shows goalbench's reference runs at the scales the store holds, beside the store's runs with their
+    own verdicts, and alone for the results the store has none of."""
     store = Store(store_root, read_only=True)
     try:
         specs = load_specs()
         folder = Path(report_dir) if report_dir is not None else Path(store_root) / "report"
         folder.mkdir(parents=True, exist_ok=True)
-        header = ["result", "scale", "claim", "verdict", "seeds per arm (lost)"]
-        rows: list[tuple[str, str, list[str], str]] = []  # (page stem, verdict, cells, claim text)
-        lost = []
-        for spec_id in store.spec_ids():
-            if spec_id not in specs:
-                rows.append(("", "", [spec_id, "", "", "stored by another goalbench version; not reported", ""], ""))
-                continue
-            scales = sorted({run.scale for run in store.runs(spec_id)})
-            for scale in scales:
-                markdown, body, claims = spec_report(store, specs[spec_id], scale, folder)
-                lost += lost_rows(ResultTable(store, specs[spec_id], scale))
-                stem = f"{spec_id}-{scale}"
-                (folder / f"{stem}.md").write_text(markdown)
-                (folder / f"{stem}.html").write_text(_page(stem, body))
-                rows += [
-                    (
-                        stem,
-                        claim.verdict,
-                        [spec_id, scale, claim.id, VERDICT_MARK[claim.verdict], seeds_per_arm(claim)],
-                        claim.text,
-                    )
-                    for claim in claims
-                ]
-        index_md = ["# goalbench replication report", ""]
-        index_html = []
-        running = store.runs_in_progress()
-        if running:  # another replicate process is training runs of this folder right now
-            note = (
-                f"PARTIAL: {len(running)} run{'s are' if len(running) > 1 else ' is'} still running in another "
-                "process; these verdicts will change."
-            )
-            index_md += [f"> **{note}**", ""]
-            index_html.append(f"<p class='partial'><b>{html.escape(note)}</b></p>")
-        index_md += ["| " + " | ".join(header) + " |", "|---|---|---|---|---|"]
-        index_md += [
-            "| " + " | ".join([f"[{cells[0]}]({stem}.md)" if stem else cells[0], *cells[1:]]) + " |"
-            for stem, _, cells, _ in rows
-        ]
-        table_rows = "".join(
-            "<tr>"
-            + (
-                f"<td><a href='{stem}.html'>{html.escape(cells[0])}</a></td>"
-                if stem
-                else f"<td>{html.escape(cells[0])}</td>"
-            )
-            + f"<td>{html.escape(cells[1])}</td><td title='{html.escape(text)}'>{html.escape(cells[2])}</td>"
-            + (f"<td>{verdict_badge(verdict)}</td>" if verdict else f"<td>{html.escape(cells[3])}</td>")
-            + f"<td>{html.escape(cells[4])}</td></tr>"
-            for stem, verdict, cells, text in rows
-        )
-        index_html.append(
-            f"<table><thead><tr>{''.join(f'<th>{h}</th>' for h in header)}</tr></thead>"
-            f"<tbody>{table_rows}</tbody></table>"
-        )
-        if lost:
-            section = _table(["result", "scale", "variant", "task", "seeds"], lost)
-            index_md += ["", "## Lost and pending seeds", "", section.markdown.rstrip("\n")]
-            index_html += ["<h2>Lost and pending seeds</h2>", section.html]
-        robot = [result for result in load_planned().values() if result.not_reproducible]
-        if robot:
-            section = _table(
-                ["result", "why", "simulated counterpart"],
-                [[f"{r.id}: {r.title}", r.not_reproducible, r.counterpart] for r in robot],
-            )
-            index_md += ["", "## Not reproducible in simulation", "", section.markdown.rstrip("\n")]
-            index_html += ["<h2>Not reproducible in simulation</h2>", section.html]
-        (folder / "index.md").write_text("\n".join(index_md) + "\n")
-        (folder / "index.html").write_text(
-            _page("goalbench report", "<h1>goalbench replication report</h1>" + "".join(index_html))
-        )
+        scales = {run.scale for run in store.runs()}
+        with reference_store(reference_records, scales) as (reference_runs, reference_problem):
+            _write_pages(store, reference_runs, reference_problem, specs, folder)
         return folder
     finally:
         store.close()
+
+
+def _write_pages(
+    store: Store, reference_runs: Store | None, reference_problem: str | None, specs: dict[str, Spec], folder: Path
+) -> None:
+    labels = [REFERENCE_LABEL, YOUR_LABEL] if reference_runs is not None else [""]
+    header = ["result", "scale", "claim"]
+    header += [_prefixed(label, name) for label in labels for name in ("verdict", "seeds per arm (lost)")]
+    rows: list[tuple[str, list[str], dict[int, str], str]] = []  # (page stem, cells, verdict columns, claim text)
+    lost = []
+    spec_ids = store.spec_ids()
+    if reference_runs is not None:
+        spec_ids += [spec_id for spec_id in reference_runs.spec_ids() if spec_id not in spec_ids]
+    for spec_id in spec_ids:
+        if spec_id not in specs:
+            note = "stored by another goalbench version; not reported"
+            rows.append(("", [spec_id, "", "", note] + [""] * (len(header) - 4), {}, ""))
+            continue
+        scales = {run.scale for run in store.runs(spec_id)}
+        scales |= {run.scale for run in reference_runs.runs(spec_id)} if reference_runs else set()
+        for scale in sorted(scales):
+            markdown, body, sets = spec_report(store, specs[spec_id], scale, folder, reference_runs)
+            lost += [row for run_set in sets if not run_set.reference for row in lost_rows(run_set.table)]
+            stem = f"{spec_id}-{scale}"
+            (folder / f"{stem}.md").write_text(markdown)
+            (folder / f"{stem}.html").write_text(_page(stem, body))
+            by_label = {
+                (REFERENCE_LABEL if run_set.reference else YOUR_LABEL) if reference_runs else "": run_set
+                for run_set in sets
+            }
+            for index, claim in enumerate(sets[0].claims):
+                found = {label: run_set.claims[index] for label, run_set in by_label.items()}
+                cells, verdicts = _index_cells(found, labels)
+                rows.append(
+                    (stem, [spec_id, scale, claim.id, *cells], {3 + k: v for k, v in verdicts.items()}, claim.text)
+                )
+    index_md = ["# goalbench replication report", ""]
+    index_html = []
+    notes = []
+    running = store.runs_in_progress()
+    if running:  # another replicate process is training runs of this folder right now
+        notes.append(
+            f"PARTIAL: {len(running)} run{'s are' if len(running) > 1 else ' is'} still running in another "
+            "process; these verdicts will change."
+        )
+    for note in notes:
+        index_md += [f"> **{note}**", ""]
+        index_html.append(f"<p class='partial'><b>{html.escape(note)}</b></p>")
+    if reference_runs is not None:
+        count = len({run.run_id for run in reference_runs.runs()})
+        line = (
+            f"Beside your runs: goalbench's reference runs ({count} runs committed in results/runs, at the scales "
+            "your runs use). They are goalbench's own runs of the same specs, not yours; each column's verdicts come "
+            "from its own runs only, and a result you have not run shows the reference runs alone."
+        )
+        index_md += [line, ""]
+        index_html.append(f"<p class='note'>{html.escape(line)}</p>")
+    if reference_problem is not None:
+        index_md += [f"> {reference_problem}", ""]
+        index_html.append(f"<p class='note'>{html.escape(reference_problem)}</p>")
+    index_md += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    index_md += [
+        "| " + " | ".join([f"[{cells[0]}]({stem}.md)" if stem else cells[0], *cells[1:]]) + " |"
+        for stem, cells, _, _ in rows
+    ]
+    table_rows = "".join(
+        "<tr>"
+        + (
+            f"<td><a href='{stem}.html'>{html.escape(cells[0])}</a></td>"
+            if stem
+            else f"<td>{html.escape(cells[0])}</td>"
+        )
+        + f"<td>{html.escape(cells[1])}</td><td title='{html.escape(text)}'>{html.escape(cells[2])}</td>"
+        + "".join(
+            f"<td>{verdict_badge(verdicts[column])}</td>"
+            if column in verdicts
+            else f"<td>{html.escape(cells[column])}</td>"
+            for column in range(3, len(cells))
+        )
+        + "</tr>"
+        for stem, cells, verdicts, text in rows
+    )
+    index_html.append(
+        f"<table><thead><tr>{''.join(f'<th>{html.escape(h)}</th>' for h in header)}</tr></thead>"
+        f"<tbody>{table_rows}</tbody></table>"
+    )
+    if lost:
+        section = _table(["result", "scale", "variant", "task", "seeds"], lost)
+        index_md += ["", "## Lost and pending seeds", "", section.markdown.rstrip("\n")]
+        index_html += ["<h2>Lost and pending seeds</h2>", section.html]
+    robot = [result for result in load_planned().values() if result.not_reproducible]
+    if robot:
+        section = _table(
+            ["result", "why", "simulated counterpart"],
+            [[f"{r.id}: {r.title}", r.not_reproducible, r.counterpart] for r in robot],
+        )
+        index_md += ["", "## Not reproducible in simulation", "", section.markdown.rstrip("\n")]
+        index_html += ["<h2>Not reproducible in simulation</h2>", section.html]
+    (folder / "index.md").write_text("\n".join(index_md) + "\n")
+    (folder / "index.html").write_text(
+        _page("goalbench report", "<h1>goalbench replication report</h1>" + "".join(index_html))
+    )
