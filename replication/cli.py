@@ -23,7 +23,7 @@ from collections import Counter
 
 from ..benchmark.registry import MethodNotFound, parse_outside_method, task_kind
 from . import plan
-from .executors import BACKENDS, progress_display, run_local, run_ray
+from .executors import BACKENDS, ClusterError, progress_display, run_local, run_ray
 from .exports import export_store
 from .preflight import needed_capabilities, plan_mismatches
 from .report import VERDICT_MARK, write_report
@@ -509,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
             from .leaderboard import command_leaderboard
 
             return command_leaderboard(args.sources, args.out, specs)
-    except (UsageError, MethodNotFound, StoreError) as error:
+    except (UsageError, MethodNotFound, StoreError, ClusterError) as error:
         print(f"replicate: error: {error}", file=sys.stderr)
         return 2
     parser.print_help()
