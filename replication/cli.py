@@ -3,6 +3,7 @@
 replicate list
 replicate plan chapter3 --scale quick               (runs, CPU-hours, wall time, memory; nothing trains)
 replicate plan all --scale quick --budget 1         (the whole claims 1 CPU-hour settles, and the command)
+replicate plan fig-2.4 --task goalbench/Box2D-v1    (only that task's runs; with --budget, the claims they settle)
 replicate fig-3.11 --seeds 9 --scale quick          (same as: replicate run fig-3.11 ...)
 replicate chapter3 --seeds 5 --out goalbench-results/ch3 --jobs 2 --backend ray
 replicate fig-3.11 --method mypkg.mod:MyMethod      (adds an outside method to the figure)
@@ -71,6 +72,37 @@ def _targets_help(specs: dict[str, Spec]) -> str:
     return "\n".join(lines)
 
 
+def _add_target_options(parser: argparse.ArgumentParser, *, out_help: str, budget_help: str) -> None:
+    """The target and the options 'run' and 'plan' share, declared once so that their meaning and help cannot drift;
+    ``out_help`` and ``budget_help`` say what the command does with its --out and --budget."""
+    parser.add_argument("target", help="result id (e.g. fig-3.11), chapter (e.g. chapter3) or 'all'")
+    parser.add_argument(
+        "--seeds", type=_positive_int, help="seeds per variant (default: the spec's own count; 2 at scale smoke)"
+    )
+    parser.add_argument(
+        "--scale",
+        choices=SCALES,
+        default="quick",
+        help="smoke: CI seconds; quick: one CPU machine; paper: the thesis's budget (default quick)",
+    )
+    parser.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default ./{DEFAULT_OUT}); {out_help}")
+    parser.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=os.cpu_count() or 1,
+        help="parallel runs, one core and torch thread each (default: the number of cores; lowered where that "
+        "many runs would not fit this machine's memory)",
+    )
+    parser.add_argument(
+        "--task",
+        action="append",
+        default=[],
+        metavar="TASK_ID",
+        help="only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may repeat",
+    )
+    parser.add_argument("--budget", type=_positive_float, metavar="CPU_HOURS", help=budget_help)
+
+
 def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="replicate",
@@ -87,22 +119,11 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         epilog=_targets_help(specs),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    run.add_argument("target", help="result id (e.g. fig-3.11), chapter (e.g. chapter3) or 'all'")
-    run.add_argument(
-        "--seeds", type=_positive_int, help="seeds per variant (default: the spec's own count; 2 at scale smoke)"
-    )
-    run.add_argument(
-        "--scale",
-        choices=SCALES,
-        default="quick",
-        help="smoke: CI seconds; quick: one CPU machine; paper: the thesis's budget (default quick)",
-    )
-    run.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default ./{DEFAULT_OUT}); reused to resume")
-    run.add_argument(
-        "--jobs",
-        type=_positive_int,
-        default=os.cpu_count() or 1,
-        help="parallel runs, one torch thread each (default: the number of cores)",
+    _add_target_options(
+        run,
+        out_help="reused to resume; the report covers whatever it holds",
+        budget_help="start only the runs whose estimated cost fits this many CPU-hours, checked before the start "
+        "(see 'replicate plan')",
     )
     run.add_argument("--backend", choices=BACKENDS, default="local", help="local process pool or Ray (default local)")
     run.add_argument("--address", help="with --backend ray: the address of a running Ray cluster")
@@ -114,14 +135,6 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         help="add an outside Method (import path; a TOML file of its config's fields after @) as an "
         "extra variant; may repeat. Checked against every result before anything trains",
     )
-    run.add_argument(
-        "--task",
-        action="append",
-        default=[],
-        metavar="TASK_ID",
-        help="run only the results' runs on this task (its full id, e.g. goalbench/Box2D-v1); may "
-        "repeat. The report covers whatever the folder holds",
-    )
     run.add_argument("--device", default="cpu", help="torch device for the methods: cpu (default) or cuda")
     run.add_argument("--no-recordings", action="store_true", help="skip the rerun .rrd recordings")
     run.add_argument(
@@ -132,29 +145,16 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         help="run only the runs this claim of the results needs (e.g. C-3.11a; 'replicate plan --budget' "
         "prints them); may repeat",
     )
-    run.add_argument(
-        "--budget",
-        type=_positive_float,
-        metavar="CPU_HOURS",
-        help="start only the runs whose estimated cost fits this many CPU-hours (see 'replicate plan')",
-    )
     plan = sub.add_parser(
         "plan",
         help="the runs a target needs, which are finished, their estimated CPU-hours, wall time and memory",
     )
-    plan.add_argument("target", help="result id, chapter or 'all', as for run")
-    plan.add_argument("--scale", choices=SCALES, default="quick", help="smoke, quick or paper (default quick)")
-    plan.add_argument("--seeds", type=_positive_int, help="seeds per variant (default: the spec's own count)")
-    plan.add_argument(
-        "--jobs", type=_positive_int, default=os.cpu_count() or 1, help="parallel runs (default: the number of cores)"
+    _add_target_options(
+        plan,
+        out_help="only read",
+        budget_help="pick the whole claims these CPU-hours settle, cheapest first, and print the command that runs "
+        "them (with --task: only claims all of whose runs are on those tasks)",
     )
-    plan.add_argument(
-        "--budget",
-        type=_positive_float,
-        metavar="CPU_HOURS",
-        help="pick the whole claims these CPU-hours settle, cheapest first, and print the command that runs them",
-    )
-    plan.add_argument("--out", default=DEFAULT_OUT, help=f"results folder (default ./{DEFAULT_OUT}); only read")
     plan.add_argument(
         "--check",
         action="store_true",
@@ -350,6 +350,13 @@ def _only_tasks(units: list[RunUnit], tasks: list[str], specs: list[Spec], scale
     return [unit for unit in units if unit.task in wanted]
 
 
+def _task_filter(tasks: list[str], specs: list[Spec], scale: str) -> plan.TaskFilter | None:
+    """What ``--task`` keeps (see :func:`_only_tasks`, which refuses an unknown task); None without it."""
+    if not tasks:
+        return None
+    return lambda units: _only_tasks(units, tasks, specs, scale)
+
+
 def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
     """Record every (spec, variant) membership, then return each distinct run once: results that plan the
     same run (Fig 2.4's and Table 2.1's ODAC) share it instead of training it twice. Creating the store
@@ -379,9 +386,9 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     problems = plan_mismatches(selected, args.scale, outside)
     if problems:
         raise UsageError("nothing was run: these methods do not fit these results\n  " + "\n  ".join(problems))
-    units: list[RunUnit] = []
-    for spec in selected:
-        units += plan_runs(
+
+    def make_units(spec: Spec) -> list[RunUnit]:
+        return plan_runs(
             spec,
             args.scale,
             args.seeds or spec.default_seeds(args.scale),
@@ -389,30 +396,30 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             device=args.device,
             record=not args.no_recordings,
         )
+
     if args.claim:
-        units = plan.units_for_claims(
-            args.claim,
-            selected,
-            specs,
-            args.scale,
-            lambda spec: plan_runs(
-                spec,
-                args.scale,
-                args.seeds or spec.default_seeds(args.scale),
-                extra_methods=outside,
-                device=args.device,
-                record=not args.no_recordings,
-            ),
-        )
-    if args.task:
-        units = _only_tasks(units, args.task, selected, args.scale)
+        units = plan.units_for_claims(args.claim, selected, specs, args.scale, make_units)
+    else:
+        units = [unit for spec in selected for unit in make_units(spec)]
+    on_tasks = _task_filter(args.task, selected, args.scale)
+    if on_tasks is not None:
+        units = on_tasks(units)
     estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out, on_this_machine=not args.address)
     print("\n".join(estimate.lines))
     jobs = estimate.plan.jobs  # lowered where the runs would not fit in memory
-    if args.budget is not None:
+    if args.budget is not None:  # checked once, before the start: a run that overruns its estimate is not stopped
+        planned = units
         units, left_out = plan.within_budget(units, estimate.plan.estimates, estimate.plan.finished, args.budget)
         for line in left_out:
             print(f"not started (--budget {args.budget:g}): {line}")
+        if left_out and all(unit.run_id in estimate.plan.finished for unit in units):
+            claims, _ = plan.selected_claims(args.claim, selected, specs, args.scale, make_units, on_tasks)
+            print(plan.nothing_fits(estimate.plan, planned, claims, args.budget))
+            print(
+                f"'replicate plan {args.target} --scale {args.scale} --budget CPU_HOURS' shows the whole claims a "
+                "budget settles."
+            )
+            return 0
     units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
     with progress_display(len(units)) as progress, plan.following(progress, units, specs, args.out):
@@ -486,7 +493,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             return command_run(args, specs)
         if args.command == "plan":
-            return plan.command_plan(args, specs, _implemented(args.target, specs))
+            selected = _implemented(args.target, specs)
+            return plan.command_plan(args, specs, selected, _task_filter(args.task, selected, args.scale))
         if args.command == "export":
             return command_export(args.out, args.to, args.format)
         if args.command == "import":

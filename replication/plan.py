@@ -17,7 +17,8 @@ counted as such.
 
 With a budget (CPU-hours), the plan picks whole claims: the claim whose runs not yet finished cost least goes
 first, then the next cheapest given the runs already picked (shared runs count once), while they fit; a claim
-whose runs do not all fit, or whose cost is unknown, is not started, since part of a claim settles nothing.
+whose runs do not all fit, or whose cost is unknown, is not started, since part of a claim settles nothing. With
+``--task``, only the runs on those tasks are planned, and only claims all of whose runs are on them are picked.
 """
 
 from __future__ import annotations
@@ -269,6 +270,14 @@ class ClaimCost:
     units: tuple[RunUnit, ...]
 
 
+def _claim_price(claim: ClaimCost, cost: dict[str, float | None], picked: set[str]) -> tuple[list[str], float | None]:
+    """The claim's runs not in ``picked``, and what they cost together (None when one of them has no estimate)."""
+    missing = [u.run_id for u in claim.units if u.run_id not in picked]
+    if any(cost[run_id] is None for run_id in missing):
+        return missing, None
+    return missing, sum(cost[run_id] or 0.0 for run_id in missing)
+
+
 def choose_claims(
     claims: Sequence[ClaimCost], cost: dict[str, float | None], done: set[str], budget_s: float
 ) -> tuple[list[ClaimCost], list[tuple[ClaimCost, str]]]:
@@ -281,28 +290,42 @@ def choose_claims(
     while left:
         priced = []
         for claim in left:
-            missing = [u.run_id for u in claim.units if u.run_id not in picked]
-            if any(cost[run_id] is None for run_id in missing):
-                continue
-            priced.append((sum(cost[run_id] or 0.0 for run_id in missing), claim.claim_id, claim, missing))
-        fitting = [entry for entry in priced if spent + entry[0] <= budget_s]
-        if not fitting:
+            missing, extra = _claim_price(claim, cost, picked)
+            if extra is not None and spent + extra <= budget_s:
+                priced.append((extra, claim.claim_id, claim, missing))
+        if not priced:
             break
-        extra, _, claim, missing = min(fitting, key=lambda entry: (entry[0], entry[1]))
+        extra, _, claim, missing = min(priced, key=lambda entry: (entry[0], entry[1]))
         chosen.append(claim)
         picked.update(missing)
         spent += extra
         left.remove(claim)
     reasons = []
     for claim in left:
-        missing = [u.run_id for u in claim.units if u.run_id not in picked]
-        unknown = sum(cost[run_id] is None for run_id in missing)
-        if unknown:
-            reasons.append((claim, f"{unknown} of its runs have no cost estimate"))
+        missing, extra = _claim_price(claim, cost, picked)
+        if extra is None:
+            reasons.append(
+                (claim, f"{sum(cost[run_id] is None for run_id in missing)} of its runs have no cost estimate")
+            )
         else:
-            extra = sum(cost[run_id] or 0.0 for run_id in missing)
             reasons.append((claim, f"needs {extra / 3600:.2f} more CPU-hours; {(budget_s - spent) / 3600:.2f} left"))
     return chosen, reasons
+
+
+def cheapest_claim(
+    claims: Sequence[ClaimCost], cost: dict[str, float | None], done: set[str]
+) -> tuple[ClaimCost, float] | None:
+    """The claim with runs not yet done whose runs cost least (ties by claim id), and that cost; None when no such
+    claim has an estimate for all its runs."""
+    priced = []
+    for claim in claims:
+        missing, extra = _claim_price(claim, cost, done)
+        if missing and extra is not None:
+            priced.append((extra, claim.claim_id, claim))
+    if not priced:
+        return None
+    extra, _, claim = min(priced, key=lambda entry: (entry[0], entry[1]))
+    return claim, extra
 
 
 # -- memory ------------------------------------------------------------------------------------------------
@@ -638,27 +661,69 @@ def within_budget(
     return kept, left_out
 
 
-def budget_selection(
-    plan: Plan, specs: dict[str, Spec], selected: Sequence[Spec], scale: str, seeds: int | None, budget_hours: float
+TaskFilter = Callable[[list[RunUnit]], list[RunUnit]]  # the runs ``--task`` keeps
+
+
+def selected_claims(
+    claim_ids: Sequence[str],
+    selected: Sequence[Spec],
+    specs: dict[str, Spec],
+    scale: str,
+    make_units: Callable[[Spec], list[RunUnit]],
+    on_tasks: TaskFilter | None = None,
 ) -> tuple[list[ClaimCost], list[tuple[ClaimCost, str]]]:
-    """The whole claims of the selected results that ``budget_hours`` settles (see :func:`choose_claims`)."""
+    """The named claims (none named: every claim of the selected results), each with every run it needs
+    (``make_units`` plans one spec, as for :func:`units_for_claims`); with ``on_tasks``, a claim that needs a run it
+    leaves out settles nothing within ``--task``, so it is set apart, with why."""
+    planned: dict[str, list[RunUnit]] = {}
 
-    def make_units(spec: Spec) -> list[RunUnit]:
-        if spec.id in plan.units_of:
-            return plan.units_of[spec.id]
-        return spec_units([spec], scale, seeds)[spec.id]
+    def planned_once(spec: Spec) -> list[RunUnit]:
+        if spec.id not in planned:
+            planned[spec.id] = make_units(spec)
+        return planned[spec.id]
 
+    ids = list(claim_ids) or [claim["id"] for spec in selected for claim in spec.claims]
     claims = [
-        ClaimCost(spec.id, claim["id"], tuple(units_for_claims([claim["id"]], selected, specs, scale, make_units)))
-        for spec in selected
-        for claim in spec.claims
+        ClaimCost(
+            find_claim(specs, claim_id)[0].id,
+            claim_id,
+            tuple(units_for_claims([claim_id], selected, specs, scale, planned_once)),
+        )
+        for claim_id in ids
     ]
+    if on_tasks is None:
+        return claims, []
+    inside = [claim for claim in claims if len(on_tasks(list(claim.units))) == len(claim.units)]
+    outside = [(claim, "it needs runs on tasks that --task leaves out") for claim in claims if claim not in inside]
+    return inside, outside
+
+
+def claims_cost(plan: Plan, claims: Sequence[ClaimCost]) -> dict[str, float | None]:
+    """The estimated seconds of every run of the plan and of the claims (a claim may read a result outside it)."""
     cost = plan.cost()
-    for claim in claims:  # a claim reading a result outside the target: its runs' estimates too
+    for claim in claims:
         for unit in claim.units:
             if unit.run_id not in cost:
                 cost[unit.run_id] = plan.model.estimate(unit).seconds
-    return choose_claims(claims, cost, plan.finished, budget_hours * 3600)
+    return cost
+
+
+def nothing_fits(plan: Plan, units: Sequence[RunUnit], claims: Sequence[ClaimCost], budget_hours: float) -> str:
+    """Why ``replicate run --budget`` starts none of ``units``: what the cheapest of them and the cheapest whole claim
+    would cost."""
+    pending = [u for u in units if u.run_id not in plan.finished]
+    known = [s for s in (plan.estimates[u.run_id].seconds for u in pending) if s is not None]
+    cheapest_run = f"the cheapest of them needs {min(known) / 3600:.2g} CPU-hours" if known else "none has an estimate"
+    found = cheapest_claim(claims, claims_cost(plan, claims), plan.finished)
+    claim = (
+        "no claim has a cost estimate for all its runs"
+        if found is None
+        else f"the cheapest whole claim, {found[0].claim_id} ({found[0].spec_id}), needs {found[1] / 3600:.2g} CPU-hours"
+    )
+    return (
+        f"Nothing was started: --budget {budget_hours:g} CPU-hours fits none of the {len(pending)} runs to run "
+        f"({cheapest_run}; {claim})."
+    )
 
 
 def _relatives(plan: Plan, unit: RunUnit, *, same_config: bool) -> frozenset[str]:
@@ -712,8 +777,14 @@ def measured_wall_times(store_root: str | os.PathLike[str]) -> dict[str, float]:
     return {m.run_id: m.wall_time_s for m in store_measurements(store_root)}
 
 
-def command_plan(args: argparse.Namespace, specs: dict[str, Spec], selected: list[Spec]) -> int:
-    units_of = spec_units(selected, args.scale, args.seeds)
+def command_plan(
+    args: argparse.Namespace, specs: dict[str, Spec], selected: list[Spec], on_tasks: TaskFilter | None = None
+) -> int:
+    """``replicate plan``; ``on_tasks`` keeps the runs on ``--task``'s tasks."""
+    full = spec_units(selected, args.scale, args.seeds)
+    units_of = (
+        full if on_tasks is None else {spec_id: kept for spec_id, units in full.items() if (kept := on_tasks(units))}
+    )
     plan = make_plan(units_of, args.jobs, cost_model(args.out), finished_run_ids(args.out), available_memory_mb())
     seeds = f"{args.seeds} seeds" if args.seeds else "the specs' seeds"
     for line in describe(plan, f"plan: {args.target} at scale {args.scale}, {seeds}, store {args.out}"):
@@ -723,23 +794,32 @@ def command_plan(args: argparse.Namespace, specs: dict[str, Spec], selected: lis
             print(line)
     if args.budget is None:
         return 0
-    chosen, left_out = budget_selection(plan, specs, selected, args.scale, args.seeds, args.budget)
-    runs = {u.run_id: u for claim in chosen for u in claim.units if u.run_id not in plan.finished}
-    seconds, _ = plan.seconds(runs.values())
+    claims, outside = selected_claims(
+        [],
+        selected,
+        specs,
+        args.scale,
+        lambda spec: full.get(spec.id) or spec_units([spec], args.scale, args.seeds)[spec.id],
+        on_tasks,
+    )
+    cost = claims_cost(plan, claims)
+    chosen, left_out = choose_claims(claims, cost, plan.finished, args.budget * 3600)
+    runs = [*dict.fromkeys(u.run_id for claim in chosen for u in claim.units if u.run_id not in plan.finished)]
+    seconds = [cost[run_id] or 0.0 for run_id in runs]
     print(
         f"budget {args.budget:g} CPU-hours: {len(chosen)} whole claims, {len(runs)} runs to run, "
-        f"{_hours(seconds)} CPU-hours, {_duration(wall_time([plan.estimates[r].seconds or 0.0 for r in runs], plan.jobs))} "
-        f"at --jobs {plan.jobs}"
+        f"{_hours(sum(seconds))} CPU-hours, {_duration(wall_time(seconds, plan.jobs))} at --jobs {plan.jobs}"
     )
     for claim in chosen:
         print(f"  {claim.claim_id} ({claim.spec_id})")
-    for claim, why in left_out:
+    for claim, why in [*left_out, *outside]:
         print(f"  not started: {claim.claim_id} ({claim.spec_id}): {why}")
     if chosen:
-        claims = " ".join(f"--claim {claim.claim_id}" for claim in chosen)
+        claim_options = " ".join(f"--claim {claim.claim_id}" for claim in chosen)
         seeds_option = f" --seeds {args.seeds}" if args.seeds else ""
+        tasks = "".join(f" --task {task}" for task in args.task)
         print(
-            f"command: replicate run {args.target} --scale {args.scale}{seeds_option} {claims} "
+            f"command: replicate run {args.target} --scale {args.scale}{seeds_option} {claim_options}{tasks} "
             f"--jobs {plan.jobs} --budget {args.budget:g} --out {args.out}"
         )
     return 0

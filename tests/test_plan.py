@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import re
 import subprocess
 import sys
 import time
@@ -184,6 +186,17 @@ def test_run_with_a_budget_below_every_run_starts_nothing_then_a_fitting_one_run
     assert "estimate: fig-2.1 at scale smoke" in printed and "2 shipped (" in printed
     assert printed.count("not started (--budget 1e-05)") == 2
     assert plan.finished_run_ids(out) == set()
+    # Said in a sentence, with what the cheapest run and claim would cost (C-2.1a needs both seeds), not an empty
+    # "runs:" line.
+    found = re.search(
+        r"Nothing was started: --budget 1e-05 CPU-hours fits none of the 2 runs to run \(the cheapest of them needs "
+        r"(\S+) CPU-hours; the cheapest whole claim, C-2\.1a \(fig-2\.1\), needs (\S+) CPU-hours\)\.",
+        printed,
+    )
+    assert found is not None, printed
+    assert 0 < float(found[1]) < float(found[2]) <= 2 * float(found[1]) * 1.01
+    assert not any(line.startswith("runs:") for line in printed.splitlines())
+    assert "replicate plan fig-2.1 --scale smoke --budget CPU_HOURS" in printed
     assert cli.main([*arguments, "--budget", "1", "--out", str(out)]) == 0
     assert "not started" not in capsys.readouterr().out
     assert len(plan.finished_run_ids(out)) == 2
@@ -208,6 +221,42 @@ def test_plan_reads_the_store_and_its_budget_command_runs_the_chosen_claims(tmp_
         claims, [SPECS["fig-3.11"]], SPECS, "smoke", lambda spec: plan_runs(spec, "smoke", 2, record=False)
     )
     assert {u.run_id for u in needed} <= plan.finished_run_ids(out)
+
+
+def test_plan_with_a_task_plans_only_its_runs_and_the_claims_they_settle(tmp_path, capsys):
+    spec = SPECS["fig-2.4"]
+    base = ["plan", "fig-2.4", "--scale", "smoke", "--jobs", "1", "--out", str(tmp_path / "none")]
+    units = plan_runs(spec, "smoke", spec.default_seeds("smoke"), record=False)
+    box2d = {u.run_id for u in units if u.task == "goalbench/Box2D-smoke-v1"}
+    units_of = {spec.id: units}
+    claims = {c["id"]: {u.run_id for u in plan.claim_units(spec, c, units_of, SPECS, "smoke")} for c in spec.claims}
+    inside = sorted(claim_id for claim_id, runs in claims.items() if runs <= box2d)
+    outside = sorted(set(claims) - set(inside))
+    assert inside and outside and len(box2d) < len(units)
+    assert cli.main([*base, "--task", "goalbench/Box2D-v1", "--budget", "1"]) == 0
+    printed = capsys.readouterr().out
+    row = next(line.split() for line in printed.splitlines() if line.startswith("fig-2.4"))
+    assert row[:4] == ["fig-2.4", str(len(box2d)), "0", str(len(box2d))]
+    groups = [line for line in printed.splitlines() if line.startswith("  ") and " on " in line and "budget" in line]
+    assert groups and all(" on Box2D-smoke-v1 " in line for line in groups)
+    for claim_id in outside:
+        assert f"not started: {claim_id} (fig-2.4): it needs runs on tasks that --task leaves out" in printed
+    command = next(line for line in printed.splitlines() if line.startswith("command: replicate run"))
+    assert [c for c in inside if f"--claim {c} " in command] == inside and "--task goalbench/Box2D-v1" in command
+    assert not any(f"--claim {c} " in command for c in outside)
+    assert cli.main([*base, "--task", "goalbench/Nope-v1"]) == 2
+    assert "--task goalbench/Nope-v1: not a task of the selected results" in capsys.readouterr().err
+
+
+def test_run_and_plan_declare_their_shared_options_once():
+    subparsers = next(a for a in cli.build_parser(SPECS)._actions if isinstance(a, argparse._SubParsersAction))
+    run, plan_ = (
+        {a.dest: (a.help, a.default, a.type, a.choices, a.metavar) for a in subparsers.choices[name]._actions}
+        for name in ("run", "plan")
+    )
+    for dest in ("target", "seeds", "scale", "jobs", "task"):
+        assert run[dest] == plan_[dest], dest
+    assert run["out"][1:] == plan_["out"][1:] and run["budget"][1:] == plan_["budget"][1:]
 
 
 def test_run_with_a_claim_runs_only_that_claims_runs(tmp_path, capsys):
