@@ -21,11 +21,13 @@ import argparse
 import os
 import sys
 from collections import Counter
+from collections.abc import Callable
 
 from ..benchmark.registry import MethodNotFound, parse_outside_method, task_kind
 from . import plan
 from .executors import BACKENDS, ClusterError, progress_display, run_local, run_ray
 from .exports import export_store
+from .imports import reference_records_folder
 from .preflight import needed_capabilities, plan_mismatches
 from .report import VERDICT_MARK, write_report
 from .runner import RunUnit, plan_runs
@@ -103,6 +105,25 @@ def _add_target_options(parser: argparse.ArgumentParser, *, out_help: str, budge
     parser.add_argument("--budget", type=_positive_float, metavar="CPU_HOURS", help=budget_help)
 
 
+def _add_reference_options(parser: argparse.ArgumentParser) -> None:
+    """Where the report finds goalbench's reference runs, shown beside the user's with their own verdicts."""
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument(
+        "--reference-runs",
+        metavar="DIR",
+        default=str(reference_records_folder()),
+        help="run records to show beside your runs in the report, at the scales you ran (default: goalbench's "
+        "committed reference runs, results/runs)",
+    )
+    choice.add_argument(
+        "--no-reference-runs",
+        dest="reference_runs",
+        action="store_const",
+        const=None,
+        help="report your runs alone",
+    )
+
+
 def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="replicate",
@@ -122,9 +143,11 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     _add_target_options(
         run,
         out_help="reused to resume; the report covers whatever it holds",
-        budget_help="start only the runs whose estimated cost fits this many CPU-hours, checked before the start "
-        "(see 'replicate plan')",
+        budget_help="start only the whole claims whose runs' estimated cost fits this many CPU-hours, cheapest "
+        "first, as 'replicate plan --budget' picks them (with --claim: only the named claims' runs that fit); "
+        "checked before the start",
     )
+    _add_reference_options(run)
     run.add_argument("--backend", choices=BACKENDS, default="local", help="local process pool or Ray (default local)")
     run.add_argument("--address", help="with --backend ray: the address of a running Ray cluster")
     run.add_argument(
@@ -174,6 +197,7 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         metavar="DIR",
         help="write the report here instead of OUT/report (the store is only read, so it may be read-only)",
     )
+    _add_reference_options(report)
     export = sub.add_parser("export", help="write a results folder's finished runs as JSON records or CSV tables")
     export.add_argument("out", help="results folder written by 'replicate run'")
     export.add_argument("--to", required=True, help="folder for the records (e.g. results/runs); created if missing")
@@ -397,11 +421,16 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             record=not args.no_recordings,
         )
 
-    if args.claim:
-        units = plan.units_for_claims(args.claim, selected, specs, args.scale, make_units)
+    on_tasks = _task_filter(args.task, selected, args.scale)
+    claim_ids = list(args.claim)
+    if args.budget is not None and not claim_ids:
+        claim_ids = _claims_within_budget(args, specs, selected, make_units, on_tasks)
+        if not claim_ids:
+            return 0
+    if claim_ids:
+        units = plan.units_for_claims(claim_ids, selected, specs, args.scale, make_units)
     else:
         units = [unit for spec in selected for unit in make_units(spec)]
-    on_tasks = _task_filter(args.task, selected, args.scale)
     if on_tasks is not None:
         units = on_tasks(units)
     estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out, on_this_machine=not args.address)
@@ -414,11 +443,7 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             print(f"not started (--budget {args.budget:g}): {line}")
         if left_out and all(unit.run_id in estimate.plan.finished for unit in units):
             claims, _ = plan.selected_claims(args.claim, selected, specs, args.scale, make_units, on_tasks)
-            print(plan.nothing_fits(estimate.plan, planned, claims, args.budget))
-            print(
-                f"'replicate plan {args.target} --scale {args.scale} --budget CPU_HOURS' shows the whole claims a "
-                "budget settles."
-            )
+            _say_nothing_fits(args, estimate.plan, planned, claims)
             return 0
     units = register_runs(args.out, units)
     outcomes: Counter[str] = Counter()
@@ -447,20 +472,76 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
     if outcomes["busy"]:
         print("Some runs are being run by another replicate process on this folder; rerun to pick up what is left.")
     partial = in_progress_note(args.out)  # before the report: a run finishing meanwhile only makes it more complete
-    folder = write_report(args.out)
+    folder = write_report(args.out, reference_records=args.reference_runs)
     if partial:
         print(partial)
     _print_verdicts(folder)
     return 0
 
 
+def _claims_within_budget(
+    args: argparse.Namespace,
+    specs: dict[str, Spec],
+    selected: list[Spec],
+    make_units: Callable[[Spec], list[RunUnit]],
+    on_tasks: plan.TaskFilter | None,
+) -> list[str]:
+    """The whole claims of the target that ``--budget`` settles, as 'replicate plan --budget' picks them, each claim
+    left out printed with why; none: says so (and nothing starts)."""
+    units = [unit for spec in selected for unit in make_units(spec)]
+    units = on_tasks(units) if on_tasks else units
+    estimate = plan.run_estimate(args.target, units, args.scale, args.jobs, args.out, on_this_machine=not args.address)
+    whole = estimate.plan
+    claims, outside = plan.selected_claims([], selected, specs, args.scale, make_units, on_tasks)
+    chosen, left_out = plan.choose_claims(claims, plan.claims_cost(whole, claims), whole.finished, args.budget * 3600)
+    for claim, why in [*left_out, *outside]:
+        print(f"not started (--budget {args.budget:g}): {claim.claim_id} ({claim.spec_id}): {why}")
+    if not chosen:
+        print("\n".join(estimate.lines))
+        _say_nothing_fits(args, whole, units, claims)
+        return []
+    print(f"--budget {args.budget:g} CPU-hours settles these whole claims: {', '.join(c.claim_id for c in chosen)}")
+    return [claim.claim_id for claim in chosen]
+
+
+def _say_nothing_fits(
+    args: argparse.Namespace, planned: plan.Plan, units: list[RunUnit], claims: list[plan.ClaimCost]
+) -> None:
+    print(plan.nothing_fits(planned, units, claims, args.budget))
+    print(
+        f"'replicate plan {args.target} --scale {args.scale} --budget CPU_HOURS' shows the whole claims a budget settles."
+    )
+
+
 def _print_verdicts(folder: os.PathLike[str]) -> None:
+    """The index's verdicts: per claim the user's (with the reference runs' beside them where the report has
+    them), then how many claims only the reference runs judge, and the lost and pending seeds."""
     print(f"report: {os.path.join(folder, 'index.html')} (and index.md)")
     with open(os.path.join(folder, "index.md")) as handle:
         lines = handle.read().splitlines()
+    header = next((line for line in lines if line.startswith("| result | scale | claim |")), "")
+    names = [cell.strip() for cell in header.strip().strip("|").split("|")]
+    reference_only = 0
     for line in lines:
-        if any(mark in line for mark in VERDICT_MARK.values()):
-            print("  " + " ".join(cell.strip() for cell in line.strip().strip("|").split("|")))
+        if not any(mark in line for mark in VERDICT_MARK.values()):
+            continue
+        cells = dict(zip(names, (cell.strip() for cell in line.strip().strip("|").split("|"))))
+        result = cells["result"].partition("](")[0].removeprefix("[")  # the page's link: its text
+        where = f"{result} {cells['scale']} {cells['claim']}"
+        if "your runs: verdict" not in cells:  # no reference runs in this report
+            print(f"  {where} {cells['verdict']} {cells['seeds per arm (lost)']}")
+        elif cells["your runs: verdict"] == "no runs":
+            reference_only += 1
+        else:
+            beside = cells["reference runs: verdict"]
+            if beside != "no runs":
+                beside += f" {cells['reference runs: seeds per arm (lost)']}"
+            print(
+                f"  {where} {cells['your runs: verdict']} {cells['your runs: seeds per arm (lost)']} "
+                f"(reference runs: {beside})"
+            )
+    if reference_only:
+        print(f"  {reference_only} more claims have only goalbench's reference runs: their verdicts are in the report")
     if "## Lost and pending seeds" in lines:
         print("lost and pending seeds (counted in every verdict above):")
         for line in lines[lines.index("## Lost and pending seeds") + 4 :]:
@@ -487,7 +568,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "list":
             return command_capabilities(specs) if args.capabilities else command_list(specs)
         if args.command == "report":
-            folder = write_report(args.out, report_folder(args.out, args.report_dir))
+            folder = write_report(args.out, report_folder(args.out, args.report_dir), args.reference_runs)
             _print_verdicts(folder)
             return 0
         if args.command == "run":

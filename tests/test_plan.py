@@ -428,3 +428,19 @@ def test_runs_imported_from_records_count_as_records_not_as_measured_here(tmp_pa
     [measurement] = plan.store_measurements(imported)
     assert measurement.origin == "records"
     assert plan.finished_run_ids(imported) == {measurement.run_id}  # finished all the same: nothing to run
+
+
+def test_run_with_a_budget_and_no_claim_starts_the_whole_claims_plan_picks(tmp_path, capsys, monkeypatch):
+    base = ["fig-2.4", "--scale", "smoke", "--task", "goalbench/Box2D-v1", "--jobs", "1", "--out", str(tmp_path / "o")]
+    assert cli.main(["plan", *base, "--budget", "1"]) == 0
+    command = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("command: replicate run"))
+    picked = re.findall(r"--claim (\S+)", command)
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "run_local", lambda units, *_: started.append(sorted(u.run_id for u in units)))
+    assert cli.main(["run", *base, "--budget", "1", "--no-reference-runs"]) == 0
+    printed = capsys.readouterr().out
+    assert f"--budget 1 CPU-hours settles these whole claims: {', '.join(picked)}" in printed
+    left = {c["id"] for c in SPECS["fig-2.4"].claims} - set(picked)
+    assert left and all(f"not started (--budget 1): {claim_id} (fig-2.4): " in printed for claim_id in left)
+    assert cli.main(["run", *base, *[f"--claim={claim_id}" for claim_id in picked], "--no-reference-runs"]) == 0
+    assert len(started) == 2 and started[0] == started[1]  # the same runs as running plan's command

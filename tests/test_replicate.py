@@ -223,7 +223,8 @@ def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(smoke_results):
         for claim in spec.claims:
             assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
     report = (out / "report" / "fig-3.3-smoke.md").read_text()
-    assert "| VisualPusher-v1 | Oracle (state) | eval/final_distance | 2 |" in report  # reported under the image task
+    # Reported under the image task: task, variant, metric, the thesis's number, then 2 seeds.
+    assert re.search(r"\| VisualPusher-v1 \| Oracle \(state\) \| eval/final_distance \| [^|]+ \| 2 \|", report)
 
 
 def test_run_records_provenance(tmp_path):
@@ -363,7 +364,7 @@ def test_readme_example_method_runs_through_the_public_interface(tmp_path, monke
     page = (out / "report" / "fig-3.11-smoke.md").read_text()
     label = "mymethods:UniformGoals (outside)"
     assert f"| {label} | FourRooms-smoke-v1 | 1 | 1 |" in page
-    assert f"| {label} | eval/goal_entropy | 1 |" in page and "— (outside method)" in page
+    assert f"| {label} | eval/goal_entropy | — (outside method) | 1 |" in page
     assert "## Outside methods against the thesis's" in page and "| mymethods:UniformGoals |  | n/a:" in page
     figures = load_specs()["fig-3.11"].figures
     assert len(list((out / "report").glob("fig-3.11-smoke-figure-*.svg"))) == len(figures)

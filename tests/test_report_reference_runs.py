@@ -12,6 +12,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+from goalbench.replication import cli
+from goalbench.replication.imports import reference_records_folder
 from goalbench.replication.report import write_report
 from goalbench.replication.spec import load_specs
 from goalbench.replication.store import Store
@@ -118,3 +120,19 @@ def test_a_damaged_reference_record_leaves_the_users_report_whole(tmp_path, refe
     assert f"the reference runs in {records} are not shown:" in index and damaged.name in index
     row = next(line for line in index.splitlines() if "| C-2.1a |" in line)
     assert row.endswith("| C-2.1a | ❌ not reproduced | 5 |"), row  # the user's own verdict, alone
+
+
+def test_the_cli_reports_with_the_committed_reference_runs_unless_told_not_to(tmp_path, reference_records, capsys):
+    parser = cli.build_parser(load_specs())
+    for command in (["report", "x"], ["run", "fig-2.1"]):
+        assert parser.parse_args(command).reference_runs == str(reference_records_folder())
+        assert parser.parse_args([*command, "--no-reference-runs"]).reference_runs is None
+    user = _untrained_fig_2_1(tmp_path / "user")
+    assert cli.main(["report", str(user), "--reference-runs", str(reference_records)]) == 0
+    printed = capsys.readouterr().out
+    assert "  fig-2.1 quick C-2.1a ❌ not reproduced 5 (reference runs: ✅ reproduced 5)" in printed
+    reference_only = sum(len(spec.claims) for spec_id, spec in load_specs().items() if spec_id == "fig-3.11")
+    assert f"  {reference_only} more claims have only goalbench's reference runs" in printed
+    assert cli.main(["report", str(user), "--no-reference-runs"]) == 0
+    printed = capsys.readouterr().out
+    assert "  fig-2.1 quick C-2.1a ❌ not reproduced 5\n" in printed and "reference runs" not in printed

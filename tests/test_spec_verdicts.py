@@ -294,7 +294,7 @@ def test_the_cli_prints_the_verdicts_a_store_must_give_and_its_lost_seeds(tmp_pa
     values, gap = wide_margin_values(spec, claim)
     solved = tmp_path / "solved"
     build_store(solved, spec, lambda *key: values.get(key[:5], untrained_level(key[2])) + 0.001 * key[5]).close()
-    assert cli.main(["report", str(solved)]) == 0
+    assert cli.main(["report", str(solved), "--no-reference-runs"]) == 0
     printed = capsys.readouterr().out
     assert "quick C-2.1a ✅ reproduced 5" in printed and "lost" not in printed
 
@@ -303,7 +303,7 @@ def test_the_cli_prints_the_verdicts_a_store_must_give_and_its_lost_seeds(tmp_pa
     run = next(r for r in store.runs("fig-2.1") if r.seed == 4)
     store.mark_failed(run.run_id, "FloatingPointError: non-finite training diagnostics")
     store.close()
-    assert cli.main(["report", str(untrained)]) == 0
+    assert cli.main(["report", str(untrained), "--no-reference-runs"]) == 0
     printed = capsys.readouterr().out
     assert "quick C-2.1a ❌ not reproduced 4 (1 lost over the checks)" in printed
     assert "lost and pending seeds" in printed and "fig-2.1 quick odac Box2DGrid-v1 seed 4 diverged" in printed

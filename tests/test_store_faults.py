@@ -259,18 +259,19 @@ def test_out_in_a_read_only_folder_is_refused(shared_tmp):
 
 def test_a_read_only_store_is_reported_elsewhere_and_left_as_it_was(shared_tmp):
     original = make_store(shared_tmp / "original")
-    code, _, _ = run_cli("report", original, "--report-dir", shared_tmp / "expected")
+    # Without the reference runs: their import builds tasks (fingerprints), which can deadlock in a forked child.
+    code, _, _ = run_cli("report", original, "--report-dir", shared_tmp / "expected", "--no-reference-runs")
     assert code == 0
     store = shared_tmp / "store"
     shutil.copytree(original, store)
     make_read_only(store)
     before = snapshot(store)
-    code, out, err = unprivileged(run_cli, "report", store)
+    code, out, err = unprivileged(run_cli, "report", store, "--no-reference-runs")
     assert code == 2 and "the store is read-only" in err and f"replicate report {store} --report-dir DIR" in err
     writable = shared_tmp / "reports"
     writable.mkdir(mode=0o777)
     writable.chmod(0o777)
-    code, out, err = unprivileged(run_cli, "report", store, "--report-dir", writable / "ch2")
+    code, out, err = unprivileged(run_cli, "report", store, "--report-dir", writable / "ch2", "--no-reference-runs")
     assert code == 0, err
     assert (
         "C-2.1a" in out
