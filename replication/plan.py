@@ -635,7 +635,9 @@ def units_for_claims(
                 units_of[other] = make_units(specs[other])
         for unit in claim_units(spec, claim, units_of, specs, scale):
             wanted.setdefault(unit.run_id, unit)
-    return [unit for units in units_of.values() for unit in units if wanted.pop(unit.run_id, None) is not None]
+    # Every result's unit of a wanted run, so that the run is registered in each result that plans it (Fig B.4 reads
+    # Fig 2.4's ODAC runs); register_runs trains each run once.
+    return [unit for units in units_of.values() for unit in units if unit.run_id in wanted]
 
 
 def within_budget(
@@ -645,8 +647,9 @@ def within_budget(
     cost is unknown, is not started (a finished one costs nothing and is kept). Returns them and why each other was
     left out."""
     kept, left_out, spent = [], [], 0.0
+    counted: set[str] = set()
     for unit in units:
-        if unit.run_id in finished:
+        if unit.run_id in finished or unit.run_id in counted:  # a run two results share costs once
             kept.append(unit)
             continue
         seconds = estimates[unit.run_id].seconds
@@ -657,6 +660,7 @@ def within_budget(
             left_out.append(f"{name}: needs {_hours(seconds)} CPU-h, {_hours(budget_hours * 3600 - spent)} left")
         else:
             kept.append(unit)
+            counted.add(unit.run_id)
             spent += seconds
     return kept, left_out
 

@@ -444,3 +444,23 @@ def test_run_with_a_budget_and_no_claim_starts_the_whole_claims_plan_picks(tmp_p
     assert left and all(f"not started (--budget 1): {claim_id} (fig-2.4): " in printed for claim_id in left)
     assert cli.main(["run", *base, *[f"--claim={claim_id}" for claim_id in picked], "--no-reference-runs"]) == 0
     assert len(started) == 2 and started[0] == started[1]  # the same runs as running plan's command
+
+
+def test_a_claims_run_is_registered_in_every_result_that_plans_it(tmp_path, monkeypatch):
+    # C-B.4a reads Fig B.4's ODAC Box 2D runs, which Fig 2.4, Table 2.1 and Fig B.1 plan too: the report of each of
+    # them must see the runs trained for the claim.
+    monkeypatch.setattr(cli, "run_local", lambda *_: None)
+    out = tmp_path / "o"
+    base = ["run", "chapter2", "--scale", "smoke", "--task", "goalbench/Box2D-v1", "--out", str(out)]
+    assert cli.main([*base, "--claim", "C-B.4a", "--no-reference-runs"]) == 0
+    store = Store(out, read_only=True)
+    try:
+        runs = {spec_id: {run.run_id for run in store.runs(spec_id)} for spec_id in store.spec_ids()}
+    finally:
+        store.close()
+    assert runs["fig-b.4"] and all(runs["fig-b.4"] <= runs[spec_id] for spec_id in ("fig-2.4", "table-2.1", "fig-b.1"))
+    estimates = {run_id: plan.Estimate(60.0, "store", "") for run_id in runs["fig-b.4"]}
+    units = [u for spec_id in ("fig-2.4", "fig-b.4") for u in plan_runs(SPECS[spec_id], "smoke", 2, record=False)]
+    shared = [u for u in units if u.run_id in estimates]
+    kept, left = plan.within_budget(shared, estimates, set(), budget_hours=60 * len(estimates) / 3600)
+    assert len(kept) == len(shared) == 2 * len(estimates) and not left  # a shared run costs once
