@@ -61,8 +61,8 @@ def test_outside_methods_are_in_every_table_and_figure_of_the_report(box2d_trial
         label = f"{method} (outside)"
         assert re.search(rf"\| {re.escape(label)} \| Box2D-smoke-v1 \| 3 \| 3 \|", page), "seeds table"
         assert re.search(
-            rf"\| Box2D-v1 \| {re.escape(label)} \| eval/normalised_final_distance ×100 \| 3 \| .* \| — "
-            r"\(outside method\) \|",
+            rf"\| Box2D-v1 \| {re.escape(label)} \| eval/normalised_final_distance ×100 \| — \(outside method\) "
+            r"\| 3 \|",
             page,
         ), "final-values table"
         assert re.search(rf"\| {re.escape(method)} \| Box2D-v1 \| .*: not evaluated \(smoke scale\)", page), (
