@@ -105,5 +105,6 @@ def test_fig_c6_smoke_runs_of_the_pickup_panel_evaluate_no_claim(smoke_results):
     for claim in SPECS["fig-c.6"].claims:
         assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
     report = (out / "report" / "fig-c.6-smoke.md").read_text()
-    assert "| VisualPickup-v1 | α = 0 | eval/object_distance | 2 |" in report
+    # Final values: task, variant, metric, the thesis's number, then 2 seeds.
+    assert re.search(r"\| VisualPickup-v1 \| α = 0 \| eval/object_distance \| [^|]+ \| 2 \|", report)
     assert "Claim tolerances" in report  # Fig C.5's deviations come with the runs
