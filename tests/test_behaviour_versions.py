@@ -18,7 +18,7 @@ from goalbench.benchmark.interfaces import MethodVariant
 from goalbench.replication.claims import ResultTable, evaluate_claims, is_stale
 from goalbench.replication.claims_table import table_rows
 from goalbench.replication.cli import main
-from goalbench.replication.imports import import_records
+from goalbench.replication.imports import import_records, reference_runs_per_result
 from goalbench.replication.report import spec_report
 from goalbench.replication.runner import execute_run, plan_runs
 from goalbench.replication.spec import load_specs
@@ -129,7 +129,9 @@ def test_a_store_made_before_behaviour_versions_reads_them_as_version_one(fig_2_
 def test_replicate_list_counts_each_results_reference_runs_and_the_stale_ones(monkeypatch, capsys):
     assert main(["list"]) == 0
     lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
-    assert lines["fig-2.1"].endswith("5 seeds; reference runs: 5 quick)") and "no reference runs" in lines["fig-3.3"]
+    assert lines["fig-2.1"].endswith("5 seeds; reference runs: 5 quick)")
+    without = sorted(set(load_specs()) - set(reference_runs_per_result()))  # results the records do not cover yet
+    assert without and all("no reference runs" in lines[spec_id] for spec_id in without)
     monkeypatch.setattr(TabularODAC, "behaviour_version", 2)
     assert main(["list"]) == 0
     lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
