@@ -621,8 +621,8 @@ def units_for_claims(
     scale: str,
     make_units: Callable[[Spec], list[RunUnit]],
 ) -> list[RunUnit]:
-    """The runs the named claims of the selected results need (a claim may read another result's runs too), each
-    once, in the order of the results' own plans; ``make_units`` plans one spec."""
+    """The runs the named claims of the selected results need (a claim may read another result's runs too), in the
+    order of the results' own plans, once per result that plans them; ``make_units`` plans one spec."""
     units_of = {spec.id: make_units(spec) for spec in selected}
     wanted: dict[str, RunUnit] = {}
     for claim_id in claim_ids:
