@@ -28,6 +28,7 @@ from . import plan
 from .executors import BACKENDS, ClusterError, progress_display, run_local, run_ray
 from .exports import export_store
 from .imports import reference_records_folder
+from .plan import CALIBRATION_INTERVALS
 from .preflight import needed_capabilities, plan_mismatches
 from .report import VERDICT_MARK, write_report
 from .runner import RunUnit, plan_runs
@@ -181,8 +182,15 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     plan.add_argument(
         "--check",
         action="store_true",
-        help="compare the estimates with the wall time of the runs already finished in --out (each run left "
-        "out of its own estimate)",
+        help="compare the estimates with the cost (CPU time where measured) of the runs already finished in --out "
+        "(each run left out of its own estimate)",
+    )
+    plan.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="first measure the kinds of run (method, task, scale) no measurement covers: train the first run of "
+        f"each in --out for its first {CALIBRATION_INTERVALS} evaluation intervals, one after another, and keep it "
+        "there to resume; then plan",
     )
     listing = sub.add_parser("list", help="list every thesis result with its status")
     listing.add_argument(

@@ -2,7 +2,8 @@
 
 ``--format json`` (the default) writes one ``<run_id>.json`` record per run (config, provenance, memberships,
 the method's behaviour version, the run's peak resident memory ``peak_rss_mb`` where it was measured (records
-made before runs measured it lack the field), every scalar curve, the physics fingerprint of the task on the exporting
+made before runs measured it lack the field), its ``timings`` (cumulative wall and CPU seconds per evaluated step,
+where measured), every scalar curve, the physics fingerprint of the task on the exporting
 installation, :mod:`goalbench.benchmark.fingerprint`, and ``content_hash``, the sha256 of all the rest: see
 :func:`content_hash`): the reference runs committed in ``results/runs``, which ``replicate import`` reads back. ``--format csv`` writes two tables,
 plain CSV with a header row: ``curves.csv``, one row per point of every curve of every run membership, and

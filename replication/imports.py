@@ -10,7 +10,8 @@ method declares here. A record of a run the store already holds is accepted only
 finished run (same config, provenance and curves): then only memberships it lacks are added, so importing twice
 changes nothing, and a stored run is never replaced. Records made under an older behaviour version than their
 method declares now are imported and stay stale: shown as such, left out of verdicts. A record made before runs
-measured their peak memory lacks ``peak_rss_mb`` and imports as unmeasured.
+measured their peak memory lacks ``peak_rss_mb`` and imports as unmeasured; one made before runs measured their
+time per evaluated step lacks ``timings``.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
     "content_hash": str,
 }
 # Fields a record may lack (absent: not measured; records made before runs measured them lack them), and their types.
-OPTIONAL_FIELDS: dict[str, type | tuple[type, ...]] = {"peak_rss_mb": (int, float)}
+OPTIONAL_FIELDS: dict[str, type | tuple[type, ...]] = {"peak_rss_mb": (int, float), "timings": list}
 # What must agree between a record and the stored run of the same id (memberships may grow; arrays are not imported).
 _COMPARED = [
     name
@@ -157,7 +158,22 @@ def _shape_problems(record: Any) -> list[str]:
         for points in record["curves"].values()
     ):
         problems.append("its curves must map each metric to [step, value or null] pairs")
+    if not problems and not all(_is_timing(row) for row in record.get("timings", [])):
+        problems.append("its timings must be [step, wall seconds, CPU seconds or null] triples")
     return problems
+
+
+def _is_timing(row: Any) -> bool:
+    def number(value: Any) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+    return (
+        isinstance(row, list)
+        and len(row) == 3
+        and isinstance(row[0], int)
+        and number(row[1])
+        and (row[2] is None or number(row[2]))
+    )
 
 
 def _record_problems(record: dict[str, Any], installation: _Installation) -> list[str]:

@@ -6,14 +6,19 @@ the peak memory of one run, so that ``--jobs`` can be lowered before the machine
 resident memory measured on runs of the same method, task and scale (each run stores its own, ``peak_rss_mb``),
 else the shipped peak of its task kind; each says which.
 
-Estimates come from measured runs only, never from a guess. A run's cost is, in this order of preference:
-the mean wall time of finished runs with the same method, task, scale, budget and config (other seeds); else
-the method × task × scale unit cost (wall seconds per budget unit, summed over the finished runs of that
-method on that task at that scale) times the run's budget. Measurements come from the store itself (this
-machine), the committed reference records (``results/runs/*.json``), then the shipped table
-(``results/reference/unit_costs.json``, written by ``python -m goalbench.replication.plan``); each estimate
-says which it used and on which host the runs were measured. A run no measurement covers is "unknown", and is
-counted as such.
+Estimates come from measured runs only, never from a guess. A run's cost is what it takes one core: its CPU time
+(each run stores its cumulative wall and CPU time at every evaluation, ``timings``; CPU time does not grow when
+other processes load the machine), else, for runs made before runs measured it, its wall time. In this order of
+preference, a run's estimate is: the mean cost of finished runs with the same method, task, scale, budget and
+config (other seeds); else a calibration of its kind (``--calibrate``: the first run of a kind no measurement
+covers, trained for its first two evaluation intervals and kept to resume; the estimate is the first interval's
+time, which holds the one-off costs, plus the second's cost per unit for the rest of the budget); else the method ×
+task × scale unit cost (seconds per budget unit, summed over the finished runs of that method on that task at
+that scale) times the run's budget. A run partly trained in the store is charged only what is left. Measurements
+come from the store itself (this machine), the committed reference records (``results/runs/*.json``), then the
+shipped table (``results/reference/unit_costs.json``, written by ``python -m goalbench.replication.plan``); each
+estimate says which it used, whether CPU or wall time, and on which host the runs were measured. A run no
+measurement covers is "unknown", and is counted as such.
 
 With a budget (CPU-hours), the plan picks whole claims: the claim whose runs not yet finished cost least goes
 first, then the next cheapest given the runs already picked (shared runs count once), while they fit; a claim
@@ -48,12 +53,19 @@ from .spec import Spec, expand_learned
 from .store import Store, StoreError
 
 UNIT_COSTS = "unit_costs.json"  # in goalbench.results' reference/ folder
+# A calibration trains this many evaluation intervals: the first holds the one-off costs (building the method,
+# pretraining, random-action warm-up), the second the cost per unit the rest of the run repeats.
+CALIBRATION_INTERVALS = 2
 MB = 1024.0 * 1024.0
+
+
+Timing = tuple[int, float, float | None]  # (step, cumulative wall s, cumulative CPU s or None), the store's timings
 
 
 @dataclass(frozen=True)
 class Measurement:
-    """One finished run's cost, and where it was measured."""
+    """One run's cost, and where it was measured; a run not finished (``finished`` False) is a calibration: seed 0
+    of its kind trained for its first evaluation intervals (``replicate plan --calibrate``), kept to resume."""
 
     run_id: str
     method: str
@@ -61,18 +73,45 @@ class Measurement:
     scale: str
     budget: int
     config: str  # digest of the run's config
-    wall_time_s: float
+    wall_time_s: float  # training and evaluation, as the run stores it
     host: str | None
     origin: str  # "store", "records" or "shipped"
     peak_rss_mb: float | None = None
+    timings: tuple[Timing, ...] = ()
+    finished: bool = True
+
+    @property
+    def cpu_time_s(self) -> float | None:
+        """The whole run's CPU time, where its timings measured it from its start to its budget."""
+        if not self.finished or not self.timings or self.timings[-1][0] < self.budget:
+            return None
+        return self.timings[-1][2]
+
+    @property
+    def seconds(self) -> float:
+        """What the run cost one core: its CPU time where measured, else its wall time (which counts what other
+        processes took from it on a loaded machine)."""
+        cpu = self.cpu_time_s
+        return self.wall_time_s if cpu is None else cpu
+
+    def extrapolated(self, budget: int) -> float | None:
+        """A calibration's CPU time at ``budget``: what its first interval took (building the method, pretraining,
+        the first evaluation) plus the later intervals' cost per unit for the rest; None with fewer than two
+        training intervals measured."""
+        timed = [(step, cpu) for step, _, cpu in self.timings if cpu is not None and step > 0]
+        if len(timed) < 2 or len(timed) < sum(step > 0 for step, _, _ in self.timings):
+            return None
+        (first_step, first_cpu), (last_step, last_cpu) = timed[0], timed[-1]
+        return first_cpu + (last_cpu - first_cpu) / (last_step - first_step) * (budget - first_step)
 
 
 @dataclass(frozen=True)
 class Estimate:
     seconds: float | None  # None: no measurement covers this run
-    origin: str  # "store", "records", "shipped" or "unknown"
-    basis: str  # "same config, N runs" or "unit cost of other configs or budgets, N runs"
+    origin: str  # "store", "records", "shipped", "calibration" or "unknown"
+    basis: str  # "same config, N runs", "unit cost of other configs or budgets, N runs", "first N of B units"
     hosts: tuple[str, ...] = ()
+    spent: float = 0.0  # CPU seconds a partial run of it in the store already took (a calibration resumes)
 
     @property
     def label(self) -> str:
@@ -80,17 +119,27 @@ class Estimate:
             return "unknown"
         return f"{self.origin}, {self.basis}, host {', '.join(self.hosts) or 'unknown'}"
 
+    @property
+    def remaining(self) -> float | None:
+        return None if self.seconds is None else max(0.0, self.seconds - self.spent)
+
 
 def config_digest(config: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> list[Measurement]:
-    """The finished runs of a store, each once (a run shared by several results has several memberships); runs it
-    imported from records (``replicate import``) were measured elsewhere, so they count as records."""
+    """The finished runs of a store, each once (a run shared by several results has several memberships), and its
+    calibrations (runs stopped after their first intervals, with timings); runs it imported from records
+    (``replicate import``) were measured elsewhere, so they count as records."""
     store = Store(root, read_only=True)
     try:
-        runs = {run.run_id: run for run in store.runs() if run.status == "finished" and run.wall_time_s > 0}
+        runs = {
+            run.run_id: run
+            for run in store.runs()
+            if (run.status == "finished" and run.wall_time_s > 0) or (run.status == "running" and run.progress > 0)
+        }
+        timings = {run_id: tuple(store.timings(run_id)) for run_id in runs}
         imported = set(store.imported_runs())
     finally:
         store.close()
@@ -106,8 +155,11 @@ def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> l
             host=run.host,
             origin="records" if run.run_id in imported else origin,
             peak_rss_mb=getattr(run, "peak_rss_mb", None),
+            timings=timings[run.run_id],
+            finished=run.status == "finished",
         )
         for run in runs.values()
+        if run.status == "finished" or timings[run.run_id]
     ]
 
 
@@ -124,6 +176,10 @@ def _from_record(record: dict[str, Any], origin: str) -> Measurement:
         host=record.get("host"),
         origin=origin,
         peak_rss_mb=record.get("peak_rss_mb"),
+        timings=tuple(
+            (int(step), float(wall), None if cpu is None else float(cpu))
+            for step, wall, cpu in record.get("timings", [])
+        ),
     )
 
 
@@ -158,29 +214,36 @@ class CostModel:
         self.peak_memory_mb = peak_memory_mb or {}
 
     def estimate(self, unit: RunUnit, exclude: frozenset[str] = frozenset()) -> Estimate:
-        """``unit``'s wall time (one core); ``exclude`` leaves runs out (leave-one-out checks of the model)."""
+        """``unit``'s cost on one core (CPU time where measured): finished runs of its config (store, records, shipped
+        table), else a calibration of its kind, else finished runs' cost per unit of its kind; ``exclude`` leaves
+        runs out (leave-one-out checks of the model)."""
         same_kind = [
             m
             for m in self.measurements
             if (m.method, m.task, m.scale) == (unit.method, unit.task, unit.scale) and m.run_id not in exclude
         ]
+        finished = [m for m in same_kind if m.finished]
         digest = config_digest(unit.config)
+        spent = next((_spent(m) for m in same_kind if m.run_id == unit.run_id and not m.finished), 0.0)
         for origin in ("store", "records", "shipped"):
-            same = [m for m in same_kind if m.origin == origin and (m.budget, m.config) == (unit.budget, digest)]
+            same = _timed_first(
+                [m for m in finished if m.origin == origin and (m.budget, m.config) == (unit.budget, digest)]
+            )
             if same:
-                seconds = sum(m.wall_time_s for m in same) / len(same)
-                return Estimate(seconds, origin, f"same config, {len(same)} runs", _hosts(same))
+                seconds = sum(m.seconds for m in same) / len(same)
+                return Estimate(seconds, origin, f"same config, {len(same)} runs{_clock(same)}", _hosts(same), spent)
+        for m in same_kind:
+            seconds = None if m.finished else m.extrapolated(unit.budget)
+            if seconds is not None:
+                basis = f"calibration: first {m.timings[-1][0]} of {m.budget} units, CPU time"
+                return Estimate(seconds, "calibration", basis, _hosts([m]), spent)
         for origin in ("store", "records", "shipped"):
-            kind = [m for m in same_kind if m.origin == origin]
+            kind = _timed_first([m for m in finished if m.origin == origin])
             if kind:
-                per_unit = sum(m.wall_time_s for m in kind) / sum(m.budget for m in kind)
-                return Estimate(
-                    per_unit * unit.budget,
-                    origin,
-                    f"unit cost of other configs or budgets, {len(kind)} runs",
-                    _hosts(kind),
-                )
-        return Estimate(None, "unknown", "")
+                per_unit = sum(m.seconds for m in kind) / sum(m.budget for m in kind)
+                basis = f"unit cost of other configs or budgets, {len(kind)} runs{_clock(kind)}"
+                return Estimate(per_unit * unit.budget, origin, basis, _hosts(kind), spent)
+        return Estimate(None, "unknown", "", (), spent)
 
     def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
         """A run's peak resident memory (MB) and where it comes from: the most measured on runs of its method, task
@@ -199,6 +262,24 @@ class CostModel:
         if family is not None:
             return float(family["mb"]), f"shipped, {task_kind(unit.task)} tasks"
         return None, "unknown"
+
+
+def _timed_first(measurements: list[Measurement]) -> list[Measurement]:
+    """The runs whose CPU time was measured where there are any (wall times under load overstate), else all."""
+    timed = [m for m in measurements if m.cpu_time_s is not None]
+    return timed or measurements
+
+
+def _clock(measurements: Sequence[Measurement]) -> str:
+    return ", CPU time" if measurements[0].cpu_time_s is not None else ", wall time"
+
+
+def _spent(measurement: Measurement) -> float:
+    """The CPU (else wall) seconds a partial run already took: what resuming it saves."""
+    if not measurement.timings:
+        return 0.0
+    _, wall, cpu = measurement.timings[-1]
+    return wall if cpu is None else cpu
 
 
 def _hosts(measurements: Sequence[Measurement]) -> tuple[str, ...]:
@@ -380,7 +461,7 @@ class Plan:
         for unit in units:
             if unit.run_id in self.finished:
                 continue
-            estimate = self.estimates[unit.run_id].seconds
+            estimate = self.estimates[unit.run_id].remaining
             if estimate is None:
                 unknown += 1
             else:
@@ -388,11 +469,11 @@ class Plan:
         return total, unknown
 
     def wall(self, units: Iterable[RunUnit]) -> float:
-        pending = [self.estimates[u.run_id].seconds for u in units if u.run_id not in self.finished]
+        pending = [self.estimates[u.run_id].remaining for u in units if u.run_id not in self.finished]
         return wall_time([s for s in pending if s is not None], self.jobs)
 
     def cost(self) -> dict[str, float | None]:
-        return {unit.run_id: self.estimates[unit.run_id].seconds for unit in self.distinct}
+        return {unit.run_id: self.estimates[unit.run_id].remaining for unit in self.distinct}
 
 
 def make_plan(
@@ -430,7 +511,7 @@ class RunEstimate:
 
     def remaining(self, units: Sequence[RunUnit], done: set[str]) -> str:
         left = [u for u in units if u.run_id not in done and u.run_id not in self.plan.finished]
-        seconds = [self.plan.estimates[u.run_id].seconds for u in left]
+        seconds = [self.plan.estimates[u.run_id].remaining for u in left]
         known = [s for s in seconds if s is not None]
         unknown = len(seconds) - len(known)
         text = f"planned {_duration(wall_time(known, self.plan.jobs))} left"
@@ -652,7 +733,7 @@ def within_budget(
         if unit.run_id in finished or unit.run_id in counted:  # a run two results share costs once
             kept.append(unit)
             continue
-        seconds = estimates[unit.run_id].seconds
+        seconds = estimates[unit.run_id].remaining
         name = f"{unit.run_id} ({unit.variant}, {_short(unit.task)}, seed {unit.seed})"
         if seconds is None:
             left_out.append(f"{name}: no cost estimate, so it may not fit --budget")
@@ -708,7 +789,7 @@ def claims_cost(plan: Plan, claims: Sequence[ClaimCost]) -> dict[str, float | No
     for claim in claims:
         for unit in claim.units:
             if unit.run_id not in cost:
-                cost[unit.run_id] = plan.model.estimate(unit).seconds
+                cost[unit.run_id] = plan.model.estimate(unit).remaining
     return cost
 
 
@@ -716,7 +797,7 @@ def nothing_fits(plan: Plan, units: Sequence[RunUnit], claims: Sequence[ClaimCos
     """Why ``replicate run --budget`` starts none of ``units``: what the cheapest of them and the cheapest whole claim
     would cost."""
     pending = [u for u in units if u.run_id not in plan.finished]
-    known = [s for s in (plan.estimates[u.run_id].seconds for u in pending) if s is not None]
+    known = [s for s in (plan.estimates[u.run_id].remaining for u in pending) if s is not None]
     cheapest_run = f"the cheapest of them needs {min(known) / 3600:.2g} CPU-hours" if known else "none has an estimate"
     found = cheapest_claim(claims, claims_cost(plan, claims), plan.finished)
     claim = (
@@ -743,11 +824,11 @@ def _relatives(plan: Plan, unit: RunUnit, *, same_config: bool) -> frozenset[str
 
 
 def leave_out_check(plan: Plan, measured: dict[str, float]) -> list[str]:
-    """Each finished run's estimate made without it against its measured wall time: leaving out the run alone
+    """Each finished run's estimate made without it against its measured cost (CPU time where measured): leaving out the run alone
     (its other seeds estimate it; summed over all seeds of a config this reproduces the measured total, so the
     per-run spread is what it tells), and leaving out every seed of its config (the estimate a config never run
     before gets: the method × task unit cost of other configs or budgets or sources, or unknown)."""
-    lines = ["estimate vs measured, finished runs of the plan (ratio = estimated / measured wall time):"]
+    lines = ["estimate vs measured, finished runs of the plan (ratio = estimated / measured CPU or wall time):"]
     finished = [unit for unit in plan.distinct if unit.run_id in measured]
     for same_config, title in ((False, "leaving out the run"), (True, "leaving out every seed of its config")):
         estimated = {
@@ -777,24 +858,59 @@ def leave_out_check(plan: Plan, measured: dict[str, float]) -> list[str]:
     return lines
 
 
-def measured_wall_times(store_root: str | os.PathLike[str]) -> dict[str, float]:
-    return {m.run_id: m.wall_time_s for m in store_measurements(store_root)}
+def measured_costs(store_root: str | os.PathLike[str]) -> dict[str, float]:
+    """Each finished run's cost on one core: CPU time where measured, else wall time."""
+    return {m.run_id: m.seconds for m in store_measurements(store_root) if m.finished}
+
+
+def calibration_units(plan: Plan) -> list[RunUnit]:
+    """One run per kind (method, task, scale) of the plan's runs to run that no measurement covers: its first."""
+    chosen: dict[tuple[str, str, str], RunUnit] = {}
+    for unit in plan.distinct:
+        if unit.run_id not in plan.finished and plan.estimates[unit.run_id].seconds is None:
+            chosen.setdefault((unit.method, unit.task, unit.scale), unit)
+    return list(chosen.values())
+
+
+def calibrate(plan: Plan, store_root: str) -> None:
+    """Train each of :func:`calibration_units` in ``store_root`` for its first :data:`CALIBRATION_INTERVALS`
+    evaluation intervals (in this process, one after another), leaving it checkpointed there: ``replicate run``
+    goes on from it, so nothing is trained twice."""
+    units = calibration_units(plan)
+    if not units:
+        print("calibrate: every kind of run to run has a measurement; nothing to calibrate")
+        return
+    print(
+        f"calibrate: {len(units)} kinds of run have no measurement; training the first run of each for its first "
+        f"{CALIBRATION_INTERVALS} evaluation intervals in {store_root} (they stay there and resume later)"
+    )
+    for index, unit in enumerate(units, 1):
+        steps = CALIBRATION_INTERVALS * unit.eval_every
+        outcome = execute_run(unit, store_root, stop_at=steps)
+        print(
+            f"  {index}/{len(units)} {_short(unit.method)} on {_short(unit.task)} (seed {unit.seed}, first "
+            f"{min(steps, unit.budget)} of {unit.budget} units): {outcome}"
+        )
 
 
 def command_plan(
     args: argparse.Namespace, specs: dict[str, Spec], selected: list[Spec], on_tasks: TaskFilter | None = None
 ) -> int:
-    """``replicate plan``; ``on_tasks`` keeps the runs on ``--task``'s tasks."""
+    """``replicate plan``; ``on_tasks`` keeps the runs on ``--task``'s tasks; ``--calibrate`` first measures the
+    kinds of run nothing covers (:func:`calibrate`)."""
     full = spec_units(selected, args.scale, args.seeds)
     units_of = (
         full if on_tasks is None else {spec_id: kept for spec_id, units in full.items() if (kept := on_tasks(units))}
     )
     plan = make_plan(units_of, args.jobs, cost_model(args.out), finished_run_ids(args.out), available_memory_mb())
+    if args.calibrate:
+        calibrate(plan, args.out)
+        plan = make_plan(units_of, args.jobs, cost_model(args.out), finished_run_ids(args.out), available_memory_mb())
     seeds = f"{args.seeds} seeds" if args.seeds else "the specs' seeds"
     for line in describe(plan, f"plan: {args.target} at scale {args.scale}, {seeds}, store {args.out}"):
         print(line)
     if args.check:
-        for line in leave_out_check(plan, measured_wall_times(args.out) if plan.finished else {}):
+        for line in leave_out_check(plan, measured_costs(args.out) if plan.finished else {}):
             print(line)
     if args.budget is None:
         return 0
@@ -874,9 +990,11 @@ def write_table(stores: Sequence[str], peaks: Sequence[dict[str, Any]], target: 
     measured: dict[str, Measurement] = {}
     for root in stores:
         for measurement in store_measurements(root):
-            measured.setdefault(measurement.run_id, measurement)
+            if measurement.finished:  # a calibration is this machine's, not a measured run to ship
+                measured.setdefault(measurement.run_id, measurement)
     table = {
-        "about": "Wall time of finished goalbench runs, one core each (torch.set_num_threads(1)), for "
+        "about": "Wall time (and, for runs that measured them, cumulative wall and CPU time per evaluated step) of "
+        "finished goalbench runs, one core each (torch.set_num_threads(1)), for "
         "'replicate plan' when neither the store nor the committed records measured a run's kind, and the "
         "peak resident memory of one run per task kind. Written by 'python -m goalbench.replication.plan "
         "table'; never edited by hand.",
@@ -894,6 +1012,15 @@ def write_table(stores: Sequence[str], peaks: Sequence[dict[str, Any]], target: 
                 "host": m.host,
                 "peak_rss_mb": m.peak_rss_mb,
             }
+            | (
+                {
+                    "timings": [
+                        [step, round(wall, 3), cpu if cpu is None else round(cpu, 3)] for step, wall, cpu in m.timings
+                    ]
+                }
+                if m.timings
+                else {}
+            )
             for m in sorted(measured.values(), key=lambda m: (m.scale, m.method, m.task, m.run_id))
         ],
     }

@@ -1,8 +1,9 @@
 """One run (spec, variant, task, seed, scale) from start or checkpoint to finish.
 
 The harness drives the loop: it trains the method in chunks of ``eval_every`` budget units, calls the
-task's fixed evaluator after each chunk (and once before training), records curves, artifacts and a
-rerun recording, and checkpoints every ``checkpoint_every`` units. A run killed at any point resumes from
+task's fixed evaluator after each chunk (and once before training), records curves, artifacts, a rerun
+recording and the run's cumulative wall and CPU time (:class:`RunClock`, the store's ``timings``), and
+checkpoints every ``checkpoint_every`` units. A run killed at any point resumes from
 its last checkpoint; what it had written after that checkpoint is discarded and written again, and since
 every RNG is in the checkpoint the resumed curve equals the uninterrupted one. Each record and checkpoint also
 raises the run's stored peak resident memory (``peak_rss_mb``, measured from the run's start in its worker), so a
@@ -47,7 +48,34 @@ TRACKED_PACKAGES = (
     "ray",
 )
 
-Outcome = Literal["finished", "skipped", "busy", "failed"]
+Outcome = Literal["finished", "skipped", "busy", "failed", "stopped"]  # stopped: at ``stop_at``, resumable
+
+
+class RunClock:
+    """A run's cumulative wall and CPU time, its whole training process (building the method, training, evaluating,
+    checkpointing) over all its segments (a resumed run goes on from its checkpoint's). CPU time is None once a
+    segment did not measure it, and wall time then counts that segment's training and evaluation only (a checkpoint
+    written before runs measured them). With one torch thread per run, CPU time is what the run costs a core
+    however loaded the machine is."""
+
+    def __init__(self) -> None:
+        self.wall_before, self.cpu_before = 0.0, 0.0
+        self._wall_start, self._cpu_start = time.perf_counter(), time.process_time()
+
+    def wall(self) -> float:
+        return self.wall_before + time.perf_counter() - self._wall_start
+
+    def cpu(self) -> float | None:
+        return None if self.cpu_before is None else self.cpu_before + time.process_time() - self._cpu_start
+
+    def resume(self, checkpoint: dict[str, Any]) -> None:
+        """Go on from ``checkpoint``'s totals (this segment's time so far stays counted)."""
+        before = checkpoint.get("process_cpu_s")
+        self.wall_before += checkpoint.get("process_wall_s", checkpoint["wall_time_s"])
+        self.cpu_before = None if before is None or self.cpu_before is None else self.cpu_before + before
+
+    def totals(self) -> dict[str, float | None]:
+        return {"process_wall_s": self.wall(), "process_cpu_s": self.cpu()}
 
 
 @dataclass(frozen=True)
@@ -225,8 +253,10 @@ def peak_memory_mb(reset: bool) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def execute_run(unit: RunUnit, store_root: str) -> Outcome:
-    """Run ``unit`` to its budget, resuming from its checkpoint; safe to call from several processes."""
+def execute_run(unit: RunUnit, store_root: str, stop_at: int | None = None) -> Outcome:
+    """Run ``unit`` to its budget, resuming from its checkpoint; safe to call from several processes. With
+    ``stop_at``, stop ("stopped") once the run has trained that many budget units (rounded up to its evaluation
+    interval), checkpointed there, so a later call goes on from it (``replicate plan --calibrate``)."""
     import torch
 
     torch.set_num_threads(1)
@@ -238,14 +268,16 @@ def execute_run(unit: RunUnit, store_root: str) -> Outcome:
                 return "busy"
             if store.run(unit.run_id).status == "finished":
                 return "skipped"
-            return _train(store, unit)
+            return _train(store, unit, unit.budget if stop_at is None else min(stop_at, unit.budget))
     finally:
         store.close()
 
 
-def _train(store: Store, unit: RunUnit) -> Outcome:
-    # Before the method is built: its buffers (an image method's are sized for their full capacity) are the run's.
+def _train(store: Store, unit: RunUnit, stop_at: int) -> Outcome:
+    # Before the method is built: its buffers (an image method's are sized for their full capacity) are the run's,
+    # and so is the time to build it.
     peak_reset = reset_peak_memory()
+    clock = RunClock()
     cls = load_method(unit.method)
     method = cls(unit.task, make_config(cls.config_class, unit.config), seed=unit.seed, device=unit.device)
     protocol = protocol_for(unit.task)
@@ -265,23 +297,28 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
         if checkpoint is None:
             store.discard_after(unit.run_id, -1)
             elapsed = _evaluate_and_record(store, unit, method, protocol, {}, time.perf_counter(), 0.0, peak_reset)
+            store.record_timing(unit.run_id, method.progress, clock.wall(), clock.cpu())
         else:
             method.load_state_dict(checkpoint["method"])
             elapsed = checkpoint["wall_time_s"]
+            clock.resume(checkpoint)
             last_checkpoint = method.progress
             store.discard_after(unit.run_id, method.progress)
-        while method.progress < unit.budget:
+        while method.progress < stop_at:
             started = time.perf_counter()
             diagnostics = method.train(min(unit.eval_every, unit.budget - method.progress))
             _check_finite(diagnostics, method.progress)
             if unit.keep_final_state and method.progress >= unit.budget:  # the state the last evaluation sees
                 store.save_final_state(unit.run_id, method.state_dict())
             elapsed = _evaluate_and_record(store, unit, method, protocol, diagnostics, started, elapsed, peak_reset)
-            if method.progress % unit.checkpoint_every == 0 or method.progress >= unit.budget:
-                store.save_checkpoint(unit.run_id, {"method": method.state_dict(), "wall_time_s": elapsed})
+            if method.progress % unit.checkpoint_every == 0 or method.progress >= stop_at:
+                state = {"method": method.state_dict(), "wall_time_s": elapsed, **clock.totals()}
+                store.save_checkpoint(unit.run_id, state)
                 store.raise_peak_memory(unit.run_id, peak_memory_mb(peak_reset))  # pickling the state takes memory
                 last_checkpoint = method.progress
-        if unit.keep_final_state and not store.final_state_path(unit.run_id).exists():  # resumed at the budget
+            store.record_timing(unit.run_id, method.progress, clock.wall(), clock.cpu())
+        at_budget = method.progress >= unit.budget
+        if unit.keep_final_state and at_budget and not store.final_state_path(unit.run_id).exists():  # resumed there
             store.save_final_state(unit.run_id, method.state_dict())
         store.raise_peak_memory(unit.run_id, peak_memory_mb(peak_reset))
     except Exception as error:
@@ -293,6 +330,8 @@ def _train(store: Store, unit: RunUnit) -> Outcome:
         return "failed"
     finally:
         method.close()
+    if not at_budget:
+        return "stopped"
     store.mark_finished(unit.run_id)
     # A finished run is never resumed, and its results are in the store; the checkpoint would only hold disk (an
     # image method's holds its replay images: about 1 GB per run at 84 px).

@@ -56,6 +56,20 @@ CREATE TABLE IF NOT EXISTS imports (
     arrays_left_out INTEGER NOT NULL
 );
 """
+# Each run's cumulative wall and CPU time (seconds, the whole training process: building the method, training,
+# evaluating, checkpointing) at each evaluated step, for ``replicate plan``'s estimates. CPU time is NULL where a
+# segment of the run did not measure it (resumed from a checkpoint written before runs measured it).
+_TIMINGS_TABLE = """
+CREATE TABLE IF NOT EXISTS timings (
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    step INTEGER NOT NULL,
+    wall_time_s REAL NOT NULL,
+    cpu_time_s REAL,
+    PRIMARY KEY (run_id, step)
+);
+"""
+# Tables added after the schema version (see Store._additions).
+_ADDED_TABLES = {"imports": _IMPORTS_TABLE, "timings": _TIMINGS_TABLE}
 # Columns of ``runs`` added after its schema version (see Store._additions), with their SQL types.
 _ADDED_COLUMNS = {"behaviour_version": "INTEGER", "peak_rss_mb": "REAL"}
 # The run's peak resident memory raised to a new measurement: a resumed run keeps the most of its segments.
@@ -108,6 +122,7 @@ CREATE TABLE IF NOT EXISTS artifacts (
 );
 """
     + _IMPORTS_TABLE
+    + _TIMINGS_TABLE
 )
 
 
@@ -306,7 +321,7 @@ class Store:
             connection = _connect_read_only(database) if read_only else self._connect(database)
             self._connection = connection
             self._check_schema()
-            self._added_columns, self._has_imports = self._additions(add=not read_only)
+            self._added_columns, self._added_tables = self._additions(add=not read_only)
             if not read_only:  # only in a store known to be goalbench's
                 for folder in _SUBFOLDERS:
                     (self.root / folder).mkdir(exist_ok=True)
@@ -392,28 +407,30 @@ class Store:
         found_tables = f"tables {sorted(tables)}" if tables else "it has no tables"
         raise StoreError(f"{database} is not a goalbench store ({found_tables}); left untouched")
 
-    def _additions(self, *, add: bool) -> tuple[frozenset[str], bool]:
+    def _additions(self, *, add: bool) -> tuple[frozenset[str], frozenset[str]]:
         """Which of what goalbench added after its schema version the store has: the columns ``_ADDED_COLUMNS`` of
-        ``runs`` (``behaviour_version``, ``peak_rss_mb``), and whether it has the ``imports`` table (runs that came
-        from records, ``replicate import``). With ``add``, a store made before them gets them (nullable columns: rows
-        made before them read as version 1 and an unmeasured peak; older code still reads the store)."""
+        ``runs`` (``behaviour_version``, ``peak_rss_mb``) and the tables ``_ADDED_TABLES`` (``imports``: runs that came
+        from records, ``replicate import``; ``timings``: each run's time per evaluated step). With ``add``, a store
+        made before them gets them (nullable columns: rows made before them read as version 1 and an unmeasured
+        peak; older code still reads the store)."""
 
-        def present() -> tuple[frozenset[str], bool]:
+        def present() -> tuple[frozenset[str], frozenset[str]]:
             columns = {row[1] for row in self._connection.execute("PRAGMA table_info(runs)")}
             tables = {row[0] for row in self._connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-            return frozenset(_ADDED_COLUMNS) & columns, "imports" in tables
+            return frozenset(_ADDED_COLUMNS) & columns, frozenset(_ADDED_TABLES) & tables
 
-        columns, table = present()
-        if (len(columns) == len(_ADDED_COLUMNS) and table) or not add:
-            return columns, table
+        columns, tables = present()
+        if (len(columns) == len(_ADDED_COLUMNS) and len(tables) == len(_ADDED_TABLES)) or not add:
+            return columns, tables
         with self.transaction() as connection:
-            columns, table = present()  # another process may have added them meanwhile
+            columns, tables = present()  # another process may have added them meanwhile
             for column, kind in _ADDED_COLUMNS.items():
                 if column not in columns:
                     connection.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
-            if not table:
-                connection.execute(_IMPORTS_TABLE)
-        return frozenset(_ADDED_COLUMNS), True
+            for table, sql in _ADDED_TABLES.items():
+                if table not in tables:
+                    connection.execute(sql)
+        return frozenset(_ADDED_COLUMNS), frozenset(_ADDED_TABLES)
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -642,6 +659,25 @@ class Store:
         with self.transaction() as connection:
             connection.execute("DELETE FROM curves WHERE run_id=? AND step>?", (run_id, step))
             connection.execute("DELETE FROM artifacts WHERE run_id=? AND step>?", (run_id, step))
+            if "timings" in self._added_tables:
+                connection.execute("DELETE FROM timings WHERE run_id=? AND step>?", (run_id, step))
+
+    def record_timing(self, run_id: str, step: int, wall_time_s: float, cpu_time_s: float | None) -> None:
+        """The run's cumulative wall and CPU time once everything of ``step`` is done (its checkpoint included)."""
+        with self.transaction() as connection:
+            connection.execute(
+                "INSERT OR REPLACE INTO timings VALUES (?, ?, ?, ?)", (run_id, step, wall_time_s, cpu_time_s)
+            )
+
+    def timings(self, run_id: str) -> list[tuple[int, float, float | None]]:
+        """(step, cumulative wall seconds, cumulative CPU seconds or None) per evaluated step, in step order; empty
+        for runs made before runs measured them."""
+        if "timings" not in self._added_tables:
+            return []
+        rows = self._connection.execute(
+            "SELECT step, wall_time_s, cpu_time_s FROM timings WHERE run_id=? ORDER BY step", (run_id,)
+        )
+        return [(int(row[0]), float(row[1]), None if row[2] is None else float(row[2])) for row in rows]
 
     def curve(self, run_id: str, name: str) -> tuple[np.ndarray, np.ndarray]:
         rows = self._connection.execute(
@@ -700,7 +736,7 @@ class Store:
     def export_run(self, run_id: str) -> dict[str, Any]:
         """A finished run as a text record: its identity, config, provenance, memberships, its peak resident memory
         where it was measured (``peak_rss_mb``; records made before runs measured it lack the field, and an imported
-        run exports as its record, byte for byte) and every scalar curve (arrays are left out and counted), so
+        run exports as its record, byte for byte), its ``timings`` where measured, and every scalar curve (arrays are left out and counted), so
         reference runs can live in the repository as JSON."""
         run = self.run(run_id)
         if run.status != "finished":
@@ -716,26 +752,36 @@ class Store:
             ]
         arrays = self._connection.execute("SELECT COUNT(*) FROM artifacts WHERE run_id=?", (run_id,)).fetchone()[0]
         arrays += self.imported_runs().get(run_id, ("", 0))[1]  # an imported run's arrays stayed in its record's store
-        return {
-            "schema": SCHEMA_VERSION,
-            "run_id": run.run_id,
-            "method": run.method,
-            "task": run.task,
-            "seed": run.seed,
-            "scale": run.scale,
-            "budget": run.budget,
-            "config": run.config,
-            "members": [list(member) for member in members],
-            "protocol": run.protocol,
-            "protocol_hash": run.protocol_hash,
-            "versions": run.versions,
-            "git_commit": run.git_commit,
-            "host": run.host,
-            "wall_time_s": run.wall_time_s,
-            "behaviour_version": run.behaviour_version,
-            "curves": curves,
-            "arrays_left_out": arrays,
-        } | ({} if run.peak_rss_mb is None else {"peak_rss_mb": run.peak_rss_mb})
+        return (
+            {
+                "schema": SCHEMA_VERSION,
+                "run_id": run.run_id,
+                "method": run.method,
+                "task": run.task,
+                "seed": run.seed,
+                "scale": run.scale,
+                "budget": run.budget,
+                "config": run.config,
+                "members": [list(member) for member in members],
+                "protocol": run.protocol,
+                "protocol_hash": run.protocol_hash,
+                "versions": run.versions,
+                "git_commit": run.git_commit,
+                "host": run.host,
+                "wall_time_s": run.wall_time_s,
+                "behaviour_version": run.behaviour_version,
+                "curves": curves,
+                "arrays_left_out": arrays,
+            }
+            | ({} if run.peak_rss_mb is None else {"peak_rss_mb": run.peak_rss_mb})
+            | self._timings_field(run_id)
+        )
+
+    def _timings_field(self, run_id: str) -> dict[str, Any]:
+        """A record's ``timings`` ([step, wall s, CPU s or null] per evaluated step), absent where the run has none
+        (made before runs measured them: those records keep their content hash)."""
+        timings = self.timings(run_id)
+        return {"timings": [list(row) for row in timings]} if timings else {}
 
     def add_records(self, new: list[dict[str, Any]], memberships: list[tuple[str, str, str]]) -> None:
         """Store exported run records (``replicate import``) in one transaction: each new record's finished row and
@@ -784,6 +830,10 @@ class Store:
                         for step, value in points
                     ],
                 )
+                connection.executemany(
+                    "INSERT INTO timings VALUES (?, ?, ?, ?)",
+                    [(record["run_id"], step, wall, cpu) for step, wall, cpu in record.get("timings", [])],
+                )
                 connection.execute(
                     "INSERT INTO imports VALUES (?, ?, ?)",
                     (record["run_id"], record["content_hash"], record["arrays_left_out"]),
@@ -793,7 +843,7 @@ class Store:
     def imported_runs(self) -> dict[str, tuple[str, int]]:
         """The runs that came from records (``replicate import``): run id -> (the record's content hash, the arrays
         its record left out)."""
-        if not self._has_imports:
+        if "imports" not in self._added_tables:
             return {}
         rows = self._connection.execute("SELECT run_id, content_hash, arrays_left_out FROM imports")
         return {row[0]: (row[1], row[2]) for row in rows}

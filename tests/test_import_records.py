@@ -102,7 +102,7 @@ def test_a_record_made_before_runs_measured_their_peak_memory_imports_as_unmeasu
         store.close()
 
 
-def test_a_trained_runs_peak_memory_goes_through_export_and_import(tmp_path, capsys):
+def test_a_trained_runs_peak_memory_and_timings_go_through_export_and_import(tmp_path, capsys):
     made, imported = tmp_path / "made", tmp_path / "imported"
     arguments = ["run", "fig-2.1", "--scale", "smoke", "--seeds", "1", "--jobs", "1", "--no-recordings"]
     assert main([*arguments, "--out", str(made)]) == 0
@@ -115,11 +115,14 @@ def test_a_trained_runs_peak_memory_goes_through_export_and_import(tmp_path, cap
     export_store(made, tmp_path / "records")
     [path] = (tmp_path / "records").glob("*.json")
     assert _read(path)["peak_rss_mb"] == run.peak_rss_mb
+    timings = _read(path)["timings"]  # [step, wall s, CPU s] at each evaluation, from step 0 to the budget
+    assert [row[0] for row in timings] == [0, 5, 10] and all(0 < row[2] for row in timings)
     import_records(tmp_path / "records", imported)
     capsys.readouterr()
     store = Store(imported, read_only=True)
     try:
         assert store.run(run.run_id).peak_rss_mb == run.peak_rss_mb
+        assert [list(row) for row in store.timings(run.run_id)] == timings
     finally:
         store.close()
     export_store(imported, tmp_path / "again")
@@ -128,6 +131,10 @@ def test_a_trained_runs_peak_memory_goes_through_export_and_import(tmp_path, cap
     record["peak_rss_mb"] = "a lot"
     _rewrite(path, record)
     with pytest.raises(StoreError, match=r"its peak_rss_mb is a str, it must be a int or float \(or the field left"):
+        import_records(tmp_path / "records", tmp_path / "refused")
+    record = {**_read(path), "peak_rss_mb": 1.0, "timings": [[0, 1.0]]}
+    _rewrite(path, record)
+    with pytest.raises(StoreError, match=r"its timings must be \[step, wall seconds, CPU seconds or null\] triples"):
         import_records(tmp_path / "records", tmp_path / "refused")
 
 

@@ -48,7 +48,7 @@ def test_same_config_beats_unit_cost_and_the_store_beats_records_and_the_table()
     seed0, seed1, other = unit(0), unit(1), unit(0, budget=50, config={"lr": 2})
     model = CostModel([measured(seed1, 30.0, "shipped"), measured(other, 10.0, "store")])
     same = model.estimate(seed0)  # another seed of the same config, though only in the shipped table
-    assert (same.seconds, same.origin, same.basis) == (30.0, "shipped", "same config, 1 runs")
+    assert (same.seconds, same.origin, same.basis) == (30.0, "shipped", "same config, 1 runs, wall time")
     model = CostModel(
         [measured(seed1, 30.0, "records"), measured(seed1, 99.0, "shipped"), measured(other, 10.0, "store")]
     )
@@ -58,9 +58,9 @@ def test_same_config_beats_unit_cost_and_the_store_beats_records_and_the_table()
     assert (per_unit.seconds, per_unit.origin, per_unit.basis) == (
         20.0,
         "store",
-        "unit cost of other configs or budgets, 1 runs",
+        "unit cost of other configs or budgets, 1 runs, wall time",
     )
-    assert per_unit.label == "store, unit cost of other configs or budgets, 1 runs, host vm"
+    assert per_unit.label == "store, unit cost of other configs or budgets, 1 runs, wall time, host vm"
 
 
 def test_no_measurement_of_the_method_task_and_scale_is_unknown_never_a_number():
@@ -71,6 +71,79 @@ def test_no_measurement_of_the_method_task_and_scale_is_unknown_never_a_number()
     assert smoke.seconds is None
     # Leaving the only measurement out leaves nothing.
     assert model.estimate(unit(1), exclude=frozenset({unit(1).run_id})).seconds is None
+
+
+def timed(of: RunUnit, origin: str, rows: tuple[plan.Timing, ...], *, finished: bool = True) -> Measurement:
+    wall = rows[-1][1] if finished else 0.0
+    return replace(measured(of, wall, origin), timings=rows, finished=finished)
+
+
+def test_cpu_time_measured_to_the_budget_beats_wall_time_and_says_so():
+    seed0, seed1, seed2 = unit(0), unit(1), unit(2)
+    # seed 1 ran on a loaded machine: 90 s of wall time, 30 s of CPU time; seed 2 has wall time only.
+    cpu = timed(seed1, "store", ((0, 1.0, 1.0), (50, 40.0, 12.0), (100, 90.0, 30.0)))
+    model = CostModel([cpu, measured(seed2, 60.0, "store")])
+    estimate = model.estimate(seed0)
+    assert (estimate.seconds, estimate.basis) == (30.0, "same config, 1 runs, CPU time")
+    # CPU time of a segment that did not measure it (None), or timings short of the budget: the wall time counts.
+    resumed = timed(seed1, "store", ((0, 1.0, 1.0), (50, 40.0, None), (100, 90.0, None)))
+    assert resumed.cpu_time_s is None and resumed.seconds == 90.0
+    short = timed(seed1, "store", ((0, 1.0, 1.0), (50, 40.0, 12.0)))
+    assert short.cpu_time_s is None
+
+
+def test_a_calibration_extrapolates_its_first_interval_plus_the_later_rate_and_counts_what_it_spent():
+    seed0, seed1 = unit(0), unit(1)
+    # 4 s to build, pretrain and evaluate before the first interval ends at 10, then 2 s per 10 units.
+    rows = ((0, 1.5, 1.0), (10, 6.0, 4.0), (20, 9.0, 6.0))
+    calibration = timed(seed0, "store", rows, finished=False)
+    model = CostModel([calibration])
+    mine, other = model.estimate(seed0), model.estimate(seed1)
+    assert other.seconds == pytest.approx(4.0 + 0.2 * 90) and other.origin == "calibration"
+    assert other.basis == "calibration: first 20 of 100 units, CPU time" and other.spent == 0.0
+    # The calibrated run itself resumes: what it already took is not counted again.
+    assert mine.seconds == other.seconds and mine.remaining == pytest.approx(22.0 - 6.0)
+    # One training interval tells no rate. A finished run of the config comes before a calibration, which comes
+    # before other configs' cost per unit.
+    assert CostModel([timed(seed0, "store", rows[:2], finished=False)]).estimate(seed1).seconds is None
+    other_config = measured(unit(3, budget=50, config={"x": 1}), 5.0, "store")
+    assert CostModel([calibration, other_config]).estimate(seed1).origin == "calibration"
+    assert CostModel([calibration, measured(unit(4), 9.0, "shipped")]).estimate(seed1).seconds == 9.0
+
+
+def test_plan_calibrate_stops_a_run_resumably_and_the_resumed_run_is_the_uninterrupted_one(tmp_path):
+    from goalbench.replication.runner import execute_run
+
+    first = plan_runs(SPECS["fig-2.1"], "smoke", 1, record=False)[0]
+    longer = replace(first, budget=4 * first.eval_every)  # two intervals to calibrate, two left
+    built = plan.make_plan({"fig-2.1": [longer]}, 1, CostModel([]), set())
+    assert plan.calibration_units(built) == [longer]
+    calibrated = tmp_path / "calibrated"
+    plan.calibrate(built, str(calibrated))
+    store = Store(calibrated, read_only=True)
+    try:
+        run, rows = store.run(longer.run_id), store.timings(longer.run_id)
+    finally:
+        store.close()
+    assert (run.status, run.progress) == ("running", 2 * first.eval_every)
+    assert [step for step, _, _ in rows] == [0, first.eval_every, 2 * first.eval_every]
+    assert all(cpu is not None and cpu > 0 for _, _, cpu in rows)
+    estimate = plan.cost_model(calibrated, records=tmp_path / "none").estimate(longer)
+    assert estimate.origin == "calibration" and estimate.spent == rows[-1][2]
+    assert estimate.seconds is not None and estimate.seconds > rows[-1][2]
+    assert execute_run(longer, str(calibrated)) == "finished"
+    assert execute_run(longer, str(tmp_path / "whole")) == "finished"
+    stores = [Store(calibrated, read_only=True), Store(tmp_path / "whole", read_only=True)]
+    try:
+        resumed, whole = ({k: v for k, v in s.export_run(longer.run_id).items() if k != "timings"} for s in stores)
+        timings = [s.timings(longer.run_id) for s in stores]
+    finally:
+        for s in stores:
+            s.close()
+    assert resumed["curves"] == whole["curves"]
+    assert [step for step, _, _ in timings[0]] == [step for step, _, _ in timings[1]] == [0, 5, 10, 15, 20]
+    cpu = [row[2] for row in timings[0]]
+    assert all(later is not None and earlier is not None and later > earlier for earlier, later in zip(cpu, cpu[1:]))
 
 
 def test_wall_time_hands_runs_out_in_order_to_the_free_worker():
@@ -297,7 +370,7 @@ def test_plan_check_compares_estimates_with_the_measured_runs(tmp_path, capsys):
     finished_store(out, twice, 40.0)
     model = plan.cost_model(out, records=tmp_path / "no-records")
     built = plan.make_plan({"fig-x": twice}, 1, model, plan.finished_run_ids(out))
-    lines = plan.leave_out_check(built, plan.measured_wall_times(out))
+    lines = plan.leave_out_check(built, plan.measured_costs(out))
     # Each run estimated from the other seed alone: 40 s each; leaving out the config leaves nothing known here.
     assert any(line.split()[:2] == ["total", "2"] and "ratio 1.00" in line for line in lines)
     assert any(line.strip().startswith("total") and "2 runs unknown" in line for line in lines)

@@ -57,8 +57,12 @@ def test_curves_and_artifacts_round_trip_and_discard_after(tmp_path):
         )
     steps, values = store.curve("r1", "eval/x")
     assert steps.tolist() == [0, 1, 2, 3] and values.tolist() == [0.0, 1.5, 3.0, 4.5]
+    for step in range(4):
+        store.record_timing("r1", step, 2.0 * step, None if step == 3 else float(step))
+    assert store.timings("r1")[-2:] == [(2, 4.0, 2.0), (3, 6.0, None)]
     store.discard_after("r1", 1)
     assert store.curve("r1", "eval/x")[0].tolist() == [0, 1]
+    assert store.timings("r1") == [(0, 0.0, 0.0), (1, 2.0, 1.0)]  # a resumed run writes the rest again
     step, array = store.artifact("r1", "map")
     assert step == 1 and array.tolist() == [[1, 1], [1, 1]]
     assert store.artifact("r1", "map", 3) is None
@@ -86,12 +90,14 @@ def test_a_store_made_before_runs_measured_their_peak_memory_opens_with_all_its_
     store.close()
     with sqlite3.connect(root / "results.sqlite") as connection:
         connection.execute("ALTER TABLE runs DROP COLUMN peak_rss_mb")
+        connection.execute("DROP TABLE timings")
     connection.close()
     read_only = Store(root, read_only=True)  # read as it is, changing nothing
     try:
         run = read_only.run("r1")
         assert (run.status, run.wall_time_s, run.peak_rss_mb) == ("finished", 5.0, None)
         assert read_only.curve("r1", "eval/x")[1].tolist() == [2.0] and "peak_rss_mb" not in read_only.export_run("r1")
+        assert read_only.timings("r1") == [] and "timings" not in read_only.export_run("r1")
     finally:
         read_only.close()
     with sqlite3.connect(root / "results.sqlite") as connection:
@@ -102,6 +108,8 @@ def test_a_store_made_before_runs_measured_their_peak_memory_opens_with_all_its_
         assert store.run("r1").peak_rss_mb is None and store.artifact("r1", "map")[1].tolist() == [[1, 1], [1, 1]]
         store.raise_peak_memory("r1", 120.0)
         assert store.run("r1").peak_rss_mb == 120.0
+        store.record_timing("r1", 0, 1.0, 0.5)  # and the timings table
+        assert store.timings("r1") == [(0, 1.0, 0.5)]
     finally:
         store.close()
 
