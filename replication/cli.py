@@ -93,8 +93,9 @@ def _add_target_options(parser: argparse.ArgumentParser, *, out_help: str, budge
         "--jobs",
         type=_positive_int,
         default=os.cpu_count() or 1,
-        help="parallel runs, one core and torch thread each (default: the number of cores; lowered where that "
-        "many runs would not fit this machine's memory)",
+        help="parallel runs, one core and torch thread each (default: this machine's number of cores; lowered "
+        "where that many runs would not fit this machine's memory; with --address, give the cluster's CPU count: "
+        "it is not lowered then)",
     )
     parser.add_argument(
         "--task",

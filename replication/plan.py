@@ -655,8 +655,9 @@ def describe(plan: Plan, title: str) -> list[str]:
     lines.append(f"wall time at --jobs {plan.jobs} (one core per run)")
     if plan.in_records:
         lines.append(
-            f"{len(plan.in_records)} of the runs to run are in the committed reference records: "
-            f"'replicate import {default_records_folder()} --out STORE' merges them instead"
+            f"{len(plan.in_records)} of the runs to run are also in the committed reference records (the report "
+            f"shows those beside yours; 'replicate import {default_records_folder()} --out STORE' would take them "
+            "instead of training them here)"
         )
     if plan.jobs_note:
         lines.append(plan.jobs_note)

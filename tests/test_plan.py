@@ -385,7 +385,7 @@ def test_a_run_in_the_committed_records_is_shown_as_importable_and_a_store_run_a
     lines = plan.describe(built, "title")
     # 2 left, each 40 s (the store's run of the same config comes first), side by side at --jobs 2
     assert lines[2].split() == ["fig-x", "3", "1", "2", "0.02", "40s", "0"]
-    assert any(line.startswith("1 of the runs to run are in the committed reference records") for line in lines)
+    assert any(line.startswith("1 of the runs to run are also in the committed reference records") for line in lines)
     imported = plan.make_plan({"fig-x": [in_records, neither]}, 2, model, {in_records.run_id})  # once imported
     assert imported.in_records == set()
 
