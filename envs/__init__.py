@@ -180,6 +180,38 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=50,
         protocol="goalbench.benchmark.ant_maze:AntMazeProtocol",
     ),
+    # TDM's locomotion tasks (Fig 4.2 c-e, Fig D.1; envs/tdm_locomotion.py): horizons 99 and 50 (App. D.1.1.6);
+    # smoke horizons of about a third, enough for the cheetah to reach 2 m/s and the ant to take its first steps.
+    Task(
+        "HalfCheetahGoalVelocity-v1",
+        "goalbench.envs.tdm_locomotion:HalfCheetahGoalVelocityEnv",
+        horizon=99,
+        smoke_horizon=30,
+        protocol="goalbench.benchmark.tdm_locomotion:HalfCheetahGoalVelocityProtocol",
+    ),
+    Task(
+        "AntGoalPosition-v1",
+        "goalbench.envs.tdm_locomotion:AntGoalPositionEnv",
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.tdm_locomotion:AntGoalPositionProtocol",
+    ),
+    # Fig D.1's variant: targets up to 5 m instead of 6.
+    Task(
+        "AntGoalPositionMax5-v1",
+        "goalbench.envs.tdm_locomotion:AntGoalPositionEnv",
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.tdm_locomotion:AntGoalPositionProtocol",
+        kwargs={"max_target_distance": 5.0},
+    ),
+    Task(
+        "AntGoalPositionVelocity-v1",
+        "goalbench.envs.tdm_locomotion:AntGoalPositionVelocityEnv",
+        horizon=50,
+        smoke_horizon=15,
+        protocol="goalbench.benchmark.tdm_locomotion:AntGoalPositionVelocityProtocol",
+    ),
     # Smoke horizon 30: enough for the hand to reach the handle (about 30 steps from its start).
     Task(
         "SawyerWindow-v1",

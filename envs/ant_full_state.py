@@ -93,14 +93,15 @@ _ANKLES = slice(8, 15, 2)  # qpos indices of ankle_1..ankle_4
 _UNIT_TOLERANCE = 1e-6
 
 
-def build_model() -> mujoco.MjModel:
-    """Gym's Ant asset with the authors' physics: gear 120 on every motor, RK4, timestep 0.01."""
+def build_model(gear: float = GEAR) -> mujoco.MjModel:
+    """Gym's Ant asset with the authors' physics: ``gear`` on every motor (120 here, 30 for TDM's ant), RK4,
+    timestep 0.01."""
     root = ElementTree.fromstring(ASSET.read_text())
     option = root.find("option")
     assert option is not None, "the Ant asset sets its physics in an <option> element"
     option.attrib.update(integrator="RK4", timestep=str(TIMESTEP))
     for motor in root.iter("motor"):
-        motor.set("gear", str(GEAR))
+        motor.set("gear", str(gear))
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import warnings
 from abc import abstractmethod
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -48,6 +48,11 @@ class GoalTask(gym.Env):
     #: measured (Skew-Fit's goal-entropy proxy): the objects a task is about (door angle, puck XY, object YZ), or the
     #: agent's own position where that is the goal (ant XY). Empty where no such measure is defined.
     coverage_dims: tuple[int, ...] = ()
+    #: Names of the ``observation`` vector's dimensions and of the goal's, one per dimension, on the tasks that define
+    #: them (TDM's, thesis §4.1.4): every goal name is an observation name, so a method that learns per goal
+    #: dimension (TDM's vectorised model) finds the state dimensions a goal is made of (``observation_indices``).
+    observation_names: tuple[str, ...] = ()
+    goal_names: tuple[str, ...] = ()
     #: True where an unseeded reset keeps the scene as the last episode left it and only draws a new goal (Skew-Fit's
     #: reset-free door); a seeded reset, or one given a ``start_state``, starts over on every task.
     reset_free: bool = False
@@ -79,6 +84,14 @@ class GoalTask(gym.Env):
     @abstractmethod
     def _info(self) -> dict[str, Any]:
         """The current info dict."""
+
+    def observation_indices(self, names: Sequence[str]) -> np.ndarray:
+        """Indices in ``observation`` of the named dimensions (``goal_names``, say), in the order given."""
+        unknown = [name for name in names if name not in self.observation_names]
+        if unknown:
+            valid = list(self.observation_names) or "none: this task names no observation dimensions"
+            raise ValueError(f"unknown observation dimension name(s) {unknown}; valid names: {valid}")
+        return np.array([self.observation_names.index(name) for name in names], dtype=np.int64)
 
     RESET_OPTIONS = ("goal", "start_state")
 

@@ -39,6 +39,10 @@ TASKS = (
     "goalbench/Box2D-v1",
     "goalbench/AntFullState-v1",
     "goalbench/AntLabyrinth-v1",
+    "goalbench/HalfCheetahGoalVelocity-v1",
+    "goalbench/AntGoalPosition-v1",
+    "goalbench/AntGoalPositionMax5-v1",
+    "goalbench/AntGoalPositionVelocity-v1",
 )
 
 
