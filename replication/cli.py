@@ -183,8 +183,8 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
     plan.add_argument(
         "--check",
         action="store_true",
-        help="compare the estimates with the cost (CPU time where measured) of the runs already finished in --out "
-        "(each run left out of its own estimate)",
+        help="compare the estimates with the cost (CPU time where measured) of the runs already finished in --out: "
+        "the estimate each was given before it first started, and each run left out of its own estimate",
     )
     plan.add_argument(
         "--calibrate",
@@ -390,16 +390,22 @@ def _task_filter(tasks: list[str], specs: list[Spec], scale: str) -> plan.TaskFi
     return lambda units: _only_tasks(units, tasks, specs, scale)
 
 
-def register_runs(store_root: str, units: list[RunUnit]) -> list[RunUnit]:
+def register_runs(store_root: str, units: list[RunUnit], planned: plan.Plan | None = None) -> list[RunUnit]:
     """Record every (spec, variant) membership, then return each distinct run once: results that plan the
     same run (Fig 2.4's and Table 2.1's ODAC) share it instead of training it twice. Creating the store
-    first also stops on an incompatible one before any work starts."""
+    first also stops on an incompatible one before any work starts. With ``planned``, each run keeps the estimate
+    it was given before it first started (``replicate plan --check`` compares it with what the run took)."""
     store = Store(store_root)
     try:
         distinct: dict[str, RunUnit] = {}
         for unit in units:
             store.ensure_unit(unit)
             distinct.setdefault(unit.run_id, unit)
+        if planned is not None:
+            estimates = [(run_id, planned.estimates.get(run_id)) for run_id in distinct]
+            store.note_estimates(
+                {run_id: (e.seconds, e.label) for run_id, e in estimates if e is not None and e.seconds is not None}
+            )
     finally:
         store.close()
     return list(distinct.values())
@@ -454,7 +460,7 @@ def command_run(args: argparse.Namespace, specs: dict[str, Spec]) -> int:
             claims, _ = plan.selected_claims(args.claim, selected, specs, args.scale, make_units, on_tasks)
             _say_nothing_fits(args, estimate.plan, planned, claims)
             return 0
-    units = register_runs(args.out, units)
+    units = register_runs(args.out, units, estimate.plan)
     outcomes: Counter[str] = Counter()
     with progress_display(len(units)) as progress, plan.following(progress, units, specs, args.out):
         title = f"{args.target} ({args.scale})"

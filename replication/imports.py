@@ -85,7 +85,12 @@ RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
     "content_hash": str,
 }
 # Fields a record may lack (absent: not measured; records made before runs measured them lack them), and their types.
-OPTIONAL_FIELDS: dict[str, type | tuple[type, ...]] = {"peak_rss_mb": (int, float), "timings": list}
+OPTIONAL_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "peak_rss_mb": (int, float),
+    "estimated_s": (int, float),
+    "estimate_source": str,
+    "timings": list,
+}
 # What must agree between a record and the stored run of the same id (memberships may grow; arrays are not imported).
 _COMPARED = [
     name

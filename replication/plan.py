@@ -824,39 +824,62 @@ def _relatives(plan: Plan, unit: RunUnit, *, same_config: bool) -> frozenset[str
     ) | {unit.run_id}
 
 
-def leave_out_check(plan: Plan, measured: dict[str, float]) -> list[str]:
-    """Each finished run's estimate made without it against its measured cost (CPU time where measured): leaving out the run alone
-    (its other seeds estimate it; summed over all seeds of a config this reproduces the measured total, so the
-    per-run spread is what it tells), and leaving out every seed of its config (the estimate a config never run
-    before gets: the method × task unit cost of other configs or budgets or sources, or unknown)."""
+def leave_out_check(plan: Plan, measured: dict[str, float], first: dict[str, float] | None = None) -> list[str]:
+    """Each finished run's estimate against its measured cost (CPU time where measured): the estimate ``replicate
+    run`` made before it first started the run (``first``, run id -> seconds: what the plan printed, made from what
+    was measured then); leaving out the run alone (its other seeds estimate it; summed over all seeds of a config
+    this reproduces the measured total, so the per-run spread is what it tells); and leaving out every seed of its
+    config (the estimate a config never run before gets: the method × task unit cost of other configs or budgets or
+    sources, or unknown)."""
     lines = ["estimate vs measured, finished runs of the plan (ratio = estimated / measured CPU or wall time):"]
     finished = [unit for unit in plan.distinct if unit.run_id in measured]
+    if first is not None:
+        before = {unit.run_id: first.get(unit.run_id) for unit in finished}
+        lines += _ratio_lines(
+            plan, before, measured, "estimated before the run started (replicate run's plan)", "without an estimate"
+        )
     for same_config, title in ((False, "leaving out the run"), (True, "leaving out every seed of its config")):
         estimated = {
             unit.run_id: plan.model.estimate(unit, exclude=_relatives(plan, unit, same_config=same_config)).seconds
             for unit in finished
         }
-        lines.append(f" {title}:")
-        for name, units in [*plan.units_of.items(), ("total", plan.distinct)]:
-            ids = sorted({u.run_id for u in units if u.run_id in estimated})
-            known = [run_id for run_id in ids if estimated[run_id] is not None]
-            if not ids:
-                continue
-            guess = sum(estimated[run_id] or 0.0 for run_id in known)
-            truth = sum(measured[run_id] for run_id in known)
-            ratios = sorted((estimated[run_id] or 0.0) / measured[run_id] for run_id in known if measured[run_id] > 0)
-            spread = (
-                f", per run {ratios[len(ratios) // 10]:.2f}..{ratios[(len(ratios) * 9) // 10]:.2f} (10-90%)"
-                if ratios
-                else ""
-            )
-            total = f"ratio {guess / truth:.2f}" if truth > 0 else "ratio n/a"
-            lines.append(
-                f"  {name:<12} {len(known)} runs: estimated {_hours(guess)} CPU-h, measured {_hours(truth)}, {total}"
-                + spread
-                + (f"; {len(ids) - len(known)} runs unknown" if len(known) < len(ids) else "")
-            )
+        lines += _ratio_lines(plan, estimated, measured, title)
     return lines
+
+
+def _ratio_lines(
+    plan: Plan, estimated: dict[str, float | None], measured: dict[str, float], title: str, missing: str = "unknown"
+) -> list[str]:
+    lines = [f" {title}:"]
+    for name, units in [*plan.units_of.items(), ("total", plan.distinct)]:
+        ids = sorted({u.run_id for u in units if u.run_id in estimated})
+        known = [run_id for run_id in ids if estimated[run_id] is not None]
+        if not ids:
+            continue
+        guess = sum(estimated[run_id] or 0.0 for run_id in known)
+        truth = sum(measured[run_id] for run_id in known)
+        ratios = sorted((estimated[run_id] or 0.0) / measured[run_id] for run_id in known if measured[run_id] > 0)
+        spread = (
+            f", per run {ratios[len(ratios) // 10]:.2f}..{ratios[(len(ratios) * 9) // 10]:.2f} (10-90%)"
+            if ratios
+            else ""
+        )
+        total = f"ratio {guess / truth:.2f}" if truth > 0 else "ratio n/a"
+        lines.append(
+            f"  {name:<12} {len(known)} runs: estimated {_hours(guess)} CPU-h, measured {_hours(truth)}, {total}"
+            + spread
+            + (f"; {len(ids) - len(known)} runs {missing}" if len(known) < len(ids) else "")
+        )
+    return lines
+
+
+def first_estimates(store_root: str | os.PathLike[str]) -> dict[str, float]:
+    """The estimate each run of the store was given before it first started (``replicate run`` keeps it)."""
+    store = Store(store_root, read_only=True)
+    try:
+        return {run.run_id: run.estimated_s for run in store.runs() if run.estimated_s is not None}
+    finally:
+        store.close()
 
 
 def measured_costs(store_root: str | os.PathLike[str]) -> dict[str, float]:
@@ -911,7 +934,8 @@ def command_plan(
     for line in describe(plan, f"plan: {args.target} at scale {args.scale}, {seeds}, store {args.out}"):
         print(line)
     if args.check:
-        for line in leave_out_check(plan, measured_costs(args.out) if plan.finished else {}):
+        measured = measured_costs(args.out) if plan.finished else {}
+        for line in leave_out_check(plan, measured, first_estimates(args.out) if plan.finished else None):
             print(line)
     if args.budget is None:
         return 0

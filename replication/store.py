@@ -71,7 +71,12 @@ CREATE TABLE IF NOT EXISTS timings (
 # Tables added after the schema version (see Store._additions).
 _ADDED_TABLES = {"imports": _IMPORTS_TABLE, "timings": _TIMINGS_TABLE}
 # Columns of ``runs`` added after its schema version (see Store._additions), with their SQL types.
-_ADDED_COLUMNS = {"behaviour_version": "INTEGER", "peak_rss_mb": "REAL"}
+_ADDED_COLUMNS = {
+    "behaviour_version": "INTEGER",
+    "peak_rss_mb": "REAL",
+    "estimated_s": "REAL",  # the cost ``replicate run`` estimated before it first started the run (plan --check)
+    "estimate_source": "TEXT",  # where that estimate came from (the plan's label)
+}
 # The run's peak resident memory raised to a new measurement: a resumed run keeps the most of its segments.
 _RAISE_PEAK = "peak_rss_mb = MAX(COALESCE(peak_rss_mb, 0), ?)"
 _SCHEMA = (
@@ -154,6 +159,8 @@ class RunRecord:
     error: str | None
     behaviour_version: int = 1  # the method's behaviour version it was made under; NULL (older stores) is 1
     peak_rss_mb: float | None = None  # the most resident memory its process held while training it; None: unmeasured
+    estimated_s: float | None = None  # what ``replicate run`` estimated it would cost before first starting it
+    estimate_source: str | None = None
 
 
 def _encode_array(array: np.ndarray) -> bytes:
@@ -409,7 +416,7 @@ class Store:
 
     def _additions(self, *, add: bool) -> tuple[frozenset[str], frozenset[str]]:
         """Which of what goalbench added after its schema version the store has: the columns ``_ADDED_COLUMNS`` of
-        ``runs`` (``behaviour_version``, ``peak_rss_mb``) and the tables ``_ADDED_TABLES`` (``imports``: runs that came
+        ``runs`` (``behaviour_version``, ``peak_rss_mb``, ``estimated_s``, ``estimate_source``) and the tables ``_ADDED_TABLES`` (``imports``: runs that came
         from records, ``replicate import``; ``timings``: each run's time per evaluated step). With ``add``, a store
         made before them gets them (nullable columns: rows made before them read as version 1 and an unmeasured
         peak; older code still reads the store)."""
@@ -521,6 +528,8 @@ class Store:
             error=row[15],
             behaviour_version=1 if row[16] is None else row[16],
             peak_rss_mb=row[17],
+            estimated_s=row[18],
+            estimate_source=row[19],
         )
 
     def runs(self, spec_id: str | None = None) -> list[RunRecord]:
@@ -648,6 +657,16 @@ class Store:
                     (progress, wall_time_s, peak_rss_mb, run_id),
                 )
 
+    def note_estimates(self, estimates: dict[str, tuple[float, str]]) -> None:
+        """Keep each run's first cost estimate (seconds, source), made before it first started; a run that has one,
+        or is finished, keeps what it has, so the estimate stays the one made before any of it ran."""
+        with self.transaction() as connection:
+            connection.executemany(
+                "UPDATE runs SET estimated_s=?, estimate_source=? WHERE run_id=? AND estimated_s IS NULL"
+                " AND status != 'finished'",
+                [(seconds, source, run_id) for run_id, (seconds, source) in estimates.items()],
+            )
+
     def raise_peak_memory(self, run_id: str, peak_rss_mb: float) -> None:
         """Raise the run's stored peak resident memory to ``peak_rss_mb`` if that is more (after a checkpoint, and at
         the end of a run's segment)."""
@@ -752,30 +771,33 @@ class Store:
             ]
         arrays = self._connection.execute("SELECT COUNT(*) FROM artifacts WHERE run_id=?", (run_id,)).fetchone()[0]
         arrays += self.imported_runs().get(run_id, ("", 0))[1]  # an imported run's arrays stayed in its record's store
-        return (
-            {
-                "schema": SCHEMA_VERSION,
-                "run_id": run.run_id,
-                "method": run.method,
-                "task": run.task,
-                "seed": run.seed,
-                "scale": run.scale,
-                "budget": run.budget,
-                "config": run.config,
-                "members": [list(member) for member in members],
-                "protocol": run.protocol,
-                "protocol_hash": run.protocol_hash,
-                "versions": run.versions,
-                "git_commit": run.git_commit,
-                "host": run.host,
-                "wall_time_s": run.wall_time_s,
-                "behaviour_version": run.behaviour_version,
-                "curves": curves,
-                "arrays_left_out": arrays,
-            }
-            | ({} if run.peak_rss_mb is None else {"peak_rss_mb": run.peak_rss_mb})
-            | self._timings_field(run_id)
-        )
+        return {
+            "schema": SCHEMA_VERSION,
+            "run_id": run.run_id,
+            "method": run.method,
+            "task": run.task,
+            "seed": run.seed,
+            "scale": run.scale,
+            "budget": run.budget,
+            "config": run.config,
+            "members": [list(member) for member in members],
+            "protocol": run.protocol,
+            "protocol_hash": run.protocol_hash,
+            "versions": run.versions,
+            "git_commit": run.git_commit,
+            "host": run.host,
+            "wall_time_s": run.wall_time_s,
+            "behaviour_version": run.behaviour_version,
+            "curves": curves,
+            "arrays_left_out": arrays,
+        } | self._measured_fields(run)
+
+    def _measured_fields(self, run: RunRecord) -> dict[str, Any]:
+        """A record's optional fields, each absent where the run lacks it (made before runs measured it: those
+        records keep their content hash): its peak memory, its first cost estimate and its timings."""
+        fields: dict[str, Any] = {"peak_rss_mb": run.peak_rss_mb}
+        fields |= {"estimated_s": run.estimated_s, "estimate_source": run.estimate_source}
+        return {name: value for name, value in fields.items() if value is not None} | self._timings_field(run.run_id)
 
     def _timings_field(self, run_id: str) -> dict[str, Any]:
         """A record's ``timings`` ([step, wall s, CPU s or null] per evaluated step), absent where the run has none
@@ -794,8 +816,8 @@ class Store:
                     connection.execute(
                         "INSERT INTO runs (run_id, method, task, seed, scale, config, budget, status, protocol,"
                         " protocol_hash, versions, git_commit, host, created_at, started_at, finished_at, wall_time_s,"
-                        " progress, behaviour_version, peak_rss_mb) VALUES (?, ?, ?, ?, ?, ?, ?, 'finished', ?, ?, ?, ?,"
-                        " ?, ?, ?, ?, ?, ?, ?, ?)",
+                        " progress, behaviour_version, peak_rss_mb, estimated_s, estimate_source) VALUES (?, ?, ?, ?,"
+                        " ?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         (
                             record["run_id"],
                             record["method"],
@@ -816,6 +838,8 @@ class Store:
                             record["budget"],
                             record["behaviour_version"],
                             record.get("peak_rss_mb"),  # records made before runs measured it lack it
+                            record.get("estimated_s"),
+                            record.get("estimate_source"),
                         ),
                     )
                 except sqlite3.IntegrityError as error:

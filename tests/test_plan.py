@@ -377,6 +377,29 @@ def test_plan_check_compares_estimates_with_the_measured_runs(tmp_path, capsys):
     assert model.estimate(twice[0]).seconds == 40.0
 
 
+def test_a_run_keeps_the_estimate_it_was_given_before_it_started_and_plan_check_compares_it(tmp_path, capsys):
+    out = tmp_path / "store"
+    arguments = ["fig-2.1", "--scale", "smoke", "--seeds", "1", "--out", str(out)]
+    assert cli.main(["run", *arguments, "--jobs", "1", "--no-recordings"]) == 0
+    store = Store(out, read_only=True)
+    try:
+        [run] = store.runs()
+        record = store.export_run(run.run_id)
+    finally:
+        store.close()
+    # fig-2.1's smoke runs are in the shipped table: the estimate printed before the start is kept, with its source
+    assert run.estimated_s is not None and run.estimated_s > 0
+    assert run.estimate_source is not None and run.estimate_source.startswith("shipped, same config")
+    assert (record["estimated_s"], record["estimate_source"]) == (run.estimated_s, run.estimate_source)
+    capsys.readouterr()
+    assert cli.main(["plan", *arguments, "--check"]) == 0
+    printed = capsys.readouterr().out
+    section = printed.split(" estimated before the run started (replicate run's plan):")[1].split(" leaving out")[0]
+    cost = record["timings"][-1][2]
+    expected = f"ratio {run.estimated_s / cost:.2f}"
+    assert re.search(r"total\s+1 runs: estimated \S+ CPU-h, measured \S+, " + re.escape(expected), section), section
+
+
 def test_a_run_in_the_committed_records_is_shown_as_importable_and_a_store_run_as_finished(tmp_path):
     in_records, in_store, neither = unit(0), unit(1), unit(2)
     model = CostModel([measured(in_store, 40.0, "store"), measured(in_records, 50.0, "records")])
