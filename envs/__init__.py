@@ -306,6 +306,22 @@ TASKS: tuple[Task, ...] = (
         protocol="goalbench.benchmark.sawyer_presampled:SawyerPickupProtocol",
         image_size=48,
     ),
+    # TDM's arm tasks (Fig 4.2 a-b, Fig 4.3; envs/reacher_7dof.py, envs/pusher_3dof.py): horizons 100 and 50 (App.
+    # D.1.1.6); smoke horizons 25 (the tip covers three quarters of its way) and 20 (the hand gets behind the puck).
+    Task(
+        "Reacher7Dof-v1",
+        "goalbench.envs.reacher_7dof:Reacher7DofEnv",
+        horizon=100,
+        smoke_horizon=25,
+        protocol="goalbench.benchmark.reacher_7dof:Reacher7DofProtocol",
+    ),
+    Task(
+        "Pusher3Dof-v1",
+        "goalbench.envs.pusher_3dof:Pusher3DofEnv",
+        horizon=50,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.pusher_3dof:Pusher3DofProtocol",
+    ),
 )
 
 

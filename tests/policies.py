@@ -138,3 +138,76 @@ class ScriptedPickupAgent:
                 return toward(hand, carry_to, 1.0)
             self.phase = "release"
         return toward(hand, goal[:2] if hand[1] > HAND_LOW[1] + 0.03 else hand + [0.0, 0.05], -1.0)
+
+
+class ReacherJacobianPolicy:
+    """7-DoF Reacher, analytic: a Jacobian-transpose PD controller on the tip, τ = Jᵀ(kp (goal − tip) − kd ẋ) − kq q̇,
+    clipped to the torque range. J is the tip's positional Jacobian (``mj_jacBodyCom``) at the observed joint angles,
+    computed on a model of its own; the arm has no gravity, so no compensation is needed. Gains measured on 50
+    reachable goals: every final tip error below 2 cm after 100 steps."""
+
+    def __init__(self, kp: float = 60.0, kd: float = 6.0, kq: float = 0.5) -> None:
+        import mujoco
+        from goalbench.envs.reacher_7dof import TIP_BODY, build_model
+
+        self.mujoco, self.model = mujoco, build_model()
+        self.data, self.tip = mujoco.MjData(self.model), self.model.body(TIP_BODY).id
+        self.kp, self.kd, self.kq = kp, kd, kq
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        state = observation["observation"]
+        angles, velocities = state[:7], state[7:14]
+        self.data.qpos[:] = angles
+        self.mujoco.mj_kinematics(self.model, self.data)
+        self.mujoco.mj_comPos(self.model, self.data)
+        jacobian = np.zeros((3, self.model.nv))
+        self.mujoco.mj_jacBodyCom(self.model, self.data, jacobian, None, self.tip)
+        error = observation["desired_goal"] - self.data.xipos[self.tip]
+        torque = jacobian.T @ (self.kp * error - self.kd * (jacobian @ velocities)) - self.kq * velocities
+        return np.clip(torque, -2.0, 2.0)
+
+
+class PusherScriptedPolicy:
+    """Pusher (TDM), scripted approach-then-push: go around the puck to behind it (the side away from its goal), line
+    up, push it onto its goal; the hand is moved by a Jacobian-transpose PD controller on the hand site, with the hand
+    target at most ``reach`` ahead so the arm moves at a bounded speed. When hand and puck touch their centres are
+    0.075 apart (fingertip and puck radii), so the push aims the hand that far short of the puck goal."""
+
+    CONTACT = 0.075
+
+    def __init__(self, kp: float = 30.0, kd: float = 3.0, kq: float = 0.3, reach: float = 0.15) -> None:
+        import mujoco
+        from goalbench.envs.pusher_3dof import build_model
+
+        self.mujoco, self.model = mujoco, build_model()
+        self.data, self.hand = mujoco.MjData(self.model), self.model.site("hand").id
+        self.kp, self.kd, self.kq, self.reach = kp, kd, kq, reach
+
+    def target(self, hand: np.ndarray, puck: np.ndarray, puck_goal: np.ndarray) -> np.ndarray:
+        to_goal = puck_goal - puck
+        if np.linalg.norm(to_goal) < 0.01:
+            return hand
+        direction = to_goal / np.linalg.norm(to_goal)
+        normal = np.array([-direction[1], direction[0]])
+        along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
+        if along < -0.6 * self.CONTACT and abs(lateral) < 0.02:  # behind and in line: push
+            return puck_goal - self.CONTACT * direction
+        if along < -0.6 * self.CONTACT:  # behind but off the line: line up
+            return puck - (self.CONTACT + 0.02) * direction
+        side = np.copysign(1.0, lateral) if lateral != 0.0 else 1.0  # beside or in front: around the puck's side
+        return puck + side * (self.CONTACT + 0.06) * normal - (self.CONTACT + 0.03) * direction
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        state = observation["observation"]
+        angles, velocities, hand, puck = state[:3], state[3:6], state[6:8], state[8:10]
+        self.data.qpos[:3] = angles
+        self.mujoco.mj_kinematics(self.model, self.data)
+        self.mujoco.mj_comPos(self.model, self.data)
+        jacobian = np.zeros((3, self.model.nv))
+        self.mujoco.mj_jacSite(self.model, self.data, jacobian, None, self.hand)
+        jacobian = jacobian[:2, :3]
+        error = self.target(hand, puck, observation["desired_goal"][2:]) - hand
+        if np.linalg.norm(error) > self.reach:
+            error *= self.reach / np.linalg.norm(error)
+        torque = jacobian.T @ (self.kp * error - self.kd * (jacobian @ velocities)) - self.kq * velocities
+        return np.clip(torque, -1.0, 1.0)

@@ -22,7 +22,7 @@ import pytest
 from goalbench.envs.goal_sets import load_goal_set
 from goalbench.envs.sawyer_pickup import held
 from goalbench.envs.sawyer_push import DESIRED_GOAL
-from policies import PolicyAgent, ScriptedPickupAgent, push_policy
+from policies import PolicyAgent, PusherScriptedPolicy, ScriptedPickupAgent, push_policy
 
 STORED = Path(__file__).with_name("physics_fingerprints.json")
 TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
@@ -43,6 +43,8 @@ TASKS = (
     "goalbench/AntGoalPosition-v1",
     "goalbench/AntGoalPositionMax5-v1",
     "goalbench/AntGoalPositionVelocity-v1",
+    "goalbench/Reacher7Dof-v1",
+    "goalbench/Pusher3Dof-v1",
 )
 
 
@@ -91,6 +93,11 @@ SCRIPTED = {
         lambda: PolicyAgent(push_policy),
     ),
     "goalbench/SawyerPickup-v1 scripted pick": ("goalbench/SawyerPickup-v1", first_held_test_goal, ScriptedPickupAgent),
+    "goalbench/Pusher3Dof-v1 scripted push": (
+        "goalbench/Pusher3Dof-v1",
+        lambda env: env.sample_goals(1, np.random.default_rng(0))[0],
+        lambda: PolicyAgent(PusherScriptedPolicy()),
+    ),
 }
 
 
