@@ -58,7 +58,6 @@ Rendering (``rgb_array``) uses MuJoCo's renderer with the asset's tracking camer
 from __future__ import annotations
 
 import xml.etree.ElementTree as ElementTree
-from abc import abstractmethod
 from pathlib import Path
 from typing import Any
 
@@ -177,9 +176,23 @@ class AntTask(GoalTask):
         mujoco.mj_forward(self.model, self.data)
         self._steps = 0
 
-    @abstractmethod
     def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
-        """A ``start_state`` option as (qpos, qvel), checked."""
+        """A ``start_state`` option as (qpos, qvel), checked: a finite pose (started at rest) or pose + velocity,
+        with a unit quaternion."""
+        state = np.asarray(value, dtype=np.float64)
+        if state.shape not in ((POSE_DIM,), (STATE_DIM,)) or not np.all(np.isfinite(state)):
+            raise ValueError(
+                f"reset option 'start_state' must be a finite {POSE_DIM}-D pose (qpos, started at rest) "
+                f"or a {STATE_DIM}-D qpos + qvel, got {value!r}"
+            )
+        pose = state[:POSE_DIM]
+        if abs(np.linalg.norm(pose[_QUATERNION]) - 1.0) > _UNIT_TOLERANCE:
+            raise ValueError(
+                f"reset option 'start_state' must hold a unit quaternion at indices 3-6, got "
+                f"{pose[_QUATERNION].tolist()}"
+            )
+        velocity = state[POSE_DIM:] if len(state) == STATE_DIM else np.zeros(self.model.nv)
+        return pose.copy(), velocity.copy()
 
     def step(self, action: Any):
         action = np.asarray(action, dtype=np.float64)
@@ -216,9 +229,7 @@ class AntFullStateEnv(AntTask):
         self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
     ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
-        if width < 1 or height < 1:
-            raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
-        self.width, self.height = int(width), int(height)
+        self._set_frame_size(width, height)
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         pose = gym.spaces.Box(-np.inf, np.inf, shape=(POSE_DIM,), dtype=np.float64)

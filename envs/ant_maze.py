@@ -53,7 +53,7 @@ import mujoco
 import numpy as np
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 
-from .ant_full_state import ASSET, FRAME_SKIP, GEAR, TIMESTEP, AntTask
+from .ant_full_state import ASSET, FRAME_SKIP, GEAR, STATE_DIM, TIMESTEP, AntTask
 from .core import deprecated_alias
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
@@ -64,11 +64,7 @@ START_CELL = (1, 1)  # the reset cell R of gymnasium-robotics' MEDIUM_MAZE_DIVER
 WALL_CLEARANCE = 0.75  # goals this far from any wall: the authors' LEAP ant radius
 TORSO_RADIUS = 0.25  # the asset's torso sphere: a start closer to a wall than this overlaps it
 SUCCESS_DISTANCE = 1.5  # XY metres; the authors' LEAP ant-maze xy-success threshold ([NS] in the thesis)
-POSE_DIM = 15
-STATE_DIM = 29
 GOAL_DIM = 2
-_QUATERNION = slice(3, 7)
-_UNIT_TOLERANCE = 1e-6
 _HALF_EXTENT = 0.5 * CELL_SIZE * len(MAZE)  # the maze spans [−16, 16]²
 
 
@@ -127,9 +123,7 @@ class AntLabyrinthEnv(AntTask):
         self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
     ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
-        if width < 1 or height < 1:
-            raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
-        self.width, self.height = int(width), int(height)
+        self._set_frame_size(width, height)
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         xy = gym.spaces.Box(-_HALF_EXTENT, _HALF_EXTENT, shape=(GOAL_DIM,), dtype=np.float64)
@@ -196,25 +190,13 @@ class AntLabyrinthEnv(AntTask):
         return goal.copy()
 
     def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
-        state = np.asarray(value, dtype=np.float64)
-        if state.shape not in ((POSE_DIM,), (STATE_DIM,)) or not np.all(np.isfinite(state)):
-            raise ValueError(
-                f"reset option 'start_state' must be a finite {POSE_DIM}-D pose (qpos, started at rest) "
-                f"or a {STATE_DIM}-D qpos + qvel, got {value!r}"
-            )
-        pose = state[:POSE_DIM]
-        if abs(np.linalg.norm(pose[_QUATERNION]) - 1.0) > _UNIT_TOLERANCE:
-            raise ValueError(
-                f"reset option 'start_state' must hold a unit quaternion at indices 3-6, got "
-                f"{pose[_QUATERNION].tolist()}"
-            )
+        pose, velocity = super()._checked_start(value)
         if np.abs(pose[:2]).max() > _HALF_EXTENT or wall_clearance(pose[:2]) < TORSO_RADIUS:
             raise ValueError(
                 f"reset option 'start_state' puts the torso at {pose[:2].tolist()}, within "
                 f"{TORSO_RADIUS} m of a wall or outside the maze; start it in a free cell"
             )
-        velocity = state[POSE_DIM:] if state.shape == (STATE_DIM,) else np.zeros(self.model.nv)
-        return pose.copy(), velocity.copy()
+        return pose, velocity
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {

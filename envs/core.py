@@ -104,6 +104,12 @@ class GoalTask(gym.Env):
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
 
+    def _set_frame_size(self, width: int, height: int) -> None:
+        """Check and keep the size of the ``rgb_array`` frames a task renders."""
+        if width < 1 or height < 1:
+            raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
+        self.width, self.height = int(width), int(height)
+
     def _reset_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """The evaluator's reset options, checked: only ``goal`` and ``start_state`` exist."""
         options = dict(options or {})

@@ -76,7 +76,6 @@ POSITION_VELOCITY_MAX_DISTANCE = 1.0  # goal XY in [−1, 1]²
 MAX_SPEED = 0.05  # goal velocity in [−0.05, 0.05]², metres per step
 VELOCITY_WEIGHT, POSITION_WEIGHT = 0.9, 0.1  # thesis
 POSITION_VELOCITY_SUCCESS_DISTANCE = 0.005  # weighted distance; the authors' done_threshold
-ANT_POSE_DIM, ANT_STATE_DIM = 15, 29
 _JOINTS = tuple(f"{part}_{leg}" for leg in range(1, 5) for part in ("hip", "ankle"))
 ANT_OBSERVATION_NAMES = (
     *("torso_x", "torso_y", "torso_z", "torso_qw", "torso_qx", "torso_qy", "torso_qz", *_JOINTS),
@@ -84,8 +83,6 @@ ANT_OBSERVATION_NAMES = (
     *("torso_x_angular_velocity", "torso_y_angular_velocity", "torso_z_angular_velocity"),
     *(f"{joint}_velocity" for joint in _JOINTS),
 )
-_QUATERNION = slice(3, 7)
-_UNIT_TOLERANCE = 1e-6
 
 
 def _checked_count(n: Any) -> int:
@@ -165,9 +162,7 @@ class HalfCheetahGoalVelocityEnv(EndsAtGoal):
         self, max_episode_steps: int, render_mode: str | None = None, width: int = 480, height: int = 480
     ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
-        if width < 1 or height < 1:
-            raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
-        self.width, self.height = int(width), int(height)
+        self._set_frame_size(width, height)
         self.model = mujoco.MjModel.from_xml_string(CHEETAH_ASSET.read_text())  # the asset includes no files
         self.data = mujoco.MjData(self.model)
         self.goal_low, self.goal_high = np.array([-MAX_GOAL_VELOCITY]), np.array([MAX_GOAL_VELOCITY])
@@ -263,11 +258,9 @@ class AntGoalEnv(EndsAtGoal, AntTask):
         height: int = 480,
     ) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
-        if width < 1 or height < 1:
-            raise ValueError(f"width and height must be positive pixel counts, got {width}x{height}")
         if not max_target_distance > 0 or not np.isfinite(max_target_distance):
             raise ValueError(f"max_target_distance must be a positive number of metres, got {max_target_distance!r}")
-        self.width, self.height = int(width), int(height)
+        self._set_frame_size(width, height)
         self.max_target_distance = float(max_target_distance)
         self.model = build_model(ANT_GEAR)
         self.data = mujoco.MjData(self.model)
@@ -312,21 +305,6 @@ class AntGoalEnv(EndsAtGoal, AntTask):
     def step(self, action: Any):
         self._previous_xy = self.data.qpos[:2].copy()
         return super().step(action)
-
-    def _checked_start(self, value: Any) -> tuple[np.ndarray, np.ndarray]:
-        state = np.asarray(value, dtype=np.float64)
-        if state.shape not in ((ANT_POSE_DIM,), (ANT_STATE_DIM,)) or not np.all(np.isfinite(state)):
-            raise ValueError(
-                f"reset option 'start_state' must be a finite {ANT_POSE_DIM}-D pose (qpos, started at rest) or a "
-                f"{ANT_STATE_DIM}-D qpos + qvel, got {value!r}"
-            )
-        pose = state[:ANT_POSE_DIM]
-        if abs(np.linalg.norm(pose[_QUATERNION]) - 1.0) > _UNIT_TOLERANCE:
-            raise ValueError(
-                f"reset option 'start_state' must hold a unit quaternion at indices 3-6, got {pose[_QUATERNION].tolist()}"
-            )
-        velocity = state[ANT_POSE_DIM:] if len(state) == ANT_STATE_DIM else np.zeros(self.model.nv)
-        return pose.copy(), velocity.copy()
 
     def _observation(self) -> dict[str, np.ndarray]:
         achieved = self._achieved()
