@@ -6,8 +6,8 @@ the report's own code (:func:`goalbench.replication.claims.evaluate_claims`) at 
 writes the table between the README's two marker comments; ``--check`` only says whether the README's table is the
 one the records give (``tests/test_claims_table.py`` runs it). A claim whose result has no reference runs reads "no
 reference runs"; stale runs (an older behaviour version of their method) are left out of the verdicts and counted.
-The same command writes the table of what the records cost per result (runs, CPU-hours: the runs' wall time on
-one core each, the commits and hosts they were trained at) into ``results/runs/README.md``, between its markers.
+The same command writes the table of what the records cost per result (runs, CPU-hours: the runs' CPU time where
+their records measured it, else their wall time, one core each; the commits and hosts they were trained at) into ``results/runs/README.md``, between its markers.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from pathlib import Path
 
 from .claims import ResultTable, evaluate_claims
 from .imports import import_records, reference_records_folder
+from .plan import measurement_from_record
 from .report import VERDICT_MARK, seeds_per_arm
 from .spec import SCALES, load_specs
 from .store import Store
@@ -50,7 +51,8 @@ def table_rows(store: Store) -> list[list[str]]:
 
 
 def cost_rows(records: str | Path) -> list[list[str]]:
-    """Per result and scale: its records, their CPU-hours (wall time, one core per run; a run shared by several
+    """Per result and scale: its records, their CPU-hours (CPU time where the records measured it, else wall time,
+    one core per run; a run shared by several
     results counts in each) and the commits and hosts they were trained at. Read as they are; the claims table's
     import checks them."""
     totals: dict[tuple[str, str], tuple[int, float, set[str], set[str]]] = {}
@@ -60,7 +62,8 @@ def cost_rows(records: str | Path) -> list[list[str]]:
             runs, seconds, commits, hosts = totals.get((spec_id, record["scale"]), (0, 0.0, set(), set()))
             commits.add((record["git_commit"] or "unknown")[:7])
             hosts.add(record["host"] or "unknown")
-            totals[(spec_id, record["scale"])] = (runs + 1, seconds + record["wall_time_s"], commits, hosts)
+            cost = measurement_from_record(record).seconds
+            totals[(spec_id, record["scale"])] = (runs + 1, seconds + cost, commits, hosts)
     return [
         [spec_id, scale, str(runs), f"{seconds / 3600:.2f}", ", ".join(sorted(commits)), ", ".join(sorted(hosts))]
         for (spec_id, scale), (runs, seconds, commits, hosts) in sorted(totals.items())

@@ -163,7 +163,8 @@ def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> l
     ]
 
 
-def _from_record(record: dict[str, Any], origin: str) -> Measurement:
+def measurement_from_record(record: dict[str, Any], origin: str = "records") -> Measurement:
+    """A run record's (or a shipped table row's) measurement."""
     config = record["config"]
     return Measurement(
         run_id=record["run_id"],
@@ -186,7 +187,7 @@ def _from_record(record: dict[str, Any], origin: str) -> Measurement:
 def record_measurements(folder: str | os.PathLike[str]) -> list[Measurement]:
     """The committed reference records (one JSON file per finished run, written by ``replicate export``)."""
     paths = sorted(Path(folder).glob("*.json")) if Path(folder).is_dir() else []
-    return [_from_record(json.loads(path.read_text()), "records") for path in paths]
+    return [measurement_from_record(json.loads(path.read_text())) for path in paths]
 
 
 def shipped_table() -> dict[str, Any]:
@@ -195,7 +196,7 @@ def shipped_table() -> dict[str, Any]:
 
 
 def shipped_measurements(table: dict[str, Any] | None = None) -> list[Measurement]:
-    return [_from_record(row, "shipped") for row in (shipped_table() if table is None else table)["runs"]]
+    return [measurement_from_record(row, "shipped") for row in (shipped_table() if table is None else table)["runs"]]
 
 
 def default_records_folder() -> Path:
