@@ -46,6 +46,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
     "dsae": "goalbench.baselines.dsae:DSAE",
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
+    "tdm": "goalbench.baselines.tdm:TDM",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

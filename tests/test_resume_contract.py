@@ -89,6 +89,7 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
     ),
     "tabular-odac": ("goalbench/Box2DGrid-smoke-v1", {}, 5),
     "her": (BOX2D, {**STATE, "success_threshold": 0.1}, 60),
+    "tdm": (BOX2D, {**STATE, "ddpg": TINY_TD3, "tmax": 5}, 60),
     "odac": (BOX2D, {**STATE, "model_hidden_sizes": [16, 16]}, 60),
     "sac-oracle": (BOX2D, STATE, 60),
     "uvd": (BOX2D, {**STATE, "model_hidden_sizes": [16, 16]}, 60),

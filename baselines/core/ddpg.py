@@ -119,7 +119,12 @@ class DDPG(ActorCriticLearner):
         values = torch.stack([critic_loss, actor_loss, q.mean()]).tolist()
         diagnostics: dict[str, float] = dict(zip(("critic_loss", "actor_loss", "q_mean"), values))
         raise_if_not_finite("DDPG", {"critic_loss": values[0], "actor_loss": values[1]}, batch)
+        self.apply_losses(critic_loss, actor_loss)
+        return diagnostics
 
+    def apply_losses(self, critic_loss: torch.Tensor, actor_loss: torch.Tensor) -> None:
+        """One Adam step each (both gradients from the parameters before the update), then the targets' Polyak
+        averaging; TDM's update ends with it too."""
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward(inputs=self._critic_parameters)
         self.actor_optimizer.zero_grad(set_to_none=True)
@@ -127,10 +132,9 @@ class DDPG(ActorCriticLearner):
         self.critic_optimizer.step()
         self.actor_optimizer.step()
 
-        soft_update(self.actor_target, self.actor, config.tau)
-        soft_update(self.critic_target, self.critic, config.tau)
+        soft_update(self.actor_target, self.actor, self.config.tau)
+        soft_update(self.critic_target, self.critic, self.config.tau)
         self.num_updates += 1
-        return diagnostics
 
     @torch.no_grad()
     def act(
