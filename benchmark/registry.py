@@ -46,6 +46,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "lange-riedmiller": "goalbench.baselines.lange_riedmiller:LangeRiedmiller",
     "dsae": "goalbench.baselines.dsae:DSAE",
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
+    "model-based": "goalbench.baselines.model_based:ModelBased",
     "tdm": "goalbench.baselines.tdm:TDM",
 }
 

@@ -125,6 +125,19 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {"warmup_steps": 25, "buffer_capacity": 500, "updates_per_step": 0.25, "sac": TINY_SAC, **GAN},
         100,
     ),
+    # One random normalisation episode, then planning with model updates: both phases in the first chunk.
+    "model-based": (
+        "goalbench/AntGoalPosition-smoke-v1",
+        {
+            "hidden_sizes": [16, 16],
+            "num_sequences": 8,
+            "planning_horizon": 3,
+            "statistics_episodes": 1,
+            "batch_size": 8,
+            "buffer_capacity": 300,
+        },
+        30,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

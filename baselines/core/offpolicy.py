@@ -37,7 +37,7 @@ from .ddpg import DDPG, DDPGConfig
 from .exploration import ActionNoise, GaussianActionNoise
 from .replay import EpisodeReplayBuffer, RelabelConfig
 from .sac import SAC, SACConfig
-from .state import checkpoint_attributes, load_attributes, save_attributes
+from .state import DeclaredState
 from .td3 import TD3, TD3Config
 
 
@@ -155,7 +155,19 @@ class Episode:
         return np.asarray([observation[key] for observation in self.observations])
 
 
-class OffPolicyGoalMethod(Method):
+def make_goal_task(method: str, task_id: str) -> tuple[gym.Env, GoalTask, int]:
+    """``gym.make(task_id)``, its goalbench task and its horizon, for a method that trains whole episodes on it."""
+    env = gym.make(task_id)
+    task = env.unwrapped
+    if not isinstance(task, GoalTask):
+        raise ValueError(f"{method} needs a goalbench GoalTask, got {type(task).__name__} for {task_id!r}")
+    spec = env.spec
+    if spec is None or spec.max_episode_steps is None:
+        raise ValueError(f"{method} trains whole episodes: {task_id!r} must be registered with a horizon")
+    return env, task, int(spec.max_episode_steps)
+
+
+class OffPolicyGoalMethod(DeclaredState, Method):
     """A goal-conditioned off-policy method: one learner, one relabelling buffer, one episode loop.
 
     The loop (:meth:`_run_episode`) is the same for every method; methods change it through hooks:
@@ -187,15 +199,7 @@ class OffPolicyGoalMethod(Method):
 
     def __init__(self, task_id: str, config: OffPolicyConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.env = gym.make(task_id)
-        task = self.env.unwrapped
-        if not isinstance(task, GoalTask):
-            raise ValueError(f"{self.name} needs a goalbench GoalTask, got {type(task).__name__} for {task_id!r}")
-        self.task: GoalTask = task
-        spec = self.env.spec
-        if spec is None or spec.max_episode_steps is None:
-            raise ValueError(f"{self.name} trains whole episodes: {task_id!r} must be registered with a horizon")
-        self.horizon = int(spec.max_episode_steps)
+        self.env, self.task, self.horizon = make_goal_task(self.name, task_id)
         self.buffer = self.build_buffer()
         self.buffer.task = self.relabelling_task()  # sizes come from the task; rewards from the method's choice
         self.rng = np.random.default_rng(seed)
@@ -381,11 +385,8 @@ class OffPolicyGoalMethod(Method):
     def close(self) -> None:
         self.env.close()
 
-    def state_dict(self) -> dict[str, Any]:
-        return save_attributes(self, checkpoint_attributes(type(self)))
-
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        load_attributes(self, checkpoint_attributes(type(self)), state)
+        super().load_state_dict(state)
         self.after_load()
 
     def after_load(self) -> None:

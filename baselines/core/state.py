@@ -89,3 +89,14 @@ def load_attributes(owner: Any, names: tuple[str, ...], state: dict[str, Any]) -
             setattr(parent, attribute, type(part)(saved))
         elif part is not None:
             setattr(parent, attribute, saved)
+
+
+class DeclaredState:
+    """``state_dict`` / ``load_state_dict`` of a method: the attributes its class and bases name in
+    ``checkpoint_attributes``."""
+
+    def state_dict(self) -> dict[str, Any]:
+        return save_attributes(self, checkpoint_attributes(type(self)))
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        load_attributes(self, checkpoint_attributes(type(self)), state)
