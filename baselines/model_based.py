@@ -18,8 +18,8 @@ One action costs H model passes of K rows: about 1.6 GFLOP at the defaults on th
 
 [NS] choices are marked at ``ModelBasedConfig`` and ``MIN_STD``; R^k sums the H rewards (Nagabandi et al.'s sum;
 the thesis: "the highest reward") and ignores the tasks' termination at the goal. Nagabandi et al.'s networks were
-wider (2 × 500); App. D.1.1.3's sizes are used. Budget: env steps; ``train(units)`` runs whole episodes until at
-least ``units`` steps are taken (TDM's tasks end episodes at the goal, so a chunk may end past a multiple of H).
+wider (2 × 500); App. D.1.1.3's sizes are used. Budget: env steps; ``train(units)`` takes exactly ``units`` steps
+in whole episodes (TDM's tasks end episodes at the goal, so the chunk's last episode is truncated at its end).
 """
 
 from __future__ import annotations
@@ -269,8 +269,8 @@ class ModelBased(DeclaredState, Method):
     def train(self, units: int) -> dict[str, float]:
         _positive_int("units", units)
         start, returns, losses = self.env_steps, [], []
-        while self.env_steps - start < units:
-            episode_return, episode_losses = self._run_episode()
+        while self.env_steps - start < units:  # the chunk's last episode is truncated at its end (see the loop's)
+            episode_return, episode_losses = self._run_episode(min(self.horizon, start + units - self.env_steps))
             returns.append(episode_return)
             losses.extend(episode_losses)
         if losses:
@@ -281,12 +281,12 @@ class ModelBased(DeclaredState, Method):
             "buffer_transitions": float(len(self.buffer)),
         }
 
-    def _run_episode(self) -> tuple[float, list[float]]:
+    def _run_episode(self, steps: int) -> tuple[float, list[float]]:
         observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))
         rows = {key: [observation[key]] for key in ("observation", "achieved_goal", "desired_goal")}
         actions, rewards, losses = [], [], []
         planning = self.planning
-        for _ in range(self.horizon):
+        for _ in range(steps):
             if planning:  # no exploration noise beyond the random sequences ([NS])
                 action = self.planner.plan(observation["observation"], observation["desired_goal"], self.generator)
             else:

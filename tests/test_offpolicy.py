@@ -55,6 +55,34 @@ def test_chunks_must_be_whole_episodes():
         her().train(15)
 
 
+def ends_early(method: HER, every: int) -> list[int]:
+    """Make ``method``'s env end each episode after ``every`` steps (a task that ends episodes at the goal, as TDM's
+    do) and return the list the lengths of its stored episodes are appended to."""
+    step, lengths = method.env.step, []
+    store = method.add_episode
+
+    def early_step(action):
+        observation, reward, terminated, truncated, info = step(action)
+        return observation, reward, terminated or method.env_steps % every == every - 1, truncated, info
+
+    def counted(rows, actions, infos):
+        lengths.append(len(actions))
+        store(rows, actions, infos)
+
+    method.env.step, method.add_episode = early_step, counted  # type: ignore[method-assign]
+    return lengths
+
+
+def test_a_chunk_is_its_budget_when_episodes_end_early_and_its_last_episode_is_cut_at_its_end():
+    method = her(2)
+    lengths = ends_early(method, 7)
+    method.train(20)
+    # episodes end at steps 7 and 14; the third is cut at the chunk's end, 20, and the next chunk starts afresh
+    assert (method.progress, lengths) == (20, [7, 7, 6])
+    method.train(10)
+    assert (method.progress, lengths[3:]) == (30, [1, 7, 2])
+
+
 def test_unknown_nested_config_key_is_named():
     with pytest.raises(ValueError, match=r"unknown config key\(s\) \['learning_rate'\].*valid keys"):
         make_config(HERConfig, {"sac": {"learning_rate": 1.0}})

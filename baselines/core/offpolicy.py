@@ -16,7 +16,9 @@ class names in ``checkpoint_attributes`` (``core/state.py``).
 Chunks end on episode boundaries, so the harness's evaluation and checkpoint points (multiples of
 ``eval_every`` steps) must be multiples of the horizon: then a checkpoint never has to capture a simulator
 mid-episode, and resuming from it repeats the uninterrupted run exactly (networks, optimisers, replay
-buffer and every generator are in the state).
+buffer and every generator are in the state). On a task whose episodes end early at the goal (TDM's, thesis
+§4.1.4) a chunk holds more episodes, and its last is truncated at the chunk's end, so a chunk is exactly its
+budget.
 """
 
 from __future__ import annotations
@@ -283,23 +285,26 @@ class OffPolicyGoalMethod(DeclaredState, Method):
                 f"{self.name} trains whole episodes: eval_every/checkpoint_every must be multiples of the horizon "
                 f"{self.horizon} of {self.task_id}, got a chunk of {units} steps"
             )
-        returns = []
-        for _ in range(units // self.horizon):
-            returns.append(self._run_episode())
+        returns, end = [], self.env_steps + units
+        while self.env_steps < end:  # whole episodes; on a task that ends episodes early at the goal, more of them
+            returns.append(self._run_episode(min(self.horizon, end - self.env_steps)))
         return {
             "episode_return": float(np.mean(returns)),
             "buffer_transitions": float(len(self.buffer)),
             **self.last_diagnostics,
         }
 
-    def _run_episode(self) -> float:
+    def _run_episode(self, steps: int) -> float:
+        """One episode of at most ``steps`` steps: the horizon, or what is left of the chunk when episodes that ended
+        early at the goal used part of it (that last episode is truncated there, so chunks still end on episode
+        boundaries and training takes exactly its budget)."""
         observation, reset_info = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))  # reset-free: carry
         episode = Episode(self.exploration_goal(observation), reset_info)
         if self.exploration is not None:
             self.exploration.reset()
         episode.observations.append(observation)
         episode.perceived.append(self.perceive(observation))
-        for _ in range(self.horizon):
+        for _ in range(steps):
             if self.env_steps < self.config.warmup_steps:
                 action = self.env.action_space.sample()
             else:
