@@ -15,8 +15,8 @@ for HER and DDPG-Sparse, which is ``ddpg.tau`` 0.001 and 0.05):
 * DDPG-Sparse: ``learner = "ddpg"``, ``success_threshold = ε``, ``relabel = {}``, ``ddpg.tau = 0.05``;
 * HER: ``learner = "ddpg"``, ``success_threshold = ε``, ``relabel = { future = 0.8 }``, ``ddpg.tau = 0.05``.
 
-ε is [NS] for these tasks; the task's own success distance (its ``success_distance``, where episodes end) makes
-the sparse reward 0 exactly on the transitions that end an episode.
+ε is [NS] for these tasks; ``success_threshold = "task"`` takes each task's own success distance (its
+``success_distance``, where its episodes end), so one spec variant gives every task its own ε.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ from .core.rewards import DistanceReward, negative_distance, sparse_reward
 
 @dataclass
 class HERConfig(OffPolicyConfig):
-    # [NS] ε of the thesis's HER; None keeps the task's own (sparse) reward.
-    success_threshold: float | None = None
+    # [NS] ε of the thesis's HER; None keeps the task's own (sparse) reward; "task": the task's success_distance.
+    success_threshold: float | Literal["task"] | None = None
     # "dense": −‖achieved − desired‖ (Fig C.4); "task": the task's own reward (Fig 4.2's DDPG).
     reward: Literal["sparse", "dense", "task"] = "sparse"
 
@@ -43,8 +43,11 @@ class HERConfig(OffPolicyConfig):
             raise ValueError(
                 f"success_threshold is the sparse reward's ε; a {self.reward} reward has none (leave it None)"
             )
-        if self.success_threshold is not None and not self.success_threshold > 0:
-            raise ValueError(f"success_threshold must be positive or None, got {self.success_threshold}")
+        threshold = self.success_threshold
+        if isinstance(threshold, str) and threshold != "task":
+            raise ValueError(f"success_threshold must be a positive number, 'task' or None, got {threshold!r}")
+        if threshold is not None and threshold != "task" and not threshold > 0:
+            raise ValueError(f"success_threshold must be a positive number, 'task' or None, got {threshold}")
 
 
 class HER(OffPolicyGoalMethod):
@@ -56,4 +59,12 @@ class HER(OffPolicyGoalMethod):
             return DistanceReward(self.task, negative_distance)
         if self.config.reward == "task" or self.config.success_threshold is None:
             return self.task
-        return DistanceReward(self.task, sparse_reward(self.config.success_threshold))
+        threshold = self.config.success_threshold
+        if threshold == "task":
+            threshold = getattr(self.task, "success_distance", None)
+            if threshold is None:
+                raise ValueError(
+                    f"success_threshold = 'task' needs a task with a success_distance; {self.task_id} has none "
+                    "(give ε as a number)"
+                )
+        return DistanceReward(self.task, sparse_reward(float(threshold)))

@@ -57,9 +57,10 @@ def test_ddpg_dense_on_the_pusher_trains_on_the_shaped_reward_of_the_episode_goa
 
 
 @pytest.mark.parametrize("relabel", [{}, {"future": 0.8}], ids=["ddpg-sparse", "her"])
-def test_sparse_reward_is_minus_one_unless_within_epsilon(relabel):
-    epsilon = 0.5  # the ant's own success distance
-    method = trained("goalbench/AntGoalPosition-smoke-v1", {"success_threshold": epsilon, "relabel": relabel})
+@pytest.mark.parametrize("threshold", [0.5, "task"])  # "task": the ant's own success distance, 0.5
+def test_sparse_reward_is_minus_one_unless_within_epsilon(relabel, threshold):
+    epsilon = 0.5
+    method = trained("goalbench/AntGoalPosition-smoke-v1", {"success_threshold": threshold, "relabel": relabel})
     batch = method.buffer.sample(512, method.rng)
     assert set(np.unique(batch.reward)) <= {-1.0, 0.0}
     distance = method.task.goal_distance(batch.next_achieved_goal, batch.desired_goal)["distance"]
@@ -73,3 +74,7 @@ def test_a_task_reward_takes_no_threshold_and_unknown_rewards_are_named():
         make_config(HERConfig, {"reward": "task", "success_threshold": 0.1})
     with pytest.raises(ValueError, match="'sparse', 'dense' or 'task'"):
         make_config(HERConfig, {"reward": "shaped"})
+    with pytest.raises(ValueError, match="a positive number, 'task' or None, got 'own'"):
+        make_config(HERConfig, {"success_threshold": "own"})
+    with pytest.raises(ValueError, match="needs a task with a success_distance; goalbench/Box2D-smoke-v1 has none"):
+        trained("goalbench/Box2D-smoke-v1", {"success_threshold": "task", "warmup_steps": 10})
