@@ -3,6 +3,7 @@
     goalbench-bench her-fetchpush --steps 3000 --seeds 1
     goalbench-bench her-fetchpush --steps 3000 --seeds 3 --success-steps 50000 --workers 2 --json bench.json
     goalbench-bench render --size 48 --frames 300 [--task goalbench/VisualDoor-v1]
+    goalbench-bench tdm [--steps 300] [--device cuda]
 
 ``her-fetchpush`` trains goalbench HER+SAC and Stable-Baselines3 HER+SAC (the optional ``bench`` extra) on
 FetchPush with identical hyperparameters (2×256 networks, batch 256, 1M buffer, learning rate 1e-3, γ 0.95,
@@ -14,7 +15,11 @@ Finally it measures the GFLOP/s of one goalbench SAC update against plain matrix
 own layer shapes.
 
 ``render`` prints frames/s of every image task's agent view (``SawyerScene.render_view``) and of MuJoCo's
-default rendering of the same scene and camera, in the same run. Timings belong here, never in tests.
+default rendering of the same scene and camera, in the same run.
+
+``tdm`` (``bench_tdm.py``) prints env steps/s of TDM (I = 1, 5, 10) and of the model-based MPC baseline on the
+7-DoF Reacher and the Ant, and the TDM and DDPG updates' GFLOP/s beside their layer matmuls alone, with the rule
+that TDM's update is no slower than DDPG's by more than its share of FLOPs. Timings belong here, never in tests.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from ..baselines.her import HER, HERConfig
 from ..benchmark.interfaces import Method, config_to_dict, make_config
 from ..benchmark.registry import protocol_for
 from ..envs.image_goal import ImageGoalEnv
+from . import bench_tdm
 from .runner import git_commit, package_versions
 from .stats import Interval, stratified_bootstrap_ci
 
@@ -338,7 +344,7 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="goalbench-bench", description=(__doc__ or "").split("\n\n")[0])
-    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render}")
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
     her.add_argument(
         "--steps",
@@ -366,12 +372,17 @@ def main(argv: list[str] | None = None) -> int:
     views.add_argument(
         "--task", action="append", default=[], metavar="TASK_ID", help="only this image task (full id); may repeat"
     )
-    for command in (her, views):
+    tdm = sub.add_parser("tdm", help="env steps/s of TDM and MPC, TDM's update vs DDPG's")
+    bench_tdm.add_arguments(tdm)
+    for command in (her, views, tdm):
         command.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
     if args.benchmark == "her-fetchpush":
         _her_checks(her, args)
         result = her_fetchpush(args)
+    elif args.benchmark == "tdm":
+        bench_tdm.check_arguments(tdm, args)
+        result = bench_tdm.run(args)
     else:
         if args.size < 8 or args.frames < 1:
             views.error("--size must be >= 8 and --frames >= 1")

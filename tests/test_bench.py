@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
-from goalbench.replication import bench
+import torch
+from goalbench.replication import bench, bench_tdm
 
 
 def test_her_fetchpush_benchmark_reports_all_numbers(tmp_path, capsys):
@@ -44,3 +46,73 @@ def test_render_benchmark_reports_frames_per_second_for_every_image_task(tmp_pat
     for numbers in result["tasks"].values():
         assert numbers["frames_per_s"] > 0 and numbers["default_frames_per_s"] > 0 and numbers["speedup"] > 0
     assert "frames/s at 48 px" in capsys.readouterr().out
+
+
+# One update's matrix products at observation 2, goal 1, action 1, one hidden layer of 4, batch 3, counted by hand:
+# DDPG's actor [3, 4, 1] costs 2·3·(4·16 − 12) = 312 FLOPs (two forward passes, weight gradients, input gradients
+# but the first layer's: 4·Σ k·n − k₁·n₁) and its critic [4, 4, 1] 2·3·(6·20 − 16) = 624 (three forward passes,
+# weight gradients, the critic loss's input gradients but the first layer's and the actor loss's of all: 6·Σ k·n −
+# k₁·n₁); TDM's actor [4, 4, 1] 2·3·(4·20 − 16) = 384 and critic [5, 4, 1] (τ's column, one output per goal
+# dimension) 2·3·(6·24 − 20) = 744.
+TINY = bench_tdm.Sizes(observation=2, goal=1, action=1, hidden=(4,), batch=3)
+DDPG_FLOPS, TDM_FLOPS = 312 + 624, 384 + 744
+
+
+def test_update_flops_are_the_hand_count_and_what_the_updates_run():
+    from torch.utils.flop_counter import FlopCounterMode
+
+    assert bench_tdm.flops(bench_tdm.update_products(*TINY.ddpg_widths(), TINY.batch)) == DDPG_FLOPS
+    assert bench_tdm.flops(bench_tdm.update_products(*TINY.tdm_widths(), TINY.batch)) == TDM_FLOPS
+    bounds = -np.ones(1), np.ones(1)
+    tdm, ddpg = bench_tdm.learners(TINY, *bounds, torch.device("cpu"))
+    batch = bench_tdm.random_batch(TINY, torch.Generator().manual_seed(0), torch.device("cpu"))
+    for learner, expected in ((ddpg, DDPG_FLOPS), (tdm, TDM_FLOPS)):
+        with FlopCounterMode(display=False) as counter:
+            learner.update(batch)
+        assert counter.get_total_flops() == expected, type(learner).__name__
+
+
+def test_tdm_rule_fails_only_above_the_flop_share():
+    assert bench_tdm.verdict(TDM_FLOPS / DDPG_FLOPS, TDM_FLOPS / DDPG_FLOPS) == "PASS"
+    assert bench_tdm.verdict(1.0, TDM_FLOPS / DDPG_FLOPS) == "PASS"
+    assert bench_tdm.verdict(1.21, TDM_FLOPS / DDPG_FLOPS) == "FAIL"
+
+
+def test_tdm_benchmark_prints_every_line(tmp_path, capsys):
+    out = tmp_path / "tdm.json"
+    tiny = ["--steps", "1", "--updates", "2", "--rounds", "2", "--hidden", "4", "--batch", "8"]
+    task = "goalbench/Reacher7Dof-smoke-v1"
+    assert (
+        bench.main(["tdm", "--task", task, *tiny, "--sequences", "4", "--planning-horizon", "2", "--json", str(out)])
+        == 0
+    )
+    numbers = json.loads(out.read_text())["tasks"][task]
+    assert numbers["steps"] == 25  # one whole smoke episode
+    for key in ("tdm_i1", "tdm_i5", "tdm_i10", "mpc"):
+        assert numbers[f"{key}_steps_per_s"] > 0, key
+    for name in ("tdm", "ddpg"):
+        assert numbers[f"{name}_gflops_per_s"] > 0 and numbers[f"{name}_matmul_gflops_per_s"] > 0, name
+    sizes = bench_tdm.Sizes(observation=17, goal=3, action=7, hidden=(4,), batch=8)
+    flop_counts = [
+        bench_tdm.flops(bench_tdm.update_products(*widths, 8)) for widths in (sizes.tdm_widths(), sizes.ddpg_widths())
+    ]
+    assert numbers["allowed_ratio"] == pytest.approx(flop_counts[0] / flop_counts[1])
+    assert numbers["verdict"] == bench_tdm.verdict(numbers["measured_ratio"], numbers["allowed_ratio"])
+    printed = capsys.readouterr().out
+    for line in (
+        "TDM, I = 1:",
+        "TDM, I = 5:",
+        "TDM, I = 10:",
+        "model-based MPC (K = 4, H = 2)",
+        "TDM update:",
+        "DDPG update:",
+    ):
+        assert line in printed, line
+    assert "layer matmuls alone" in printed and f"allowed {numbers['allowed_ratio']:.3f}" in printed
+    assert numbers["verdict"] in printed
+
+
+def test_tdm_benchmark_rejects_bad_sizes(capsys):
+    with pytest.raises(SystemExit):
+        bench.main(["tdm", "--steps", "0", "--hidden", "0"])
+    assert "--steps, --hidden must be >= 1" in capsys.readouterr().err
