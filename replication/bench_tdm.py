@@ -249,9 +249,14 @@ def update_speed(
         result[f"{name}_update_ms"] = 1e3 * seconds
         result[f"{name}_gflop"] = flops(products) / 1e9
         result[f"{name}_gflops_per_s"] = flops(products) / seconds / 1e9
-        result[f"{name}_matmul_gflops_per_s"] = flops(products) / matmul_seconds(products, updates, device) / 1e9
+        bare = matmul_seconds(products, updates, device)
+        result[f"{name}_matmul_ms"] = 1e3 * bare
+        result[f"{name}_matmul_gflops_per_s"] = flops(products) / bare / 1e9
     result["measured_ratio"] = statistics.median(t / d for t, d in zip(times["tdm"], times["ddpg"]))
     result["allowed_ratio"] = result["tdm_gflop"] / result["ddpg_gflop"]
+    # Where an excess comes from: TDM's narrow per-dimension output products run below the matrix-vector speed of
+    # DDPG's one-output critic, so the bare matmuls alone can exceed the FLOP share.
+    result["matmul_ratio"] = result["tdm_matmul_ms"] / result["ddpg_matmul_ms"]
     return result
 
 
@@ -299,7 +304,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(
             f"  TDM/DDPG time per batch: measured {speed['measured_ratio']:.3f} (median of {args.rounds} alternating "
             f"rounds of {args.updates} updates), allowed {speed['allowed_ratio']:.3f} (TDM's FLOPs / DDPG's): "
-            f"{numbers['verdict']}"
+            f"{numbers['verdict']} (their layer matmuls alone: {speed['matmul_ratio']:.3f})"
         )
         result["tasks"][task_id] = numbers
     return result

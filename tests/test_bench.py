@@ -98,6 +98,7 @@ def test_tdm_benchmark_prints_every_line(tmp_path, capsys):
     ]
     assert numbers["allowed_ratio"] == pytest.approx(flop_counts[0] / flop_counts[1])
     assert numbers["verdict"] == bench_tdm.verdict(numbers["measured_ratio"], numbers["allowed_ratio"])
+    assert numbers["matmul_ratio"] > 0
     printed = capsys.readouterr().out
     for line in (
         "TDM, I = 1:",
@@ -109,7 +110,7 @@ def test_tdm_benchmark_prints_every_line(tmp_path, capsys):
     ):
         assert line in printed, line
     assert "layer matmuls alone" in printed and f"allowed {numbers['allowed_ratio']:.3f}" in printed
-    assert numbers["verdict"] in printed
+    assert numbers["verdict"] in printed and "their layer matmuls alone" in printed
 
 
 def test_tdm_benchmark_rejects_bad_sizes(capsys):
