@@ -39,7 +39,7 @@ from ..envs.core import GoalTask, reset_for_next_episode
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import make_goal_task
 from .core.replay import EpisodeReplayBuffer, RelabelConfig
-from .core.state import DeclaredState
+from .core.state import declared_state, load_declared_state
 
 MIN_STD = 1e-3  # [NS] floor of the normalisation's σ: a dimension constant in the random data divides by it
 
@@ -199,7 +199,7 @@ class ModelBasedAgent:
         return self._planner.plan(observation["observation"], observation["desired_goal"], self._generator)
 
 
-class ModelBased(DeclaredState, Method):
+class ModelBased(Method):
     """Nagabandi et al.'s model-based RL: a learned dynamics model and random-shooting MPC (module docstring)."""
 
     name = "model-based"
@@ -275,11 +275,10 @@ class ModelBased(DeclaredState, Method):
             losses.extend(episode_losses)
         if losses:
             self.last_loss = float(np.mean(losses))
-        return {
-            "episode_return": float(np.mean(returns)),
-            "model_loss": self.last_loss,
-            "buffer_transitions": float(len(self.buffer)),
-        }
+        diagnostics = {"episode_return": float(np.mean(returns)), "buffer_transitions": float(len(self.buffer))}
+        # No model loss before the model's first update (the random normalisation episodes): absent, not NaN, which
+        # the harness would take for a diverged run.
+        return diagnostics | ({} if np.isnan(self.last_loss) else {"model_loss": self.last_loss})
 
     def _run_episode(self, steps: int) -> tuple[float, list[float]]:
         observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))
@@ -338,3 +337,9 @@ class ModelBased(DeclaredState, Method):
 
     def close(self) -> None:
         self.env.close()
+
+    def state_dict(self) -> dict[str, Any]:
+        return declared_state(self)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        load_declared_state(self, state)

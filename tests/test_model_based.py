@@ -74,8 +74,9 @@ def test_one_step_prediction_error_falls_well_below_a_constant_state_predictor()
 
 def test_mpc_with_the_trained_model_beats_random_actions():
     method = ModelBased(REACHER, make_config(ModelBasedConfig, SMALL), seed=0)
-    method.train(20 * method.horizon)  # the 20 random normalisation episodes
+    random_phase = method.train(20 * method.horizon)  # the 20 random normalisation episodes
     assert method.planning and np.isnan(method.last_loss)
+    assert "model_loss" not in random_phase  # no loss yet: absent, not a NaN the harness would call divergence
     diagnostics = method.train(20 * method.horizon)  # 20 planned episodes, one model step per env step
     assert np.isfinite(diagnostics["model_loss"])
     protocol = protocol_for(REACHER)

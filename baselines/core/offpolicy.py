@@ -39,7 +39,7 @@ from .ddpg import DDPG, DDPGConfig
 from .exploration import ActionNoise, GaussianActionNoise
 from .replay import EpisodeReplayBuffer, RelabelConfig
 from .sac import SAC, SACConfig
-from .state import DeclaredState
+from .state import declared_state, load_declared_state
 from .td3 import TD3, TD3Config
 
 
@@ -169,7 +169,7 @@ def make_goal_task(method: str, task_id: str) -> tuple[gym.Env, GoalTask, int]:
     return env, task, int(spec.max_episode_steps)
 
 
-class OffPolicyGoalMethod(DeclaredState, Method):
+class OffPolicyGoalMethod(Method):
     """A goal-conditioned off-policy method: one learner, one relabelling buffer, one episode loop.
 
     The loop (:meth:`_run_episode`) is the same for every method; methods change it through hooks:
@@ -390,8 +390,11 @@ class OffPolicyGoalMethod(DeclaredState, Method):
     def close(self) -> None:
         self.env.close()
 
+    def state_dict(self) -> dict[str, Any]:
+        return declared_state(self)
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        super().load_state_dict(state)
+        load_declared_state(self, state)
         self.after_load()
 
     def after_load(self) -> None:

@@ -91,12 +91,12 @@ def load_attributes(owner: Any, names: tuple[str, ...], state: dict[str, Any]) -
             setattr(parent, attribute, saved)
 
 
-class DeclaredState:
-    """``state_dict`` / ``load_state_dict`` of a method: the attributes its class and bases name in
-    ``checkpoint_attributes``."""
+def declared_state(method: Any) -> dict[str, Any]:
+    """A method's ``state_dict``: the attributes its class and bases name in ``checkpoint_attributes``."""
+    return save_attributes(method, checkpoint_attributes(type(method)))
 
-    def state_dict(self) -> dict[str, Any]:
-        return save_attributes(self, checkpoint_attributes(type(self)))
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        load_attributes(self, checkpoint_attributes(type(self)), state)
+def load_declared_state(method: Any, state: dict[str, Any]) -> None:
+    """A method's ``load_state_dict``: :func:`declared_state`'s attributes set back (a function the classes call, not a
+    base class: methods stay at most two levels below ``Method``)."""
+    load_attributes(method, checkpoint_attributes(type(method)), state)
