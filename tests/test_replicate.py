@@ -201,6 +201,26 @@ def test_chapter2_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsy
 
 
 @pytest.mark.slow
+def test_chapter4_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
+    """Issue #18's CI check: every chapter-4 result at smoke scale through the CLI (TDM, DDPG, DDPG-Sparse, HER and
+    the model-based baseline on TDM's five tasks), Fig 4.3's and Fig D.1's runs shared with Fig 4.2's where their
+    configs are the same, no run lost; the real-robot panel is listed, not run."""
+    out = tmp_path / "ch4"
+    assert replicate("chapter4", "--scale", "smoke", "--jobs", "2", "--no-recordings", "--out", str(out)) == 0
+    printed = capsys.readouterr().out
+    specs = [spec for spec in load_specs().values() if spec.chapter == "chapter4"]
+    units = [unit for spec in specs for unit in plan_runs(spec, "smoke", 2)]
+    distinct = {unit.run_id for unit in units}
+    assert len(distinct) < len(units)  # fig-4.3a's vectorised TDM is fig-4.2's
+    assert f"runs: {len(distinct)} finished" in printed and "failed" not in printed
+    index = (out / "report" / "index.md").read_text()
+    for spec in specs:
+        for claim in spec.claims:
+            assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
+    assert "fig-4.2f" in index  # the real-Sawyer panel, listed with its simulated counterpart
+
+
+@pytest.mark.slow
 def test_chapter3_smoke_runs_every_result_and_evaluates_no_claim(smoke_results):
     """Issue #5's CI check: every chapter-3 result at smoke scale (RIG's and Fig 3.11), every visual task and method,
     the oracle on each task's state version, shared runs trained once. The session's one chapter-3 smoke store, which
