@@ -190,8 +190,8 @@ def build_parser(specs: dict[str, Spec]) -> argparse.ArgumentParser:
         "--calibrate",
         action="store_true",
         help="first measure the kinds of run (method, task, scale) no measurement covers: train the first run of "
-        f"each in --out for its first {CALIBRATION_INTERVALS} evaluation intervals, one after another, and keep it "
-        "there to resume; then plan",
+        f"each in --out for its first {CALIBRATION_INTERVALS} evaluation intervals (or one past its random-action "
+        "warm-up), one after another, and keep it there to resume; then plan",
     )
     listing = sub.add_parser("list", help="list every thesis result with its status")
     listing.add_argument(

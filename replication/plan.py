@@ -11,8 +11,9 @@ Estimates come from measured runs only, never from a guess. A run's cost is what
 other processes load the machine), else, for runs made before runs measured it, its wall time. In this order of
 preference, a run's estimate is: the mean cost of finished runs with the same method, task, scale, budget and
 config (other seeds); else a calibration of its kind (``--calibrate``: the first run of a kind no measurement
-covers, trained for its first two evaluation intervals and kept to resume; the estimate is the first interval's
-time, which holds the one-off costs, plus the second's cost per unit for the rest of the budget); else the method ×
+covers, trained for its first two evaluation intervals, or one interval past its random-action warm-up, and kept to
+resume; the estimate is all it took so far, one-off costs included, plus its last interval's cost per unit for the
+rest of the budget); else the method ×
 task × scale unit cost (seconds per budget unit, summed over the finished runs of that method on that task at
 that scale) times the run's budget. A run partly trained in the store is charged only what is left. Measurements
 come from the store itself (this machine), the committed reference records (``results/runs/*.json``), then the
@@ -53,8 +54,9 @@ from .spec import Spec, expand_learned
 from .store import Store, StoreError
 
 UNIT_COSTS = "unit_costs.json"  # in goalbench.results' reference/ folder
-# A calibration trains this many evaluation intervals: the first holds the one-off costs (building the method,
-# pretraining, random-action warm-up), the second the cost per unit the rest of the run repeats.
+# A calibration trains at least this many evaluation intervals: the first holds the one-off costs (building the
+# method, pretraining), the last the cost per unit the rest of the run repeats; more where the method's random-action
+# warm-up (``warmup_steps``) reaches past the first, so that the last interval is one of real training.
 CALIBRATION_INTERVALS = 2
 MB = 1024.0 * 1024.0
 
@@ -95,14 +97,14 @@ class Measurement:
         return self.wall_time_s if cpu is None else cpu
 
     def extrapolated(self, budget: int) -> float | None:
-        """A calibration's CPU time at ``budget``: what its first interval took (building the method, pretraining,
-        the first evaluation) plus the later intervals' cost per unit for the rest; None with fewer than two
-        training intervals measured."""
+        """A calibration's CPU time at ``budget``: all it took up to its last evaluation (building the method,
+        pretraining, the random-action warm-up, the evaluations) plus its last interval's cost per unit, the steady
+        state of training, for the rest of the budget; None with fewer than two training intervals measured."""
         timed = [(step, cpu) for step, _, cpu in self.timings if cpu is not None and step > 0]
         if len(timed) < 2 or len(timed) < sum(step > 0 for step, _, _ in self.timings):
             return None
-        (first_step, first_cpu), (last_step, last_cpu) = timed[0], timed[-1]
-        return first_cpu + (last_cpu - first_cpu) / (last_step - first_step) * (budget - first_step)
+        (previous_step, previous_cpu), (last_step, last_cpu) = timed[-2], timed[-1]
+        return last_cpu + (last_cpu - previous_cpu) / (last_step - previous_step) * (budget - last_step)
 
 
 @dataclass(frozen=True)
@@ -888,6 +890,15 @@ def measured_costs(store_root: str | os.PathLike[str]) -> dict[str, float]:
     return {m.run_id: m.seconds for m in store_measurements(store_root) if m.finished}
 
 
+def calibration_steps(unit: RunUnit) -> int:
+    """How far a calibration trains ``unit``: :data:`CALIBRATION_INTERVALS` evaluation intervals, or up to one whole
+    interval after its warm-up (``warmup_steps`` in its config: random actions, no updates, so no training cost yet),
+    capped at its budget."""
+    warmup = int(unit.config.get("warmup_steps", 0) or 0)
+    intervals = max(CALIBRATION_INTERVALS, -(-warmup // unit.eval_every) + 1)
+    return min(intervals * unit.eval_every, unit.budget)
+
+
 def calibration_units(plan: Plan) -> list[RunUnit]:
     """One run per kind (method, task, scale) of the plan's runs to run that no measurement covers: its first."""
     chosen: dict[tuple[str, str, str], RunUnit] = {}
@@ -907,14 +918,15 @@ def calibrate(plan: Plan, store_root: str) -> None:
         return
     print(
         f"calibrate: {len(units)} kinds of run have no measurement; training the first run of each for its first "
-        f"{CALIBRATION_INTERVALS} evaluation intervals in {store_root} (they stay there and resume later)"
+        f"{CALIBRATION_INTERVALS} evaluation intervals, or one past its random-action warm-up, in {store_root} (they "
+        "stay there and resume later)"
     )
     for index, unit in enumerate(units, 1):
-        steps = CALIBRATION_INTERVALS * unit.eval_every
+        steps = calibration_steps(unit)
         outcome = execute_run(unit, store_root, stop_at=steps)
         print(
             f"  {index}/{len(units)} {_short(unit.method)} on {_short(unit.task)} (seed {unit.seed}, first "
-            f"{min(steps, unit.budget)} of {unit.budget} units): {outcome}"
+            f"{steps} of {unit.budget} units): {outcome}"
         )
 
 

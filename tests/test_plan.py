@@ -106,6 +106,13 @@ def test_a_calibration_extrapolates_its_first_interval_plus_the_later_rate_and_c
     # One training interval tells no rate. A finished run of the config comes before a calibration, which comes
     # before other configs' cost per unit.
     assert CostModel([timed(seed0, "store", rows[:2], finished=False)]).estimate(seed1).seconds is None
+    # With a random-action warm-up over the first two intervals (cheap: no updates), the rate is the last
+    # interval's: 9 s to step 30, then 3 s per 10 units, not the average since the first interval.
+    warm = ((0, 1.5, 1.0), (10, 2.0, 2.0), (20, 3.0, 3.0), (30, 9.0, 6.0))
+    assert CostModel([timed(seed0, "store", warm, finished=False)]).estimate(seed1).seconds == pytest.approx(27.0)
+    assert plan.calibration_steps(replace(seed0, config={"warmup_steps": 25})) == 40  # one interval past it
+    assert plan.calibration_steps(replace(seed0, config={"warmup_steps": 5})) == 20  # two intervals at least
+    assert plan.calibration_steps(replace(seed0, budget=15, config={"warmup_steps": 25})) == 15  # the budget caps it
     other_config = measured(unit(3, budget=50, config={"x": 1}), 5.0, "store")
     assert CostModel([calibration, other_config]).estimate(seed1).origin == "calibration"
     assert CostModel([calibration, measured(unit(4), 9.0, "shipped")]).estimate(seed1).seconds == 9.0
