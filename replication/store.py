@@ -27,8 +27,10 @@ import pickle
 import shlex
 import shutil
 import sqlite3
+import threading
 import time
 import urllib.parse
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +49,21 @@ _NEW_DATABASE_PREFIX = f".{DATABASE_NAME}.new-"
 _SQLITE_HEADER = b"SQLite format 3\x00"
 _SQLITE_DAMAGED = (11, 26)  # SQLITE_CORRUPT, SQLITE_NOTADB
 _SQLITE_CANNOT_OPEN = (8, 14)  # SQLITE_READONLY (a read-only folder), SQLITE_CANTOPEN
+
+# The databases this process has open, by (device, inode), and how many times. Closing any descriptor of a file drops
+# every POSIX lock the process holds on it, SQLite's included: the raw header check (_check_database_file) must not
+# open a database this process already holds, or another process closing it next believes it is the last, checkpoints
+# and deletes the write-ahead log that this process goes on writing, and those writes are lost (seen with --jobs 1,
+# where the progress display opens the store in the process that trains). The lock makes check, connect and count one
+# step between this process's threads.
+_OPEN_DATABASES: Counter[tuple[int, int]] = Counter()
+_OPEN_DATABASES_LOCK = threading.Lock()
+
+
+def _file_key(path: Path) -> tuple[int, int]:
+    status = path.stat()
+    return status.st_dev, status.st_ino
+
 
 # Runs that came from exported records (``replicate import``): their record's hash and the arrays it left out.
 _IMPORTS_TABLE = """
@@ -322,7 +339,13 @@ class Store:
             if read_only or not create:
                 raise StoreError(f"{self.root} holds no goalbench results ({DATABASE_NAME} missing)")
             self._create(database)
-        _check_database_file(database)
+        with _OPEN_DATABASES_LOCK:
+            self._open(database, read_only)
+
+    def _open(self, database: Path, read_only: bool) -> None:
+        """Check (unless this process has it open already: see ``_OPEN_DATABASES``), connect and count the database."""
+        if not database.is_file() or not _OPEN_DATABASES[_file_key(database)]:
+            _check_database_file(database)
         connection = None
         try:
             connection = _connect_read_only(database) if read_only else self._connect(database)
@@ -332,6 +355,9 @@ class Store:
             if not read_only:  # only in a store known to be goalbench's
                 for folder in _SUBFOLDERS:
                     (self.root / folder).mkdir(exist_ok=True)
+            self._database_key = _file_key(database)
+            _OPEN_DATABASES[self._database_key] += 1
+            self._open_count_held = True
         except BaseException as error:
             if connection is not None:
                 connection.close()
@@ -450,7 +476,11 @@ class Store:
         self._connection.execute("COMMIT")
 
     def close(self) -> None:
-        self._connection.close()
+        with _OPEN_DATABASES_LOCK:
+            if self._open_count_held:  # closing twice counts once
+                self._connection.close()
+                _OPEN_DATABASES[self._database_key] -= 1
+                self._open_count_held = False
 
     # -- runs ------------------------------------------------------------------------------------
 

@@ -15,6 +15,7 @@ import pickle
 import re
 import shutil
 import sqlite3
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable, Iterator
@@ -588,3 +589,46 @@ def test_a_new_store_is_created_whole_and_a_half_made_one_does_not_block(tmp_pat
     second = Store(root)  # as a second process that lost the race opens the first one's store
     assert second.runs() == []
     second.close()
+
+
+WRITE_AFTER_ANOTHER_PROCESS = """
+import subprocess, sys
+from goalbench.replication.store import Store
+root = sys.argv[1]
+run = dict(spec_id="s", variant="v", method="m", task="t", seed=0, scale="smoke", config={}, budget=10)
+writer = Store(root)
+writer.ensure_run(run_id="r1", **run)
+writer.record("r1", 0, {"eval/x": 0.0}, {}, progress=0, wall_time_s=0.0)
+Store(root, read_only=True).close()  # the progress display, in the process that trains (--jobs 1)
+opened_elsewhere = f"from goalbench.replication.store import Store; Store({root!r}).close()"
+subprocess.run([sys.executable, "-c", opened_elsewhere], check=True)  # e.g. a plan, or a second run, on the store
+writer.record("r1", 1, {"eval/x": 1.0}, {}, progress=1, wall_time_s=1.0)
+seen = (
+    f"from goalbench.replication.store import Store; s = Store({root!r}, read_only=True); "
+    "print(s.run('r1').progress, s.curve('r1', 'eval/x')[0].tolist())"
+)
+print(subprocess.run([sys.executable, "-c", seen], capture_output=True, text=True, check=True).stdout.strip())
+writer.close()
+"""
+
+
+def test_a_store_opened_twice_in_one_process_keeps_its_writes_when_another_process_closes_it(tmp_path):
+    """Closing any descriptor of a file drops the process's POSIX locks on it, SQLite's too: the header check of a
+    second store object in a process that already has the database open made the next process to close it think it
+    was the last one, delete the write-ahead log, and the first object's later writes were lost (RIG runs of the
+    reference store stopped being recorded while their process trained on)."""
+    root = tmp_path / "out"
+    seen = subprocess.run(
+        [sys.executable, "-c", WRITE_AFTER_ANOTHER_PROCESS, str(root)], capture_output=True, text=True, timeout=120
+    )
+    assert seen.returncode == 0, seen.stderr
+    assert seen.stdout.split("\n")[-2:] == ["1 [0, 1]", ""]  # another process sees the write while the writer is open
+    store = Store(root, read_only=True)
+    try:
+        assert (store.run("r1").progress, store.curve("r1", "eval/x")[0].tolist()) == (1, [0, 1])
+    finally:
+        store.close()
+    twice = Store(root)
+    twice.close()
+    twice.close()  # closing twice counts once, so a later open of this process still checks the file
+    Store(root).close()
