@@ -81,6 +81,7 @@ class Measurement:
     peak_rss_mb: float | None = None
     timings: tuple[Timing, ...] = ()
     finished: bool = True
+    warmup_steps: int = 0  # its config's random-action warm-up: no updates, so no measure of training's cost
 
     @property
     def cpu_time_s(self) -> float | None:
@@ -99,11 +100,14 @@ class Measurement:
     def extrapolated(self, budget: int) -> float | None:
         """A calibration's CPU time at ``budget``: all it took up to its last evaluation (building the method,
         pretraining, the random-action warm-up, the evaluations) plus its last interval's cost per unit, the steady
-        state of training, for the rest of the budget; None with fewer than two training intervals measured."""
+        state of training, for the rest of the budget; None with fewer than two training intervals measured, or
+        when the last began inside the warm-up (``plan --calibrate`` then trains it on, past the warm-up)."""
         timed = [(step, cpu) for step, _, cpu in self.timings if cpu is not None and step > 0]
         if len(timed) < 2 or len(timed) < sum(step > 0 for step, _, _ in self.timings):
             return None
         (previous_step, previous_cpu), (last_step, last_cpu) = timed[-2], timed[-1]
+        if previous_step < self.warmup_steps:
+            return None
         return last_cpu + (last_cpu - previous_cpu) / (last_step - previous_step) * (budget - last_step)
 
 
@@ -159,10 +163,15 @@ def store_measurements(root: str | os.PathLike[str], origin: str = "store") -> l
             peak_rss_mb=getattr(run, "peak_rss_mb", None),
             timings=timings[run.run_id],
             finished=run.status == "finished",
+            warmup_steps=_warmup_steps(run.config),
         )
         for run in runs.values()
         if run.status == "finished" or timings[run.run_id]
     ]
+
+
+def _warmup_steps(config: Any) -> int:
+    return int(config.get("warmup_steps", 0) or 0) if isinstance(config, dict) else 0
 
 
 def measurement_from_record(record: dict[str, Any], origin: str = "records") -> Measurement:
@@ -894,8 +903,7 @@ def calibration_steps(unit: RunUnit) -> int:
     """How far a calibration trains ``unit``: :data:`CALIBRATION_INTERVALS` evaluation intervals, or up to one whole
     interval after its warm-up (``warmup_steps`` in its config: random actions, no updates, so no training cost yet),
     capped at its budget."""
-    warmup = int(unit.config.get("warmup_steps", 0) or 0)
-    intervals = max(CALIBRATION_INTERVALS, -(-warmup // unit.eval_every) + 1)
+    intervals = max(CALIBRATION_INTERVALS, -(-_warmup_steps(unit.config) // unit.eval_every) + 1)
     return min(intervals * unit.eval_every, unit.budget)
 
 

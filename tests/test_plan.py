@@ -110,6 +110,11 @@ def test_a_calibration_extrapolates_its_first_interval_plus_the_later_rate_and_c
     # interval's: 9 s to step 30, then 3 s per 10 units, not the average since the first interval.
     warm = ((0, 1.5, 1.0), (10, 2.0, 2.0), (20, 3.0, 3.0), (30, 9.0, 6.0))
     assert CostModel([timed(seed0, "store", warm, finished=False)]).estimate(seed1).seconds == pytest.approx(27.0)
+    # A calibration whose last interval began inside the warm-up timed no training: no estimate, so --calibrate
+    # picks its kind again and trains it on (its first calibrations stopped at two intervals whatever the warm-up).
+    inside = replace(timed(seed0, "store", warm, finished=False), warmup_steps=25)
+    assert CostModel([inside]).estimate(seed1).seconds is None
+    assert CostModel([replace(inside, warmup_steps=20)]).estimate(seed1).seconds == pytest.approx(27.0)
     assert plan.calibration_steps(replace(seed0, config={"warmup_steps": 25})) == 40  # one interval past it
     assert plan.calibration_steps(replace(seed0, config={"warmup_steps": 5})) == 20  # two intervals at least
     assert plan.calibration_steps(replace(seed0, budget=15, config={"warmup_steps": 25})) == 15  # the budget caps it
