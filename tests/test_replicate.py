@@ -71,7 +71,7 @@ def test_list_shows_implemented_and_planned(capsys):
     assert replicate("list") == 0
     out = capsys.readouterr().out
     assert "fig-3.11" in out and "fig-2.1" in out
-    assert "fig-3.12" in out and "fig-4.2" in out and "planned" in out
+    assert "fig-3.12" in out and "fig-4.6" in out and "planned" in out
 
 
 def test_every_spec_evaluates_and_checkpoints_between_whole_episodes():
@@ -131,8 +131,8 @@ def test_unknown_target_lists_valid_ones(capsys, tmp_path):
 
 
 def test_planned_target_says_not_implemented(capsys, tmp_path):
-    assert replicate("fig-4.2", "--out", str(tmp_path / "o")) == 2
-    assert "fig-4.2 is not implemented yet" in capsys.readouterr().err
+    assert replicate("fig-4.6", "--out", str(tmp_path / "o")) == 2
+    assert "fig-4.6 is not implemented yet" in capsys.readouterr().err
 
 
 def test_failing_method_import_names_path_and_error(capsys, tmp_path):
