@@ -9,11 +9,12 @@ else the shipped peak of its task kind; each says which.
 Estimates come from measured runs only, never from a guess. A run's cost is what it takes one core: its CPU time
 (each run stores its cumulative wall and CPU time at every evaluation, ``timings``; CPU time does not grow when
 other processes load the machine), else, for runs made before runs measured it, its wall time. In this order of
-preference, a run's estimate is: the mean cost of finished runs with the same method, task, scale, budget and
-config (other seeds); else a calibration of its kind (``--calibrate``: the first run of a kind no measurement
-covers, trained for its first two evaluation intervals, or one interval past its random-action warm-up, and kept to
-resume; the estimate is all it took so far, one-off costs included, plus its last interval's cost per unit for the
-rest of the budget); else the method ×
+preference, a run's estimate is: the mean CPU time of finished runs with the same method, task, scale, budget and
+config (other seeds); else a calibration of its kind (``--calibrate``: the first run of a kind no CPU-time
+measurement covers, trained for its first two evaluation intervals, or one interval past its random-action warm-up,
+and kept to resume; the estimate is all it took so far, one-off costs included, plus its last interval's cost per
+unit for the rest of the budget); else the mean wall time of such runs (measured under whatever load the machine
+had); else the method ×
 task × scale unit cost (seconds per budget unit, summed over the finished runs of that method on that task at
 that scale) times the run's budget. A run partly trained in the store is charged only what is left. Measurements
 come from the store itself (this machine), the committed reference records (``results/runs/*.json``), then the
@@ -118,6 +119,7 @@ class Estimate:
     basis: str  # "same config, N runs", "unit cost of other configs or budgets, N runs", "first N of B units"
     hosts: tuple[str, ...] = ()
     spent: float = 0.0  # CPU seconds a partial run of it in the store already took (a calibration resumes)
+    wall_time_only: bool = False  # measured by wall times alone (runs made before CPU time was), under any load
 
     @property
     def label(self) -> str:
@@ -237,24 +239,31 @@ class CostModel:
         finished = [m for m in same_kind if m.finished]
         digest = config_digest(unit.config)
         spent = next((_spent(m) for m in same_kind if m.run_id == unit.run_id and not m.finished), 0.0)
+        wall_only: Estimate | None = None  # same config, but only wall times: a calibration's CPU time goes first
         for origin in ("store", "records", "shipped"):
             same = _timed_first(
                 [m for m in finished if m.origin == origin and (m.budget, m.config) == (unit.budget, digest)]
             )
             if same:
                 seconds = sum(m.seconds for m in same) / len(same)
-                return Estimate(seconds, origin, f"same config, {len(same)} runs{_clock(same)}", _hosts(same), spent)
+                basis = f"same config, {len(same)} runs{_clock(same)}"
+                if same[0].cpu_time_s is not None:
+                    return Estimate(seconds, origin, basis, _hosts(same), spent)
+                wall_only = wall_only or Estimate(seconds, origin, basis, _hosts(same), spent, wall_time_only=True)
         for m in same_kind:
             seconds = None if m.finished else m.extrapolated(unit.budget)
             if seconds is not None:
                 basis = f"calibration: first {m.timings[-1][0]} of {m.budget} units, CPU time"
                 return Estimate(seconds, "calibration", basis, _hosts([m]), spent)
+        if wall_only is not None:
+            return wall_only
         for origin in ("store", "records", "shipped"):
             kind = _timed_first([m for m in finished if m.origin == origin])
             if kind:
                 per_unit = sum(m.seconds for m in kind) / sum(m.budget for m in kind)
                 basis = f"unit cost of other configs or budgets, {len(kind)} runs{_clock(kind)}"
-                return Estimate(per_unit * unit.budget, origin, basis, _hosts(kind), spent)
+                wall = kind[0].cpu_time_s is None
+                return Estimate(per_unit * unit.budget, origin, basis, _hosts(kind), spent, wall_time_only=wall)
         return Estimate(None, "unknown", "", (), spent)
 
     def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
@@ -908,10 +917,12 @@ def calibration_steps(unit: RunUnit) -> int:
 
 
 def calibration_units(plan: Plan) -> list[RunUnit]:
-    """One run per kind (method, task, scale) of the plan's runs to run that no measurement covers: its first."""
+    """One run per kind (method, task, scale) of the plan's runs to run that no measurement covers, or only wall
+    times do (measured under load, they overstate what a run takes one core): its first."""
     chosen: dict[tuple[str, str, str], RunUnit] = {}
     for unit in plan.distinct:
-        if unit.run_id not in plan.finished and plan.estimates[unit.run_id].seconds is None:
+        estimate = plan.estimates[unit.run_id]
+        if unit.run_id not in plan.finished and (estimate.seconds is None or estimate.wall_time_only):
             chosen.setdefault((unit.method, unit.task, unit.scale), unit)
     return list(chosen.values())
 
@@ -925,7 +936,7 @@ def calibrate(plan: Plan, store_root: str) -> None:
         print("calibrate: every kind of run to run has a measurement; nothing to calibrate")
         return
     print(
-        f"calibrate: {len(units)} kinds of run have no measurement; training the first run of each for its first "
+        f"calibrate: {len(units)} kinds of run have no measurement of CPU time; training the first run of each for its first "
         f"{CALIBRATION_INTERVALS} evaluation intervals, or one past its random-action warm-up, in {store_root} (they "
         "stay there and resume later)"
     )

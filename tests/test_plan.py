@@ -120,7 +120,18 @@ def test_a_calibration_extrapolates_its_first_interval_plus_the_later_rate_and_c
     assert plan.calibration_steps(replace(seed0, budget=15, config={"warmup_steps": 25})) == 15  # the budget caps it
     other_config = measured(unit(3, budget=50, config={"x": 1}), 5.0, "store")
     assert CostModel([calibration, other_config]).estimate(seed1).origin == "calibration"
-    assert CostModel([calibration, measured(unit(4), 9.0, "shipped")]).estimate(seed1).seconds == 9.0
+    cpu_timed = timed(unit(4), "shipped", ((0, 1.0, 1.0), (100, 12.0, 9.0)))
+    assert CostModel([calibration, cpu_timed]).estimate(seed1).seconds == 9.0
+    # A finished run with wall time only (made before CPU time was measured, under whatever load) comes after the
+    # calibration, and, with nothing better, is marked wall-time-only so that --calibrate measures its kind.
+    wall_only = measured(unit(4), 40.0, "records")
+    assert CostModel([calibration, wall_only]).estimate(seed1).origin == "calibration"
+    alone = CostModel([wall_only]).estimate(seed1)
+    assert (alone.seconds, alone.wall_time_only) == (40.0, True)
+    assert not CostModel([cpu_timed]).estimate(seed1).wall_time_only
+    by_wall = plan.make_plan({"fig-x": [seed1, unit(5)]}, 1, CostModel([wall_only]), set())
+    assert plan.calibration_units(by_wall) == [seed1]
+    assert plan.calibration_units(plan.make_plan({"fig-x": [seed1]}, 1, CostModel([cpu_timed]), set())) == []
 
 
 def test_plan_calibrate_stops_a_run_resumably_and_the_resumed_run_is_the_uninterrupted_one(tmp_path):
