@@ -254,9 +254,12 @@ def update_speed(
         result[f"{name}_matmul_gflops_per_s"] = flops(products) / bare / 1e9
     result["measured_ratio"] = statistics.median(t / d for t, d in zip(times["tdm"], times["ddpg"]))
     result["allowed_ratio"] = result["tdm_gflop"] / result["ddpg_gflop"]
-    # Where an excess comes from: TDM's narrow per-dimension output products run below the matrix-vector speed of
-    # DDPG's one-output critic, so the bare matmuls alone can exceed the FLOP share.
+    # Where an excess comes from: the products themselves (TDM's narrow per-dimension outputs), or the time outside
+    # them, which FLOP counts leave out: TDM's elementwise work (drawing τ, appending it to both batches' states,
+    # Q_j = −|f_j − g_j|, the τ = 0 and terminal choice) and its extra autograd nodes, each a fixed cost per call.
     result["matmul_ratio"] = result["tdm_matmul_ms"] / result["ddpg_matmul_ms"]
+    for name in ("tdm", "ddpg"):
+        result[f"{name}_outside_products_ms"] = result[f"{name}_update_ms"] - result[f"{name}_matmul_ms"]
     return result
 
 
@@ -304,7 +307,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(
             f"  TDM/DDPG time per batch: measured {speed['measured_ratio']:.3f} (median of {args.rounds} alternating "
             f"rounds of {args.updates} updates), allowed {speed['allowed_ratio']:.3f} (TDM's FLOPs / DDPG's): "
-            f"{numbers['verdict']} (their layer matmuls alone: {speed['matmul_ratio']:.3f})"
+            f"{numbers['verdict']} (their layer matmuls alone: {speed['matmul_ratio']:.3f}; time outside the "
+            f"matmuls: TDM {speed['tdm_outside_products_ms']:.3f} ms, DDPG {speed['ddpg_outside_products_ms']:.3f} ms)"
         )
         result["tasks"][task_id] = numbers
     return result

@@ -99,6 +99,10 @@ def test_tdm_benchmark_prints_every_line(tmp_path, capsys):
     assert numbers["allowed_ratio"] == pytest.approx(flop_counts[0] / flop_counts[1])
     assert numbers["verdict"] == bench_tdm.verdict(numbers["measured_ratio"], numbers["allowed_ratio"])
     assert numbers["matmul_ratio"] > 0
+    for name in ("tdm", "ddpg"):  # the update's time is its products' plus what lies outside them
+        assert numbers[f"{name}_outside_products_ms"] == pytest.approx(
+            numbers[f"{name}_update_ms"] - numbers[f"{name}_matmul_ms"]
+        )
     printed = capsys.readouterr().out
     for line in (
         "TDM, I = 1:",
@@ -111,6 +115,7 @@ def test_tdm_benchmark_prints_every_line(tmp_path, capsys):
         assert line in printed, line
     assert "layer matmuls alone" in printed and f"allowed {numbers['allowed_ratio']:.3f}" in printed
     assert numbers["verdict"] in printed and "their layer matmuls alone" in printed
+    assert f"time outside the matmuls: TDM {numbers['tdm_outside_products_ms']:.3f} ms" in printed
 
 
 def test_tdm_benchmark_rejects_bad_sizes(capsys):

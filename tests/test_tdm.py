@@ -89,6 +89,7 @@ def test_the_critic_loss_is_per_dimension_or_on_the_sum(vectorised):
     error = (q - target).square().sum(-1) if vectorised else (q.sum(-1) - target.sum(-1)).square()
     diagnostics = tdm.update(data, horizon)
     assert diagnostics["critic_loss"] == pytest.approx(error.mean().item(), rel=1e-5)
+    assert diagnostics["q_mean"] == pytest.approx(q.sum(-1).mean().item(), rel=1e-5)  # the mean of Σ_j Q_j
 
 
 def test_horizon_relabelling_draws_every_tau_in_zero_to_tmax_uniformly():
