@@ -67,7 +67,7 @@ import mujoco
 import numpy as np
 
 from .core import GoalTask
-from .renderers import open_renderer
+from .renderers import ModelCamera
 
 ASSET = Path(gymnasium.envs.mujoco.__file__).parent / "assets" / "ant.xml"  # Gym's Ant-v3/v5 model
 GEAR = 120.0  # thesis: reduced from Ant-v3's 150
@@ -161,7 +161,7 @@ class AntTask(GoalTask):
     render_camera: str
     width: int
     height: int
-    _renderer: mujoco.Renderer | None = None
+    camera: ModelCamera  # render_camera's frames
 
     def _start(self, options: dict[str, Any]) -> None:
         """Put the ant at the episode's start: ``options["start_state"]`` if given, else Ant-v3's reset noise."""
@@ -206,17 +206,10 @@ class AntTask(GoalTask):
         return self._step_result()
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = open_renderer(self.model, self.height, self.width)
-        self._renderer.update_scene(self.data, camera=self.render_camera)
-        return self._renderer.render()
+        return self.camera.frame(self.data) if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.camera.close()
 
 
 class AntFullStateEnv(AntTask):
@@ -245,7 +238,7 @@ class AntFullStateEnv(AntTask):
         goal_drop = rest_placement(self.model, np.array(GOAL_OFFSET), np.zeros(4))
         self.desired_goal = settle(self.model, self.data, goal_drop)
         self._rest_postures: np.ndarray | None = None  # sample_goals' pool, settled on first use
-        self._renderer: mujoco.Renderer | None = None
+        self.camera = ModelCamera(self.model, self.render_camera, self.height, self.width)
         self._goal = self.desired_goal.copy()
         self._steps = 0
         mujoco.mj_resetData(self.model, self.data)  # the nominal pose until the first reset

@@ -55,6 +55,7 @@ from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 
 from .ant_full_state import ASSET, FRAME_SKIP, GEAR, STATE_DIM, TIMESTEP, AntTask
 from .core import deprecated_alias
+from .renderers import ModelCamera
 
 # The layout (1 = wall, row 0 at +y), read from the installed gymnasium-robotics so it is theirs exactly.
 MAZE = tuple(tuple(int(cell) for cell in row) for row in MEDIUM_MAZE)
@@ -138,7 +139,7 @@ class AntLabyrinthEnv(AntTask):
         self.nominal_start = self.model.qpos0.copy()  # the asset's pose, moved to the start cell
         self.nominal_start[:2] = START_XY
         self._goal = START_XY.copy()
-        self._renderer: mujoco.Renderer | None = None
+        self.camera = ModelCamera(self.model, self.render_camera, self.height, self.width)
         self._steps = 0
         self.data.qpos[:] = self.nominal_start  # the nominal start until the first reset
         mujoco.mj_forward(self.model, self.data)

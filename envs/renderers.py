@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import mujoco
+    import numpy as np
 
 _open: weakref.WeakSet[Any] = weakref.WeakSet()
 _exit_hook_registered = False
@@ -41,6 +42,26 @@ def open_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
     renderer = mujoco.Renderer(model, height=height, width=width)
     close_at_exit(renderer)
     return renderer
+
+
+class ModelCamera:
+    """Frames of one MuJoCo model from one of its cameras, ``height`` × ``width`` pixels; the renderer opens at the
+    first frame (training never renders, and an OpenGL context costs memory) and :meth:`close` frees it."""
+
+    def __init__(self, model: mujoco.MjModel, camera: str, height: int, width: int) -> None:
+        self.model, self.camera, self.height, self.width = model, camera, height, width
+        self._renderer: mujoco.Renderer | None = None
+
+    def frame(self, data: mujoco.MjData) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = open_renderer(self.model, self.height, self.width)
+        self._renderer.update_scene(data, camera=self.camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def close_open_renderers() -> None:

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from .core import GoalTask
-from .renderers import open_renderer
+from .renderers import ModelCamera
 
 TIMESTEP = 0.01  # seconds per physics step (the authors' and Gym's arm models)
 FRAME_SKIP = 5  # physics steps per env step, as the authors' arm envs
@@ -52,7 +52,7 @@ class ArmTask(GoalTask):
     width: int
     height: int
     _goal: np.ndarray
-    _renderer: mujoco.Renderer | None = None
+    camera: ModelCamera  # render_camera's frames
 
     def _set_model(self, model: mujoco.MjModel, width: int, height: int) -> None:
         if width < 1 or height < 1:
@@ -60,7 +60,7 @@ class ArmTask(GoalTask):
         self.width, self.height = int(width), int(height)
         self.model = model
         self.data = mujoco.MjData(model)
-        self._renderer = None
+        self.camera = ModelCamera(model, self.render_camera, self.height, self.width)
         self._steps = 0
         mujoco.mj_forward(model, self.data)
 
@@ -98,14 +98,7 @@ class ArmTask(GoalTask):
         return observation, reward, info["is_success"], truncated, info
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = open_renderer(self.model, self.height, self.width)
-        self._renderer.update_scene(self.data, camera=self.render_camera)
-        return self._renderer.render()
+        return self.camera.frame(self.data) if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.camera.close()

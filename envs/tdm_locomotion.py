@@ -57,7 +57,7 @@ import numpy as np
 
 from .ant_full_state import FRAME_SKIP, RESET_NOISE_SCALE, TIMESTEP, AntTask, build_model
 from .core import GoalTask
-from .renderers import open_renderer
+from .renderers import ModelCamera
 
 CHEETAH_ASSET = Path(gymnasium.envs.mujoco.__file__).parent / "assets" / "half_cheetah.xml"  # HalfCheetah-v5's
 CHEETAH_FRAME_SKIP = 5  # Gym's HalfCheetah: 0.05 s per step
@@ -176,7 +176,7 @@ class HalfCheetahGoalVelocityEnv(EndsAtGoal):
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self._goal = np.array([MAX_GOAL_VELOCITY])
-        self._renderer: mujoco.Renderer | None = None
+        self.camera = ModelCamera(self.model, "track", self.height, self.width)  # follows the torso
         self._steps = 0
         mujoco.mj_forward(self.model, self.data)
 
@@ -226,17 +226,10 @@ class HalfCheetahGoalVelocityEnv(EndsAtGoal):
         }
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = open_renderer(self.model, self.height, self.width)
-        self._renderer.update_scene(self.data, camera="track")  # the asset's camera that follows the torso
-        return self._renderer.render()
+        return self.camera.frame(self.data) if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.camera.close()
 
 
 class AntGoalEnv(EndsAtGoal, AntTask):
@@ -279,7 +272,7 @@ class AntGoalEnv(EndsAtGoal, AntTask):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self.nominal_start = self.model.qpos0.copy()  # Gym's init_qpos, before the reset noise
         self._goal = self.goal_high.copy()
-        self._renderer: mujoco.Renderer | None = None
+        self.camera = ModelCamera(self.model, self.render_camera, self.height, self.width)
         self._steps = 0
         self._previous_xy = self.nominal_start[:2].copy()
         mujoco.mj_resetData(self.model, self.data)
