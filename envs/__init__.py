@@ -322,6 +322,17 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.pusher_3dof:Pusher3DofProtocol",
     ),
+    # LEAP's 2D Navigation (Figs 4.6, 4.9; envs/navigation2d.py) and its 48 px image version: Tmax 100 (§4.2.2.1);
+    # smoke horizon 40, enough to climb out of the U and round the top of an arm.
+    *with_image_version(
+        "Navigation2D-v1",
+        "VisualNavigation2D-v1",
+        "goalbench.envs.navigation2d:Navigation2DEnv",
+        horizon=100,
+        smoke_horizon=40,
+        protocol="goalbench.benchmark.navigation2d:Navigation2DProtocol",
+        image_size=48,
+    ),
 )
 
 

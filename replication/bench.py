@@ -295,6 +295,10 @@ def render(args: argparse.Namespace) -> dict[str, Any]:
             import mujoco  # here, not above: ``from .. import envs`` chooses its GL backend first (envs/headless_gl.py)
 
             fast = _frames_per_second(lambda: scene.render_view(args.size, args.size, camera), args.frames)  # noqa: B023 (called here)
+            if not hasattr(scene, "model"):  # drawn in numpy (2D Navigation): no MuJoCo scene to compare with
+                result["tasks"][task_id] = {"frames_per_s": fast}
+                print(f"{task_id}: {fast:.0f} frames/s at {args.size} px (drawn in numpy)")
+                continue
             default_renderer = mujoco.Renderer(scene.model, height=args.size, width=args.size)
             try:
 

@@ -1,6 +1,6 @@
 """Stand-in methods for evaluator tests (only the ``agent()`` capability a protocol asks a method for) and the scripted
-policies that solve goalbench's own Sawyer push and pickup scenes (the evaluator tests and the physics fingerprints
-drive them)."""
+policies that solve goalbench's own Sawyer push and pickup scenes and 2D Navigation's hard cases (the evaluator tests
+and the physics fingerprints drive them)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from goalbench.envs import navigation2d
 from goalbench.envs.sawyer_pickup import ACTION_SCALE, HAND_HIGH, HAND_LOW, held
 from goalbench.envs.sawyer_push import TABLE_HIGH, TABLE_LOW, PushLayout
 
@@ -211,3 +212,41 @@ class PusherScriptedPolicy:
             error *= self.reach / np.linalg.norm(error)
         torque = jacobian.T @ (self.kp * error - self.kd * (jacobian @ velocities)) - self.kq * velocities
         return np.clip(torque, -1.0, 1.0)
+
+
+def around_the_u(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """2D Navigation, scripted for its hard cases (from inside the U to below it): up and out of the U's open top
+    toward the goal's side, over the arm, down the corridor beside it, then straight to the goal once below the base.
+    Each target is a corridor's centre line (0.25 inside the room's edge); the action saturates toward it."""
+    return _around_the_u(observation["observation"], observation["desired_goal"])
+
+
+def around_the_u_from_images(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """``around_the_u`` on the image version: the agent's centre and the goal's read off the observation and the goal
+    image (the weighted centroid of the agent's blue disc)."""
+    return _around_the_u(disc_centre(observation["observation"]), disc_centre(observation["desired_goal"]))
+
+
+def disc_centre(image: np.ndarray) -> np.ndarray:
+    """The agent's centre in room coordinates from a 2D Navigation image: blue minus red is the disc's coverage times
+    160 over the white floor and the grey walls alike, and the coverage-weighted centroid is the disc's centre."""
+    pixels = image.astype(np.float64)
+    weight = np.clip(pixels[..., 2] - pixels[..., 0], 0.0, None)
+    rows, columns = np.indices(weight.shape) + 0.5
+    scale = image.shape[0] / (2 * navigation2d.ROOM_HALF_EXTENT)
+    column, row = (weight * columns).sum() / weight.sum(), (weight * rows).sum() / weight.sum()
+    return np.array([column / scale - navigation2d.ROOM_HALF_EXTENT, navigation2d.ROOM_HALF_EXTENT - row / scale])
+
+
+def _around_the_u(position: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    blocked = navigation2d.BLOCKED  # the walls inflated by the agent's radius: left arm, right arm, base
+    corridor = (blocked[1, 2] + navigation2d.CENTRE_LIMIT) / 2  # 3.25: the centre line beside and above the arms
+    below = (blocked[2, 1] - navigation2d.CENTRE_LIMIT) / 2  # -2.75: the centre line below the base
+    x, y = position
+    if y <= blocked[2, 1]:  # below the base: straight to the goal
+        target = goal
+    elif abs(x) >= blocked[1, 2]:  # beside an arm: down its corridor
+        target = np.array([np.sign(x) * corridor, below])
+    else:  # inside the U or above it: up and over to the goal's side (sliding along the arm)
+        target = np.array([np.copysign(corridor, goal[0]), corridor])
+    return np.clip((target - position) / navigation2d.MAX_STEP, -1.0, 1.0)

@@ -43,7 +43,10 @@ def test_render_benchmark_reports_frames_per_second_for_every_image_task(tmp_pat
     assert bench.main(["render", "--frames", "3", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     assert set(result["tasks"]) == set(bench.image_task_ids()) and "goalbench/VisualReacher-v1" in result["tasks"]
-    for numbers in result["tasks"].values():
+    for task_id, numbers in result["tasks"].items():
+        if task_id.startswith("goalbench/VisualNavigation2D-"):  # drawn in numpy: no MuJoCo renderer to compare with
+            assert set(numbers) == {"frames_per_s"} and numbers["frames_per_s"] > 0
+            continue
         assert numbers["frames_per_s"] > 0 and numbers["default_frames_per_s"] > 0 and numbers["speedup"] > 0
     assert "frames/s at 48 px" in capsys.readouterr().out
 

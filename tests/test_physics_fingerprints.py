@@ -45,6 +45,7 @@ TASKS = (
     "goalbench/AntGoalPositionVelocity-v1",
     "goalbench/Reacher7Dof-v1",
     "goalbench/Pusher3Dof-v1",
+    "goalbench/Navigation2D-v1",
 )
 
 
