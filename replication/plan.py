@@ -6,17 +6,17 @@ the peak memory of one run, so that ``--jobs`` can be lowered before the machine
 resident memory measured on runs of the same method, task and scale (each run stores its own, ``peak_rss_mb``),
 else the shipped peak of its task kind; each says which.
 
-Estimates come from measured runs only, never from a guess. A run's cost is what it takes one core: its CPU time
-(each run stores its cumulative wall and CPU time at every evaluation, ``timings``; CPU time does not grow when
-other processes load the machine), else, for runs made before runs measured it, its wall time. In this order of
-preference, a run's estimate is: the mean CPU time of finished runs with the same method, task, scale, budget and
-config (other seeds); else a calibration of its kind (``--calibrate``: the first run of a kind no CPU-time
-measurement covers, trained for its first two evaluation intervals, or one interval past its random-action warm-up,
-and kept to resume; the estimate is all it took so far, one-off costs included, plus its last interval's cost per
-unit for the rest of the budget); else the mean wall time of such runs (measured under whatever load the machine
-had); else the method ×
-task × scale unit cost (seconds per budget unit, summed over the finished runs of that method on that task at
-that scale) times the run's budget. A run partly trained in the store is charged only what is left. Measurements
+Estimates come from measured runs only. A run's cost is what it takes one core: its CPU time (each run stores its
+cumulative wall and CPU time at every evaluation, ``timings``; CPU time does not grow when other processes load the
+machine), else, for runs made before runs measured it, its wall time. In this order of preference, a run's estimate
+is: the mean CPU time of finished runs with the same method, task, scale, budget and config (other seeds); else a
+calibration of its config (``--calibrate``: the first run of a config no CPU-time measurement covers, trained for
+its first two evaluation intervals, or one interval past its random-action warm-up, and kept to resume; the
+estimate is all it took so far, one-off costs included, plus its last interval's cost per unit for the rest of the
+budget); else the mean wall time of such runs (measured under whatever load the machine had); else the cost per
+budget unit of finished runs of its config at other budgets, times its budget; else, marked as a guess, what other
+configs of the same method, task and scale cost (per unit, or calibrated), which ``--calibrate`` replaces by a
+calibration of its own config (configs differ in updates per step, horizons, network sizes). Measurements
 come from the store itself (this machine), the committed reference records (``results/runs/*.json``), then the
 shipped table (``results/reference/unit_costs.json``, written by ``python -m goalbench.replication.plan``); each
 estimate says which it used, whether CPU or wall time, and on which host the runs were measured. A run no
@@ -116,10 +116,11 @@ class Measurement:
 class Estimate:
     seconds: float | None  # None: no measurement covers this run
     origin: str  # "store", "records", "shipped", "calibration" or "unknown"
-    basis: str  # "same config, N runs", "unit cost of other configs or budgets, N runs", "first N of B units"
+    basis: str  # "same config, N runs", "calibration: first N of B units", "unit cost of other budgets, N runs", ...
     hosts: tuple[str, ...] = ()
     spent: float = 0.0  # CPU seconds a partial run of it in the store already took (a calibration resumes)
     wall_time_only: bool = False  # measured by wall times alone (runs made before CPU time was), under any load
+    other_config: bool = False  # measured on other configs of the method, task and scale only: a guess
 
     @property
     def label(self) -> str:
@@ -228,43 +229,35 @@ class CostModel:
         self.peak_memory_mb = peak_memory_mb or {}
 
     def estimate(self, unit: RunUnit, exclude: frozenset[str] = frozenset()) -> Estimate:
-        """``unit``'s cost on one core (CPU time where measured): finished runs of its config (store, records, shipped
-        table), else a calibration of its kind, else finished runs' cost per unit of its kind; ``exclude`` leaves
-        runs out (leave-one-out checks of the model)."""
+        """``unit``'s cost on one core, from the closest measurement: finished runs of its config and budget (store,
+        records, shipped table) timed in CPU; a calibration of its config; those finished runs timed by wall only;
+        finished runs of its config at other budgets, per unit; then other configs of its method, task and scale,
+        finished (per unit) or calibrated, marked ``other_config`` (a guess: ``--calibrate`` measures its own config,
+        since configs differ in updates per step, horizons, networks). ``exclude`` leaves runs out (leave-one-out
+        checks of the model)."""
         same_kind = [
             m
             for m in self.measurements
             if (m.method, m.task, m.scale) == (unit.method, unit.task, unit.scale) and m.run_id not in exclude
         ]
-        finished = [m for m in same_kind if m.finished]
         digest = config_digest(unit.config)
         spent = next((_spent(m) for m in same_kind if m.run_id == unit.run_id and not m.finished), 0.0)
+        own = [m for m in same_kind if m.config == digest]
+        others = [m for m in same_kind if m.config != digest]
         wall_only: Estimate | None = None  # same config, but only wall times: a calibration's CPU time goes first
         for origin in ("store", "records", "shipped"):
-            same = _timed_first(
-                [m for m in finished if m.origin == origin and (m.budget, m.config) == (unit.budget, digest)]
-            )
+            same = _timed_first([m for m in own if m.finished and m.origin == origin and m.budget == unit.budget])
             if same:
                 seconds = sum(m.seconds for m in same) / len(same)
                 basis = f"same config, {len(same)} runs{_clock(same)}"
                 if same[0].cpu_time_s is not None:
                     return Estimate(seconds, origin, basis, _hosts(same), spent)
                 wall_only = wall_only or Estimate(seconds, origin, basis, _hosts(same), spent, wall_time_only=True)
-        for m in same_kind:
-            seconds = None if m.finished else m.extrapolated(unit.budget)
-            if seconds is not None:
-                basis = f"calibration: first {m.timings[-1][0]} of {m.budget} units, CPU time"
-                return Estimate(seconds, "calibration", basis, _hosts([m]), spent)
-        if wall_only is not None:
-            return wall_only
-        for origin in ("store", "records", "shipped"):
-            kind = _timed_first([m for m in finished if m.origin == origin])
-            if kind:
-                per_unit = sum(m.seconds for m in kind) / sum(m.budget for m in kind)
-                basis = f"unit cost of other configs or budgets, {len(kind)} runs{_clock(kind)}"
-                wall = kind[0].cpu_time_s is None
-                return Estimate(per_unit * unit.budget, origin, basis, _hosts(kind), spent, wall_time_only=wall)
-        return Estimate(None, "unknown", "", (), spent)
+        estimate = _calibrated(own, unit, spent, other_config=False) or wall_only
+        estimate = estimate or _per_unit(own, unit, spent, other_config=False)
+        estimate = estimate or _per_unit(others, unit, spent, other_config=True)
+        estimate = estimate or _calibrated(others, unit, spent, other_config=True)
+        return estimate or Estimate(None, "unknown", "", (), spent)
 
     def peak_memory(self, unit: RunUnit) -> tuple[float | None, str]:
         """A run's peak resident memory (MB) and where it comes from: the most measured on runs of its method, task
@@ -283,6 +276,43 @@ class CostModel:
         if family is not None:
             return float(family["mb"]), f"shipped, {task_kind(unit.task)} tasks"
         return None, "unknown"
+
+
+def _calibrated(
+    measurements: Sequence[Measurement], unit: RunUnit, spent: float, *, other_config: bool
+) -> Estimate | None:
+    """The first calibration among ``measurements`` that extrapolates to ``unit``'s budget."""
+    for m in measurements:
+        seconds = None if m.finished else m.extrapolated(unit.budget)
+        if seconds is not None:
+            of = "calibration of another config" if other_config else "calibration"
+            basis = f"{of}: first {m.timings[-1][0]} of {m.budget} units, CPU time"
+            return Estimate(seconds, "calibration", basis, _hosts([m]), spent, other_config=other_config)
+    return None
+
+
+def _per_unit(
+    measurements: Sequence[Measurement], unit: RunUnit, spent: float, *, other_config: bool
+) -> Estimate | None:
+    """``unit``'s budget times the cost per unit of the finished runs among ``measurements`` (store, else records,
+    else shipped table; CPU-timed ones where there are any)."""
+    for origin in ("store", "records", "shipped"):
+        kind = _timed_first([m for m in measurements if m.finished and m.origin == origin])
+        if kind:
+            per_unit = sum(m.seconds for m in kind) / sum(m.budget for m in kind)
+            of = "other configs" if other_config else "other budgets"
+            basis = f"unit cost of {of}, {len(kind)} runs{_clock(kind)}"
+            wall = kind[0].cpu_time_s is None
+            return Estimate(
+                per_unit * unit.budget,
+                origin,
+                basis,
+                _hosts(kind),
+                spent,
+                wall_time_only=wall,
+                other_config=other_config,
+            )
+    return None
 
 
 def _timed_first(measurements: list[Measurement]) -> list[Measurement]:
@@ -917,13 +947,15 @@ def calibration_steps(unit: RunUnit) -> int:
 
 
 def calibration_units(plan: Plan) -> list[RunUnit]:
-    """One run per kind (method, task, scale) of the plan's runs to run that no measurement covers, or only wall
-    times do (measured under load, they overstate what a run takes one core): its first."""
-    chosen: dict[tuple[str, str, str], RunUnit] = {}
+    """One run per config (method, task, scale, config) of the plan's runs to run that no CPU-time measurement of
+    its config covers (none at all, wall times only, which overstate under load, or other configs only): its
+    first."""
+    chosen: dict[tuple[str, str, str, str], RunUnit] = {}
     for unit in plan.distinct:
         estimate = plan.estimates[unit.run_id]
-        if unit.run_id not in plan.finished and (estimate.seconds is None or estimate.wall_time_only):
-            chosen.setdefault((unit.method, unit.task, unit.scale), unit)
+        guessed = estimate.seconds is None or estimate.wall_time_only or estimate.other_config
+        if unit.run_id not in plan.finished and guessed:
+            chosen.setdefault((unit.method, unit.task, unit.scale, config_digest(unit.config)), unit)
     return list(chosen.values())
 
 
@@ -936,7 +968,7 @@ def calibrate(plan: Plan, store_root: str) -> None:
         print("calibrate: every kind of run to run has a measurement; nothing to calibrate")
         return
     print(
-        f"calibrate: {len(units)} kinds of run have no measurement of CPU time; training the first run of each for its first "
+        f"calibrate: {len(units)} configs of run have no measurement of CPU time; training the first run of each for its first "
         f"{CALIBRATION_INTERVALS} evaluation intervals, or one past its random-action warm-up, in {store_root} (they "
         "stay there and resume later)"
     )

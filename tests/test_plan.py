@@ -55,12 +55,21 @@ def test_same_config_beats_unit_cost_and_the_store_beats_records_and_the_table()
     assert model.estimate(seed0).seconds == 30.0  # a run in two sources counts once, from the first
     model = CostModel([measured(other, 10.0, "store"), measured(unit(5, budget=25, config={"x": 3}), 100.0, "records")])
     per_unit = model.estimate(seed0)  # no same config: the store's unit cost, 10 s / 50 units, times 100 units
-    assert (per_unit.seconds, per_unit.origin, per_unit.basis) == (
+    assert (per_unit.seconds, per_unit.origin, per_unit.basis, per_unit.other_config) == (
         20.0,
         "store",
-        "unit cost of other configs or budgets, 1 runs, wall time",
+        "unit cost of other configs, 1 runs, wall time",
+        True,
     )
-    assert per_unit.label == "store, unit cost of other configs or budgets, 1 runs, wall time, host vm"
+    assert per_unit.label == "store, unit cost of other configs, 1 runs, wall time, host vm"
+    # Its own config at another budget comes first, per unit (25 s / 50 units), and is no guess.
+    shorter = measured(unit(3, budget=50), 25.0, "records")
+    budget_only = CostModel([measured(other, 10.0, "store"), shorter]).estimate(seed0)
+    assert (budget_only.seconds, budget_only.basis, budget_only.other_config) == (
+        50.0,
+        "unit cost of other budgets, 1 runs, wall time",
+        False,
+    )
 
 
 def test_no_measurement_of_the_method_task_and_scale_is_unknown_never_a_number():
@@ -120,6 +129,14 @@ def test_a_calibration_extrapolates_its_first_interval_plus_the_later_rate_and_c
     assert plan.calibration_steps(replace(seed0, budget=15, config={"warmup_steps": 25})) == 15  # the budget caps it
     other_config = measured(unit(3, budget=50, config={"x": 1}), 5.0, "store")
     assert CostModel([calibration, other_config]).estimate(seed1).origin == "calibration"
+    # A calibration speaks for its own config only: for another (say twice the updates per step) it is a guess,
+    # after other configs' finished runs, and --calibrate measures that config too.
+    doubled = replace(unit(6), config={"lr": 1, "updates_per_step": 2})
+    guessed = CostModel([calibration]).estimate(doubled)
+    assert guessed.other_config and guessed.basis.startswith("calibration of another config: first 20")
+    assert CostModel([calibration, other_config]).estimate(doubled).basis.startswith("unit cost of other configs")
+    both = plan.make_plan({"fig-x": [seed1, doubled]}, 1, CostModel([calibration]), set())
+    assert plan.calibration_units(both) == [doubled]
     cpu_timed = timed(unit(4), "shipped", ((0, 1.0, 1.0), (100, 12.0, 9.0)))
     assert CostModel([calibration, cpu_timed]).estimate(seed1).seconds == 9.0
     # A finished run with wall time only (made before CPU time was measured, under whatever load) comes after the
