@@ -333,6 +333,15 @@ TASKS: tuple[Task, ...] = (
         protocol="goalbench.benchmark.navigation2d:Navigation2DProtocol",
         image_size=48,
     ),
+    # LEAP's Ant Navigation around the long wall (Fig 4.8; envs/ant_navigation.py): Tmax 600 (§4.2.2); smoke horizon
+    # 100, enough for the ant to leave its start.
+    Task(
+        "AntNavigation-v1",
+        "goalbench.envs.ant_navigation:AntNavigationEnv",
+        horizon=600,
+        smoke_horizon=100,
+        protocol="goalbench.benchmark.ant_navigation:AntNavigationProtocol",
+    ),
 )
 
 

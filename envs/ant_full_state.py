@@ -92,16 +92,47 @@ _ANKLES = slice(8, 15, 2)  # qpos indices of ankle_1..ankle_4
 _UNIT_TOLERANCE = 1e-6
 
 
-def build_model(gear: float = GEAR) -> mujoco.MjModel:
-    """Gym's Ant asset with the authors' physics: ``gear`` on every motor (120 here, 30 for TDM's ant), RK4,
-    timestep 0.01."""
+def asset_root(gear: float = GEAR, timestep: float = TIMESTEP) -> ElementTree.Element:
+    """Gym's Ant asset as XML with ``gear`` on every motor, RK4 and ``timestep``, for tasks that add to the scene
+    (LEAP's ant adds its walls)."""
     root = ElementTree.fromstring(ASSET.read_text())
     option = root.find("option")
     assert option is not None, "the Ant asset sets its physics in an <option> element"
-    option.attrib.update(integrator="RK4", timestep=str(TIMESTEP))
+    option.attrib.update(integrator="RK4", timestep=str(timestep))
     for motor in root.iter("motor"):
         motor.set("gear", str(gear))
+    return root
+
+
+def walled_model(
+    root: ElementTree.Element, walls: np.ndarray, height: float, camera: str, camera_height: float
+) -> mujoco.MjModel:
+    """The Ant asset ``root`` with one box geom per wall (``walls``: (n, 2, 2) rows of centre XY and half size XY,
+    ``height`` high, standing on the floor) and a fixed camera ``camera`` looking straight down from
+    ``camera_height`` (+y up in the image), compiled."""
+    world = root.find("worldbody")
+    assert world is not None, "the Ant asset has a <worldbody>"
+    for index, ((x, y), (half_x, half_y)) in enumerate(walls):
+        # conaffinity 1: the ant's geoms (contype 1, conaffinity 0) collide with it, as with the floor.
+        ElementTree.SubElement(
+            world,
+            "geom",
+            name=f"wall_{index}",
+            type="box",
+            conaffinity="1",
+            contype="1",
+            pos=f"{x} {y} {height / 2}",
+            size=f"{half_x} {half_y} {height / 2}",
+            rgba="0.7 0.5 0.3 1",
+        )
+    ElementTree.SubElement(world, "camera", name=camera, mode="fixed", pos=f"0 0 {camera_height}", xyaxes="1 0 0 0 1 0")
     return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
+
+
+def build_model(gear: float = GEAR) -> mujoco.MjModel:
+    """Gym's Ant asset with the authors' physics: ``gear`` on every motor (120 here, 30 for TDM's ant), RK4,
+    timestep 0.01."""
+    return mujoco.MjModel.from_xml_string(ElementTree.tostring(asset_root(gear), encoding="unicode"))
 
 
 def rest_placement(model: mujoco.MjModel, xy: np.ndarray, hips: np.ndarray) -> np.ndarray:

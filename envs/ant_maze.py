@@ -45,7 +45,6 @@ at rest) or the 29-D ``qpos`` + ``qvel``, with a unit quaternion and the torso c
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ElementTree
 from typing import Any
 
 import gymnasium as gym
@@ -53,7 +52,7 @@ import mujoco
 import numpy as np
 from gymnasium_robotics.envs.maze.maps import MEDIUM_MAZE
 
-from .ant_full_state import ASSET, FRAME_SKIP, GEAR, STATE_DIM, TIMESTEP, AntTask
+from .ant_full_state import FRAME_SKIP, GEAR, STATE_DIM, TIMESTEP, AntTask, asset_root, walled_model
 from .core import deprecated_alias
 from .renderers import ModelCamera
 
@@ -86,31 +85,8 @@ def wall_clearance(xy: np.ndarray) -> np.ndarray:
 
 def build_model() -> mujoco.MjModel:
     """The thesis's Ant (``ant_full_state``'s physics) with the labyrinth's wall blocks and an overhead camera."""
-    root = ElementTree.fromstring(ASSET.read_text())
-    option = root.find("option")
-    assert option is not None, "the Ant asset sets its physics in an <option> element"
-    option.attrib.update(integrator="RK4", timestep=str(TIMESTEP))
-    for motor in root.iter("motor"):
-        motor.set("gear", str(GEAR))
-    world = root.find("worldbody")
-    assert world is not None, "the Ant asset has a <worldbody>"
-    for index, (x, y) in enumerate(WALL_CENTERS):
-        # conaffinity 1: the ant's geoms (contype 1, conaffinity 0) collide with it, as with the floor.
-        ElementTree.SubElement(
-            world,
-            "geom",
-            name=f"wall_{index}",
-            type="box",
-            conaffinity="1",
-            contype="1",
-            pos=f"{x} {y} {WALL_HEIGHT / 2}",
-            size=f"{CELL_SIZE / 2} {CELL_SIZE / 2} {WALL_HEIGHT / 2}",
-            rgba="0.7 0.5 0.3 1",
-        )
-    ElementTree.SubElement(
-        world, "camera", name="maze", mode="fixed", pos=f"0 0 {2.6 * _HALF_EXTENT}", xyaxes="1 0 0 0 1 0"
-    )  # looking straight down, +y up in the image
-    return mujoco.MjModel.from_xml_string(ElementTree.tostring(root, encoding="unicode"))
+    blocks = np.array([(centre, (CELL_SIZE / 2, CELL_SIZE / 2)) for centre in WALL_CENTERS])
+    return walled_model(asset_root(GEAR, TIMESTEP), blocks, WALL_HEIGHT, "maze", 2.6 * _HALF_EXTENT)
 
 
 class AntLabyrinthEnv(AntTask):

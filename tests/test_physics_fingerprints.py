@@ -46,6 +46,7 @@ TASKS = (
     "goalbench/Reacher7Dof-v1",
     "goalbench/Pusher3Dof-v1",
     "goalbench/Navigation2D-v1",
+    "goalbench/AntNavigation-v1",
 )
 
 
