@@ -342,6 +342,18 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=100,
         protocol="goalbench.benchmark.ant_navigation:AntNavigationProtocol",
     ),
+    # LEAP's Push and Reach (Figs 4.6, D.6; envs/sawyer_push.py's "leap" layout) and its 84 px image version: Tmax 100
+    # (§4.2.2); smoke horizon 20, as the other pushers' (enough to get behind the puck and start a push).
+    *with_image_version(
+        "SawyerPushAndReach-v1",
+        "VisualPushAndReach-v1",
+        "goalbench.envs.sawyer_push:SawyerPushEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.push_and_reach:PushAndReachProtocol",
+        image_size=84,
+        kwargs={"layout": "leap"},
+    ),
 )
 
 

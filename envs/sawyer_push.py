@@ -92,6 +92,16 @@ left of x = 0, puck 2 right of it), the pucks placed anew at every reset (unifor
 apart and 7.5 cm from the hand at (0, 0.5)); state and goal are 6-D (hand, puck 1, puck 2). The authors' pucks
 there are heavier (mass 1) with low friction; ours are the same pucks as in the other layouts. All layouts use
 the same scene, hand height and fingers.
+``"leap"`` is LEAP's Push and Reach (thesis §4.2.2, App. D.2.2; ``goalbench/SawyerPushAndReach-v1`` and, at the
+thesis's 84 px, ``goalbench/VisualPushAndReach-v1``; the hard evaluation is ``benchmark/push_and_reach.py``): the
+thesis's workspace "enlarged to 40 cm × 20 cm" is the hand box x ∈ [−0.2, 0.2], y ∈ [0.5, 0.7]; 2 cm per unit
+action; training starts and goals random (hand uniform in its box, puck in its own, apart). Its "invisible wall around
+the puck goal space so the puck cannot reach unreachable hand locations" is four invisible boxes touching only the
+puck, keeping its centre in x ∈ [−0.145, 0.145], y ∈ [0.57, 0.63] ([NS]: the box in which the hand, limited to its
+own box, can still get behind the puck in every direction: 5.5 cm behind it along x, about 7 cm along y). Pressed
+against a wall, the puck stops within 2 cm past its box's edge and is pushed back to it; a hand that keeps pressing
+squeezes past the pinned puck (soft contacts, as against a rim: see the table above). The top-down camera (+x right,
++y up, 0.7 m above the table centre) is [NS]: the authors' camera looks at the table obliquely.
 
 Reset options (how an evaluator pins an episode):
 
@@ -161,6 +171,10 @@ class PushLayout:
     view_camera: ViewCamera
     # True: each reset places the pucks anew, uniform in their boxes and apart (the hand at its start).
     random_puck_starts: bool = False
+    # True (with random_puck_starts): the hand starts anew too, uniform in its box, apart from the pucks.
+    random_hand_starts: bool = False
+    # True: invisible walls, touching the pucks only, keep each puck's centre inside its box.
+    puck_walls: bool = False
 
     @property
     def pucks(self) -> int:
@@ -229,6 +243,24 @@ LAYOUTS = {
         random_puck_starts=True,
     ),
 }
+# LEAP's Push and Reach (thesis §4.2.2, App. D.2.2; module docstring: "leap"): the hand in the 40 × 20 cm workspace,
+# the puck kept by invisible walls where the hand can get behind it in every direction.
+LEAP_HAND_BOX = (np.array([-0.2, 0.5]), np.array([0.2, 0.7]))
+LEAP_PUCK_BOX = (np.array([-0.145, 0.57]), np.array([0.145, 0.63]))
+LAYOUTS["leap"] = PushLayout(
+    hand_box=LEAP_HAND_BOX,
+    puck_boxes=(LEAP_PUCK_BOX,),
+    hand_goal_box=LEAP_HAND_BOX,
+    puck_goal_boxes=(LEAP_PUCK_BOX,),
+    start_state=np.array([0.0, 0.5, 0.0, 0.6]),
+    fixed_goal=None,
+    action_scale=0.02,
+    separated_goals=True,
+    view_camera=ViewCamera((0.0, 0.6, 0.0), 0.7, -90.0, 90.0),  # top-down, +x right, +y up; [NS]
+    random_puck_starts=True,
+    random_hand_starts=True,
+    puck_walls=True,
+)
 PUCK_COLOURS = (".15 .3 .85 1", ".9 .5 .1 1")  # blue, orange
 
 
@@ -237,18 +269,39 @@ def puck_names(pucks: int) -> list[str]:
     return ["puck"] if pucks == 1 else [f"puck_{index + 1}" for index in range(pucks)]
 
 
-def _objects_xml(pucks: int) -> str:
+def _objects_xml(pucks: int, puck_walls: Box | None = None) -> str:
+    """The pucks, their goal sites and the hand's; with ``puck_walls``, four invisible boxes whose inner faces keep
+    a puck's centre in that box (contype/conaffinity bit 2: they touch the pucks, which then carry bit 2 as well,
+    and nothing else)."""
+    collision = ' contype="3" conaffinity="3"' if puck_walls is not None else ""
     bodies = "".join(
         f"""
 <body name="{name}" pos="{TABLE_CENTRE[0] + 0.1 * index} {TABLE_CENTRE[1]} {PUCK_HALF_HEIGHT}">
   <freejoint name="{name}"/>
   <inertial pos="0 0 0" mass="{PUCK_MASS}" diaginertia="{PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA} {PUCK_ROTATIONAL_INERTIA}"/>
-  <geom name="{name}" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" rgba="{PUCK_COLOURS[index]}"/>
+  <geom name="{name}" type="cylinder" size="{PUCK_RADIUS} {PUCK_HALF_HEIGHT}" rgba="{PUCK_COLOURS[index]}"{collision}/>
 </body>
 <site name="{name}_goal" type="cylinder" pos="0 0 0.001" size="{PUCK_RADIUS} 0.001" rgba=".2 .8 .2 .6"/>"""
         for index, name in enumerate(puck_names(pucks))
     )
-    return bodies + f'\n<site name="hand_goal" pos="0 0 {HAND_HEIGHT}" size="0.015" rgba=".9 .2 .2 .6"/>\n'
+    hand_goal = f'\n<site name="hand_goal" pos="0 0 {HAND_HEIGHT}" size="0.015" rgba=".9 .2 .2 .6"/>\n'
+    return bodies + hand_goal + ("" if puck_walls is None else _puck_walls_xml(puck_walls))
+
+
+def _puck_walls_xml(box: Box) -> str:
+    low, high = box[0] - PUCK_RADIUS, box[1] + PUCK_RADIUS  # the walls' inner faces
+    centre, half, thickness = (low + high) / 2, (high - low) / 2, 0.03
+    walls = (
+        ((centre[0], low[1] - thickness), (half[0] + 2 * thickness, thickness)),
+        ((centre[0], high[1] + thickness), (half[0] + 2 * thickness, thickness)),
+        ((low[0] - thickness, centre[1]), (thickness, half[1])),
+        ((high[0] + thickness, centre[1]), (thickness, half[1])),
+    )
+    return "".join(
+        f'<geom name="puck_wall_{index}" type="box" pos="{x} {y} {PUCK_HALF_HEIGHT}" size="{hx} {hy} '
+        f'{2 * PUCK_HALF_HEIGHT}" contype="2" conaffinity="2" rgba="0 0 0 0"/>\n'
+        for index, ((x, y), (hx, hy)) in enumerate(walls)
+    )
 
 
 def separated(state: np.ndarray) -> np.ndarray:
@@ -286,7 +339,7 @@ class SawyerPushEnv(PlanarHandTask):
         self.view_camera = self.layout.view_camera
         hand_low, hand_high = self.layout.hand_box
         self.scene = SawyerScene(
-            _objects_xml(self.layout.pucks),
+            _objects_xml(self.layout.pucks, self.layout.puck_boxes[0] if self.layout.puck_walls else None),
             mocap_low=np.r_[hand_low, HAND_HEIGHT],
             mocap_high=np.r_[hand_high, HAND_HEIGHT],
             rest_hand_position=np.r_[self.layout.start_state[:2], HAND_HEIGHT],
@@ -475,9 +528,9 @@ def sample_layout_goals(layout: PushLayout, n: int, rng: np.random.Generator) ->
 
 def sample_puck_starts(layout: PushLayout, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` starts: the hand at the layout's start, each puck uniform in its box, all apart, shape (n, 2 + 2k)."""
-    hand = layout.start_state[:2]
-    low = np.concatenate([hand, *(box[0] for box in layout.puck_boxes)])
-    high = np.concatenate([hand, *(box[1] for box in layout.puck_boxes)])
+    hand_low, hand_high = layout.hand_box if layout.random_hand_starts else (layout.start_state[:2],) * 2
+    low = np.concatenate([hand_low, *(box[0] for box in layout.puck_boxes)])
+    high = np.concatenate([hand_high, *(box[1] for box in layout.puck_boxes)])
     return _uniform_separated(low, high, n, rng)
 
 

@@ -80,17 +80,21 @@ def push_policy(observation: dict[str, np.ndarray]) -> np.ndarray:
     return np.clip((target - hand) / 0.03, -1.0, 1.0)
 
 
-def layout_push_policy(layout: PushLayout) -> Policy:
+def layout_push_policy(layout: PushLayout, reach: bool = False) -> Policy:
     """RIG's and Skew-Fit's one-puck pushers, scripted (state version): go around the puck to behind it, line up, push
     it onto its goal, in the layout's action units within its hand box; the hand centre pushes from about 5.5 cm
-    behind the puck's."""
+    behind the puck's. With ``reach`` (LEAP's Push and Reach), the hand then goes to its own goal
+    (``around_the_puck``)."""
 
     def policy(observation: dict[str, np.ndarray]) -> np.ndarray:
         hand, puck = observation["observation"][:2], observation["observation"][2:]
         puck_goal = observation["desired_goal"][2:]
         to_goal = puck_goal - puck
         if np.linalg.norm(to_goal) < 0.015:
-            return np.zeros(2)
+            if not reach:
+                return np.zeros(2)
+            target = around_the_puck(hand, puck, observation["desired_goal"][:2], layout.hand_box)
+            return np.clip((target - hand) / layout.action_scale, -1.0, 1.0)
         direction = to_goal / np.linalg.norm(to_goal)
         normal = np.array([-direction[1], direction[0]])
         along, lateral = (hand - puck) @ direction, (hand - puck) @ normal
@@ -103,6 +107,24 @@ def layout_push_policy(layout: PushLayout) -> Policy:
         return np.clip((np.clip(target, *layout.hand_box) - hand) / layout.action_scale, -1.0, 1.0)
 
     return policy
+
+
+def around_the_puck(hand: np.ndarray, puck: np.ndarray, hand_goal: np.ndarray, hand_box: tuple) -> np.ndarray:
+    """Where the hand heads for ``hand_goal`` without touching the puck: the goal itself when the straight way keeps
+    8 cm from the puck's centre (its radius plus the fingers' half-diagonal and a margin), else a point 10 cm beside
+    the puck on the side the hand passes (the other side where the hand box has no room)."""
+    way = hand_goal - hand
+    along = np.clip((puck - hand) @ way / max(way @ way, 1e-12), 0.0, 1.0)
+    offset = hand + along * way - puck
+    if np.linalg.norm(offset) >= 0.08:
+        return hand_goal
+    side = offset / np.linalg.norm(offset) if np.linalg.norm(offset) > 1e-6 else np.array([-way[1], way[0]])
+    side /= np.linalg.norm(side)
+    for direction in (side, -side):
+        waypoint = puck + 0.1 * direction + 0.04 * way / max(np.linalg.norm(way), 1e-12)
+        if np.all(waypoint >= hand_box[0]) and np.all(waypoint <= hand_box[1]):
+            return waypoint
+    return np.clip(puck + 0.1 * side, *hand_box)
 
 
 def toward(position: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:

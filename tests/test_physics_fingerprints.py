@@ -47,6 +47,7 @@ TASKS = (
     "goalbench/Pusher3Dof-v1",
     "goalbench/Navigation2D-v1",
     "goalbench/AntNavigation-v1",
+    "goalbench/SawyerPushAndReach-v1",
 )
 
 
