@@ -9,6 +9,7 @@ replay batch (s, a, s′, g), goals relabelled there (App. D.1.1.1: future state
     y_j = −|f̄_j(s′, μ̄(s′, g, τ−1), g, τ−1) − g_j|     otherwise  (f̄, μ̄ the targets; c = ddpg.reward_scale)
     critic loss  mean Σ_j (Q_j − y_j)²  (vectorised)    or    mean (Σ_j Q_j − Σ_j y_j)²  (scalar, App. D.1.1.5)
     actor loss   −mean Σ_j Q_j(s, μ(s, g, τ), g, τ); then DDPG's Adam steps and Polyak averaging (0.999).
+``learner = "td3"`` is LEAP's TDM (Table D.1, ``TDMTD3Learner``): two goal models, y_j from the smaller per dimension.
 
 Policy (Eq. 4.8): a = μ(s, g, τ), the actor given the steps left. An episode of H steps feeds
 τ_t = (H − 1 − t) mod (tmax + 1): the count reaches 0 at the last step, and when H > tmax + 1 it restarts every
@@ -42,18 +43,24 @@ from .core.networks import (
     materialise,
     mlp,
     raise_if_not_finite,
+    standard_normal,
     update_generator,
 )
 from .core.offpolicy import Learner, OffPolicyConfig, OffPolicyGoalMethod, PolicyAgent
 from .core.replay import RelabelConfig
+from .core.td3 import TD3, TD3Config
+
+TDM_LEARNERS = ("ddpg", "td3")
 
 
 @dataclass
 class TDMConfig(OffPolicyConfig):
-    learner: str = "ddpg"  # App. D.1.1.2: TDM is learned with DDPG
+    # App. D.1.1.2: TDM is learned with DDPG; "td3" is LEAP's TDM (Table D.1: TD3, Polyak rate 0.005).
+    learner: str = "ddpg"
     # TDM does not discount (Eq. 4.4); the rest are App. D.1.1.2's DDPG settings (ddpg.py). reward_scale is [NS]:
     # App. D.1.1.4 tunes it per task over {0.01, 1, 100, 10000}.
     ddpg: DDPGConfig = field(default_factory=lambda: DDPGConfig(gamma=1.0))
+    td3: TD3Config = field(default_factory=lambda: TD3Config(gamma=1.0, tau=0.005))
     # App. D.1.1.1: goals are future states g = s_{t+k}, k > 0. The share that keeps the episode's own goal is [NS]; a
     # quarter, as the authors' TDM replay buffer keeps (measured on the SawyerReachXY smoke task, tests/test_tdm.py:
     # with no original goals the hand ends 0.09-0.23 m from the test goals, with a quarter 0.05-0.09 m).
@@ -64,14 +71,19 @@ class TDMConfig(OffPolicyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.learner != "ddpg":
-            raise ValueError(f"TDM is learned with DDPG (App. D.1.1.2): learner must be 'ddpg', got {self.learner!r}")
+        if self.learner not in TDM_LEARNERS:
+            raise ValueError(
+                f"TDM is learned with DDPG (App. D.1.1.2) or, as LEAP's, with TD3 (Table D.1): learner must be one "
+                f"of {list(TDM_LEARNERS)}, got {self.learner!r}"
+            )
         if isinstance(self.tmax, bool) or not isinstance(self.tmax, numbers.Integral) or self.tmax < 0:
             raise ValueError(f"tmax must be an integer >= 0 (the largest horizon τ TDM learns), got {self.tmax!r}")
         if not isinstance(self.vectorised, bool):
             raise ValueError(f"vectorised must be true or false, got {self.vectorised!r}")
-        if self.ddpg.gamma != 1.0:
-            raise ValueError(f"TDM does not discount (Eq. 4.4): ddpg.gamma must be 1.0, got {self.ddpg.gamma}")
+        if self.learner_config.gamma != 1.0:
+            raise ValueError(
+                f"TDM does not discount (Eq. 4.4): {self.learner}.gamma must be 1.0, got {self.learner_config.gamma}"
+            )
         if self.ddpg.normalise_inputs:
             raise ValueError("TDM learns on raw inputs (App. D.1.1.2): ddpg.normalise_inputs must be false")
 
@@ -110,16 +122,37 @@ class GoalModel(nn.Module):
         return -(self(observation, goal, action) - goal).abs()
 
 
-class TDMLearner(DDPG):
-    """DDPG whose networks see concat(s, τ) and g, with the goal model as critic and TDM's target.
+class TwinGoalModels(nn.Module):
+    """TD3's two critics as goal models: Q_ij = −|f_ij(s, a, g, τ) − g_j|, i = 1, 2 (LEAP's TDM, Table D.1)."""
 
-    ``observation_dim`` is the state's; ``act`` takes observations with τ appended as their last column. Each
-    :meth:`update` draws the batch's horizons from its own stream (part of the state).
-    """
+    def __init__(
+        self, sizes: tuple[int, int, int], hidden_sizes: Sequence[int], *, generator: torch.Generator, device: str
+    ) -> None:
+        super().__init__()
+        self.first = GoalModel(sizes, hidden_sizes, generator=generator, device=device)
+        self.second = GoalModel(sizes, hidden_sizes, generator=generator, device=device)
 
-    # TDM's critic outputs a vector (one Q_j per goal dimension), not DDPG's scalar.
-    critic: GoalModel  # pyright: ignore[reportIncompatibleVariableOverride]
-    critic_target: GoalModel  # pyright: ignore[reportIncompatibleVariableOverride]
+    def q(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Both critics' vectors of Q_j, (2, B, goal_dim)."""
+        return torch.stack([self.first.q(observation, goal, action), self.second.q(observation, goal, action)])
+
+    def q1(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The first critic's Q_j, (B, goal_dim): the actor's objective and LEAP's V."""
+        return self.first.q(observation, goal, action)
+
+
+class HorizonConditioned:
+    """What TDM's two learners (DDPG's and TD3's) share: τ's stream and checks, the inputs ``act`` takes, the
+    target's end of recursion and the critic loss. Mixed in before the base learner."""
+
+    tmax: int
+    vectorised: bool
+    device: torch.device
+    observation_dim: int  # the state's dimension plus τ's column
+    goal_dim: int
+    action_dim: int
+    config: Any
+    goal_models: type[GoalModel] | type[TwinGoalModels]  # the critic: DDPG's one goal model, TD3's two
 
     def __init__(
         self,
@@ -127,7 +160,7 @@ class TDMLearner(DDPG):
         goal_dim: int,
         action_low: Sequence[float] | np.ndarray,
         action_high: Sequence[float] | np.ndarray,
-        config: DDPGConfig,
+        config: Any,
         *,
         tmax: int,
         vectorised: bool,
@@ -135,48 +168,55 @@ class TDMLearner(DDPG):
         device: torch.device | str = "cpu",
         exploration: ActionNoise | None = None,
     ) -> None:
+        """``observation_dim`` is the state's; ``config`` the base learner's."""
         self.tmax = tmax
         self.vectorised = vectorised
-        # DDPG's actor on concat(s, τ) and g, then the goal model, drawn from ``generator`` in that order.
+        # The actor on concat(s, τ) and g, then the goal model(s), drawn from ``generator`` in that order.
         actor = DeterministicActor(
             observation_dim + 1, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator,
             device=device,
         )  # fmt: skip
         sizes = (observation_dim + 1, goal_dim, actor.action_dim)
-        critic = GoalModel(sizes, config.hidden_sizes, generator=generator, device=str(device))
-        super().__init__(
-            observation_dim + 1,
-            goal_dim,
-            action_low,
-            action_high,
-            config,
-            generator=generator,
-            device=device,
-            exploration=exploration,
-            networks=(actor, critic),  # pyright: ignore[reportArgumentType]  (a vector critic, not DDPG's TwinQ)
-        )
+        critic = self.goal_models(sizes, config.hidden_sizes, generator=generator, device=str(device))
+        # The base learner's (DDPG's or TD3's) constructor, with a vector critic instead of its TwinQ.
+        base = super().__init__
+        base(observation_dim + 1, goal_dim, action_low, action_high, config, generator=generator, device=device,  # pyright: ignore[reportCallIssue]
+             exploration=exploration, networks=(actor, critic))  # fmt: skip
 
     def set_up(self, generator: torch.Generator) -> None:
-        super().set_up(generator)
+        super().set_up(generator)  # pyright: ignore[reportAttributeAccessIssue]  (the base learner's)
         self.horizon_stream = update_generator(generator, self.device)
 
     def sample_horizons(self, n: int) -> torch.Tensor:
         """``n`` horizons uniform in {0, .., tmax} (Alg. 4 line 9), int64 on the learner's device."""
         return torch.randint(0, self.tmax + 1, (n,), generator=self.horizon_stream, device=self.device)
 
-    def targets(self, batch: GoalTransitions, horizon: torch.Tensor) -> torch.Tensor:
-        """y_j of every row, (B, goal_dim): −c·|s′_j − g_j| where τ = 0 or s′ is terminal, else the target networks'
-        Q_j at (s′, μ̄(s′, g, τ − 1), g, τ − 1)."""
-        goal = batch.desired_goal
-        with torch.no_grad():
-            reached = -self.config.reward_scale * (batch.next_achieved_goal - goal).abs()
-            next_input = with_horizon(batch.next_observation, (horizon - 1).clamp(min=0))
-            bootstrapped = self.critic_target.q(next_input, goal, self.actor_target(next_input, goal))
-            final = (horizon == 0) | (batch.terminal > 0)
-            return torch.where(final.unsqueeze(-1), reached, bootstrapped)
+    def final_or(self, batch: GoalTransitions, horizon: torch.Tensor, bootstrapped: torch.Tensor) -> torch.Tensor:
+        """−c·|s′_j − g_j| where τ = 0 or s′ is terminal, else ``bootstrapped`` (B, goal_dim)."""
+        reached = -self.config.reward_scale * (batch.next_achieved_goal - batch.desired_goal).abs()
+        final = (horizon == 0) | (batch.terminal > 0)
+        return torch.where(final.unsqueeze(-1), reached, bootstrapped)
 
-    def update(self, batch: GoalTransitions, horizon: torch.Tensor | None = None) -> dict[str, float]:  # pyright: ignore[reportIncompatibleMethodOverride]
-        """One critic and one actor step on ``batch`` with ``horizon`` (None: drawn by :meth:`sample_horizons`)."""
+    def critic_terms(
+        self, batch: GoalTransitions, horizon: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """An update's horizons (``horizon`` checked, or drawn), concat(s, τ), the goals, the critic's Q_j of the
+        batch's actions and the targets y_j (``targets``)."""
+        horizon = self.checked_batch_horizons(batch, horizon)
+        goal = batch.desired_goal
+        target = self.targets(batch, horizon)  # pyright: ignore[reportAttributeAccessIssue]  (each learner's own)
+        observation = with_horizon(batch.observation, horizon)
+        q = self.critic.q(observation, goal, batch.action)  # pyright: ignore[reportAttributeAccessIssue]
+        return horizon, observation, goal, q, target
+
+    def critic_error(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Per row (over q's leading axes): Σ_j (Q_j − y_j)² (vectorised) or (Σ_j Q_j − Σ_j y_j)² (scalar)."""
+        if self.vectorised:
+            return (q - target).square().sum(dim=-1)
+        return (q.sum(dim=-1) - target.sum(dim=-1)).square()
+
+    def checked_batch_horizons(self, batch: GoalTransitions, horizon: torch.Tensor | None) -> torch.Tensor:
+        """The batch checked, and its horizons: ``horizon`` checked, or drawn by :meth:`sample_horizons`."""
         check_batch(batch, self.observation_dim - 1, self.goal_dim, self.action_dim)
         size = batch.observation.shape[0]
         if tuple(batch.next_achieved_goal.shape) != (size, self.goal_dim):
@@ -184,15 +224,65 @@ class TDMLearner(DDPG):
                 f"batch.next_achieved_goal has shape {tuple(batch.next_achieved_goal.shape)}, expected "
                 f"{(size, self.goal_dim)}"
             )
-        horizon = self.sample_horizons(size) if horizon is None else self._checked_horizons(horizon, size)
+        return self.sample_horizons(size) if horizon is None else self._checked_horizons(horizon, size)
+
+    def checked_inputs(self, observation: Inputs, goal: Inputs) -> tuple[torch.Tensor, torch.Tensor]:
+        """``act``'s observations concat(s, τ) (B, state dim + 1) and goals (B, goal_dim) as checked tensors."""
+        observation = torch.as_tensor(observation, dtype=torch.float32, device=self.device)
+        goal = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
+        if goal.ndim != 2 or goal.shape[1] != self.goal_dim:
+            raise ValueError(
+                f"TDM's goals are the task's desired_goal, {self.goal_dim} dimensions: expected shape "
+                f"(B, {self.goal_dim}), got {tuple(goal.shape)}"
+            )
+        if observation.ndim != 2 or observation.shape[1] != self.observation_dim:
+            raise ValueError(
+                f"TDM acts on states with the horizon τ appended: expected shape (B, {self.observation_dim}), got "
+                f"{tuple(observation.shape)}"
+            )
+        self._checked_horizons(observation[:, -1], observation.shape[0])
+        return observation, goal
+
+    def _checked_horizons(self, horizon: torch.Tensor, size: int) -> torch.Tensor:
+        if tuple(horizon.shape) != (size,):
+            raise ValueError(f"horizons must have shape ({size},), one per row, got {tuple(horizon.shape)}")
+        bad = horizon[(horizon < 0) | (horizon > self.tmax) | (horizon != horizon.round())]
+        if len(bad):
+            raise ValueError(
+                f"horizon τ must be an integer in [0, tmax] = [0, {self.tmax}], got {bad[0].item()} "
+                f"({len(bad)} of {size} rows outside)"
+            )
+        return horizon
+
+    def _parts(self) -> dict[str, Any]:
+        return {**super()._parts(), "horizon_stream": self.horizon_stream}  # pyright: ignore[reportAttributeAccessIssue]
+
+
+class TDMLearner(HorizonConditioned, DDPG):
+    """DDPG whose networks see concat(s, τ) and g, with the goal model as critic and TDM's target.
+
+    ``observation_dim`` is the state's; ``act`` takes observations with τ appended as their last column. Each
+    :meth:`update` draws the batch's horizons from its own stream (part of the state).
+    """
+
+    goal_models = GoalModel
+    # TDM's critic outputs a vector (one Q_j per goal dimension), not DDPG's scalar.
+    critic: GoalModel  # pyright: ignore[reportIncompatibleVariableOverride]
+    critic_target: GoalModel  # pyright: ignore[reportIncompatibleVariableOverride]
+
+    def targets(self, batch: GoalTransitions, horizon: torch.Tensor) -> torch.Tensor:
+        """y_j of every row, (B, goal_dim): −c·|s′_j − g_j| where τ = 0 or s′ is terminal, else the target networks'
+        Q_j at (s′, μ̄(s′, g, τ − 1), g, τ − 1)."""
         goal = batch.desired_goal
-        target = self.targets(batch, horizon)
-        observation = with_horizon(batch.observation, horizon)
-        q = self.critic.q(observation, goal, batch.action)
-        if self.vectorised:
-            critic_loss = (q - target).square().sum(dim=-1).mean()
-        else:
-            critic_loss = (q.sum(dim=-1) - target.sum(dim=-1)).square().mean()
+        with torch.no_grad():
+            next_input = with_horizon(batch.next_observation, (horizon - 1).clamp(min=0))
+            bootstrapped = self.critic_target.q(next_input, goal, self.actor_target(next_input, goal))
+            return self.final_or(batch, horizon, bootstrapped)
+
+    def update(self, batch: GoalTransitions, horizon: torch.Tensor | None = None) -> dict[str, float]:  # pyright: ignore[reportIncompatibleMethodOverride]
+        """One critic and one actor step on ``batch`` with ``horizon`` (None: drawn by :meth:`sample_horizons`)."""
+        horizon, observation, goal, q, target = self.critic_terms(batch, horizon)
+        critic_loss = self.critic_error(q, target).mean()
         action = self.actor(observation, goal)
         actor_loss = -self.critic.q(observation, goal, action).sum(dim=-1).mean()
         if self.config.action_l2:
@@ -209,34 +299,89 @@ class TDMLearner(DDPG):
     ) -> torch.Tensor:
         """μ(s, g, τ) for observations concat(s, τ) (B, state dim + 1) and goals (B, goal_dim), plus DDPG's
         exploration noise when ``explore``."""
-        observation = torch.as_tensor(observation, dtype=torch.float32, device=self.device)
-        goal = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
-        if goal.ndim != 2 or goal.shape[1] != self.goal_dim:
-            raise ValueError(
-                f"TDM's goals are the task's desired_goal, {self.goal_dim} dimensions: expected shape "
-                f"(B, {self.goal_dim}), got {tuple(goal.shape)}"
-            )
-        if observation.ndim != 2 or observation.shape[1] != self.observation_dim:
-            raise ValueError(
-                f"TDM acts on states with the horizon τ appended: expected shape (B, {self.observation_dim}), got "
-                f"{tuple(observation.shape)}"
-            )
-        self._checked_horizons(observation[:, -1], observation.shape[0])
+        observation, goal = self.checked_inputs(observation, goal)
         return super().act(observation, goal, explore=explore, generator=generator)
 
-    def _checked_horizons(self, horizon: torch.Tensor, size: int) -> torch.Tensor:
-        if tuple(horizon.shape) != (size,):
-            raise ValueError(f"horizons must have shape ({size},), one per row, got {tuple(horizon.shape)}")
-        bad = horizon[(horizon < 0) | (horizon > self.tmax) | (horizon != horizon.round())]
-        if len(bad):
-            raise ValueError(
-                f"horizon τ must be an integer in [0, tmax] = [0, {self.tmax}], got {bad[0].item()} "
-                f"({len(bad)} of {size} rows outside)"
-            )
-        return horizon
+    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Q_j(s, μ(s, g, τ), g, τ) of observations concat(s, τ), (B, goal_dim): TDM's vector V (LEAP, Eq. 4.9)."""
+        return self.critic.q(observation, goal, self.actor(observation, goal))
 
-    def _parts(self) -> dict[str, Any]:
-        return {**super()._parts(), "horizon_stream": self.horizon_stream}
+
+class TDMTD3Learner(HorizonConditioned, TD3):
+    """TD3 whose networks see concat(s, τ) and g, two goal models as critics and TDM's target (LEAP's TDM, Table
+    D.1). Per row, with a′ = clip(μ̄(s′, g, τ − 1) + ε) (TD3's target smoothing):
+
+        y_j = −c·|s′_j − g_j| if τ = 0 or s′ is terminal, else min_i Q̄_ij(s′, a′, g, τ − 1)   ([NS]: per dimension)
+        critic loss  Σ_i mean Σ_j (Q_ij − y_j)² (vectorised; scalar: on the sums), the actor every policy_delay
+        updates on −mean Σ_j Q_1j(s, μ(s, g, τ), g, τ), then TD3's steps (``TD3.apply_losses``).
+    """
+
+    goal_models = TwinGoalModels
+    critic: TwinGoalModels  # pyright: ignore[reportIncompatibleVariableOverride]
+    critic_target: TwinGoalModels  # pyright: ignore[reportIncompatibleVariableOverride]
+
+    def targets(self, batch: GoalTransitions, horizon: torch.Tensor) -> torch.Tensor:
+        """y_j of every row, (B, goal_dim) (class docstring)."""
+        config, goal = self.config, batch.desired_goal
+        with torch.no_grad():
+            next_input = with_horizon(batch.next_observation, (horizon - 1).clamp(min=0))
+            noise = standard_normal((batch.action.shape[0], self.action_dim), self.generator, self.device)
+            smoothing = (config.target_noise * noise).clamp(-config.target_noise_clip, config.target_noise_clip)
+            next_action = self.actor.clamp(self.actor_target(next_input, goal) + smoothing * self.actor.half_range)
+            bootstrapped = self.critic_target.q(next_input, goal, next_action).min(dim=0).values
+            return self.final_or(batch, horizon, bootstrapped)
+
+    def update(self, batch: GoalTransitions, horizon: torch.Tensor | None = None) -> dict[str, float]:  # pyright: ignore[reportIncompatibleMethodOverride]
+        """One critic step (and every ``policy_delay`` updates an actor step and the target updates)."""
+        horizon, observation, goal, q, target = self.critic_terms(batch, horizon)
+        critic_loss = self.critic_error(q, target).mean(dim=1).sum()
+        losses = [critic_loss, q[0].sum(dim=-1).mean(), horizon.float().mean()]
+        actor_loss = None
+        if self.num_updates % self.config.policy_delay == 0:
+            actor_loss = -self.critic.q1(observation, goal, self.actor(observation, goal)).sum(dim=-1).mean()
+            losses.append(actor_loss)
+        names = ("critic_loss", "q_mean", "horizon_mean", "actor_loss")
+        diagnostics: dict[str, float] = dict(zip(names, torch.stack(losses).tolist()))
+        raise_if_not_finite("TDM", {name: diagnostics[name] for name in diagnostics if name.endswith("loss")}, batch)
+        self.apply_losses(critic_loss, actor_loss)
+        return diagnostics
+
+    @torch.no_grad()
+    def act(
+        self, observation: Inputs, goal: Inputs, *, explore: bool, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        """μ(s, g, τ) for observations concat(s, τ) and goals, plus the exploration noise when ``explore``."""
+        observation, goal = self.checked_inputs(observation, goal)
+        return super().act(observation, goal, explore=explore, generator=generator)
+
+    def value(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Q_1j(s, μ(s, g, τ), g, τ) of observations concat(s, τ), (B, goal_dim): TDM's vector V (LEAP, Eq. 4.9;
+        [NS] the first critic, the one the actor follows)."""
+        return self.critic.q1(observation, goal, self.actor(observation, goal))
+
+
+def build_tdm_learner(
+    config: TDMConfig,
+    sizes: tuple[int, int],
+    action_space: Any,
+    *,
+    generator: torch.Generator,
+    device: str,
+    exploration: ActionNoise | None,
+) -> TDMLearner | TDMTD3Learner:
+    """TDM's learner of ``config.learner`` for states and goals of ``sizes`` (state dim, goal dim)."""
+    learner = TDMLearner if config.learner == "ddpg" else TDMTD3Learner
+    return learner(
+        *sizes,
+        action_space.low,
+        action_space.high,
+        config.learner_config,  # pyright: ignore[reportArgumentType]  (the chosen learner's config)
+        tmax=config.tmax,
+        vectorised=config.vectorised,
+        generator=generator,
+        device=device,
+        exploration=exploration,
+    )
 
 
 class HorizonCountdown:
@@ -277,19 +422,12 @@ class TDM(OffPolicyGoalMethod):
     config_class = TDMConfig
     countdown: HorizonCountdown  # the current training episode's τ (restarted by each episode's goal)
 
-    def build_learner(self, observation_dim: int, goal_dim: int) -> TDMLearner:
-        return TDMLearner(
-            observation_dim,
-            goal_dim,
-            self.action_space.low,
-            self.action_space.high,
-            self.config.ddpg,
-            tmax=self.config.tmax,
-            vectorised=self.config.vectorised,
-            generator=self.generator,
-            device=self.device,
+    def build_learner(self, observation_dim: int, goal_dim: int) -> TDMLearner | TDMTD3Learner:
+        sizes = (observation_dim, goal_dim)
+        return build_tdm_learner(
+            self.config, sizes, self.action_space, generator=self.generator, device=self.device,
             exploration=self.exploration,
-        )
+        )  # fmt: skip
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         self.countdown = HorizonCountdown(self.horizon, self.config.tmax)

@@ -110,6 +110,7 @@ class TD3(ActorCriticLearner):
         q = self.critic(batch.observation, batch.desired_goal, batch.action)
         critic_loss = (q - target).square().mean(dim=1).sum()
         losses = [critic_loss, q.mean()]
+        actor_loss = None
         if update_actor:
             action = self.actor(batch.observation, batch.desired_goal)
             actor_loss = -self.critic.q1(batch.observation, batch.desired_goal, action).mean()
@@ -119,18 +120,24 @@ class TD3(ActorCriticLearner):
         diagnostics: dict[str, float] = dict(zip(("critic_loss", "q_mean", "actor_loss"), torch.stack(losses).tolist()))
         raise_if_not_finite("TD3", {name: value for name, value in diagnostics.items() if name != "q_mean"}, batch)
 
+        self.apply_losses(critic_loss, actor_loss)
+        return diagnostics
+
+    def apply_losses(self, critic_loss: torch.Tensor, actor_loss: torch.Tensor | None) -> None:
+        """One Adam step on the critics and, given an ``actor_loss`` (the updates that step the actor), one on the
+        actor and the targets' Polyak averaging; both gradients from the parameters before the update. TDM's TD3
+        update (``baselines/tdm.py``) ends with it too."""
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward(inputs=self._critic_parameters)
-        if update_actor:
+        if actor_loss is not None:
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward(inputs=self._actor_parameters)
         self.critic_optimizer.step()
-        if update_actor:
+        if actor_loss is not None:
             self.actor_optimizer.step()
-            soft_update(self.actor_target, self.actor, config.tau)
-            soft_update(self.critic_target, self.critic, config.tau)
+            soft_update(self.actor_target, self.actor, self.config.tau)
+            soft_update(self.critic_target, self.critic, self.config.tau)
         self.num_updates += 1
-        return diagnostics
 
     @torch.no_grad()
     def act(
