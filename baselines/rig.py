@@ -38,7 +38,7 @@ from .core.exploration import OrnsteinUhlenbeckActionNoise
 from .core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
 from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus
 from .core.images import collect_random_images, fit_latent_prior, pretrain_vae
-from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates
+from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates, image_task_buffer
 from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import GoalSource, RelabelConfig
 from .core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
@@ -284,20 +284,7 @@ class RIG(OffPolicyGoalMethod):
     # --- construction hooks of the shared loop -------------------------------------------------------------
 
     def build_buffer(self) -> LatentReplayBuffer:
-        if not hasattr(self.task, "state_task"):
-            raise ValueError(
-                f"RIG learns from images: {self.task_id!r} is not an image task (e.g. goalbench/VisualPusher-v1)"
-            )
-        config = self.config
-        return LatentReplayBuffer(
-            None,
-            capacity=config.buffer_capacity,
-            max_episode_steps=self.horizon,
-            latent_dim=config.latent_dim,
-            action_dim=self.action_space.shape[0],
-            relabel=config.relabel,
-            image_shape=self.image_shape,
-        )
+        return image_task_buffer(self, self.config.latent_dim)
 
     @property
     def image_shape(self) -> tuple[int, int, int]:
@@ -478,17 +465,7 @@ class RIG(OffPolicyGoalMethod):
     def store_episode(self, episode: Episode) -> None:
         """The episode's latents (the policy's inputs and achieved goals) with its images and log-variances."""
         latents = np.asarray([perceived["observation"] for perceived in episode.perceived])
-        rows = {
-            "observation": latents,
-            "achieved_goal": latents,
-            "desired_goal": np.tile(episode.goal, (len(latents), 1)),
-        }
-        self.buffer.add_episode(
-            rows,
-            np.asarray(episode.actions),
-            images=episode.rows("observation"),
-            log_variances=np.asarray([perceived["log_variance"] for perceived in episode.perceived]),
-        )
+        self.buffer.add_latent_episode(latents, episode)
 
     def end_episode(self, episode: Episode) -> None:
         """Ground-truth diagnostics, the first prior fit (without pretraining) and a due VAE round (Alg. 2)."""

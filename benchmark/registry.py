@@ -48,6 +48,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "her-pixels": "goalbench.baselines.her_pixels:HERPixels",
     "model-based": "goalbench.baselines.model_based:ModelBased",
     "tdm": "goalbench.baselines.tdm:TDM",
+    "leap": "goalbench.baselines.leap:LEAP",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

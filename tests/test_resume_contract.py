@@ -138,6 +138,24 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         },
         30,
     ),
+    # VAE pretraining, then TDM updates from step 15; the evaluation plans with a tiny CEM.
+    "leap": (
+        "goalbench/VisualNavigation2D-smoke-v1",
+        {
+            "pretrain_images": 10,
+            "pretrain_batches": 2,
+            "vae_batch_size": 8,
+            "latent_dim": 4,
+            "warmup_steps": 15,
+            "buffer_capacity": 300,
+            "updates_per_step": 0.25,
+            "td3": TINY_TD3,
+            "cem_population": 8,
+            "cem_elites": 2,
+            "cem_iterations": 2,
+        },
+        40,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

@@ -134,6 +134,22 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
         self._log_variances[slot] = 0
         self._log_variances[slot, : steps + 1] = log_variances
 
+    def add_latent_episode(self, latents: np.ndarray, episode: Any) -> None:
+        """An off-policy loop's episode (``core/offpolicy.py``'s ``Episode``) as latents (T + 1, latent_dim), the
+        policy's states and achieved goals, pursuing its goal latent, with its images and the encodings'
+        log-variances its ``perceive`` kept."""
+        rows = {
+            "observation": latents,
+            "achieved_goal": latents,
+            "desired_goal": np.tile(episode.goal, (len(latents), 1)),
+        }
+        self.add_episode(
+            rows,
+            np.asarray(episode.actions),
+            images=episode.rows("observation"),
+            log_variances=np.asarray([perceived["log_variance"] for perceived in episode.perceived]),
+        )
+
     def refresh(self, encode: Encoder, batch_size: int = 1024) -> None:
         """Re-encode every stored state's image with ``encode`` into its latents (observation and achieved goal)
         and log-variances."""
@@ -208,3 +224,22 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
         for key, array in arrays.items():
             array[:filled] = state[key]
             array[filled:] = 0
+
+
+def image_task_buffer(method: Any, latent_dim: int) -> LatentReplayBuffer:
+    """The latent buffer of an image method on the off-policy loop (RIG's family, LEAP): episodes of the task's horizon
+    with ``latent_dim`` latents, the method's capacity and relabelling, and the task's camera images."""
+    if not hasattr(method.task, "state_task"):
+        raise ValueError(
+            f"{method.name} learns from images: {method.task_id!r} is not an image task (e.g. goalbench/VisualPusher-v1)"
+        )
+    config = method.config
+    return LatentReplayBuffer(
+        None,
+        capacity=config.buffer_capacity,
+        max_episode_steps=method.horizon,
+        latent_dim=latent_dim,
+        action_dim=method.action_space.shape[0],
+        relabel=config.relabel,
+        image_shape=method.image_shape,
+    )

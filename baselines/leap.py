@@ -1,0 +1,460 @@
+"""LEAP, latent embeddings for abstracted planning (Nasiriany, Pong et al. 2019; thesis §4.2, Alg. 5, App. D.2.3).
+
+1. A β-VAE pretrained on the task's images (as RIG's, ``core/images.py``), then fixed; states and goals are its
+   encoder means z = e(x). 2. TDM (``tdm.py``, learned with TD3, Table D.1) on latents: Q_j(z, a, z_g, τ) =
+   −|f_j − z_g,j|, τ ~ U{0..tmax}, goals 20% original, 40% other stored states, 40% future (App. D.2.3.1).
+3. At act time, K subgoals z_1..z_K in latent space minimise Eq. 4.10 over segments of t = H/(K + 1) steps,
+
+       d(z, z′) = −Σ_j V_j(z, z′, t − 1),  V⃗ = [d(z_s, z_1), d(z_1, z_2), .., d(z_K, z_g)],
+       L(z_1..z_K) = ‖V⃗‖_∞ (or ‖V⃗‖_1) − λ Σ_k log N(z_k; 0, I),
+
+   V = Q(z, μ(z, z′, τ), z′, τ) (Eq. 4.9); CEM from N(0, I): each iteration draws a population, evaluates all of
+   it in one batched pass of TDM's actor and critic, refits a diagonal Gaussian to the elites (App. D.2.3.2:
+   1000 samples, top 5%, 15 iterations). The agent follows μ(z_t, z_1, τ), τ = t − 1 .. 0, and replans with one
+   subgoal fewer at each segment's start; the last segment pursues z_g (Alg. 5).
+Ablations (config): ``plan_space = "pixels"`` (Fig 4.9's −latent: CEM over subgoal images, fed through e),
+``norm = "l1"`` (Fig D.2), ``optimiser = "adam"`` (Fig D.3: gradient steps on the same loss), λ (Fig D.4).
+[NS] choices: τ runs over a segment as t − 1 .. 0 and tmax = 24 (TDM-25 with τ = 0 the last step); d sums V's
+components; V uses TD3's first critic; z_k goes to the networks as it is (``reproject`` decodes and re-encodes it);
+training explores toward e(g) with τ cycling per segment; CEM's generator is seeded per agent with a constant; the
+−latent ablation starts CEM at N(0.5, 0.5²) per pixel, clips to [0, 1] and puts the prior on e(x_k); Adam's steps
+and rate; the VAE is RIG's Gaussian-decoder ConvVAE (the thesis: BCE), β and data size as RIG's defaults; λ = 0.1
+(App. D.2.3.2; D.2.1.3's optimum 0.01 is the other value of the thesis). Not yet: −shared (no shared encoder).
+The agent's ``plans`` keep every plan (latents, losses; ``subgoal_images`` decodes them) for recordings.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
+
+import numpy as np
+import torch
+
+from .core.images import collect_random_images, pretrain_vae
+from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, image_task_buffer
+from .core.offpolicy import Episode, OffPolicyGoalMethod
+from .core.replay import RelabelConfig
+from .core.td3 import TD3Config
+from .core.vae import ConvVAE, images_to_tensor
+from .tdm import HorizonCountdown, TDMConfig, TDMLearner, TDMTD3Learner, build_tdm_learner, with_horizon
+
+NORMS = ("inf", "l1")
+OPTIMISERS = ("cem", "adam")
+PLAN_SPACES = ("latent", "pixels")
+PLANNER_SEED = (
+    0  # [NS] every agent's CEM stream starts here: evaluations are reproducible and draw nothing of training's
+)
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass
+class LEAPConfig(TDMConfig):
+    learner: str = "td3"  # Table D.1: TD3 (undiscounted: TDM's Eq. 4.4)
+    # Table D.1: [400, 300], Adam 1e-3 for all networks, Polyak rate 0.005, batch 128 (2D Navigation).
+    td3: TD3Config = field(
+        default_factory=lambda: TD3Config(hidden_sizes=(400, 300), gamma=1.0, tau=0.005, batch_size=128)
+    )
+    updates_per_step: float = 1.0  # Table D.1: one batch per time step
+    warmup_steps: int = 1_000  # [NS]
+    exploration_noise: float = 0.0  # Table D.1, 2D Navigation: ε-greedy with ε = 0.1, no Gaussian noise
+    random_action_probability: float = 0.1
+    buffer_capacity: int = 100_000  # [NS] (Table D.1's 1e6 would hold 6.9 GB of 48 px images; RIG's choice)
+    relabel: RelabelConfig = field(default_factory=lambda: RelabelConfig(future=0.4, buffer=0.4))  # App. D.2.3.1
+    tmax: int = 24  # [NS] TDM-25: τ ∈ {0..24} covers a 25-step segment (Tmax 100, K = 3)
+    latent_dim: int = 16  # App. D.2.2.1
+    beta: float = 0.01  # [NS] RIG's value for this Gaussian decoder
+    decoder_std: float = 1.0
+    pretrain_images: int = 10_000  # [NS] "images randomly sampled from our environment"
+    pretrain_batches: int = 2_000  # [NS]
+    vae_batch_size: int = 128
+    vae_lr: float = 1e-3
+    num_subgoals: int = 3  # K (App. D.2.3.2: 3 for 2D Navigation and Push and Reach)
+    likelihood_weight: float = 0.1  # λ (App. D.2.3.2; Fig D.4 sweeps it)
+    norm: str = "inf"  # ‖V⃗‖_∞ (Fig D.2: better than "l1")
+    optimiser: str = "cem"  # Fig D.3: "adam" descends the same loss by gradient steps
+    plan_space: str = "latent"  # Fig 4.9's −latent ablation: "pixels"
+    reproject: bool = False  # feed e(ψ(z_k)) (decode, then encode) instead of z_k
+    cem_population: int = 1_000  # App. D.2.3.2
+    cem_elites: int = 50  # top 5%
+    cem_iterations: int = 15
+    gradient_steps: int = 100  # [NS] Adam on Eq. 4.10
+    gradient_lr: float = 0.05  # [NS]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        choices = {"norm": NORMS, "optimiser": OPTIMISERS, "plan_space": PLAN_SPACES}
+        for name, valid in choices.items():
+            if getattr(self, name) not in valid:
+                raise ValueError(f"{name} must be one of {list(valid)}, got {getattr(self, name)!r}")
+        counts = ("num_subgoals", "cem_population", "cem_elites", "cem_iterations", "gradient_steps", "latent_dim")
+        for name in (*counts, "pretrain_images", "pretrain_batches", "vae_batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.cem_population < self.cem_elites:
+            raise ValueError(
+                f"cem_population ({self.cem_population}) must be at least cem_elites ({self.cem_elites}): the elites "
+                f"are the best of one population, 1 <= cem_elites <= cem_population"
+            )
+        if not self.likelihood_weight >= 0:
+            raise ValueError(f"likelihood_weight λ must be >= 0 (a weight on log p(z)), got {self.likelihood_weight}")
+        if not (self.beta >= 0 and self.decoder_std > 0 and self.vae_lr > 0 and self.gradient_lr > 0):
+            raise ValueError(
+                f"need beta >= 0, decoder_std > 0, vae_lr > 0 and gradient_lr > 0, got {self.beta}, "
+                f"{self.decoder_std}, {self.vae_lr}, {self.gradient_lr}"
+            )
+
+
+def segment_length(horizon: int, num_subgoals: int, tmax: int) -> int:
+    """t = H / (K + 1), the steps between subgoals (App. D.2.3.2), checked against the horizon and TDM's tmax."""
+    segments = num_subgoals + 1
+    if horizon % segments:
+        raise ValueError(
+            f"the horizon {horizon} must split into K + 1 = {segments} equal segments (num_subgoals = {num_subgoals}):"
+            f" a segment of {horizon / segments:g} steps does not divide it; choose K + 1 among the divisors of "
+            f"{horizon}"
+        )
+    steps = horizon // segments
+    if steps - 1 > tmax:
+        raise ValueError(
+            f"segments of {steps} steps (horizon {horizon}, K = {num_subgoals}) need τ up to {steps - 1}, above TDM's "
+            f"tmax = {tmax}: raise tmax to >= {steps - 1} or K"
+        )
+    return steps
+
+
+def log_prior(latents: torch.Tensor) -> torch.Tensor:
+    """log N(z; 0, I) over the last axis."""
+    return -0.5 * latents.square().sum(dim=-1) - 0.5 * latents.shape[-1] * _LOG_2PI
+
+
+# (states (M, d), goals (M, d), τ) -> the distances d(z, z′) = −Σ_j V_j(z, z′, τ) ≥ 0, (M,): one batched call
+Feasibility = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]
+
+
+@dataclass
+class SubgoalObjective:
+    """Eq. 4.10 for one planning problem, on candidate subgoal sequences (N, K·size) → losses (N,).
+
+    ``to_latent`` maps the K candidate subgoals (N, K, size) to latents (N, K, d) (identity in latent space; the
+    encoder for pixel subgoals); the prior is on the candidates in latent space and on their latents in pixels."""
+
+    feasibility: Feasibility
+    start: torch.Tensor  # (d,)
+    goal: torch.Tensor  # (d,)
+    num_subgoals: int
+    horizon: int  # τ of every segment: its length − 1
+    likelihood_weight: float
+    norm: str = "inf"
+    to_latent: Callable[[torch.Tensor], torch.Tensor] | None = None
+
+    def segment_distances(self, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The feasibility vector V⃗ as distances (N, K + 1), and the latents of the subgoals (N, K, d)."""
+        subgoals = candidates.reshape(len(candidates), self.num_subgoals, -1)
+        latents = subgoals if self.to_latent is None else self.to_latent(subgoals)
+        size, dim = latents.shape[0], latents.shape[-1]
+        states = torch.cat([self.start.expand(size, 1, dim), latents], dim=1)
+        goals = torch.cat([latents, self.goal.expand(size, 1, dim)], dim=1)
+        distances = self.feasibility(states.reshape(-1, dim), goals.reshape(-1, dim), self.horizon)
+        return distances.reshape(size, self.num_subgoals + 1), latents
+
+    def __call__(self, candidates: torch.Tensor) -> torch.Tensor:
+        distances, latents = self.segment_distances(candidates)
+        cost = distances.amax(dim=-1) if self.norm == "inf" else distances.sum(dim=-1)
+        prior_of = latents if self.to_latent is not None else candidates.reshape(latents.shape)
+        return cost - self.likelihood_weight * log_prior(prior_of).sum(dim=-1)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    best: torch.Tensor  # (size,): the best candidate seen
+    loss: float  # its loss
+    losses: np.ndarray  # the optimiser's loss after each iteration or step (Fig D.3's left panel)
+
+
+class Planner(Protocol):
+    def minimise(
+        self, objective: Callable[[torch.Tensor], torch.Tensor], mean: torch.Tensor, std: torch.Tensor,
+        generator: torch.Generator,
+    ) -> PlanResult:  # fmt: skip
+        """Minimise ``objective`` (candidates (N, size) → losses (N,)) from the search distribution N(mean, diag std²)."""
+        ...
+
+
+@dataclass(frozen=True)
+class CEM:
+    """The cross-entropy method with a diagonal Gaussian (App. D.2.3.2)."""
+
+    population: int
+    elites: int
+    iterations: int
+
+    def minimise(
+        self, objective: Callable[[torch.Tensor], torch.Tensor], mean: torch.Tensor, std: torch.Tensor,
+        generator: torch.Generator,
+    ) -> PlanResult:  # fmt: skip
+        """Minimise ``objective`` (a batch of candidates → losses, called once per iteration with the whole
+        population) from N(mean, diag std²); returns the best candidate drawn."""
+        best, best_loss, losses = mean, math.inf, []
+        for _ in range(self.iterations):
+            noise = torch.randn((self.population, len(mean)), generator=generator).to(mean.device)
+            samples = mean + std * noise
+            values = objective(samples)
+            order = torch.argsort(values)[: self.elites]
+            elite = samples[order]
+            mean, std = elite.mean(dim=0), elite.std(dim=0, correction=0)
+            if float(values[order[0]]) < best_loss:
+                best, best_loss = samples[order[0]], float(values[order[0]])
+            losses.append(best_loss)
+        return PlanResult(best, best_loss, np.asarray(losses))
+
+
+@dataclass(frozen=True)
+class GradientPlanner:
+    """Adam on Eq. 4.10 from one draw of N(mean, diag std²) (Fig D.3's gradient-based optimisers)."""
+
+    steps: int
+    lr: float
+
+    def minimise(
+        self, objective: Callable[[torch.Tensor], torch.Tensor], mean: torch.Tensor, std: torch.Tensor,
+        generator: torch.Generator,
+    ) -> PlanResult:  # fmt: skip
+        candidate = (mean + std * torch.randn((1, len(mean)), generator=generator).to(mean.device)).requires_grad_()
+        optimiser = torch.optim.Adam([candidate], lr=self.lr)
+        best, best_loss, losses = candidate.detach()[0], math.inf, []
+        with torch.enable_grad():
+            for _ in range(self.steps):
+                loss = objective(candidate)[0]
+                if loss.item() < best_loss:
+                    best, best_loss = candidate.detach()[0].clone(), loss.item()
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                optimiser.step()
+                losses.append(best_loss)
+        return PlanResult(best, best_loss, np.asarray(losses))
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One plan of the agent: made at ``step`` of episode ``episode`` for the remaining segments."""
+
+    episode: int
+    step: int
+    subgoals: np.ndarray  # (k, latent_dim): the subgoals' latents, in order
+    loss: float
+    losses: np.ndarray  # the optimiser's loss per iteration
+    distances: np.ndarray  # (k + 1,): the feasibility vector V⃗ of the plan, as distances
+    pixels: np.ndarray | None = None  # (k, H, W, 3) uint8: the subgoal images of a pixel-space plan
+
+
+@torch.no_grad()
+def encode_images(vae: ConvVAE, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Encoder means and log-variances of uint8 images (n, H, W, 3)."""
+    mean, log_var = vae.encode(images_to_tensor(images, next(vae.parameters()).device))
+    return mean.cpu().numpy(), log_var.cpu().numpy()
+
+
+def as_uint8(images: torch.Tensor) -> np.ndarray:
+    """Images (..., 3, H, W) in [0, 1] as uint8 (..., H, W, 3)."""
+    return (images.clamp(0.0, 1.0) * 255).round().to(torch.uint8).movedim(-3, -1).cpu().numpy()
+
+
+class LEAPAgent:
+    """Alg. 5 at evaluation: plans at each segment's start through the public ``Agent`` calls (module docstring)."""
+
+    def __init__(self, vae: ConvVAE, learner: TDMLearner | TDMTD3Learner, config: LEAPConfig) -> None:
+        self._vae, self._learner = copy.deepcopy(vae).requires_grad_(False), copy.deepcopy(learner)
+        for network in (self._learner.actor, self._learner.critic):
+            network.requires_grad_(False)
+        self.config = config
+        self.image_shape = (vae.image_size, vae.image_size, 3)
+        self.generator = torch.Generator().manual_seed(PLANNER_SEED)
+        self.planner: Planner = (
+            CEM(config.cem_population, config.cem_elites, config.cem_iterations)
+            if config.optimiser == "cem"
+            else GradientPlanner(config.gradient_steps, config.gradient_lr)
+        )
+        self.plans: list[Plan] = []  # every plan of every episode, in order
+        self.episodes = 0
+        self._goal: torch.Tensor | None = None
+        self._target = torch.zeros(0)
+        self._segment = self._step = 0
+
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        goal = np.asarray(observation["desired_goal"])
+        if goal.dtype != np.uint8 or goal.shape != self.image_shape:
+            raise ValueError(
+                f"LEAP's goal is an image of the task: uint8 of shape {self.image_shape}, got {goal.dtype} {goal.shape}"
+            )
+        self._segment = segment_length(horizon, self.config.num_subgoals, self._learner.tmax)
+        self._goal = torch.as_tensor(encode_images(self._vae, goal[None])[0][0])
+        self._step = 0
+        self.episodes += 1
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        if self._goal is None:
+            raise RuntimeError("call reset(observation, horizon) before act(): the segments come from the horizon")
+        state = torch.as_tensor(encode_images(self._vae, np.asarray(observation["observation"])[None])[0][0])
+        offset = self._step % self._segment
+        if offset == 0:
+            self._target = self._replan(state)
+        tau = self._segment - 1 - offset
+        self._step += 1
+        action = self._learner.act(with_horizon(state[None], torch.tensor([tau])), self._target[None], explore=False)
+        return action[0].cpu().numpy().astype(np.float64)
+
+    def feasibility(self, states: torch.Tensor, goals: torch.Tensor, horizon: int) -> torch.Tensor:
+        """d(z, z′) = −Σ_j V_j(z, z′, τ) of rows of states and goals, in one pass of the actor and the critic."""
+        inputs = with_horizon(states, torch.full((len(states),), horizon, device=states.device))
+        return -self._learner.value(inputs, goals).sum(dim=-1)
+
+    def _to_latent(self) -> Callable[[torch.Tensor], torch.Tensor] | None:
+        vae = self._vae
+        if self.config.plan_space == "pixels":
+            side = self.image_shape[0]
+            return lambda pixels: vae.encode(pixels.clamp(0.0, 1.0).reshape(*pixels.shape[:2], 3, side, side))[0]
+        if self.config.reproject:
+            return lambda latents: vae.encode(vae.decode(latents))[0]
+        return None
+
+    def _replan(self, state: torch.Tensor) -> torch.Tensor:
+        """The first subgoal of a new plan from ``state`` for the segments left (z_g in the last segment)."""
+        assert self._goal is not None  # reset() came first
+        remaining = self.config.num_subgoals - self._step // self._segment
+        if remaining == 0:
+            return self._goal
+        config = self.config
+        objective = SubgoalObjective(
+            self.feasibility, state, self._goal, remaining, self._segment - 1, config.likelihood_weight, config.norm,
+            self._to_latent(),
+        )  # fmt: skip
+        size = config.latent_dim if config.plan_space == "latent" else 3 * self.image_shape[0] ** 2
+        centre = 0.0 if config.plan_space == "latent" else 0.5
+        with torch.no_grad():
+            result = self.planner.minimise(
+                objective,
+                torch.full((remaining * size,), centre),
+                torch.full((remaining * size,), 1.0 - centre),
+                self.generator,
+            )
+            distances, latents = objective.segment_distances(result.best[None])
+        pixels = None
+        if config.plan_space == "pixels":
+            pixels = as_uint8(result.best.reshape(remaining, 3, *self.image_shape[:2]))
+        self.plans.append(
+            Plan(
+                self.episodes - 1, self._step, latents[0].numpy(), result.loss, result.losses, distances[0].numpy(),
+                pixels,
+            )
+        )  # fmt: skip
+        return latents[0, 0]
+
+    @torch.no_grad()
+    def subgoal_images(self, plan: Plan) -> np.ndarray:
+        """The plan's subgoals as images (k, H, W, 3) uint8: ψ(z_k), the decoder means (pixel plans: the images)."""
+        if plan.pixels is not None:
+            return plan.pixels
+        return as_uint8(self._vae.decode(torch.as_tensor(plan.subgoals)))
+
+
+class LEAP(OffPolicyGoalMethod):
+    """LEAP on an image task: the β-VAE pretrained at the first ``train`` call, TDM on its latents, planning agents."""
+
+    name = "leap"
+    task_kinds = frozenset({"image"})
+    config_class = LEAPConfig
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("vae", "started", "pretraining_losses", "vae_diagnostics")
+    buffer: LatentReplayBuffer
+    learner: TDMLearner | TDMTD3Learner
+    countdown: HorizonCountdown  # the current training episode's τ
+
+    def __init__(self, task_id: str, config: LEAPConfig, *, seed: int, device: str = "cpu") -> None:
+        super().__init__(task_id, config, seed=seed, device=device)
+        self.segment = segment_length(self.horizon, config.num_subgoals, config.tmax)
+        self.vae = ConvVAE(
+            self.image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
+        )
+        self.vae.to(self.device)
+        self.started = False
+        self.pretraining_losses = np.zeros(0)
+        self.vae_diagnostics: dict[str, float] = {}
+        self.last_agent: LEAPAgent | None = None  # the latest evaluation's agent, for the recording
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        height, width, channels = self.observation_box("observation").shape
+        return height, width, channels
+
+    def build_buffer(self) -> LatentReplayBuffer:
+        return image_task_buffer(self, self.config.latent_dim)
+
+    def relabelling_task(self) -> LatentDistanceReward:
+        # TDM's target reads the next latents, not this reward; its prior is never sampled (no "env" goals)
+        return LatentDistanceReward(np.zeros(self.config.latent_dim), np.ones(self.config.latent_dim))
+
+    def build_learner(self, observation_dim: int, goal_dim: int) -> TDMLearner | TDMTD3Learner:
+        sizes = (self.config.latent_dim, self.config.latent_dim)
+        return build_tdm_learner(
+            self.config, sizes, self.action_space, generator=self.generator, device=self.device,
+            exploration=self.exploration,
+        )  # fmt: skip
+
+    def train(self, units: int) -> dict[str, float]:
+        if not self.started:
+            self._pretrain()
+        return {**super().train(units), **self.vae_diagnostics}
+
+    def _pretrain(self) -> None:
+        config = self.config
+        dataset = collect_random_images(self.task_id, config.pretrain_images, int(self.rng.integers(2**31)))
+        result = pretrain_vae(
+            self.vae, dataset, beta=config.beta, batches=config.pretrain_batches, batch_size=config.vae_batch_size,
+            lr=config.vae_lr, generator=self.generator, device=self.device,
+        )  # fmt: skip
+        self.pretraining_losses = result.losses
+        self.vae_diagnostics = {"vae_loss": float(result.losses[-50:].mean())}
+        self.started = True
+
+    def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """e(g) of the episode's goal image; τ restarts, cycling per segment as the agent's does."""
+        self.countdown = HorizonCountdown(self.horizon, self.segment - 1)
+        return encode_images(self.vae, observation["desired_goal"][None])[0][0]
+
+    def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The policy sees concat(e(s), τ); the latent and its log-variance are stored."""
+        means, log_variances = (part[0] for part in encode_images(self.vae, observation["observation"][None]))
+        seen = self.countdown.perceive({"observation": means})["observation"]
+        return {"observation": seen, "latent": means, "log_variance": log_variances}
+
+    def store_episode(self, episode: Episode) -> None:
+        latents = np.asarray([perceived["latent"] for perceived in episode.perceived])
+        self.buffer.add_latent_episode(latents, episode)
+
+    def agent(self) -> LEAPAgent:
+        self.last_agent = LEAPAgent(self.vae, self.learner, self.config)
+        return self.last_agent
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """The latest evaluation's first plan (subgoal latents, decoded subgoals, feasibility vector), every plan's
+        final loss, and the VAE's pretraining curve."""
+        arrays: dict[str, np.ndarray] = {}
+        if len(self.pretraining_losses):
+            arrays["vae_pretraining_losses"] = self.pretraining_losses.copy()
+        agent = self.last_agent
+        if agent is not None and agent.plans:
+            first = agent.plans[0]
+            arrays["leap_subgoals"] = first.subgoals
+            arrays["leap_subgoal_images"] = agent.subgoal_images(first)
+            arrays["leap_segment_distances"] = first.distances
+            arrays["leap_plan_losses"] = np.asarray([plan.loss for plan in agent.plans])
+        return arrays
+
+    @torch.no_grad()
+    def reconstruct(self, images: np.ndarray) -> np.ndarray:
+        return as_uint8(self.vae.decode(torch.as_tensor(encode_images(self.vae, images)[0])))

@@ -1,0 +1,199 @@
+"""LEAP (thesis §4.2, Alg. 5, App. D.2.3): its planner (CEM and Adam on Eq. 4.10), its objective, its agent's segments
+and τ, TDM's TD3 learner, bad input, resuming, and a smoke run through the real 2D Navigation evaluator.
+
+The resume contract through the public API is also in ``test_resume_contract.py`` (its ``leap`` case).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from goalbench.baselines.core.replay import TensorBatch
+from goalbench.baselines.leap import CEM, LEAP, GradientPlanner, LEAPConfig, PlanResult, SubgoalObjective, log_prior
+from goalbench.baselines.tdm import TDMConfig, TDMTD3Learner, with_horizon
+from goalbench.benchmark.interfaces import make_config
+from goalbench.benchmark.registry import load_method, protocol_for
+from helpers import assert_each_refused, assert_same_state, straight_and_resumed
+
+TASK = "goalbench/VisualNavigation2D-smoke-v1"  # 48 px, horizon 40: K = 3 gives segments of 10 steps
+TINY = {
+    "pretrain_images": 60,
+    "pretrain_batches": 3,
+    "vae_batch_size": 8,
+    "latent_dim": 4,
+    "warmup_steps": 20,
+    "buffer_capacity": 400,
+    "updates_per_step": 0.5,
+    "td3": {"hidden_sizes": [16, 16], "batch_size": 8},
+    "cem_population": 16,
+    "cem_elites": 4,
+    "cem_iterations": 2,
+}
+
+
+def leap(overrides: dict | None = None, seed: int = 0) -> LEAP:
+    return LEAP(TASK, make_config(LEAPConfig, {**TINY, **(overrides or {})}), seed=seed)
+
+
+def bowl(centre: torch.Tensor, calls: list[tuple[int, ...]]):
+    def objective(candidates: torch.Tensor) -> torch.Tensor:
+        calls.append(tuple(candidates.shape))
+        return (candidates - centre).square().sum(dim=-1)
+
+    return objective
+
+
+def test_cem_finds_the_bottom_of_a_quadratic_bowl_evaluating_each_population_in_one_call():
+    centre, calls = torch.tensor([1.0, -1.5, 0.5, 2.0]), []  # within 2 σ of the start: CEM narrows fast
+    result = CEM(population=200, elites=20, iterations=20).minimise(
+        bowl(centre, calls), torch.zeros(4), torch.ones(4), torch.Generator().manual_seed(0)
+    )
+    assert calls == [(200, 4)] * 20  # one call per iteration, the whole population at once
+    torch.testing.assert_close(result.best, centre, atol=0.02, rtol=0)
+    assert result.loss == pytest.approx(float((result.best - centre).square().sum()))
+    assert np.all(np.diff(result.losses) <= 0) and len(result.losses) == 20  # the best loss so far
+
+
+def test_adam_descends_the_same_bowl():
+    centre, calls = torch.tensor([1.0, -2.0]), []
+    result = GradientPlanner(steps=300, lr=0.05).minimise(
+        bowl(centre, calls), torch.zeros(2), torch.ones(2), torch.Generator().manual_seed(0)
+    )
+    torch.testing.assert_close(result.best, centre, atol=0.02, rtol=0)
+    assert calls == [(1, 2)] * 300 and result.losses[-1] < result.losses[0]
+
+
+@pytest.mark.parametrize(("norm", "cost"), [("inf", 2.0), ("l1", 3.0)])
+def test_the_objective_is_the_norm_of_the_segment_distances_minus_lambda_log_prior(norm, cost):
+    calls = []
+
+    def feasibility(states: torch.Tensor, goals: torch.Tensor, horizon: int) -> torch.Tensor:
+        calls.append((states.shape, horizon))
+        return (goals - states).abs().sum(dim=-1)  # a hand-made d(z, z′) = |z′ − z|
+
+    objective = SubgoalObjective(
+        feasibility, torch.tensor([0.0]), torch.tensor([3.0]), 2, 9, likelihood_weight=0.1, norm=norm
+    )
+    # start 0 -> 1 -> 3 -> goal 3: distances [1, 2, 0]; log N(1) + log N(3) = -5 - log 2π
+    losses = objective(torch.tensor([[1.0, 3.0], [3.0, 3.0]]))
+    assert losses[0].item() == pytest.approx(cost + 0.1 * (5 + math.log(2 * math.pi)), rel=1e-6)
+    assert losses[1].item() == pytest.approx(3.0 + 0.1 * (9 + math.log(2 * math.pi)), rel=1e-6)  # [3, 0, 0]
+    assert calls == [(torch.Size([6, 1]), 9)]  # all 2 x (K + 1) segments in one call
+    assert log_prior(torch.zeros(3)).item() == pytest.approx(-1.5 * math.log(2 * math.pi))
+
+
+def test_the_agent_replans_at_segment_starts_only_and_follows_the_first_subgoal_with_tau_counting_down():
+    method = leap()
+    agent = method.agent()
+    planned, followed = [], []
+
+    class Planner:
+        def minimise(self, objective, mean, std, generator):
+            planned.append((agent._step, objective.num_subgoals, len(mean)))
+            return PlanResult(torch.arange(len(mean), dtype=torch.float32) + 100 * len(planned), 0.0, np.zeros(1))
+
+    agent.planner = Planner()
+    agent._learner.act = lambda observation, goal, **kwargs: (
+        followed.append((int(observation[0, -1]), goal[0].clone())) or torch.zeros(1, 2)
+    )
+    observation, _ = method.env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="reset"):
+        agent.act(observation)
+    agent.reset(observation, 40)
+    for _ in range(40):
+        agent.act(observation)
+    assert planned == [(0, 3, 12), (10, 2, 8), (20, 1, 4)]  # K, K - 1, .. subgoals of 4 latents; none at step 30
+    assert [tau for tau, _ in followed] == list(range(9, -1, -1)) * 4
+    for segment, first in enumerate((100.0, 200.0, 300.0)):
+        for _, goal in followed[10 * segment : 10 * segment + 10]:
+            torch.testing.assert_close(goal, torch.arange(4.0) + first)  # the plan's first subgoal
+    goal_latent = agent._goal
+    assert goal_latent is not None and all(torch.equal(goal, goal_latent) for _, goal in followed[30:])
+    assert [plan.step for plan in agent.plans] == [0, 10, 20] and agent.plans[0].subgoals.shape == (3, 4)
+    method.close()
+
+
+def test_the_td3_tdm_target_takes_the_smaller_critic_per_dimension_and_ends_at_tau_zero():
+    config = make_config(TDMConfig, {"learner": "td3", "td3": {"hidden_sizes": [16], "target_noise": 0.0}}).td3
+    tdm = TDMTD3Learner(3, 2, -np.ones(2), np.ones(2), config, tmax=4, vectorised=True, generator=torch.Generator())
+    generator = torch.Generator().manual_seed(0)
+    normal = lambda *shape: torch.randn(*shape, generator=generator)
+    data = TensorBatch(
+        observation=normal(32, 3), achieved_goal=normal(32, 2), desired_goal=normal(32, 2),
+        action=torch.rand(32, 2, generator=generator) * 2 - 1, reward=torch.zeros(32), next_observation=normal(32, 3),
+        next_achieved_goal=normal(32, 2), terminal=torch.zeros(32), strategy=torch.zeros(32, dtype=torch.int64),
+    )  # fmt: skip
+    horizon = torch.arange(32) % 5
+    target = tdm.targets(data, horizon)
+    final = horizon == 0
+    torch.testing.assert_close(target[final], -(data.next_achieved_goal - data.desired_goal).abs()[final])
+    later, goal = with_horizon(data.next_observation, horizon - 1)[~final], data.desired_goal[~final]
+    both = tdm.critic_target.q(later, goal, tdm.actor_target(later, goal))
+    torch.testing.assert_close(target[~final], torch.minimum(both[0], both[1]))
+    assert not torch.equal(both[0], both[1])
+    assert {"critic_loss", "actor_loss", "q_mean", "horizon_mean"} <= set(tdm.update(data, horizon))
+
+
+def test_bad_settings_and_goal_images_are_refused_with_what_is_valid():
+    method = leap()
+    agent = method.agent()
+    observation, _ = method.env.reset(seed=0)
+    assert_each_refused(
+        [
+            (r"num_subgoals must be an integer >= 1, got 0", lambda: make_config(LEAPConfig, {"num_subgoals": 0})),
+            (
+                r"likelihood_weight λ must be >= 0.*got -0.1",
+                lambda: make_config(LEAPConfig, {"likelihood_weight": -0.1}),
+            ),
+            (
+                r"cem_population \(10\) must be at least cem_elites \(50\)",
+                lambda: make_config(LEAPConfig, {"cem_population": 10}),
+            ),
+            (r"norm must be one of \['inf', 'l1'\], got 'l2'", lambda: make_config(LEAPConfig, {"norm": "l2"})),
+            (r"K \+ 1 = 3 equal segments.*13.3333 steps", lambda: leap({"num_subgoals": 2})),
+            (r"need τ up to 9, above TDM's tmax = 5", lambda: leap({"tmax": 5})),
+            (r"horizon 30 must split into K \+ 1 = 4", lambda: agent.reset(observation, 30)),
+            (
+                r"uint8 of shape \(48, 48, 3\), got uint8 \(32, 32, 3\)",
+                lambda: agent.reset({**observation, "desired_goal": observation["desired_goal"][:32, :32]}, 40),
+            ),
+            (
+                r"not an image task",
+                lambda: LEAP("goalbench/Navigation2D-smoke-v1", make_config(LEAPConfig, TINY), seed=0),
+            ),
+        ]
+    )
+    method.close()
+
+
+def test_training_resumed_from_a_checkpoint_repeats_the_uninterrupted_run():
+    straight, resumed, expected, diagnostics = straight_and_resumed(lambda: leap(seed=3), 40)
+    assert_same_state(diagnostics, expected, "diagnostics")
+    assert_same_state(resumed.state_dict(), straight.state_dict())
+    for method in (straight, resumed):
+        method.close()
+
+
+@pytest.mark.parametrize("overrides", [{}, {"plan_space": "pixels", "optimiser": "adam", "gradient_steps": 3}])
+def test_a_smoke_run_through_the_evaluator_plans_every_episode_and_records_its_subgoals(overrides):
+    method = leap(overrides)
+    try:
+        diagnostics = method.train(80)
+        assert np.isfinite(diagnostics["critic_loss"]) and np.isfinite(diagnostics["vae_loss"])
+        metrics = protocol_for(TASK).evaluate(method).metrics
+        assert 0.0 <= metrics["final_distance"] <= 8 * math.sqrt(2) and 0.0 <= metrics["success_final"] <= 1.0
+        agent = method.last_agent
+        assert agent is not None and [plan.step for plan in agent.plans] == [0, 10, 20] * 5
+        assert sorted({plan.episode for plan in agent.plans}) == list(range(5))
+        recording = method.recording()
+        assert recording["leap_subgoals"].shape == (3, 4) and recording["leap_segment_distances"].shape == (4,)
+        assert recording["leap_subgoal_images"].shape == (3, 48, 48, 3) and len(recording["leap_plan_losses"]) == 15
+    finally:
+        method.close()
+
+
+def test_leap_is_registered():
+    assert load_method("leap") is LEAP
