@@ -13,7 +13,8 @@
    1000 samples, top 5%, 15 iterations). The agent follows μ(z_t, z_1, τ), τ = t − 1 .. 0, and replans with one
    subgoal fewer at each segment's start; the last segment pursues z_g (Alg. 5).
 Ablations (config): ``plan_space = "pixels"`` (Fig 4.9's −latent: CEM over subgoal images, fed through e),
-``norm = "l1"`` (Fig D.2), ``optimiser = "adam"`` (Fig D.3: gradient steps on the same loss), λ (Fig D.4).
+``norm = "l1"`` (Fig D.2), ``optimiser = "adam"`` (Fig D.3: gradient steps on the same loss), λ (Fig D.4);
+``planner = "none"`` is Fig 4.6's TDM-x: μ(z_t, z_g, τ) with τ cycling from tmax = x − 1 (HorizonCountdown).
 [NS] choices: τ runs over a segment as t − 1 .. 0 and tmax = 24 (TDM-25 with τ = 0 the last step); d sums V's
 components; V uses TD3's first critic; z_k goes to the networks as it is (``reproject`` decodes and re-encodes it);
 training explores toward e(g) with τ cycling per segment; CEM's generator is seeded per agent with a constant; the
@@ -44,6 +45,7 @@ from .core.vae import ConvVAE, images_to_tensor
 from .tdm import HorizonCountdown, TDMConfig, TDMLearner, TDMTD3Learner, build_tdm_learner, with_horizon
 
 NORMS = ("inf", "l1")
+PLANNERS = ("subgoals", "none")
 OPTIMISERS = ("cem", "adam")
 PLAN_SPACES = ("latent", "pixels")
 PLANNER_SEED = (
@@ -73,6 +75,8 @@ class LEAPConfig(TDMConfig):
     pretrain_batches: int = 2_000  # [NS]
     vae_batch_size: int = 128
     vae_lr: float = 1e-3
+    # "none" is Fig 4.6's TDM-x baseline: the same TDM toward the goal, no subgoals, τ cycling from tmax (= x − 1)
+    planner: str = "subgoals"
     num_subgoals: int = 3  # K (App. D.2.3.2: 3 for 2D Navigation and Push and Reach)
     likelihood_weight: float = 0.1  # λ (App. D.2.3.2; Fig D.4 sweeps it)
     norm: str = "inf"  # ‖V⃗‖_∞ (Fig D.2: better than "l1")
@@ -87,7 +91,7 @@ class LEAPConfig(TDMConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        choices = {"norm": NORMS, "optimiser": OPTIMISERS, "plan_space": PLAN_SPACES}
+        choices = {"planner": PLANNERS, "norm": NORMS, "optimiser": OPTIMISERS, "plan_space": PLAN_SPACES}
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name} must be one of {list(valid)}, got {getattr(self, name)!r}")
@@ -126,6 +130,11 @@ def segment_length(horizon: int, num_subgoals: int, tmax: int) -> int:
             f"tmax = {tmax}: raise tmax to >= {steps - 1} or K"
         )
     return steps
+
+
+def cycle_length(config: LEAPConfig, horizon: int, tmax: int) -> int:
+    """The steps τ counts down over: a segment (``segment_length``) when planning, tmax + 1 for TDM-x."""
+    return segment_length(horizon, config.num_subgoals, tmax) if config.planner == "subgoals" else tmax + 1
 
 
 def log_prior(latents: torch.Tensor) -> torch.Tensor:
@@ -284,7 +293,7 @@ class LEAPAgent:
         self.episodes = 0
         self._goal: torch.Tensor | None = None
         self._target = torch.zeros(0)
-        self._segment = self._step = 0
+        self._segment = self._step = self._horizon = 0
 
     def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
         goal = np.asarray(observation["desired_goal"])
@@ -292,19 +301,20 @@ class LEAPAgent:
             raise ValueError(
                 f"LEAP's goal is an image of the task: uint8 of shape {self.image_shape}, got {goal.dtype} {goal.shape}"
             )
-        self._segment = segment_length(horizon, self.config.num_subgoals, self._learner.tmax)
+        self._segment = cycle_length(self.config, horizon, self._learner.tmax)
         self._goal = torch.as_tensor(encode_images(self._vae, goal[None])[0][0])
-        self._step = 0
+        self._target = self._goal
+        self._step, self._horizon = 0, horizon
         self.episodes += 1
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         if self._goal is None:
             raise RuntimeError("call reset(observation, horizon) before act(): the segments come from the horizon")
         state = torch.as_tensor(encode_images(self._vae, np.asarray(observation["observation"])[None])[0][0])
-        offset = self._step % self._segment
-        if offset == 0:
+        if self.config.planner == "subgoals" and self._step % self._segment == 0:
             self._target = self._replan(state)
-        tau = self._segment - 1 - offset
+        # τ = t − 1 .. 0 per segment (t divides H); TDM-x: HorizonCountdown's cycle, 0 at the episode's last step
+        tau = (self._horizon - 1 - self._step) % self._segment
         self._step += 1
         action = self._learner.act(with_horizon(state[None], torch.tensor([tau])), self._target[None], explore=False)
         return action[0].cpu().numpy().astype(np.float64)
@@ -376,7 +386,7 @@ class LEAP(OffPolicyGoalMethod):
 
     def __init__(self, task_id: str, config: LEAPConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.segment = segment_length(self.horizon, config.num_subgoals, config.tmax)
+        self.segment = cycle_length(config, self.horizon, config.tmax)
         self.vae = ConvVAE(
             self.image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
         )
@@ -422,7 +432,7 @@ class LEAP(OffPolicyGoalMethod):
         self.started = True
 
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """e(g) of the episode's goal image; τ restarts, cycling per segment as the agent's does."""
+        """e(g) of the episode's goal image; τ restarts, cycling per segment (TDM-x: per tmax + 1) as the agent's."""
         self.countdown = HorizonCountdown(self.horizon, self.segment - 1)
         return encode_images(self.vae, observation["desired_goal"][None])[0][0]
 

@@ -116,6 +116,28 @@ def test_the_agent_replans_at_segment_starts_only_and_follows_the_first_subgoal_
     method.close()
 
 
+def test_tdm_x_pursues_the_goal_with_no_subgoals_and_tau_cycling_from_tmax():
+    method = leap({"planner": "none", "tmax": 24})  # TDM-25 on a 40-step episode: τ 14..0, then 24..0
+    agent = method.agent()
+    followed = []
+    agent._learner.act = lambda observation, goal, **kwargs: (
+        followed.append((int(observation[0, -1]), goal[0].clone())) or torch.zeros(1, 2)
+    )
+    observation, _ = method.env.reset(seed=0)
+    agent.reset(observation, 40)
+    for _ in range(40):
+        agent.act(observation)
+    assert [tau for tau, _ in followed] == [*range(14, -1, -1), *range(24, -1, -1)]
+    goal_latent = agent._goal
+    assert goal_latent is not None and all(torch.equal(goal, goal_latent) for _, goal in followed)
+    assert agent.plans == []
+    method.exploration_goal(observation)
+    taus = [method.perceive(observation)["observation"][-1] for _ in range(40)]
+    assert taus == [tau for tau, _ in followed]  # training explores with the agent's count
+    method.close()
+    leap({"planner": "none", "tmax": 99}).close()  # TDM-100: a horizon no segment splits is no error
+
+
 def test_the_td3_tdm_target_takes_the_smaller_critic_per_dimension_and_ends_at_tau_zero():
     config = make_config(TDMConfig, {"learner": "td3", "td3": {"hidden_sizes": [16], "target_noise": 0.0}}).td3
     tdm = TDMTD3Learner(3, 2, -np.ones(2), np.ones(2), config, tmax=4, vectorised=True, generator=torch.Generator())
@@ -153,6 +175,11 @@ def test_bad_settings_and_goal_images_are_refused_with_what_is_valid():
                 lambda: make_config(LEAPConfig, {"cem_population": 10}),
             ),
             (r"norm must be one of \['inf', 'l1'\], got 'l2'", lambda: make_config(LEAPConfig, {"norm": "l2"})),
+            (
+                r"planner must be one of \['subgoals', 'none'\], got 'greedy'",
+                lambda: make_config(LEAPConfig, {"planner": "greedy"}),
+            ),
+            (r"num_subgoals must be an integer >= 1, got 0", lambda: leap({"planner": "none", "num_subgoals": 0})),
             (r"K \+ 1 = 3 equal segments.*13.3333 steps", lambda: leap({"num_subgoals": 2})),
             (r"need τ up to 9, above TDM's tmax = 5", lambda: leap({"tmax": 5})),
             (r"horizon 30 must split into K \+ 1 = 4", lambda: agent.reset(observation, 30)),
