@@ -14,35 +14,59 @@
    subgoal fewer at each segment's start; the last segment pursues z_g (Alg. 5).
 Ablations (config): ``plan_space = "pixels"`` (Fig 4.9's −latent: CEM over subgoal images, fed through e),
 ``norm = "l1"`` (Fig D.2), ``optimiser = "adam"`` (Fig D.3: gradient steps on the same loss), λ (Fig D.4);
-``planner = "none"`` is Fig 4.6's TDM-x: μ(z_t, z_g, τ) with τ cycling from tmax = x − 1 (HorizonCountdown).
+``planner = "none"`` is Fig 4.6's TDM-x: μ(z_t, z_g, τ) with τ cycling from tmax = x − 1 (HorizonCountdown);
+``shared_encoder = False`` is Fig 4.9's −shared: actor and critics each encode the state image with their own
+convolutions (the VAE's layout, fresh weights, trained by the RL loss); subgoal states reach them as ψ(z_k).
 [NS] choices: τ runs over a segment as t − 1 .. 0 and tmax = 24 (TDM-25 with τ = 0 the last step); d sums V's
 components; V uses TD3's first critic; z_k goes to the networks as it is (``reproject`` decodes and re-encodes it);
 training explores toward e(g) with τ cycling per segment; CEM's generator is seeded per agent with a constant; the
 −latent ablation starts CEM at N(0.5, 0.5²) per pixel, clips to [0, 1] and puts the prior on e(x_k); Adam's steps
 and rate; the VAE is RIG's Gaussian-decoder ConvVAE (the thesis: BCE), β and data size as RIG's defaults; λ = 0.1
-(App. D.2.3.2; D.2.1.3's optimum 0.01 is the other value of the thesis). Not yet: −shared (no shared encoder).
+(App. D.2.3.2; D.2.1.3's optimum 0.01 is the other value of the thesis). −shared: the thesis drops the *state*
+encoder (§4.2.1.3), so goals stay VAE latents z_g and f_j predicts the goal latent's dimension j from pixels, the
+reward, relabelling and plan space of LEAP unchanged; its start state is the observed image, not ψ(e(x)).
 The agent's ``plans`` keep every plan (latents, losses; ``subgoal_images`` decodes them) for recordings.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 import torch
+from torch import nn
 
 from .core.images import collect_random_images, pretrain_vae
 from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, image_task_buffer
+from .core.networks import DeterministicActor, materialise
 from .core.offpolicy import Episode, OffPolicyGoalMethod
-from .core.replay import RelabelConfig
+from .core.replay import Batch, GoalSource, RelabelConfig
 from .core.td3 import TD3Config
-from .core.vae import ConvVAE, images_to_tensor
-from .tdm import HorizonCountdown, TDMConfig, TDMLearner, TDMTD3Learner, build_tdm_learner, with_horizon
+from .core.vae import (
+    CONV_CHANNELS,
+    CONV_KERNELS,
+    CONV_STRIDES,
+    ConvVAE,
+    conv_layers,
+    conv_output_size,
+    images_to_tensor,
+)
+from .tdm import (
+    GoalModel,
+    HorizonCountdown,
+    TDMConfig,
+    TDMLearner,
+    TDMTD3Learner,
+    TwinGoalModels,
+    build_tdm_learner,
+    with_horizon,
+)
 
 NORMS = ("inf", "l1")
 PLANNERS = ("subgoals", "none")
@@ -83,6 +107,7 @@ class LEAPConfig(TDMConfig):
     optimiser: str = "cem"  # Fig D.3: "adam" descends the same loss by gradient steps
     plan_space: str = "latent"  # Fig 4.9's −latent ablation: "pixels"
     reproject: bool = False  # feed e(ψ(z_k)) (decode, then encode) instead of z_k
+    shared_encoder: bool = True  # False: Fig 4.9's −shared, the RL networks see pixels through their own encoders
     cem_population: int = 1_000  # App. D.2.3.2
     cem_elites: int = 50  # top 5%
     cem_iterations: int = 15
@@ -100,6 +125,12 @@ class LEAPConfig(TDMConfig):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.shared_encoder, bool):
+            raise ValueError(f"shared_encoder must be true or false, got {self.shared_encoder!r}")
+        if not self.shared_encoder and self.learner != "td3":
+            raise ValueError(
+                f"the −shared ablation's pixel networks are TD3's (Table D.1): learner must be 'td3', got {self.learner!r}"
+            )
         if self.cem_population < self.cem_elites:
             raise ValueError(
                 f"cem_population ({self.cem_population}) must be at least cem_elites ({self.cem_elites}): the elites "
@@ -161,15 +192,20 @@ class SubgoalObjective:
     likelihood_weight: float
     norm: str = "inf"
     to_latent: Callable[[torch.Tensor], torch.Tensor] | None = None
+    # the subgoals (N, K, size) as the networks' states (N, K, w), ``start``'s width (−shared: images); None: latents
+    to_state: Callable[[torch.Tensor], torch.Tensor] | None = None
 
     def segment_distances(self, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The feasibility vector V⃗ as distances (N, K + 1), and the latents of the subgoals (N, K, d)."""
         subgoals = candidates.reshape(len(candidates), self.num_subgoals, -1)
         latents = subgoals if self.to_latent is None else self.to_latent(subgoals)
         size, dim = latents.shape[0], latents.shape[-1]
-        states = torch.cat([self.start.expand(size, 1, dim), latents], dim=1)
+        subgoal_states = latents if self.to_state is None else self.to_state(subgoals)
+        states = torch.cat([self.start.expand(size, 1, -1), subgoal_states], dim=1)
         goals = torch.cat([latents, self.goal.expand(size, 1, dim)], dim=1)
-        distances = self.feasibility(states.reshape(-1, dim), goals.reshape(-1, dim), self.horizon)
+        distances = self.feasibility(
+            states.reshape(size * (self.num_subgoals + 1), -1), goals.reshape(-1, dim), self.horizon
+        )
         return distances.reshape(size, self.num_subgoals + 1), latents
 
     def __call__(self, candidates: torch.Tensor) -> torch.Tensor:
@@ -269,9 +305,98 @@ def encode_images(vae: ConvVAE, images: np.ndarray) -> tuple[np.ndarray, np.ndar
     return mean.cpu().numpy(), log_var.cpu().numpy()
 
 
+def state_input(vae: ConvVAE, config: LEAPConfig, image: np.ndarray) -> np.ndarray:
+    """What TDM's networks take of a state image (H, W, 3): its latent e(x), or (−shared) the flat image as floats."""
+    if config.shared_encoder:
+        return encode_images(vae, image[None])[0][0]
+    return image.reshape(-1).astype(np.float32)
+
+
 def as_uint8(images: torch.Tensor) -> np.ndarray:
     """Images (..., 3, H, W) in [0, 1] as uint8 (..., H, W, 3)."""
     return (images.clamp(0.0, 1.0) * 255).round().to(torch.uint8).movedim(-3, -1).cpu().numpy()
+
+
+# --- the −shared ablation: TDM's networks on pixels (Fig 4.9) --------------------------------------------------
+
+
+class ImageStateEncoder(nn.Module):
+    """A flat image (B, H·W·3) in [0, 255] -> the VAE encoder's convolutions (fresh weights, trained by the RL loss)
+    -> flat features."""
+
+    def __init__(self, image_dim: int, *, generator: torch.Generator, device: torch.device | str) -> None:
+        super().__init__()
+        side = math.isqrt(image_dim // 3)
+        if 3 * side * side != image_dim:
+            raise ValueError(f"a flat state image has H·W·3 = 3·side² entries, got {image_dim}")
+        self.image_shape = (side, side, 3)
+        self.feature_dim = CONV_CHANNELS[-1] * conv_output_size(side, CONV_KERNELS, CONV_STRIDES) ** 2
+        self.trunk = nn.Sequential(*conv_layers(3, CONV_CHANNELS, CONV_KERNELS, CONV_STRIDES), nn.Flatten())
+        materialise(self.trunk, generator, torch.device(device))
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.trunk(images.reshape(-1, *self.image_shape).permute(0, 3, 1, 2) / 255.0)
+
+
+class PixelStateActor(DeterministicActor):
+    """μ(x, τ, z_g): the actor's MLP on concat(encoder(x), τ, z_g), x the state image, z_g the goal latent."""
+
+    def __init__(self, observation_dim: int, goal_dim: int, *args: Any, generator: torch.Generator, **kwargs: Any):
+        encoder = ImageStateEncoder(observation_dim - 1, generator=generator, device=kwargs["device"])
+        super().__init__(encoder.feature_dim + 1, goal_dim, *args, generator=generator, **kwargs)
+        self.encoder = encoder
+
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        features = torch.cat([self.encoder(observation[:, :-1]), observation[:, -1:], goal], dim=-1)
+        return self.centre + self.half_range * torch.tanh(self.net(features))
+
+
+class PixelStateGoalModel(GoalModel):
+    """f(x, τ, z_g, a) on concat(encoder(x), τ, z_g, a): the goal latent's dimensions predicted from the state image."""
+
+    def __init__(
+        self, sizes: tuple[int, int, int], hidden_sizes: Sequence[int], *, generator: torch.Generator, device: str
+    ):
+        observation_dim, goal_dim, action_dim = sizes
+        encoder = ImageStateEncoder(observation_dim - 1, generator=generator, device=device)
+        super().__init__(
+            (encoder.feature_dim + 1, goal_dim, action_dim), hidden_sizes, generator=generator, device=device
+        )
+        self.encoder = encoder
+
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([self.encoder(observation[:, :-1]), observation[:, -1:], goal, action], dim=-1))
+
+
+class PixelTwinGoalModels(TwinGoalModels):
+    goal_model = PixelStateGoalModel
+
+
+class PixelStateTDM(TDMTD3Learner):
+    """LEAP's TD3 TDM whose actor and critics each encode the state image themselves (−shared)."""
+
+    actor_class = PixelStateActor
+    goal_models = PixelTwinGoalModels
+
+
+class PixelStateBuffer(LatentReplayBuffer):
+    """The latent buffer whose batches carry each state's stored image as its observation (flat float32 rows (B,
+    H·W·3) in [0, 255]); relabelling, goals and TDM's targets stay in the VAE's latent space."""
+
+    _transitions = np.zeros(0, dtype=np.int64)
+
+    def _rewards_of(self, transition: np.ndarray, next_achieved_goal: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        self._transitions = transition  # the batch's rows, called once per ``sample``
+        return super()._rewards_of(transition, next_achieved_goal, goal)
+
+    def sample(
+        self, batch_size: int, rng: np.random.Generator, goal_sampler: GoalSource | None = None, **kwargs: Any
+    ) -> Batch:
+        batch = super().sample(batch_size, rng, goal_sampler, **kwargs)
+        slot, step = np.divmod(self._transitions, self.max_episode_steps)
+        state = slot * (self.max_episode_steps + 1) + step
+        flat = lambda rows: self._image_rows.take(rows, axis=0).reshape(batch_size, -1).astype(np.float32)
+        return dataclasses.replace(batch, observation=flat(state), next_observation=flat(state + 1))
 
 
 class LEAPAgent:
@@ -310,7 +435,7 @@ class LEAPAgent:
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         if self._goal is None:
             raise RuntimeError("call reset(observation, horizon) before act(): the segments come from the horizon")
-        state = torch.as_tensor(encode_images(self._vae, np.asarray(observation["observation"])[None])[0][0])
+        state = torch.as_tensor(state_input(self._vae, self.config, np.asarray(observation["observation"])))
         if self.config.planner == "subgoals" and self._step % self._segment == 0:
             self._target = self._replan(state)
         # τ = t − 1 .. 0 per segment (t divides H); TDM-x: HorizonCountdown's cycle, 0 at the episode's last step
@@ -333,6 +458,20 @@ class LEAPAgent:
             return lambda latents: vae.encode(vae.decode(latents))[0]
         return None
 
+    def _to_state(self) -> Callable[[torch.Tensor], torch.Tensor] | None:
+        """−shared: candidate subgoals (N, K, size) as the flat images ψ(z_k) (pixel plans: themselves) the networks
+        take, in [0, 255]."""
+        if self.config.shared_encoder:
+            return None
+        vae, side = self._vae, self.image_shape[0]
+        as_images = (lambda latents: vae.decode(latents)) if self.config.plan_space == "latent" else None
+
+        def to_state(subgoals: torch.Tensor) -> torch.Tensor:
+            images = subgoals.reshape(*subgoals.shape[:2], 3, side, side) if as_images is None else as_images(subgoals)
+            return (images.clamp(0.0, 1.0) * 255.0).movedim(-3, -1).reshape(*subgoals.shape[:2], -1)
+
+        return to_state
+
     def _replan(self, state: torch.Tensor) -> torch.Tensor:
         """The first subgoal of a new plan from ``state`` for the segments left (z_g in the last segment)."""
         assert self._goal is not None  # reset() came first
@@ -342,7 +481,7 @@ class LEAPAgent:
         config = self.config
         objective = SubgoalObjective(
             self.feasibility, state, self._goal, remaining, self._segment - 1, config.likelihood_weight, config.norm,
-            self._to_latent(),
+            self._to_latent(), self._to_state(),
         )  # fmt: skip
         size = config.latent_dim if config.plan_space == "latent" else 3 * self.image_shape[0] ** 2
         centre = 0.0 if config.plan_space == "latent" else 0.5
@@ -402,17 +541,19 @@ class LEAP(OffPolicyGoalMethod):
         return height, width, channels
 
     def build_buffer(self) -> LatentReplayBuffer:
-        return image_task_buffer(self, self.config.latent_dim)
+        kind = LatentReplayBuffer if self.config.shared_encoder else PixelStateBuffer
+        return image_task_buffer(self, self.config.latent_dim, kind)
 
     def relabelling_task(self) -> LatentDistanceReward:
         # TDM's target reads the next latents, not this reward; its prior is never sampled (no "env" goals)
         return LatentDistanceReward(np.zeros(self.config.latent_dim), np.ones(self.config.latent_dim))
 
     def build_learner(self, observation_dim: int, goal_dim: int) -> TDMLearner | TDMTD3Learner:
-        sizes = (self.config.latent_dim, self.config.latent_dim)
+        shared, latent_dim = self.config.shared_encoder, self.config.latent_dim
+        sizes = (latent_dim if shared else int(np.prod(self.image_shape)), latent_dim)
         return build_tdm_learner(
             self.config, sizes, self.action_space, generator=self.generator, device=self.device,
-            exploration=self.exploration,
+            exploration=self.exploration, td3_learner=None if shared else PixelStateTDM,
         )  # fmt: skip
 
     def train(self, units: int) -> dict[str, float]:
@@ -437,9 +578,12 @@ class LEAP(OffPolicyGoalMethod):
         return encode_images(self.vae, observation["desired_goal"][None])[0][0]
 
     def perceive(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The policy sees concat(e(s), τ); the latent and its log-variance are stored."""
-        means, log_variances = (part[0] for part in encode_images(self.vae, observation["observation"][None]))
-        seen = self.countdown.perceive({"observation": means})["observation"]
+        """The policy sees concat(e(s), τ) (−shared: concat(s's pixels, τ)); the latent and its log-variance are
+        stored."""
+        image = observation["observation"]
+        means, log_variances = (part[0] for part in encode_images(self.vae, image[None]))
+        networks_input = means if self.config.shared_encoder else state_input(self.vae, self.config, image)
+        seen = self.countdown.perceive({"observation": networks_input})["observation"]
         return {"observation": seen, "latent": means, "log_variance": log_variances}
 
     def store_episode(self, episode: Episode) -> None:

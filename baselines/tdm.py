@@ -125,12 +125,14 @@ class GoalModel(nn.Module):
 class TwinGoalModels(nn.Module):
     """TD3's two critics as goal models: Q_ij = −|f_ij(s, a, g, τ) − g_j|, i = 1, 2 (LEAP's TDM, Table D.1)."""
 
+    goal_model: type[GoalModel] = GoalModel
+
     def __init__(
         self, sizes: tuple[int, int, int], hidden_sizes: Sequence[int], *, generator: torch.Generator, device: str
     ) -> None:
         super().__init__()
-        self.first = GoalModel(sizes, hidden_sizes, generator=generator, device=device)
-        self.second = GoalModel(sizes, hidden_sizes, generator=generator, device=device)
+        self.first = self.goal_model(sizes, hidden_sizes, generator=generator, device=device)
+        self.second = self.goal_model(sizes, hidden_sizes, generator=generator, device=device)
 
     def q(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Both critics' vectors of Q_j, (2, B, goal_dim)."""
@@ -153,6 +155,7 @@ class HorizonConditioned:
     action_dim: int
     config: Any
     goal_models: type[GoalModel] | type[TwinGoalModels]  # the critic: DDPG's one goal model, TD3's two
+    actor_class: type[DeterministicActor] = DeterministicActor  # on concat(s, τ) and g (LEAP's −shared: on pixels)
 
     def __init__(
         self,
@@ -172,7 +175,7 @@ class HorizonConditioned:
         self.tmax = tmax
         self.vectorised = vectorised
         # The actor on concat(s, τ) and g, then the goal model(s), drawn from ``generator`` in that order.
-        actor = DeterministicActor(
+        actor = self.actor_class(
             observation_dim + 1, goal_dim, action_low, action_high, config.hidden_sizes, generator=generator,
             device=device,
         )  # fmt: skip
@@ -368,9 +371,11 @@ def build_tdm_learner(
     generator: torch.Generator,
     device: str,
     exploration: ActionNoise | None,
+    td3_learner: type[TDMTD3Learner] | None = None,
 ) -> TDMLearner | TDMTD3Learner:
-    """TDM's learner of ``config.learner`` for states and goals of ``sizes`` (state dim, goal dim)."""
-    learner = TDMLearner if config.learner == "ddpg" else TDMTD3Learner
+    """TDM's learner of ``config.learner`` for states and goals of ``sizes`` (state dim, goal dim); ``td3_learner``
+    replaces TD3's (LEAP's −shared networks on pixels)."""
+    learner = TDMLearner if config.learner == "ddpg" else td3_learner or TDMTD3Learner
     return learner(
         *sizes,
         action_space.low,

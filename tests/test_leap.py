@@ -12,7 +12,16 @@ import numpy as np
 import pytest
 import torch
 from goalbench.baselines.core.replay import TensorBatch
-from goalbench.baselines.leap import CEM, LEAP, GradientPlanner, LEAPConfig, PlanResult, SubgoalObjective, log_prior
+from goalbench.baselines.leap import (
+    CEM,
+    LEAP,
+    GradientPlanner,
+    LEAPConfig,
+    PlanResult,
+    SubgoalObjective,
+    encode_images,
+    log_prior,
+)
 from goalbench.baselines.tdm import TDMConfig, TDMTD3Learner, with_horizon
 from goalbench.benchmark.interfaces import make_config
 from goalbench.benchmark.registry import load_method, protocol_for
@@ -204,7 +213,50 @@ def test_training_resumed_from_a_checkpoint_repeats_the_uninterrupted_run():
         method.close()
 
 
-@pytest.mark.parametrize("overrides", [{}, {"plan_space": "pixels", "optimiser": "adam", "gradient_steps": 3}])
+def test_minus_shared_learns_its_own_image_encoders_on_stored_images_and_plans_through_decoded_subgoals():
+    method = leap({"shared_encoder": False})
+    try:
+        method.train(80)
+        batch = method.buffer.sample(16, np.random.default_rng(0))
+        images = lambda rows: rows.reshape(16, 48, 48, 3).astype(np.uint8)
+        assert batch.observation.shape == (16, 48 * 48 * 3) and batch.next_observation.dtype == np.float32
+        for image_rows, latents in (
+            (batch.observation, batch.achieved_goal),
+            (batch.next_observation, batch.next_achieved_goal),
+        ):
+            np.testing.assert_allclose(encode_images(method.vae, images(image_rows))[0], latents, atol=1e-5)
+        learner = method.learner
+        encoder = learner.critic.first.encoder.trunk[0].weight
+        before = encoder.detach().clone()
+        learner.update(batch.to_torch())
+        assert not torch.equal(before, encoder.detach())  # the RL loss trains it
+        vae_weights = {id(parameter) for parameter in method.vae.parameters()}
+        assert not vae_weights & {id(parameter) for parameter in learner.actor.parameters()}
+
+        agent = method.agent()
+        widths = []
+        feasibility = agent.feasibility
+        agent.feasibility = lambda states, goals, horizon: (
+            widths.append((states.shape[1], goals.shape[1])) or feasibility(states, goals, horizon)
+        )
+        observation, _ = method.env.reset(seed=0)
+        agent.reset(observation, 40)
+        agent.act(observation)
+        assert set(widths) == {(48 * 48 * 3, 4)}  # states as images, goals as latents
+        # the plan's second segment starts at ψ(z_1): the distance the objective reports is V at that image
+        plan = agent.plans[0]
+        first = torch.as_tensor(plan.subgoals[:1])
+        decoded = (method.vae.decode(first).clamp(0, 1) * 255).movedim(-3, -1).reshape(1, -1)
+        distance = agent.feasibility(decoded, torch.as_tensor(plan.subgoals[1:2]), 9)
+        assert distance.item() == pytest.approx(float(plan.distances[1]), rel=1e-5)
+    finally:
+        method.close()
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{}, {"plan_space": "pixels", "optimiser": "adam", "gradient_steps": 3}, {"shared_encoder": False}],
+)
 def test_a_smoke_run_through_the_evaluator_plans_every_episode_and_records_its_subgoals(overrides):
     method = leap(overrides)
     try:

@@ -226,15 +226,17 @@ class LatentReplayBuffer(EpisodeReplayBuffer):
             array[filled:] = 0
 
 
-def image_task_buffer(method: Any, latent_dim: int) -> LatentReplayBuffer:
-    """The latent buffer of an image method on the off-policy loop (RIG's family, LEAP): episodes of the task's horizon
-    with ``latent_dim`` latents, the method's capacity and relabelling, and the task's camera images."""
+def image_task_buffer(
+    method: Any, latent_dim: int, kind: type[LatentReplayBuffer] = LatentReplayBuffer
+) -> LatentReplayBuffer:
+    """The latent buffer (of class ``kind``) of an image method on the off-policy loop (RIG's family, LEAP): episodes of
+    the task's horizon with ``latent_dim`` latents, the method's capacity and relabelling, and the task's images."""
     if not hasattr(method.task, "state_task"):
         raise ValueError(
             f"{method.name} learns from images: {method.task_id!r} is not an image task (e.g. goalbench/VisualPusher-v1)"
         )
     config = method.config
-    return LatentReplayBuffer(
+    return kind(
         None,
         capacity=config.buffer_capacity,
         max_episode_steps=method.horizon,
