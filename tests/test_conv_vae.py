@@ -86,3 +86,21 @@ def test_rigs_representations_have_the_interface_its_loop_uses(representation, r
 
 def test_a_module_without_encode_decode_and_loss_is_not_a_representation():
     assert not isinstance(torch.nn.Linear(2, 2), Representation)
+
+
+def test_the_bernoulli_decoder_scores_pixels_by_binary_cross_entropy():
+    vae = ConvVAE(48, 4, likelihood="bernoulli", generator=torch.Generator().manual_seed(0))
+    x = images_to_tensor(square_images(3, 48, 0))
+    mean, log_var = vae.encode(x)
+    z = mean + torch.exp(0.5 * log_var) * torch.randn(mean.shape, generator=torch.Generator().manual_seed(5))
+    logits = vae.decoder(z)
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, x, reduction="none").flatten(1).sum(1)
+    kl = 0.5 * (log_var.exp() + mean**2 - 1 - log_var).sum(1)
+    expected = (bce + 2.0 * kl).mean()
+    torch.testing.assert_close(vae.loss(x, 2.0, torch.Generator().manual_seed(5)), expected)
+    decoded = vae.decode(mean)
+    torch.testing.assert_close(decoded, torch.sigmoid(vae.decoder(mean)))
+    assert 0.0 <= float(decoded.min()) and float(decoded.max()) <= 1.0
+    assert vae.log_density(x, torch.Generator().manual_seed(2), num_latents=3).shape == (3,)
+    with pytest.raises(ValueError, match=r"likelihood must be one of \['gaussian', 'bernoulli'\], got 'mse'"):
+        ConvVAE(48, 4, likelihood="mse", generator=torch.Generator())

@@ -13,7 +13,9 @@
 the latent's mean and log-variance; the decoder mirrors it with transposed convolutions of kernels 3, 3, 6 and
 strides 2, 2, 3, the sizes LEAP's appendix lists, which give back exactly 48 px; 84 px images work with the same
 layers). Inputs are images as float tensors (..., 3, H, W) in [0, 1] (``images_to_tensor``); the decoder's
-output has no activation and a fixed std, as above (identity variance: decoder_std = 1). The encoder's
+output has no activation and a fixed std, as above (identity variance: decoder_std = 1), or with
+``likelihood = "bernoulli"`` (LEAP's 2D Navigation VAE, App. D.2.2.1) its outputs are logits and the loss is the
+pixels' binary cross-entropy. The encoder's
 convolutions (``conv_layers``, ``CONV_CHANNELS``/``CONV_KERNELS``/``CONV_STRIDES``) are also the trunk of HER on
 pixels' networks (``baselines/her_pixels.py``).
 
@@ -36,6 +38,9 @@ import torch
 from torch import nn
 
 _LOG_2PI = math.log(2.0 * math.pi)
+# p(x|z): "gaussian", N(decoder mean, decoder_std² I); "bernoulli", independent pixels in [0, 1] (LEAP's 2D Navigation
+# VAE: binary cross-entropy, App. D.2.2.1)
+LIKELIHOODS = ("gaussian", "bernoulli")
 
 # Skew-Fit's encoder convolutions (App. C.2.3.5): filters, kernels and strides per layer.
 CONV_CHANNELS: tuple[int, ...] = (16, 32, 64)
@@ -143,14 +148,17 @@ class _GaussianVAE(nn.Module):
     decoder: nn.Module
     event_dims: int
 
-    def __init__(self, latent_dim: int, decoder_std: float) -> None:
+    def __init__(self, latent_dim: int, decoder_std: float, likelihood: str = "gaussian") -> None:
         super().__init__()
         if latent_dim < 1:
             raise ValueError(f"latent_dim must be positive, got {latent_dim}")
         if not decoder_std > 0:
             raise ValueError(f"decoder_std must be positive, got {decoder_std}")
+        if likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood must be one of {list(LIKELIHOODS)}, got {likelihood!r}")
         self.latent_dim = latent_dim
         self.decoder_std = float(decoder_std)
+        self.likelihood = likelihood
 
     def _initialise(self, generator: torch.Generator) -> None:
         _initialise(self, generator)
@@ -167,11 +175,16 @@ class _GaussianVAE(nn.Module):
         return mean, log_var
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        """Mean of p(x|z), shaped like one input per latent."""
-        return self._batched(self.decoder, z, 1)
+        """Mean of p(x|z), shaped like one input per latent (Bernoulli: the sigmoid of the decoder's logits)."""
+        out = self._batched(self.decoder, z, 1)
+        return torch.sigmoid(out) if self.likelihood == "bernoulli" else out
 
     def _decoder_log_prob(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         flat = lambda tensor: tensor.flatten(start_dim=tensor.dim() - self.event_dims)
+        if self.likelihood == "bernoulli":  # −BCE of x in [0, 1] against the logits, summed over the input
+            logits = flat(self._batched(self.decoder, z, 1))
+            target = flat(x).expand_as(logits)
+            return -nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="none").sum(dim=-1)
         mean = flat(self.decode(z))
         return _gaussian_log_prob(flat(x), mean, torch.full_like(mean, 2.0 * math.log(self.decoder_std)))
 
@@ -248,9 +261,10 @@ class ConvVAE(_GaussianVAE):
         strides: Sequence[int] = CONV_STRIDES,
         decoder_kernels: Sequence[int] = (3, 3, 6),
         decoder_strides: Sequence[int] = (2, 2, 3),
+        likelihood: str = "gaussian",
         generator: torch.Generator,
     ) -> None:
-        super().__init__(latent_dim, decoder_std)
+        super().__init__(latent_dim, decoder_std, likelihood)
         if not len(channels) == len(kernels) == len(strides) == len(decoder_kernels) == len(decoder_strides) >= 1:
             raise ValueError("channels, kernels, strides, decoder_kernels and decoder_strides need one entry per layer")
         side = conv_output_size(image_size, kernels, strides)
