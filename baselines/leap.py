@@ -1,7 +1,7 @@
 """LEAP, latent embeddings for abstracted planning (Nasiriany, Pong et al. 2019; thesis §4.2, Alg. 5, App. D.2.3).
 
-1. A β-VAE pretrained on the task's images (as RIG's, ``core/images.py``), then fixed; states and goals are its
-   encoder means z = e(x). 2. TDM (``tdm.py``, learned with TD3, Table D.1) on latents: Q_j(z, a, z_g, τ) =
+1. A β-VAE pretrained on the task's images (``core/images.py``; Bernoulli decoder, App. D.2.2.1), then fixed;
+   states and goals are its encoder means z = e(x). 2. TDM (``tdm.py``, learned with TD3, Table D.1) on latents: Q_j(z, a, z_g, τ) =
    −|f_j − z_g,j|, τ ~ U{0..tmax}, goals 20% original, 40% other stored states, 40% future (App. D.2.3.1).
 3. At act time, K subgoals z_1..z_K in latent space minimise Eq. 4.10 over segments of t = H/(K + 1) steps,
 
@@ -13,15 +13,16 @@
    1000 samples, top 5%, 15 iterations). The agent follows μ(z_t, z_1, τ), τ = t − 1 .. 0, and replans with one
    subgoal fewer at each segment's start; the last segment pursues z_g (Alg. 5).
 Ablations (config): ``plan_space = "pixels"`` (Fig 4.9's −latent: CEM over subgoal images, fed through e),
-``norm = "l1"`` (Fig D.2), ``optimiser = "adam"`` (Fig D.3: gradient steps on the same loss), λ (Fig D.4);
+``norm = "l1"`` (Fig D.2), ``optimiser`` "adam" | "rmsprop" | "sgd" | "lbfgs" (Fig D.3: gradient steps on the same
+loss, each plan's loss per step kept), λ (Fig D.4);
 ``planner = "none"`` is Fig 4.6's TDM-x: μ(z_t, z_g, τ) with τ cycling from tmax = x − 1 (HorizonCountdown);
 ``shared_encoder = False`` is Fig 4.9's −shared: actor and critics each encode the state image with their own
 convolutions (the VAE's layout, fresh weights, trained by the RL loss); subgoal states reach them as ψ(z_k).
 [NS] choices: τ runs over a segment as t − 1 .. 0 and tmax = 24 (TDM-25 with τ = 0 the last step); d sums V's
 components; V uses TD3's first critic; z_k goes to the networks as it is (``reproject`` decodes and re-encodes it);
 training explores toward e(g) with τ cycling per segment; CEM's generator is seeded per agent with a constant; the
-−latent ablation starts CEM at N(0.5, 0.5²) per pixel, clips to [0, 1] and puts the prior on e(x_k); Adam's steps
-and rate; the VAE is RIG's Gaussian-decoder ConvVAE (the thesis: BCE), β and data size as RIG's defaults; λ = 0.1
+−latent ablation starts CEM at N(0.5, 0.5²) per pixel, clips to [0, 1] and puts the prior on e(x_k); gradient
+optimisers' steps and rates; the VAE's β (7.5) and data size; Push and Reach needs ``vae_likelihood = "gaussian"`` (MSE); λ = 0.1
 (App. D.2.3.2; D.2.1.3's optimum 0.01 is the other value of the thesis). −shared: the thesis drops the *state*
 encoder (§4.2.1.3), so goals stay VAE latents z_g and f_j predicts the goal latent's dimension j from pixels, the
 reward, relabelling and plan space of LEAP unchanged; its start state is the observed image, not ψ(e(x)).
@@ -52,6 +53,7 @@ from .core.vae import (
     CONV_CHANNELS,
     CONV_KERNELS,
     CONV_STRIDES,
+    LIKELIHOODS,
     ConvVAE,
     conv_layers,
     conv_output_size,
@@ -70,7 +72,8 @@ from .tdm import (
 
 NORMS = ("inf", "l1")
 PLANNERS = ("subgoals", "none")
-OPTIMISERS = ("cem", "adam")
+OPTIMISERS = ("cem", "adam", "rmsprop", "sgd", "lbfgs")  # Fig D.3
+GRADIENT_OPTIMISERS = {"adam": torch.optim.Adam, "rmsprop": torch.optim.RMSprop, "sgd": torch.optim.SGD}
 PLAN_SPACES = ("latent", "pixels")
 PLANNER_SEED = (
     0  # [NS] every agent's CEM stream starts here: evaluations are reproducible and draw nothing of training's
@@ -93,7 +96,10 @@ class LEAPConfig(TDMConfig):
     relabel: RelabelConfig = field(default_factory=lambda: RelabelConfig(future=0.4, buffer=0.4))  # App. D.2.3.1
     tmax: int = 24  # [NS] TDM-25: τ ∈ {0..24} covers a 25-step segment (Tmax 100, K = 3)
     latent_dim: int = 16  # App. D.2.2.1
-    beta: float = 0.01  # [NS] RIG's value for this Gaussian decoder
+    # 2D Navigation's VAE (App. D.2.2.1): ConvVAE's layers (kernels 5, 3, 3 / 3, 3, 6), binary cross-entropy;
+    # "gaussian" (MSE, decoder_std) is Push and Reach's. β is [NS]: 7.5, the authors' released 2D Navigation VAE's
+    vae_likelihood: str = "bernoulli"
+    beta: float = 7.5
     decoder_std: float = 1.0
     pretrain_images: int = 10_000  # [NS] "images randomly sampled from our environment"
     pretrain_batches: int = 2_000  # [NS]
@@ -111,12 +117,18 @@ class LEAPConfig(TDMConfig):
     cem_population: int = 1_000  # App. D.2.3.2
     cem_elites: int = 50  # top 5%
     cem_iterations: int = 15
-    gradient_steps: int = 100  # [NS] Adam on Eq. 4.10
-    gradient_lr: float = 0.05  # [NS]
+    gradient_steps: int = 100  # [NS] steps (L-BFGS: iterations) of the gradient optimisers on Eq. 4.10
+    gradient_lr: float = 0.05  # [NS] Fig D.3 tunes it per optimiser (L-BFGS: the line search's initial step)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        choices = {"planner": PLANNERS, "norm": NORMS, "optimiser": OPTIMISERS, "plan_space": PLAN_SPACES}
+        choices = {
+            "vae_likelihood": LIKELIHOODS,
+            "planner": PLANNERS,
+            "norm": NORMS,
+            "optimiser": OPTIMISERS,
+            "plan_space": PLAN_SPACES,
+        }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name} must be one of {list(valid)}, got {getattr(self, name)!r}")
@@ -261,26 +273,38 @@ class CEM:
 
 @dataclass(frozen=True)
 class GradientPlanner:
-    """Adam on Eq. 4.10 from one draw of N(mean, diag std²) (Fig D.3's gradient-based optimisers)."""
+    """Fig D.3's gradient-based optimisers on Eq. 4.10 from one draw of N(mean, diag std²): Adam, RMSProp, SGD
+    (``steps`` steps of rate ``lr``) or L-BFGS (``steps`` iterations, initial step ``lr``, strong-Wolfe line search)."""
 
     steps: int
     lr: float
+    method: str = "adam"
 
     def minimise(
         self, objective: Callable[[torch.Tensor], torch.Tensor], mean: torch.Tensor, std: torch.Tensor,
         generator: torch.Generator,
     ) -> PlanResult:  # fmt: skip
         candidate = (mean + std * torch.randn((1, len(mean)), generator=generator).to(mean.device)).requires_grad_()
-        optimiser = torch.optim.Adam([candidate], lr=self.lr)
+        if self.method == "lbfgs":
+            optimiser = torch.optim.LBFGS([candidate], lr=self.lr, max_iter=1, line_search_fn="strong_wolfe")
+        elif self.method in GRADIENT_OPTIMISERS:
+            optimiser = GRADIENT_OPTIMISERS[self.method]([candidate], lr=self.lr)
+        else:
+            raise ValueError(f"method must be one of {[*GRADIENT_OPTIMISERS, 'lbfgs']}, got {self.method!r}")
         best, best_loss, losses = candidate.detach()[0], math.inf, []
+
+        def closure() -> torch.Tensor:  # every evaluation (L-BFGS's line search makes several a step) may be the best
+            nonlocal best, best_loss
+            optimiser.zero_grad(set_to_none=True)
+            loss = objective(candidate)[0]
+            if loss.item() < best_loss:
+                best, best_loss = candidate.detach()[0].clone(), loss.item()
+            loss.backward()
+            return loss
+
         with torch.enable_grad():
             for _ in range(self.steps):
-                loss = objective(candidate)[0]
-                if loss.item() < best_loss:
-                    best, best_loss = candidate.detach()[0].clone(), loss.item()
-                optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                optimiser.step()
+                optimiser.step(closure)
                 losses.append(best_loss)
         return PlanResult(best, best_loss, np.asarray(losses))
 
@@ -412,7 +436,7 @@ class LEAPAgent:
         self.planner: Planner = (
             CEM(config.cem_population, config.cem_elites, config.cem_iterations)
             if config.optimiser == "cem"
-            else GradientPlanner(config.gradient_steps, config.gradient_lr)
+            else GradientPlanner(config.gradient_steps, config.gradient_lr, config.optimiser)
         )
         self.plans: list[Plan] = []  # every plan of every episode, in order
         self.episodes = 0
@@ -527,8 +551,9 @@ class LEAP(OffPolicyGoalMethod):
         super().__init__(task_id, config, seed=seed, device=device)
         self.segment = cycle_length(config, self.horizon, config.tmax)
         self.vae = ConvVAE(
-            self.image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
-        )
+            self.image_shape[0], config.latent_dim, decoder_std=config.decoder_std, likelihood=config.vae_likelihood,
+            generator=self.generator,
+        )  # fmt: skip
         self.vae.to(self.device)
         self.started = False
         self.pretraining_losses = np.zeros(0)
@@ -607,6 +632,8 @@ class LEAP(OffPolicyGoalMethod):
             arrays["leap_subgoal_images"] = agent.subgoal_images(first)
             arrays["leap_segment_distances"] = first.distances
             arrays["leap_plan_losses"] = np.asarray([plan.loss for plan in agent.plans])
+            # (plans, iterations): each plan's best loss after each CEM iteration or optimiser step (Fig D.3, left)
+            arrays["leap_plan_loss_curves"] = np.stack([plan.losses for plan in agent.plans])
         return arrays
 
     @torch.no_grad()

@@ -66,13 +66,32 @@ def test_cem_finds_the_bottom_of_a_quadratic_bowl_evaluating_each_population_in_
     assert np.all(np.diff(result.losses) <= 0) and len(result.losses) == 20  # the best loss so far
 
 
-def test_adam_descends_the_same_bowl():
+@pytest.mark.parametrize(
+    ("method", "steps", "lr"), [("adam", 300, 0.05), ("rmsprop", 300, 0.01), ("sgd", 100, 0.1), ("lbfgs", 5, 1.0)]
+)
+def test_each_gradient_optimiser_descends_the_same_bowl_logging_its_loss_per_step(method, steps, lr):
     centre, calls = torch.tensor([1.0, -2.0]), []
-    result = GradientPlanner(steps=300, lr=0.05).minimise(
+    result = GradientPlanner(steps=steps, lr=lr, method=method).minimise(
         bowl(centre, calls), torch.zeros(2), torch.ones(2), torch.Generator().manual_seed(0)
     )
     torch.testing.assert_close(result.best, centre, atol=0.02, rtol=0)
-    assert calls == [(1, 2)] * 300 and result.losses[-1] < result.losses[0]
+    assert len(result.losses) == steps and np.all(np.diff(result.losses) <= 0) and result.losses[-1] < result.losses[0]
+    assert set(calls) == {(1, 2)} and (len(calls) == steps if method != "lbfgs" else len(calls) >= steps)
+    assert result.loss == pytest.approx(float((result.best - centre).square().sum()))
+
+
+def test_sgd_takes_plain_gradient_steps():
+    centre, calls = torch.tensor([1.0]), []
+    start = torch.randn((1, 1), generator=torch.Generator().manual_seed(0))  # the planner's own draw
+    result = GradientPlanner(steps=2, lr=0.1, method="sgd").minimise(
+        bowl(centre, calls), torch.zeros(1), torch.ones(1), torch.Generator().manual_seed(0)
+    )
+    once = start - 0.1 * 2 * (start - centre)  # x <- x - lr · 2(x - c); the best is the point evaluated last
+    torch.testing.assert_close(result.best, once[0])
+    with pytest.raises(ValueError, match=r"method must be one of \['adam', 'rmsprop', 'sgd', 'lbfgs'\], got 'bfgs'"):
+        GradientPlanner(steps=1, lr=0.1, method="bfgs").minimise(
+            bowl(centre, []), torch.zeros(1), torch.ones(1), torch.Generator()
+        )
 
 
 @pytest.mark.parametrize(("norm", "cost"), [("inf", 2.0), ("l1", 3.0)])
@@ -185,6 +204,14 @@ def test_bad_settings_and_goal_images_are_refused_with_what_is_valid():
             ),
             (r"norm must be one of \['inf', 'l1'\], got 'l2'", lambda: make_config(LEAPConfig, {"norm": "l2"})),
             (
+                r"optimiser must be one of \['cem', 'adam', 'rmsprop', 'sgd', 'lbfgs'\], got 'bfgs'",
+                lambda: make_config(LEAPConfig, {"optimiser": "bfgs"}),
+            ),
+            (
+                r"vae_likelihood must be one of \['gaussian', 'bernoulli'\], got 'bce'",
+                lambda: make_config(LEAPConfig, {"vae_likelihood": "bce"}),
+            ),
+            (
                 r"planner must be one of \['subgoals', 'none'\], got 'greedy'",
                 lambda: make_config(LEAPConfig, {"planner": "greedy"}),
             ),
@@ -255,7 +282,12 @@ def test_minus_shared_learns_its_own_image_encoders_on_stored_images_and_plans_t
 
 @pytest.mark.parametrize(
     "overrides",
-    [{}, {"plan_space": "pixels", "optimiser": "adam", "gradient_steps": 3}, {"shared_encoder": False}],
+    [
+        {},
+        {"plan_space": "pixels", "optimiser": "adam", "gradient_steps": 3},
+        {"optimiser": "lbfgs", "gradient_steps": 2},
+        {"shared_encoder": False},
+    ],
 )
 def test_a_smoke_run_through_the_evaluator_plans_every_episode_and_records_its_subgoals(overrides):
     method = leap(overrides)
@@ -270,8 +302,26 @@ def test_a_smoke_run_through_the_evaluator_plans_every_episode_and_records_its_s
         recording = method.recording()
         assert recording["leap_subgoals"].shape == (3, 4) and recording["leap_segment_distances"].shape == (4,)
         assert recording["leap_subgoal_images"].shape == (3, 48, 48, 3) and len(recording["leap_plan_losses"]) == 15
+        iterations = overrides.get("gradient_steps", TINY["cem_iterations"])
+        assert recording["leap_plan_loss_curves"].shape == (15, iterations)
+        np.testing.assert_array_equal(recording["leap_plan_loss_curves"][:, -1], recording["leap_plan_losses"])
     finally:
         method.close()
+
+
+def test_the_default_vae_is_the_thesis_2d_navigation_vae():
+    method = leap()
+    vae = method.vae
+    convolutions = [layer for layer in vae.encoder if isinstance(layer, torch.nn.Conv2d)]
+    transposed = [layer for layer in vae.decoder if isinstance(layer, torch.nn.ConvTranspose2d)]
+    assert [(layer.kernel_size[0], layer.stride[0], layer.out_channels) for layer in convolutions] == [
+        (5, 3, 16), (3, 2, 32), (3, 2, 64),
+    ]  # fmt: skip
+    assert [(layer.kernel_size[0], layer.stride[0], layer.in_channels) for layer in transposed] == [
+        (3, 2, 64), (3, 2, 32), (6, 3, 16),
+    ]  # fmt: skip
+    assert vae.likelihood == "bernoulli" and LEAPConfig().latent_dim == 16
+    method.close()
 
 
 def test_leap_is_registered():
