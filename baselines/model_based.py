@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -35,7 +35,7 @@ import torch
 from torch import nn
 
 from ..benchmark.interfaces import Method
-from ..envs.core import GoalTask, reset_for_next_episode
+from ..envs.core import OBSERVATION_KEYS, GoalTask, reset_for_next_episode
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import make_goal_task
 from .core.replay import EpisodeReplayBuffer, RelabelConfig
@@ -49,7 +49,7 @@ StateReward = Callable[[np.ndarray, np.ndarray], np.ndarray]
 Dynamics = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def _positive_int(name: str, value: Any) -> None:
+def positive_int(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name} must be a positive integer (at least 1), got {value!r}")
 
@@ -69,7 +69,7 @@ class ModelBasedConfig:
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(size) for size in self.hidden_sizes)
         for name in ("batch_size", "buffer_capacity", "statistics_episodes", "num_sequences", "planning_horizon"):
-            _positive_int(name, getattr(self, name))
+            positive_int(name, getattr(self, name))
         if isinstance(self.updates_per_step, bool) or not isinstance(self.updates_per_step, int):
             raise ValueError(f"updates_per_step must be a non-negative integer, got {self.updates_per_step!r}")
         if self.updates_per_step < 0:
@@ -80,22 +80,13 @@ class ModelBasedConfig:
             raise ValueError(f"hidden_sizes must be positive layer widths, got {list(self.hidden_sizes)}")
 
 
-class DynamicsModel(nn.Module):
-    """f_θ on normalised (s, a), predicting the normalised state change; the statistics are buffers of the module,
-    so a copy of it (and its checkpoint) carries them."""
+class NormalisedTransitions(nn.Module):
+    """The normalisation of a dynamics model's inputs and targets (module docstring's ŝ, â and normalised Δs): per-
+    dimension statistics held as buffers of the module, so a copy of a model (and its checkpoint) carries them. The
+    models of this baseline and of PETS (``pets.py``) extend it."""
 
-    def __init__(
-        self,
-        observation_dim: int,
-        action_dim: int,
-        hidden_sizes: tuple[int, ...],
-        *,
-        generator: torch.Generator,
-        device: torch.device,
-    ) -> None:
+    def __init__(self, observation_dim: int, action_dim: int, *, device: torch.device) -> None:
         super().__init__()
-        self.network = mlp([observation_dim + action_dim, *hidden_sizes, observation_dim])
-        materialise(self.network, generator, device)
         for name, size in (("state", observation_dim), ("action", action_dim), ("delta", observation_dim)):
             self.register_buffer(f"{name}_mean", torch.zeros(size, device=device))
             self.register_buffer(f"{name}_std", torch.ones(size, device=device))
@@ -112,41 +103,91 @@ class DynamicsModel(nn.Module):
                 self.statistic(f"{name}_mean").copy_(torch.as_tensor(rows.mean(axis=0)))
                 self.statistic(f"{name}_std").copy_(torch.as_tensor(np.maximum(rows.std(axis=0), MIN_STD)))
 
-    def normalised_delta(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """f_θ(ŝ, â): the predicted normalised state change, (B, obs_dim)."""
-        normalised = torch.cat(
+    def normalised_inputs(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """concat(ŝ, â) over the last axis."""
+        return torch.cat(
             [
                 (states - self.statistic("state_mean")) / self.statistic("state_std"),
                 (actions - self.statistic("action_mean")) / self.statistic("action_std"),
             ],
             dim=-1,
         )
-        return self.network(normalised)
+
+    def normalised_target(self, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        """(s′ − s − μ_Δ) / σ_Δ: what the model predicts."""
+        return (next_states - states - self.statistic("delta_mean")) / self.statistic("delta_std")
+
+    def next_states(self, states: torch.Tensor, normalised_delta: torch.Tensor) -> torch.Tensor:
+        """s + μ_Δ + σ_Δ · (a normalised state change)."""
+        return states + self.statistic("delta_mean") + self.statistic("delta_std") * normalised_delta
+
+
+class DynamicsModel(NormalisedTransitions):
+    """f_θ on normalised (s, a), predicting the normalised state change."""
+
+    def __init__(
+        self,
+        observation_dim: int,
+        action_dim: int,
+        hidden_sizes: tuple[int, ...],
+        *,
+        generator: torch.Generator,
+        device: torch.device,
+    ) -> None:
+        super().__init__(observation_dim, action_dim, device=device)
+        self.network = mlp([observation_dim + action_dim, *hidden_sizes, observation_dim])
+        materialise(self.network, generator, device)
+
+    def normalised_delta(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """f_θ(ŝ, â): the predicted normalised state change, (B, obs_dim)."""
+        return self.network(self.normalised_inputs(states, actions))
 
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
-        target = (next_states - states - self.statistic("delta_mean")) / self.statistic("delta_std")
+        target = self.normalised_target(states, next_states)
         return (self.normalised_delta(states, actions) - target).square().mean()
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """The predicted next states s + μ_Δ + σ_Δ · f_θ(ŝ, â), (B, obs_dim)."""
-        delta = self.statistic("delta_mean") + self.statistic("delta_std") * self.normalised_delta(states, actions)
-        return states + delta
+        return self.next_states(states, self.normalised_delta(states, actions))
+
+
+def goal_indices(task: GoalTask) -> np.ndarray:
+    """Where a task's achieved goal lies in its state: the dimensions it names (``goal_names``), or the whole state
+    where its achieved goal is its observation (the same space: the point-mass and pusher tasks)."""
+    if task.goal_names:
+        return task.observation_indices(task.goal_names)
+    spaces = task.observation_space
+    assert isinstance(spaces, gym.spaces.Dict)
+    if spaces["observation"] == spaces["achieved_goal"]:
+        shape = spaces["observation"].shape
+        assert shape is not None  # a Box's
+        return np.arange(int(np.prod(shape)))
+    raise ValueError(
+        f"a model-based planner needs a task whose goal dimensions are named state dimensions (goal_names) or whose "
+        f"achieved goal is its observation; {type(task).__name__} names none and its achieved goal "
+        f"{spaces['achieved_goal']} is not its observation {spaces['observation']}"
+    )
 
 
 def task_state_reward(task: GoalTask) -> StateReward:
     """The task's own reward of (predicted) states: its ``compute_reward`` on the goal's dimensions of each state."""
-    if not task.goal_names:
-        raise ValueError(
-            f"the model-based planner needs a task whose goal dimensions are named state dimensions (goal_names); "
-            f"{type(task).__name__} names none"
-        )
-    indices = task.observation_indices(task.goal_names)
+    indices = goal_indices(task)
 
     def reward(states: np.ndarray, goal: np.ndarray) -> np.ndarray:
         achieved = np.asarray(states, dtype=np.float64)[..., indices]
         return task.compute_reward(achieved, np.broadcast_to(goal, achieved.shape), None)
 
     return reward
+
+
+class Planner(Protocol):
+    """MPC through a learned model: the action to take in ``state`` for ``goal``, planned afresh at every step."""
+
+    def reset(self) -> None:
+        """Start an episode (forget what the last episode's plans carry over)."""
+        ...
+
+    def plan(self, state: np.ndarray, goal: np.ndarray, generator: torch.Generator) -> np.ndarray: ...
 
 
 class RandomShootingPlanner:
@@ -163,12 +204,15 @@ class RandomShootingPlanner:
         horizon: int,
         device: torch.device,
     ) -> None:
-        _positive_int("num_sequences", num_sequences)
-        _positive_int("planning horizon", horizon)
+        positive_int("num_sequences", num_sequences)
+        positive_int("planning horizon", horizon)
         self.dynamics, self.reward = dynamics, reward
         self.low = torch.as_tensor(action_low, dtype=torch.float32, device=device)
         self.high = torch.as_tensor(action_high, dtype=torch.float32, device=device)
         self.num_sequences, self.horizon, self.device = int(num_sequences), int(horizon), device
+
+    def reset(self) -> None:
+        pass  # every plan starts from fresh random sequences
 
     @torch.no_grad()
     def plan(self, state: np.ndarray, goal: np.ndarray, generator: torch.Generator) -> np.ndarray:
@@ -189,14 +233,86 @@ class RandomShootingPlanner:
 class ModelBasedAgent:
     """The evaluation agent: the planner on a frozen copy of the model, with its own copy of the planning noise."""
 
-    def __init__(self, planner: RandomShootingPlanner, generator: torch.Generator) -> None:
+    def __init__(self, planner: Planner, generator: torch.Generator) -> None:
         self._planner, self._generator = planner, generator
 
     def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
-        pass
+        self._planner.reset()
 
     def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         return self._planner.plan(observation["observation"], observation["desired_goal"], self._generator)
+
+
+Model = TypeVar("Model", bound=nn.Module)
+EpisodeResult = TypeVar("EpisodeResult")
+
+
+def box_goal_task(method: str, task_id: str) -> tuple[gym.Env, GoalTask, int, np.ndarray, np.ndarray]:
+    """:func:`make_goal_task`'s env, task and horizon, and the action box's bounds (float64): a planner's search space."""
+    env, task, horizon = make_goal_task(method, task_id)
+    action_space = env.action_space
+    if not isinstance(action_space, gym.spaces.Box):
+        raise TypeError(f"{method} needs a Box action space, got {action_space} for {task_id!r}")
+    return env, task, horizon, action_space.low.astype(np.float64), action_space.high.astype(np.float64)
+
+
+def train_in_episodes(
+    units: int, horizon: int, env_steps: Callable[[], int], run_episode: Callable[[int], EpisodeResult]
+) -> list[EpisodeResult]:
+    """Whole episodes (``run_episode(steps)``) until ``units`` env steps are taken: exactly ``units``, the last
+    episode truncated at the chunk's end where the task has not ended it before."""
+    positive_int("units", units)
+    start, results = env_steps(), []
+    while env_steps() - start < units:
+        results.append(run_episode(min(horizon, start + units - env_steps())))
+    return results
+
+
+def planning_agent(
+    model: Model, make_planner: Callable[[Model], Planner], generator: torch.Generator
+) -> ModelBasedAgent:
+    """The evaluation agent of a model-based method: its planner on a frozen copy of ``model``, with a copy of the
+    planning noise, so that evaluating leaves training exactly as it was."""
+    frozen = copy.deepcopy(model).requires_grad_(False)
+    noise = torch.Generator().manual_seed(0)
+    noise.set_state(generator.get_state())
+    return ModelBasedAgent(make_planner(frozen), noise)
+
+
+@dataclass
+class CollectedEpisode:
+    """One episode as :func:`collect_episode` saw it."""
+
+    rows: dict[str, np.ndarray]  # the GoalTask keys, (T + 1, dim) each: s_0 .. s_T
+    actions: np.ndarray  # (T, action_dim)
+    episode_return: float
+
+
+def collect_episode(
+    env: gym.Env,
+    seed: int,
+    steps: int,
+    act: Callable[[dict[str, np.ndarray]], np.ndarray],
+    after_step: Callable[[], None],
+) -> CollectedEpisode:
+    """An episode of at most ``steps`` steps from a reset seeded by ``seed``: ``act`` picks each action, ``after_step``
+    runs after each transition (a model update, a count), and the episode ends early where the task ends it."""
+    observation, _ = reset_for_next_episode(env, seed)
+    rows = {key: [observation[key]] for key in OBSERVATION_KEYS}
+    actions, rewards = [], []
+    for _ in range(steps):
+        action = act(observation)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        for key, values in rows.items():
+            values.append(observation[key])
+        actions.append(action)
+        rewards.append(float(reward))
+        after_step()
+        if terminated or truncated:
+            break
+    return CollectedEpisode(
+        {key: np.asarray(values) for key, values in rows.items()}, np.asarray(actions), sum(rewards)
+    )
 
 
 class ModelBased(Method):
@@ -221,11 +337,7 @@ class ModelBased(Method):
 
     def __init__(self, task_id: str, config: ModelBasedConfig, *, seed: int, device: str = "cpu") -> None:
         super().__init__(task_id, config, seed=seed, device=device)
-        self.env, self.task, self.horizon = make_goal_task(self.name, task_id)
-        action_space = self.env.action_space
-        if not isinstance(action_space, gym.spaces.Box):
-            raise TypeError(f"{self.name} needs a Box action space, got {action_space} for {task_id!r}")
-        self.action_low, self.action_high = action_space.low.astype(np.float64), action_space.high.astype(np.float64)
+        self.env, self.task, self.horizon, self.action_low, self.action_high = box_goal_task(self.name, task_id)
         reward = task_state_reward(self.task)
         self.buffer = EpisodeReplayBuffer.for_task(self.task, capacity=config.buffer_capacity, relabel=RelabelConfig())
         self.rng = np.random.default_rng(seed)
@@ -267,12 +379,9 @@ class ModelBased(Method):
         return self.episodes >= self.config.statistics_episodes
 
     def train(self, units: int) -> dict[str, float]:
-        _positive_int("units", units)
-        start, returns, losses = self.env_steps, [], []
-        while self.env_steps - start < units:  # the chunk's last episode is truncated at its end (see the loop's)
-            episode_return, episode_losses = self._run_episode(min(self.horizon, start + units - self.env_steps))
-            returns.append(episode_return)
-            losses.extend(episode_losses)
+        episodes = train_in_episodes(units, self.horizon, lambda: self.env_steps, self._run_episode)
+        returns = [episode_return for episode_return, _ in episodes]
+        losses = [loss for _, episode_losses in episodes for loss in episode_losses]
         if losses:
             self.last_loss = float(np.mean(losses))
         diagnostics = {"episode_return": float(np.mean(returns)), "buffer_transitions": float(len(self.buffer))}
@@ -281,31 +390,24 @@ class ModelBased(Method):
         return diagnostics | ({} if np.isnan(self.last_loss) else {"model_loss": self.last_loss})
 
     def _run_episode(self, steps: int) -> tuple[float, list[float]]:
-        observation, _ = reset_for_next_episode(self.env, int(self.rng.integers(2**31)))
-        rows = {key: [observation[key]] for key in ("observation", "achieved_goal", "desired_goal")}
-        actions, rewards, losses = [], [], []
-        planning = self.planning
-        for _ in range(steps):
+        planning, losses = self.planning, []
+
+        def act(observation: dict[str, np.ndarray]) -> np.ndarray:
             if planning:  # no exploration noise beyond the random sequences ([NS])
-                action = self.planner.plan(observation["observation"], observation["desired_goal"], self.generator)
-            else:
-                action = self.rng.uniform(self.action_low, self.action_high)
-            observation, reward, terminated, truncated, _ = self.env.step(action)
-            for key, values in rows.items():
-                values.append(observation[key])
-            actions.append(action)
-            rewards.append(float(reward))
+                return self.planner.plan(observation["observation"], observation["desired_goal"], self.generator)
+            return self.rng.uniform(self.action_low, self.action_high)
+
+        def after_step() -> None:
             self.env_steps += 1
             if planning:
                 losses.extend(self._update() for _ in range(self.config.updates_per_step))
-            if terminated or truncated:
-                break
-        states, action_rows = np.asarray(rows["observation"]), np.asarray(actions)
-        self.buffer.add_episode({key: np.asarray(values) for key, values in rows.items()}, action_rows)
+
+        episode = collect_episode(self.env, int(self.rng.integers(2**31)), steps, act, after_step)
+        self.buffer.add_episode(episode.rows, episode.actions)
         self.episodes += 1
         if not planning:
-            self._collect_statistics(states, action_rows)
-        return float(sum(rewards)), [loss for loss in losses if loss is not None]
+            self._collect_statistics(episode.rows["observation"], episode.actions)
+        return episode.episode_return, [loss for loss in losses if loss is not None]
 
     def _collect_statistics(self, states: np.ndarray, actions: np.ndarray) -> None:
         """Keep a normalisation episode's rows; after the N-th, set the model's statistics from all of them."""
@@ -330,10 +432,7 @@ class ModelBased(Method):
         return float(loss.item())
 
     def agent(self) -> ModelBasedAgent:
-        model = copy.deepcopy(self.model).requires_grad_(False)
-        generator = torch.Generator().manual_seed(0)
-        generator.set_state(self.generator.get_state())  # a copy: evaluating leaves training's noise as it was
-        return ModelBasedAgent(self._planner(model, self.planner.reward), generator)
+        return planning_agent(self.model, lambda model: self._planner(model, self.planner.reward), self.generator)
 
     def close(self) -> None:
         self.env.close()

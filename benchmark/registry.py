@@ -49,6 +49,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "model-based": "goalbench.baselines.model_based:ModelBased",
     "tdm": "goalbench.baselines.tdm:TDM",
     "leap": "goalbench.baselines.leap:LEAP",
+    "pets": "goalbench.baselines.pets:PETS",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

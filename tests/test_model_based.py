@@ -147,8 +147,13 @@ def test_the_planner_reward_is_the_task_reward_on_the_goal_dimensions_of_states(
     goal = np.array([0.7, 0.1, 0.7, 0.1])
     expected = shaped_reward(states[..., 6:10], np.broadcast_to(goal, (15, 32, 4)))  # hand XY, puck XY
     np.testing.assert_allclose(reward(states, goal), expected)
-    with pytest.raises(ValueError, match="names none"):
-        task_state_reward(gym.make("goalbench/Box2D-smoke-v1").unwrapped)
+    # A task whose achieved goal is its observation (the point mass): the whole state; else named dimensions only.
+    point_reward = task_state_reward(gym.make("goalbench/Box2D-smoke-v1").unwrapped)
+    np.testing.assert_allclose(
+        point_reward(states[..., :2], goal[:2]), -np.linalg.norm(states[..., :2] - goal[:2], axis=-1)
+    )
+    with pytest.raises(ValueError, match="names none and its achieved goal"):
+        task_state_reward(gym.make("goalbench/AntLabyrinth-smoke-v1").unwrapped)
 
 
 @pytest.mark.parametrize(

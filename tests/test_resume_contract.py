@@ -156,6 +156,23 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         },
         40,
     ),
+    # PETS: the random episode and a training round, then 20 planned steps (CEM's warm start) in the first chunk.
+    "pets": (
+        "goalbench/Navigation2D-smoke-v1",
+        {
+            "ensemble_size": 2,
+            "hidden_sizes": [16, 16],
+            "weight_decays": [1e-4, 1e-4, 1e-4],
+            "particles": 2,
+            "population": 8,
+            "elites": 2,
+            "iterations": 2,
+            "planning_horizon": 3,
+            "batch_size": 16,
+            "buffer_capacity": 400,
+        },
+        60,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

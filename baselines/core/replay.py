@@ -409,6 +409,14 @@ class EpisodeReplayBuffer:
         """Rewards of the sampled rows (flat transition indices), recomputed for their possibly relabelled goals."""
         return np.asarray(self.task.compute_reward(next_achieved_goal, goal, {}), dtype=np.float32)
 
+    def transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every stored transition as (observations, actions, next observations), (n, ·) float32 copies, slot by slot
+        (PETS trains on all of them, ``pets.py``)."""
+        filled = self.num_episodes
+        stored = np.arange(self.max_episode_steps) < self._lengths[:filled, None]
+        observations = self._observations[:filled]
+        return observations[:, :-1][stored], self._actions[:filled][stored], observations[:, 1:][stored]
+
     def sample_achieved_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Next achieved goals of ``n`` uniformly drawn stored transitions, (n, goal_dim) float32."""
         slot, step = self._sample_transitions(n, rng)
