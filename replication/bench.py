@@ -4,6 +4,7 @@
     goalbench-bench her-fetchpush --steps 3000 --seeds 3 --success-steps 50000 --workers 2 --json bench.json
     goalbench-bench render --size 48 --frames 300 [--task goalbench/VisualDoor-v1]
     goalbench-bench tdm [--steps 300] [--device cuda]
+    goalbench-bench leap [--steps 300] [--device cuda]
 
 ``her-fetchpush`` trains goalbench HER+SAC and Stable-Baselines3 HER+SAC (the optional ``bench`` extra) on
 FetchPush with identical hyperparameters (2×256 networks, batch 256, 1M buffer, learning rate 1e-3, γ 0.95,
@@ -19,7 +20,9 @@ default rendering of the same scene and camera, in the same run.
 
 ``tdm`` (``bench_tdm.py``) prints env steps/s of TDM (I = 1, 5, 10) and of the model-based MPC baseline on the
 7-DoF Reacher and the Ant, and the TDM and DDPG updates' GFLOP/s beside their layer matmuls alone, with the rule
-that TDM's update is no slower than DDPG's by more than its share of FLOPs. Timings belong here, never in tests.
+that TDM's update is no slower than DDPG's by more than its share of FLOPs. ``leap`` (``bench_leap.py``) prints
+LEAP's plan time per replanning step and env steps/s on 2D Navigation, its renderer's frames/s (rule: > 5,000) and
+the ant's plan cost at the thesis's CEM sizes. Timings belong here, never in tests.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from ..baselines.her import HER, HERConfig
 from ..benchmark.interfaces import Method, config_to_dict, make_config
 from ..benchmark.registry import protocol_for
 from ..envs.image_goal import ImageGoalEnv
-from . import bench_tdm
+from . import bench_leap, bench_tdm
 from .runner import git_commit, package_versions
 from .stats import Interval, stratified_bootstrap_ci
 
@@ -348,7 +351,7 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="goalbench-bench", description=(__doc__ or "").split("\n\n")[0])
-    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm}")
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm,leap}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
     her.add_argument(
         "--steps",
@@ -378,7 +381,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     tdm = sub.add_parser("tdm", help="env steps/s of TDM and MPC, TDM's update vs DDPG's")
     bench_tdm.add_arguments(tdm)
-    for command in (her, views, tdm):
+    leap = sub.add_parser("leap", help="LEAP's plan time, env steps/s and renderer frames/s; the ant's plan cost")
+    bench_leap.add_arguments(leap)
+    for command in (her, views, tdm, leap):
         command.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
     if args.benchmark == "her-fetchpush":
@@ -387,6 +392,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.benchmark == "tdm":
         bench_tdm.check_arguments(tdm, args)
         result = bench_tdm.run(args)
+    elif args.benchmark == "leap":
+        bench_leap.check_arguments(leap, args)
+        result = bench_leap.run(args)
     else:
         if args.size < 8 or args.frames < 1:
             views.error("--size must be >= 8 and --frames >= 1")

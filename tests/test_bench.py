@@ -125,3 +125,22 @@ def test_tdm_benchmark_rejects_bad_sizes(capsys):
     with pytest.raises(SystemExit):
         bench.main(["tdm", "--steps", "0", "--hidden", "0"])
     assert "--steps, --hidden must be >= 1" in capsys.readouterr().err
+
+
+def test_leap_benchmark_prints_every_line(tmp_path, capsys):
+    out = tmp_path / "leap.json"
+    tiny = ["--steps", "1", "--hidden", "4", "--batch", "8", "--population", "20", "--iterations", "1"]
+    ant = ["--ant-samples", "10", "--ant-timed-iterations", "1", "--frames", "10"]
+    task = "goalbench/VisualNavigation2D-smoke-v1"
+    assert bench.main(["leap", "--task", task, *tiny, *ant, "--json", str(out)]) == 0
+    numbers = json.loads(out.read_text())
+    assert numbers["subgoals"] == [3, 2, 1] and len(numbers["plan_s"]) == 3  # K = 3: replanned at 3 segment starts
+    for key in ("rate", "other_step_ms", "frames_per_s", "ant_plan_s"):
+        assert numbers[key] > 0, key
+    assert numbers["renderer_verdict"] in ("PASS", "FAIL")
+    printed = capsys.readouterr().out
+    for line in ("replanning with K = 3 subgoals", "env steps/s", "frames/s", "no state VAE", "10 samples x 50"):
+        assert line in printed, line
+    with pytest.raises(SystemExit):
+        bench.main(["leap", "--population", "10"])
+    assert "--population must be >= 20" in capsys.readouterr().err
