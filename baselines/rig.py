@@ -19,6 +19,10 @@ Evaluation encodes each test goal *image* once and acts deterministically on e(s
 values: ``reward`` (Figs 3.4, C.2: ``latent_distance``; ``log_probability``, −‖z′ − z_g‖ weighted by the encoder
 precision exp(−log σ²(s′)); ``pixel_mse``, −‖x′ − x̂_g‖ to the decoded goal), ``relabel`` (Figs 3.5, C.1) and
 online vs offline VAE training (Fig C.3: ``pretrain_images = 0``; ``vae_train_every = 0`` never trains it).
+Fig 4.6's RIG and HER baselines (replication/specs/fig-4.6.toml) are configs too: ``reward = "latent_l1"`` (LEAP's
+distance, −‖z′ − z_g‖₁) or ``"latent_indicator"`` (HER's sparse −[‖z′ − z_g‖₁ ≥ ``indicator_threshold``]), the
+relabelling's ``buffer`` source (App. D.2.3.1's 40% stored states), ``vae_likelihood = "bernoulli"`` (LEAP's 2D
+Navigation VAE) and ``exploration_goals = "task"`` (each episode pursues e(g) of the task's goal image, HER's goals).
 Diagnostics add the entropy of proposed goals and of stored states in ground-truth state space
 (``baselines/core/goal_coverage.py``) and, on the pickup task, ``cumulative_pickups`` (Fig 3.15). The settings the
 thesis leaves open are listed in the specs that run RIG (fig-3.3's "Unstated RIG settings", fig-c.3).
@@ -41,10 +45,11 @@ from .core.images import collect_random_images, fit_latent_prior, pretrain_vae
 from .core.latent_buffer import LatentDistanceReward, LatentReplayBuffer, NextStates, image_task_buffer
 from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
 from .core.replay import GoalSource, RelabelConfig
-from .core.vae import ConvVAE, Representation, RepresentationFactory, images_to_tensor
+from .core.vae import LIKELIHOODS, ConvVAE, Representation, RepresentationFactory, images_to_tensor
 
-RewardKind = Literal["latent_distance", "log_probability", "pixel_mse"]
-REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse")
+RewardKind = Literal["latent_distance", "log_probability", "pixel_mse", "latent_l1", "latent_indicator"]
+REWARD_KINDS: tuple[str, ...] = ("latent_distance", "log_probability", "pixel_mse", "latent_l1", "latent_indicator")
+EXPLORATION_GOALS = ("imagined", "task")
 
 
 @dataclass
@@ -60,11 +65,17 @@ class RIGConfig(OffPolicyConfig):
     ou_theta: float = 0.15  # Table C.1: OU exploration, θ = 0.15, σ = 0.3
     ou_sigma: float = 0.3
     reward: str = "latent_distance"  # Eq. 3.1 with A = I; Fig 3.4's ablations: "log_probability", "pixel_mse"
+    # Fig 4.6's baselines: "latent_l1" is LEAP's distance, −‖z′ − z_g‖₁ (the sum of its TDM's per-dimension rewards);
+    # "latent_indicator" HER's sparse reward on it, −[‖z′ − z_g‖₁ ≥ indicator_threshold].
+    indicator_threshold: float | None = None
+    # "imagined": RIG's goals z_g ~ p(z); "task": each episode pursues e(g) of the task's own goal image (HER's goals).
+    exploration_goals: str = "imagined"
     latent_dim: int = 4  # [NS] for RIG (the authors' pusher code: 4); the specs set 8 and 16 on the pushers
     # Table C.1's β = 5 is relative to a likelihood scale the thesis does not give; with this summed unit-variance
     # Gaussian decoder, 0.01 is the value measured to keep the puck's position decodable from the latent.
     beta: float = 0.01
     decoder_std: float = 1.0  # fixed std of the Gaussian decoder (identity variance, App. C.2.3.5)
+    vae_likelihood: str = "gaussian"  # "bernoulli": LEAP's 2D Navigation VAE (App. D.2.2.1: binary cross-entropy)
     pretrain_images: int = 10_000  # §3.1.2: 10,000 images (100 for Visual Reacher, set by its spec)
     pretrain_batches: int = 2_000  # [NS] minibatches of pretraining
     vae_batch_size: int = 128  # the authors' VAE batch
@@ -84,9 +95,23 @@ class RIGConfig(OffPolicyConfig):
             )
         if self.reward not in REWARD_KINDS:
             raise ValueError(f"unknown RIG reward {self.reward!r}; valid rewards: {list(REWARD_KINDS)}")
-        if self.relabel.sampler or self.relabel.buffer:
+        if (self.reward == "latent_indicator") != (self.indicator_threshold is not None):
             raise ValueError(
-                "RIG relabels with future and prior (env) goals only; sampler and buffer fractions must be 0"
+                "indicator_threshold is the latent_indicator reward's ε and only its: give a positive number with "
+                f"reward = 'latent_indicator' and none otherwise, got reward {self.reward!r}, "
+                f"indicator_threshold {self.indicator_threshold!r}"
+            )
+        if self.indicator_threshold is not None and not self.indicator_threshold > 0:
+            raise ValueError(f"indicator_threshold must be positive, got {self.indicator_threshold}")
+        if self.exploration_goals not in EXPLORATION_GOALS:
+            raise ValueError(
+                f"exploration_goals must be one of {list(EXPLORATION_GOALS)}, got {self.exploration_goals!r}"
+            )
+        if self.vae_likelihood not in LIKELIHOODS:
+            raise ValueError(f"vae_likelihood must be one of {list(LIKELIHOODS)}, got {self.vae_likelihood!r}")
+        if self.relabel.sampler:
+            raise ValueError(
+                "RIG relabels with future and prior (env) goals and stored states (buffer) only; the sampler fraction must be 0"
             )
         for name in ("latent_dim", "vae_batch_size", "pretrain_batches", "vae_train_batches", "prior_images"):
             if getattr(self, name) < 1:
@@ -116,9 +141,11 @@ class LatentGoalReward(LatentDistanceReward):
         decode_goals: Any,
         proposed_goals: GoalSource | None = None,
         add_bonus: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        indicator_threshold: float | None = None,
     ) -> None:
         super().__init__(np.zeros(latent_dim), np.ones(latent_dim))  # N(0, I) until a prior is fitted
         self.kind = kind
+        self._indicator_threshold = indicator_threshold  # ε of the latent_indicator reward
         self._decode_goals = decode_goals  # latents (n, d) -> images (n, H, W, 3) float in [0, 1]
         self._proposed_goals = proposed_goals  # (n, rng) -> goal latents (n, latent_dim)
         self._add_bonus = add_bonus  # (goal reward (n,), next-state rows (n,)) -> reward with the bonus
@@ -144,6 +171,11 @@ class LatentGoalReward(LatentDistanceReward):
         difference = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
         if self.kind == "latent_distance":
             return -np.linalg.norm(difference, axis=-1)
+        if self.kind == "latent_l1":
+            return -np.abs(difference).sum(axis=-1)
+        if self.kind == "latent_indicator":
+            assert self._indicator_threshold is not None  # RIGConfig requires it with this reward
+            return -(np.abs(difference).sum(axis=-1) >= self._indicator_threshold).astype(np.float64)
         if not isinstance(info, NextStates):
             raise ValueError(f"the {self.kind} reward needs the next states (a NextStates info from the latent buffer)")
         if self.kind == "log_probability":
@@ -256,9 +288,7 @@ class RIG(OffPolicyGoalMethod):
         assert isinstance(goal_reward, LatentGoalReward)  # relabelling_task's
         self.goal_reward = goal_reward  # the fitted prior lives in the relabelling task
         image_shape = self.image_shape
-        self.vae: Representation = self.representation(
-            image_shape[0], config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
-        )
+        self.vae: Representation = self._build_representation(config)
         self.vae.to(self.device)
         self.vae_optimizer = torch.optim.Adam(self.vae.parameters(), lr=config.vae_lr)
         self.dataset = np.zeros((0, *image_shape), dtype=np.uint8)  # D, collected at the first train() call
@@ -275,6 +305,26 @@ class RIG(OffPolicyGoalMethod):
         self.vae_data = self.vae_training(self)
         self.bonus = None if self.reward_bonus is None else self.reward_bonus(self)
         self.goals = (PriorGoals if self.vae_data.prior_goals_only else self.goal_proposer)(self)
+
+    def _build_representation(self, config: RIGConfig) -> Representation:
+        """The representation; a Bernoulli decoder (LEAP's 2D Navigation VAE) exists on the β-VAE only."""
+        size = self.image_shape[0]
+        if config.vae_likelihood == "gaussian":
+            return self.representation(
+                size, config.latent_dim, decoder_std=config.decoder_std, generator=self.generator
+            )
+        if self.representation is not ConvVAE:
+            raise ValueError(
+                f"vae_likelihood = {config.vae_likelihood!r} needs RIG's β-VAE; {type(self).__name__}'s "
+                "representation has only the Gaussian decoder (vae_likelihood = 'gaussian')"
+            )
+        return ConvVAE(
+            size,
+            config.latent_dim,
+            decoder_std=config.decoder_std,
+            likelihood=config.vae_likelihood,
+            generator=self.generator,
+        )
 
     @property
     def parts(self) -> tuple[MethodPart, ...]:
@@ -294,7 +344,10 @@ class RIG(OffPolicyGoalMethod):
 
     def relabelling_task(self) -> LatentGoalReward:
         add_bonus = None if self.reward_bonus is None else self._add_bonus
-        return LatentGoalReward(self.config.reward, self.config.latent_dim, self._decode, self.propose_goals, add_bonus)
+        config = self.config
+        return LatentGoalReward(
+            config.reward, config.latent_dim, self._decode, self.propose_goals, add_bonus, config.indicator_threshold
+        )
 
     def _add_bonus(self, goal_reward: np.ndarray, rows: np.ndarray) -> np.ndarray:
         assert self.bonus is not None  # relabelling_task passes this only with a reward bonus
@@ -448,7 +501,7 @@ class RIG(OffPolicyGoalMethod):
     def exploration_goal(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         """The episode's goal latent: RIG imagines it, the goal proposer's (z_g ~ p(z) by default, and while the
         buffer is empty); without ``imagines_goals``, e(g) of the task's goal image."""
-        if not self.imagines_goals:
+        if not self.imagines_goals or self.config.exploration_goals == "task":
             return self.encode(observation["desired_goal"][None])[0][0].astype(np.float32)
         if not len(self.buffer):
             return self.goal_reward.sample_prior(1, self.rng)[0].astype(np.float32)

@@ -94,6 +94,48 @@ def test_fig_3_4_rewards_are_the_written_out_formulas():
         LatentGoalReward("log_probability", 3, None).compute_reward(achieved, desired, {})
 
 
+def test_fig_4_6_rewards_are_leaps_l1_distance_and_its_indicator():
+    achieved = np.array([[0.0, 0.0, 0.0], [1.0, -1.0, 0.5], [0.5, 0.5, 0.0]])
+    desired = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    l1 = LatentGoalReward("latent_l1", 3, None).compute_reward(achieved, desired, {})
+    np.testing.assert_allclose(l1, [0.0, -2.5, -1.0])
+    indicator = LatentGoalReward("latent_indicator", 3, None, indicator_threshold=1.0)
+    np.testing.assert_array_equal(indicator.compute_reward(achieved, desired, {}), [0.0, -1.0, -1.0])  # ≥ ε fails
+
+
+@requires_gl
+def test_fig_4_6_rig_relabels_with_stored_states_on_a_bernoulli_vae():
+    method = rig(
+        relabel={"future": 0.4, "buffer": 0.4}, reward="latent_l1", vae_likelihood="bernoulli", vae_train_every=0
+    )
+    assert method.vae.likelihood == "bernoulli"
+    method.train(45)
+    batch = method.buffer.sample(400, method.rng)
+    assert set(batch.strategy.tolist()) == {Strategy.ORIGINAL, Strategy.FUTURE, Strategy.BUFFER}
+    latents = stored(method)[1]
+    buffer_goals = batch.desired_goal[batch.strategy == Strategy.BUFFER]
+    assert all(np.isclose(latents, goal, atol=1e-6).all(axis=1).any() for goal in buffer_goals)  # stored states
+    np.testing.assert_allclose(
+        batch.reward, -np.abs(batch.next_achieved_goal - batch.desired_goal).sum(axis=1), rtol=1e-5, atol=1e-6
+    )
+
+
+@requires_gl
+def test_fig_4_6_her_explores_toward_the_tasks_goal_images_with_the_indicator_reward():
+    method = rig(relabel={"future": 0.8}, reward="latent_indicator", indicator_threshold=1.0, exploration_goals="task")
+    goals, own_goal = [], method.exploration_goal
+
+    def recorded_goal(observation):  # each episode's goal beside the encoding of its task goal image
+        goals.append((own_goal(observation), method.encode(observation["desired_goal"][None])[0][0]))
+        return goals[-1][0]
+
+    method.exploration_goal = recorded_goal
+    method.train(30)
+    assert goals and all(np.array_equal(goal, encoded.astype(np.float32)) for goal, encoded in goals)
+    batch = method.buffer.sample(200, method.rng)
+    assert set(np.unique(batch.reward).tolist()) <= {-1.0, 0.0}
+
+
 @requires_gl
 @pytest.mark.parametrize("reward", ["log_probability", "pixel_mse"])
 def test_ablation_rewards_train(reward):
@@ -127,11 +169,21 @@ def test_online_vae_without_pretraining_fits_its_prior_on_the_first_episode_and_
         ({"relabel": {"sampler": 0.5}}, "future and prior"),
         ({"vae_dataset_fraction": 1.5}, "vae_dataset_fraction"),
         ({"pretrain_images": -1}, "pretrain_images must be >= 0"),
+        ({"reward": "latent_indicator"}, "indicator_threshold is the latent_indicator reward's"),
+        ({"indicator_threshold": 1.0}, "indicator_threshold is the latent_indicator reward's"),
+        ({"reward": "latent_indicator", "indicator_threshold": 0.0}, "indicator_threshold must be positive"),
+        ({"exploration_goals": "random"}, "exploration_goals must be one of"),
+        ({"vae_likelihood": "poisson"}, "vae_likelihood must be one of"),
     ],
 )
 def test_bad_configs_are_refused(overrides, message):
     with pytest.raises(ValueError, match=message):
         make_config(RIGConfig, overrides)
+
+
+def test_a_bernoulli_decoder_is_refused_on_autoencoders_without_one():
+    with pytest.raises(ValueError, match="needs RIG's β-VAE"):
+        DSAE(TASK, make_config(DSAEConfig, {**SMALL, "latent_dim": 4, "vae_likelihood": "bernoulli"}), seed=0)
 
 
 def test_state_tasks_are_refused():
