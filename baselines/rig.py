@@ -38,6 +38,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 import torch
 
+from ..benchmark.interfaces import added_later
 from .core.exploration import OrnsteinUhlenbeckActionNoise
 from .core.goal_coverage import COVERAGE_SAMPLES, GoalCoverage
 from .core.goal_proposers import GoalProposer, MethodPart, PriorGoals, RewardBonus
@@ -67,15 +68,16 @@ class RIGConfig(OffPolicyConfig):
     reward: str = "latent_distance"  # Eq. 3.1 with A = I; Fig 3.4's ablations: "log_probability", "pixel_mse"
     # Fig 4.6's baselines: "latent_l1" is LEAP's distance, −‖z′ − z_g‖₁ (the sum of its TDM's per-dimension rewards);
     # "latent_indicator" HER's sparse reward on it, −[‖z′ − z_g‖₁ ≥ indicator_threshold].
-    indicator_threshold: float | None = None
+    indicator_threshold: float | None = added_later(None)
     # "imagined": RIG's goals z_g ~ p(z); "task": each episode pursues e(g) of the task's own goal image (HER's goals).
-    exploration_goals: str = "imagined"
+    exploration_goals: str = added_later("imagined")
     latent_dim: int = 4  # [NS] for RIG (the authors' pusher code: 4); the specs set 8 and 16 on the pushers
     # Table C.1's β = 5 is relative to a likelihood scale the thesis does not give; with this summed unit-variance
     # Gaussian decoder, 0.01 is the value measured to keep the puck's position decodable from the latent.
     beta: float = 0.01
     decoder_std: float = 1.0  # fixed std of the Gaussian decoder (identity variance, App. C.2.3.5)
-    vae_likelihood: str = "gaussian"  # "bernoulli": LEAP's 2D Navigation VAE (App. D.2.2.1: binary cross-entropy)
+    # "bernoulli": LEAP's 2D Navigation VAE (App. D.2.2.1: binary cross-entropy)
+    vae_likelihood: str = added_later("gaussian")
     pretrain_images: int = 10_000  # §3.1.2: 10,000 images (100 for Visual Reacher, set by its spec)
     pretrain_batches: int = 2_000  # [NS] minibatches of pretraining
     vae_batch_size: int = 128  # the authors' VAE batch

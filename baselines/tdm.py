@@ -48,19 +48,18 @@ from .core.networks import (
 )
 from .core.offpolicy import Learner, OffPolicyConfig, OffPolicyGoalMethod, PolicyAgent
 from .core.replay import RelabelConfig
-from .core.td3 import TD3, TD3Config
+from .core.td3 import TD3
 
 TDM_LEARNERS = ("ddpg", "td3")
 
 
 @dataclass
 class TDMConfig(OffPolicyConfig):
-    # App. D.1.1.2: TDM is learned with DDPG; "td3" is LEAP's TDM (Table D.1: TD3, Polyak rate 0.005).
+    # App. D.1.1.2: TDM is learned with DDPG; "td3" is LEAP's TDM (its TD3 settings are LEAPConfig's, Table D.1).
     learner: str = "ddpg"
     # TDM does not discount (Eq. 4.4); the rest are App. D.1.1.2's DDPG settings (ddpg.py). reward_scale is [NS]:
     # App. D.1.1.4 tunes it per task over {0.01, 1, 100, 10000}.
     ddpg: DDPGConfig = field(default_factory=lambda: DDPGConfig(gamma=1.0))
-    td3: TD3Config = field(default_factory=lambda: TD3Config(gamma=1.0, tau=0.005))
     # App. D.1.1.1: goals are future states g = s_{t+k}, k > 0. The share that keeps the episode's own goal is [NS]; a
     # quarter, as the authors' TDM replay buffer keeps (measured on the SawyerReachXY smoke task, tests/test_tdm.py:
     # with no original goals the hand ends 0.09-0.23 m from the test goals, with a quarter 0.05-0.09 m).

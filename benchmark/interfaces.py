@@ -19,6 +19,7 @@ See ``benchmark/DESIGN.md`` for how TDM, DisCo, RIG/Skew-Fit/LEAP, meta-RL and o
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
@@ -323,3 +324,26 @@ def _check_keys(config_class: type, overrides: dict[str, Any]) -> None:
 
 def config_to_dict(config: Any) -> dict[str, Any]:
     return dataclasses.asdict(config)
+
+
+ADDED_LATER = "goalbench_added_later"  # config field metadata: see added_later
+
+
+def added_later(default: Any) -> Any:
+    """A config field added to a method after runs were made with it, whose ``default`` is what those runs did: a run
+    at this default leaves it out of its config (:func:`run_config`), so runs made before it keep their ids and cost
+    measurements; any other value is part of the run's config and id."""
+    return dataclasses.field(default=default, metadata={ADDED_LATER: True})
+
+
+def run_config(config: Any) -> dict[str, Any]:
+    """``config`` as a run stores it and its id hashes it: every field (nested configs as dicts), less the fields
+    :func:`added_later` marks that are at their defaults (``make_config`` restores them)."""
+    stored: dict[str, Any] = {}
+    for spec_field in dataclasses.fields(config):
+        value = getattr(config, spec_field.name)
+        if spec_field.metadata.get(ADDED_LATER) and value == _field_default(type(config), spec_field.name):
+            continue
+        is_config = dataclasses.is_dataclass(value) and not isinstance(value, type)
+        stored[spec_field.name] = run_config(value) if is_config else copy.deepcopy(value)
+    return stored

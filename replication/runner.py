@@ -27,7 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..benchmark.interfaces import Method, MethodVariant, config_to_dict, make_config, merge_overrides
+from ..benchmark.interfaces import Method, MethodVariant, config_to_dict, make_config, merge_overrides, run_config
 from ..benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
 from .recording import write_evaluation_recording
 from .spec import Spec
@@ -133,7 +133,7 @@ def plan_runs(
             shared = merge_overrides(
                 cls.config_class, _applicable(cls, settings.config), _applicable(cls, spec.task_config.get(task, {}))
             )
-            config = config_to_dict(make_config(cls.config_class, merge_overrides(cls.config_class, shared, overrides)))
+            config = run_config(make_config(cls.config_class, merge_overrides(cls.config_class, shared, overrides)))
             budget = settings.budget_for(task)
             for seed in range(seeds):
                 units.append(

@@ -88,3 +88,25 @@ def test_the_task_and_scale_learner_tables_merge_key_by_key():
 def test_unknown_keys_error_naming_the_valid_ones(overrides, where, valid):
     with pytest.raises(ValueError, match=rf"unknown config key.*for {where}; valid keys: \[.*'{valid}'"):
         make_config(SkewFitStateConfig, overrides)
+
+
+def test_a_field_added_later_stays_out_of_a_runs_config_at_its_default():
+    import dataclasses
+
+    from goalbench.benchmark.interfaces import added_later, make_config, run_config
+
+    @dataclasses.dataclass
+    class Inner:
+        rate: float = 0.1
+        shape: str = added_later("round")
+
+    @dataclasses.dataclass
+    class Outer:
+        inner: Inner = dataclasses.field(default_factory=Inner)
+        steps: int = 3
+        mode: str = added_later("old")
+
+    assert run_config(Outer()) == {"inner": {"rate": 0.1}, "steps": 3}  # what runs made before the fields stored
+    changed = make_config(Outer, {"mode": "new", "inner": {"shape": "square"}})
+    assert run_config(changed) == {"inner": {"rate": 0.1, "shape": "square"}, "steps": 3, "mode": "new"}
+    assert make_config(Outer, run_config(Outer())) == Outer()  # the stored config builds the same method config

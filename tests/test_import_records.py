@@ -241,3 +241,22 @@ def test_replicate_import_says_what_was_wrong(records, tmp_path, capsys):
     path.write_text("{")
     assert main(["import", str(records), "--out", str(tmp_path / "store")]) == 2
     assert f"{path.name}: not a readable JSON record" in capsys.readouterr().err
+
+
+def test_every_committed_record_is_a_run_the_current_specs_plan():
+    # A config field added to a method changes the planned config, and with it every run id, unless it is marked
+    # added_later (benchmark/interfaces.py): the committed records would then belong to no result.
+    from goalbench.replication.runner import plan_runs
+    from goalbench.replication.spec import load_specs
+
+    specs = load_specs()
+    records = [_read(path) for path in sorted(RECORDS.glob("*.json"))]
+    seeds = 1 + max(record["seed"] for record in records)
+    planned: dict[str, dict] = {}
+    for spec_id, scale in {(spec_id, record["scale"]) for record in records for spec_id, _ in record["members"]}:
+        for unit in plan_runs(specs[spec_id], scale, seeds, record=False):
+            planned[unit.run_id] = unit.config
+    unplanned = [f"{record['run_id']} ({record['members']})" for record in records if record["run_id"] not in planned]
+    assert not unplanned, f"committed records no spec plans any more: {unplanned}"
+    as_stored = {run_id: json.loads(json.dumps(config)) for run_id, config in planned.items()}  # tuples as lists
+    assert [r["run_id"] for r in records if as_stored[r["run_id"]] != r["config"]] == []

@@ -167,7 +167,9 @@ def test_tdm_x_pursues_the_goal_with_no_subgoals_and_tau_cycling_from_tmax():
 
 
 def test_the_td3_tdm_target_takes_the_smaller_critic_per_dimension_and_ends_at_tau_zero():
-    config = make_config(TDMConfig, {"learner": "td3", "td3": {"hidden_sizes": [16], "target_noise": 0.0}}).td3
+    config = make_config(
+        TDMConfig, {"learner": "td3", "td3": {"hidden_sizes": [16], "target_noise": 0.0, "gamma": 1.0}}
+    ).td3
     tdm = TDMTD3Learner(3, 2, -np.ones(2), np.ones(2), config, tmax=4, vectorised=True, generator=torch.Generator())
     generator = torch.Generator().manual_seed(0)
     normal = lambda *shape: torch.randn(*shape, generator=generator)
