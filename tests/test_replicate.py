@@ -67,11 +67,19 @@ def test_the_same_run_planned_by_two_results_has_one_id_and_is_registered_for_bo
 # -- listing and help ---------------------------------------------------------------------------------
 
 
+def planned_target() -> str:
+    """A result still planned (not implemented, reproducible in simulation), read from planned.toml: tests that named
+    one by hand went on to train it, at quick scale, once it was implemented (fig-4.2, then fig-4.6)."""
+    from goalbench.replication.spec import load_planned
+
+    return next(result.id for result in load_planned().values() if not result.not_reproducible)
+
+
 def test_list_shows_implemented_and_planned(capsys):
     assert replicate("list") == 0
     out = capsys.readouterr().out
     assert "fig-3.11" in out and "fig-2.1" in out
-    assert "fig-3.12" in out and "fig-4.6" in out and "planned" in out
+    assert "fig-3.12" in out and re.search(rf"{re.escape(planned_target())} +planned", out)
 
 
 def test_every_spec_evaluates_and_checkpoints_between_whole_episodes():
@@ -131,8 +139,9 @@ def test_unknown_target_lists_valid_ones(capsys, tmp_path):
 
 
 def test_planned_target_says_not_implemented(capsys, tmp_path):
-    assert replicate("fig-4.6", "--out", str(tmp_path / "o")) == 2
-    assert "fig-4.6 is not implemented yet" in capsys.readouterr().err
+    target = planned_target()
+    assert replicate(target, "--out", str(tmp_path / "o")) == 2
+    assert f"{target} is not implemented yet" in capsys.readouterr().err
 
 
 def test_failing_method_import_names_path_and_error(capsys, tmp_path):
