@@ -12,20 +12,13 @@
    it in one batched pass of TDM's actor and critic, refits a diagonal Gaussian to the elites (App. D.2.3.2:
    1000 samples, top 5%, 15 iterations). The agent follows μ(z_t, z_1, τ), τ = t − 1 .. 0, and replans with one
    subgoal fewer at each segment's start; the last segment pursues z_g (Alg. 5).
-Ablations (config): ``plan_space = "pixels"`` (Fig 4.9's −latent: CEM over subgoal images, fed through e),
-``norm = "l1"`` (Fig D.2), ``optimiser`` "adam" | "rmsprop" | "sgd" | "lbfgs" (Fig D.3: gradient steps on the same
-loss, each plan's loss per step kept), λ (Fig D.4);
-``planner = "none"`` is Fig 4.6's TDM-x: μ(z_t, z_g, τ) with τ cycling from tmax = x − 1 (HorizonCountdown);
-``shared_encoder = False`` is Fig 4.9's −shared: actor and critics each encode the state image with their own
-convolutions (the VAE's layout, fresh weights, trained by the RL loss); subgoal states reach them as ψ(z_k).
-[NS] choices: τ runs over a segment as t − 1 .. 0 and tmax = 24 (TDM-25 with τ = 0 the last step); d sums V's
-components; V uses TD3's first critic; z_k goes to the networks as it is (``reproject`` decodes and re-encodes it);
-training explores toward e(g) with τ cycling per segment; CEM's generator is seeded per agent with a constant; the
-−latent ablation starts CEM at N(0.5, 0.5²) per pixel, clips to [0, 1] and puts the prior on e(x_k); gradient
-optimisers' steps and rates; the VAE's β (7.5) and data size; Push and Reach needs ``vae_likelihood = "gaussian"`` (MSE); λ = 0.1
-(App. D.2.3.2; D.2.1.3's optimum 0.01 is the other value of the thesis). −shared: the thesis drops the *state*
-encoder (§4.2.1.3), so goals stay VAE latents z_g and f_j predicts the goal latent's dimension j from pixels, the
-reward, relabelling and plan space of LEAP unchanged; its start state is the observed image, not ψ(e(x)).
+Config: ``plan_space = "pixels"`` (Fig 4.9's −latent), ``norm = "l1"`` (Fig D.2), ``optimiser`` adam | rmsprop | sgd
+| lbfgs (Fig D.3, each plan's losses kept), λ (Fig D.4), ``planner = "none"`` (Fig 4.6's TDM-x, τ cycling from
+tmax = x − 1), ``shared_encoder = False`` (Fig 4.9's −shared: the RL networks encode the state image themselves;
+goals stay VAE latents, subgoal states reach them as ψ(z_k)). [NS]: tmax = 24 (τ = t − 1 .. 0 per segment); d sums
+V's components from TD3's first critic; z_k goes in as it is (``reproject``: ψ then e); training explores toward e(g);
+CEM's generator is seeded per agent; −latent's CEM starts at N(0.5, 0.5²) per pixel, clipped to [0, 1], the prior on
+e(x_k); the VAE's β 7.5 (``"gaussian"``, MSE, for Push and Reach); λ = 0.1 (App. D.2.3.2; D.2.1.3 says 0.01).
 The agent's ``plans`` keep every plan (latents, losses; ``subgoal_images`` decodes them) for recordings.
 """
 

@@ -19,13 +19,10 @@ Evaluation encodes each test goal *image* once and acts deterministically on e(s
 values: ``reward`` (Figs 3.4, C.2: ``latent_distance``; ``log_probability``, −‖z′ − z_g‖ weighted by the encoder
 precision exp(−log σ²(s′)); ``pixel_mse``, −‖x′ − x̂_g‖ to the decoded goal), ``relabel`` (Figs 3.5, C.1) and
 online vs offline VAE training (Fig C.3: ``pretrain_images = 0``; ``vae_train_every = 0`` never trains it).
-Fig 4.6's RIG and HER baselines (replication/specs/fig-4.6.toml) are configs too: ``reward = "latent_l1"`` (LEAP's
-distance, −‖z′ − z_g‖₁) or ``"latent_indicator"`` (HER's sparse −[‖z′ − z_g‖₁ ≥ ``indicator_threshold``]), the
-relabelling's ``buffer`` source (App. D.2.3.1's 40% stored states), ``vae_likelihood = "bernoulli"`` (LEAP's 2D
-Navigation VAE) and ``exploration_goals = "task"`` (each episode pursues e(g) of the task's goal image, HER's goals).
-Diagnostics add the entropy of proposed goals and of stored states in ground-truth state space
-(``baselines/core/goal_coverage.py``) and, on the pickup task, ``cumulative_pickups`` (Fig 3.15). The settings the
-thesis leaves open are listed in the specs that run RIG (fig-3.3's "Unstated RIG settings", fig-c.3).
+Fig 4.6's RIG and HER (its spec): ``reward`` ``"latent_l1"`` (−‖z′ − z_g‖₁) or ``"latent_indicator"``, a ``buffer``
+relabelling share, ``vae_likelihood = "bernoulli"`` and ``exploration_goals = "task"`` (e(g) of the task's goal).
+Diagnostics: goal and state entropy in ground-truth space (``core/goal_coverage.py``), ``cumulative_pickups`` (Fig
+3.15). The settings the thesis leaves open are in the specs that run RIG (fig-3.3's "Unstated RIG settings", fig-c.3).
 """
 
 from __future__ import annotations
