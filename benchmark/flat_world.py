@@ -9,6 +9,10 @@ count (App. E.1.3: "the number of objects within 1 unit of their goal"): ``objec
 the last step, Fig 5.5's y value for a method that reaches s_f directly), ``objects_at_goal_any`` (the mean over
 episodes of the most objects at their goals at once) and ``success_final`` / ``success_any`` (all four at once).
 
+The pair task (``FlatWorldPairProtocol``, App. E.1.3's off-policy distributions experiment): cases drawn as above
+from its own seed; ``pair_at_goal_final``, the mean number of the pair's two objects within 1 unit of s_f at the last
+step (the experiment's metric), and ``pair_success_final``, both at once.
+
 The GMM task (``FlatWorldGMMProtocol``): ``EPISODES`` random start states and seeds from its own fixed seed, the
 task's one goal (object 0 to any of four places). Fig 5.4 plots a "normalized final distance: a value 1 is no better
 than a random policy": ``normalised_final_distance`` is the mean final distance from object 0 to its nearest place
@@ -19,12 +23,15 @@ from the cases' own seed, stepped by the task's rules over the task's horizon: p
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.flat_world import (
     AT_GOAL_DISTANCE,
+    EVALUATION_PAIR,
     GMM_LOCATIONS,
     GRAB_RADIUS,
     HALF_EXTENT,
@@ -40,6 +47,7 @@ from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol
 
 # task id -> number of episodes ([NS] in the thesis): 50; 5 for the smoke id.
 EPISODES = {"goalbench/FlatWorld-v1": 50, "goalbench/FlatWorld-smoke-v1": 5}
+PAIR_EPISODES = {"goalbench/FlatWorldPair-v1": 50, "goalbench/FlatWorldPair-smoke-v1": 5}
 GMM_EPISODES = {"goalbench/FlatWorldGMM-v1": 50, "goalbench/FlatWorldGMM-smoke-v1": 5}
 
 
@@ -68,9 +76,24 @@ def _object_counts(protocol: GoalReachingProtocol, method: Method, result: Evalu
         "success_final": all_final,
         "success_any": all_any,
     }
+    _record_per_episode(result, named)
+
+
+def _record_per_episode(result: EvaluationResult, named: dict[str, Any]) -> None:
+    """Each metric as its mean over the episodes, with the per-episode values kept as an artifact."""
     for name, values in named.items():
         result.metrics[name] = float(np.mean(values))
-        result.artifacts[f"per_episode/{name}"] = np.asarray(values)
+        result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
+
+
+def _world_parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
+    return {
+        "half_extent": HALF_EXTENT,
+        "objects": NUM_OBJECTS,
+        "max_step": MAX_STEP,
+        "grab_radius": GRAB_RADIUS,
+        "at_goal_distance": AT_GOAL_DISTANCE,
+    }
 
 
 class FlatWorldProtocol(GoalReachingProtocol):
@@ -81,14 +104,32 @@ class FlatWorldProtocol(GoalReachingProtocol):
         success_threshold=AT_GOAL_DISTANCE,
         normalise=False,
         cases=_cases,
-        parameters=lambda protocol: {
-            "half_extent": HALF_EXTENT,
-            "objects": NUM_OBJECTS,
-            "max_step": MAX_STEP,
-            "grab_radius": GRAB_RADIUS,
-            "at_goal_distance": AT_GOAL_DISTANCE,
-        },
+        parameters=_world_parameters,
         extra_metrics=(_object_counts,),
+    )
+
+
+def _pair_counts(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """The off-policy distributions experiment's count (module docstring)."""
+    counts = np.array(
+        [
+            objects_at_goal(r["achieved_goal"][-1], r["desired_goal"])[list(EVALUATION_PAIR)].sum()
+            for r in result.rollouts
+        ]
+    )
+    _record_per_episode(result, {"pair_at_goal_final": counts, "pair_success_final": counts == len(EVALUATION_PAIR)})
+
+
+class FlatWorldPairProtocol(GoalReachingProtocol):
+    version = 1
+    seed = 5106  # fixed protocol seed (any constant)
+    declaration = GoalReaching(
+        episodes=PAIR_EPISODES,
+        success_threshold=AT_GOAL_DISTANCE,
+        normalise=False,
+        cases=_cases,
+        parameters=lambda protocol: {**_world_parameters(protocol), "pair": list(EVALUATION_PAIR)},
+        extra_metrics=(_pair_counts,),
     )
 
 
@@ -117,9 +158,7 @@ def _normalised_by_random(protocol: GoalReachingProtocol, method: Method, result
     random_finals = protocol.cases()["random_final_distance"]
     result.metrics["normalised_final_distance"] = float(_nearest_place_distance(finals).mean() / random_finals.mean())
     near = [_nearest_place_distance(rollout["achieved_goal"][:, :2]) <= AT_GOAL_DISTANCE for rollout in result.rollouts]
-    for name, values in (("success_final", [n[-1] for n in near]), ("success_any", [n.any() for n in near])):
-        result.metrics[name] = float(np.mean(values))
-        result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
+    _record_per_episode(result, {"success_final": [n[-1] for n in near], "success_any": [n.any() for n in near]})
 
 
 class FlatWorldGMMProtocol(GoalReachingProtocol):

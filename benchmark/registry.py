@@ -51,6 +51,8 @@ BUILTIN_METHODS: dict[str, str] = {
     "leap": "goalbench.baselines.leap:LEAP",
     "pets": "goalbench.baselines.pets:PETS",
     "hiro": "goalbench.baselines.hiro:HIRO",
+    "disco": "goalbench.baselines.disco:DisCo",
+    "vice": "goalbench.baselines.vice:VICE",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

@@ -371,6 +371,14 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.flat_world:FlatWorldGMMProtocol",
     ),
+    # App. E.1.3's off-policy distributions experiment: Flat World with the pair (0, 1) in focus, the same horizons.
+    Task(
+        "FlatWorldPair-v1",
+        "goalbench.envs.flat_world:FlatWorldPairEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.flat_world:FlatWorldPairProtocol",
+    ),
 )
 
 

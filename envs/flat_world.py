@@ -16,7 +16,10 @@ object is "at its goal" within 1 unit (App. E.1.3). Choices where the thesis is 
   noise. Objects do not collide with each other or the agent (points).
 
 Observations: ``observation`` = ``achieved_goal`` = the 10-D state, ``desired_goal`` a 10-D goal state (Fig 5.5's
-s_f; HER's oracle reward −‖s − s_g‖). DisCo's goal distributions over these states are built on this task.
+s_f; HER's oracle reward −‖s − s_g‖), and ``subtask``, a one-hot of the object in focus: Fig 5.5's evaluation
+conditions a policy on each subtask's p_i(s | s_f) in turn for H/M steps (App. E.1.3), so the task announces the
+subtask of each step, object i for steps i·H/M .. (i + 1)·H/M − 1 ([NS]: the order; here the objects' own order).
+A method that reaches s_f directly (HER) ignores it; Conditional DisCo's agent conditions on it.
 
 **Example sets** (Table E.2: K = 30 per subtask; stored with their SHA-256 by ``envs/goal_sets.py``; the noise of
 Table E.2, std 0.01, is added when a distribution is fitted, App. E.1.4.2): states drawn as resets are, with the
@@ -33,6 +36,10 @@ other objects and the agent anywhere, so p(s | s_f) constrains only the subtask'
 ``GMM_LOCATIONS``. ``desired_goal`` is the four locations (8-D, the same in every episode: a constant input) and
 ``achieved_goal`` object 0's XY once per location (8-D, the same space); the task's reward, the SAC oracle's, is
 −(distance from object 0 to the nearest location) ([NS]: the thesis names an oracle reward, not its form).
+
+**The pair task** (``FlatWorldPairEnv``, App. E.1.3's off-policy distributions experiment): Flat World with the
+pair ``EVALUATION_PAIR`` in focus for the whole episode (a one-hot over the 10 subtasks of ``OFF_POLICY_SUBTASKS``).
+
 ``render()`` draws the area top-down (agent black, objects red, green, blue, orange; their goals as rings).
 """
 
@@ -44,6 +51,7 @@ import gymnasium as gym
 import numpy as np
 
 from .core import GoalTask, euclidean_goal_distance
+from .goal_distributions import split_example_pairs
 
 HALF_EXTENT = 4.0  # App. E.1.2: an enclosed 8 × 8 area
 NUM_OBJECTS = 4
@@ -56,6 +64,7 @@ EXAMPLES_PER_SUBTASK = 30  # Table E.2, Flat World: K = 30
 EXAMPLE_NOISE_STD = 0.01  # Table E.2, Flat World
 OBJECT_SUBTASKS = ((0,), (1,), (2,), (3,))  # Fig 5.5: one subtask per object
 OFF_POLICY_SUBTASKS = OBJECT_SUBTASKS + ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))  # App. E.1.3: 4 + 6
+EVALUATION_PAIR = (0, 1)  # App. E.1.3 evaluates "one pairwise subtask", [NS] which: the first
 COLOURS = np.array([(220, 40, 40), (40, 160, 40), (40, 80, 220), (240, 150, 20)], dtype=np.uint8)
 AGENT_COLOUR = np.array((20, 20, 20), dtype=np.uint8)
 FLOOR = np.array((250, 250, 245), dtype=np.uint8)
@@ -90,6 +99,11 @@ def step_states(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
     return np.concatenate([moved, objects.reshape(len(states), -1)], axis=1)
 
 
+def subtask_in_focus(step: int | np.ndarray, horizon: int, subtasks: int = NUM_OBJECTS) -> np.ndarray:
+    """The subtask of ``step`` when each of ``subtasks`` has H/M of the horizon H in turn (the last takes the rest)."""
+    return np.minimum(np.asarray(step) * subtasks // horizon, subtasks - 1)
+
+
 def objects_at_goal(states: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """Per object, whether it is within AT_GOAL_DISTANCE of the goal state's object: shape (..., NUM_OBJECTS)."""
     gaps = np.linalg.norm(object_positions(states) - object_positions(goals), axis=-1)
@@ -107,11 +121,20 @@ def _disk(image: np.ndarray, centre: np.ndarray, radius: float, colour: np.ndarr
 class FlatWorldEnv(GoalTask):
     """The 10-D Flat World task with a goal state (module docstring)."""
 
+    subtask_count = NUM_OBJECTS  # the length of the ``subtask`` one-hot
+
     def __init__(self, max_episode_steps: int = 100, render_mode: str | None = None, width: int = 64, height: int = 64):
         self._set_episode_settings(max_episode_steps, render_mode)
         self._set_frame_size(width, height)
         box = gym.spaces.Box(-HALF_EXTENT, HALF_EXTENT, shape=(STATE_DIM,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": box,
+                "achieved_goal": box,
+                "desired_goal": box,
+                "subtask": gym.spaces.Box(0.0, 1.0, shape=(self.subtask_count,), dtype=np.float64),
+            }
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_names = ("agent_x", "agent_y") + tuple(
             f"object{index}_{axis}" for index in range(NUM_OBJECTS) for axis in "xy"
@@ -172,7 +195,12 @@ class FlatWorldEnv(GoalTask):
             "observation": self._state.copy(),
             "achieved_goal": self._state.copy(),
             "desired_goal": self._goal.copy(),
+            "subtask": self._subtask_one_hot(),
         }
+
+    def _subtask_one_hot(self) -> np.ndarray:
+        """The ``subtask`` observation: each object in turn for a quarter of the horizon (module docstring)."""
+        return np.eye(NUM_OBJECTS)[subtask_in_focus(self._steps, self.max_episode_steps)]
 
     def _info(self) -> dict[str, Any]:
         return {"objects_at_goal": objects_at_goal(self._state, self._goal)}
@@ -228,17 +256,18 @@ def gmm_examples(size: int, seed: int) -> np.ndarray:
     """The ``flat_world_gmm`` example set (module docstring): object 0 at the four locations in turn."""
     rng = np.random.default_rng(seed)
     states = rng.uniform(-HALF_EXTENT, HALF_EXTENT, size=(size, STATE_DIM))
-    states[:, 2:4] = GMM_LOCATIONS[np.arange(size) % len(GMM_LOCATIONS)]
+    states[:, 2:4] = GMM_LOCATIONS[gmm_example_modes(size)]
     return states
+
+
+def gmm_example_modes(size: int) -> np.ndarray:
+    """Which of ``GMM_LOCATIONS`` each of the ``flat_world_gmm`` examples shows (:func:`gmm_examples`' order)."""
+    return np.arange(size) % len(GMM_LOCATIONS)
 
 
 def subtask_examples(pairs: np.ndarray, subtasks: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """A stored pair set split into its subtasks' (states, final states), each (K, STATE_DIM)."""
-    pairs = np.asarray(pairs, dtype=np.float64)
-    if pairs.ndim != 2 or pairs.shape[1] != 2 * STATE_DIM or len(pairs) % subtasks:
-        raise ValueError(f"example pairs must be (subtasks · K, {2 * STATE_DIM}), got {pairs.shape} for {subtasks}")
-    blocks = np.split(pairs, subtasks)
-    return [(block[:, :STATE_DIM], block[:, STATE_DIM:]) for block in blocks]
+    return split_example_pairs(pairs, subtasks, STATE_DIM)
 
 
 class FlatWorldGMMEnv(FlatWorldEnv):
@@ -306,3 +335,14 @@ class FlatWorldGMMEnv(FlatWorldEnv):
 
     def _goal_rings(self) -> list[tuple[np.ndarray, np.ndarray]]:
         return [(place, COLOURS[0]) for place in GMM_LOCATIONS]  # object 0's four places
+
+
+class FlatWorldPairEnv(FlatWorldEnv):
+    """The off-policy distributions experiment's evaluation task (App. E.1.3, module docstring): a goal state s_f as
+    on Flat World, and one subtask in focus for the whole episode, the pair ``EVALUATION_PAIR`` (objects 0 and 1), as a
+    one-hot over ``OFF_POLICY_SUBTASKS``."""
+
+    subtask_count = len(OFF_POLICY_SUBTASKS)
+
+    def _subtask_one_hot(self) -> np.ndarray:
+        return np.eye(self.subtask_count)[OFF_POLICY_SUBTASKS.index(EVALUATION_PAIR)]

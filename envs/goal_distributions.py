@@ -98,12 +98,19 @@ def fit_gaussian(
             f"{threshold}"
         )
     noisy = examples + rng.normal(0.0, noise_std, size=examples.shape)
-    mean = noisy.mean(axis=0)
-    covariance = capped_condition(np.cov(noisy, rowvar=False, bias=True), max_condition)
-    precision = np.linalg.inv(covariance)
+    covariance = np.cov(noisy, rowvar=False, bias=True)
+    return GaussianGoal(noisy.mean(axis=0), processed_precision(covariance, max_condition, threshold))
+
+
+def processed_precision(
+    covariance: np.ndarray, max_condition: float = MAX_CONDITION, threshold: float = PRECISION_THRESHOLD
+) -> np.ndarray:
+    """Steps 3-6 of App. E.1.4.2 on a fitted covariance: the condition cap, the inverse, scaling to a largest absolute
+    entry of 1 and zeroing the entries below ``threshold`` (symmetric)."""
+    precision = np.linalg.inv(capped_condition(covariance, max_condition))
     precision = precision / np.abs(precision).max()
     precision[np.abs(precision) < threshold] = 0.0
-    return GaussianGoal(mean, (precision + precision.T) / 2)
+    return (precision + precision.T) / 2
 
 
 def gaussian_log_density(states: np.ndarray, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -230,3 +237,119 @@ class JointGaussian:
         gain = np.linalg.solve(final, cross.T).T  # Σ_ssf Σ_sfsf⁻¹
         means = self.mean[:d] + (final_state - self.mean[d:]) @ gain.T
         return means, self.covariance[:d, :d] - gain @ cross.T
+
+
+@dataclass(frozen=True)
+class MixtureGoal:
+    """A mixture goal distribution whose modes share one processed precision P (App. E.1.4.2):
+    r(s) = log Σ_m w_m exp(−½ (s − μ_m)ᵀ P (s − μ_m)), the mixture of the Gaussian reward above (its constants and
+    log-determinant dropped, as there). Weights (M,), means (M, d), precision (d, d)."""
+
+    weights: np.ndarray
+    means: np.ndarray
+    precision: np.ndarray
+
+    def __post_init__(self) -> None:
+        weights = np.asarray(self.weights, dtype=np.float64)
+        if weights.ndim != 1 or np.any(weights <= 0) or not np.isclose(weights.sum(), 1.0, atol=1e-6):
+            raise ValueError(
+                f"mixture weights must be positive and sum to 1, got {weights.tolist()} (sum {weights.sum():.6g})"
+            )
+        means, precision = np.asarray(self.means, np.float64), np.asarray(self.precision, np.float64)
+        if means.shape[0] != len(weights) or means.ndim != 2 or precision.shape != (means.shape[1],) * 2:
+            raise ValueError(
+                f"a mixture of {len(weights)} modes needs means (M, d) and a precision (d, d), got {means.shape} and "
+                f"{precision.shape}"
+            )
+
+    def log_likelihood(self, states: np.ndarray) -> np.ndarray:
+        """r(s) for states of shape (..., d), batched over the leading axes (log-sum-exp over the modes)."""
+        states = np.asarray(states, dtype=np.float64)
+        if states.shape[-1:] != self.means.shape[1:]:
+            raise ValueError(f"states have {states.shape[-1:]} dimensions, the distribution {self.means.shape[1]}")
+        offsets = states[..., None, :] - self.means  # (..., M, d)
+        logs = np.log(self.weights) - 0.5 * np.einsum("...mi,ij,...mj->...m", offsets, self.precision, offsets)
+        top = logs.max(axis=-1)
+        return top + np.log(np.exp(logs - top[..., None]).sum(axis=-1))
+
+
+def fit_mixture(
+    examples: np.ndarray,
+    modes: np.ndarray,
+    noise_std: float,
+    rng: np.random.Generator,
+    *,
+    max_condition: float = MAX_CONDITION,
+    threshold: float = PRECISION_THRESHOLD,
+) -> MixtureGoal:
+    """The labelled MLE of a mixture with a shared covariance on examples (K, d) whose modes are given, ``modes`` (K,)
+    integers 0 .. M − 1: noise as in :func:`fit_gaussian`, each mode's mean its examples', the weights their shares,
+    the pooled within-mode covariance processed as App. E.1.4.2 processes a Gaussian's. Pooling keeps the covariance
+    of full rank where a mode's own few examples (7 or 8 in 10-D on Flat World) would not."""
+    examples = _examples(examples)
+    modes = np.asarray(modes)
+    count = int(modes.max()) + 1 if modes.size else 0
+    if modes.shape != (len(examples),) or modes.dtype.kind not in "iu" or modes.min() < 0:
+        raise ValueError(f"modes must be one integer >= 0 per example, shape ({len(examples)},), got {modes.shape}")
+    sizes = np.bincount(modes, minlength=count)
+    if np.any(sizes < 2):
+        raise ValueError(f"every mode 0 .. {count - 1} needs at least 2 examples, got {sizes.tolist()}")
+    noisy = examples + rng.normal(0.0, noise_std, size=examples.shape)
+    means = np.stack([noisy[modes == mode].mean(axis=0) for mode in range(count)])
+    within = noisy - means[modes]
+    covariance = within.T @ within / len(within)
+    return MixtureGoal(sizes / sizes.sum(), means, processed_precision(covariance, max_condition, threshold))
+
+
+@dataclass(frozen=True)
+class ConditionalGoal:
+    """One subtask's p(s | s_f) for Conditional DisCo's reward: μ̄(s_f) = μ_s + G (s_f − μ_sf) (Eq. E.1) and the
+    conditional covariance Σ̄ processed into a precision P as App. E.1.4.2 processes a Gaussian's;
+    r(s; s_f) = −½ (s − μ̄(s_f))ᵀ P (s − μ̄(s_f))."""
+
+    state_mean: np.ndarray  # μ_s (d,)
+    final_mean: np.ndarray  # μ_sf (d,)
+    gain: np.ndarray  # G = Σ_ssf Σ_sfsf⁻¹ (d, d)
+    precision: np.ndarray  # P (d, d)
+
+    @classmethod
+    def fit(
+        cls,
+        states: np.ndarray,
+        final_states: np.ndarray,
+        noise_std: float,
+        rng: np.random.Generator,
+        *,
+        max_condition: float = MAX_CONDITION,
+        threshold: float = PRECISION_THRESHOLD,
+    ) -> ConditionalGoal:
+        """Noise of std ``noise_std`` on the example pairs (Table E.2), the joint MLE (:class:`JointGaussian`), its
+        conditional, and the conditional covariance processed."""
+        states = _examples(states, what="example states")
+        final_states = _examples(final_states, states.shape[1], what="example final states")
+        joint = JointGaussian.fit(
+            states + rng.normal(0.0, noise_std, size=states.shape),
+            final_states + rng.normal(0.0, noise_std, size=final_states.shape),
+        )
+        d = states.shape[1]
+        gain = np.linalg.solve(joint.covariance[d:, d:], joint.covariance[:d, d:].T).T
+        _, covariance = joint.condition(joint.mean[d:])
+        return cls(joint.mean[:d], joint.mean[d:], gain, processed_precision(covariance, max_condition, threshold))
+
+    def means(self, final_states: np.ndarray) -> np.ndarray:
+        """μ̄(s_f) for final states (..., d)."""
+        final_states = np.asarray(final_states, dtype=np.float64)
+        if final_states.shape[-1:] != self.final_mean.shape:
+            raise ValueError(f"s_f must have {len(self.final_mean)} dimensions, got shape {final_states.shape}")
+        return self.state_mean + (final_states - self.final_mean) @ self.gain.T
+
+
+def split_example_pairs(pairs: np.ndarray, subtasks: int, dim: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A stored example-pair set (M·K, 2·dim), subtask by subtask in equal blocks, as each subtask's (s, s_f) arrays."""
+    pairs = np.asarray(pairs, dtype=np.float64)
+    if subtasks < 1 or pairs.ndim != 2 or pairs.shape[1] != 2 * dim or len(pairs) % subtasks:
+        raise ValueError(
+            f"example pairs must be (subtasks · K, {2 * dim}) = an s and an s_f of {dim} dimensions per row, in "
+            f"{subtasks} equal blocks; got shape {pairs.shape}"
+        )
+    return [(block[:, :dim], block[:, dim:]) for block in np.split(pairs, subtasks)]

@@ -22,7 +22,9 @@ default rendering of the same scene and camera, in the same run.
 7-DoF Reacher and the Ant, and the TDM and DDPG updates' GFLOP/s beside their layer matmuls alone, with the rule
 that TDM's update is no slower than DDPG's by more than its share of FLOPs. ``leap`` (``bench_leap.py``) prints
 LEAP's plan time per replanning step and env steps/s on 2D Navigation, its renderer's frames/s (rule: > 5,000) and
-the ant's plan cost at the thesis's CEM sizes. Timings belong here, never in tests.
+the ant's plan cost at the thesis's CEM sizes. ``disco`` (``bench_disco.py``) prints Flat World's env steps/s
+(through Gymnasium, batched, and while Conditional DisCo trains) and the seconds of DisCo's reward on a batch.
+Timings belong here, never in tests.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from ..baselines.her import HER, HERConfig
 from ..benchmark.interfaces import Method, config_to_dict, make_config
 from ..benchmark.registry import protocol_for
 from ..envs.image_goal import ImageGoalEnv
-from . import bench_leap, bench_tdm
+from . import bench_disco, bench_leap, bench_tdm
 from .runner import git_commit, package_versions
 from .stats import Interval, stratified_bootstrap_ci
 
@@ -351,7 +353,7 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="goalbench-bench", description=(__doc__ or "").split("\n\n")[0])
-    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm,leap}")
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm,leap,disco}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
     her.add_argument(
         "--steps",
@@ -383,7 +385,9 @@ def main(argv: list[str] | None = None) -> int:
     bench_tdm.add_arguments(tdm)
     leap = sub.add_parser("leap", help="LEAP's plan time, env steps/s and renderer frames/s; the ant's plan cost")
     bench_leap.add_arguments(leap)
-    for command in (her, views, tdm, leap):
+    disco = sub.add_parser("disco", help="Flat World's env steps/s (raw, batched, training DisCo) and DisCo's reward")
+    bench_disco.add_arguments(disco)
+    for command in (her, views, tdm, leap, disco):
         command.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
     if args.benchmark == "her-fetchpush":
@@ -395,6 +399,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.benchmark == "leap":
         bench_leap.check_arguments(leap, args)
         result = bench_leap.run(args)
+    elif args.benchmark == "disco":
+        bench_disco.check_arguments(disco, args)
+        result = bench_disco.run(args)
     else:
         if args.size < 8 or args.frames < 1:
             views.error("--size must be >= 8 and --frames >= 1")

@@ -150,3 +150,19 @@ def test_leap_benchmark_prints_every_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bench.main(["leap", "--population", "10"])
     assert "--population must be >= 20" in capsys.readouterr().err
+
+
+def test_disco_benchmark_prints_every_line_and_what_it_left_out(tmp_path, capsys):
+    out = tmp_path / "disco.json"
+    tiny = ["--steps", "1", "--hidden", "4", "--batch", "8", "--raw-steps", "50", "--states", "16", "--repeats", "2"]
+    assert bench.main(["disco", *tiny, "--reward-batch", "32", "--json", str(out)]) == 0
+    numbers = json.loads(out.read_text())
+    for key in ("gym_steps_per_s", "batched_steps_per_s", "training_steps_per_s", "reward_ms_conditional"):
+        assert numbers[key] > 0, key
+    assert numbers["reward_ms_mixture"] > 0 and "Sawyer" in numbers["left_out"][0]
+    printed = capsys.readouterr().out
+    for line in ("through Gymnasium", "batched:", "training Conditional DisCo", "DisCo reward (mixture", "left out:"):
+        assert line in printed, line
+    with pytest.raises(SystemExit):
+        bench.main(["disco", "--reward-batch", "0"])
+    assert "--reward-batch must be >= 1" in capsys.readouterr().err

@@ -180,3 +180,33 @@ def test_the_gmm_task_normalises_by_a_random_policy_and_rewards_the_nearest_plac
     )
     with pytest.raises(ValueError, match="the GMM task has one goal, the four locations"):
         task.reset(options={"goal": np.zeros(8)})
+
+
+def _carry_objects_0_and_1(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """The sorter restricted to the evaluation pair: objects 2 and 3 are never touched."""
+    goal = observation["desired_goal"].copy()
+    goal[6:] = observation["observation"][6:]  # objects 2 and 3 count as placed where they are
+    return flat_world_sorter({**observation, "desired_goal": goal})
+
+
+def test_the_pair_task_announces_objects_0_and_1_and_counts_only_them():
+    """The off-policy distributions experiment's task: its subtask one-hot is the pair (0, 1) among the ten
+    distributions for every step; a controller placing objects 0 and 1 scores 2 of 2 in every case although objects 2
+    and 3 stay off their goals; random actions almost never place both."""
+    from goalbench.benchmark.flat_world import FlatWorldPairProtocol
+    from goalbench.envs.flat_world import OFF_POLICY_SUBTASKS
+
+    env = gym.make("goalbench/FlatWorldPair-v1")
+    observation, _ = env.reset(seed=0)
+    expected = np.eye(10)[OFF_POLICY_SUBTASKS.index((0, 1))]
+    for _ in range(30):
+        np.testing.assert_array_equal(observation["subtask"], expected)
+        observation, *_ = env.step(env.action_space.sample())
+    env.close()
+    protocol = FlatWorldPairProtocol("goalbench/FlatWorldPair-v1")
+    protocol.verify()
+    placed = protocol.evaluate(PolicyMethod(_carry_objects_0_and_1)).metrics
+    random = protocol.evaluate(PolicyMethod(random_actions(3, seed=2))).metrics
+    assert placed["pair_at_goal_final"] == 2.0 and placed["pair_success_final"] == 1.0
+    assert placed["success_final"] == 0.0  # objects 2 and 3 are left where they started, so s_f is not reached
+    assert random["pair_at_goal_final"] < 0.4 and random["pair_success_final"] < 0.1

@@ -179,6 +179,13 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {**STATE, "td3": TINY_TD3, "high_td3": {**TINY_TD3, "batch_size": 4}, "subgoal_period": 5},
         200,
     ),
+    # DisCo and VICE on Flat World (horizon 20): updates from step 15, VICE's classifier after each episode.
+    "disco": ("goalbench/FlatWorld-smoke-v1", STATE, 40),
+    "vice": (
+        "goalbench/FlatWorldGMM-smoke-v1",
+        {**STATE, "classifier_hidden_sizes": [8], "classifier_batch_size": 8, "classifier_updates": 2},
+        40,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

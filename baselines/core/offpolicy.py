@@ -38,7 +38,7 @@ from ...benchmark.interfaces import Method, merge_nested_tables
 from ...envs.core import GoalTask, reset_for_next_episode
 from .ddpg import DDPG, DDPGConfig
 from .exploration import ActionNoise, GaussianActionNoise
-from .replay import EpisodeReplayBuffer, RelabelConfig
+from .replay import Batch, EpisodeReplayBuffer, RelabelConfig
 from .sac import SAC, SACConfig
 from .state import declared_state, load_declared_state
 from .td3 import TD3, TD3Config
@@ -175,10 +175,10 @@ class OffPolicyGoalMethod(Method):
 
     The loop (:meth:`_run_episode`) is the same for every method; methods change it through hooks:
     ``exploration_goal`` (the episode's goal), ``acting_goal`` (the goal of each step), ``perceive`` (what the policy
-    sees of an observation), ``after_step``,
-    ``store_episode`` (how a finished episode is stored), ``end_episode`` (what follows storing it) and
-    ``episode_return``; and build their parts with ``build_buffer``, ``relabelling_task``, ``build_learner`` and
-    ``build_exploration``. Checkpoints hold the attributes every class declares in ``checkpoint_attributes``.
+    sees of an observation), ``after_step``, ``store_episode`` (how a finished episode is stored), ``end_episode``
+    (what follows storing it), ``training_batch`` (the batch of each update) and ``episode_return``; and build their
+    parts with ``build_buffer``, ``relabelling_task``, ``build_learner`` and ``build_exploration``. Checkpoints hold
+    the attributes every class declares in ``checkpoint_attributes``.
     """
 
     name = "off-policy-goal"
@@ -383,12 +383,17 @@ class OffPolicyGoalMethod(Method):
             return
         self.update_credit += self.config.updates_per_step
         while self.update_credit >= 1.0:
-            batch = self.buffer.sample(self.batch_size, self.rng).to_torch(self.device)
+            batch = self.training_batch().to_torch(self.device)
             try:
                 self.last_diagnostics = self.learner.update(batch)
             except FloatingPointError as error:
                 raise FloatingPointError(f"at env step {self.env_steps}: {error}") from error
             self.update_credit -= 1.0
+
+    def training_batch(self) -> Batch:
+        """The batch of one learner update: a relabelled sample of the buffer by default; DisCo relabels its goal
+        distributions and recomputes the rewards here."""
+        return self.buffer.sample(self.batch_size, self.rng)
 
     # --- evaluation and checkpoints -----------------------------------------------------------------------------
 

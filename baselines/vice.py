@@ -1,0 +1,118 @@
+"""VICE (Fu et al., 2018) with VICE-RAQ's action sampling (Singh et al., 2019) and mixup (Zhang et al., 2018): the
+classifier-reward baseline of thesis Fig 5.4 (App. E.1.4.4), on SAC.
+
+A classifier learns which states look like the K example states; its logit is the reward:
+    D(s, a) = σ(f_θ(s) − log π(a | s, g))        positives: the examples, negatives: states s′ from the buffer,
+                                                  a ~ π(·|s, g) for both (RAQ: the current policy's actions)
+    loss    BCE(D(s̃, ã), ỹ) on mixup pairs s̃ = λ s_i + (1 − λ) s_j, ỹ = λ y_i + (1 − λ) y_j, λ ~ Beta(α, α)
+            (pairs within the batch; ã sampled at s̃), so 30 positives do not overfit
+    reward  r(s′) = f_θ(s′) = log p_θ(s′)        (the action term dropped, App. E.1.4.4), recomputed each batch
+The phases alternate: after each episode ``classifier_updates`` classifier batches, then the next episode's SAC
+updates (one per env step) train on rewards of the updated f_θ. No goal relabelling: the task has one goal (the
+examples say what it is), which the policy also sees, as the SAC oracle does.
+
+The thesis states no classifier settings ([NS]); the defaults here are the spec's choices.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..envs.goal_sets import GOAL_SETS, load_goal_set
+from .core.networks import adam, materialise, mlp
+from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
+from .core.replay import Batch, RelabelConfig
+
+
+@dataclass
+class VICEConfig(OffPolicyConfig):
+    examples: str = "flat_world_gmm"  # the goal set of example states (envs/goal_sets.py)
+    classifier_hidden_sizes: tuple[int, ...] = (64, 64)  # [NS]
+    classifier_lr: float = 1e-3  # [NS]
+    classifier_batch_size: int = 128  # [NS] half positives, half buffer states
+    classifier_updates: int = 10  # [NS] classifier batches after each episode
+    mixup_alpha: float = 1.0  # [NS] λ ~ Beta(α, α); 0 turns mixup off
+    relabel: RelabelConfig = field(default_factory=RelabelConfig)  # one fixed goal: nothing to relabel
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.examples not in GOAL_SETS:
+            raise ValueError(f"examples must name a goal set; known sets: {sorted(GOAL_SETS)}, got {self.examples!r}")
+        if self.classifier_batch_size < 2 or self.classifier_batch_size % 2:
+            raise ValueError(f"classifier_batch_size must be an even number >= 2, got {self.classifier_batch_size}")
+        if self.classifier_updates < 0 or not self.classifier_lr > 0 or self.mixup_alpha < 0:
+            raise ValueError("classifier_updates and mixup_alpha must be >= 0 and classifier_lr > 0")
+
+
+class VICE(OffPolicyGoalMethod):
+    name = "vice"
+    config_class = VICEConfig
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("classifier", "classifier_optimiser", "classifier_generator")
+
+    def __init__(self, task_id: str, config: VICEConfig, *, seed: int, device: str = "cpu") -> None:
+        super().__init__(task_id, config, seed=seed, device=device)
+        state_dim = self.observation_box("observation").shape[0]
+        examples = load_goal_set(config.examples)
+        if examples.ndim != 2 or examples.shape[1] != state_dim:
+            raise ValueError(
+                f"VICE's examples are states of the task ({state_dim} dimensions); goal set {config.examples!r} has "
+                f"shape {examples.shape}"
+            )
+        self.examples = examples
+        self.classifier = mlp([state_dim, *config.classifier_hidden_sizes, 1])
+        materialise(self.classifier, self.generator, torch.device(self.device))
+        self.classifier_optimiser = adam(self.classifier.parameters(), config.classifier_lr)
+        self.classifier_generator = torch.Generator().manual_seed(seed + 1)  # RAQ's action draws
+
+    def logits(self, states: torch.Tensor) -> torch.Tensor:
+        """f_θ(s), (B,)."""
+        return self.classifier(states).squeeze(-1)
+
+    def training_batch(self) -> Batch:
+        batch = self.buffer.sample(self.batch_size, self.rng)
+        with torch.no_grad():
+            reward = self.logits(torch.as_tensor(batch.next_observation, device=self.device)).cpu().numpy()
+        return dataclasses.replace(batch, reward=reward.astype(np.float32))
+
+    def end_episode(self, episode: Episode) -> None:
+        if self.env_steps < self.config.warmup_steps:
+            return
+        for _ in range(self.config.classifier_updates):
+            self.last_diagnostics = {**self.last_diagnostics, **self.classifier_update()}
+
+    def classifier_update(self) -> dict[str, float]:
+        """One mixup batch of example (label 1) and buffer (label 0) states through D(s, a) = σ(f(s) − log π(a|s, g))."""
+        half, rng = self.config.classifier_batch_size // 2, self.rng
+        negatives = self.buffer.sample(half, rng)
+        states = np.concatenate(
+            [self.examples[rng.integers(len(self.examples), size=half)], negatives.next_observation]
+        )
+        labels = np.concatenate([np.ones(half), np.zeros(half)])
+        if self.config.mixup_alpha > 0:
+            weights = rng.beta(self.config.mixup_alpha, self.config.mixup_alpha, size=2 * half)
+            partners = rng.permutation(2 * half)
+            states = weights[:, None] * states + (1 - weights[:, None]) * states[partners]
+            labels = weights * labels + (1 - weights) * labels[partners]
+        states_t = torch.as_tensor(states, dtype=torch.float32, device=self.device)
+        goals = torch.as_tensor(np.concatenate([negatives.desired_goal] * 2), device=self.device)
+        learner: Any = self.learner
+        with torch.no_grad():
+            _, log_pi = learner.actor.sample(states_t, goals, self.classifier_generator)
+        logits = self.logits(states_t) - log_pi
+        loss = F.binary_cross_entropy_with_logits(
+            logits, torch.as_tensor(labels, dtype=torch.float32, device=self.device)
+        )
+        self.classifier_optimiser.zero_grad()
+        loss.backward()
+        self.classifier_optimiser.step()
+        with torch.no_grad():
+            example_logit = float(
+                self.logits(torch.as_tensor(self.examples, dtype=torch.float32, device=self.device)).mean()
+            )
+        return {"classifier_loss": float(loss.detach()), "example_logit": example_logit}

@@ -1,0 +1,141 @@
+"""``goalbench-bench disco``: DisCo RL's speed (thesis §5.1) on Flat World, in one run.
+
+    goalbench-bench disco [--steps 500] [--batch 256] [--hidden 256 256]
+
+Flat World's env steps/s through Gymnasium (one environment, random actions) and batched (``step_states`` on
+``--states`` states at once, the rule the relabelling and the evaluator's cases use); env steps/s while Conditional
+DisCo trains (one SAC update per step at ``--hidden`` and ``--batch``; the spec's quick scale uses [256, 256] and 256,
+Table E.3 [400, 300] and 2048); and the seconds of the DisCo reward on one batch of ``--reward-batch`` states and
+contexts, for the conditional Gaussians and for the GMM. The PyBullet Sawyer box-and-blocks task is not built yet, so
+its state and 48 px rates are left out and the output says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ..baselines.disco import DisCo, DisCoConfig, fit_contexts
+from ..benchmark.interfaces import make_config
+from ..envs.flat_world import STATE_DIM, step_states
+from .bench_tdm import whole_episodes
+from .runner import git_commit, package_versions
+
+TASK = "goalbench/FlatWorld-v1"
+FAMILIES = {
+    "conditional": {"family": "conditional", "examples": "flat_world_objects"},
+    "mixture": {
+        "family": "mixture",
+        "examples": "flat_world_gmm",
+        "future_fraction": 0.0,
+        "distribution_fraction": 0.0,
+    },
+}
+LEFT_OUT = "PyBullet Sawyer box + blocks (state and 48 px): the task is not built yet (issue 20)"
+
+
+def gym_steps_per_s(steps: int) -> float:
+    env = gym.make(TASK)
+    try:
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        actions = [env.action_space.sample() for _ in range(steps)]
+        start = time.perf_counter()
+        for action in actions:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def batched_steps_per_s(states: int, repeats: int) -> float:
+    rng = np.random.default_rng(0)
+    batch = rng.uniform(-4.0, 4.0, size=(states, STATE_DIM))
+    actions = rng.uniform(-1.0, 1.0, size=(repeats, states, 3))
+    start = time.perf_counter()
+    for action in actions:
+        batch = step_states(batch, action)
+    return states * repeats / (time.perf_counter() - start)
+
+
+def training_steps_per_s(args: argparse.Namespace) -> float:
+    """Env steps/s of Conditional DisCo's training after a random warm-up that fills one batch."""
+    horizon = gym.spec(TASK).max_episode_steps or 1
+    warmup = whole_episodes(args.batch, horizon)
+    overrides = {"warmup_steps": warmup, "sac": {"hidden_sizes": list(args.hidden), "batch_size": args.batch}}
+    method = DisCo(TASK, make_config(DisCoConfig, overrides), seed=0, device=args.device)
+    try:
+        method.train(warmup)
+        steps = whole_episodes(args.steps, horizon)
+        start = time.perf_counter()
+        method.train(steps)
+        return steps / (time.perf_counter() - start)
+    finally:
+        method.close()
+
+
+def reward_seconds(overrides: dict[str, Any], size: int, repeats: int) -> float:
+    """Mean seconds of one batched log-likelihood of ``size`` next states under ``size`` contexts."""
+    contexts = fit_contexts(make_config(DisCoConfig, overrides), STATE_DIM)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-4.0, 4.0, size=(size, STATE_DIM))
+    stored = np.stack(
+        [
+            contexts.context(anchor, int(i))
+            for anchor, i in zip(states[::-1], rng.integers(contexts.components, size=size))
+        ]
+    )
+    contexts.log_likelihood(states, stored)  # warm-up
+    start = time.perf_counter()
+    for _ in range(repeats):
+        contexts.log_likelihood(states, stored)
+    return (time.perf_counter() - start) / repeats
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    torch.set_num_threads(1)
+    result: dict[str, Any] = {"commit": git_commit(), "packages": package_versions(), "device": args.device}
+    result["gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps)
+    print(f"{TASK}: {rate:,.0f} env steps/s through Gymnasium ({args.raw_steps} random steps, one environment)")
+    result["batched_steps_per_s"] = rate = batched_steps_per_s(args.states, args.repeats)
+    print(f"  batched: {rate:,.0f} state steps/s (step_states on {args.states} states, {args.repeats} times)")
+    result["training_steps_per_s"] = rate = training_steps_per_s(args)
+    print(
+        f"  training Conditional DisCo: {rate:.1f} env steps/s (hidden {list(args.hidden)}, batch {args.batch}, "
+        f"one SAC update per step, {args.device}, one torch thread)"
+    )
+    for family, overrides in FAMILIES.items():
+        result[f"reward_ms_{family}"] = ms = 1e3 * reward_seconds(overrides, args.reward_batch, args.repeats)
+        print(f"  DisCo reward ({family}, {overrides['examples']}): {ms:.2f} ms per batch of {args.reward_batch}")
+    result["left_out"] = [LEFT_OUT]
+    print(f"left out: {LEFT_OUT}")
+    return result
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--steps", type=int, default=500, help="timed training steps, rounded up to whole episodes (default 500)"
+    )
+    parser.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="SAC's widths (default 256 256)")
+    parser.add_argument("--batch", type=int, default=256, help="SAC's batch size (default 256)")
+    parser.add_argument("--raw-steps", type=int, default=20_000, help="timed Gymnasium steps (default 20000)")
+    parser.add_argument("--states", type=int, default=2_048, help="states stepped at once (default 2048)")
+    parser.add_argument("--reward-batch", type=int, default=2_048, help="states per reward batch (default 2048)")
+    parser.add_argument("--repeats", type=int, default=50, help="timed repeats of the batched parts (default 50)")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default cpu)")
+
+
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    counts = ("steps", "batch", "raw_steps", "states", "reward_batch", "repeats")
+    bad = [name for name in counts if getattr(args, name) < 1] + (["hidden"] if min(args.hidden) < 1 else [])
+    if bad:
+        parser.error(f"--{', --'.join(name.replace('_', '-') for name in bad)} must be >= 1")
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: torch sees no CUDA device here")
