@@ -205,13 +205,18 @@ class FlatWorldEnv(GoalTask):
     def _info(self) -> dict[str, Any]:
         return {"objects_at_goal": objects_at_goal(self._state, self._goal)}
 
-    def _goal_rings(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Where ``render()`` draws goal rings, and in which colour: each object's place in the goal state."""
-        return list(zip(object_positions(self._goal), COLOURS))
+    def _goal_rings(self, goal: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Where a picture draws goal rings, and in which colour: each object's place in the goal state."""
+        return list(zip(object_positions(goal), COLOURS))
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
+        return self.draw(self._state, self._goal)
+
+    def draw(self, state: np.ndarray | None, goal: np.ndarray) -> np.ndarray:
+        """The picture ``render()`` shows, of any state under any of the task's goals (the evaluator's strips of test
+        episodes): the goal's rings, then, unless ``state`` is None, the objects and the agent."""
         image = np.broadcast_to(FLOOR, (self.height, self.width, 3)).copy()
         scale = np.array([self.width, self.height]) / (2 * HALF_EXTENT)
 
@@ -219,11 +224,13 @@ class FlatWorldEnv(GoalTask):
             return np.array([point[0] + HALF_EXTENT, HALF_EXTENT - point[1]]) * scale
 
         radius = 0.3 * float(scale.min())
-        for place, colour in self._goal_rings():
+        for place, colour in self._goal_rings(np.asarray(goal)):
             _disk(image, pixel(place), AT_GOAL_DISTANCE * float(scale.min()), colour, True)
+        if state is None:
+            return image
         for index, colour in enumerate(COLOURS):
-            _disk(image, pixel(object_positions(self._state)[index]), radius, colour)
-        _disk(image, pixel(self._state[:2]), 0.6 * radius, AGENT_COLOUR)
+            _disk(image, pixel(object_positions(state)[index]), radius, colour)
+        _disk(image, pixel(state[:2]), 0.6 * radius, AGENT_COLOUR)
         return image
 
 
@@ -333,7 +340,7 @@ class FlatWorldGMMEnv(FlatWorldEnv):
     def _achieved(self) -> np.ndarray:
         return np.tile(self._state[2:4], len(GMM_LOCATIONS))
 
-    def _goal_rings(self) -> list[tuple[np.ndarray, np.ndarray]]:
+    def _goal_rings(self, goal: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         return [(place, COLOURS[0]) for place in GMM_LOCATIONS]  # object 0's four places
 
 

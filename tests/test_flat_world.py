@@ -13,6 +13,7 @@ from goalbench.envs.flat_world import STATE_DIM, FlatWorldEnv, objects_at_goal, 
 from policies import PolicyMethod, flat_world_sorter, random_actions
 
 TASK, SMOKE = "goalbench/FlatWorld-v1", "goalbench/FlatWorld-smoke-v1"
+SMOKE_PAIR = "goalbench/FlatWorldPair-smoke-v1"
 
 
 def state(agent, *objects):
@@ -210,3 +211,29 @@ def test_the_pair_task_announces_objects_0_and_1_and_counts_only_them():
     assert placed["pair_at_goal_final"] == 2.0 and placed["pair_success_final"] == 1.0
     assert placed["success_final"] == 0.0  # objects 2 and 3 are left where they started, so s_f is not reached
     assert random["pair_at_goal_final"] < 0.4 and random["pair_success_final"] < 0.1
+
+
+def test_every_evaluator_keeps_a_strip_of_the_first_test_episodes():
+    """The picture of the learned behaviour: per episode the goal's rings alone, then frames from the first to the
+    last step drawn by the task; with the scripted sorter the last frame shows each object's colour at its ring's
+    centre, which the goal cell leaves as floor."""
+    from goalbench.benchmark.flat_world import FlatWorldGMMProtocol, FlatWorldPairProtocol
+    from goalbench.benchmark.protocol import STRIP_EPISODES, STRIP_FRAMES
+    from goalbench.envs.flat_world import AGENT_COLOUR, COLOURS, FLOOR, HALF_EXTENT, object_positions
+
+    result = FlatWorldProtocol(TASK).evaluate(PolicyMethod(flat_world_sorter))
+    strips = result.artifacts["rollout_strips"]
+    assert strips.shape == (STRIP_EPISODES, 1 + STRIP_FRAMES, 64, 64, 3) and strips.dtype == np.uint8
+    goal = result.rollouts[0]["desired_goal"]
+    shown = 0
+    for index, place in enumerate(object_positions(goal)):
+        column, row = ((place[0] + HALF_EXTENT) * 8).astype(int), ((HALF_EXTENT - place[1]) * 8).astype(int)
+        np.testing.assert_array_equal(strips[0, 0, row, column], FLOOR)  # a ring's centre, no object yet
+        last = strips[0, -1, row, column]
+        assert np.array_equal(last, COLOURS[index]) or np.array_equal(last, AGENT_COLOUR)  # the agent drew over it
+        shown += np.array_equal(last, COLOURS[index])
+    assert shown >= 3  # the agent stands on at most one: where it dropped the last object
+    assert not np.array_equal(strips[0, 1], strips[0, -1])
+    for protocol in (FlatWorldGMMProtocol("goalbench/FlatWorldGMM-smoke-v1"), FlatWorldPairProtocol(SMOKE_PAIR)):
+        shape = protocol.evaluate(PolicyMethod(random_actions(3, seed=0))).artifacts["rollout_strips"].shape
+        assert shape == (STRIP_EPISODES, 1 + STRIP_FRAMES, 64, 64, 3)
