@@ -379,6 +379,15 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.flat_world:FlatWorldPairProtocol",
     ),
+    # DisCo RL's IKEA shelves + pole (§5.1.4; envs/ikea_shelves.py, a numpy re-implementation): H = 100 (Table E.3);
+    # smoke horizon 20.
+    Task(
+        "IkeaShelves-v1",
+        "goalbench.envs.ikea_shelves:IkeaShelvesEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.ikea_shelves:IkeaShelvesProtocol",
+    ),
 )
 
 

@@ -130,6 +130,56 @@ class GoalTask(gym.Env):
         """Named distance components the thesis reports (batched), e.g. ``{"distance": ...}``."""
 
 
+class StateRuleTask(GoalTask):
+    """A task whose state is a plain vector that a batched numpy rule steps (Flat World, IKEA shelves): the goal is a
+    state of the same kind; a reset takes the evaluator's start state and goal or draws them, a step applies the rule,
+    the reward is minus the task's ``distance``."""
+
+    _state: np.ndarray
+    _goal: np.ndarray
+    #: What a bad action's error says a valid one is, e.g. "a Flat World action is 3 finite numbers (dx, dy, grab)".
+    action_description: str
+
+    @abstractmethod
+    def _checked_state(self, state: Any, what: str) -> np.ndarray:
+        """``state`` as a float copy, or a ValueError naming ``what`` and the valid states."""
+
+    @abstractmethod
+    def random_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` start states of the task's start distribution."""
+
+    @abstractmethod
+    def rule(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The task's batched step: next states (n, d) of states (n, d) and actions (n, a)."""
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = self._reset_options(options)
+        if "goal" in options:
+            self._goal = self._checked_state(options["goal"], "goal")
+        else:
+            self._goal = self.sample_goals(1, self.np_random)[0]
+        if "start_state" in options:
+            self._state = self._checked_state(options["start_state"], "start state")
+        else:
+            self._state = self.random_starts(1, self.np_random)[0]
+        self._steps = 0
+        return self._observation(), self._info()
+
+    def step(self, action: Any):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
+            raise ValueError(f"{self.action_description}, got {action.tolist()}")
+        self._state = self.rule(self._state[None], action[None])[0]
+        return self._step_result()
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
+
+    def evaluation_state(self) -> dict[str, np.ndarray]:
+        return {"achieved_goal": self._state.copy(), "desired_goal": self._goal.copy()}
+
+
 def reset_for_next_episode(env: gym.Env, seed: int, options: dict[str, Any] | None = None):
     """``env.reset(seed=seed, options=options)``, the reset of a training loop that draws a seed per episode, except
     on a reset-free task (``GoalTask.reset_free``), where a seeded reset starts over: there ``seed`` reseeds the

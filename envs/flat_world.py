@@ -50,7 +50,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .core import GoalTask, euclidean_goal_distance
+from .core import StateRuleTask, euclidean_goal_distance
 from .goal_distributions import split_example_pairs
 
 HALF_EXTENT = 4.0  # App. E.1.2: an enclosed 8 × 8 area
@@ -118,8 +118,10 @@ def _disk(image: np.ndarray, centre: np.ndarray, radius: float, colour: np.ndarr
     image[mask] = colour
 
 
-class FlatWorldEnv(GoalTask):
+class FlatWorldEnv(StateRuleTask):
     """The 10-D Flat World task with a goal state (module docstring)."""
+
+    action_description = "a Flat World action is 3 finite numbers (dx, dy, grab)"
 
     subtask_count = NUM_OBJECTS  # the length of the ``subtask`` one-hot
 
@@ -156,39 +158,16 @@ class FlatWorldEnv(GoalTask):
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return random_states(n, rng)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        options = self._reset_options(options)
-        self._goal = (
-            self._checked_state(options["goal"], "goal")
-            if "goal" in options
-            else self.sample_goals(1, self.np_random)[0]
-        )
-        self._state = (
-            self._checked_state(options["start_state"], "start state")
-            if "start_state" in options
-            else random_states(1, self.np_random)[0]
-        )
-        self._steps = 0
-        return self._observation(), self._info()
+    def random_starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return random_states(n, rng)
 
-    def step(self, action: Any):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"a Flat World action is 3 finite numbers (dx, dy, grab), got {action.tolist()}")
-        self._state = step_states(self._state[None], action[None])[0]
-        return self._step_result()
-
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
+    def rule(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return step_states(states, actions)
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """The full state distance (HER's oracle reward, Fig 5.5) and the mean distance of the objects alone."""
         gaps = np.linalg.norm(object_positions(achieved_goal) - object_positions(desired_goal), axis=-1)
-        return {**euclidean_goal_distance(achieved_goal, desired_goal), "object_distance": gaps.mean(axis=-1)}
-
-    def evaluation_state(self) -> dict[str, np.ndarray]:
-        return {"achieved_goal": self._state.copy(), "desired_goal": self._goal.copy()}
+        return {**euclidean_goal_distance(achieved_goal, desired_goal), "object": gaps.mean(axis=-1)}
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {
@@ -310,9 +289,6 @@ class FlatWorldGMMEnv(FlatWorldEnv):
             )
         observation, info = super().reset(seed=seed, options=options)
         return observation, info
-
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        return -self.goal_distance(achieved_goal, desired_goal)["distance"]
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """The distance from object 0 to the nearest of the goal's locations (place by place of the two 8-D goals)."""

@@ -287,3 +287,43 @@ def flat_world_sorter(observation: dict[str, np.ndarray]) -> np.ndarray:
             return np.r_[np.clip(target - agent, -1.0, 1.0), 1.0]
         return np.r_[np.clip(position - agent, -1.0, 1.0), -1.0]
     return np.zeros(3)
+
+
+def ikea_assembler(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """The IKEA task's scripted controller: walk the free effector to the first unwelded shelf, grasp it at its
+    centre, carry it to its site on the pole while the pole moves to its goal; of the candidate actions the first that
+    is not a collision (the task's own rule says which) is taken, so boxes in the way are walked round, not pushed."""
+    from goalbench.envs.ikea_shelves import (
+        EFFECTOR,
+        GRASPING,
+        MAX_STEP,
+        NUM_SHELVES,
+        POLE,
+        WELDED,
+        shelf_positions,
+        sites,
+        step_states,
+    )
+
+    state, goal = observation["observation"], observation["desired_goal"]
+    pole_move = np.clip((goal[POLE] - state[POLE]) / MAX_STEP, -1.0, 1.0)
+    effector, shelves = state[EFFECTOR], shelf_positions(state)
+    unwelded = [index for index in range(NUM_SHELVES) if state[WELDED][index] < 0.5]
+    effector_move, grasp = np.zeros(3), -1.0
+    if unwelded:
+        shelf = shelves[unwelded[0]]
+        held = state[GRASPING] > 0.5 and np.linalg.norm(shelf - effector) < 1e-9
+        target = sites(state[POLE])[unwelded[0]] if held else shelf
+        effector_move = np.clip((target - effector) / MAX_STEP, -1.0, 1.0)
+        grasp = 1.0 if held or np.all(np.abs(shelf - effector) <= 0.04) else -1.0
+    up = np.array([0.0, 0.0, 1.0])
+    for candidate in (
+        np.r_[pole_move, effector_move, grasp],
+        np.r_[np.zeros(3), effector_move, grasp],
+        np.r_[pole_move, np.zeros(3), grasp],
+        np.r_[np.zeros(3), up, grasp],
+        np.r_[up, np.zeros(3), grasp],
+    ):
+        if not np.array_equal(step_states(state[None], candidate[None])[0], state):
+            return candidate
+    return np.zeros(7)

@@ -70,7 +70,7 @@ def test_rewards_and_distances_are_batched_and_the_count_is_per_object():
         task.compute_reward(states, np.stack([goal, goal]), None), [0.0, -np.sqrt(0.81 + 2.25 + 9)]
     )
     np.testing.assert_array_equal(objects_at_goal(states, goal).sum(axis=-1), [4, 2])
-    np.testing.assert_allclose(task.goal_distance(states, goal)["object_distance"], [0.0, (0.9 + 1.5 + 3) / 4])
+    np.testing.assert_allclose(task.goal_distance(states, goal)["object"], [0.0, (0.9 + 1.5 + 3) / 4])
 
 
 def test_bad_input_names_the_value_and_what_is_valid():
