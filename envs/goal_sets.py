@@ -104,6 +104,14 @@ GOAL_SETS = {
             "goalbench.envs.flat_world:off_policy_examples",
             "b88abfa3bdb568272241463980a9a45a90a42b7056864311f218dd426bc31c09",
         ),
+        GoalSetSpec(
+            "ikea_shelves",
+            1,
+            150,
+            5111,
+            "goalbench.envs.ikea_shelves:subtask_examples",
+            "945d1e658289ac721d26e5b87e9650f0818fc6512507e6f1af273496bdf9250e",
+        ),
     )
 }
 

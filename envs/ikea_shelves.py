@@ -24,6 +24,11 @@ environment does not run on today's stack, so this is a re-implementation from t
   exploration distribution, "shelves assembled, pole in random position"): the pole uniform, every shelf welded, the
   free effector uniform.
 
+**Example sets** (Table E.2: K = 50 per subtask, noise std 0.1 added when a distribution is fitted), stored with
+their SHA-256 by ``envs/goal_sets.py``: ``ikea_shelves``, per subtask (the pole and shelf i) 50 pairs (s, s_f), s_f
+an assembled goal state and s a random state with the pole at s_f's place and shelf i welded onto it ([NS]: each
+other shelf welded or anywhere, the effector anywhere or holding one, so p(s | s_f) constrains the pole and shelf i).
+
 State (19-D): the free effector's XYZ, ``grasping``, the pole's XYZ (its effector's), each shelf's XYZ, each shelf's
 welded flag. Action (7-D, in [−1, 1]): the pole's move, the free effector's move (each × 0.05), grasp. Observations:
 ``observation`` = ``achieved_goal`` = the state, ``desired_goal`` a goal state s_f, and ``subtask``, the subtask in
@@ -110,7 +115,8 @@ def step_states(states: np.ndarray, actions: np.ndarray) -> np.ndarray:
     welded = np.maximum(welded, welding.astype(np.float64))
     still_held = holding & ~welding[np.arange(n), held]
     candidate = np.concatenate(
-        [new_effector, still_held[:, None].astype(np.float64), new_pole, shelves.reshape(n, -1), welded], axis=1
+        [new_effector, still_held[:, None].astype(np.float64), new_pole, shelves.reshape(n, 3 * NUM_SHELVES), welded],
+        axis=1,
     )
     old_shelves = shelf_positions(states)
     swept = np.zeros(n, dtype=bool)
@@ -132,7 +138,7 @@ def random_states(n: int, rng: np.random.Generator) -> np.ndarray:
         near = np.linalg.norm(shelf_positions(states) - sites(states[:, POLE]), axis=-1) <= WELD_DISTANCE
         free = ~_collides(states[:, POLE], shelf_positions(states), states[:, WELDED]) & ~near.any(axis=1)
         found.extend(states[free])
-    return np.asarray(found[:n])
+    return np.asarray(found[:n]).reshape(n, STATE_DIM)
 
 
 def assembled_states(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -140,9 +146,49 @@ def assembled_states(n: int, rng: np.random.Generator) -> np.ndarray:
     states = np.zeros((n, STATE_DIM))
     states[:, EFFECTOR] = rng.uniform(-HALF_EXTENT, HALF_EXTENT, size=(n, 3))
     states[:, POLE] = rng.uniform(POLE_LOW, POLE_HIGH, size=(n, 3))
-    states[:, SHELVES] = sites(states[:, POLE]).reshape(n, -1)
+    states[:, SHELVES] = sites(states[:, POLE]).reshape(n, 3 * NUM_SHELVES)
     states[:, WELDED] = 1.0
     return states
+
+
+def _example_state(final: np.ndarray, shelf: int, rng: np.random.Generator) -> np.ndarray:
+    """A random state of subtask ``shelf``'s examples: the pole at ``final``'s place with that shelf welded; each other
+    shelf welded too or anywhere (even odds), and half the time the effector holding an unwelded one, so that the
+    examples leave the other shelves and the grasp free (constant columns would be constrained by the fit)."""
+    state = random_states(1, rng)[0]
+    state[POLE] = final[POLE]
+    welded = rng.random(NUM_SHELVES) < 0.5
+    welded[shelf] = True
+    placed = shelf_positions(state)
+    placed[welded] = sites(final[POLE])[welded]
+    state[SHELVES], state[WELDED] = placed.reshape(-1), welded.astype(np.float64)
+    free = np.flatnonzero(~welded)
+    if free.size and rng.random() < 0.5:
+        state[EFFECTOR], state[GRASPING] = placed[rng.choice(free)], 1.0
+    return state
+
+
+def subtask_examples(size: int, seed: int) -> np.ndarray:
+    """The ``ikea_shelves`` example set (module docstring): per subtask i in turn, ``size`` / 3 pairs (s, s_f), s_f an
+    assembled goal state and s a random start with the pole where s_f has it and shelf i welded onto it (the other
+    shelves welded or anywhere, the effector anywhere or holding one: :func:`_example_state`), shape
+    (size, 2 · STATE_DIM)."""
+    per_subtask, remainder = divmod(size, NUM_SHELVES)
+    if remainder or per_subtask < 2:
+        raise ValueError(f"{size} examples do not split into {NUM_SHELVES} subtasks of at least 2")
+    rng = np.random.default_rng(seed)
+    finals = assembled_states(size, rng)
+    states = np.empty_like(finals)
+    for row, final in enumerate(finals):
+        while True:
+            candidate = _example_state(final, row // per_subtask, rng)
+            unwelded = candidate[WELDED] < 0.5
+            near = np.linalg.norm(shelf_positions(candidate) - sites(candidate[POLE]), axis=-1) <= WELD_DISTANCE
+            collides = _collides(candidate[None, POLE], shelf_positions(candidate)[None], candidate[None, WELDED])[0]
+            if not collides and not np.any(near & unwelded):
+                states[row] = candidate
+                break
+    return np.concatenate([states, finals], axis=1)
 
 
 def assembly_counts(states: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ def test_ids_horizons_spaces_and_seeded_collision_free_starts():
     starts = random_states(200, np.random.default_rng(0))
     assert np.all(starts[:, WELDED] == 0) and np.all(starts[:, GRASPING] == 0)
     assert np.all(np.linalg.norm(shelf_positions(starts) - sites(starts[:, POLE]), axis=-1) > 0.2)
+    assert assembled_states(0, np.random.default_rng(1)).shape == random_states(0, np.random.default_rng(1)).shape
     goals = assembled_states(50, np.random.default_rng(1))
     np.testing.assert_array_equal(assembly_counts(goals, goals), 4.0)
     assert np.all(np.abs(goals[:, SHELVES]) <= 0.5)  # the assembled shelves stay inside the area
@@ -132,3 +133,28 @@ def test_evaluator_counts_a_scripted_assembler_far_above_random_actions():
     assert random["assembled_final"] < 0.8 and random["success_final"] == 0.0
     short = IkeaShelvesProtocol(SMOKE).evaluate(PolicyMethod(ikea_assembler)).metrics
     assert short["assembled_final"] < scripted["assembled_final"]
+
+
+def test_the_example_set_welds_each_subtasks_shelf_at_s_fs_pole_and_leaves_the_rest_free():
+    """Table E.2's K = 50 per subtask: in subtask i's pairs s has the pole at s_f's place and shelf i welded there;
+    the other shelves' welds and the grasp vary, so the fitted p_i(s | s_f) constrains the pole and shelf i, not the
+    grasp flag."""
+    from goalbench.baselines.disco import DisCoConfig, fit_contexts
+    from goalbench.benchmark.interfaces import make_config
+    from goalbench.envs.goal_sets import load_goal_set
+
+    pairs = load_goal_set("ikea_shelves")
+    assert pairs.shape == (150, 2 * STATE_DIM)
+    states, finals = pairs[:, :STATE_DIM], pairs[:, STATE_DIM:]
+    np.testing.assert_array_equal(states[:, POLE], finals[:, POLE])
+    np.testing.assert_array_equal(finals[:, WELDED], 1.0)
+    for shelf in range(3):
+        rows = slice(50 * shelf, 50 * (shelf + 1))
+        np.testing.assert_array_equal(states[rows, WELDED][:, shelf], 1.0)
+        np.testing.assert_allclose(shelf_positions(states[rows])[:, shelf], shelf_positions(finals[rows])[:, shelf])
+    assert 0.2 < states[:, GRASPING].mean() < 0.5 and 0.3 < states[:, WELDED].mean() < 0.9
+    config = make_config(DisCoConfig, {"examples": "ikea_shelves", "components": 3, "example_noise_std": 0.1})
+    for shelf, goal in enumerate(fit_contexts(config, STATE_DIM).conditionals or []):
+        diagonal = np.diag(goal.precision)
+        assert np.all(diagonal[POLE] > 0.3) and np.all(diagonal[SHELVES][3 * shelf : 3 * shelf + 3] > 0.3)
+        assert diagonal[GRASPING] == 0.0 and np.all(diagonal[EFFECTOR] == 0.0)
