@@ -1,13 +1,13 @@
-"""``goalbench-bench disco``: DisCo RL's speed (thesis §5.1) on Flat World, in one run.
+"""``goalbench-bench disco``: DisCo RL's speed (thesis §5.1) on Flat World and IKEA shelves + pole, in one run.
 
     goalbench-bench disco [--steps 500] [--batch 256] [--hidden 256 256]
 
-Flat World's env steps/s through Gymnasium (one environment, random actions) and batched (``step_states`` on
-``--states`` states at once, the rule the relabelling and the evaluator's cases use); env steps/s while Conditional
-DisCo trains (one SAC update per step at ``--hidden`` and ``--batch``; the spec's quick scale uses [256, 256] and 256,
-Table E.3 [400, 300] and 2048); and the seconds of the DisCo reward on one batch of ``--reward-batch`` states and
-contexts, for the conditional Gaussians and for the GMM. The PyBullet Sawyer box-and-blocks task is not built yet, so
-its state and 48 px rates are left out and the output says so.
+Flat World's and IKEA's env steps/s through Gymnasium (one environment, random actions); Flat World's batched
+(``step_states`` on ``--states`` states at once, the rule the relabelling and the evaluator's cases use); env steps/s
+while Conditional DisCo trains on Flat World (one SAC update per step at ``--hidden`` and ``--batch``; the spec's
+quick scale uses [256, 256] and 256, Table E.3 [400, 300] and 2048); and the seconds of the DisCo reward on one batch
+of ``--reward-batch`` states and contexts, for the conditional Gaussians and for the GMM. The PyBullet Sawyer
+box-and-blocks task is not built yet, so its state and 48 px rates are left out and the output says so.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from .bench_tdm import whole_episodes
 from .runner import git_commit, package_versions
 
 TASK = "goalbench/FlatWorld-v1"
+IKEA_TASK = "goalbench/IkeaShelves-v1"
 FAMILIES = {
     "conditional": {"family": "conditional", "examples": "flat_world_objects"},
     "mixture": {
@@ -39,8 +40,8 @@ FAMILIES = {
 LEFT_OUT = "PyBullet Sawyer box + blocks (state and 48 px): the task is not built yet (issue 20)"
 
 
-def gym_steps_per_s(steps: int) -> float:
-    env = gym.make(TASK)
+def gym_steps_per_s(steps: int, task: str = TASK) -> float:
+    env = gym.make(task)
     try:
         env.reset(seed=0)
         env.action_space.seed(0)
@@ -104,6 +105,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     result: dict[str, Any] = {"commit": git_commit(), "packages": package_versions(), "device": args.device}
     result["gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps)
     print(f"{TASK}: {rate:,.0f} env steps/s through Gymnasium ({args.raw_steps} random steps, one environment)")
+    result["ikea_gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps, IKEA_TASK)
+    print(f"{IKEA_TASK}: {rate:,.0f} env steps/s through Gymnasium (the same, collisions checked along each move)")
     result["batched_steps_per_s"] = rate = batched_steps_per_s(args.states, args.repeats)
     print(f"  batched: {rate:,.0f} state steps/s (step_states on {args.states} states, {args.repeats} times)")
     result["training_steps_per_s"] = rate = training_steps_per_s(args)

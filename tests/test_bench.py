@@ -157,11 +157,19 @@ def test_disco_benchmark_prints_every_line_and_what_it_left_out(tmp_path, capsys
     tiny = ["--steps", "1", "--hidden", "4", "--batch", "8", "--raw-steps", "50", "--states", "16", "--repeats", "2"]
     assert bench.main(["disco", *tiny, "--reward-batch", "32", "--json", str(out)]) == 0
     numbers = json.loads(out.read_text())
-    for key in ("gym_steps_per_s", "batched_steps_per_s", "training_steps_per_s", "reward_ms_conditional"):
+    for key in ("gym_steps_per_s", "ikea_gym_steps_per_s", "batched_steps_per_s", "training_steps_per_s"):
         assert numbers[key] > 0, key
-    assert numbers["reward_ms_mixture"] > 0 and "Sawyer" in numbers["left_out"][0]
+    assert numbers["reward_ms_conditional"] > 0 and numbers["reward_ms_mixture"] > 0
+    assert "Sawyer" in numbers["left_out"][0]
     printed = capsys.readouterr().out
-    for line in ("through Gymnasium", "batched:", "training Conditional DisCo", "DisCo reward (mixture", "left out:"):
+    for line in (
+        "IkeaShelves-v1:",
+        "through Gymnasium",
+        "batched:",
+        "training Conditional DisCo",
+        "DisCo reward (mixture",
+        "left out:",
+    ):
         assert line in printed, line
     with pytest.raises(SystemExit):
         bench.main(["disco", "--reward-batch", "0"])
