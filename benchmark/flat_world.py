@@ -28,7 +28,7 @@ first to the last step, drawn by the task's own ``draw`` at its render size.
 
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -43,13 +43,12 @@ from ..envs.flat_world import (
     MAX_STEP,
     NUM_OBJECTS,
     STATE_DIM,
-    FlatWorldEnv,
     FlatWorldGMMEnv,
     objects_at_goal,
     step_states,
 )
 from .interfaces import Method
-from .protocol import STRIP_EPISODES, STRIP_FRAMES, EvaluationResult, GoalReaching, GoalReachingProtocol
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips
 
 # task id -> number of episodes ([NS] in the thesis): 50; 5 for the smoke id.
 EPISODES = {"goalbench/FlatWorld-v1": 50, "goalbench/FlatWorld-smoke-v1": 5}
@@ -92,20 +91,6 @@ def _record_per_episode(result: EvaluationResult, named: dict[str, Any]) -> None
         result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
 
 
-def _behaviour_strips(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
-    """A picture of the learned behaviour (module docstring), stored as the image tasks' ``rollout_strips`` are."""
-    task = cast(FlatWorldEnv, gym.make(protocol.task_id).unwrapped)
-    try:
-        strips = []
-        for rollout in result.rollouts[:STRIP_EPISODES]:
-            states, goal = rollout["observation"], rollout["desired_goal"]
-            steps = np.linspace(0, len(states) - 1, STRIP_FRAMES).round().astype(int)
-            strips.append([task.draw(None, goal), *(task.draw(states[step], goal) for step in steps)])
-        result.artifacts["rollout_strips"] = np.asarray(strips, dtype=np.uint8)
-    finally:
-        task.close()
-
-
 def _world_parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
     return {
         "half_extent": HALF_EXTENT,
@@ -125,7 +110,7 @@ class FlatWorldProtocol(GoalReachingProtocol):
         normalise=False,
         cases=_cases,
         parameters=_world_parameters,
-        extra_metrics=(_object_counts, _behaviour_strips),
+        extra_metrics=(_object_counts, drawn_rollout_strips),
     )
 
 
@@ -149,7 +134,7 @@ class FlatWorldPairProtocol(GoalReachingProtocol):
         normalise=False,
         cases=_cases,
         parameters=lambda protocol: {**_world_parameters(protocol), "pair": list(EVALUATION_PAIR)},
-        extra_metrics=(_pair_counts, _behaviour_strips),
+        extra_metrics=(_pair_counts, drawn_rollout_strips),
     )
 
 
@@ -197,5 +182,5 @@ class FlatWorldGMMProtocol(GoalReachingProtocol):
             "at_goal_distance": AT_GOAL_DISTANCE,
             "places": FlatWorldGMMEnv.fixed_goal.tolist(),
         },
-        extra_metrics=(_normalised_by_random, _behaviour_strips),
+        extra_metrics=(_normalised_by_random, drawn_rollout_strips),
     )

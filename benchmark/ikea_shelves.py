@@ -7,7 +7,8 @@ place), and per-episode env seeds (the rule has no noise). Metrics (``benchmark/
 the thesis's count (App. E.1.3: "the number of shelves connected, plus an indicator that the pole is within 0.10 of
 its goal"): ``assembled_final`` (its mean at the last step, 0 to 4, Fig 5.5's y value), ``assembled_any`` (the most
 at once, per episode), ``shelves_welded_final``, ``pole_at_goal_final``, and ``success_final`` / ``success_any``
-(all four at once).
+(all four at once). Like Flat World's, the evaluator keeps ``rollout_strips`` of the first test episodes, drawn by
+the task (a front view: the goal's boxes as outlines, the state's filled).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from ..envs.ikea_shelves import (
     random_states,
 )
 from .interfaces import Method
-from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips
 
 # task id -> number of episodes ([NS] in the thesis): 50; 5 for the smoke id.
 EPISODES = {"goalbench/IkeaShelves-v1": 50, "goalbench/IkeaShelves-smoke-v1": 5}
@@ -81,5 +82,5 @@ class IkeaShelvesProtocol(GoalReachingProtocol):
             "shelf_half": SHELF_HALF.tolist(),
             "site_offsets": SITE_OFFSETS.tolist(),
         },
-        extra_metrics=(_assembly,),
+        extra_metrics=(_assembly, drawn_rollout_strips),
     )

@@ -25,7 +25,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import TYPE_CHECKING, Any, ClassVar, cast
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, cast
 
 import gymnasium as gym
 import numpy as np
@@ -86,6 +86,29 @@ def rollout_strips(rollouts: list[dict[str, np.ndarray]]) -> np.ndarray | None:
         steps = np.linspace(0, len(frames) - 1, STRIP_FRAMES).round().astype(int)
         strips.append(np.concatenate([rollout["goal_image"][None], frames[steps]]))
     return np.stack(strips).astype(np.uint8)
+
+
+class DrawnTask(Protocol):
+    """A state task that draws any of its states under a goal (or the goal alone, for ``state`` None)."""
+
+    def draw(self, state: np.ndarray | None, goal: np.ndarray) -> np.ndarray: ...
+
+
+def drawn_rollout_strips(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """An ``extra_metrics`` hook for state tasks that draw themselves (Flat World, IKEA): ``rollout_strips`` as image
+    tasks keep them, each picture drawn by the task's ``draw(state, goal)``, the goal's cell with no state
+    (``draw(None, goal)``), so the report shows the learned behaviour."""
+    env = gym.make(protocol.task_id)
+    task = cast(DrawnTask, env.unwrapped)
+    try:
+        strips = []
+        for rollout in result.rollouts[:STRIP_EPISODES]:
+            states, goal = rollout["observation"], rollout["desired_goal"]
+            steps = np.linspace(0, len(states) - 1, STRIP_FRAMES).round().astype(int)
+            strips.append([task.draw(None, goal), *(task.draw(states[step], goal) for step in steps)])
+        result.artifacts["rollout_strips"] = np.asarray(strips, dtype=np.uint8)
+    finally:
+        env.close()
 
 
 class ProtocolHashMismatch(RuntimeError):

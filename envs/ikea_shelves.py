@@ -35,7 +35,7 @@ welded flag. Action (7-D, in [−1, 1]): the pole's move, the free effector's mo
 focus (one per shelf: the pole and shelf i to their places in s_f), each in turn for a third of the horizon, as on
 Flat World. The evaluator's count (App. E.1.3): the shelves welded plus 1 when the pole is within 0.10 of its place
 in s_f. ``render()`` draws a front view (X right, Z up): the pole grey, the shelves red, green, blue, the effector
-black.
+black, the goal's boxes as outlines.
 """
 
 from __future__ import annotations
@@ -270,20 +270,31 @@ class IkeaShelvesEnv(StateRuleTask):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        return self.draw(self._state)
+        return self.draw(self._state, self._goal)
 
-    def draw(self, state: np.ndarray) -> np.ndarray:
-        """A front view of ``state`` (X right, Z up), boxes as filled rectangles, the effector as a dot."""
+    def draw(self, state: np.ndarray | None, goal: np.ndarray) -> np.ndarray:
+        """A front view (X right, Z up): the goal's pole and shelves as outlines, then, unless ``state`` is None, the
+        state's boxes filled and the effector as a dot (the evaluator's strips of test episodes)."""
         image = np.broadcast_to(FLOOR, (self.height, self.width, 3)).copy()
         scale = np.array([self.width, self.height]) / (2 * HALF_EXTENT)
 
-        def fill(centre: np.ndarray, half: np.ndarray, colour: np.ndarray) -> None:
+        def box(centre: np.ndarray, half: np.ndarray, colour: np.ndarray, outline: bool = False) -> None:
             left, right = ((centre[0] + HALF_EXTENT + np.array([-half[0], half[0]])) * scale[0]).round().astype(int)
             top, bottom = ((HALF_EXTENT - centre[2] + np.array([-half[2], half[2]])) * scale[1]).round().astype(int)
-            image[max(top, 0) : max(bottom, top + 1), max(left, 0) : max(right, left + 1)] = colour
+            top, left = min(max(top, 0), self.height - 1), min(max(left, 0), self.width - 1)
+            bottom, right = min(max(bottom, top + 1), self.height), min(max(right, left + 1), self.width)
+            if not outline:
+                image[top:bottom, left:right] = colour
+                return
+            image[top:bottom, [left, right - 1]] = colour
+            image[[top, bottom - 1], left:right] = colour
 
-        fill(state[POLE], POLE_HALF, POLE_COLOUR)
-        for shelf, colour in zip(shelf_positions(state), SHELF_COLOURS):
-            fill(shelf, SHELF_HALF, colour)
-        fill(state[EFFECTOR], np.full(3, 0.02), EFFECTOR_COLOUR)
+        for picture, outline in ((goal, True), (state, False)):
+            if picture is None:
+                continue
+            box(picture[POLE], POLE_HALF, POLE_COLOUR, outline)
+            for shelf, colour in zip(shelf_positions(picture), SHELF_COLOURS):
+                box(shelf, SHELF_HALF, colour, outline)
+        if state is not None:
+            box(state[EFFECTOR], np.full(3, 0.02), EFFECTOR_COLOUR)
         return image

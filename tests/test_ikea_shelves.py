@@ -131,8 +131,12 @@ def test_evaluator_counts_a_scripted_assembler_far_above_random_actions():
         scripted["shelves_welded_final"] + scripted["pole_at_goal_final"]
     )
     assert random["assembled_final"] < 0.8 and random["success_final"] == 0.0
-    short = IkeaShelvesProtocol(SMOKE).evaluate(PolicyMethod(ikea_assembler)).metrics
-    assert short["assembled_final"] < scripted["assembled_final"]
+    short = IkeaShelvesProtocol(SMOKE).evaluate(PolicyMethod(ikea_assembler))
+    assert short.metrics["assembled_final"] < scripted["assembled_final"]
+    strips = short.artifacts["rollout_strips"]  # the goal's outlines, then frames from the first to the last step
+    assert strips.shape == (3, 7, 64, 64, 3) and not np.array_equal(strips[0, 1], strips[0, -1])
+    outlines = (strips[0, 0] != strips[0, 0, 0, 0]).any(axis=-1)  # the goal cell: outlines only, thin
+    assert 0 < outlines.mean() < (strips[0, 1] != strips[0, 1, 0, 0]).any(axis=-1).mean() + 0.05
 
 
 def test_the_example_set_welds_each_subtasks_shelf_at_s_fs_pole_and_leaves_the_rest_free():
