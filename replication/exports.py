@@ -11,7 +11,8 @@ plain CSV with a header row: ``curves.csv``, one row per point of every curve of
 the claims read as "final"). ``--format parquet`` writes the same tables as ``.parquet`` where pyarrow is
 installed (goalbench does not depend on it). Both tables have the columns ``TABLE_COLUMNS``; a NaN is an
 empty cell (a null in Parquet). A shared run appears once per (spec, variant) that plans it. An export reads
-the store read-only and never overwrites a file that differs from what it would write.
+the store read-only and never overwrites a file that differs from what it would write, except to add the
+memberships a record's run has gained since (the store planned it for a further result; the old ones are kept).
 """
 
 from __future__ import annotations
@@ -156,9 +157,33 @@ def encode_record(record: dict[str, Any]) -> bytes:
     return (json.dumps({**record, "content_hash": content_hash(record)}, indent=1, sort_keys=True) + "\n").encode()
 
 
-def _export_records(store: Store, run_ids: list[str], folder: Path) -> tuple[int, int]:
-    """One ``<run_id>.json`` per run; (records written, records already there)."""
-    written = kept = 0
+def _with_merged_members(existing: dict[str, Any], record: dict[str, Any]) -> dict[str, Any] | None:
+    """``record`` with the memberships of both, when ``existing`` is the same run and differs from it in its
+    memberships only (the store planned the run for another result since); else None."""
+    same_run = {k: v for k, v in existing.items() if k not in ("members", "content_hash")} == {
+        k: v for k, v in record.items() if k != "members"
+    }
+    if not same_run:
+        return None
+    members = sorted({tuple(member) for member in existing.get("members", []) + record["members"]})
+    return {**record, "members": [list(member) for member in members]}
+
+
+def _replace(path: Path, data: bytes) -> None:
+    """Write ``data`` over ``path`` whole or not at all (a reader sees the old record or the new one)."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        temporary.write_bytes(data)
+        os.replace(temporary, path)
+    except OSError as error:
+        raise StoreError(f"cannot write {path} ({(error.strerror or str(error)).lower()})") from error
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def _export_records(store: Store, run_ids: list[str], folder: Path) -> tuple[int, int, int]:
+    """One ``<run_id>.json`` per run; (records written, records that gained memberships, records already there)."""
+    written = merged = kept = 0
     fingerprints: dict[str, dict[str, Any]] = {}
     for run_id in run_ids:
         record = store.export_run(run_id)
@@ -170,16 +195,29 @@ def _export_records(store: Store, run_ids: list[str], folder: Path) -> tuple[int
                     f"run {run_id}: cannot take the physics fingerprint of its task {record['task']} on this "
                     f"installation ({error}); a record carries it, so the run cannot be exported here"
                 ) from error
-        data = encode_record({**record, "fingerprint": fingerprints[record["task"]]})
+        record = {**record, "fingerprint": fingerprints[record["task"]]}
+        data = encode_record(record)
         path = folder / f"{run_id}.json"
         if path.exists():
-            if path.read_bytes() != data:
-                raise StoreError(f"{path} exists with a different record; a stored run is never overwritten")
-            kept += 1
+            stored = path.read_bytes()
+            if stored == data:
+                kept += 1
+                continue
+            union = _with_merged_members(json.loads(stored), record)
+            if union is None:
+                raise StoreError(
+                    f"{path} exists with a different record; a stored run is never overwritten (only its "
+                    f"memberships of further results are added)"
+                )
+            if encode_record(union) != stored:
+                _replace(path, encode_record(union))
+                merged += 1
+            else:
+                kept += 1
             continue
         _write_new(path, data)
         written += 1
-    return written, kept
+    return written, merged, kept
 
 
 def export_store(store_root: str | os.PathLike[str], to: str | os.PathLike[str], fmt: str = "json") -> str:
@@ -198,8 +236,9 @@ def export_store(store_root: str | os.PathLike[str], to: str | os.PathLike[str],
         left_out = len({run.run_id for run in runs}) - len(finished_ids)
         unfinished = f"; {left_out} unfinished run{'s' * (left_out != 1)} left out" if left_out else ""
         if fmt == "json":
-            written, kept = _export_records(store, finished_ids, folder)
-            return f"export: {written} run records written to {folder}, {kept} already there{unfinished}"
+            written, merged, kept = _export_records(store, finished_ids, folder)
+            gained = f", {merged} gained memberships of further results" if merged else ""
+            return f"export: {written} run records written to {folder}{gained}, {kept} already there{unfinished}"
         written, kept = _export_tables(store, finished, folder, fmt)
         names = " and ".join(f"{name}.{fmt}" for name in TABLES)
         return (

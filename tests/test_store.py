@@ -262,3 +262,40 @@ def test_export_writes_finished_runs_as_json_records_and_never_overwrites(tmp_pa
     (records / "done.json").write_text("{}")
     assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 2
     assert "never overwritten" in capsys.readouterr().err and (records / "done.json").read_text() == "{}"
+
+
+def test_export_adds_the_memberships_a_run_gained_and_keeps_the_records_own(tmp_path, capsys):
+    """A run the store later plans for a further result (a shared run) gains that membership in its record, and a
+    membership only the record has is kept; any other difference still refuses the export."""
+    import json
+
+    from goalbench.replication import cli
+    from goalbench.replication.exports import content_hash, encode_record
+
+    store = Store(tmp_path / "out")
+    membership = dict(method="m", task="goalbench/Box2DGrid-v1", seed=1, scale="quick", config={"lr": 0.1}, budget=2)
+    store.ensure_run(run_id="done", spec_id="fig-x", variant="v", **membership)
+    store.record("done", 2, {"eval/d": 0.25}, {}, progress=2, wall_time_s=3.0)
+    store.mark_finished("done")
+    store.close()
+    records = tmp_path / "runs"
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 0
+    first = json.loads((records / "done.json").read_text())
+    first["members"].append(["fig-only-in-record", "w"])
+    (records / "done.json").write_bytes(encode_record({k: v for k, v in first.items() if k != "content_hash"}))
+    store = Store(tmp_path / "out")
+    store.ensure_run(run_id="done", spec_id="fig-y", variant="shared", **membership)
+    store.close()
+    capsys.readouterr()
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 0
+    assert "1 gained memberships of further results" in capsys.readouterr().out
+    merged = json.loads((records / "done.json").read_text())
+    assert merged["members"] == [["fig-only-in-record", "w"], ["fig-x", "v"], ["fig-y", "shared"]]
+    assert merged["content_hash"] == content_hash({k: v for k, v in merged.items() if k != "content_hash"})
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 0
+    again = capsys.readouterr().out
+    assert "0 run records written to" in again and "gained" not in again
+    changed = {**merged, "seed": 2}
+    (records / "done.json").write_bytes(encode_record({k: v for k, v in changed.items() if k != "content_hash"}))
+    assert cli.main(["export", str(tmp_path / "out"), "--to", str(records)]) == 2
+    assert "never overwritten" in capsys.readouterr().err
