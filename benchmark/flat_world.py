@@ -48,7 +48,7 @@ from ..envs.flat_world import (
     step_states,
 )
 from .interfaces import Method
-from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips, record_per_episode
 
 # task id -> number of episodes ([NS] in the thesis): 50; 5 for the smoke id.
 EPISODES = {"goalbench/FlatWorld-v1": 50, "goalbench/FlatWorld-smoke-v1": 5}
@@ -81,14 +81,7 @@ def _object_counts(protocol: GoalReachingProtocol, method: Method, result: Evalu
         "success_final": all_final,
         "success_any": all_any,
     }
-    _record_per_episode(result, named)
-
-
-def _record_per_episode(result: EvaluationResult, named: dict[str, Any]) -> None:
-    """Each metric as its mean over the episodes, with the per-episode values kept as an artifact."""
-    for name, values in named.items():
-        result.metrics[name] = float(np.mean(values))
-        result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
+    record_per_episode(result, named)
 
 
 def _world_parameters(protocol: GoalReachingProtocol) -> dict[str, Any]:
@@ -122,7 +115,7 @@ def _pair_counts(protocol: GoalReachingProtocol, method: Method, result: Evaluat
             for r in result.rollouts
         ]
     )
-    _record_per_episode(result, {"pair_at_goal_final": counts, "pair_success_final": counts == len(EVALUATION_PAIR)})
+    record_per_episode(result, {"pair_at_goal_final": counts, "pair_success_final": counts == len(EVALUATION_PAIR)})
 
 
 class FlatWorldPairProtocol(GoalReachingProtocol):
@@ -163,7 +156,7 @@ def _normalised_by_random(protocol: GoalReachingProtocol, method: Method, result
     random_finals = protocol.cases()["random_final_distance"]
     result.metrics["normalised_final_distance"] = float(_nearest_place_distance(finals).mean() / random_finals.mean())
     near = [_nearest_place_distance(rollout["achieved_goal"][:, :2]) <= AT_GOAL_DISTANCE for rollout in result.rollouts]
-    _record_per_episode(result, {"success_final": [n[-1] for n in near], "success_any": [n.any() for n in near]})
+    record_per_episode(result, {"success_final": [n[-1] for n in near], "success_any": [n.any() for n in near]})
 
 
 class FlatWorldGMMProtocol(GoalReachingProtocol):

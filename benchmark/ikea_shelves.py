@@ -30,7 +30,7 @@ from ..envs.ikea_shelves import (
     random_states,
 )
 from .interfaces import Method
-from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips, record_per_episode
 
 # task id -> number of episodes ([NS] in the thesis): 50; 5 for the smoke id.
 EPISODES = {"goalbench/IkeaShelves-v1": 50, "goalbench/IkeaShelves-smoke-v1": 5}
@@ -61,9 +61,7 @@ def _assembly(protocol: GoalReachingProtocol, method: Method, result: Evaluation
         named["pole_at_goal_final"].append(float(counts[-1]) - welded)
     named["success_final"] = [float(count == FULL_COUNT) for count in named["assembled_final"]]
     named["success_any"] = [float(count == FULL_COUNT) for count in named["assembled_any"]]
-    for name, values in named.items():
-        result.metrics[name] = float(np.mean(values))
-        result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
+    record_per_episode(result, named)
 
 
 class IkeaShelvesProtocol(GoalReachingProtocol):

@@ -88,6 +88,14 @@ def rollout_strips(rollouts: list[dict[str, np.ndarray]]) -> np.ndarray | None:
     return np.stack(strips).astype(np.uint8)
 
 
+def record_per_episode(result: EvaluationResult, named: Mapping[str, Any]) -> None:
+    """An ``extra_metrics`` hook's metrics: each as its mean over the episodes, the per-episode values kept as the
+    artifact ``per_episode/<name>``."""
+    for name, values in named.items():
+        result.metrics[name] = float(np.mean(values))
+        result.artifacts[f"per_episode/{name}"] = np.asarray(values, dtype=np.float64)
+
+
 class DrawnTask(Protocol):
     """A state task that draws any of its states under a goal (or the goal alone, for ``state`` None)."""
 

@@ -388,6 +388,22 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.ikea_shelves:IkeaShelvesProtocol",
     ),
+    # DisCo RL's Sawyer box + blocks on PyBullet (§5.1.4; envs/sawyer_box.py): the 4-block task at the evaluation
+    # horizon 400 (App. E.1.3; smoke 40), the red-block task at H = 100 (Table E.3; smoke 20).
+    Task(
+        "SawyerBoxBlocks-v1",
+        "goalbench.envs.sawyer_box:SawyerBoxBlocksEnv",
+        horizon=400,
+        smoke_horizon=40,
+        protocol="goalbench.benchmark.sawyer_box:SawyerBoxBlocksProtocol",
+    ),
+    Task(
+        "SawyerBoxRedBlock-v1",
+        "goalbench.envs.sawyer_box:SawyerBoxRedBlockEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_box:SawyerBoxRedBlockProtocol",
+    ),
 )
 
 

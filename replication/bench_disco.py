@@ -1,13 +1,15 @@
-"""``goalbench-bench disco``: DisCo RL's speed (thesis §5.1) on Flat World and IKEA shelves + pole, in one run.
+"""``goalbench-bench disco``: DisCo RL's speed (thesis §5.1) on Flat World, IKEA shelves + pole and the PyBullet
+Sawyer box + blocks, in one run.
 
     goalbench-bench disco [--steps 500] [--batch 256] [--hidden 256 256]
 
-Flat World's and IKEA's env steps/s through Gymnasium (one environment, random actions); Flat World's batched
+Flat World's, IKEA's and the Sawyer's env steps/s through Gymnasium (one environment, random actions), the Sawyer's
+48 × 48 frames/s (PyBullet's TinyRenderer, the image version's size); Flat World's batched
 (``step_states`` on ``--states`` states at once, the rule the relabelling and the evaluator's cases use); env steps/s
 while Conditional DisCo trains on Flat World (one SAC update per step at ``--hidden`` and ``--batch``; the spec's
 quick scale uses [256, 256] and 256, Table E.3 [400, 300] and 2048); and the seconds of the DisCo reward on one batch
-of ``--reward-batch`` states and contexts, for the conditional Gaussians and for the GMM. The PyBullet Sawyer
-box-and-blocks task is not built yet, so its state and 48 px rates are left out and the output says so.
+of ``--reward-batch`` states and contexts, for the conditional Gaussians and for the GMM. The latent-variable DisCo
+on the Sawyer's images is not built yet, so its training rate is left out and the output says so.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from .runner import git_commit, package_versions
 
 TASK = "goalbench/FlatWorld-v1"
 IKEA_TASK = "goalbench/IkeaShelves-v1"
+SAWYER_TASK = "goalbench/SawyerBoxBlocks-v1"
+IMAGE_SIZE = 48  # the image version's frames (§5.1.4)
 FAMILIES = {
     "conditional": {"family": "conditional", "examples": "flat_world_objects"},
     "mixture": {
@@ -37,7 +41,7 @@ FAMILIES = {
         "distribution_fraction": 0.0,
     },
 }
-LEFT_OUT = "PyBullet Sawyer box + blocks (state and 48 px): the task is not built yet (issue 20)"
+LEFT_OUT = "latent-variable DisCo on the Sawyer's 48 px images: the method is not built yet (issue 20)"
 
 
 def gym_steps_per_s(steps: int, task: str = TASK) -> float:
@@ -52,6 +56,25 @@ def gym_steps_per_s(steps: int, task: str = TASK) -> float:
             if terminated or truncated:
                 env.reset()
         return steps / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
+def frames_per_s(frames: int) -> float:
+    """The Sawyer scene's 48 × 48 frames/s (the image version's observations), each after a random step; only the
+    renders are timed."""
+    env = gym.make(SAWYER_TASK, render_mode="rgb_array", width=IMAGE_SIZE, height=IMAGE_SIZE)
+    try:
+        env.reset(seed=0)
+        env.action_space.seed(0)
+        env.render()  # Gymnasium's checker warns on the first render; keep it out of the timing
+        rendering = 0.0
+        for _ in range(frames):
+            env.step(env.action_space.sample())
+            start = time.perf_counter()
+            env.render()
+            rendering += time.perf_counter() - start
+        return frames / rendering
     finally:
         env.close()
 
@@ -107,6 +130,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print(f"{TASK}: {rate:,.0f} env steps/s through Gymnasium ({args.raw_steps} random steps, one environment)")
     result["ikea_gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps, IKEA_TASK)
     print(f"{IKEA_TASK}: {rate:,.0f} env steps/s through Gymnasium (the same, collisions checked along each move)")
+    result["sawyer_gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps, SAWYER_TASK)
+    print(f"{SAWYER_TASK}: {rate:,.0f} env steps/s through Gymnasium (PyBullet, 10 physics steps per action)")
+    result["sawyer_frames_per_s"] = rate = frames_per_s(args.raw_steps)
+    print(f"  {IMAGE_SIZE} x {IMAGE_SIZE} frames: {rate:,.0f} frames/s (TinyRenderer, the renders alone timed)")
     result["batched_steps_per_s"] = rate = batched_steps_per_s(args.states, args.repeats)
     print(f"  batched: {rate:,.0f} state steps/s (step_states on {args.states} states, {args.repeats} times)")
     result["training_steps_per_s"] = rate = training_steps_per_s(args)

@@ -327,3 +327,43 @@ def ikea_assembler(observation: dict[str, np.ndarray]) -> np.ndarray:
         if not np.array_equal(step_states(state[None], candidate[None])[0], state):
             return candidate
     return np.zeros(7)
+
+
+def sawyer_box_placer(block: int, place: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """The Sawyer box-and-blocks scene's scripted controller for one block: over it with the gripper open, down,
+    close, up to a carrying height, over ``place`` (Y, Z), down, open; once the block is there, up and away."""
+    from goalbench.envs.sawyer_box import ACTION_SCALE as STEP
+    from goalbench.envs.sawyer_box import GRIPPER_OPEN, OPENING
+
+    hand, position, opening = state[:2], state[2 + 2 * block : 4 + 2 * block], state[OPENING]
+
+    def toward(target: Any, close: bool) -> np.ndarray:
+        return np.r_[np.clip((np.asarray(target) - hand) / STEP, -1.0, 1.0), 1.0 if close else -1.0]
+
+    if np.linalg.norm(position - place) < 0.02:
+        return toward((hand[0], 0.15), False)
+    held = opening < GRIPPER_OPEN - 0.01 and abs(hand[0] - position[0]) < 0.02 and abs(hand[1] - position[1]) < 0.03
+    if held:
+        if abs(hand[0] - place[0]) > 0.01:
+            return toward((hand[0], 0.15) if hand[1] < 0.12 else (place[0], 0.15), True)
+        return toward((place[0], place[1] + 0.01), hand[1] > place[1] + 0.02)
+    if abs(hand[0] - position[0]) > 0.008:
+        return toward((hand[0], 0.13) if hand[1] < 0.1 else (position[0], 0.13), False)
+    if opening < GRIPPER_OPEN - 0.005 and hand[1] > position[1] + 0.03:
+        return toward(hand, False)  # let the fingers open before going down
+    return toward((position[0], position[1] + 0.01), hand[1] < position[1] + 0.02)
+
+
+def sawyer_red_block_to_tray(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """Fig 5.4's red-block task, scripted: the red block onto the tray's floor, wherever the tray is."""
+    from goalbench.envs.sawyer_box import IN_TRAY_Z, TRAY
+
+    state = observation["observation"]
+    return sawyer_box_placer(0, np.array([state[TRAY], IN_TRAY_Z]), state)
+
+
+def sawyer_blocks_in_focus(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """Fig 5.5's 4-block task, scripted: the block the task puts in focus to its place in s_f."""
+    state, goal = observation["observation"], observation["desired_goal"]
+    block = int(np.argmax(observation["subtask"]))
+    return sawyer_box_placer(block, goal[2 + 2 * block : 4 + 2 * block], state)

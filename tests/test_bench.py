@@ -157,13 +157,16 @@ def test_disco_benchmark_prints_every_line_and_what_it_left_out(tmp_path, capsys
     tiny = ["--steps", "1", "--hidden", "4", "--batch", "8", "--raw-steps", "50", "--states", "16", "--repeats", "2"]
     assert bench.main(["disco", *tiny, "--reward-batch", "32", "--json", str(out)]) == 0
     numbers = json.loads(out.read_text())
-    for key in ("gym_steps_per_s", "ikea_gym_steps_per_s", "batched_steps_per_s", "training_steps_per_s"):
+    keys = ("gym_steps_per_s", "ikea_gym_steps_per_s", "sawyer_gym_steps_per_s", "sawyer_frames_per_s")
+    for key in (*keys, "batched_steps_per_s", "training_steps_per_s"):
         assert numbers[key] > 0, key
     assert numbers["reward_ms_conditional"] > 0 and numbers["reward_ms_mixture"] > 0
-    assert "Sawyer" in numbers["left_out"][0]
+    assert "latent-variable DisCo" in numbers["left_out"][0]
     printed = capsys.readouterr().out
     for line in (
         "IkeaShelves-v1:",
+        "SawyerBoxBlocks-v1:",
+        "48 x 48 frames:",
         "through Gymnasium",
         "batched:",
         "training Conditional DisCo",

@@ -17,7 +17,8 @@ from helpers import build
 FLAT = "goalbench/FlatWorld-smoke-v1"  # horizon 20
 GMM = "goalbench/FlatWorldGMM-smoke-v1"
 TINY = {"warmup_steps": 15, "buffer_capacity": 2000, "sac": {"hidden_sizes": [16, 16], "batch_size": 64}}
-MIXTURE = {"family": "mixture", "examples": "flat_world_gmm", "future_fraction": 0.0, "distribution_fraction": 0.0}
+MIXTURE_FRACTIONS = {"future_fraction": 0.0, "distribution_fraction": 0.0}  # one fixed distribution: no relabelling
+MIXTURE = {"family": "mixture", "examples": "flat_world_gmm", **MIXTURE_FRACTIONS}
 
 
 def assert_masks(precision: np.ndarray, index: int) -> None:
@@ -281,3 +282,21 @@ def test_vices_reward_is_the_classifier_logit_of_the_next_state():
 def test_vice_refuses_examples_of_another_dimension():
     with pytest.raises(ValueError, match="states of the task"):
         build("vice", GMM, {**VICE_TINY, "examples": "flat_world_objects"})
+
+
+def test_the_sawyers_gaussian_rewards_the_red_block_in_the_tray_wherever_the_tray_is():
+    """Fig 5.4's left panel: one Gaussian from sawyer_red_block's states keeps the correlation of the red block's Y with
+    the tray's, so a block in the tray scores above the same block on the table beside it at every tray place."""
+    from goalbench.envs.sawyer_box import GROUND_Z, IN_TRAY_Z, TRAY, random_states
+
+    config = {"family": "mixture", "examples": "sawyer_red_block", "components": 1}
+    method = build("disco", "goalbench/SawyerBoxRedBlock-smoke-v1", {**TINY, **config, **MIXTURE_FRACTIONS})
+    mixture = method.contexts.mixture
+    assert mixture is not None and mixture.precision[2, TRAY] < 0 < mixture.precision[2, 2]
+    base = random_states(1, np.random.default_rng(3))[0]
+    for tray in (-0.2, 0.0, 0.25):
+        inside, beside = base.copy(), base.copy()
+        inside[[2, 3, TRAY]] = tray + 0.03, IN_TRAY_Z, tray
+        beside[[2, 3, TRAY]] = tray + (0.3 if tray < 0.1 else -0.3), GROUND_Z, tray
+        scores = mixture.log_likelihood(np.stack([inside, beside]))
+        assert scores[0] > scores[1] + 0.005, (tray, scores)

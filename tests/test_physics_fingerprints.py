@@ -1,9 +1,9 @@
-"""Physics fingerprints of goalbench's own MuJoCo scenes: a fixed start, 40 fixed pseudo-random actions, and the
+"""Physics fingerprints of goalbench's own MuJoCo and PyBullet scenes: a fixed start, 40 fixed pseudo-random actions, and the
 states reached, compared with the values stored in ``physics_fingerprints.json``. Random actions seldom touch an
-object, so the scripted pusher and picker (``policies.py``) are fingerprinted too: their trajectories pin the
-puck's friction and mass and the claws' grasp.
+object, so the scripted pusher, picker and block placer (``policies.py``) are fingerprinted too: their trajectories
+pin the puck's friction and mass, the claws' grasp and the PyBullet gripper's.
 
-A change to a scene, to the shared Sawyer scene or to MuJoCo itself that moves any trajectory by more than
+A change to a scene, to the shared Sawyer scene or to MuJoCo or PyBullet itself that moves any trajectory by more than
 ``TOLERANCE`` fails here, so results of different goalbench versions are known to come from the same physics
 (or a task gets a new version). After an intended change: ``python tests/test_physics_fingerprints.py --write``
 prints the new values and writes them (only then, and the task ids' versions should be bumped).
@@ -22,7 +22,7 @@ import pytest
 from goalbench.envs.goal_sets import load_goal_set
 from goalbench.envs.sawyer_pickup import held
 from goalbench.envs.sawyer_push import DESIRED_GOAL
-from policies import PolicyAgent, PusherScriptedPolicy, ScriptedPickupAgent, push_policy
+from policies import PolicyAgent, PusherScriptedPolicy, ScriptedPickupAgent, push_policy, sawyer_blocks_in_focus
 
 STORED = Path(__file__).with_name("physics_fingerprints.json")
 TOLERANCE = 1e-6  # metres / radians: far below any physical effect, above run-to-run floating-point noise
@@ -48,6 +48,7 @@ TASKS = (
     "goalbench/Navigation2D-v1",
     "goalbench/AntNavigation-v1",
     "goalbench/SawyerPushAndReach-v1",
+    "goalbench/SawyerBoxBlocks-v1",
 )
 
 
@@ -78,7 +79,7 @@ def first_held_test_goal(env: gym.Env) -> np.ndarray:
 
 # Name → (task, the goal the episode is reset to, the scripted agent). Each pushes or lifts the object within the
 # steps recorded: the pusher moves the puck of each one-puck layout to its goal, the picker lifts the object and
-# holds it in the air (it slips slowly in the claws).
+# holds it in the air (it slips slowly in the claws), the placer grips block 0, carries it to its goal and lets go.
 SCRIPTED = {
     "goalbench/SawyerPush-v1 scripted push": (
         "goalbench/SawyerPush-v1",
@@ -100,6 +101,11 @@ SCRIPTED = {
         "goalbench/Pusher3Dof-v1",
         lambda env: env.sample_goals(1, np.random.default_rng(0))[0],
         lambda: PolicyAgent(PusherScriptedPolicy()),
+    ),
+    "goalbench/SawyerBoxBlocks-v1 scripted place": (
+        "goalbench/SawyerBoxBlocks-v1",
+        lambda env: env.sample_goals(1, np.random.default_rng(1))[0],  # rng(0) draws the start's own places
+        lambda: PolicyAgent(sawyer_blocks_in_focus),
     ),
 }
 

@@ -1,0 +1,121 @@
+"""Evaluators of the PyBullet Sawyer box-and-blocks tasks (thesis §5.1.4, App. E.1.3; Fig 5.4 left, Fig 5.5 left).
+
+The 4-block task (``SawyerBoxBlocksProtocol``): cases, from the protocol's fixed seed, are ``EPISODES`` start states
+(the blocks on the table at random places, the tray at the middle) and goal states s_f (Table E.1: half with every
+block on the table, half with all in the tray), and per-episode env seeds. The cases are drawn by numpy alone, so they
+do not depend on the physics engine. Metrics (``benchmark/protocol.py``'s schema): ``final_distance`` (the 12-D state
+distance), ``min_distance``, ``return``; and the thesis's count (App. E.1.3: "the number of objects within 0.10 units
+of their final goal"): ``blocks_at_goal_final`` (Fig 5.5's y value), ``blocks_at_goal_any`` (the most at once per
+episode) and ``success_final`` / ``success_any`` (all four).
+
+The red-block task (``SawyerBoxRedBlockProtocol``): ``EPISODES`` random starts (the tray anywhere in its range) and
+seeds, the task's one goal. Fig 5.4's caption plots a normalised distance, App. E.1.3 a success for this panel
+[INCONS]: the panel's metric is ``success_final``, the red block in the tray at the last step (``success_any``: at any
+step), and ``final_distance`` is its distance to the tray's floor centre, unnormalised.
+
+Both keep ``rollout_strips`` of the first test episodes, drawn by the task (PyBullet's TinyRenderer, front view).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.sawyer_box import (
+    ACTION_SCALE,
+    AT_GOAL_DISTANCE,
+    IN_TRAY_Y,
+    NUM_BLOCKS,
+    SUBSTEPS,
+    TIMESTEP,
+    TRAY_RANGE,
+    TRAY_WALL_TOP,
+    SawyerBoxRedBlockEnv,
+    blocks_at_goal,
+    goal_states,
+    random_states,
+)
+from .interfaces import Method
+from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips, record_per_episode
+
+# task id -> number of episodes ([NS] in the thesis): 20 of 400 steps, 50 of 100; 3 for the smoke ids.
+EPISODES = {"goalbench/SawyerBoxBlocks-v1": 20, "goalbench/SawyerBoxBlocks-smoke-v1": 3}
+RED_BLOCK_EPISODES = {"goalbench/SawyerBoxRedBlock-v1": 50, "goalbench/SawyerBoxRedBlock-smoke-v1": 3}
+
+
+def _scene_parameters(protocol: GoalReachingProtocol) -> dict[str, float]:
+    return {"action_scale": ACTION_SCALE, "timestep": TIMESTEP, "substeps": SUBSTEPS, "blocks": NUM_BLOCKS}
+
+
+def _cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    return {
+        "start_states": random_states(protocol.episodes, rng, tray_y=0.0),
+        "goals": goal_states(protocol.episodes, rng),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+def _block_counts(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """The thesis's per-block count and its all-four success (module docstring)."""
+    counts = [blocks_at_goal(r["achieved_goal"], r["desired_goal"]).sum(axis=-1) for r in result.rollouts]
+    record_per_episode(
+        result,
+        {
+            "blocks_at_goal_final": [float(c[-1]) for c in counts],
+            "blocks_at_goal_any": [float(c.max()) for c in counts],
+            "success_final": [float(c[-1] == NUM_BLOCKS) for c in counts],
+            "success_any": [float((c == NUM_BLOCKS).any()) for c in counts],
+        },
+    )
+
+
+class SawyerBoxBlocksProtocol(GoalReachingProtocol):
+    version = 1
+    seed = 5108  # fixed protocol seed (any constant; "51" for §5.1)
+    declaration = GoalReaching(
+        episodes=EPISODES,
+        success_threshold=AT_GOAL_DISTANCE,
+        normalise=False,
+        cases=_cases,
+        parameters=lambda protocol: {**_scene_parameters(protocol), "at_goal_distance": AT_GOAL_DISTANCE},
+        extra_metrics=(_block_counts, drawn_rollout_strips),
+    )
+
+
+def _red_block_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    return {
+        "start_states": random_states(protocol.episodes, rng),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+def _in_tray(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """The red block in the tray (module docstring), replacing the distance-only success of the shared schema; the
+    achieved goal is (red Y − tray Y, red Z)."""
+    inside = [
+        (np.abs(r["achieved_goal"][:, 0]) <= IN_TRAY_Y) & (r["achieved_goal"][:, 1] < TRAY_WALL_TOP)
+        for r in result.rollouts
+    ]
+    record_per_episode(result, {"success_final": [i[-1] for i in inside], "success_any": [i.any() for i in inside]})
+
+
+class SawyerBoxRedBlockProtocol(GoalReachingProtocol):
+    version = 1
+    seed = 5109  # fixed protocol seed (any constant)
+    declaration = GoalReaching(
+        episodes=RED_BLOCK_EPISODES,
+        success_threshold=IN_TRAY_Y,
+        normalise=False,
+        cases=_red_block_cases,
+        goals="task.fixed_goal",
+        parameters=lambda protocol: {
+            **_scene_parameters(protocol),
+            "in_tray_y": IN_TRAY_Y,
+            "tray_wall_top": TRAY_WALL_TOP,
+            "tray_range": TRAY_RANGE,
+            "goal": SawyerBoxRedBlockEnv.fixed_goal.tolist(),
+        },
+        extra_metrics=(_in_tray, drawn_rollout_strips),
+    )
