@@ -21,7 +21,7 @@ primitives (no robot model: the arm's joints play no part in a planar end-effect
   uniform, non-overlapping places outside the tray; the tray uniform over ``TRAY_RANGE`` (the red-block task: "the
   initial tray and object positions vary") or at y = 0 (the 4-block task: "the box is at a fixed location").
 
-State (12-D): effector (hand) Y, Z (between the fingertips), each block's Y, Z, the tray's Y, the gripper opening (the
+State (12-D): effector (hand) Y, Z (the fingers' centre), each block's Y, Z, the tray's Y, the gripper opening (the
 fingers' separation). ``observation`` = the state. Tasks:
 
 * ``SawyerBoxBlocksEnv`` (Fig 5.5 left): move the 4 blocks to their places in a goal state s_f. Goals (Table E.1):
@@ -280,7 +280,7 @@ class BoxBlocksScene:
         p = self._p
         palm = self._box(PALM_HALF, (0.25, 0.25, 0.25))
         finger = self._box(FINGER_HALF, (0.35, 0.35, 0.35))
-        palm_z = FINGER_HALF[2] + PALM_HALF[2]  # the palm sits on the fingers' tops; the Z joint is the fingertips'
+        palm_z = FINGER_HALF[2] + PALM_HALF[2]  # the palm sits on the fingers' tops; the Z joint is the fingers' centre
         body = self._chain(
             [(-1, -1), (-1, -1), palm, finger, finger],
             [0.1, 0.2, 0.1, 0.05, 0.05],
