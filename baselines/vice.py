@@ -10,6 +10,9 @@ A classifier learns which states look like the K example states; its logit is th
 The phases alternate: after each episode ``classifier_updates`` classifier batches, then the next episode's SAC
 updates (one per env step) train on rewards of the updated f_θ. No goal relabelling: the task has one goal (the
 examples say what it is), which the policy also sees, as the SAC oracle does.
+One stage of a multi-stage task (``subtask`` i of a pair set's ``components``; ``baselines/vice_stages.py``): the
+examples are subtask i's pairs (s, s_f) and the classifier sees the goal, f_θ(s, s_f) (App. E.1.4.4: "the state
+includes a goal"); negatives are (s′, the episode's s_f), the reward f_θ(s′, s_f).
 
 The thesis states no classifier settings ([NS]); the defaults here are the spec's choices.
 """
@@ -24,6 +27,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..envs.goal_distributions import split_example_pairs
 from ..envs.goal_sets import GOAL_SETS, load_goal_set
 from .core.networks import adam, materialise, mlp
 from .core.offpolicy import Episode, OffPolicyConfig, OffPolicyGoalMethod
@@ -38,6 +42,10 @@ class VICEConfig(OffPolicyConfig):
     classifier_batch_size: int = 128  # [NS] half positives, half buffer states
     classifier_updates: int = 10  # [NS] classifier batches after each episode
     mixup_alpha: float = 1.0  # [NS] λ ~ Beta(α, α); 0 turns mixup off
+    # -1: the examples are states of one task; i >= 0: they are a pair set of ``components`` subtask blocks and this
+    # VICE learns subtask i, its classifier on [s; s_f] (the module docstring).
+    subtask: int = -1
+    components: int = 1
     relabel: RelabelConfig = field(default_factory=RelabelConfig)  # one fixed goal: nothing to relabel
 
     def __post_init__(self) -> None:
@@ -48,6 +56,12 @@ class VICEConfig(OffPolicyConfig):
             raise ValueError(f"classifier_batch_size must be an even number >= 2, got {self.classifier_batch_size}")
         if self.classifier_updates < 0 or not self.classifier_lr > 0 or self.mixup_alpha < 0:
             raise ValueError("classifier_updates and mixup_alpha must be >= 0 and classifier_lr > 0")
+        if isinstance(self.components, bool) or not isinstance(self.components, int) or self.components < 1:
+            raise ValueError(f"components must be a positive integer, got {self.components!r}")
+        if not -1 <= self.subtask < self.components:
+            raise ValueError(
+                f"subtask must be -1 (one task) or in 0 .. components - 1 = {self.components - 1}, got {self.subtask}"
+            )
 
 
 class VICE(OffPolicyGoalMethod):
@@ -59,25 +73,40 @@ class VICE(OffPolicyGoalMethod):
         super().__init__(task_id, config, seed=seed, device=device)
         state_dim = self.observation_box("observation").shape[0]
         examples = load_goal_set(config.examples)
-        if examples.ndim != 2 or examples.shape[1] != state_dim:
+        self.goal_conditioned = config.subtask >= 0
+        if self.goal_conditioned:
+            goal_dim = self.observation_box("desired_goal").shape[0]
+            if goal_dim != state_dim:
+                raise ValueError(
+                    f"a VICE stage needs goal states s_f: {self.task_id}'s goal has {goal_dim} dimensions, its state "
+                    f"{state_dim}"
+                )
+            states, finals = split_example_pairs(examples, config.components, state_dim)[config.subtask]
+            examples = np.concatenate([states, finals], axis=1)  # the classifier's inputs [s; s_f]
+        elif examples.ndim != 2 or examples.shape[1] != state_dim:
             raise ValueError(
                 f"VICE's examples are states of the task ({state_dim} dimensions); goal set {config.examples!r} has "
                 f"shape {examples.shape}"
             )
         self.examples = examples
-        self.classifier = mlp([state_dim, *config.classifier_hidden_sizes, 1])
+        self.classifier = mlp([examples.shape[1], *config.classifier_hidden_sizes, 1])
         materialise(self.classifier, self.generator, torch.device(self.device))
         self.classifier_optimiser = adam(self.classifier.parameters(), config.classifier_lr)
         self.classifier_generator = torch.Generator().manual_seed(seed + 1)  # RAQ's action draws
 
-    def logits(self, states: torch.Tensor) -> torch.Tensor:
-        """f_θ(s), (B,)."""
-        return self.classifier(states).squeeze(-1)
+    def logits(self, inputs: torch.Tensor) -> torch.Tensor:
+        """f_θ of classifier inputs (B, d): states, or [s; s_f] for a stage; (B,)."""
+        return self.classifier(inputs).squeeze(-1)
+
+    def classifier_inputs(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """What the classifier sees of states and the goals they were reached under: [s; s_f] for a stage, else s."""
+        return np.concatenate([states, goals], axis=1) if self.goal_conditioned else states
 
     def training_batch(self) -> Batch:
         batch = self.buffer.sample(self.batch_size, self.rng)
+        inputs = self.classifier_inputs(batch.next_observation, batch.desired_goal)
         with torch.no_grad():
-            reward = self.logits(torch.as_tensor(batch.next_observation, device=self.device)).cpu().numpy()
+            reward = self.logits(torch.as_tensor(inputs, dtype=torch.float32, device=self.device)).cpu().numpy()
         return dataclasses.replace(batch, reward=reward.astype(np.float32))
 
     def end_episode(self, episode: Episode) -> None:
@@ -90,21 +119,30 @@ class VICE(OffPolicyGoalMethod):
         """One mixup batch of example (label 1) and buffer (label 0) states through D(s, a) = σ(f(s) − log π(a|s, g))."""
         half, rng = self.config.classifier_batch_size // 2, self.rng
         negatives = self.buffer.sample(half, rng)
-        states = np.concatenate(
-            [self.examples[rng.integers(len(self.examples), size=half)], negatives.next_observation]
+        inputs = np.concatenate(
+            [
+                self.examples[rng.integers(len(self.examples), size=half)],
+                self.classifier_inputs(negatives.next_observation, negatives.desired_goal),
+            ]
         )
         labels = np.concatenate([np.ones(half), np.zeros(half)])
         if self.config.mixup_alpha > 0:
             weights = rng.beta(self.config.mixup_alpha, self.config.mixup_alpha, size=2 * half)
             partners = rng.permutation(2 * half)
-            states = weights[:, None] * states + (1 - weights[:, None]) * states[partners]
+            inputs = weights[:, None] * inputs + (1 - weights[:, None]) * inputs[partners]
             labels = weights * labels + (1 - weights) * labels[partners]
-        states_t = torch.as_tensor(states, dtype=torch.float32, device=self.device)
-        goals = torch.as_tensor(np.concatenate([negatives.desired_goal] * 2), device=self.device)
+        inputs_t = torch.as_tensor(inputs, dtype=torch.float32, device=self.device)
+        state_dim = negatives.next_observation.shape[1]
+        # RAQ's action term at each (mixed) input: a stage's goals are the inputs' own s_f, else the task's one goal
+        goals = inputs[:, state_dim:] if self.goal_conditioned else np.concatenate([negatives.desired_goal] * 2)
         learner: Any = self.learner
         with torch.no_grad():
-            _, log_pi = learner.actor.sample(states_t, goals, self.classifier_generator)
-        logits = self.logits(states_t) - log_pi
+            _, log_pi = learner.actor.sample(
+                inputs_t[:, :state_dim],
+                torch.as_tensor(goals, dtype=torch.float32, device=self.device),
+                self.classifier_generator,
+            )
+        logits = self.logits(inputs_t) - log_pi
         loss = F.binary_cross_entropy_with_logits(
             logits, torch.as_tensor(labels, dtype=torch.float32, device=self.device)
         )

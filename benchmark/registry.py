@@ -53,6 +53,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "hiro": "goalbench.baselines.hiro:HIRO",
     "disco": "goalbench.baselines.disco:DisCo",
     "vice": "goalbench.baselines.vice:VICE",
+    "vice-stages": "goalbench.baselines.vice_stages:StagedVICE",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

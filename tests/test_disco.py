@@ -1,5 +1,5 @@
-"""DisCo RL, Conditional DisCo RL and VICE (baselines/disco.py, baselines/vice.py) and the goal distributions they fit
-from Flat World's example sets: each test breaks when the part it names does."""
+"""DisCo RL, Conditional DisCo RL, VICE and VICE per subtask (baselines/disco.py, vice.py, vice_stages.py) and the
+goal distributions they fit from the tasks' example sets: each test breaks when the part it names does."""
 
 from __future__ import annotations
 
@@ -300,3 +300,57 @@ def test_the_sawyers_gaussian_rewards_the_red_block_in_the_tray_wherever_the_tra
         beside[[2, 3, TRAY]] = tray + (0.3 if tray < 0.1 else -0.3), GROUND_Z, tray
         scores = mixture.log_likelihood(np.stack([inside, beside]))
         assert scores[0] > scores[1] + 0.005, (tray, scores)
+
+
+# --- VICE per subtask -----------------------------------------------------------------------------------------------
+
+STAGES_TINY = {**VICE_TINY, "classifier_updates": 2, "buffer_capacity": 500}
+
+
+def test_vice_per_subtask_trains_each_stage_on_its_own_steps_and_data():
+    method = build("vice-stages", FLAT, STAGES_TINY)
+    method.train(40)
+    assert method.progress == 40 and [stage.env_steps for stage in method.stages] == [40] * 4
+    assert len({id(stage.buffer) for stage in method.stages}) == 4
+    first, second = (stage.buffer.sample(8, np.random.default_rng(0)).observation for stage in method.stages[:2])
+    assert not np.allclose(first, second)  # separate episodes, not one shared stream
+    for index, stage in enumerate(method.stages):  # each classifier learns subtask index's pairs [s; s_f]
+        states, finals = subtask_examples(load_goal_set("flat_world_objects"), 4)[index]
+        np.testing.assert_array_equal(stage.examples, np.concatenate([states, finals], axis=1))
+        assert stage.config.subtask == index and stage.examples.shape == (30, 2 * STATE_DIM)
+
+
+def test_a_stages_reward_is_its_classifier_on_the_next_state_and_the_goal():
+    stage = build("vice-stages", FLAT, STAGES_TINY).stages[2]
+    stage.train(20)
+    batch = stage.training_batch()
+    inputs = np.concatenate([batch.next_observation, batch.desired_goal], axis=1)
+    with torch.no_grad():
+        logits = stage.logits(torch.as_tensor(inputs, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(batch.reward, logits, rtol=1e-6)
+
+
+def test_the_agent_of_the_subtask_in_focus_acts():
+    method = build("vice-stages", FLAT, STAGES_TINY)
+    method.train(20)
+    observation, _ = gym.make(FLAT).reset(seed=0)
+    agent = method.agent()
+    agent.reset(observation, 20)
+    for index, stage in enumerate(method.stages):
+        focused = {**observation, "subtask": np.eye(4)[index]}
+        np.testing.assert_array_equal(agent.act(focused), stage.agent().act(focused))
+    assert not np.allclose(method.stages[0].agent().act(observation), method.stages[1].agent().act(observation))
+
+
+@pytest.mark.parametrize(
+    ("task", "config", "message"),
+    [
+        (FLAT, {"subtask": 1}, "leave subtask at -1"),
+        (GMM, {"examples": "flat_world_gmm"}, "goal states s_f"),
+        (FLAT, {"components": 3}, "announcing one of 3 subtasks"),
+        ("goalbench/FlatWorldPair-smoke-v1", {"examples": "flat_world_objects"}, "announces 10"),
+    ],
+)
+def test_bad_vice_per_subtask_settings_are_refused(task, config, message):
+    with pytest.raises(ValueError, match=message):
+        build("vice-stages", task, {**STAGES_TINY, **config})

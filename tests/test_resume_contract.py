@@ -186,6 +186,11 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {**STATE, "classifier_hidden_sizes": [8], "classifier_batch_size": 8, "classifier_updates": 2},
         40,
     ),
+    "vice-stages": (
+        "goalbench/FlatWorld-smoke-v1",
+        {**STATE, "classifier_hidden_sizes": [8], "classifier_batch_size": 8, "classifier_updates": 2},
+        40,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},
