@@ -13,7 +13,12 @@ seeds, the task's one goal. Fig 5.4's caption plots a normalised distance, App. 
 [INCONS]: the panel's metric is ``success_final``, the red block in the tray at the last step (``success_any``: at any
 step), and ``final_distance`` is its distance to the tray's floor centre, unnormalised.
 
-Both keep ``rollout_strips`` of the first test episodes, drawn by the task (PyBullet's TinyRenderer, front view).
+Fig E.1's goal-state version (``SawyerBoxRedBlockGoalProtocol``): the red-block task's kind of starts from its own
+seed, each episode's goal the oracle s_g (the start with only the red block moved onto the tray's floor centre).
+Metrics: ``success_final`` / ``success_any`` as the red-block task's, ``hand_distance_final`` (Fig E.1 (a): the end
+effector's final distance to its place in s_g, which is where it started) and the shared ``final_distance`` (12-D).
+
+All keep ``rollout_strips`` of the first test episodes, drawn by the task (PyBullet's TinyRenderer, front view).
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ from ..envs.sawyer_box import (
     blocks_at_goal,
     goal_states,
     random_states,
+    red_block_in_tray,
+    red_block_moved_in,
 )
 from .interfaces import Method
 from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips, record_per_episode
@@ -41,6 +48,7 @@ from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, draw
 # task id -> number of episodes ([NS] in the thesis): 20 of 400 steps, 50 of 100; 3 for the smoke ids.
 EPISODES = {"goalbench/SawyerBoxBlocks-v1": 20, "goalbench/SawyerBoxBlocks-smoke-v1": 3}
 RED_BLOCK_EPISODES = {"goalbench/SawyerBoxRedBlock-v1": 50, "goalbench/SawyerBoxRedBlock-smoke-v1": 3}
+GOAL_EPISODES = {"goalbench/SawyerBoxRedBlockGoal-v1": 50, "goalbench/SawyerBoxRedBlockGoal-smoke-v1": 3}
 
 
 def _scene_parameters(protocol: GoalReachingProtocol) -> dict[str, float]:
@@ -118,4 +126,46 @@ class SawyerBoxRedBlockProtocol(GoalReachingProtocol):
             "goal": SawyerBoxRedBlockEnv.fixed_goal.tolist(),
         },
         extra_metrics=(_in_tray, drawn_rollout_strips),
+    )
+
+
+def _goal_state_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(protocol.seed)
+    starts = random_states(protocol.episodes, rng)
+    return {
+        "start_states": starts,
+        "goals": red_block_moved_in(starts),
+        "episode_seeds": rng.integers(0, 2**31 - 1, size=protocol.episodes, dtype=np.int64),
+    }
+
+
+def _in_tray_and_hand(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """The red block in the tray and the hand's final distance to s_g's (module docstring); states are 12-D here."""
+    inside = [red_block_in_tray(r["achieved_goal"]) for r in result.rollouts]
+    hand = [np.linalg.norm(r["achieved_goal"][-1, :2] - r["desired_goal"][:2]) for r in result.rollouts]
+    record_per_episode(
+        result,
+        {
+            "success_final": [i[-1] for i in inside],
+            "success_any": [i.any() for i in inside],
+            "hand_distance_final": hand,
+        },
+    )
+
+
+class SawyerBoxRedBlockGoalProtocol(GoalReachingProtocol):
+    version = 1
+    seed = 5110  # fixed protocol seed (any constant)
+    declaration = GoalReaching(
+        episodes=GOAL_EPISODES,
+        success_threshold=IN_TRAY_Y,
+        normalise=False,
+        cases=_goal_state_cases,
+        parameters=lambda protocol: {
+            **_scene_parameters(protocol),
+            "in_tray_y": IN_TRAY_Y,
+            "tray_wall_top": TRAY_WALL_TOP,
+            "tray_range": TRAY_RANGE,
+        },
+        extra_metrics=(_in_tray_and_hand, drawn_rollout_strips),
     )

@@ -404,6 +404,14 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_box:SawyerBoxRedBlockProtocol",
     ),
+    # Fig E.1's goal-conditioned diagnostic: the red-block task with the oracle goal state s_g, the same horizons.
+    Task(
+        "SawyerBoxRedBlockGoal-v1",
+        "goalbench.envs.sawyer_box:SawyerBoxRedBlockGoalEnv",
+        horizon=100,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.sawyer_box:SawyerBoxRedBlockGoalProtocol",
+    ),
 )
 
 

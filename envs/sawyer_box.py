@@ -35,6 +35,11 @@ fingers' separation). ``observation`` = the state. Tasks:
   the tray): the SAC oracle's reward is minus the red block's distance to the tray's floor centre. The block is in
   the tray when |red Y − tray Y| ≤ 0.09 (the authors' ``obj_success``) and it is below the walls' top.
 
+* ``SawyerBoxRedBlockGoalEnv`` (Fig E.1's goal-conditioned diagnostic): the red-block task with a goal state for
+  GCRL, the oracle goal of App. E.1.3: s_g = s_0 with only the red block moved onto the tray's floor centre.
+  ``desired_goal`` = s_g, ``achieved_goal`` = the state (HER's reward −‖s − s_g‖); the goals it samples for
+  relabelling are random states with the red block resting in the tray.
+
 **Example sets** (Table E.2: K = 30, noise std 0.01 added when a distribution is fitted), stored with their SHA-256 by
 ``envs/goal_sets.py``: ``sawyer_red_block``, 30 states with the red block resting in the tray and everything else
 random (the tray, the hand, the gripper's opening, the other blocks on the table); ``sawyer_blocks``, per block 30
@@ -554,3 +559,46 @@ class SawyerBoxRedBlockEnv(SawyerBoxBlocksEnv):
         state[2:4] = goal[0], goal[1]
         state[5 : 4 + 2 * NUM_BLOCKS : 2] = -0.5  # the other blocks' Z: below the table
         return state
+
+
+def red_block_moved_in(states: np.ndarray) -> np.ndarray:
+    """Fig E.1's oracle goals: each state with only the red block moved onto the tray's floor centre."""
+    goals = np.array(states, dtype=np.float64)
+    goals[..., 2], goals[..., 3] = goals[..., TRAY], IN_TRAY_Z
+    return goals
+
+
+class SawyerBoxRedBlockGoalEnv(SawyerBoxBlocksEnv):
+    """Fig E.1's task (module docstring): the red block into the tray, the goal a whole state s_g."""
+
+    start_tray_y = None  # as the red-block task's
+
+    def __init__(self, max_episode_steps: int = 100, render_mode: str | None = None, width: int = 96, height: int = 48):
+        super().__init__(max_episode_steps, render_mode, width, height)
+
+    def _extra_spaces(self) -> dict[str, gym.spaces.Box]:
+        return {}
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return red_block_moved_in(random_states(n, rng))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        options = self._reset_options(options)
+        if "goal" in options:
+            return super().reset(seed=seed, options=options)
+        gym.Env.reset(self, seed=seed)  # the goal is the start's own: draw the start, then reset to both
+        if "start_state" in options:
+            start = self._checked_state(options["start_state"], "start state")
+        else:
+            start = self.random_starts(1, self.np_random)[0]
+        return super().reset(options={"start_state": start, "goal": red_block_moved_in(start)})
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        return {
+            "observation": self._state.copy(),
+            "achieved_goal": self._state.copy(),
+            "desired_goal": self._goal.copy(),
+        }
+
+    def _info(self) -> dict[str, Any]:
+        return {"red_block_in_tray": bool(red_block_in_tray(self._state))}

@@ -8,7 +8,11 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from goalbench.benchmark.sawyer_box import SawyerBoxBlocksProtocol, SawyerBoxRedBlockProtocol
+from goalbench.benchmark.sawyer_box import (
+    SawyerBoxBlocksProtocol,
+    SawyerBoxRedBlockGoalProtocol,
+    SawyerBoxRedBlockProtocol,
+)
 from goalbench.envs.goal_sets import load_goal_set
 from goalbench.envs.sawyer_box import (
     BLOCK_HALF,
@@ -21,6 +25,7 @@ from goalbench.envs.sawyer_box import (
     WALL_Y,
     SawyerBoxBlocksEnv,
     SawyerBoxRedBlockEnv,
+    SawyerBoxRedBlockGoalEnv,
     block_positions,
     blocks_at_goal,
     random_states,
@@ -172,3 +177,35 @@ def test_a_placer_for_another_block_leaves_the_red_block_where_it_is():
     np.testing.assert_allclose(positions[2], [-0.05, IN_TRAY_Z], atol=0.02)
     np.testing.assert_allclose(positions[0], [-0.35, GROUND_Z], atol=0.005)
     env.close()
+
+
+def hand_to_goal(observation):
+    """What GCRL learns first in Fig E.1: the hand to its place in s_g, the block left where it is."""
+    state, goal = observation["observation"], observation["desired_goal"]
+    return np.r_[np.clip((goal[:2] - state[:2]) / 0.06, -1.0, 1.0), -1.0]
+
+
+def test_the_goal_state_task_asks_for_the_start_with_only_the_red_block_in_the_tray():
+    env = gym.make("goalbench/SawyerBoxRedBlockGoal-v1")
+    observation, _ = env.reset(seed=4)
+    state, goal = observation["observation"], observation["desired_goal"]
+    np.testing.assert_allclose(np.delete(goal, [2, 3]), np.delete(state, [2, 3]), atol=1e-3)
+    np.testing.assert_allclose(goal[2:4], [state[TRAY], IN_TRAY_Z], atol=1e-3)
+    assert red_block_in_tray(goal) and not red_block_in_tray(state)
+    np.testing.assert_array_equal(env.reset(seed=4)[0]["desired_goal"], goal)
+    task = env.unwrapped
+    assert isinstance(task, SawyerBoxRedBlockGoalEnv)
+    assert red_block_in_tray(task.sample_goals(20, np.random.default_rng(0))).all()  # relabelling's env goals
+    np.testing.assert_allclose(task.compute_reward(state[None], goal[None], None), [-np.linalg.norm(state - goal)])
+    env.close()
+
+
+def test_the_goal_state_evaluator_tells_the_hand_metric_from_the_task():
+    protocol = SawyerBoxRedBlockGoalProtocol("goalbench/SawyerBoxRedBlockGoal-v1")
+    protocol.verify()
+    scripted = protocol.evaluate(PolicyMethod(sawyer_red_block_to_tray)).metrics
+    assert scripted["success_final"] >= 0.9
+    smoke = SawyerBoxRedBlockGoalProtocol("goalbench/SawyerBoxRedBlockGoal-smoke-v1")
+    hand = smoke.evaluate(PolicyMethod(hand_to_goal)).metrics
+    random = smoke.evaluate(PolicyMethod(random_actions(3, seed=0))).metrics
+    assert hand["success_final"] == 0.0 and hand["hand_distance_final"] < 0.01 < 0.1 < random["hand_distance_final"]
