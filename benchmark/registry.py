@@ -52,6 +52,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "pets": "goalbench.baselines.pets:PETS",
     "hiro": "goalbench.baselines.hiro:HIRO",
     "disco": "goalbench.baselines.disco:DisCo",
+    "disco-latent": "goalbench.baselines.disco_latent:DisCoLatent",
     "vice": "goalbench.baselines.vice:VICE",
     "vice-stages": "goalbench.baselines.vice_stages:StagedVICE",
 }
@@ -187,6 +188,8 @@ def protocol_for(task_id: str) -> EvaluationProtocol:
 
 
 TABULAR_TASKS = ("goalbench/FourRooms-", "goalbench/Box2DGrid-")  # the grids of Figs 3.11 and 2.1
+# Entry points of the camera-image tasks: the image versions of the state Sawyer tasks, and Fig 5.4's image Sawyer.
+IMAGE_ENTRY_POINTS = (":ImageGoalEnv", ":SawyerBoxHandImageEnv")
 
 
 def task_kind(task_id: str) -> TaskKind:
@@ -194,4 +197,4 @@ def task_kind(task_id: str) -> TaskKind:
     if task_id.startswith(TABULAR_TASKS):
         return "tabular"
     entry_point = gym.spec(task_id).entry_point
-    return "image" if str(entry_point).endswith(":ImageGoalEnv") else "state"
+    return "image" if str(entry_point).endswith(IMAGE_ENTRY_POINTS) else "state"

@@ -18,23 +18,37 @@ seed, each episode's goal the oracle s_g (the start with only the red block move
 Metrics: ``success_final`` / ``success_any`` as the red-block task's, ``hand_distance_final`` (Fig E.1 (a): the end
 effector's final distance to its place in s_g, which is where it started) and the shared ``final_distance`` (12-D).
 
+Fig 5.4's image task (``SawyerBoxHandImageProtocol``): ``EPISODES`` random starts (the tray and the blocks anywhere,
+the visual distractions) and seeds, the task's one goal, the hand's place. Metrics: ``final_distance`` (the hand's,
+in metres), ``normalised_final_distance`` (Fig 5.4's caption: "1 is no better than a random policy"): the mean final
+distance over the mean final distance of uniformly random actions from the same starts, the hand's random walk
+computed in the cases by numpy (each action moves the hand's target by 0.06 · a within its box, which the PD motors
+track; collisions with distractors are ignored there), and ``success_final`` / ``success_any`` (within
+``HAND_AT_TARGET``). Its strips are the agent's own 48 px frames after the goal's picture.
+
 All keep ``rollout_strips`` of the first test episodes, drawn by the task (PyBullet's TinyRenderer, front view).
 """
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.sawyer_box import (
     ACTION_SCALE,
     AT_GOAL_DISTANCE,
+    HAND_AT_TARGET,
+    HAND_HIGH,
+    HAND_LOW,
+    IMAGE_SIZE,
     IN_TRAY_Y,
     NUM_BLOCKS,
     SUBSTEPS,
     TIMESTEP,
     TRAY_RANGE,
     TRAY_WALL_TOP,
+    SawyerBoxHandImageEnv,
     SawyerBoxRedBlockEnv,
     blocks_at_goal,
     goal_states,
@@ -43,12 +57,21 @@ from ..envs.sawyer_box import (
     red_block_moved_in,
 )
 from .interfaces import Method
-from .protocol import EvaluationResult, GoalReaching, GoalReachingProtocol, drawn_rollout_strips, record_per_episode
+from .protocol import (
+    STRIP_EPISODES,
+    STRIP_FRAMES,
+    EvaluationResult,
+    GoalReaching,
+    GoalReachingProtocol,
+    drawn_rollout_strips,
+    record_per_episode,
+)
 
 # task id -> number of episodes ([NS] in the thesis): 20 of 400 steps, 50 of 100; 3 for the smoke ids.
 EPISODES = {"goalbench/SawyerBoxBlocks-v1": 20, "goalbench/SawyerBoxBlocks-smoke-v1": 3}
 RED_BLOCK_EPISODES = {"goalbench/SawyerBoxRedBlock-v1": 50, "goalbench/SawyerBoxRedBlock-smoke-v1": 3}
 GOAL_EPISODES = {"goalbench/SawyerBoxRedBlockGoal-v1": 50, "goalbench/SawyerBoxRedBlockGoal-smoke-v1": 3}
+HAND_IMAGE_EPISODES = {"goalbench/SawyerBoxHandImage-v1": 50, "goalbench/SawyerBoxHandImage-smoke-v1": 3}
 
 
 def _scene_parameters(protocol: GoalReachingProtocol) -> dict[str, float]:
@@ -168,4 +191,59 @@ class SawyerBoxRedBlockGoalProtocol(GoalReachingProtocol):
             "tray_range": TRAY_RANGE,
         },
         extra_metrics=(_in_tray_and_hand, drawn_rollout_strips),
+    )
+
+
+def _hand_image_strips(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """``rollout_strips``: the goal's picture (the hand at its place), then the agent's own frames of the episode."""
+    env = gym.make(protocol.task_id)
+    task = env.unwrapped
+    assert isinstance(task, SawyerBoxHandImageEnv)
+    try:
+        goal = task.goal_image()
+    finally:
+        env.close()
+    strips = []
+    for rollout in result.rollouts[:STRIP_EPISODES]:
+        frames = rollout["observation"]
+        steps = np.linspace(0, len(frames) - 1, STRIP_FRAMES).round().astype(int)
+        strips.append(np.concatenate([goal[None], frames[steps]]))
+    result.artifacts["rollout_strips"] = np.asarray(strips, dtype=np.uint8)
+
+
+def _hand_image_cases(protocol: GoalReachingProtocol) -> dict[str, np.ndarray]:
+    cases = _red_block_cases(protocol)  # the same kind of starts: the tray and the blocks anywhere
+    rng = np.random.default_rng(
+        [protocol.seed, 1]
+    )  # the random walks' own stream: the starts stay the red block's kind
+    hands = cases["start_states"][:, :2].copy()
+    for _ in range(int(gym.spec(protocol.task_id).max_episode_steps or 0)):
+        hands = np.clip(hands + ACTION_SCALE * rng.uniform(-1.0, 1.0, size=hands.shape), HAND_LOW, HAND_HIGH)
+    return {**cases, "random_final_distance": np.linalg.norm(hands - SawyerBoxHandImageEnv.fixed_goal, axis=-1)}
+
+
+def _normalised_by_random(protocol: GoalReachingProtocol, method: Method, result: EvaluationResult) -> None:
+    """Fig 5.4's normalisation (module docstring)."""
+    finals = np.array([np.linalg.norm(r["achieved_goal"][-1] - r["desired_goal"]) for r in result.rollouts])
+    result.metrics["normalised_final_distance"] = float(
+        finals.mean() / protocol.cases()["random_final_distance"].mean()
+    )
+
+
+class SawyerBoxHandImageProtocol(GoalReachingProtocol):
+    version = 1
+    seed = 5115  # fixed protocol seed (any constant)
+    declaration = GoalReaching(
+        episodes=HAND_IMAGE_EPISODES,
+        success_threshold=HAND_AT_TARGET,
+        normalise=False,
+        cases=_hand_image_cases,
+        goals="task.fixed_goal",
+        parameters=lambda protocol: {
+            **_scene_parameters(protocol),
+            "image_size": IMAGE_SIZE,
+            "tray_range": TRAY_RANGE,
+            "goal": SawyerBoxHandImageEnv.fixed_goal.tolist(),
+        },
+        extra_metrics=(_normalised_by_random, _hand_image_strips),
     )

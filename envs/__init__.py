@@ -412,6 +412,14 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_box:SawyerBoxRedBlockGoalProtocol",
     ),
+    # Fig 5.4 right, the image Sawyer: the hand to one place from 48 px images, H = 50 ([NS]; smoke 10).
+    Task(
+        "SawyerBoxHandImage-v1",
+        "goalbench.envs.sawyer_box:SawyerBoxHandImageEnv",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.sawyer_box:SawyerBoxHandImageProtocol",
+    ),
 )
 
 

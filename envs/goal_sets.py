@@ -129,6 +129,14 @@ GOAL_SETS = {
             "goalbench.envs.sawyer_box:block_examples",
             "d42be092489ea135681a8fbbad1e7da8454e7d0c267d59e97b58dba3318d4851",
         ),
+        GoalSetSpec(
+            "sawyer_hand_images",
+            1,
+            30,
+            5114,
+            "goalbench.envs.sawyer_box:hand_image_examples",
+            "5cd2dc53067c3132aecc3f88160959014027526e245fc56afe1de77c678710f1",
+        ),
     )
 }
 

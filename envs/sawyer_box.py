@@ -40,11 +40,19 @@ fingers' separation). ``observation`` = the state. Tasks:
   ``desired_goal`` = s_g, ``achieved_goal`` = the state (HER's reward −‖s − s_g‖); the goals it samples for
   relabelling are random states with the red block resting in the tray.
 
+* ``SawyerBoxHandImageEnv`` (Fig 5.4 right, "Visual Sawyer"): the same scene seen as a 48 × 48 RGB image, the task
+  to move the hand to one fixed place (``HAND_TARGET``) while the tray and the blocks, at random places each episode,
+  are visual distractions. ``observation`` = the image (uint8, top row first), ``achieved_goal`` = the hand's Y, Z,
+  ``desired_goal`` = ``HAND_TARGET`` (the SAC oracle's reward is minus the hand's distance to it; the latent DisCo
+  sees only images). Its horizon and place are [NS]: 50 steps (the whole reach is under 15 actions), the place
+  (0.25, 0.25), off the tray's range so no distractor covers it.
+
 **Example sets** (Table E.2: K = 30, noise std 0.01 added when a distribution is fitted), stored with their SHA-256 by
 ``envs/goal_sets.py``: ``sawyer_red_block``, 30 states with the red block resting in the tray and everything else
 random (the tray, the hand, the gripper's opening, the other blocks on the table); ``sawyer_blocks``, per block 30
 pairs (s, s_f), s_f a goal state and s a random state (the gripper's opening too) with that block at its place in
-s_f. States are placed at rest heights, not simulated, so the sets depend on numpy alone.
+s_f. ``sawyer_hand_images``, 30 states with the hand at ``HAND_TARGET`` and the rest random, from
+which a method renders Fig E.2's 30 example images with the task's own camera (``draw``). States are placed at rest heights, not simulated, so the sets depend on numpy alone.
 """
 
 from __future__ import annotations
@@ -93,6 +101,10 @@ EXAMPLES_PER_SUBTASK = 30  # Table E.2, Sawyer: K = 30
 EXAMPLE_NOISE_STD = 0.01  # Table E.2, Sawyer
 IN_TRAY_SLOTS = TRAY_INNER_HALF * np.array([-0.75, -0.25, 0.25, 0.75])  # the 4 blocks side by side in the tray
 VIEW_CENTRE_Z = 0.2  # the camera's height: the frames show the plane from the table up
+HAND_TARGET = np.array([0.25, 0.25])  # Fig 5.4 right: the hand's one place ([NS])
+HAND_AT_TARGET = 0.05  # the image task's success: the hand within 5 cm of its place ([NS]; an action moves 6 cm)
+IMAGE_SIZE = 48  # §5.1.4: 48 × 48 RGB
+IMAGE_Z_RANGE = (-0.04, 0.41)  # the heights the image task shows: the table's edge to the hand's highest place
 COLOURS = ((0.85, 0.15, 0.15), (0.15, 0.65, 0.15), (0.15, 0.3, 0.85), (0.95, 0.6, 0.1))  # block 0 is the red one
 
 
@@ -156,6 +168,16 @@ def red_block_examples(size: int, seed: int) -> np.ndarray:
     states = random_states(size, rng)
     states[:, 2] = states[:, TRAY] + rng.uniform(-1, 1, size=size) * (TRAY_INNER_HALF - BLOCK_HALF)
     states[:, 3] = IN_TRAY_Z
+    states[:, OPENING] = rng.uniform(0.0, GRIPPER_OPEN, size=size)
+    return states
+
+
+def hand_image_examples(size: int, seed: int) -> np.ndarray:
+    """The ``sawyer_hand_images`` example set (module docstring): the hand at ``HAND_TARGET``, the tray, the blocks and
+    the gripper's opening random."""
+    rng = np.random.default_rng(seed)
+    states = random_states(size, rng)
+    states[:, HAND] = HAND_TARGET
     states[:, OPENING] = rng.uniform(0.0, GRIPPER_OPEN, size=size)
     return states
 
@@ -356,12 +378,17 @@ class BoxBlocksScene:
         values.append(self._call(joint, self.hand, 3)[0] + self._call(joint, self.hand, 4)[0])
         return np.array(values, dtype=np.float64)
 
-    def render(self, width: int, height: int) -> np.ndarray:
-        """A front view of the plane (Y to the right, Z up) by PyBullet's TinyRenderer."""
+    def render(self, width: int, height: int, z_range: tuple[float, float] | None = None) -> np.ndarray:
+        """A front view of the plane (Y to the right, Z up) by PyBullet's TinyRenderer, the walls' inner faces at the
+        left and right edges; ``z_range`` (low, high) stretches the view vertically to show just those heights."""
         p = self._p
-        view = self._call(p.computeViewMatrix, [1.2, 0.0, VIEW_CENTRE_Z], [0.0, 0.0, VIEW_CENTRE_Z], [0, 0, 1])
-        vertical = 2 * np.degrees(np.arctan(WALL_Y * height / width / 1.2))  # the walls' inner faces at the edges
-        projection = self._call(p.computeProjectionMatrixFOV, float(vertical), width / height, 0.1, 3.0)
+        if z_range is None:  # square pixels
+            centre, half_height = VIEW_CENTRE_Z, WALL_Y * height / width
+        else:
+            centre, half_height = (z_range[0] + z_range[1]) / 2, (z_range[1] - z_range[0]) / 2
+        view = self._call(p.computeViewMatrix, [1.2, 0.0, centre], [0.0, 0.0, centre], [0, 0, 1])
+        vertical = 2 * np.degrees(np.arctan(half_height / 1.2))
+        projection = self._call(p.computeProjectionMatrixFOV, float(vertical), WALL_Y / half_height, 0.1, 3.0)
         _, _, pixels, _, _ = self._call(
             p.getCameraImage, width, height, viewMatrix=view, projectionMatrix=projection, renderer=p.ER_TINY_RENDERER
         )
@@ -510,14 +537,12 @@ class SawyerBoxBlocksEnv(GoalTask):
             self._scene = None
 
 
-class SawyerBoxRedBlockEnv(SawyerBoxBlocksEnv):
-    """Fig 5.4's red-block task (module docstring): the red block into the tray, wherever the tray starts."""
+class _FixedGoalTask(SawyerBoxBlocksEnv):
+    """What the one-goal tasks share: a goal of 2 numbers that every episode has (``fixed_goal``, described by
+    ``goal_description`` in errors), the Euclidean distance to it, and no ``subtask``."""
 
-    start_tray_y = None  # "the initial tray and object positions vary per episode"
-    fixed_goal = np.array([0.0, IN_TRAY_Z])  # the red block on the tray's floor, at its centre
-
-    def __init__(self, max_episode_steps: int = 100, render_mode: str | None = None, width: int = 96, height: int = 48):
-        super().__init__(max_episode_steps, render_mode, width, height)
+    fixed_goal: np.ndarray
+    goal_description: str
 
     def _goal_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
@@ -526,7 +551,7 @@ class SawyerBoxRedBlockEnv(SawyerBoxBlocksEnv):
         return {}
 
     def _goal_names(self) -> tuple[str, ...]:
-        return ()  # relative coordinates, not observation dimensions
+        return ()  # relative coordinates (the red block's) or a place no observation dimension holds (the image task's)
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return np.tile(self.fixed_goal, (n, 1))
@@ -534,15 +559,22 @@ class SawyerBoxRedBlockEnv(SawyerBoxBlocksEnv):
     def _reset_goal(self, options: dict[str, Any]) -> np.ndarray:
         goal = np.asarray(options.get("goal", self.fixed_goal), dtype=np.float64)
         if goal.shape != self.fixed_goal.shape or not np.allclose(goal, self.fixed_goal):
-            raise ValueError(
-                f"the red-block task has one goal, the red block on the tray's floor {self.fixed_goal.tolist()} "
-                f"(Y relative to the tray, Z); got {goal.tolist()}"
-            )
+            raise ValueError(f"{self.goal_description} {self.fixed_goal.tolist()}; got {goal.tolist()}")
         return self.fixed_goal.copy()
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
-        """The red block's distance to the tray's floor centre (achieved and desired goals are relative to the tray)."""
         return euclidean_goal_distance(achieved_goal, desired_goal)
+
+
+class SawyerBoxRedBlockEnv(_FixedGoalTask):
+    """Fig 5.4's red-block task (module docstring): the red block into the tray, wherever the tray starts."""
+
+    start_tray_y = None  # "the initial tray and object positions vary per episode"
+    fixed_goal = np.array([0.0, IN_TRAY_Z])  # the red block on the tray's floor, at its centre
+    goal_description = "the red-block task has one goal, the red block on the tray's floor (Y relative to the tray, Z)"
+
+    def __init__(self, max_episode_steps: int = 100, render_mode: str | None = None, width: int = 96, height: int = 48):
+        super().__init__(max_episode_steps, render_mode, width, height)
 
     def _achieved(self) -> np.ndarray:
         return np.array([self._state[2] - self._state[TRAY], self._state[3]])
@@ -602,3 +634,49 @@ class SawyerBoxRedBlockGoalEnv(SawyerBoxBlocksEnv):
 
     def _info(self) -> dict[str, Any]:
         return {"red_block_in_tray": bool(red_block_in_tray(self._state))}
+
+
+class SawyerBoxHandImageEnv(_FixedGoalTask):
+    """Fig 5.4's image task (module docstring): the hand to ``HAND_TARGET``, seen only as 48 × 48 images."""
+
+    start_tray_y = None  # the distractors move between episodes: the tray as well as the blocks
+    fixed_goal = HAND_TARGET
+    goal_description = "the hand task has one goal, the hand's place (Y, Z)"
+
+    def __init__(self, max_episode_steps: int = 50, render_mode: str | None = None, width: int = 96, height: int = 48):
+        super().__init__(max_episode_steps, render_mode, width, height)
+        image = gym.spaces.Box(0, 255, shape=(IMAGE_SIZE, IMAGE_SIZE, 3), dtype=np.uint8)
+        spaces = self.observation_space
+        assert isinstance(spaces, gym.spaces.Dict)
+        self.observation_space = gym.spaces.Dict({**spaces.spaces, "observation": image})
+        self.observation_names = ()  # the observation is an image: no named state dimensions
+
+    def _achieved(self) -> np.ndarray:
+        return self._state[HAND].copy()
+
+    def image(self) -> np.ndarray:
+        """What the agent sees: the scene now, 48 × 48 RGB uint8, stretched vertically over ``IMAGE_Z_RANGE``."""
+        return self.scene.render(IMAGE_SIZE, IMAGE_SIZE, IMAGE_Z_RANGE)
+
+    def state_image(self, state: np.ndarray) -> np.ndarray:
+        """The agent's view of a stored ``state`` (the example images): the scene placed there, without physics."""
+        self.scene.place(self._checked_state(state, "state"))
+        return self.image()
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        return {"observation": self.image(), "achieved_goal": self._achieved(), "desired_goal": self._goal.copy()}
+
+    def _info(self) -> dict[str, Any]:
+        return {"hand_distance": float(np.linalg.norm(self._state[HAND] - self.fixed_goal))}
+
+    def goal_image(self) -> np.ndarray:
+        """The agent's view of the goal (the first picture of the report's strips): the hand at its place."""
+        self.scene.place(self._goal_picture(self.fixed_goal))
+        return self.image()
+
+    def _goal_picture(self, goal: np.ndarray) -> np.ndarray:
+        """The hand at its place with the tray in the middle and the blocks out of sight."""
+        state = random_states(1, np.random.default_rng(0), tray_y=0.0)[0]
+        state[HAND] = goal
+        state[3 : 3 + 2 * NUM_BLOCKS : 2] = -0.5  # the blocks' Z: below the table
+        return state

@@ -367,3 +367,11 @@ def sawyer_blocks_in_focus(observation: dict[str, np.ndarray]) -> np.ndarray:
     state, goal = observation["observation"], observation["desired_goal"]
     block = int(np.argmax(observation["subtask"]))
     return sawyer_box_placer(block, goal[2 + 2 * block : 4 + 2 * block], state)
+
+
+def sawyer_hand_to_place(observation: dict[str, np.ndarray]) -> np.ndarray:
+    """Fig 5.4's image task, scripted from the ground truth it also reports: the hand straight to its place."""
+    from goalbench.envs.sawyer_box import ACTION_SCALE
+
+    step = (observation["desired_goal"] - observation["achieved_goal"]) / ACTION_SCALE
+    return np.r_[np.clip(step, -1.0, 1.0), -1.0]

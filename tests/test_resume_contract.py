@@ -191,6 +191,19 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {**STATE, "classifier_hidden_sizes": [8], "classifier_batch_size": 8, "classifier_updates": 2},
         40,
     ),
+    # Latent DisCo on the image Sawyer (horizon 10): the VAE pretrained and ω fitted at the first chunk's start.
+    "disco-latent": (
+        "goalbench/SawyerBoxHandImage-smoke-v1",
+        {
+            **STATE,
+            "pretrain_images": 16,
+            "pretrain_epochs": 1,
+            "anneal_epochs": 1,
+            "vae_batch_size": 8,
+            "latent_dim": 4,
+        },
+        20,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

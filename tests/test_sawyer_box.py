@@ -8,8 +8,10 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
+from goalbench.benchmark.registry import task_kind
 from goalbench.benchmark.sawyer_box import (
     SawyerBoxBlocksProtocol,
+    SawyerBoxHandImageProtocol,
     SawyerBoxRedBlockGoalProtocol,
     SawyerBoxRedBlockProtocol,
 )
@@ -17,6 +19,7 @@ from goalbench.envs.goal_sets import load_goal_set
 from goalbench.envs.sawyer_box import (
     BLOCK_HALF,
     GROUND_Z,
+    HAND_TARGET,
     IN_TRAY_Z,
     NUM_BLOCKS,
     STATE_DIM,
@@ -24,6 +27,7 @@ from goalbench.envs.sawyer_box import (
     TRAY_OUTER_HALF,
     WALL_Y,
     SawyerBoxBlocksEnv,
+    SawyerBoxHandImageEnv,
     SawyerBoxRedBlockEnv,
     SawyerBoxRedBlockGoalEnv,
     block_positions,
@@ -32,9 +36,17 @@ from goalbench.envs.sawyer_box import (
     red_block_in_tray,
     subtask_examples,
 )
-from policies import PolicyMethod, random_actions, sawyer_blocks_in_focus, sawyer_box_placer, sawyer_red_block_to_tray
+from policies import (
+    PolicyMethod,
+    random_actions,
+    sawyer_blocks_in_focus,
+    sawyer_box_placer,
+    sawyer_hand_to_place,
+    sawyer_red_block_to_tray,
+)
 
 BLOCKS, RED = "goalbench/SawyerBoxBlocks-v1", "goalbench/SawyerBoxRedBlock-v1"
+HAND_IMAGE = "goalbench/SawyerBoxHandImage-v1"
 
 
 def start(hand=(0.0, 0.2), blocks=((-0.35, GROUND_Z), (-0.25, GROUND_Z), (0.25, GROUND_Z), (0.35, GROUND_Z)), tray=0.0):
@@ -209,3 +221,43 @@ def test_the_goal_state_evaluator_tells_the_hand_metric_from_the_task():
     hand = smoke.evaluate(PolicyMethod(hand_to_goal)).metrics
     random = smoke.evaluate(PolicyMethod(random_actions(3, seed=0))).metrics
     assert hand["success_final"] == 0.0 and hand["hand_distance_final"] < 0.01 < 0.1 < random["hand_distance_final"]
+
+
+def test_the_image_task_shows_the_hand_where_the_state_has_it_and_hides_the_state():
+    env = gym.make(HAND_IMAGE)
+    assert task_kind(HAND_IMAGE) == "image" and gym.spec(HAND_IMAGE).max_episode_steps == 50
+    observation, _ = env.reset(seed=2)
+    assert observation["observation"].shape == (48, 48, 3) and observation["observation"].dtype == np.uint8
+    np.testing.assert_array_equal(env.reset(seed=2)[0]["observation"], observation["observation"])
+    np.testing.assert_array_equal(observation["desired_goal"], HAND_TARGET)
+    task = env.unwrapped
+    assert isinstance(task, SawyerBoxHandImageEnv)
+    state = task.evaluation_state()["state"]
+    np.testing.assert_allclose(observation["achieved_goal"], state[:2])
+    # Moving only the hand changes the picture; moving it back restores it exactly.
+    moved = state.copy()
+    moved[0] = -state[0]
+    before, after = task.state_image(state), task.state_image(moved)
+    assert np.abs(before.astype(int) - after.astype(int)).sum(axis=-1).astype(bool).sum() >= 20
+    np.testing.assert_array_equal(task.state_image(state), before)
+    with pytest.raises(ValueError, match=r"one goal, the hand's place \(Y, Z\) \[0.25, 0.25\]"):
+        env.reset(options={"goal": np.array([0.0, 0.2])})
+    env.close()
+
+
+def test_the_hand_examples_hold_the_hand_at_its_place_among_random_distractors():
+    examples = load_goal_set("sawyer_hand_images")
+    assert examples.shape == (30, STATE_DIM)
+    np.testing.assert_array_equal(examples[:, :2], np.tile(HAND_TARGET, (30, 1)))
+    assert examples[:, TRAY].std() > 0.1 and block_positions(examples)[..., 0].std(axis=0).min() > 0.1
+
+
+def test_hand_image_evaluator_separates_the_scripted_reach_from_random_actions():
+    protocol = SawyerBoxHandImageProtocol(HAND_IMAGE)
+    protocol.verify()
+    scripted = protocol.evaluate(PolicyMethod(sawyer_hand_to_place))
+    random = protocol.evaluate(PolicyMethod(random_actions(3, seed=0))).metrics
+    assert scripted.metrics["success_final"] == 1.0 and random["success_final"] <= 0.1
+    assert scripted.metrics["normalised_final_distance"] < 0.05 < 0.6 < random["normalised_final_distance"]
+    strips = scripted.artifacts["rollout_strips"]
+    assert strips.shape[1:] == (7, 48, 48, 3) and strips.std() > 10  # the goal's picture, then the agent's frames

@@ -84,16 +84,18 @@ def pretrain_vae(
     batch_size: int = 128,
     lr: float = 1e-3,
     test_fraction: float = 0.1,
+    anneal_batches: int = 0,
     generator: torch.Generator,
     device: torch.device | str = "cpu",
 ) -> PretrainResult:
     """Fit the β-VAE to ``images`` by Adam on uniformly drawn minibatches (step 2 above); the authors hold out
     10% of the dataset as a test set (``test_fraction``). ``images`` are uint8 (n, H, W, 3), or float state vectors
-    (n, d) for an MLP VAE (LEAP's ant)."""
-    if batches < 1 or batch_size < 1 or not 0.0 <= test_fraction < 1.0:
+    (n, d) for an MLP VAE (LEAP's ant). ``anneal_batches`` > 0 raises the KL weight linearly from 0 to ``beta`` over
+    that many minibatches (DisCo's VAE, App. E.1.2), then keeps it."""
+    if batches < 1 or batch_size < 1 or not 0.0 <= test_fraction < 1.0 or anneal_batches < 0:
         raise ValueError(
-            f"need batches >= 1, batch_size >= 1 and test_fraction in [0, 1), got {batches}, "
-            f"{batch_size}, {test_fraction}"
+            f"need batches >= 1, batch_size >= 1, test_fraction in [0, 1) and anneal_batches >= 0, got {batches}, "
+            f"{batch_size}, {test_fraction}, {anneal_batches}"
         )
     if images.dtype == np.uint8:
         data = images_to_tensor(images, device)
@@ -104,9 +106,10 @@ def pretrain_vae(
     test, train = data[order[:held_out]], data[order[held_out:]]
     optimizer = torch.optim.Adam(vae.parameters(), lr=lr)
     losses = []
-    for _ in range(batches):
+    for index in range(batches):
         batch = train[torch.randint(0, len(train), (batch_size,), generator=generator)]
-        loss = vae.loss(batch, beta, generator)
+        weight = beta * min(1.0, index / anneal_batches) if anneal_batches else beta
+        loss = vae.loss(batch, weight, generator)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
