@@ -8,8 +8,10 @@ Flat World's, IKEA's and the Sawyer's env steps/s through Gymnasium (one environ
 (``step_states`` on ``--states`` states at once, the rule the relabelling and the evaluator's cases use); env steps/s
 while Conditional DisCo trains on Flat World (one SAC update per step at ``--hidden`` and ``--batch``; the spec's
 quick scale uses [256, 256] and 256, Table E.3 [400, 300] and 2048); and the seconds of the DisCo reward on one batch
-of ``--reward-batch`` states and contexts, for the conditional Gaussians and for the GMM. The latent-variable DisCo
-on the Sawyer's images is not built yet, so its training rate is left out and the output says so.
+of ``--reward-batch`` states and contexts, for the conditional Gaussians and for the GMM. The image Sawyer (Fig 5.4
+right): its env steps/s through Gymnasium (each step renders the 48 px observation) and env steps/s while the
+latent-variable DisCo trains on it (every frame encoded, one SAC update per step; its VAE pretrained beforehand on
+``--vae-images`` frames for one epoch, untimed: the rate does not depend on how well the VAE fits).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import numpy as np
 import torch
 
 from ..baselines.disco import DisCo, DisCoConfig, fit_contexts
+from ..baselines.disco_latent import DisCoLatent
 from ..benchmark.interfaces import make_config
 from ..envs.flat_world import STATE_DIM, step_states
 from .bench_tdm import whole_episodes
@@ -31,6 +34,7 @@ from .runner import git_commit, package_versions
 TASK = "goalbench/FlatWorld-v1"
 IKEA_TASK = "goalbench/IkeaShelves-v1"
 SAWYER_TASK = "goalbench/SawyerBoxBlocks-v1"
+IMAGE_TASK = "goalbench/SawyerBoxHandImage-v1"
 IMAGE_SIZE = 48  # the image version's frames (§5.1.4)
 FAMILIES = {
     "conditional": {"family": "conditional", "examples": "flat_world_objects"},
@@ -41,7 +45,6 @@ FAMILIES = {
         "distribution_fraction": 0.0,
     },
 }
-LEFT_OUT = "latent-variable DisCo on the Sawyer's 48 px images: the method is not built yet (issue 20)"
 
 
 def gym_steps_per_s(steps: int, task: str = TASK) -> float:
@@ -89,12 +92,19 @@ def batched_steps_per_s(states: int, repeats: int) -> float:
     return states * repeats / (time.perf_counter() - start)
 
 
-def training_steps_per_s(args: argparse.Namespace) -> float:
-    """Env steps/s of Conditional DisCo's training after a random warm-up that fills one batch."""
-    horizon = gym.spec(TASK).max_episode_steps or 1
+def training_steps_per_s(args: argparse.Namespace, method_class: type[DisCo] | type[DisCoLatent] = DisCo) -> float:
+    """Env steps/s while ``method_class`` trains, after a random warm-up that fills one batch: Conditional DisCo on
+    Flat World, or the latent-variable DisCo on the image Sawyer after its (untimed) VAE pretraining."""
+    task = TASK if method_class is DisCo else IMAGE_TASK
+    horizon = gym.spec(task).max_episode_steps or 1
     warmup = whole_episodes(args.batch, horizon)
-    overrides = {"warmup_steps": warmup, "sac": {"hidden_sizes": list(args.hidden), "batch_size": args.batch}}
-    method = DisCo(TASK, make_config(DisCoConfig, overrides), seed=0, device=args.device)
+    overrides: dict[str, Any] = {
+        "warmup_steps": warmup,
+        "sac": {"hidden_sizes": list(args.hidden), "batch_size": args.batch},
+    }
+    if method_class is DisCoLatent:
+        overrides.update(pretrain_images=args.vae_images, pretrain_epochs=1, anneal_epochs=0)
+    method = method_class(task, make_config(method_class.config_class, overrides), seed=0, device=args.device)
     try:
         method.train(warmup)
         steps = whole_episodes(args.steps, horizon)
@@ -144,8 +154,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for family, overrides in FAMILIES.items():
         result[f"reward_ms_{family}"] = ms = 1e3 * reward_seconds(overrides, args.reward_batch, args.repeats)
         print(f"  DisCo reward ({family}, {overrides['examples']}): {ms:.2f} ms per batch of {args.reward_batch}")
-    result["left_out"] = [LEFT_OUT]
-    print(f"left out: {LEFT_OUT}")
+    result["image_gym_steps_per_s"] = rate = gym_steps_per_s(args.raw_steps, IMAGE_TASK)
+    print(f"{IMAGE_TASK}: {rate:,.0f} env steps/s through Gymnasium (each step renders its 48 x 48 observation)")
+    result["latent_training_steps_per_s"] = rate = training_steps_per_s(args, DisCoLatent)
+    print(
+        f"  training latent DisCo: {rate:.1f} env steps/s (every frame encoded, hidden {list(args.hidden)}, batch "
+        f"{args.batch}, one SAC update per step, {args.device}, one torch thread)"
+    )
     return result
 
 
@@ -159,11 +174,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--states", type=int, default=2_048, help="states stepped at once (default 2048)")
     parser.add_argument("--reward-batch", type=int, default=2_048, help="states per reward batch (default 2048)")
     parser.add_argument("--repeats", type=int, default=50, help="timed repeats of the batched parts (default 50)")
+    parser.add_argument(
+        "--vae-images", type=int, default=1_000, help="frames the latent DisCo's VAE pretrains on (default 1000)"
+    )
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="torch device (default cpu)")
 
 
 def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    counts = ("steps", "batch", "raw_steps", "states", "reward_batch", "repeats")
+    counts = ("steps", "batch", "raw_steps", "states", "reward_batch", "repeats", "vae_images")
     bad = [name for name in counts if getattr(args, name) < 1] + (["hidden"] if min(args.hidden) < 1 else [])
     if bad:
         parser.error(f"--{', --'.join(name.replace('_', '-') for name in bad)} must be >= 1")

@@ -152,16 +152,17 @@ def test_leap_benchmark_prints_every_line(tmp_path, capsys):
     assert "--population must be >= 20" in capsys.readouterr().err
 
 
-def test_disco_benchmark_prints_every_line_and_what_it_left_out(tmp_path, capsys):
+def test_disco_benchmark_prints_every_line(tmp_path, capsys):
     out = tmp_path / "disco.json"
     tiny = ["--steps", "1", "--hidden", "4", "--batch", "8", "--raw-steps", "50", "--states", "16", "--repeats", "2"]
+    tiny += ["--vae-images", "16"]
     assert bench.main(["disco", *tiny, "--reward-batch", "32", "--json", str(out)]) == 0
     numbers = json.loads(out.read_text())
     keys = ("gym_steps_per_s", "ikea_gym_steps_per_s", "sawyer_gym_steps_per_s", "sawyer_frames_per_s")
-    for key in (*keys, "batched_steps_per_s", "training_steps_per_s"):
+    for key in (*keys, "batched_steps_per_s", "training_steps_per_s", "image_gym_steps_per_s"):
         assert numbers[key] > 0, key
+    assert numbers["latent_training_steps_per_s"] > 0
     assert numbers["reward_ms_conditional"] > 0 and numbers["reward_ms_mixture"] > 0
-    assert "latent-variable DisCo" in numbers["left_out"][0]
     printed = capsys.readouterr().out
     for line in (
         "IkeaShelves-v1:",
@@ -171,9 +172,10 @@ def test_disco_benchmark_prints_every_line_and_what_it_left_out(tmp_path, capsys
         "batched:",
         "training Conditional DisCo",
         "DisCo reward (mixture",
-        "left out:",
+        "SawyerBoxHandImage-v1:",
+        "training latent DisCo",
     ):
         assert line in printed, line
     with pytest.raises(SystemExit):
-        bench.main(["disco", "--reward-batch", "0"])
-    assert "--reward-batch must be >= 1" in capsys.readouterr().err
+        bench.main(["disco", "--reward-batch", "0", "--vae-images", "0"])
+    assert "--reward-batch, --vae-images must be >= 1" in capsys.readouterr().err
