@@ -8,9 +8,10 @@ The agent sees 48 × 48 images only; the goal is a distribution over the latents
     3. SAC on z = e(s), the encoder mean, with the policy and Q seeing [z; μ_z; log σ_z] and the reward
            r(s′; ω) = log N(e(s′); μ_z, diag σ_z²) = −½ Σ_d ((e_d(s′) − μ_z,d) / σ_z,d)²   (constants dropped)
 One fixed distribution, so nothing is relabelled; the VAE is not trained after step 1 (the thesis describes no
-online training for DisCo). ``reward = "oracle"`` is the panel's SAC with the oracle reward on the same latents:
-r = −‖hand′ − place‖, the task's ground truth, which only this reward reads. Evaluation encodes every frame and acts
-deterministically. The VAE's layers are RIG's 48 px β-VAE (``core/vae.py``), not App. E.1.2's residual one, and its
+online training for DisCo). The panel's baselines on the same latents: ``reward = "oracle"``, SAC with
+r = −‖hand′ − place‖ (the task's ground truth, which only this reward reads); ``reward = "classifier"``, VICE
+(``vice.py``'s classifier step: D = σ(f(z) − log π(a | z, ω)) on mixup pairs of example latents and the buffer's,
+r = f(e(s′)), its settings VICE's). Evaluation encodes every frame and acts deterministically. The VAE's layers are RIG's 48 px β-VAE (``core/vae.py``), not App. E.1.2's residual one, and its
 latent 64-D as App. E.1.2's: a deviation the spec records.
 """
 
@@ -27,18 +28,21 @@ import torch
 
 from ..envs.goal_sets import GOAL_SETS, load_goal_set
 from .core.images import pretrain_vae
+from .core.networks import adam, materialise, mlp
 from .core.offpolicy import Episode, Learner, OffPolicyConfig, OffPolicyGoalMethod, PolicyAgent
 from .core.replay import Batch, EpisodeReplayBuffer, RelabelConfig
 from .core.sac import SACConfig
 from .core.vae import ConvVAE, images_to_tensor
+from .vice import ClassifierSettings, mixup_classifier_step
 
-REWARDS = ("likelihood", "oracle")
+REWARDS = ("likelihood", "oracle", "classifier")
 MIN_STD = 1e-3  # σ_z's floor: a latent dimension on which all examples agree would otherwise give an unbounded reward
 
 
 @dataclass
-class DisCoLatentConfig(OffPolicyConfig):
-    reward: str = "likelihood"  # "oracle": SAC with the task's reward, −‖hand′ − place‖, on the same latents
+class DisCoLatentConfig(ClassifierSettings, OffPolicyConfig):
+    # "oracle": SAC with the task's reward, −‖hand′ − place‖; "classifier": VICE's logit; both on the same latents
+    reward: str = "likelihood"
     examples: str = "sawyer_hand_images"  # states of the task whose images are the examples (Fig E.2: 30)
     latent_dim: int = 64  # App. E.1.2
     beta: float = 1.0  # App. E.1.2: the KL weight annealed to 1 (a unit-variance Gaussian decoder)
@@ -53,6 +57,7 @@ class DisCoLatentConfig(OffPolicyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        self.check_classifier_settings()
         if self.reward not in REWARDS:
             raise ValueError(f"reward must be one of {list(REWARDS)}, got {self.reward!r}")
         if self.examples not in GOAL_SETS:
@@ -99,6 +104,8 @@ class LatentGoal:
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         achieved = np.asarray(achieved_goal, dtype=np.float64)
+        if self.kind == "classifier":  # the classifier's logits replace it in every batch (training_batch)
+            return np.zeros(len(achieved))
         if self.kind == "oracle":
             return -np.linalg.norm(achieved[:, self.latent_dim :] - self.place, axis=-1)
         scaled = (achieved[:, : self.latent_dim] - self.mean) / self.std
@@ -150,6 +157,10 @@ class DisCoLatent(OffPolicyGoalMethod):
         "goal.mean",
         "goal.std",
         "pretraining_losses",
+        "example_latents",
+        "classifier",
+        "classifier_optimiser",
+        "classifier_generator",
     )
     config: DisCoLatentConfig
 
@@ -165,6 +176,15 @@ class DisCoLatent(OffPolicyGoalMethod):
         self.encode = Encoder(self.vae)
         self.started = False
         self.pretraining_losses = np.zeros(0)
+        self.example_latents = np.zeros((0, config.latent_dim), dtype=np.float32)  # e(s_k): VICE's positives
+        self.classifier: torch.nn.Module | None = None  # VICE's f, on latents (reward = "classifier" only)
+        self.classifier_optimiser: torch.optim.Optimizer | None = None
+        self.classifier_generator: torch.Generator | None = None
+        if config.reward == "classifier":
+            self.classifier = mlp([config.latent_dim, *config.classifier_hidden_sizes, 1])
+            materialise(self.classifier, self.generator, torch.device(self.device))
+            self.classifier_optimiser = adam(self.classifier.parameters(), config.classifier_lr)
+            self.classifier_generator = torch.Generator().manual_seed(seed + 1)  # RAQ's action draws
 
     # --- construction hooks ---------------------------------------------------------------------------------
 
@@ -211,7 +231,9 @@ class DisCoLatent(OffPolicyGoalMethod):
             anneal_batches=anneal, generator=self.generator, device=self.device,
         )  # fmt: skip
         self.pretraining_losses = result.losses
-        self.goal.fit(*self.encode.posteriors(self.example_images()))
+        means, log_variances = self.encode.posteriors(self.example_images())
+        self.goal.fit(means, log_variances)
+        self.example_latents = means
         self.started = True
 
     def random_images(self, n: int, seed: int) -> np.ndarray:
@@ -253,7 +275,41 @@ class DisCoLatent(OffPolicyGoalMethod):
 
     def training_batch(self) -> Batch:
         batch = self.buffer.sample(self.batch_size, self.rng)
-        return dataclasses.replace(batch, desired_goal=self.goal.features(len(batch.reward)))
+        batch = dataclasses.replace(batch, desired_goal=self.goal.features(len(batch.reward)))
+        if self.classifier is None:
+            return batch
+        return dataclasses.replace(batch, reward=self.logits(batch.next_observation))
+
+    # --- VICE on latents (reward = "classifier") -----------------------------------------------------------------
+
+    def logits(self, latents: np.ndarray) -> np.ndarray:
+        """f(z) of latents (B, latent_dim), float32."""
+        assert self.classifier is not None  # reward = "classifier"
+        with torch.no_grad():
+            inputs = torch.as_tensor(latents, dtype=torch.float32, device=self.device)
+            return self.classifier(inputs).squeeze(-1).cpu().numpy().astype(np.float32)
+
+    def end_episode(self, episode: Episode) -> None:
+        if self.classifier is None or self.env_steps < self.config.warmup_steps:
+            return
+        for _ in range(self.config.classifier_updates):
+            self.last_diagnostics = {**self.last_diagnostics, **self.classifier_update()}
+
+    def classifier_update(self) -> dict[str, float]:
+        """One mixup batch of example latents (label 1) and the buffer's next latents (label 0), as VICE's."""
+        assert self.classifier is not None and self.classifier_optimiser is not None
+        assert self.classifier_generator is not None
+        half, rng = self.config.classifier_batch_size // 2, self.rng
+        negatives = self.buffer.sample(half, rng)
+        positives = self.example_latents[rng.integers(len(self.example_latents), size=half)]
+        learner: Any = self.learner  # SAC's, whose actor samples
+        loss = mixup_classifier_step(
+            self.classifier, self.classifier_optimiser, np.concatenate([positives, negatives.next_observation]),
+            np.concatenate([np.ones(half), np.zeros(half)]), state_dim=self.config.latent_dim,
+            goals=self.goal.features(2 * half), actor=learner.actor, settings=self.config, rng=rng,
+            generator=self.classifier_generator, device=self.device,
+        )  # fmt: skip
+        return {"classifier_loss": loss, "example_logit": float(self.logits(self.example_latents).mean())}
 
     def agent(self) -> LatentAgent:
         return LatentAgent(self.learner, self.vae, self.goal)

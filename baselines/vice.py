@@ -35,13 +35,61 @@ from .core.replay import Batch, RelabelConfig
 
 
 @dataclass
-class VICEConfig(OffPolicyConfig):
-    examples: str = "flat_world_gmm"  # the goal set of example states (envs/goal_sets.py)
+class ClassifierSettings:
+    """VICE's classifier settings, shared with the latent-variable DisCo's VICE on images (``disco_latent.py``)."""
+
     classifier_hidden_sizes: tuple[int, ...] = (64, 64)  # [NS]
     classifier_lr: float = 1e-3  # [NS]
     classifier_batch_size: int = 128  # [NS] half positives, half buffer states
     classifier_updates: int = 10  # [NS] classifier batches after each episode
     mixup_alpha: float = 1.0  # [NS] λ ~ Beta(α, α); 0 turns mixup off
+
+    def check_classifier_settings(self) -> None:
+        if self.classifier_batch_size < 2 or self.classifier_batch_size % 2:
+            raise ValueError(f"classifier_batch_size must be an even number >= 2, got {self.classifier_batch_size}")
+        if self.classifier_updates < 0 or not self.classifier_lr > 0 or self.mixup_alpha < 0:
+            raise ValueError("classifier_updates and mixup_alpha must be >= 0 and classifier_lr > 0")
+
+
+def mixup_classifier_step(
+    classifier: torch.nn.Module,
+    optimiser: torch.optim.Optimizer,
+    inputs: np.ndarray,
+    labels: np.ndarray,
+    *,
+    state_dim: int,
+    goals: np.ndarray | None,
+    actor: Any,
+    settings: ClassifierSettings,
+    rng: np.random.Generator,
+    generator: torch.Generator,
+    device: str,
+) -> float:
+    """One BCE step of D(s, a) = σ(f(s) − log π(a | s, g)) on mixup pairs of ``inputs`` (rows [s; …]) and their
+    ``labels``, a ~ π(·|s̃, g) at each mixed input (RAQ); ``goals`` are the policy's goals per row, or None for the
+    mixed inputs' own columns after the state (a VICE stage's s_f). Returns the loss."""
+    if settings.mixup_alpha > 0:
+        weights = rng.beta(settings.mixup_alpha, settings.mixup_alpha, size=len(inputs))
+        partners = rng.permutation(len(inputs))
+        inputs = weights[:, None] * inputs + (1 - weights[:, None]) * inputs[partners]
+        labels = weights * labels + (1 - weights) * labels[partners]
+    inputs_t = torch.as_tensor(inputs, dtype=torch.float32, device=device)
+    goals = inputs[:, state_dim:] if goals is None else goals
+    with torch.no_grad():
+        _, log_pi = actor.sample(
+            inputs_t[:, :state_dim], torch.as_tensor(goals, dtype=torch.float32, device=device), generator
+        )
+    logits = classifier(inputs_t).squeeze(-1) - log_pi
+    loss = F.binary_cross_entropy_with_logits(logits, torch.as_tensor(labels, dtype=torch.float32, device=device))
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return float(loss.detach())
+
+
+@dataclass
+class VICEConfig(ClassifierSettings, OffPolicyConfig):
+    examples: str = "flat_world_gmm"  # the goal set of example states (envs/goal_sets.py)
     # -1: the examples are states of one task; i >= 0: they are a pair set of ``components`` subtask blocks and this
     # VICE learns subtask i, its classifier on [s; s_f] (the module docstring).
     subtask: int = -1
@@ -52,10 +100,7 @@ class VICEConfig(OffPolicyConfig):
         super().__post_init__()
         if self.examples not in GOAL_SETS:
             raise ValueError(f"examples must name a goal set; known sets: {sorted(GOAL_SETS)}, got {self.examples!r}")
-        if self.classifier_batch_size < 2 or self.classifier_batch_size % 2:
-            raise ValueError(f"classifier_batch_size must be an even number >= 2, got {self.classifier_batch_size}")
-        if self.classifier_updates < 0 or not self.classifier_lr > 0 or self.mixup_alpha < 0:
-            raise ValueError("classifier_updates and mixup_alpha must be >= 0 and classifier_lr > 0")
+        self.check_classifier_settings()
         if isinstance(self.components, bool) or not isinstance(self.components, int) or self.components < 1:
             raise ValueError(f"components must be a positive integer, got {self.components!r}")
         if not -1 <= self.subtask < self.components:
@@ -126,31 +171,17 @@ class VICE(OffPolicyGoalMethod):
             ]
         )
         labels = np.concatenate([np.ones(half), np.zeros(half)])
-        if self.config.mixup_alpha > 0:
-            weights = rng.beta(self.config.mixup_alpha, self.config.mixup_alpha, size=2 * half)
-            partners = rng.permutation(2 * half)
-            inputs = weights[:, None] * inputs + (1 - weights[:, None]) * inputs[partners]
-            labels = weights * labels + (1 - weights) * labels[partners]
-        inputs_t = torch.as_tensor(inputs, dtype=torch.float32, device=self.device)
         state_dim = negatives.next_observation.shape[1]
         # RAQ's action term at each (mixed) input: a stage's goals are the inputs' own s_f, else the task's one goal
-        goals = inputs[:, state_dim:] if self.goal_conditioned else np.concatenate([negatives.desired_goal] * 2)
-        learner: Any = self.learner
-        with torch.no_grad():
-            _, log_pi = learner.actor.sample(
-                inputs_t[:, :state_dim],
-                torch.as_tensor(goals, dtype=torch.float32, device=self.device),
-                self.classifier_generator,
-            )
-        logits = self.logits(inputs_t) - log_pi
-        loss = F.binary_cross_entropy_with_logits(
-            logits, torch.as_tensor(labels, dtype=torch.float32, device=self.device)
-        )
-        self.classifier_optimiser.zero_grad()
-        loss.backward()
-        self.classifier_optimiser.step()
+        goals = None if self.goal_conditioned else np.concatenate([negatives.desired_goal] * 2)
+        learner: Any = self.learner  # SAC's, whose actor samples
+        loss = mixup_classifier_step(
+            self.classifier, self.classifier_optimiser, inputs, labels, state_dim=state_dim, goals=goals,
+            actor=learner.actor, settings=self.config, rng=rng, generator=self.classifier_generator,
+            device=self.device,
+        )  # fmt: skip
         with torch.no_grad():
             example_logit = float(
                 self.logits(torch.as_tensor(self.examples, dtype=torch.float32, device=self.device)).mean()
             )
-        return {"classifier_loss": float(loss.detach()), "example_logit": example_logit}
+        return {"classifier_loss": loss, "example_logit": example_logit}

@@ -1,11 +1,12 @@
 """Latent-variable DisCo RL (baselines/disco_latent.py; thesis Eq. 5.4, Fig 5.4 right): ω by moment matching to the
 examples' posteriors, the reward as the log-likelihood of the next latent up to a constant, the oracle reading only
-the hand, and the method's run on the image Sawyer (pretraining, latents as the policy's input, bad config)."""
+the hand, VICE's classifier on the latents, and the method's run on the image Sawyer (pretraining, latents as the policy's input, bad config)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from goalbench.baselines.disco_latent import MIN_STD, LatentGoal
 from goalbench.benchmark.registry import protocol_for
 from goalbench.envs.sawyer_box import HAND_TARGET
@@ -78,10 +79,31 @@ def test_it_evaluates_before_any_training():
     method.close()
 
 
+def test_vices_classifier_on_latents_tells_the_example_latents_from_the_buffers_and_is_the_reward():
+    config = {**TINY, "reward": "classifier", "classifier_updates": 2, "classifier_batch_size": 16}
+    method = build("disco-latent", SMOKE, config)
+    method.train(40)
+    assert method.example_latents.shape == (30, 4)
+    batch = method.training_batch()
+    with torch.no_grad():
+        assert method.classifier is not None
+        logits = method.classifier(torch.as_tensor(batch.next_observation)).squeeze(-1).numpy()
+    np.testing.assert_allclose(batch.reward, logits, rtol=1e-6)  # r = f(e(s′)), recomputed per batch
+    # A tiny VAE's latents hardly differ, so give the examples latents apart from every visited one: the classifier
+    # must learn to score them above the buffer's.
+    method.example_latents = method.example_latents + 1.0
+    for _ in range(150):
+        method.classifier_update()
+    visited = method.logits(method.buffer.sample(64, np.random.default_rng(0)).next_observation).mean()
+    assert method.logits(method.example_latents).mean() > visited + 0.5
+    method.close()
+
+
 @pytest.mark.parametrize(
     ("config", "message"),
     [
-        ({"reward": "dense"}, r"reward must be one of \['likelihood', 'oracle'\]"),
+        ({"reward": "dense"}, r"reward must be one of \['likelihood', 'oracle', 'classifier'\]"),
+        ({"classifier_batch_size": 7}, r"classifier_batch_size must be an even number"),
         ({"examples": "nope"}, r"examples must name a goal set"),
         ({"latent_dim": 0}, r"latent_dim must be a positive integer"),
         ({"anneal_epochs": 5, "pretrain_epochs": 2}, r"anneal_epochs must be in 0 .. pretrain_epochs = 2"),
