@@ -412,6 +412,15 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.sawyer_box:SawyerBoxRedBlockGoalProtocol",
     ),
+    # Chapter 5.2's toy meta-RL family (envs/meta_tasks.py; not in the thesis): a point rewarded for its velocity along a
+    # hidden direction, 50 steps per episode (smoke 10), evaluated by adaptation to unseen directions.
+    Task(
+        "PointDirection-v1",
+        "goalbench.envs.meta_tasks:PointDirectionEnv",
+        horizon=50,
+        smoke_horizon=10,
+        protocol="goalbench.benchmark.meta:PointDirectionProtocol",
+    ),
     # Fig 5.4 right, the image Sawyer: the hand to one place from 48 px images, H = 50 ([NS]; smoke 10).
     Task(
         "SawyerBoxHandImage-v1",

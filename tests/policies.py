@@ -375,3 +375,29 @@ def sawyer_hand_to_place(observation: dict[str, np.ndarray]) -> np.ndarray:
 
     step = (observation["desired_goal"] - observation["achieved_goal"]) / ACTION_SCALE
     return np.r_[np.clip(step, -1.0, 1.0), -1.0]
+
+
+class DirectionProbe:
+    """The toy point-direction family's adaptive agent: in its first episode of a task it moves along +x for the first
+    half and +y for the second, reading d's components off the rewards (r = v · d); then it moves along them. Fails
+    loudly if the meta-evaluator shows it the task's parameter."""
+
+    def __init__(self) -> None:
+        self.episodes, self.step, self.horizon = 0, 0, 1
+        self.sums, self.counts = np.zeros(2), np.zeros(2)
+
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        assert "desired_goal" not in observation, "a meta-RL agent must not see the task's parameter"
+        self.episodes, self.step, self.horizon = self.episodes + 1, 0, horizon
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        assert "desired_goal" not in observation, "a meta-RL agent must not see the task's parameter"
+        if self.episodes == 1:
+            if self.step > 0:  # the reward of the previous step's probe
+                axis = int(self.step - 1 >= self.horizon // 2)
+                self.sums[axis] += float(observation["previous_reward"][0])
+                self.counts[axis] += 1
+            self.step += 1
+            return np.eye(2)[int(self.step - 1 >= self.horizon // 2)]
+        estimate = self.sums / np.maximum(self.counts, 1)
+        return estimate / max(np.linalg.norm(estimate), 1e-9)

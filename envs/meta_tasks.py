@@ -1,0 +1,157 @@
+"""Meta-RL task families (thesis §5.2, SMAC): a family of tasks that differ in a hidden parameter, split once into
+fixed train and test tasks, and the toy 2-D point "direction" family.
+
+A **task family** (``TaskFamily``) holds its train and test tasks' parameters, drawn once from a fixed seed by the
+family's sampler and identified by their SHA-256 (``content_hash``), so every method trains on the same train tasks and
+every evaluation adapts to the same unseen test tasks (Table E.5: the target velocities and directions are pre-sampled
+once and reused). ``tasks(split)`` returns one split; an unknown split is an error that names the valid ones.
+
+The tasks are goal tasks (``envs/core.py``): a task's parameter is its ``desired_goal`` and the reward is the batched
+``compute_reward(achieved_goal, desired_goal)``, so a multi-task oracle can be given the parameter and goal
+relabelling can recompute rewards under another task's parameter. A meta-RL agent never sees it: the meta-evaluator
+(``benchmark/meta.py``) removes ``desired_goal`` from what it shows the agent and shows the previous step's reward
+instead; the agent has to infer the task from its own history.
+
+**Point direction** (``PointDirectionEnv``; *not in the thesis*: the cheap, labelled proxy the issue asks for, for the
+z-shift diagnostic of Fig 5.7): a point in the plane moved by its action, a ∈ [−1, 1]² scaled into the unit disc
+(v = a / max(1, ‖a‖): no direction is faster than another), ``STEP`` per unit; the task is a direction d on the unit
+circle and the reward the velocity along it, r = (Δp / STEP) · d = v · d, at most 1 (v = d).
+``observation`` = the position (it starts at the origin), ``achieved_goal`` = the last step's velocity v,
+``desired_goal`` = d. The family: 100 train and 20 test directions, uniform angles from seed ``POINT_FAMILY_SEED``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .core import GoalTask
+
+SPLITS = ("train", "test")
+STEP = 0.1  # the point's displacement per unit of action
+POINT_FAMILY_SEED = 5201  # any constant ("52" for §5.2)
+POINT_TRAIN_TASKS, POINT_TEST_TASKS = 100, 20
+
+
+@dataclass(frozen=True)
+class TaskFamily:
+    """A meta-RL task family: ``train`` and ``test`` tasks' parameters (n, d), drawn once by ``sampler(n, rng)`` from
+    ``seed``, train first."""
+
+    name: str
+    sampler: Callable[[int, np.random.Generator], np.ndarray]
+    train_count: int
+    test_count: int
+    seed: int
+
+    @cached_property
+    def _splits(self) -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(self.seed)
+        parameters = np.asarray(self.sampler(self.train_count + self.test_count, rng), dtype=np.float64)
+        return {"train": parameters[: self.train_count], "test": parameters[self.train_count :]}
+
+    def tasks(self, split: str) -> np.ndarray:
+        """The split's task parameters (a copy: nothing a caller does changes the family)."""
+        if split not in SPLITS:
+            raise ValueError(f"unknown task split {split!r} of {self.name}; valid splits: {list(SPLITS)}")
+        return self._splits[split].copy()
+
+    def content_hash(self) -> str:
+        """SHA-256 of both splits (float64, shapes included): what evaluations and datasets are tied to."""
+        digest = hashlib.sha256(self.name.encode())
+        for split in SPLITS:
+            parameters = np.ascontiguousarray(self._splits[split])
+            digest.update(f"{split}:{parameters.shape}".encode())
+            digest.update(parameters.tobytes())
+        return digest.hexdigest()
+
+
+def unit_directions(n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` directions on the unit circle, uniform angles, (n, 2)."""
+    angles = rng.uniform(0.0, 2.0 * np.pi, size=n)
+    return np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+POINT_DIRECTIONS = TaskFamily(
+    "point_direction", unit_directions, POINT_TRAIN_TASKS, POINT_TEST_TASKS, POINT_FAMILY_SEED
+)
+
+
+class PointDirectionEnv(GoalTask):
+    """The toy point-direction task (module docstring)."""
+
+    family = POINT_DIRECTIONS
+
+    def __init__(self, max_episode_steps: int = 50, render_mode: str | None = None) -> None:
+        self._set_episode_settings(max_episode_steps, render_mode)
+        plane = gym.spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
+        unit = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
+        self.observation_space = gym.spaces.Dict({"observation": plane, "achieved_goal": unit, "desired_goal": unit})
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._position = np.zeros(2)
+        self._velocity = np.zeros(2)
+        self._goal = self.family.tasks("train")[0]
+        self._steps = 0
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Train tasks' directions (what a training loop and relabelling draw from; test tasks stay unseen)."""
+        train = self.family.tasks("train")
+        return train[rng.integers(len(train), size=n)]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = self._reset_options(options)
+        if "start_state" in options:
+            start = np.asarray(options["start_state"], dtype=np.float64)
+            if start.shape != (2,) or not np.all(np.isfinite(start)):
+                raise ValueError(f"a point-direction start state is a finite 2-D position, got {start.tolist()}")
+            self._position = start.copy()
+        else:
+            self._position = np.zeros(2)
+        if "goal" in options:
+            goal = np.asarray(options["goal"], dtype=np.float64)
+            if goal.shape != (2,) or not np.isclose(np.linalg.norm(goal), 1.0):
+                raise ValueError(f"a point-direction task is a unit 2-D direction, got {goal.tolist()}")
+            self._goal = goal.copy()
+        else:
+            self._goal = self.sample_goals(1, self.np_random)[0]
+        self._velocity = np.zeros(2)
+        self._steps = 0
+        return self._observation(), self._info()
+
+    def step(self, action: Any):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"a point-direction action is 2 finite numbers, got {action.tolist()}")
+        action = np.clip(action, -1.0, 1.0)
+        self._velocity = action / max(1.0, float(np.linalg.norm(action)))
+        self._position = self._position + STEP * self._velocity
+        return self._step_result()
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """The velocity along the task's direction, batched: r = v · d."""
+        return np.sum(np.asarray(achieved_goal, np.float64) * np.asarray(desired_goal, np.float64), axis=-1)
+
+    def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
+        """How far the velocity is from the best one, d itself (the reward's maximum)."""
+        difference = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
+        return {"distance": np.linalg.norm(difference, axis=-1)}
+
+    def evaluation_state(self) -> dict[str, np.ndarray]:
+        return {"achieved_goal": self._velocity.copy(), "desired_goal": self._goal.copy(), "xy": self._position.copy()}
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        return {
+            "observation": self._position.copy(),
+            "achieved_goal": self._velocity.copy(),
+            "desired_goal": self._goal.copy(),
+        }
+
+    def _info(self) -> dict[str, Any]:
+        return {}

@@ -1,0 +1,93 @@
+"""Meta-RL task families and the meta-evaluator (envs/meta_tasks.py, benchmark/meta.py; thesis §5.2): fixed, hashed
+train/test splits, the toy point-direction task's batched reward, and adaptation to unseen test tasks scored so that an
+agent that infers the task from its rewards beats one that cannot, without ever being shown the task."""
+
+from __future__ import annotations
+
+import goalbench.envs  # noqa: F401
+import gymnasium as gym
+import numpy as np
+import pytest
+from goalbench.benchmark.meta import PointDirectionProtocol, agent_view
+from goalbench.envs.meta_tasks import POINT_DIRECTIONS, STEP, TaskFamily, unit_directions
+from policies import AgentMethod, DirectionProbe, PolicyMethod, random_actions
+
+POINT, POINT_SMOKE = "goalbench/PointDirection-v1", "goalbench/PointDirection-smoke-v1"
+
+
+def test_a_family_splits_its_tasks_once_into_disjoint_fixed_train_and_test_sets():
+    train, test = POINT_DIRECTIONS.tasks("train"), POINT_DIRECTIONS.tasks("test")
+    assert train.shape == (100, 2) and test.shape == (20, 2)
+    np.testing.assert_allclose(np.linalg.norm(train, axis=1), 1.0)
+    assert not (train[:, None, :] == test[None, :, :]).all(axis=-1).any()
+    again = TaskFamily("point_direction", unit_directions, 100, 20, POINT_DIRECTIONS.seed)
+    np.testing.assert_array_equal(again.tasks("test"), test)
+    assert again.content_hash() == POINT_DIRECTIONS.content_hash()
+    other = TaskFamily("point_direction", unit_directions, 100, 20, POINT_DIRECTIONS.seed + 1)
+    assert other.content_hash() != POINT_DIRECTIONS.content_hash()
+    train[0] = 0.0  # a caller's copy: the family keeps its tasks
+    assert np.linalg.norm(POINT_DIRECTIONS.tasks("train")[0]) == pytest.approx(1.0)
+    with pytest.raises(
+        ValueError, match=r"unknown task split 'validation' of point_direction; valid splits: \['train', 'test'\]"
+    ):
+        POINT_DIRECTIONS.tasks("validation")
+
+
+def test_the_point_moves_by_its_velocity_and_is_rewarded_along_the_hidden_direction():
+    env = gym.make(POINT)
+    direction = POINT_DIRECTIONS.tasks("test")[3]
+    observation, _ = env.reset(seed=0, options={"goal": direction})
+    np.testing.assert_array_equal(observation["observation"], [0.0, 0.0])
+    observation, reward, *_ = env.step(np.array([1.0, 1.0]))  # scaled into the unit disc
+    np.testing.assert_allclose(observation["achieved_goal"], [2**-0.5, 2**-0.5])
+    np.testing.assert_allclose(observation["observation"], STEP * observation["achieved_goal"])
+    assert reward == pytest.approx(float(observation["achieved_goal"] @ direction))
+    task = env.unwrapped
+    velocities = np.random.default_rng(0).normal(size=(4, 7, 2))
+    np.testing.assert_allclose(task.compute_reward(velocities, direction, None), velocities @ direction)
+    training = task.sample_goals(50, np.random.default_rng(0))  # training draws come from the train split only
+    assert (training[:, None, :] == POINT_DIRECTIONS.tasks("train")[None]).all(axis=-1).any(axis=1).all()
+    with pytest.raises(ValueError, match="unit 2-D direction"):
+        env.reset(options={"goal": np.array([2.0, 0.0])})
+    with pytest.raises(ValueError, match="2 finite numbers"):
+        env.step(np.array([np.nan, 0.0]))
+    env.close()
+
+
+def test_the_agent_sees_no_task_parameter_and_the_last_reward():
+    view = agent_view({"observation": np.zeros(2), "achieved_goal": np.ones(2), "desired_goal": np.ones(2)}, -0.5)
+    assert sorted(view) == ["achieved_goal", "observation", "previous_reward"]
+    np.testing.assert_array_equal(view["previous_reward"], [-0.5])
+
+
+def test_the_meta_evaluator_scores_an_agent_that_adapts_above_ones_that_cannot():
+    protocol = PointDirectionProtocol(POINT)
+    protocol.verify()
+    agents: list[DirectionProbe] = []
+
+    def fresh_probe() -> DirectionProbe:
+        agents.append(DirectionProbe())
+        return agents[-1]
+
+    adaptive = protocol.evaluate(AgentMethod(fresh_probe))
+    assert len(agents) == 20 and all(agent.episodes == 3 for agent in agents)  # a fresh context per test task
+    fixed = protocol.evaluate(PolicyMethod(lambda observation: np.array([1.0, 0.0]))).metrics
+    random = protocol.evaluate(PolicyMethod(random_actions(2, seed=0))).metrics
+    horizon = 50
+    assert adaptive.metrics["post_adaptation_return"] > 0.99 * horizon  # v = d once d is known
+    assert adaptive.metrics["first_episode_return"] < 0.8 * horizon  # probing costs the first episode
+    assert (
+        abs(fixed["post_adaptation_return"]) < 0.4 * horizon and abs(random["post_adaptation_return"]) < 0.2 * horizon
+    )
+    assert adaptive.artifacts["per_task/returns"].shape == (20, 3)
+    xy = adaptive.artifacts["xy_trajectories"]
+    assert xy.shape == (20, 3, horizon + 1, 2)
+    np.testing.assert_allclose(xy[:, -1, -1] / (STEP * horizon), protocol.cases()["tasks"], atol=1e-6)
+
+
+def test_the_smoke_evaluator_adapts_to_fewer_tasks_on_shorter_episodes():
+    protocol = PointDirectionProtocol(POINT_SMOKE)
+    protocol.verify()
+    result = protocol.evaluate(AgentMethod(DirectionProbe))
+    assert result.artifacts["per_task/returns"].shape == (5, 3)
+    assert result.metrics["post_adaptation_return"] > 0.99 * 10
