@@ -40,8 +40,12 @@ SMOKE_TASKS = tuple(task_id.replace("-v1", "-smoke-v1") for task_id in TASKS)  #
 UPDATES_PER_STEP = (1, 5, 10)  # the thesis's I sweep (§4.1.4)
 TMAX = TDMConfig.tmax
 
-# (m, k, n): one matrix product of an (m, k) and a (k, n) matrix.
-Product = tuple[int, int, int]
+# (m, k, n, layout): one matrix product of an (m, k) and a (k, n) matrix, with the operands laid out as an update's
+# are: "nt" the forward pass (inputs times a Linear weight's transposed view), "nn" an input gradient (the output's
+# gradient times the weight), "tn" a weight gradient (the output's gradient transposed times the layer's input).
+# The layout picks the BLAS kernel, and at these narrow widths the kernels differ by several times (an (128, 300) by
+# (300, 3) product takes about 3x as long with a contiguous right operand as with a transposed one).
+Product = tuple[int, int, int, str]
 
 
 @dataclass(frozen=True)
@@ -75,16 +79,24 @@ def update_products(actor: Sequence[int], critic: Sequence[int], batch: int) -> 
     """
     products: list[Product] = []
     for index, (fan_in, fan_out) in enumerate(zip(actor[:-1], actor[1:])):
-        products += [(batch, fan_in, fan_out)] * 2 + [(fan_out, batch, fan_in)]
-        products += [(batch, fan_out, fan_in)] * (index > 0)
+        products += [(batch, fan_in, fan_out, "nt")] * 2 + [(fan_out, batch, fan_in, "tn")]
+        products += [(batch, fan_out, fan_in, "nn")] * (index > 0)
     for index, (fan_in, fan_out) in enumerate(zip(critic[:-1], critic[1:])):
-        products += [(batch, fan_in, fan_out)] * 3 + [(fan_out, batch, fan_in)]
-        products += [(batch, fan_out, fan_in)] * (1 + (index > 0))
+        products += [(batch, fan_in, fan_out, "nt")] * 3 + [(fan_out, batch, fan_in, "tn")]
+        products += [(batch, fan_out, fan_in, "nn")] * (1 + (index > 0))
     return products
 
 
 def flops(products: Sequence[Product]) -> int:
-    return sum(2 * m * k * n for m, k, n in products)
+    return sum(2 * m * k * n for m, k, n, _ in products)
+
+
+def product_operands(product: Product, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random operands of ``product`` in its layout: a transposed view where the update multiplies by one."""
+    m, k, n, layout = product
+    left = torch.randn(k, m, device=device).t() if layout == "tn" else torch.randn(m, k, device=device)
+    right = torch.randn(n, k, device=device).t() if layout == "nt" else torch.randn(k, n, device=device)
+    return left, right
 
 
 def verdict(measured_ratio: float, allowed_ratio: float) -> str:
@@ -209,8 +221,8 @@ def learners(sizes: Sizes, low: np.ndarray, high: np.ndarray, device: torch.devi
 
 
 def matmul_seconds(products: Sequence[Product], repeats: int, device: torch.device) -> float:
-    """Seconds per pass of bare ``torch.mm`` over ``products``, on random operands of their shapes."""
-    operands = [(torch.randn(m, k, device=device), torch.randn(k, n, device=device)) for m, k, n in products]
+    """Seconds per pass of bare ``torch.mm`` over ``products``, on random operands of their shapes and layouts."""
+    operands = [product_operands(product, device) for product in products]
 
     def multiply_all() -> None:
         for left, right in operands:
