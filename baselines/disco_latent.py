@@ -11,8 +11,9 @@ One fixed distribution, so nothing is relabelled; the VAE is not trained after s
 online training for DisCo). The panel's baselines on the same latents: ``reward = "oracle"``, SAC with
 r = −‖hand′ − place‖ (the task's ground truth, which only this reward reads); ``reward = "classifier"``, VICE
 (``vice.py``'s classifier step: D = σ(f(z) − log π(a | z, ω)) on mixup pairs of example latents and the buffer's,
-r = f(e(s′)), its settings VICE's). Evaluation encodes every frame and acts deterministically. The VAE's layers are RIG's 48 px β-VAE (``core/vae.py``), not App. E.1.2's residual one, and its
-latent 64-D as App. E.1.2's: a deviation the spec records.
+r = f(e(s′)), its settings VICE's). Evaluation encodes every frame and acts deterministically. The VAE's layers are
+RIG's 48 px β-VAE (``core/vae.py``), not App. E.1.2's residual one, its latent 64-D as App. E.1.2's, and its KL weight
+β = 0.01, not 1: choices and deviations the spec (fig-5.4-image) records with what was measured.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ class DisCoLatentConfig(ClassifierSettings, OffPolicyConfig):
     reward: str = "likelihood"
     examples: str = "sawyer_hand_images"  # states of the task whose images are the examples (Fig E.2: 30)
     latent_dim: int = 64  # App. E.1.2
-    beta: float = 1.0  # App. E.1.2: the KL weight annealed to 1 (a unit-variance Gaussian decoder)
+    # App. E.1.2 anneals the KL weight to 1; with this unit-variance decoder on pixels in [0, 1] a weight of 1 leaves
+    # the hand out of the latents (fig-5.4-image's choices); 0.01 is RIG's value on the same decoder.
+    beta: float = 0.01
     decoder_std: float = 1.0  # App. E.1.2: "a Gaussian with unit variance"
     pretrain_images: int = 5_000  # §5.1.4 (App. E.1.2 says 5,120)
     pretrain_epochs: int = 100  # App. E.1.2
