@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
-from ..envs.meta_tasks import POINT_DIRECTIONS, TaskFamily
+from ..envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
 from .interfaces import Agent, Method
 from .protocol import EvaluationProtocol, EvaluationResult
 
@@ -121,3 +121,11 @@ class PointDirectionProtocol(MetaAdaptationProtocol):
     family = POINT_DIRECTIONS
     adaptation_episodes = 3  # as Table E.5's T_adapt
     test_tasks = {"goalbench/PointDirection-v1": 20, "goalbench/PointDirection-smoke-v1": 5}
+
+
+class CheetahVelocityProtocol(MetaAdaptationProtocol):
+    version = 1
+    seed = 5204  # fixed protocol seed (any constant)
+    family = CHEETAH_VELOCITIES
+    adaptation_episodes = 3  # Table E.5: T_adapt = 3 episodes of 200 steps, the last one scored
+    test_tasks = {"goalbench/CheetahVelocity-v1": 30, "goalbench/CheetahVelocity-smoke-v1": 3}

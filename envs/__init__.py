@@ -421,6 +421,14 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=10,
         protocol="goalbench.benchmark.meta:PointDirectionProtocol",
     ),
+    # SMAC's Cheetah Velocity (envs/meta_tasks.py; App. E.2.2): 200-step episodes (smoke 20), target velocities hidden.
+    Task(
+        "CheetahVelocity-v1",
+        "goalbench.envs.meta_tasks:CheetahVelocityEnv",
+        horizon=200,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.meta:CheetahVelocityProtocol",
+    ),
     # Fig 5.4 right, the image Sawyer: the hand to one place from 48 px images, H = 50 ([NS]; smoke 10).
     Task(
         "SawyerBoxHandImage-v1",

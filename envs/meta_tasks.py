@@ -18,6 +18,16 @@ z-shift diagnostic of Fig 5.7): a point in the plane moved by its action, a ∈ 
 circle and the reward the velocity along it, r = (Δp / STEP) · d = v · d, at most 1 (v = d).
 ``observation`` = the position (it starts at the origin), ``achieved_goal`` = the last step's velocity v,
 ``desired_goal`` = d. The family: 100 train and 20 test directions, uniform angles from seed ``POINT_FAMILY_SEED``.
+
+**Cheetah Velocity** (``CheetahVelocityEnv``, Fig 5.10; App. E.2.2): Gym's HalfCheetah (the body and physics of
+``envs/tdm_locomotion.py``'s goal-velocity cheetah, Gym's reset noise), the task a target forward velocity v* drawn
+U[0, 3] m/s, 100 train and 30 test targets (Table E.5). Reward: r = −|v − v*|, v the torso's forward velocity
+``qvel[0]``: the thesis's "absolute difference product" [AMBIG] read as PEARL and BOReL define the task. State
+(20-D): the thesis lists the z-position, x- and z-velocity, joint angles and angular velocities, the y-angle and the
+centre of mass's XYZ, which does not add up to its 20 [AMBIG]; here Gym's 17 (``qpos[1:]``: z, the y-angle, 6 joint
+angles; ``qvel``: x-, z- and angular velocity, 6 joint velocities) and the whole body's centre of mass XYZ (3), which
+is 20 and holds every listed part. Episodes never end early (the goal-velocity task of Chapter 4.1 ends at the goal;
+a meta-RL episode runs its 200 steps).
 """
 
 from __future__ import annotations
@@ -32,11 +42,14 @@ import gymnasium as gym
 import numpy as np
 
 from .core import GoalTask
+from .tdm_locomotion import HalfCheetahGoalVelocityEnv
 
 SPLITS = ("train", "test")
 STEP = 0.1  # the point's displacement per unit of action
 POINT_FAMILY_SEED = 5201  # any constant ("52" for §5.2)
 POINT_TRAIN_TASKS, POINT_TEST_TASKS = 100, 20
+CHEETAH_FAMILY_SEED = 5203
+MAX_TARGET_VELOCITY = 3.0  # v* ~ U[0, 3] m/s (App. E.2.2)
 
 
 @dataclass(frozen=True)
@@ -78,9 +91,15 @@ def unit_directions(n: int, rng: np.random.Generator) -> np.ndarray:
     return np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
 
+def target_velocities(n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` target forward velocities U[0, 3] m/s, (n, 1)."""
+    return rng.uniform(0.0, MAX_TARGET_VELOCITY, size=(n, 1))
+
+
 POINT_DIRECTIONS = TaskFamily(
     "point_direction", unit_directions, POINT_TRAIN_TASKS, POINT_TEST_TASKS, POINT_FAMILY_SEED
 )
+CHEETAH_VELOCITIES = TaskFamily("cheetah_velocity", target_velocities, 100, 30, CHEETAH_FAMILY_SEED)  # Table E.5
 
 
 class PointDirectionEnv(GoalTask):
@@ -155,3 +174,39 @@ class PointDirectionEnv(GoalTask):
 
     def _info(self) -> dict[str, Any]:
         return {}
+
+
+class CheetahVelocityEnv(HalfCheetahGoalVelocityEnv):
+    """Cheetah Velocity (module docstring): the goal-velocity cheetah as a meta-RL task, its target hidden."""
+
+    family = CHEETAH_VELOCITIES
+    observation_names = (*HalfCheetahGoalVelocityEnv.observation_names, "com_x", "com_y", "com_z")
+    goal_description = "target forward velocity in m/s"
+
+    def __init__(
+        self, max_episode_steps: int = 200, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
+        super().__init__(max_episode_steps, render_mode, width, height)
+        self.goal_low, self.goal_high = np.array([0.0]), np.array([MAX_TARGET_VELOCITY])
+        self._goal = self.family.tasks("train")[0]
+        spaces = self.observation_space
+        assert isinstance(spaces, gym.spaces.Dict)
+        state = gym.spaces.Box(-np.inf, np.inf, shape=(len(self.observation_names),), dtype=np.float64)
+        self.observation_space = gym.spaces.Dict({**spaces.spaces, "observation": state})
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Train tasks' targets (test tasks stay unseen)."""
+        train = self.family.tasks("train")
+        return train[rng.integers(len(train), size=n)]
+
+    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return np.zeros(np.shape(achieved_goal)[:-1], dtype=bool)
+
+    def _step_result(self) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        return GoalTask._step_result(self)  # runs its whole horizon: no end at the goal
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        observation = super()._observation()
+        centre_of_mass = self.data.subtree_com[0]  # the world body's subtree: the whole cheetah
+        observation["observation"] = np.concatenate([observation["observation"], centre_of_mass])
+        return observation

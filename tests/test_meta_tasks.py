@@ -8,8 +8,8 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from goalbench.benchmark.meta import PointDirectionProtocol, agent_view
-from goalbench.envs.meta_tasks import POINT_DIRECTIONS, STEP, TaskFamily, unit_directions
+from goalbench.benchmark.meta import CheetahVelocityProtocol, PointDirectionProtocol, agent_view
+from goalbench.envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, STEP, TaskFamily, unit_directions
 from policies import AgentMethod, DirectionProbe, PolicyMethod, random_actions
 
 POINT, POINT_SMOKE = "goalbench/PointDirection-v1", "goalbench/PointDirection-smoke-v1"
@@ -91,3 +91,42 @@ def test_the_smoke_evaluator_adapts_to_fewer_tasks_on_shorter_episodes():
     result = protocol.evaluate(AgentMethod(DirectionProbe))
     assert result.artifacts["per_task/returns"].shape == (5, 3)
     assert result.metrics["post_adaptation_return"] > 0.99 * 10
+
+
+CHEETAH, CHEETAH_SMOKE = "goalbench/CheetahVelocity-v1", "goalbench/CheetahVelocity-smoke-v1"
+
+
+def test_cheetah_velocity_has_the_thesis_s_20_d_state_and_split_and_never_ends_at_its_target():
+    train, test = CHEETAH_VELOCITIES.tasks("train"), CHEETAH_VELOCITIES.tasks("test")
+    assert train.shape == (100, 1) and test.shape == (30, 1)  # Table E.5
+    assert 0.0 <= min(train.min(), test.min()) and max(train.max(), test.max()) <= 3.0
+    env = gym.make(CHEETAH)
+    assert gym.spec(CHEETAH).max_episode_steps == 200
+    observation, _ = env.reset(seed=1, options={"goal": np.array([0.0])})
+    assert observation["observation"].shape == (20,)
+    task = env.unwrapped
+    np.testing.assert_allclose(observation["observation"][-3:], task.data.subtree_com[0])  # the centre of mass
+    steps = 0
+    for _ in range(200):  # standing still at a target of 0 m/s: at the target often, yet the episode runs on
+        observation, reward, terminated, truncated, _ = env.step(np.zeros(6))
+        assert reward == pytest.approx(-abs(observation["achieved_goal"][0]))
+        assert not terminated
+        steps += 1
+    assert truncated and steps == 200
+    velocities = np.random.default_rng(0).normal(size=(5, 1))
+    np.testing.assert_allclose(
+        task.compute_reward(velocities, np.full((5, 1), 2.0), None), -np.abs(velocities[:, 0] - 2)
+    )
+    with pytest.raises(ValueError, match=r"outside the task's goal box \[0\.\.3\]"):
+        env.reset(options={"goal": np.array([4.0])})
+    env.close()
+
+
+def test_cheetah_meta_evaluator_scores_standing_still_as_minus_the_targets():
+    protocol = CheetahVelocityProtocol(CHEETAH_SMOKE)
+    protocol.verify()
+    result = protocol.evaluate(PolicyMethod(lambda observation: np.zeros(6)))
+    targets = protocol.cases()["tasks"][:, 0]
+    assert result.artifacts["per_task/returns"].shape == (3, 3)
+    # About −20 · v* per episode (the reset noise's small velocities aside), averaged over the 3 test targets.
+    assert result.metrics["post_adaptation_return"] == pytest.approx(-20 * targets.mean(), abs=0.1 * 20)

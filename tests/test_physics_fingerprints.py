@@ -49,6 +49,7 @@ TASKS = (
     "goalbench/AntNavigation-v1",
     "goalbench/SawyerPushAndReach-v1",
     "goalbench/SawyerBoxBlocks-v1",
+    "goalbench/CheetahVelocity-v1",
 )
 
 
