@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
-from ..envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
+from ..envs.meta_tasks import ANT_DIRECTIONS, CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
 from .interfaces import Agent, Method
 from .protocol import EvaluationProtocol, EvaluationResult
 
@@ -129,3 +129,11 @@ class CheetahVelocityProtocol(MetaAdaptationProtocol):
     family = CHEETAH_VELOCITIES
     adaptation_episodes = 3  # Table E.5: T_adapt = 3 episodes of 200 steps, the last one scored
     test_tasks = {"goalbench/CheetahVelocity-v1": 30, "goalbench/CheetahVelocity-smoke-v1": 3}
+
+
+class AntDirectionProtocol(MetaAdaptationProtocol):
+    version = 1
+    seed = 5206  # fixed protocol seed (any constant)
+    family = ANT_DIRECTIONS
+    adaptation_episodes = 3  # Table E.5: T_adapt = 3 episodes of 200 steps, the last one scored
+    test_tasks = {"goalbench/AntDirection-v1": 20, "goalbench/AntDirection-smoke-v1": 3}

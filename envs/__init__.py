@@ -429,6 +429,14 @@ TASKS: tuple[Task, ...] = (
         smoke_horizon=20,
         protocol="goalbench.benchmark.meta:CheetahVelocityProtocol",
     ),
+    # SMAC's Ant Direction (envs/meta_tasks.py; App. E.2.2): 200-step episodes (smoke 20), directions hidden.
+    Task(
+        "AntDirection-v1",
+        "goalbench.envs.meta_tasks:AntDirectionEnv",
+        horizon=200,
+        smoke_horizon=20,
+        protocol="goalbench.benchmark.meta:AntDirectionProtocol",
+    ),
     # Fig 5.4 right, the image Sawyer: the hand to one place from 48 px images, H = 50 ([NS]; smoke 10).
     Task(
         "SawyerBoxHandImage-v1",

@@ -28,6 +28,15 @@ centre of mass's XYZ, which does not add up to its 20 [AMBIG]; here Gym's 17 (``
 angles; ``qvel``: x-, z- and angular velocity, 6 joint velocities) and the whole body's centre of mass XYZ (3), which
 is 20 and holds every listed part. Episodes never end early (the goal-velocity task of Chapter 4.1 ends at the goal;
 a meta-RL episode runs its 200 steps).
+
+**Ant Direction** (``AntDirectionEnv``, Figs 5.7, 5.10, 5.11): Gym's Ant (``envs/ant_full_state.py``'s model, RK4 at
+0.01 s, 5 physics steps per action, Ant-v3's reset noise) at Gym's gear 150 (the thesis gives none for this task:
+[NS]), the task a direction d on the unit circle, 100 train and 20 test directions (Table E.5). Reward: the torso's
+XY velocity (its displacement over the step over 0.05 s) dotted with d, as the thesis states it (PEARL's version
+also had control and contact costs and a survival bonus). State (20-D, as the thesis lists it): the torso's
+orientation quaternion (4), the 8 joint angles and the 8 joint velocities; the torso's position is not in it, so
+the direction is never read off where the ant is. ``achieved_goal`` = the XY velocity, ``desired_goal`` = d;
+``evaluation_state`` reports the torso's XY (Fig 5.11's trajectories). No termination, also not when it flips.
 """
 
 from __future__ import annotations
@@ -39,9 +48,12 @@ from functools import cached_property
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
+from .ant_full_state import FRAME_SKIP, TIMESTEP, AntTask, build_model
 from .core import GoalTask
+from .renderers import ModelCamera
 from .tdm_locomotion import HalfCheetahGoalVelocityEnv
 
 SPLITS = ("train", "test")
@@ -49,6 +61,8 @@ STEP = 0.1  # the point's displacement per unit of action
 POINT_FAMILY_SEED = 5201  # any constant ("52" for §5.2)
 POINT_TRAIN_TASKS, POINT_TEST_TASKS = 100, 20
 CHEETAH_FAMILY_SEED = 5203
+ANT_FAMILY_SEED = 5205
+ANT_DIRECTION_GEAR = 150.0  # Gym's Ant ([NS] for this task)
 MAX_TARGET_VELOCITY = 3.0  # v* ~ U[0, 3] m/s (App. E.2.2)
 
 
@@ -75,6 +89,11 @@ class TaskFamily:
             raise ValueError(f"unknown task split {split!r} of {self.name}; valid splits: {list(SPLITS)}")
         return self._splits[split].copy()
 
+    def sample_train(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` train tasks drawn uniformly (what a training loop and relabelling draw: test tasks stay unseen)."""
+        train = self._splits["train"]
+        return train[rng.integers(len(train), size=n)].copy()
+
     def content_hash(self) -> str:
         """SHA-256 of both splits (float64, shapes included): what evaluations and datasets are tied to."""
         digest = hashlib.sha256(self.name.encode())
@@ -100,6 +119,20 @@ POINT_DIRECTIONS = TaskFamily(
     "point_direction", unit_directions, POINT_TRAIN_TASKS, POINT_TEST_TASKS, POINT_FAMILY_SEED
 )
 CHEETAH_VELOCITIES = TaskFamily("cheetah_velocity", target_velocities, 100, 30, CHEETAH_FAMILY_SEED)  # Table E.5
+ANT_DIRECTIONS = TaskFamily("ant_direction", unit_directions, 100, 20, ANT_FAMILY_SEED)  # Table E.5
+
+
+def velocity_along(velocities: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The direction tasks' reward, batched over leading axes: r = v · d."""
+    return np.sum(np.asarray(velocities, np.float64) * np.asarray(directions, np.float64), axis=-1)
+
+
+def checked_direction(value: Any) -> np.ndarray:
+    """A direction task's parameter: a unit 2-D vector, else an error saying what was wrong."""
+    direction = np.asarray(value, dtype=np.float64)
+    if direction.shape != (2,) or not np.all(np.isfinite(direction)) or not np.isclose(np.linalg.norm(direction), 1.0):
+        raise ValueError(f"a direction task is a unit 2-D direction, got {np.asarray(value).tolist()}")
+    return direction.copy()
 
 
 class PointDirectionEnv(GoalTask):
@@ -119,9 +152,7 @@ class PointDirectionEnv(GoalTask):
         self._steps = 0
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Train tasks' directions (what a training loop and relabelling draw from; test tasks stay unseen)."""
-        train = self.family.tasks("train")
-        return train[rng.integers(len(train), size=n)]
+        return self.family.sample_train(n, rng)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -134,10 +165,7 @@ class PointDirectionEnv(GoalTask):
         else:
             self._position = np.zeros(2)
         if "goal" in options:
-            goal = np.asarray(options["goal"], dtype=np.float64)
-            if goal.shape != (2,) or not np.isclose(np.linalg.norm(goal), 1.0):
-                raise ValueError(f"a point-direction task is a unit 2-D direction, got {goal.tolist()}")
-            self._goal = goal.copy()
+            self._goal = checked_direction(options["goal"])
         else:
             self._goal = self.sample_goals(1, self.np_random)[0]
         self._velocity = np.zeros(2)
@@ -154,8 +182,7 @@ class PointDirectionEnv(GoalTask):
         return self._step_result()
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        """The velocity along the task's direction, batched: r = v · d."""
-        return np.sum(np.asarray(achieved_goal, np.float64) * np.asarray(desired_goal, np.float64), axis=-1)
+        return velocity_along(achieved_goal, desired_goal)
 
     def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
         """How far the velocity is from the best one, d itself (the reward's maximum)."""
@@ -195,9 +222,7 @@ class CheetahVelocityEnv(HalfCheetahGoalVelocityEnv):
         self.observation_space = gym.spaces.Dict({**spaces.spaces, "observation": state})
 
     def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Train tasks' targets (test tasks stay unseen)."""
-        train = self.family.tasks("train")
-        return train[rng.integers(len(train), size=n)]
+        return self.family.sample_train(n, rng)
 
     def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
         return np.zeros(np.shape(achieved_goal)[:-1], dtype=bool)
@@ -210,3 +235,82 @@ class CheetahVelocityEnv(HalfCheetahGoalVelocityEnv):
         centre_of_mass = self.data.subtree_com[0]  # the world body's subtree: the whole cheetah
         observation["observation"] = np.concatenate([observation["observation"], centre_of_mass])
         return observation
+
+
+class AntDirectionEnv(AntTask):
+    """Ant Direction (module docstring): run along a hidden direction."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / (TIMESTEP * FRAME_SKIP)))}
+    render_camera = "track"
+    family = ANT_DIRECTIONS
+    coverage_dims = (0, 1)
+
+    def __init__(
+        self, max_episode_steps: int = 200, render_mode: str | None = None, width: int = 480, height: int = 480
+    ) -> None:
+        self._set_episode_settings(max_episode_steps, render_mode)
+        self._set_frame_size(width, height)
+        self.model = build_model(ANT_DIRECTION_GEAR)
+        self.data = mujoco.MjData(self.model)
+        plane = gym.spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
+        self.observation_space = gym.spaces.Dict(
+            {
+                "observation": gym.spaces.Box(-np.inf, np.inf, shape=(20,), dtype=np.float64),
+                "achieved_goal": plane,
+                "desired_goal": plane,
+            }
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
+        self.nominal_start = self.model.qpos0.copy()
+        self.camera = ModelCamera(self.model, self.render_camera, self.height, self.width)
+        self._goal = self.family.tasks("train")[0]
+        self._velocity = np.zeros(2)
+        self._xy_before = np.zeros(2)
+        self._steps = 0
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+
+    def sample_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.family.sample_train(n, rng)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = self._reset_options(options)
+        self._goal = (
+            checked_direction(options["goal"]) if "goal" in options else self.sample_goals(1, self.np_random)[0]
+        )
+        self._start(options)
+        self._velocity = np.zeros(2)
+        return self._observation(), self._info()
+
+    def step(self, action: Any):
+        self._xy_before = self.data.qpos[:2].copy()  # the step's velocity is its displacement over 0.05 s
+        return super().step(action)
+
+    def _step_result(self) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        self._velocity = (self.data.qpos[:2] - self._xy_before) / (TIMESTEP * FRAME_SKIP)
+        return super()._step_result()
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        return velocity_along(achieved_goal, desired_goal)
+
+    def goal_distance(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> dict[str, np.ndarray]:
+        """The angle between the velocity and the direction, in radians (π where the ant stands still)."""
+        achieved = np.asarray(achieved_goal, np.float64)
+        speed = np.linalg.norm(achieved, axis=-1)
+        cosine = np.sum(achieved * np.asarray(desired_goal, np.float64), axis=-1) / np.maximum(speed, 1e-12)
+        return {"distance": np.where(speed > 0, np.arccos(np.clip(cosine, -1.0, 1.0)), np.pi)}
+
+    def evaluation_state(self) -> dict[str, np.ndarray]:
+        return {
+            "achieved_goal": self._velocity.copy(),
+            "desired_goal": self._goal.copy(),
+            "xy": self.data.qpos[:2].copy(),
+        }
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        state = np.concatenate([self.data.qpos[3:], self.data.qvel[6:]])  # quaternion, joint angles, joint velocities
+        return {"observation": state, "achieved_goal": self._velocity.copy(), "desired_goal": self._goal.copy()}
+
+    def _info(self) -> dict[str, Any]:
+        return {}

@@ -8,8 +8,15 @@ import goalbench.envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from goalbench.benchmark.meta import CheetahVelocityProtocol, PointDirectionProtocol, agent_view
-from goalbench.envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, STEP, TaskFamily, unit_directions
+from goalbench.benchmark.meta import AntDirectionProtocol, CheetahVelocityProtocol, PointDirectionProtocol, agent_view
+from goalbench.envs.meta_tasks import (
+    ANT_DIRECTIONS,
+    CHEETAH_VELOCITIES,
+    POINT_DIRECTIONS,
+    STEP,
+    TaskFamily,
+    unit_directions,
+)
 from policies import AgentMethod, DirectionProbe, PolicyMethod, random_actions
 
 POINT, POINT_SMOKE = "goalbench/PointDirection-v1", "goalbench/PointDirection-smoke-v1"
@@ -130,3 +137,39 @@ def test_cheetah_meta_evaluator_scores_standing_still_as_minus_the_targets():
     assert result.artifacts["per_task/returns"].shape == (3, 3)
     # About −20 · v* per episode (the reset noise's small velocities aside), averaged over the 3 test targets.
     assert result.metrics["post_adaptation_return"] == pytest.approx(-20 * targets.mean(), abs=0.1 * 20)
+
+
+ANT, ANT_SMOKE = "goalbench/AntDirection-v1", "goalbench/AntDirection-smoke-v1"
+
+
+def test_ant_direction_rewards_the_xy_velocity_along_the_hidden_direction_on_the_thesis_s_20_d_state():
+    assert ANT_DIRECTIONS.tasks("train").shape == (100, 2) and ANT_DIRECTIONS.tasks("test").shape == (20, 2)
+    env = gym.make(ANT)
+    direction = ANT_DIRECTIONS.tasks("test")[0]
+    observation, _ = env.reset(seed=2, options={"goal": direction})
+    task = env.unwrapped
+    assert observation["observation"].shape == (20,)
+    np.testing.assert_array_equal(observation["observation"][:4], task.data.qpos[3:7])  # the quaternion, no position
+    start = task.evaluation_state()["xy"]
+    rng, total = np.random.default_rng(0), 0.0
+    for _ in range(50):
+        observation, reward, terminated, _, _ = env.step(rng.uniform(-1, 1, 8))
+        assert reward == pytest.approx(float(observation["achieved_goal"] @ direction)) and not terminated
+        total += reward
+    # The velocities are displacements over 0.05 s: their sum along d is the distance travelled along d over 0.05.
+    travelled = task.evaluation_state()["xy"] - start
+    assert total == pytest.approx(float(travelled @ direction) / 0.05, rel=1e-9, abs=1e-9)
+    with pytest.raises(ValueError, match="unit 2-D direction"):
+        env.reset(options={"goal": np.array([0.5, 0.5])})
+    env.close()
+
+
+def test_ant_meta_evaluator_keeps_every_episode_s_trajectory():
+    protocol = AntDirectionProtocol(ANT_SMOKE)
+    protocol.verify()
+    result = protocol.evaluate(PolicyMethod(random_actions(8, seed=0)))
+    xy = result.artifacts["xy_trajectories"]
+    assert xy.shape == (3, 3, 21, 2)  # test tasks × adaptation episodes × (steps + 1) × XY: Fig 5.11
+    directions = protocol.cases()["tasks"]
+    along = np.einsum("tk,tk->t", xy[:, -1, -1] - xy[:, -1, 0], directions) / 0.05
+    np.testing.assert_allclose(result.artifacts["per_task/post_adaptation_return"], along, rtol=1e-9, atol=1e-9)

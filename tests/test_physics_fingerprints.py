@@ -50,6 +50,7 @@ TASKS = (
     "goalbench/SawyerPushAndReach-v1",
     "goalbench/SawyerBoxBlocks-v1",
     "goalbench/CheetahVelocity-v1",
+    "goalbench/AntDirection-v1",
 )
 
 
