@@ -1,0 +1,258 @@
+"""Offline meta-RL datasets in Minari's format (thesis §5.2.5, App. E.2.2, Table E.5), made by the suite's own recipes
+and kept locally: a dataset is created here, under Minari's local root (``MINARI_DATASETS_PATH``, else
+``~/.minari/datasets``), and loaded with ``minari.load_dataset`` (never downloaded).
+
+A recipe (``DatasetRecipe``) names its Minari id, its task, its family's train tasks and how each task's episodes are
+collected. Every episode belongs to one train task: ``infos["task_index"]`` is its index in the family's train split
+(meta-RL methods group context by task), the observations are what a meta-RL agent sees (the task's parameter,
+``desired_goal``, is left out), the rewards are the task's own. Beside Minari's files the dataset keeps
+``goalbench.json``: the recipe, the command that made it, the family's name and hash and the SHA-256 of its arrays.
+``load`` refuses a dataset whose arrays no longer match that hash, or one made for another version of the family, and
+says how to make the right one; ``create`` never writes over a dataset that exists.
+
+``python -m goalbench.benchmark.offline_data list`` lists the recipes, ``create NAME`` makes one.
+
+Recipes:
+
+* ``point-direction-scripted`` (*not in the thesis*: the toy family's data for the z-shift diagnostic of Fig 5.7):
+  per train direction d, ``EPISODES_PER_TASK`` episodes of a scripted policy that moves along d turned by an angle
+  drawn per episode (N(0, 0.5²) rad) plus N(0, 0.3²) action noise per step: offline histories that say which way d
+  is, as a PEARL run's replay buffers do in the thesis's recipe (Table E.5), made cheaply.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .. import envs  # noqa: F401  (registers the goalbench ids)
+from ..envs.meta_tasks import POINT_DIRECTIONS, TaskFamily
+
+HIDDEN = "desired_goal"  # the task's parameter, left out of the stored observations
+SIDECAR = "goalbench.json"
+EPISODES_PER_TASK = 10  # [NS] for the toy family: 500 transitions per task at its horizon of 50
+
+# (env, task parameter, generator) -> the actions of one episode, chosen step by step from the observations
+Collector = Callable[[gym.Env, np.ndarray, np.random.Generator], "EpisodeArrays"]
+
+
+@dataclass(frozen=True)
+class EpisodeArrays:
+    """One collected episode: observations (key -> (T + 1, ·)), actions (T, ·), rewards (T,), terminations and
+    truncations (T,)."""
+
+    observations: dict[str, np.ndarray]
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+
+
+@dataclass(frozen=True)
+class DatasetRecipe:
+    name: str
+    dataset_id: str  # Minari's "namespace/name-vN"
+    task_id: str
+    family: TaskFamily
+    collect: Collector
+    episodes_per_task: int
+    seed: int
+    algorithm: str  # what collected the data, in Minari's metadata
+
+    @property
+    def command(self) -> str:
+        return f"python -m goalbench.benchmark.offline_data create {self.name}"
+
+
+def run_episode(env: gym.Env, task: np.ndarray, seed: int, policy: Callable[[dict[str, np.ndarray]], np.ndarray]):
+    """One episode of ``task`` under ``policy`` (observation -> action), recorded as ``EpisodeArrays``."""
+    observation, _ = env.reset(seed=seed, options={"goal": task})
+    observations, actions, rewards, terminations, truncations = [observation], [], [], [], []
+    while True:
+        actions.append(np.asarray(policy(observation), dtype=np.float32))
+        observation, reward, terminated, truncated, _ = env.step(actions[-1])
+        observations.append(observation)
+        rewards.append(float(reward))
+        terminations.append(bool(terminated))
+        truncations.append(bool(truncated))
+        if terminated or truncated:
+            break
+    keys = [key for key in observations[0] if key != HIDDEN]
+    return EpisodeArrays(
+        {key: np.asarray([o[key] for o in observations]) for key in keys},
+        np.asarray(actions),
+        np.asarray(rewards),
+        np.asarray(terminations),
+        np.asarray(truncations),
+    )
+
+
+def direction_biased(env: gym.Env, task: np.ndarray, rng: np.random.Generator) -> EpisodeArrays:
+    """The toy family's scripted data (module docstring): along d turned by a per-episode angle, with action noise."""
+    turn = rng.normal(0.0, 0.5)
+    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    heading = rotation @ task
+    return run_episode(
+        env, task, int(rng.integers(2**31)), lambda observation: np.clip(heading + rng.normal(0.0, 0.3, 2), -1, 1)
+    )
+
+
+RECIPES = {
+    recipe.name: recipe
+    for recipe in (
+        DatasetRecipe(
+            "point-direction-scripted",
+            "goalbench/point-direction-scripted-v1",
+            "goalbench/PointDirection-v1",
+            POINT_DIRECTIONS,
+            direction_biased,
+            EPISODES_PER_TASK,
+            5207,
+            "scripted, direction-biased (goalbench.benchmark.offline_data.direction_biased)",
+        ),
+    )
+}
+
+
+def recipe_for(name: str) -> DatasetRecipe:
+    if name not in RECIPES:
+        raise ValueError(f"unknown offline dataset {name!r}; valid datasets: {sorted(RECIPES)}")
+    return RECIPES[name]
+
+
+def arrays_hash(episodes: list[EpisodeArrays], task_indices: list[int]) -> str:
+    """SHA-256 over every episode's arrays (dtype, shape and bytes) and its task index, in order."""
+    digest = hashlib.sha256()
+    for episode, index in zip(episodes, task_indices, strict=True):
+        digest.update(f"task {index}".encode())
+        named = [*sorted(episode.observations.items()), ("actions", episode.actions), ("rewards", episode.rewards)]
+        named += [("terminations", episode.terminations), ("truncations", episode.truncations)]
+        for key, array in named:
+            array = np.ascontiguousarray(array)
+            digest.update(f"{key}:{array.dtype.str}:{array.shape}".encode())
+            digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def dataset_path(recipe: DatasetRecipe) -> Path:
+    import minari.storage.local
+
+    return Path(minari.storage.local.get_dataset_path(recipe.dataset_id))
+
+
+def create(name: str) -> Path:
+    """Collect and store a recipe's dataset; refuses to replace one that exists (nothing stored is lost)."""
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    recipe = recipe_for(name)
+    path = dataset_path(recipe)
+    if (path / "data").exists():
+        raise FileExistsError(f"{recipe.dataset_id} already exists at {path}; delete it first to make it again")
+    env = gym.make(recipe.task_id)
+    rng = np.random.default_rng(recipe.seed)
+    episodes, indices = [], []
+    try:
+        for index, task in enumerate(recipe.family.tasks("train")):
+            for _ in range(recipe.episodes_per_task):
+                episodes.append(recipe.collect(env, task, rng))
+                indices.append(index)
+        spaces = env.observation_space
+        assert isinstance(spaces, gym.spaces.Dict)
+        observation_space = gym.spaces.Dict({key: space for key, space in spaces.spaces.items() if key != HIDDEN})
+        action_space = env.action_space
+    finally:
+        env.close()
+    buffers = [
+        EpisodeBuffer(
+            id=number,
+            observations=episode.observations,
+            actions=episode.actions,
+            rewards=list(episode.rewards),
+            terminations=list(episode.terminations),
+            truncations=list(episode.truncations),
+            infos={"task_index": np.full(len(episode.rewards) + 1, index)},
+        )
+        for number, (episode, index) in enumerate(zip(episodes, indices))
+    ]
+    minari.create_dataset_from_buffers(
+        recipe.dataset_id, buffers, env=gym.spec(recipe.task_id), eval_env=gym.spec(recipe.task_id),
+        observation_space=observation_space, action_space=action_space, algorithm_name=recipe.algorithm,
+        author="goalbench", author_email="goalbench@localhost", code_permalink="goalbench.benchmark.offline_data",
+        description=f"{recipe.algorithm} on {recipe.task_id}'s train tasks; made by `{recipe.command}`",
+        data_format="hdf5",
+    )  # fmt: skip
+    sidecar = {
+        "recipe": recipe.name,
+        "command": recipe.command,
+        "family": recipe.family.name,
+        "family_hash": recipe.family.content_hash(),
+        "arrays_sha256": arrays_hash(episodes, indices),
+        "episodes": len(episodes),
+    }
+    (path / SIDECAR).write_text(json.dumps(sidecar, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def load(name: str) -> tuple[Any, np.ndarray]:
+    """The recipe's local dataset (``minari.load_dataset``, no download) and each episode's task index, after checking
+    its arrays and family against what made it."""
+    import minari
+
+    recipe = recipe_for(name)
+    path = dataset_path(recipe)
+    if not (path / SIDECAR).is_file():
+        raise FileNotFoundError(f"{recipe.dataset_id} is not at {path}; make it with `{recipe.command}`")
+    sidecar = json.loads((path / SIDECAR).read_text())
+    if sidecar["family"] != recipe.family.name or sidecar["family_hash"] != recipe.family.content_hash():
+        raise ValueError(
+            f"{recipe.dataset_id} was made for task family {sidecar['family']} {sidecar['family_hash'][:12]}, not "
+            f"{recipe.family.name} {recipe.family.content_hash()[:12]}: a dataset of another task family; make it "
+            f"again with `{recipe.command}`"
+        )
+    dataset = minari.load_dataset(recipe.dataset_id, download=False)
+    episodes, indices = [], []
+    for episode in dataset.iterate_episodes():
+        episodes.append(
+            EpisodeArrays(
+                dict(episode.observations), episode.actions, episode.rewards, episode.terminations, episode.truncations
+            )
+        )
+        indices.append(int(episode.infos["task_index"][0]))
+    if arrays_hash(episodes, indices) != sidecar["arrays_sha256"]:
+        raise ValueError(
+            f"{recipe.dataset_id}'s arrays do not match the SHA-256 recorded when it was made "
+            f"({sidecar['arrays_sha256'][:12]}): the files at {path} were changed; make it again with `{recipe.command}`"
+        )
+    return dataset, np.asarray(indices)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m goalbench.benchmark.offline_data", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("list", help="the recipes")
+    make = commands.add_parser("create", help="collect and store a recipe's dataset")
+    make.add_argument("name", choices=sorted(RECIPES))
+    args = parser.parse_args(argv)
+    if args.command == "list":
+        for recipe in RECIPES.values():
+            print(
+                f"{recipe.name}: {recipe.dataset_id} on {recipe.task_id}, {recipe.episodes_per_task} episodes per task"
+            )
+        return 0
+    print(f"wrote {create(args.name)} (Minari root {os.environ.get('MINARI_DATASETS_PATH', '~/.minari/datasets')})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
