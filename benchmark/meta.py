@@ -4,8 +4,10 @@ Per test task of the task family's test split (``envs/meta_tasks.py``; the split
 cases) a fresh agent, ``method.agent()``, so that its context starts empty, runs ``adaptation_episodes`` episodes of
 the task's horizon (T_adapt = 3, Table E.5), each from a seeded reset to that task. The agent never sees the task's
 parameter: each observation it gets is the task's without ``desired_goal`` and with ``previous_reward``, the reward its
-last action earned (0 after a reset); whatever it infers, it infers inside its own ``act`` from its history, episode
-after episode (``benchmark/DESIGN.md``). Evaluating at progress 0 works as every protocol does: meta-evaluation before
+last action earned; at a reset that is the reward of the previous episode's last action (0 before the first), and
+``previous_final_observation`` is the state that action reached, so no transition is lost to an agent that collects
+its context. Whatever it infers, it infers inside its own ``act`` from its history, episode after episode
+(``benchmark/DESIGN.md``). Evaluating at progress 0 works as every protocol does: meta-evaluation before
 any training.
 
 Metrics: ``post_adaptation_return`` (the last episode's return, mean over test tasks: Fig 5.10's y value),
@@ -33,10 +35,15 @@ if TYPE_CHECKING:
 HIDDEN = "desired_goal"  # the task's parameter: never shown to a meta-RL agent
 
 
-def agent_view(observation: Mapping[str, np.ndarray], previous_reward: float) -> dict[str, np.ndarray]:
-    """What a meta-RL agent sees of an observation: everything but the task's parameter, and the last reward."""
+def agent_view(
+    observation: Mapping[str, np.ndarray], previous_reward: float, previous_final: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """What a meta-RL agent sees of an observation: everything but the task's parameter, the last reward and, at a
+    reset after an episode of the same task, the state that episode ended in."""
     view = {key: value for key, value in observation.items() if key != HIDDEN}
     view["previous_reward"] = np.array([previous_reward], dtype=np.float64)
+    if previous_final is not None:
+        view["previous_final_observation"] = np.asarray(previous_final)
     return view
 
 
@@ -74,8 +81,9 @@ class MetaAdaptationProtocol(EvaluationProtocol):
             for task, seeds in zip(cases["tasks"], cases["episode_seeds"]):
                 agent = method.agent()  # a fresh context per test task
                 task_returns, task_xy = [], []
+                ending: tuple[float, np.ndarray] | None = None  # the previous episode's last reward and state
                 for seed in seeds:
-                    total, xy = self._episode(env, agent, task, int(seed))
+                    total, xy, ending = self._episode(env, agent, task, int(seed), ending)
                     task_returns.append(total)
                     task_xy.append(xy)
                 returns.append(task_returns)
@@ -96,13 +104,17 @@ class MetaAdaptationProtocol(EvaluationProtocol):
             artifacts["xy_trajectories"] = np.asarray(trajectories, dtype=np.float64)
         return EvaluationResult(metrics=metrics, artifacts=artifacts, rollouts=[])
 
-    def _episode(self, env: gym.Env, agent: Agent, task: np.ndarray, seed: int) -> tuple[float, np.ndarray | None]:
-        """One episode of ``task``: its return and, where the task reports one, its XY trajectory."""
+    def _episode(
+        self, env: gym.Env, agent: Agent, task: np.ndarray, seed: int, ending: tuple[float, np.ndarray] | None
+    ) -> tuple[float, np.ndarray | None, tuple[float, np.ndarray]]:
+        """One episode of ``task`` after the one that ended with ``ending`` (its last reward and state; None for the
+        first): its return, its XY trajectory where the task reports one, and how it ended."""
         task_env = cast("GoalTask", env.unwrapped)
         observation, _ = env.reset(seed=seed, options={"goal": task})
         state = task_env.evaluation_state()
         xy = [state["xy"]] if "xy" in state else None
-        agent.reset(agent_view(observation, 0.0), self.horizon)
+        reset_view = agent_view(observation, 0.0) if ending is None else agent_view(observation, *ending)
+        agent.reset(reset_view, self.horizon)
         reward, total = 0.0, 0.0
         for _ in range(self.horizon):
             observation, step_reward, terminated, truncated, _ = env.step(agent.act(agent_view(observation, reward)))
@@ -112,7 +124,7 @@ class MetaAdaptationProtocol(EvaluationProtocol):
                 xy.append(task_env.evaluation_state()["xy"])
             if terminated or truncated:
                 break
-        return total, None if xy is None else np.asarray(xy)
+        return total, None if xy is None else np.asarray(xy), (reward, observation["observation"])
 
 
 class PointDirectionProtocol(MetaAdaptationProtocol):

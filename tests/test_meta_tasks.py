@@ -173,3 +173,34 @@ def test_ant_meta_evaluator_keeps_every_episode_s_trajectory():
     directions = protocol.cases()["tasks"]
     along = np.einsum("tk,tk->t", xy[:, -1, -1] - xy[:, -1, 0], directions) / 0.05
     np.testing.assert_allclose(result.artifacts["per_task/post_adaptation_return"], along, rtol=1e-9, atol=1e-9)
+
+
+class Recorder:
+    """An agent that keeps every view the meta-evaluator shows it, acting along +x."""
+
+    def __init__(self) -> None:
+        self.resets: list[dict[str, np.ndarray]] = []
+        self.steps: list[dict[str, np.ndarray]] = []
+
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        self.resets.append(observation)
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        self.steps.append(observation)
+        return np.array([1.0, 0.0])
+
+
+def test_a_reset_shows_how_the_previous_episode_of_the_task_ended():
+    protocol = PointDirectionProtocol(POINT_SMOKE)
+    recorders: list[Recorder] = []
+
+    def fresh() -> Recorder:
+        recorders.append(Recorder())
+        return recorders[-1]
+
+    protocol.evaluate(AgentMethod(fresh))
+    first, direction = recorders[0], protocol.cases()["tasks"][0]
+    assert "previous_final_observation" not in first.resets[0] and first.resets[0]["previous_reward"][0] == 0.0
+    for episode in (1, 2):  # the last step's reward (+x along d) and the state it reached (10 steps of 0.1 along x)
+        np.testing.assert_allclose(first.resets[episode]["previous_reward"], [direction[0]])
+        np.testing.assert_allclose(first.resets[episode]["previous_final_observation"], [1.0, 0.0])
