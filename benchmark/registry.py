@@ -55,6 +55,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "disco-latent": "goalbench.baselines.disco_latent:DisCoLatent",
     "vice": "goalbench.baselines.vice:VICE",
     "vice-stages": "goalbench.baselines.vice_stages:StagedVICE",
+    "meta-bc": "goalbench.baselines.meta_bc:MetaBC",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

@@ -16,8 +16,10 @@ instead; the agent has to infer the task from its own history.
 z-shift diagnostic of Fig 5.7): a point in the plane moved by its action, a ∈ [−1, 1]² scaled into the unit disc
 (v = a / max(1, ‖a‖): no direction is faster than another), ``STEP`` per unit; the task is a direction d on the unit
 circle and the reward the velocity along it, r = (Δp / STEP) · d = v · d, at most 1 (v = d).
-``observation`` = the position (it starts at the origin), ``achieved_goal`` = the last step's velocity v,
-``desired_goal`` = d. The family: 100 train and 20 test directions, uniform angles from seed ``POINT_FAMILY_SEED``.
+``observation`` = the share of the episode gone, t / H: the position is not observed (as the Ant Direction's is not),
+since where the point is says which way it went, and a policy cloned from data that went the task's way would then
+read the task off its position instead of inferring it from rewards. ``achieved_goal`` = the last step's velocity v,
+``desired_goal`` = d; ``evaluation_state`` reports the position (``xy``, from the origin). The family: 100 train and 20 test directions, uniform angles from seed ``POINT_FAMILY_SEED``.
 
 **Cheetah Velocity** (``CheetahVelocityEnv``, Fig 5.10; App. E.2.2): Gym's HalfCheetah (the body and physics of
 ``envs/tdm_locomotion.py``'s goal-velocity cheetah, Gym's reset noise), the task a target forward velocity v* drawn
@@ -142,9 +144,9 @@ class PointDirectionEnv(GoalTask):
 
     def __init__(self, max_episode_steps: int = 50, render_mode: str | None = None) -> None:
         self._set_episode_settings(max_episode_steps, render_mode)
-        plane = gym.spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64)
+        clock = gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float64)
         unit = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float64)
-        self.observation_space = gym.spaces.Dict({"observation": plane, "achieved_goal": unit, "desired_goal": unit})
+        self.observation_space = gym.spaces.Dict({"observation": clock, "achieved_goal": unit, "desired_goal": unit})
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._position = np.zeros(2)
         self._velocity = np.zeros(2)
@@ -194,7 +196,7 @@ class PointDirectionEnv(GoalTask):
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {
-            "observation": self._position.copy(),
+            "observation": np.array([self._steps / self.max_episode_steps]),
             "achieved_goal": self._velocity.copy(),
             "desired_goal": self._goal.copy(),
         }

@@ -2,13 +2,15 @@
 Headless rendering defaults to EGL, as the task modules set it, before any test module can import MuJoCo first
 (a test file run alone would otherwise leave MuJoCo on GLFW, which needs a display).
 
-Smoke runs through the CLI are trained once per session (``smoke_results``) and read by every test that checks
+Offline datasets live in a Minari root of each test process's own (``helpers.offline_dataset`` makes one there on
+first use). Smoke runs through the CLI are trained once per session (``smoke_results``) and read by every test that checks
 them. Tests that train for minutes are marked ``slow``; CI runs them all, and ``pytest -m "not slow"`` leaves them
 out for a quick local run."""
 
 import contextlib
 import io
 import os
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +18,8 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Offline datasets (benchmark/offline_data.py) in a Minari root of each test process's own, never the user's.
+os.environ["MINARI_DATASETS_PATH"] = tempfile.mkdtemp(prefix="goalbench-minari-")
 
 for variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(variable, "1")

@@ -239,3 +239,11 @@ def assert_each_refused(cases: list[tuple[str, Callable[[], object]]]) -> None:
             assert re.search(pattern, str(error)), f"{pattern!r} not in the error {str(error)!r}"
         else:
             raise AssertionError(f"no ValueError matching {pattern!r}")
+
+
+def offline_dataset(name: str) -> None:
+    """Make an offline dataset recipe's data in this test process's Minari root (conftest.py's) unless it is there."""
+    from goalbench.benchmark import offline_data
+
+    if not (offline_data.dataset_path(offline_data.recipe_for(name)) / offline_data.SIDECAR).is_file():
+        offline_data.create(name)

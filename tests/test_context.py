@@ -72,10 +72,12 @@ def test_an_agent_s_history_holds_every_transition_of_its_task_with_the_task_s_r
     agents: list[HistoryAgent] = []
     protocol.evaluate(AgentMethod(lambda: agents.append(HistoryAgent()) or agents[-1]))
     context = agents[0].history.context()
-    assert context is not None and context.shape == (1, 29, FEATURES)  # all but the last episode's last step
+    # [s; a; r; s′] with the toy's 1-D clock for s: every step but the last episode's last (no reset follows it)
+    assert context is not None and context.shape == (1, 29, 1 + 2 + 1 + 1)
     direction = protocol.cases()["tasks"][0]
-    np.testing.assert_allclose(context[0, :, 4], np.full(29, np.array([0.6, -0.8]) @ direction), rtol=1e-6)
-    np.testing.assert_allclose(context[0, :, 5:] - context[0, :, :2], np.tile([0.06, -0.08], (29, 1)), atol=1e-6)
+    np.testing.assert_allclose(context[0, :, 1:3], np.tile([0.6, -0.8], (29, 1)), rtol=1e-6)
+    np.testing.assert_allclose(context[0, :, 3], np.full(29, np.array([0.6, -0.8]) @ direction), rtol=1e-6)
+    np.testing.assert_allclose(context[0, :, 4] - context[0, :, 0], np.full(29, 0.1), atol=1e-6)  # the clock's step
 
 
 def toy_contexts(tasks: np.ndarray, transitions: int, rng: np.random.Generator) -> torch.Tensor:

@@ -44,12 +44,14 @@ def test_the_point_moves_by_its_velocity_and_is_rewarded_along_the_hidden_direct
     env = gym.make(POINT)
     direction = POINT_DIRECTIONS.tasks("test")[3]
     observation, _ = env.reset(seed=0, options={"goal": direction})
-    np.testing.assert_array_equal(observation["observation"], [0.0, 0.0])
+    task = env.unwrapped
+    np.testing.assert_array_equal(observation["observation"], [0.0])  # the clock, not the position
+    np.testing.assert_array_equal(task.evaluation_state()["xy"], [0.0, 0.0])
     observation, reward, *_ = env.step(np.array([1.0, 1.0]))  # scaled into the unit disc
     np.testing.assert_allclose(observation["achieved_goal"], [2**-0.5, 2**-0.5])
-    np.testing.assert_allclose(observation["observation"], STEP * observation["achieved_goal"])
+    np.testing.assert_allclose(task.evaluation_state()["xy"], STEP * observation["achieved_goal"])
+    np.testing.assert_allclose(observation["observation"], [1 / 50])
     assert reward == pytest.approx(float(observation["achieved_goal"] @ direction))
-    task = env.unwrapped
     velocities = np.random.default_rng(0).normal(size=(4, 7, 2))
     np.testing.assert_allclose(task.compute_reward(velocities, direction, None), velocities @ direction)
     training = task.sample_goals(50, np.random.default_rng(0))  # training draws come from the train split only
@@ -201,6 +203,6 @@ def test_a_reset_shows_how_the_previous_episode_of_the_task_ended():
     protocol.evaluate(AgentMethod(fresh))
     first, direction = recorders[0], protocol.cases()["tasks"][0]
     assert "previous_final_observation" not in first.resets[0] and first.resets[0]["previous_reward"][0] == 0.0
-    for episode in (1, 2):  # the last step's reward (+x along d) and the state it reached (10 steps of 0.1 along x)
+    for episode in (1, 2):  # the last step's reward (+x along d) and the state it reached (the clock at its end)
         np.testing.assert_allclose(first.resets[episode]["previous_reward"], [direction[0]])
-        np.testing.assert_allclose(first.resets[episode]["previous_final_observation"], [1.0, 0.0])
+        np.testing.assert_allclose(first.resets[episode]["previous_final_observation"], [1.0])

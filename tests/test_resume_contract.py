@@ -15,8 +15,9 @@ import pickle
 from typing import Any
 
 import pytest
-from goalbench.benchmark.registry import BUILTIN_METHODS, protocol_for
-from helpers import SKEWFIT_SMALL, assert_same_state, build
+from goalbench.benchmark.interfaces import make_config
+from goalbench.benchmark.registry import BUILTIN_METHODS, load_method, protocol_for
+from helpers import SKEWFIT_SMALL, assert_same_state, build, offline_dataset
 from rendering import requires_gl
 
 BOX2D = "goalbench/Box2D-smoke-v1"  # horizon 30
@@ -204,6 +205,12 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         },
         20,
     ),
+    # Meta behaviour cloning on the toy family's offline data: 5 gradient steps a chunk, small networks.
+    "meta-bc": (
+        "goalbench/PointDirection-smoke-v1",
+        {"encoder_hidden_sizes": [8], "policy_hidden_sizes": [8], "batch_size": 8, "context_size": 8},
+        5,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},
@@ -234,6 +241,9 @@ def evaluation(task_id: str, method) -> dict[str, Any]:
 )
 def test_resume_from_a_pickled_state_equals_the_uninterrupted_run(name):
     task_id, config, chunk = CASES[name]
+    dataset = getattr(make_config(load_method(name).config_class, config), "dataset", None)
+    if dataset is not None:  # an offline method: its data made once per test process
+        offline_dataset(dataset)
     straight = build(name, task_id, config, seed=1)
     first_chunk = straight.train(chunk)
     state = pickle.dumps(straight.state_dict())  # a checkpoint, as the harness takes one, then straight on

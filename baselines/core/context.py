@@ -12,12 +12,15 @@ task. SMAC's reward decoder r̂_ψ(s, a, s′, z) (``RewardDecoder``) is trained
 ‖r̂ − r‖² + β KL (Eq. 5.9), which is how its encoder learns without a critic gradient; PEARL's learns from the critic.
 
 ``ContextHistory`` is what an agent keeps at evaluation (``benchmark/meta.py``): every transition of the task so far,
-built from what the meta-evaluator shows (the previous reward) and the agent's own last observation and action.
+built from what the meta-evaluator shows (the previous reward) and the agent's own last observation and action;
+``ContextAgent`` acts on it by PEARL's posterior sampling. ``OfflineTasks`` is an offline dataset
+(``benchmark/offline_data.py``) as per-task arrays, from which training draws contexts and batches task by task.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -144,3 +147,66 @@ class ContextHistory:
     def context(self) -> torch.Tensor | None:
         """The transitions as one task's context (1, N, features), or None before any."""
         return torch.as_tensor(np.stack(self.transitions))[None] if self.transitions else None
+
+
+class ContextAgent:
+    """The evaluation agent of the context-based meta-RL methods (PEARL's posterior sampling): a fresh one per test
+    task; its first episode acts on z from the prior, every later one on z drawn from q_φ(z | the task's history so
+    far); within an episode it acts deterministically, ``act(s, z)`` (the policy's mean). Its draws come from its own
+    generator, seeded by ``seed``, so an evaluation repeats exactly."""
+
+    def __init__(self, act: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], encoder: ContextEncoder, seed: int):
+        self._act, self._encoder = act, encoder
+        self._generator = torch.Generator().manual_seed(seed)
+        self.history = ContextHistory()
+        self.latent = torch.zeros(encoder.latent_dim)
+
+    @torch.no_grad()
+    def reset(self, observation: dict[str, np.ndarray], horizon: int) -> None:
+        self.history.start_episode(observation)
+        context = self.history.context()
+        if context is None:
+            mean, variance = torch.zeros(1, self._encoder.latent_dim), torch.ones(1, self._encoder.latent_dim)
+        else:
+            device = next(self._encoder.parameters()).device
+            mean, variance = self._encoder.posterior(context.to(device))
+            mean, variance = mean.cpu(), variance.cpu()
+        self.latent = sample_latent(mean, variance, self._generator)[0]
+
+    @torch.no_grad()
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        self.history.observe(observation)
+        state = torch.as_tensor(observation["observation"], dtype=torch.float32)[None]
+        action = self._act(state, self.latent[None])[0].cpu().numpy().astype(np.float64)
+        self.history.acted(observation, action)
+        return action
+
+
+class OfflineTasks:
+    """An offline meta-RL dataset as arrays per train task: the transitions (s, a, r, s′) of every episode of the task,
+    s the observation's ``observation`` entry (what the policy sees)."""
+
+    def __init__(self, episodes: Sequence[Any], task_indices: np.ndarray) -> None:
+        grouped: dict[int, list[tuple[np.ndarray, ...]]] = {}
+        for episode, index in zip(episodes, task_indices, strict=True):
+            states = np.asarray(episode.observations["observation"], dtype=np.float32)
+            grouped.setdefault(int(index), []).append(
+                (
+                    states[:-1],
+                    np.asarray(episode.actions, np.float32),
+                    np.asarray(episode.rewards, np.float32),
+                    states[1:],
+                )
+            )
+        self.task_ids = np.array(sorted(grouped))
+        self.tasks = [tuple(np.concatenate(parts) for parts in zip(*grouped[int(t)])) for t in self.task_ids]
+        self.state_dim, self.action_dim = self.tasks[0][0].shape[1], self.tasks[0][1].shape[1]
+        self.transition_dim = 2 * self.state_dim + self.action_dim + 1
+
+    def sample(self, tasks: np.ndarray, n: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        """``n`` transitions of each of ``tasks`` (positions in ``task_ids``), uniformly with replacement: s, a, r, s′
+        as tensors (len(tasks), n, ·), r without a trailing axis."""
+        rows = [rng.integers(len(self.tasks[t][0]), size=n) for t in tasks]
+        return tuple(
+            torch.as_tensor(np.stack([self.tasks[t][part][row] for t, row in zip(tasks, rows)])) for part in range(4)
+        )

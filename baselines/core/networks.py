@@ -239,6 +239,16 @@ class TanhGaussianActor(_BoundedActor):
         log_prob = (log_gaussian - log_det_tanh).sum(dim=-1)
         return self.centre + self.half_range * torch.tanh(pre_tanh), log_prob
 
+    def log_prob(self, observation: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """log π(a | s, g) of given actions (behaviour cloning, AWAC's weighted likelihood), (...): ``sample``'s density
+        at u = atanh of the action scaled into (−1, 1), clipped 1e-6 inside the bounds so data on them stays finite."""
+        mean, log_std = self(observation, goal)
+        scaled = ((action - self.centre) / self.half_range).clamp(-1.0 + 1e-6, 1.0 - 1e-6)
+        pre_tanh = torch.atanh(scaled)
+        log_gaussian = -0.5 * ((pre_tanh - mean) / log_std.exp()).square() - log_std - _HALF_LOG_2PI
+        log_det_tanh = 2.0 * (_LOG_2 - pre_tanh - F.softplus(-2.0 * pre_tanh))
+        return (log_gaussian - log_det_tanh).sum(dim=-1)
+
     def mean_action(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """The deterministic action centre + half_range · tanh(μ) (the thesis evaluates the policy mean)."""
         mean, _ = self(observation, goal)
