@@ -15,9 +15,11 @@ says how to make the right one; ``create`` never writes over a dataset that exis
 Recipes:
 
 * ``point-direction-scripted`` (*not in the thesis*: the toy family's data for the z-shift diagnostic of Fig 5.7):
-  per train direction d, ``EPISODES_PER_TASK`` episodes of a scripted policy that moves along d turned by an angle
-  drawn per episode (N(0, 0.5²) rad) plus N(0, 0.3²) action noise per step: offline histories that say which way d
-  is, as a PEARL run's replay buffers do in the thesis's recipe (Table E.5), made cheaply.
+  per train direction d, ``EPISODES_PER_TASK`` episodes, alternately of uniformly random actions and of a scripted policy that moves along d turned by an angle drawn per episode (N(0, 0.5²) rad) plus N(0, 0.3²)
+  action noise per step: as a PEARL run's replay buffers hold its early exploration and its later, task-directed
+  episodes (Table E.5 takes the first 1,200 transitions of the RL buffer and the last 400 of the encoder's), made
+  cheaply. The random episodes make the rewards say which way d is (directed data alone earns about the same reward
+  in every task).
 """
 
 from __future__ import annotations
@@ -42,8 +44,8 @@ HIDDEN = "desired_goal"  # the task's parameter, left out of the stored observat
 SIDECAR = "goalbench.json"
 EPISODES_PER_TASK = 10  # [NS] for the toy family: 500 transitions per task at its horizon of 50
 
-# (env, task parameter, generator) -> the actions of one episode, chosen step by step from the observations
-Collector = Callable[[gym.Env, np.ndarray, np.random.Generator], "EpisodeArrays"]
+# (env, task parameter, the episode's number within its task, generator) -> one recorded episode
+Collector = Callable[[gym.Env, np.ndarray, int, np.random.Generator], "EpisodeArrays"]
 
 
 @dataclass(frozen=True)
@@ -97,8 +99,11 @@ def run_episode(env: gym.Env, task: np.ndarray, seed: int, policy: Callable[[dic
     )
 
 
-def direction_biased(env: gym.Env, task: np.ndarray, rng: np.random.Generator) -> EpisodeArrays:
-    """The toy family's scripted data (module docstring): along d turned by a per-episode angle, with action noise."""
+def direction_biased(env: gym.Env, task: np.ndarray, number: int, rng: np.random.Generator) -> EpisodeArrays:
+    """The toy family's scripted data (module docstring): random actions in a task's even-numbered episodes, in the
+    odd ones along d turned by a per-episode angle, with action noise."""
+    if number % 2 == 0:
+        return run_episode(env, task, int(rng.integers(2**31)), lambda observation: rng.uniform(-1.0, 1.0, 2))
     turn = rng.normal(0.0, 0.5)
     rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
     heading = rotation @ task
@@ -164,8 +169,8 @@ def create(name: str) -> Path:
     episodes, indices = [], []
     try:
         for index, task in enumerate(recipe.family.tasks("train")):
-            for _ in range(recipe.episodes_per_task):
-                episodes.append(recipe.collect(env, task, rng))
+            for number in range(recipe.episodes_per_task):
+                episodes.append(recipe.collect(env, task, number, rng))
                 indices.append(index)
         spaces = env.observation_space
         assert isinstance(spaces, gym.spaces.Dict)

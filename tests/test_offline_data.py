@@ -39,14 +39,14 @@ def test_a_made_dataset_loads_through_minari_grouped_by_train_task_without_the_t
     np.testing.assert_array_equal(np.bincount(tasks), np.full(100, 2))
     env = gym.make("goalbench/PointDirection-v1")
     train = POINT_DIRECTIONS.tasks("train")
-    alignment = []
-    for episode, index in zip(dataset.iterate_episodes(), tasks):
+    alignment = {0: [], 1: []}  # a task's even episodes: random actions; odd: along its direction
+    for number, (episode, index) in enumerate(zip(dataset.iterate_episodes(), tasks)):
         assert "desired_goal" not in episode.observations  # the task's parameter stays hidden
         velocity = episode.observations["achieved_goal"][1:]
         expected = env.unwrapped.compute_reward(velocity, train[index], None)
         np.testing.assert_allclose(episode.rewards, expected)  # the task's own rewards
-        alignment.append(episode.rewards.mean())
-    assert np.mean(alignment) > 0.5  # direction-biased: the data moves along each task's direction
+        alignment[number % 2].append(episode.rewards.mean())
+    assert np.mean(alignment[1]) > 0.7 and abs(np.mean(alignment[0])) < 0.1
     sidecar = json.loads((path / "goalbench.json").read_text())
     assert sidecar["command"] == "python -m goalbench.benchmark.offline_data create point-direction-scripted"
     assert sidecar["family_hash"] == POINT_DIRECTIONS.content_hash()

@@ -211,6 +211,17 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {"encoder_hidden_sizes": [8], "policy_hidden_sizes": [8], "batch_size": 8, "context_size": 8},
         5,
     ),
+    "smac": (
+        "goalbench/PointDirection-smoke-v1",
+        {
+            "encoder_hidden_sizes": [8],
+            "decoder_hidden_sizes": [8],
+            "hidden_sizes": [8],
+            "batch_size": 8,
+            "context_size": 8,
+        },
+        5,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},

@@ -13,14 +13,12 @@ task. SMAC's reward decoder r̂_ψ(s, a, s′, z) (``RewardDecoder``) is trained
 
 ``ContextHistory`` is what an agent keeps at evaluation (``benchmark/meta.py``): every transition of the task so far,
 built from what the meta-evaluator shows (the previous reward) and the agent's own last observation and action;
-``ContextAgent`` acts on it by PEARL's posterior sampling. ``OfflineTasks`` is an offline dataset
-(``benchmark/offline_data.py``) as per-task arrays, from which training draws contexts and batches task by task.
+``ContextAgent`` acts on it by PEARL's posterior sampling.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 import torch
@@ -180,33 +178,3 @@ class ContextAgent:
         action = self._act(state, self.latent[None])[0].cpu().numpy().astype(np.float64)
         self.history.acted(observation, action)
         return action
-
-
-class OfflineTasks:
-    """An offline meta-RL dataset as arrays per train task: the transitions (s, a, r, s′) of every episode of the task,
-    s the observation's ``observation`` entry (what the policy sees)."""
-
-    def __init__(self, episodes: Sequence[Any], task_indices: np.ndarray) -> None:
-        grouped: dict[int, list[tuple[np.ndarray, ...]]] = {}
-        for episode, index in zip(episodes, task_indices, strict=True):
-            states = np.asarray(episode.observations["observation"], dtype=np.float32)
-            grouped.setdefault(int(index), []).append(
-                (
-                    states[:-1],
-                    np.asarray(episode.actions, np.float32),
-                    np.asarray(episode.rewards, np.float32),
-                    states[1:],
-                )
-            )
-        self.task_ids = np.array(sorted(grouped))
-        self.tasks = [tuple(np.concatenate(parts) for parts in zip(*grouped[int(t)])) for t in self.task_ids]
-        self.state_dim, self.action_dim = self.tasks[0][0].shape[1], self.tasks[0][1].shape[1]
-        self.transition_dim = 2 * self.state_dim + self.action_dim + 1
-
-    def sample(self, tasks: np.ndarray, n: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
-        """``n`` transitions of each of ``tasks`` (positions in ``task_ids``), uniformly with replacement: s, a, r, s′
-        as tensors (len(tasks), n, ·), r without a trailing axis."""
-        rows = [rng.integers(len(self.tasks[t][0]), size=n) for t in tasks]
-        return tuple(
-            torch.as_tensor(np.stack([self.tasks[t][part][row] for t, row in zip(tasks, rows)])) for part in range(4)
-        )

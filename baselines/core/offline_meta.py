@@ -1,0 +1,136 @@
+"""What the offline meta-RL methods share (SMAC's offline phase, meta behaviour cloning; thesis §5.2): a task family's
+offline dataset (``benchmark/offline_data.py``) as per-task arrays, the settings every one of them has (Table E.4's
+sizes), and the plumbing of a method trained in gradient steps on it: its generators, its step count, its state
+(declared once, ``core/state.py``) and its evaluation agent (``core/context.py``'s posterior sampling).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ...benchmark import offline_data
+from ...benchmark.interfaces import Method
+from .context import ContextAgent, ContextEncoder
+from .networks import TanhGaussianActor
+from .state import declared_state, load_declared_state
+
+
+class OfflineTasks:
+    """An offline meta-RL dataset as arrays per train task: the transitions (s, a, r, s′) of every episode of the task,
+    s the observation's ``observation`` entry (what the policy sees)."""
+
+    def __init__(self, episodes: Sequence[Any], task_indices: np.ndarray) -> None:
+        grouped: dict[int, list[tuple[np.ndarray, ...]]] = {}
+        for episode, index in zip(episodes, task_indices, strict=True):
+            states = np.asarray(episode.observations["observation"], dtype=np.float32)
+            grouped.setdefault(int(index), []).append(
+                (
+                    states[:-1],
+                    np.asarray(episode.actions, np.float32),
+                    np.asarray(episode.rewards, np.float32),
+                    states[1:],
+                )
+            )
+        self.task_ids = np.array(sorted(grouped))
+        self.tasks = [tuple(np.concatenate(parts) for parts in zip(*grouped[int(t)])) for t in self.task_ids]
+        self.state_dim, self.action_dim = self.tasks[0][0].shape[1], self.tasks[0][1].shape[1]
+        self.transition_dim = 2 * self.state_dim + self.action_dim + 1
+
+    def sample(self, tasks: np.ndarray, n: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        """``n`` transitions of each of ``tasks`` (positions in ``task_ids``), uniformly with replacement: s, a, r, s′
+        as tensors (len(tasks), n, ·), r without a trailing axis."""
+        rows = [rng.integers(len(self.tasks[t][0]), size=n) for t in tasks]
+        return tuple(
+            torch.as_tensor(np.stack([self.tasks[t][part][row] for t, row in zip(tasks, rows)])) for part in range(4)
+        )
+
+
+def offline_tasks(task_id: str, dataset: str) -> tuple[OfflineTasks, gym.spaces.Box]:
+    """A task's offline dataset as ``OfflineTasks`` and the task's action box; a dataset made on another task family
+    is an error naming the datasets there are."""
+    recipe = offline_data.recipe_for(dataset)
+    base_task = task_id.replace("-smoke-", "-")
+    if recipe.task_id != base_task:
+        raise ValueError(
+            f"dataset {dataset!r} was made on {recipe.task_id}, not {base_task}: a dataset of another task family; "
+            f"datasets: {sorted(offline_data.RECIPES)}"
+        )
+    minari_dataset, tasks = offline_data.load(dataset)
+    env = gym.make(task_id)
+    action_space = env.action_space
+    env.close()
+    assert isinstance(action_space, gym.spaces.Box)
+    return OfflineTasks(list(minari_dataset.iterate_episodes()), tasks), action_space
+
+
+@dataclass
+class OfflineMetaConfig:
+    dataset: str = "point-direction-scripted"  # an offline_data recipe for the task's family
+    latent_dim: int = 5  # Table E.4: d_z = 5
+    encoder_hidden_sizes: tuple[int, ...] = (200, 200, 200)  # Table E.4
+    meta_batch: int = 4  # Table E.4: tasks per gradient step
+    context_size: int = 64  # Table E.4: the encoder's batch of transitions per task
+    batch_size: int = 256  # Table E.4: the RL batch, per task
+    lr: float = 3e-4  # Table E.4: every network
+
+    def __post_init__(self) -> None:
+        for name in ("latent_dim", "meta_batch", "context_size", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be positive, got {self.lr}")
+        offline_data.recipe_for(self.dataset)  # an unknown dataset is an error naming the valid ones
+
+
+class OfflineMetaMethod(Method):
+    """An offline meta-RL method: ``data`` (the task's dataset), ``generator`` and ``rng`` seeded by the run's seed,
+    ``steps`` (one budget unit is one gradient step), an ``encoder`` and an ``actor`` that its evaluation agent acts
+    with; a method adds its networks and its ``_step``."""
+
+    budget_unit = "iterations"
+    task_kinds = frozenset({"state"})
+    checkpoint_attributes: ClassVar[tuple[str, ...]] = ("encoder", "actor", "rng", "generator", "steps")
+    config: OfflineMetaConfig
+    encoder: ContextEncoder
+    actor: TanhGaussianActor
+
+    def __init__(self, task_id: str, config: OfflineMetaConfig, *, seed: int, device: str = "cpu") -> None:
+        super().__init__(task_id, config, seed=seed, device=device)
+        self.data, self.action_space = offline_tasks(task_id, config.dataset)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.steps = 0
+
+    @property
+    def progress(self) -> int:
+        return self.steps
+
+    def train(self, units: int) -> dict[str, float]:
+        values = np.mean([self._step() for _ in range(units)], axis=0)
+        return dict(zip(self.diagnostics, map(float, values)))
+
+    diagnostics: ClassVar[tuple[str, ...]]  # the names of what ``_step`` returns
+
+    def _step(self) -> Sequence[float]:
+        raise NotImplementedError
+
+    def sample(self, size: int, tasks: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """``size`` transitions (s, a, r, s′) of each of ``tasks``, on the method's device."""
+        return tuple(part.to(self.device) for part in self.data.sample(tasks, size, self.rng))
+
+    def agent(self) -> ContextAgent:
+        return ContextAgent(copy.deepcopy(self.actor).mean_action, copy.deepcopy(self.encoder), seed=0)
+
+    def state_dict(self) -> dict[str, Any]:
+        return declared_state(self)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        load_declared_state(self, state)

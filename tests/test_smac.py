@@ -1,0 +1,82 @@
+"""SMAC's offline phase (baselines/smac.py; thesis Alg. 7, Eqs. 5.7-5.9) on the toy family's offline data: the encoder
+learns from the reward decoder alone (no critic or actor gradient reaches it), the decoder explains unseen rewards
+of a task given its inferred z, the AWAC actor follows the task, and it adapts to unseen test directions from its own
+exploration far beyond its first episode; bad configs refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from goalbench.baselines.core.context import transition_features
+from goalbench.benchmark.meta import PointDirectionProtocol
+from goalbench.envs.meta_tasks import POINT_DIRECTIONS
+from helpers import build, offline_dataset
+
+TOY = "goalbench/PointDirection-v1"
+SMALL = {
+    "hidden_sizes": [64, 64],
+    "encoder_hidden_sizes": [64, 64],
+    "batch_size": 64,
+    "meta_batch": 8,
+    "lr": 1e-3,
+    "reward_scale": 1.0,
+    "awr_temperature": 1.0,
+}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def toy_data():
+    offline_dataset("point-direction-scripted")
+
+
+def test_no_critic_or_actor_gradient_reaches_the_encoder():
+    method = build("smac", TOY, SMALL)
+    seen: list[bool] = []
+    critic_forward, actor_log_prob = method.critic.forward, method.actor.log_prob
+
+    def critic(observation, goal, action):
+        seen.append(goal.requires_grad)
+        return critic_forward(observation, goal, action)
+
+    def log_prob(observation, goal, action):
+        seen.append(goal.requires_grad)
+        return actor_log_prob(observation, goal, action)
+
+    method.critic.forward, method.actor.log_prob = critic, log_prob  # pyright: ignore[reportAttributeAccessIssue]
+    method.train(2)
+    assert seen and not any(seen)
+
+
+def test_it_learns_the_task_from_rewards_and_adapts_from_its_own_exploration():
+    method = build("smac", TOY, SMALL)
+    smoke = PointDirectionProtocol("goalbench/PointDirection-smoke-v1")
+    assert "post_adaptation_return" in smoke.evaluate(method).metrics  # before any training
+    method.train(1000)
+    rng, tasks = np.random.default_rng(0), np.arange(20)
+    with torch.no_grad():
+        mean, _ = method.encoder.posterior(transition_features(*method.data.sample(tasks, 64, rng)))
+        states, actions, rewards, next_states = method.data.sample(tasks, 64, rng)  # other transitions, same tasks
+        latent = mean[:, None].expand(-1, 64, -1)
+        explained = 1 - float(
+            (method.decoder(states, actions, next_states, latent) - rewards).square().mean() / rewards.var()
+        )
+        heading = method.actor.mean_action(torch.zeros(20, 1), mean).numpy()
+    assert explained > 0.5
+    directions = POINT_DIRECTIONS.tasks("train")[method.data.task_ids[tasks]]
+    assert np.sum(heading / np.linalg.norm(heading, axis=1, keepdims=True) * directions, axis=1).mean() > 0.8
+    metrics = PointDirectionProtocol(TOY).evaluate(method).metrics  # 20 unseen directions, 3 episodes of 50
+    assert metrics["post_adaptation_return"] > 20 and metrics["first_episode_return"] < 5
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"awr_temperature": 0.0}, r"need awr_temperature and max_weight positive"),
+        ({"dataset": "nope"}, r"unknown offline dataset 'nope'"),
+        ({"context_size": 0}, r"context_size must be a positive integer"),
+    ],
+)
+def test_bad_configs_are_refused(config, message):
+    with pytest.raises(ValueError, match=message):
+        build("smac", TOY, config)
