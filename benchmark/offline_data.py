@@ -10,7 +10,9 @@ collected. Every episode belongs to one train task: ``infos["task_index"]`` is i
 ``load`` refuses a dataset whose arrays no longer match that hash, or one made for another version of the family, and
 says how to make the right one; ``create`` never writes over a dataset that exists.
 
-``python -m goalbench.benchmark.offline_data list`` lists the recipes, ``create NAME`` makes one.
+``python -m goalbench.benchmark.offline_data list`` lists the recipes, ``create NAME`` makes one. A recipe that is cheap
+to run (``made_on_demand``: the scripted ones, seconds) is made by ``load_or_create`` the first time a method asks for
+it, under a lock so that parallel runs make it once; one that needs a training run of its own is not.
 
 Recipes:
 
@@ -25,6 +27,7 @@ Recipes:
 from __future__ import annotations
 
 import argparse
+import fcntl
 import hashlib
 import json
 import os
@@ -70,6 +73,7 @@ class DatasetRecipe:
     episodes_per_task: int
     seed: int
     algorithm: str  # what collected the data, in Minari's metadata
+    made_on_demand: bool = True  # cheap enough for load_or_create to make when it is missing
 
     @property
     def command(self) -> str:
@@ -240,6 +244,21 @@ def load(name: str) -> tuple[Any, np.ndarray]:
             f"({sidecar['arrays_sha256'][:12]}): the files at {path} were changed; make it again with `{recipe.command}`"
         )
     return dataset, np.asarray(indices)
+
+
+def load_or_create(name: str) -> tuple[Any, np.ndarray]:
+    """``load``, after making the dataset first where it is missing and its recipe is ``made_on_demand`` (under a lock
+    file beside it, so that runs in parallel make it once)."""
+    recipe = recipe_for(name)
+    path = dataset_path(recipe)
+    if recipe.made_on_demand and not (path / SIDECAR).is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path.parent / f".{path.name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not (path / SIDECAR).is_file():
+                print(f"making offline dataset {recipe.dataset_id} ({recipe.command})", file=sys.stderr)
+                create(name)
+    return load(name)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -78,3 +78,13 @@ def test_a_changed_dataset_or_another_family_s_is_refused(minari_root, small_rec
     monkeypatch.setitem(offline_data.RECIPES, NAME, offline_data.DatasetRecipe(**{**recipe.__dict__, "family": other}))
     with pytest.raises(ValueError, match="a dataset of another task family"):
         offline_data.load(NAME)
+
+
+def test_a_cheap_recipe_is_made_on_first_use_and_then_only_loaded(minari_root, small_recipe):
+    dataset, tasks = offline_data.load_or_create(NAME)
+    path = offline_data.dataset_path(offline_data.RECIPES[NAME])
+    made = (path / "data" / "main_data.hdf5").stat().st_mtime_ns
+    again, again_tasks = offline_data.load_or_create(NAME)
+    assert (path / "data" / "main_data.hdf5").stat().st_mtime_ns == made  # loaded, not made again
+    np.testing.assert_array_equal(tasks, again_tasks)
+    assert dataset.total_steps == again.total_steps == 200 * 50

@@ -67,6 +67,13 @@ def test_it_learns_the_task_from_rewards_and_adapts_from_its_own_exploration():
     assert np.sum(heading / np.linalg.norm(heading, axis=1, keepdims=True) * directions, axis=1).mean() > 0.8
     metrics = PointDirectionProtocol(TOY).evaluate(method).metrics  # 20 unseen directions, 3 episodes of 50
     assert metrics["post_adaptation_return"] > 20 and metrics["first_episode_return"] < 5
+    # Fig 5.7's diagnostics, from draws of their own: the method's generators are left as they were.
+    before = (method.rng.bit_generator.state, method.generator.get_state())
+    shift = method.evaluation_diagnostics()
+    assert method.rng.bit_generator.state == before[0] and torch.equal(method.generator.get_state(), before[1])
+    assert shift["return_offline_z"] > 40 and shift["return_offline_z"] > shift["return_online_z"]
+    assert shift["kl_offline"] > 0.5 and shift["kl_online"] > 0.5  # both posteriors hold information
+    assert shift == method.evaluation_diagnostics()  # the same numbers every time
 
 
 @pytest.mark.parametrize(

@@ -17,9 +17,12 @@ import torch
 
 from ...benchmark import offline_data
 from ...benchmark.interfaces import Method
-from .context import ContextAgent, ContextEncoder
+from .context import ContextAgent, ContextEncoder, kl_to_prior, sample_latent, transition_features
 from .networks import TanhGaussianActor
 from .state import declared_state, load_declared_state
+
+DIAGNOSTIC_TASKS = 8  # train tasks Fig 5.7's diagnostics are measured on
+DIAGNOSTIC_SEED = 5208  # their draws' own seed (any constant)
 
 
 class OfflineTasks:
@@ -62,7 +65,7 @@ def offline_tasks(task_id: str, dataset: str) -> tuple[OfflineTasks, gym.spaces.
             f"dataset {dataset!r} was made on {recipe.task_id}, not {base_task}: a dataset of another task family; "
             f"datasets: {sorted(offline_data.RECIPES)}"
         )
-    minari_dataset, tasks = offline_data.load(dataset)
+    minari_dataset, tasks = offline_data.load_or_create(dataset)
     env = gym.make(task_id)
     action_space = env.action_space
     env.close()
@@ -128,6 +131,49 @@ class OfflineMetaMethod(Method):
 
     def agent(self) -> ContextAgent:
         return ContextAgent(copy.deepcopy(self.actor).mean_action, copy.deepcopy(self.encoder), seed=0)
+
+    @torch.no_grad()
+    def evaluation_diagnostics(self) -> dict[str, float]:
+        """Fig 5.7's z-shift on ``DIAGNOSTIC_TASKS`` train tasks, from draws of its own (the method's are untouched):
+        the mean KL(q_φ(z | h) ‖ N(0, I)) of offline histories h (``context_size`` of the task's offline
+        transitions) and of online ones (one episode of the policy on z ~ N(0, I), the exploration SMAC's online
+        phase collects with), and the return of an episode acting on z ~ q_φ(z | h) for each."""
+        rng, generator = np.random.default_rng(DIAGNOSTIC_SEED), torch.Generator().manual_seed(DIAGNOSTIC_SEED)
+        positions = np.arange(min(DIAGNOSTIC_TASKS, len(self.data.tasks)))
+        parameters = offline_data.recipe_for(self.config.dataset).family.tasks("train")[self.data.task_ids[positions]]
+        offline = transition_features(*self.data.sample(positions, self.config.context_size, rng)).to(self.device)
+        env = gym.make(self.task_id)
+        try:
+            online = []
+            for task in parameters:
+                prior = torch.randn(self.config.latent_dim, generator=generator)
+                online.append(self._rollout(env, task, prior, int(rng.integers(2**31)))[1])
+            results: dict[str, float] = {}
+            for name, histories in (("offline", [offline[i] for i in range(len(positions))]), ("online", online)):
+                posteriors = [self.encoder.posterior(history[None].to(self.device)) for history in histories]
+                results[f"kl_{name}"] = float(np.mean([kl_to_prior(*posterior).item() for posterior in posteriors]))
+                returns = [
+                    self._rollout(env, task, sample_latent(*posterior, generator)[0].cpu(), int(rng.integers(2**31)))[0]
+                    for task, posterior in zip(parameters, posteriors)
+                ]
+                results[f"return_{name}_z"] = float(np.mean(returns))
+            return results
+        finally:
+            env.close()
+
+    def _rollout(self, env: gym.Env, task: np.ndarray, latent: torch.Tensor, seed: int) -> tuple[float, torch.Tensor]:
+        """One episode of ``task`` acting on the policy's mean at ``latent``: its return and its transitions."""
+        observation, _ = env.reset(seed=seed, options={"goal": task})
+        total, transitions, done = 0.0, [], False
+        while not done:
+            state = torch.as_tensor(observation["observation"], dtype=torch.float32)
+            action = self.actor.mean_action(state[None].to(self.device), latent[None].to(self.device))[0].cpu()
+            observation, reward, terminated, truncated, _ = env.step(action.numpy())
+            transitions.append(
+                transition_features(state, action, np.array(reward, np.float32), observation["observation"])
+            )
+            total, done = total + float(reward), terminated or truncated
+        return total, torch.stack(transitions)
 
     def state_dict(self) -> dict[str, Any]:
         return declared_state(self)
