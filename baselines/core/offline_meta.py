@@ -7,6 +7,7 @@ sizes), and the plumbing of a method trained in gradient steps on it: its genera
 from __future__ import annotations
 
 import copy
+from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -122,8 +123,9 @@ class OfflineMetaMethod(Method):
 
     diagnostics: ClassVar[tuple[str, ...]]  # the names of what ``_step`` returns
 
+    @abstractmethod
     def _step(self) -> Sequence[float]:
-        raise NotImplementedError
+        """One gradient step; its diagnostics in the order of ``diagnostics``."""
 
     def sample(self, size: int, tasks: np.ndarray) -> tuple[torch.Tensor, ...]:
         """``size`` transitions (s, a, r, s′) of each of ``tasks``, on the method's device."""
