@@ -2,8 +2,9 @@
 and kept locally: a dataset is created here, under Minari's local root (``MINARI_DATASETS_PATH``, else
 ``~/.minari/datasets``), and loaded with ``minari.load_dataset`` (never downloaded).
 
-A recipe (``DatasetRecipe``) names its Minari id, its task, its family's train tasks and how each task's episodes are
-collected. Every episode belongs to one train task: ``infos["task_index"]`` is its index in the family's train split
+A recipe (``DatasetRecipe``) names its Minari id, its task, its family's train tasks and how its episodes are made
+(``make``: a scripted collector run per task, ``scripted``, or a PEARL run, ``pearl_run``). Every episode belongs to
+one train task: ``infos["task_index"]`` is its index in the family's train split
 (meta-RL methods group context by task), the observations are what a meta-RL agent sees (the task's parameter,
 ``desired_goal``, is left out), the rewards are the task's own. Beside Minari's files the dataset keeps
 ``goalbench.json``: the recipe, the command that made it, the family's name and hash and the SHA-256 of its arrays.
@@ -11,8 +12,9 @@ collected. Every episode belongs to one train task: ``infos["task_index"]`` is i
 says how to make the right one; ``create`` never writes over a dataset that exists.
 
 ``python -m goalbench.benchmark.offline_data list`` lists the recipes, ``create NAME`` makes one. A recipe that is cheap
-to run (``made_on_demand``: the scripted ones, seconds) is made by ``load_or_create`` the first time a method asks for
-it, under a lock so that parallel runs make it once; one that needs a training run of its own is not.
+enough (``made_on_demand``: the scripted ones, seconds; the smoke and quick PEARL runs, seconds and about half a
+CPU-hour) is made by ``load_or_create`` the first time a method asks for it, under a lock so that parallel runs make
+it once; the thesis-sized PEARL run (hours) is not.
 
 Recipes:
 
@@ -22,6 +24,11 @@ Recipes:
   episodes (Table E.5 takes the first 1,200 transitions of the RL buffer and the last 400 of the encoder's), made
   cheaply. The random episodes make the rewards say which way d is (directed data alone earns about the same reward
   in every task).
+* ``cheetah-velocity-pearl`` (Table E.5, App. E.2.2): a PEARL run with ground-truth rewards on Cheetah Velocity's 100
+  train tasks at its authors' sizes, stopped after 50 iterations; per task the first 1,200 transitions of its RL
+  buffer and the last 400 of its encoder buffer (1,600). ``cheetah-velocity-pearl-quick`` is the same run reduced
+  (a deviation the specs list: meta batch 4, [256, 256] networks, 500 gradient steps per iteration);
+  ``cheetah-velocity-pearl-smoke`` one tiny iteration on the smoke task, for CI.
 """
 
 from __future__ import annotations
@@ -29,19 +36,20 @@ from __future__ import annotations
 import argparse
 import fcntl
 import hashlib
+import importlib
 import json
 import os
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
-from ..envs.meta_tasks import POINT_DIRECTIONS, TaskFamily
+from ..envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
 
 HIDDEN = "desired_goal"  # the task's parameter, left out of the stored observations
 SIDECAR = "goalbench.json"
@@ -69,11 +77,12 @@ class DatasetRecipe:
     dataset_id: str  # Minari's "namespace/name-vN"
     task_id: str
     family: TaskFamily
-    collect: Collector
-    episodes_per_task: int
+    make: Callable[[DatasetRecipe], tuple[list[EpisodeArrays], list[int]]]  # the episodes and their task indices
     seed: int
     algorithm: str  # what collected the data, in Minari's metadata
+    summary: str  # what ``list`` says of it
     made_on_demand: bool = True  # cheap enough for load_or_create to make when it is missing
+    settings: Mapping[str, Any] = field(default_factory=dict)  # what ``make`` reads beyond the fields above
 
     @property
     def command(self) -> str:
@@ -116,6 +125,43 @@ def direction_biased(env: gym.Env, task: np.ndarray, number: int, rng: np.random
     )
 
 
+def scripted(collect: Collector, episodes_per_task: int) -> Callable[[DatasetRecipe], tuple[list, list[int]]]:
+    """A recipe's ``make`` that runs ``collect`` for ``episodes_per_task`` episodes of each train task, in order,
+    from one generator seeded by the recipe's seed."""
+
+    def make(recipe: DatasetRecipe) -> tuple[list[EpisodeArrays], list[int]]:
+        env = gym.make(recipe.task_id)
+        rng = np.random.default_rng(recipe.seed)
+        episodes, indices = [], []
+        try:
+            for index, task in enumerate(recipe.family.tasks("train")):
+                for number in range(episodes_per_task):
+                    episodes.append(collect(env, task, number, rng))
+                    indices.append(index)
+        finally:
+            env.close()
+        return episodes, indices
+
+    return make
+
+
+def pearl_run(recipe: DatasetRecipe) -> tuple[list[EpisodeArrays], list[int]]:
+    """A recipe's ``make`` that is a PEARL run with ground-truth rewards (``baselines/pearl.py``) on
+    ``settings["run_task"]`` (the recipe's task, or its smoke variant), stopped after ``settings["iterations"]``, and
+    Table E.5's per-task selection of its buffers. PEARL is imported here, when data is made, so the benchmark's
+    modules do not depend on any method's."""
+    pearl = importlib.import_module("..baselines.pearl", __package__)
+    settings = dict(recipe.settings)
+    return pearl.offline_dataset(
+        settings.pop("run_task", recipe.task_id), recipe.seed, settings.pop("iterations"), settings.pop("first_rl"),
+        settings.pop("last_encoder"), settings.pop("config"),
+    )  # fmt: skip
+
+
+CHEETAH = "goalbench/CheetahVelocity-v1"
+# Table E.5 / App. E.2.2: 50 PEARL iterations; per task the RL buffer's first 1,200 and the encoder buffer's last 400.
+CHEETAH_SELECTION = {"iterations": 50, "first_rl": 1200, "last_encoder": 400}
+
 RECIPES = {
     recipe.name: recipe
     for recipe in (
@@ -124,11 +170,64 @@ RECIPES = {
             "goalbench/point-direction-scripted-v1",
             "goalbench/PointDirection-v1",
             POINT_DIRECTIONS,
-            direction_biased,
-            EPISODES_PER_TASK,
+            scripted(direction_biased, EPISODES_PER_TASK),
             5207,
             "scripted, direction-biased (goalbench.benchmark.offline_data.direction_biased)",
+            f"{EPISODES_PER_TASK} scripted episodes per task (seconds)",
         ),
+        DatasetRecipe(
+            "cheetah-velocity-pearl",
+            "goalbench/cheetah-velocity-pearl-v1",
+            CHEETAH,
+            CHEETAH_VELOCITIES,
+            pearl_run,
+            5209,
+            "PEARL with ground-truth rewards, stopped after 50 iterations (goalbench.baselines.pearl)",
+            "Table E.5's: 50 iterations of PEARL at its authors' sizes (meta batch 16, 2,000 gradient steps per "
+            "iteration: about 15 CPU-hours), 1,600 transitions per task",
+            made_on_demand=False,
+            settings={**CHEETAH_SELECTION, "config": {}},
+        ),
+        DatasetRecipe(
+            "cheetah-velocity-pearl-quick",
+            "goalbench/cheetah-velocity-pearl-quick-v1",
+            CHEETAH,
+            CHEETAH_VELOCITIES,
+            pearl_run,
+            5209,
+            "PEARL with ground-truth rewards, reduced, stopped after 50 iterations (goalbench.baselines.pearl)",
+            "reduced: 50 PEARL iterations of 500 gradient steps, meta batch 4, [256, 256] networks (about half a "
+            "CPU-hour), Table E.5's 1,600 transitions per task",
+            settings={**CHEETAH_SELECTION, "config": {"meta_batch": 4, "hidden_sizes": [256, 256], "train_steps": 500}},
+        ),
+        DatasetRecipe(
+            "cheetah-velocity-pearl-smoke",
+            "goalbench/cheetah-velocity-pearl-smoke-v1",
+            CHEETAH,
+            CHEETAH_VELOCITIES,
+            pearl_run,
+            5209,
+            "PEARL, one tiny iteration on the 20-step smoke task (goalbench.baselines.pearl)",
+            "CI plumbing only: one PEARL iteration of tiny networks on 20-step episodes, 40 transitions per task",
+            settings={
+                "run_task": "goalbench/CheetahVelocity-smoke-v1",
+                "iterations": 1,
+                "first_rl": 20,
+                "last_encoder": 20,
+                "config": {
+                    "hidden_sizes": [8],
+                    "encoder_hidden_sizes": [8],
+                    "initial_steps": 20,
+                    "prior_steps": 20,
+                    "posterior_steps": 20,
+                    "train_steps": 2,
+                    "meta_batch": 2,
+                    "batch_size": 8,
+                    "context_size": 8,
+                    "tasks_per_iteration": 2,
+                },
+            },
+        ),  # fmt: skip
     )
 }
 
@@ -168,25 +267,17 @@ def create(name: str) -> Path:
     path = dataset_path(recipe)
     if (path / "data").exists():
         raise FileExistsError(f"{recipe.dataset_id} already exists at {path}; delete it first to make it again")
+    episodes, indices = recipe.make(recipe)
     env = gym.make(recipe.task_id)
-    rng = np.random.default_rng(recipe.seed)
-    episodes, indices = [], []
-    try:
-        for index, task in enumerate(recipe.family.tasks("train")):
-            for number in range(recipe.episodes_per_task):
-                episodes.append(recipe.collect(env, task, number, rng))
-                indices.append(index)
-        spaces = env.observation_space
-        assert isinstance(spaces, gym.spaces.Dict)
-        observation_space = gym.spaces.Dict({key: space for key, space in spaces.spaces.items() if key != HIDDEN})
-        action_space = env.action_space
-    finally:
-        env.close()
+    spaces, action_space = env.observation_space, env.action_space
+    env.close()
+    assert isinstance(spaces, gym.spaces.Dict)
+    observation_space = gym.spaces.Dict({key: space for key, space in spaces.spaces.items() if key != HIDDEN})
     buffers = [
         EpisodeBuffer(
             id=number,
             observations=episode.observations,
-            actions=episode.actions,
+            actions=cast(Any, episode.actions),  # an array, which Minari takes though its stub says list
             rewards=list(episode.rewards),
             terminations=list(episode.terminations),
             truncations=list(episode.truncations),
@@ -270,9 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "list":
         for recipe in RECIPES.values():
-            print(
-                f"{recipe.name}: {recipe.dataset_id} on {recipe.task_id}, {recipe.episodes_per_task} episodes per task"
-            )
+            made = "made on demand" if recipe.made_on_demand else f"made by `{recipe.command}`"
+            print(f"{recipe.name}: {recipe.dataset_id} on {recipe.task_id}: {recipe.summary}; {made}")
         return 0
     print(f"wrote {create(args.name)} (Minari root {os.environ.get('MINARI_DATASETS_PATH', '~/.minari/datasets')})")
     return 0

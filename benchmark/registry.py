@@ -57,6 +57,7 @@ BUILTIN_METHODS: dict[str, str] = {
     "vice-stages": "goalbench.baselines.vice_stages:StagedVICE",
     "meta-bc": "goalbench.baselines.meta_bc:MetaBC",
     "smac": "goalbench.baselines.smac:SMAC",
+    "pearl": "goalbench.baselines.pearl:PEARL",
 }
 
 # Old name -> new name, kept working for one release with a warning. Run ids hash a method's import path, never its

@@ -47,7 +47,7 @@ def test_it_evaluates_before_training_and_learns_to_follow_the_task_its_offline_
 @pytest.mark.parametrize(
     ("task_id", "config", "message"),
     [
-        (TOY, {"dataset": "nope"}, r"unknown offline dataset 'nope'; valid datasets: \['point-direction-scripted'\]"),
+        (TOY, {"dataset": "nope"}, r"unknown offline dataset 'nope'; valid datasets: \[.*'point-direction-scripted'\]"),
         (TOY, {"meta_batch": 0}, r"meta_batch must be a positive integer"),
         ("goalbench/CheetahVelocity-v1", {}, r"made on goalbench/PointDirection-v1, not goalbench/CheetahVelocity-v1"),
     ],

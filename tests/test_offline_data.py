@@ -26,9 +26,8 @@ def minari_root(tmp_path, monkeypatch):
 def small_recipe(monkeypatch):
     """The recipe with 2 episodes per task: the same code, a tenth of the data."""
     recipe = offline_data.RECIPES[NAME]
-    monkeypatch.setitem(
-        offline_data.RECIPES, NAME, offline_data.DatasetRecipe(**{**recipe.__dict__, "episodes_per_task": 2})
-    )
+    make = offline_data.scripted(offline_data.direction_biased, 2)
+    monkeypatch.setitem(offline_data.RECIPES, NAME, offline_data.DatasetRecipe(**{**recipe.__dict__, "make": make}))
 
 
 def test_a_made_dataset_loads_through_minari_grouped_by_train_task_without_the_task(minari_root, small_recipe):
@@ -61,9 +60,7 @@ def test_nothing_stored_is_overwritten_and_a_missing_dataset_says_how_to_make_it
     with pytest.raises(FileExistsError, match="already exists"):
         offline_data.create(NAME)
     assert (path / "data" / "main_data.hdf5").read_bytes() == before
-    with pytest.raises(
-        ValueError, match=r"unknown offline dataset 'cheetah'; valid datasets: \['point-direction-scripted'\]"
-    ):
+    with pytest.raises(ValueError, match=r"unknown offline dataset 'cheetah'; valid datasets: \['cheetah-velocity-pe"):
         offline_data.load("cheetah")
 
 

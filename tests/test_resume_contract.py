@@ -222,6 +222,23 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         },
         5,
     ),
+    # PEARL on the toy family's smoke task: one iteration a chunk (the first collects every train task's episode).
+    "pearl": (
+        "goalbench/PointDirection-smoke-v1",
+        {
+            "encoder_hidden_sizes": [8],
+            "hidden_sizes": [8],
+            "batch_size": 8,
+            "context_size": 8,
+            "meta_batch": 2,
+            "initial_steps": 10,
+            "prior_steps": 10,
+            "posterior_steps": 10,
+            "tasks_per_iteration": 2,
+            "train_steps": 3,
+        },
+        1,
+    ),
     "skew-fit-vae-study": (
         "goalbench/VisualDoorDensity-smoke-v1",
         {"dataset_size": 32, "random_episode_steps": 16, "batch_size": 16, "latent_dim": 4, "num_latents": 2},
