@@ -50,6 +50,8 @@ def bounds(metric: str) -> tuple[float, float]:
         return 0.0, 20.0
     if name == "nll":
         return 5000.0, 8000.0
+    if "return" in name:  # episode returns: Cheetah Velocity's are about −300 untrained over 200 steps
+        return -400.0, 400.0
     return -20.0, 20.0
 
 
