@@ -211,6 +211,7 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
         {"encoder_hidden_sizes": [8], "policy_hidden_sizes": [8], "batch_size": 8, "context_size": 8},
         5,
     ),
+    # SMAC: the offline phase's first 2 steps, then online episodes of 10 steps at steps 2 and 12 (one per chunk).
     "smac": (
         "goalbench/PointDirection-smoke-v1",
         {
@@ -219,8 +220,11 @@ CASES: dict[str, tuple[str, dict[str, Any], int]] = {
             "hidden_sizes": [8],
             "batch_size": 8,
             "context_size": 8,
+            "offline_steps": 2,
+            "updates_per_transition": 1,
+            "online_context": "all",
         },
-        5,
+        10,
     ),
     # PEARL on the toy family's smoke task: one iteration a chunk (the first collects every train task's episode).
     "pearl": (

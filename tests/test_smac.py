@@ -76,9 +76,59 @@ def test_it_learns_the_task_from_rewards_and_adapts_from_its_own_exploration():
     assert shift == method.evaluation_diagnostics()  # the same numbers every time
 
 
+ONLINE = {**SMALL, "offline_steps": 20, "updates_per_transition": 1, "context_size": 16}
+
+
+def labelled_by_a_constant_decoder(method) -> None:
+    """Make the decoder label every online reward 7 (the toy's own rewards are in [−1, 1])."""
+    method.decoder.forward = lambda states, actions, next_states, latent: torch.full(states.shape[:-1], 7.0)
+
+
+@pytest.mark.parametrize("rewards", ["decoder", "ground_truth"])
+def test_the_online_phase_labels_its_own_episodes_and_trains_only_the_actor_and_critics(rewards):
+    method = build("smac", TOY, {**ONLINE, "online_rewards": rewards})
+    method.train(20)  # the offline phase
+    assert method.online and method.online_env_steps == 0
+    frozen = [parameter.detach().clone() for parameter in [*method.encoder.parameters(), *method.decoder.parameters()]]
+    trained = [parameter.detach().clone() for parameter in method.actor.parameters()]
+    labelled_by_a_constant_decoder(method)
+    sizes = [len(task[2]) for task in method.data.tasks]
+    diagnostics = method.train(100)  # an episode of 50 steps every 50 gradient steps: two
+    assert diagnostics["online_env_steps"] == method.online_env_steps == 100
+    grown = [position for position, task in enumerate(method.data.tasks) if len(task[2]) > sizes[position]]
+    added = np.concatenate([method.data.tasks[position][2][sizes[position] :] for position in grown])
+    assert len(added) == 100
+    if rewards == "decoder":
+        assert np.all(added == 7.0)  # Eq. 5.10: the decoder's labels, not the task's rewards
+    else:
+        assert np.all(np.abs(added) <= 1.0)  # the Online Oracle's ground truth
+    after = [*method.encoder.parameters(), *method.decoder.parameters()]
+    assert all(torch.equal(before, now) for before, now in zip(frozen, after))  # φ and ψ frozen online
+    assert not all(torch.equal(before, now) for before, now in zip(trained, method.actor.parameters()))
+
+
+@pytest.mark.parametrize(("online_context", "sees_online"), [("offline", False), ("all", True)])
+def test_the_online_context_comes_from_the_dataset_alone_unless_asked(online_context, sees_online):
+    method = build("smac", TOY, {**ONLINE, "online_context": online_context, "meta_batch": 100})
+    method.train(20)
+    labelled_by_a_constant_decoder(method)
+    contexts: list[torch.Tensor] = []
+    posterior = method.encoder.posterior
+
+    def recording(context):
+        contexts.append(context)
+        return posterior(context)
+
+    method.encoder.posterior = recording  # pyright: ignore[reportAttributeAccessIssue]
+    method.train(200)  # four online episodes; 100 tasks' contexts per step
+    assert bool((torch.cat([c.flatten(0, 1) for c in contexts])[:, 3] == 7.0).any()) == sees_online
+
+
 @pytest.mark.parametrize(
     ("config", "message"),
     [
+        ({"online_context": "both"}, r"online_context must be one of \['offline', 'all'\], got 'both'"),
+        ({"offline_steps": -1}, r"offline_steps must be None or a non-negative integer"),
         ({"awr_temperature": 0.0}, r"need awr_temperature and max_weight positive"),
         ({"dataset": "nope"}, r"unknown offline dataset 'nope'"),
         ({"context_size": 0}, r"context_size must be a positive integer"),

@@ -28,7 +28,8 @@ DIAGNOSTIC_SEED = 5208  # their draws' own seed (any constant)
 
 class OfflineTasks:
     """An offline meta-RL dataset as arrays per train task: the transitions (s, a, r, s′) of every episode of the task,
-    s the observation's ``observation`` entry (what the policy sees)."""
+    s the observation's ``observation`` entry (what the policy sees); an online phase may ``append`` to a task's
+    (SMAC's labelled episodes), and its additions are its state (the dataset's part is loaded again)."""
 
     def __init__(self, episodes: Sequence[Any], task_indices: np.ndarray) -> None:
         grouped: dict[int, list[tuple[np.ndarray, ...]]] = {}
@@ -44,16 +45,40 @@ class OfflineTasks:
             )
         self.task_ids = np.array(sorted(grouped))
         self.tasks = [tuple(np.concatenate(parts) for parts in zip(*grouped[int(t)])) for t in self.task_ids]
+        self.offline_sizes = [len(task[0]) for task in self.tasks]
         self.state_dim, self.action_dim = self.tasks[0][0].shape[1], self.tasks[0][1].shape[1]
         self.transition_dim = 2 * self.state_dim + self.action_dim + 1
 
-    def sample(self, tasks: np.ndarray, n: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
-        """``n`` transitions of each of ``tasks`` (positions in ``task_ids``), uniformly with replacement: s, a, r, s′
-        as tensors (len(tasks), n, ·), r without a trailing axis."""
-        rows = [rng.integers(len(self.tasks[t][0]), size=n) for t in tasks]
+    def sample(
+        self, tasks: np.ndarray, n: int, rng: np.random.Generator, *, offline_only: bool = False
+    ) -> tuple[torch.Tensor, ...]:
+        """``n`` transitions of each of ``tasks`` (positions in ``task_ids``), uniformly with replacement, from all of a
+        task's transitions or only its dataset's: s, a, r, s′ as tensors (len(tasks), n, ·), r without a trailing
+        axis."""
+        sizes = [self.offline_sizes[t] if offline_only else len(self.tasks[t][0]) for t in tasks]
+        rows = [rng.integers(size, size=n) for size in sizes]
         return tuple(
             torch.as_tensor(np.stack([self.tasks[t][part][row] for t, row in zip(tasks, rows)])) for part in range(4)
         )
+
+    def append(self, task: int, transitions: Sequence[np.ndarray]) -> None:
+        """Add (s, a, r, s′) arrays to the task at position ``task``."""
+        self.tasks[task] = tuple(
+            np.concatenate([old, np.asarray(new, np.float32)]) for old, new in zip(self.tasks[task], transitions)
+        )
+
+    def state_dict(self) -> dict[str, Any]:
+        """What was appended to each task (copies)."""
+        return {"added": [tuple(part[size:].copy() for part in task) for task, size in zip(self.tasks,
+                                                                                          self.offline_sizes)]}  # fmt: skip
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if len(state["added"]) != len(self.tasks):
+            raise ValueError(f"state has additions for {len(state['added'])} tasks, the dataset {len(self.tasks)}")
+        self.tasks = [
+            tuple(np.concatenate([part[:size], added]) for part, added in zip(task, extra))
+            for task, size, extra in zip(self.tasks, self.offline_sizes, state["added"])
+        ]
 
 
 def offline_tasks(task_id: str, dataset: str) -> tuple[OfflineTasks, gym.spaces.Box]:
@@ -127,9 +152,12 @@ class OfflineMetaMethod(Method):
     def _step(self) -> Sequence[float]:
         """One gradient step; its diagnostics in the order of ``diagnostics``."""
 
-    def sample(self, size: int, tasks: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """``size`` transitions (s, a, r, s′) of each of ``tasks``, on the method's device."""
-        return tuple(part.to(self.device) for part in self.data.sample(tasks, size, self.rng))
+    def sample(self, size: int, tasks: np.ndarray, *, offline_only: bool = False) -> tuple[torch.Tensor, ...]:
+        """``size`` transitions (s, a, r, s′) of each of ``tasks`` (of the dataset's alone with ``offline_only``), on
+        the method's device."""
+        return tuple(
+            part.to(self.device) for part in self.data.sample(tasks, size, self.rng, offline_only=offline_only)
+        )
 
     def agent(self) -> ContextAgent:
         return ContextAgent(copy.deepcopy(self.actor).mean_action, copy.deepcopy(self.encoder), seed=0)
@@ -143,7 +171,8 @@ class OfflineMetaMethod(Method):
         rng, generator = np.random.default_rng(DIAGNOSTIC_SEED), torch.Generator().manual_seed(DIAGNOSTIC_SEED)
         positions = np.arange(min(DIAGNOSTIC_TASKS, len(self.data.tasks)))
         parameters = offline_data.recipe_for(self.config.dataset).family.tasks("train")[self.data.task_ids[positions]]
-        offline = transition_features(*self.data.sample(positions, self.config.context_size, rng)).to(self.device)
+        offline = transition_features(*self.data.sample(positions, self.config.context_size, rng, offline_only=True))
+        offline = offline.to(self.device)
         env = gym.make(self.task_id)
         try:
             online = []
