@@ -135,13 +135,13 @@ class PEARL(Method):
         config = self.config
         if self.iterations == 0:
             for task in range(len(self.train_tasks)):
-                self._collect(task, config.initial_steps, posterior=False)
+                self.collect(task, config.initial_steps, posterior=False)
         prior_returns, posterior_returns = [], []
         for task in self.rng.integers(len(self.train_tasks), size=config.tasks_per_iteration):
             self.encoder_buffers.clear(int(task))
-            prior_returns += self._collect(int(task), config.prior_steps, posterior=False)
-            posterior_returns += self._collect(int(task), config.posterior_steps, posterior=True)
-        losses = np.mean([self._gradient_step() for _ in range(config.train_steps)], axis=0)
+            prior_returns += self.collect(int(task), config.prior_steps, posterior=False)
+            posterior_returns += self.collect(int(task), config.posterior_steps, posterior=True)
+        losses = np.mean([self.gradient_step() for _ in range(config.train_steps)], axis=0)
         self.iterations += 1
         results: dict[str, float] = dict(zip(self.diagnostics, map(float, losses)))
         for name, returns in (("prior_return", prior_returns), ("posterior_return", posterior_returns)):
@@ -150,7 +150,7 @@ class PEARL(Method):
         return results
 
     @torch.no_grad()
-    def _collect(self, task: int, steps: int, *, posterior: bool) -> list[float]:
+    def collect(self, task: int, steps: int, *, posterior: bool) -> list[float]:
         """Whole episodes of train task ``task`` until at least ``steps`` transitions (PEARL's rule): on z ~ p(z),
         stored in both buffers, or on z ~ q_φ(z | c) of the encoder buffer, stored in the RL buffer only. Their
         returns."""
@@ -177,7 +177,7 @@ class PEARL(Method):
             returns.append(float(np.sum(episode.rewards)))
         return returns
 
-    def _gradient_step(self) -> tuple[float, ...]:
+    def gradient_step(self) -> tuple[float, ...]:
         config = self.config
         tasks = self.rng.integers(len(self.train_tasks), size=config.meta_batch)
         context = transition_features(*self.encoder_buffers.sample(tasks, config.context_size, self.rng))

@@ -24,6 +24,8 @@ that TDM's update is no slower than DDPG's by more than its share of FLOPs. ``le
 LEAP's plan time per replanning step and env steps/s on 2D Navigation, its renderer's frames/s (rule: > 5,000) and
 the ant's plan cost at the thesis's CEM sizes. ``disco`` (``bench_disco.py``) prints Flat World's env steps/s
 (through Gymnasium, batched, and while Conditional DisCo trains) and the seconds of DisCo's reward on a batch.
+``smac`` (``bench_smac.py``) prints SMAC's and PEARL's gradient steps/s at the thesis's sizes, their online env
+steps/s and the meta-evaluator's episodes/s on Cheetah Velocity.
 Timings belong here, never in tests.
 """
 
@@ -48,7 +50,7 @@ from ..baselines.her import HER, HERConfig
 from ..benchmark.interfaces import Method, config_to_dict, make_config
 from ..benchmark.registry import protocol_for
 from ..envs.image_goal import ImageGoalEnv
-from . import bench_disco, bench_leap, bench_tdm
+from . import bench_disco, bench_leap, bench_smac, bench_tdm
 from .runner import git_commit, package_versions
 from .stats import Interval, stratified_bootstrap_ci
 
@@ -353,7 +355,7 @@ def _her_checks(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="goalbench-bench", description=(__doc__ or "").split("\n\n")[0])
-    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm,leap,disco}")
+    sub = parser.add_subparsers(dest="benchmark", required=True, metavar="{her-fetchpush,render,tdm,leap,disco,smac}")
     her = sub.add_parser("her-fetchpush", help="goalbench vs Stable-Baselines3 HER+SAC on FetchPush")
     her.add_argument(
         "--steps",
@@ -387,7 +389,9 @@ def main(argv: list[str] | None = None) -> int:
     bench_leap.add_arguments(leap)
     disco = sub.add_parser("disco", help="Flat World's env steps/s (raw, batched, training DisCo) and DisCo's reward")
     bench_disco.add_arguments(disco)
-    for command in (her, views, tdm, leap, disco):
+    smac = sub.add_parser("smac", help="SMAC's and PEARL's gradient steps/s, online env steps/s, meta-evaluator")
+    bench_smac.add_arguments(smac)
+    for command in (her, views, tdm, leap, disco, smac):
         command.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
     if args.benchmark == "her-fetchpush":
@@ -402,6 +406,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.benchmark == "disco":
         bench_disco.check_arguments(disco, args)
         result = bench_disco.run(args)
+    elif args.benchmark == "smac":
+        bench_smac.check_arguments(smac, args)
+        result = bench_smac.run(args)
     else:
         if args.size < 8 or args.frames < 1:
             views.error("--size must be >= 8 and --frames >= 1")

@@ -179,3 +179,23 @@ def test_disco_benchmark_prints_every_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bench.main(["disco", "--reward-batch", "0", "--vae-images", "0"])
     assert "--reward-batch, --vae-images must be >= 1" in capsys.readouterr().err
+
+
+def test_smac_benchmark_prints_every_line(tmp_path, capsys, monkeypatch):
+    from goalbench.replication import bench_smac
+
+    # the smoke task's 20-step episodes: the same per-step costs at the thesis's network sizes, a tenth of the time
+    monkeypatch.setattr(bench_smac, "TASK", "goalbench/CheetahVelocity-smoke-v1")
+    monkeypatch.setattr(bench_smac, "HORIZON", 20)
+    out = tmp_path / "smac.json"
+    assert bench.main(["smac", "--steps", "1", "--eval-tasks", "1", "--json", str(out)]) == 0
+    numbers = json.loads(out.read_text())
+    for key in ("smac_gradient_steps_per_s", "pearl_gradient_steps_per_s", "pearl_collection_steps_per_s",
+                "smac_online_steps_per_s", "evaluator_episodes_per_s"):  # fmt: skip
+        assert numbers[key] > 0, key
+    printed = capsys.readouterr().out
+    for line in ("SMAC offline", "PEARL", "PEARL online collection", "SMAC online phase", "meta-evaluator"):
+        assert line in printed, line
+    with pytest.raises(SystemExit):
+        bench.main(["smac", "--steps", "0", "--eval-tasks", "31"])
+    assert "--steps, --eval-tasks must be >= 1 (--eval-tasks at most 30)" in capsys.readouterr().err
