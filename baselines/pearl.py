@@ -14,8 +14,8 @@ Per train task i an RL buffer B_i and an encoder buffer C_i (``core/task_buffers
     V̄ ← (1 − τ) V̄ + τ V
 The critic is the only loss besides the KL that reaches the encoder (SMAC's differs here: its decoder trains it).
 Exploration samples π; evaluation adapts by posterior sampling (``ContextAgent``) and acts with π's mean.
-``offline_dataset`` runs it on a task family and keeps, per train task, the first transitions of B_i and the last of
-C_i (Table E.5: 1,200 and 400 on Cheetah Velocity), as whole episodes.
+``offline_dataset`` runs it on a task family and keeps, per train task, the first (Cheetah) or last (Ant) transitions
+of B_i and the last of C_i (Table E.5: 1,200 and 400), as whole episodes.
 """
 
 from __future__ import annotations
@@ -214,13 +214,19 @@ class PEARL(Method):
     def agent(self) -> ContextAgent:
         return ContextAgent(copy.deepcopy(self.actor).mean_action, copy.deepcopy(self.encoder), seed=0)
 
-    def offline_episodes(self, first_rl: int, last_encoder: int) -> tuple[list[EpisodeArrays], list[int]]:
-        """Table E.5's offline data: per train task, its RL buffer's first ``first_rl`` transitions and its encoder
-        buffer's last ``last_encoder``, as whole episodes; and each episode's train-task index."""
+    def offline_episodes(
+        self, rl_transitions: int, encoder_transitions: int, rl_end: str = "first"
+    ) -> tuple[list[EpisodeArrays], list[int]]:
+        """Table E.5's offline data: per train task, its RL buffer's first (``rl_end = "first"``, Cheetah) or last
+        (Ant) ``rl_transitions`` transitions and its encoder buffer's last ``encoder_transitions``, as whole episodes;
+        and each episode's train-task index."""
+        if rl_end not in ("first", "last"):
+            raise ValueError(f"rl_end must be 'first' or 'last', got {rl_end!r}")
         episodes: list[EpisodeArrays] = []
         indices: list[int] = []
         for task in range(len(self.train_tasks)):
-            chosen = self.rl_buffers.first(task, first_rl) + self.encoder_buffers.last(task, last_encoder)
+            rl = (self.rl_buffers.first if rl_end == "first" else self.rl_buffers.last)(task, rl_transitions)
+            chosen = rl + self.encoder_buffers.last(task, encoder_transitions)
             episodes += chosen
             indices += [task] * len(chosen)
         return episodes, indices
@@ -236,13 +242,15 @@ class PEARL(Method):
 
 
 def offline_dataset(
-    task_id: str, seed: int, iterations: int, first_rl: int, last_encoder: int, config: dict[str, Any]
+    task_id: str, seed: int, iterations: int, selection: tuple[str, int, int], config: dict[str, Any]
 ) -> tuple[list[EpisodeArrays], list[int]]:
     """A PEARL run with ground-truth rewards on ``task_id``'s train tasks, stopped after ``iterations``, and Table
-    E.5's selection of its buffers (``PEARL.offline_episodes``)."""
+    E.5's ``selection`` of its buffers: (which end of the RL buffer, its transitions, the encoder buffer's last
+    transitions) per task (``PEARL.offline_episodes``)."""
     method = PEARL(task_id, make_config(PEARLConfig, config), seed=seed)
     try:
         method.train(iterations)
-        return method.offline_episodes(first_rl, last_encoder)
+        rl_end, rl_transitions, encoder_transitions = selection
+        return method.offline_episodes(rl_transitions, encoder_transitions, rl_end)
     finally:
         method.close()

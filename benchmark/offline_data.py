@@ -29,6 +29,9 @@ Recipes:
   buffer and the last 400 of its encoder buffer (1,600). ``cheetah-velocity-pearl-quick`` is the same run reduced
   (a deviation the specs list: meta batch 4, [256, 256] networks, 500 gradient steps per iteration);
   ``cheetah-velocity-pearl-smoke`` one tiny iteration on the smoke task, for CI.
+* ``ant-direction-pearl`` (Table E.5): the same on Ant Direction with PEARL's ant-dir settings, 100 iterations, per
+  task the last 1,200 transitions of the RL buffer and the last 400 of the encoder's; ``-quick`` and ``-smoke`` as for
+  the cheetah (the quick run: 250 gradient steps per iteration).
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ import gymnasium as gym
 import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
-from ..envs.meta_tasks import CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
+from ..envs.meta_tasks import ANT_DIRECTIONS, CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
 
 HIDDEN = "desired_goal"  # the task's parameter, left out of the stored observations
 SIDECAR = "goalbench.json"
@@ -148,19 +151,56 @@ def scripted(collect: Collector, episodes_per_task: int) -> Callable[[DatasetRec
 def pearl_run(recipe: DatasetRecipe) -> tuple[list[EpisodeArrays], list[int]]:
     """A recipe's ``make`` that is a PEARL run with ground-truth rewards (``baselines/pearl.py``) on
     ``settings["run_task"]`` (the recipe's task, or its smoke variant), stopped after ``settings["iterations"]``, and
-    Table E.5's per-task selection of its buffers. PEARL is imported here, when data is made, so the benchmark's
-    modules do not depend on any method's."""
+    Table E.5's per-task ``settings["selection"]`` of its buffers. PEARL is imported here, when data is made, so the
+    benchmark's modules do not depend on any method's."""
     pearl = importlib.import_module("..baselines.pearl", __package__)
-    settings = dict(recipe.settings)
+    settings = recipe.settings
     return pearl.offline_dataset(
-        settings.pop("run_task", recipe.task_id), recipe.seed, settings.pop("iterations"), settings.pop("first_rl"),
-        settings.pop("last_encoder"), settings.pop("config"),
+        settings.get("run_task", recipe.task_id), recipe.seed, settings["iterations"], tuple(settings["selection"]),
+        dict(settings["config"]),
     )  # fmt: skip
 
 
-CHEETAH = "goalbench/CheetahVelocity-v1"
-# Table E.5 / App. E.2.2: 50 PEARL iterations; per task the RL buffer's first 1,200 and the encoder buffer's last 400.
-CHEETAH_SELECTION = {"iterations": 50, "first_rl": 1200, "last_encoder": 400}
+CHEETAH, ANT = "goalbench/CheetahVelocity-v1", "goalbench/AntDirection-v1"
+# Table E.5 / App. E.2.2. Cheetah: 50 PEARL iterations; per task the RL buffer's first 1,200 transitions and the
+# encoder buffer's last 400. Ant: 100 iterations, the RL buffer's last 1,200 and the encoder buffer's last 400, with
+# PEARL's ant-dir settings (meta batch 4, context 256, 4,000 gradient steps per iteration).
+CHEETAH_RUN = {"iterations": 50, "selection": ("first", 1200, 400)}
+ANT_RUN = {"iterations": 100, "selection": ("last", 1200, 400)}
+ANT_PEARL = {"meta_batch": 4, "context_size": 256, "train_steps": 4000}
+QUICK_PEARL = {"meta_batch": 4, "hidden_sizes": [256, 256]}  # the quick runs' reduction, besides fewer steps
+SMOKE_PEARL = {
+    "hidden_sizes": [8], "encoder_hidden_sizes": [8], "initial_steps": 20, "prior_steps": 20, "posterior_steps": 20,
+    "train_steps": 2, "meta_batch": 2, "batch_size": 8, "context_size": 8, "tasks_per_iteration": 2,
+}  # fmt: skip
+
+
+def pearl_recipes(name: str, task_id: str, family: TaskFamily, run: dict[str, Any], full: dict[str, Any],
+                  quick_steps: int, hours: str) -> list[DatasetRecipe]:  # fmt: skip
+    """A family's three PEARL-made recipes: Table E.5's run, the quick reduction and the smoke one."""
+    smoke_id = task_id.replace("-v1", "-smoke-v1")
+    algorithm = "PEARL with ground-truth rewards (goalbench.baselines.pearl)"
+    return [
+        DatasetRecipe(
+            f"{name}-pearl", f"goalbench/{name}-pearl-v1", task_id, family, pearl_run, 5209, algorithm,
+            f"Table E.5's: {run['iterations']} iterations of PEARL at its authors' sizes ({hours}), 1,600 transitions "
+            "per task", made_on_demand=False, settings={**run, "config": full},
+        ),
+        DatasetRecipe(
+            f"{name}-pearl-quick", f"goalbench/{name}-pearl-quick-v1", task_id, family, pearl_run, 5209,
+            f"{algorithm}, reduced", f"reduced: {run['iterations']} PEARL iterations of {quick_steps} gradient steps, "
+            "meta batch 4, [256, 256] networks (under an hour), Table E.5's 1,600 transitions per task",
+            settings={**run, "config": {**full, **QUICK_PEARL, "train_steps": quick_steps}},
+        ),
+        DatasetRecipe(
+            f"{name}-pearl-smoke", f"goalbench/{name}-pearl-smoke-v1", task_id, family, pearl_run, 5209,
+            f"{algorithm}, one tiny iteration", "CI plumbing only: one PEARL iteration of tiny networks on 20-step "
+            "episodes, 40 transitions per task",
+            settings={"run_task": smoke_id, "iterations": 1, "selection": (run["selection"][0], 20, 20),
+                      "config": SMOKE_PEARL},
+        ),
+    ]  # fmt: skip
+
 
 RECIPES = {
     recipe.name: recipe
@@ -175,59 +215,8 @@ RECIPES = {
             "scripted, direction-biased (goalbench.benchmark.offline_data.direction_biased)",
             f"{EPISODES_PER_TASK} scripted episodes per task (seconds)",
         ),
-        DatasetRecipe(
-            "cheetah-velocity-pearl",
-            "goalbench/cheetah-velocity-pearl-v1",
-            CHEETAH,
-            CHEETAH_VELOCITIES,
-            pearl_run,
-            5209,
-            "PEARL with ground-truth rewards, stopped after 50 iterations (goalbench.baselines.pearl)",
-            "Table E.5's: 50 iterations of PEARL at its authors' sizes (meta batch 16, 2,000 gradient steps per "
-            "iteration: about 15 CPU-hours), 1,600 transitions per task",
-            made_on_demand=False,
-            settings={**CHEETAH_SELECTION, "config": {}},
-        ),
-        DatasetRecipe(
-            "cheetah-velocity-pearl-quick",
-            "goalbench/cheetah-velocity-pearl-quick-v1",
-            CHEETAH,
-            CHEETAH_VELOCITIES,
-            pearl_run,
-            5209,
-            "PEARL with ground-truth rewards, reduced, stopped after 50 iterations (goalbench.baselines.pearl)",
-            "reduced: 50 PEARL iterations of 500 gradient steps, meta batch 4, [256, 256] networks (about half a "
-            "CPU-hour), Table E.5's 1,600 transitions per task",
-            settings={**CHEETAH_SELECTION, "config": {"meta_batch": 4, "hidden_sizes": [256, 256], "train_steps": 500}},
-        ),
-        DatasetRecipe(
-            "cheetah-velocity-pearl-smoke",
-            "goalbench/cheetah-velocity-pearl-smoke-v1",
-            CHEETAH,
-            CHEETAH_VELOCITIES,
-            pearl_run,
-            5209,
-            "PEARL, one tiny iteration on the 20-step smoke task (goalbench.baselines.pearl)",
-            "CI plumbing only: one PEARL iteration of tiny networks on 20-step episodes, 40 transitions per task",
-            settings={
-                "run_task": "goalbench/CheetahVelocity-smoke-v1",
-                "iterations": 1,
-                "first_rl": 20,
-                "last_encoder": 20,
-                "config": {
-                    "hidden_sizes": [8],
-                    "encoder_hidden_sizes": [8],
-                    "initial_steps": 20,
-                    "prior_steps": 20,
-                    "posterior_steps": 20,
-                    "train_steps": 2,
-                    "meta_batch": 2,
-                    "batch_size": 8,
-                    "context_size": 8,
-                    "tasks_per_iteration": 2,
-                },
-            },
-        ),  # fmt: skip
+        *pearl_recipes("cheetah-velocity", CHEETAH, CHEETAH_VELOCITIES, CHEETAH_RUN, {}, 500, "about 15 CPU-hours"),
+        *pearl_recipes("ant-direction", ANT, ANT_DIRECTIONS, ANT_RUN, ANT_PEARL, 250, "about a CPU-day"),
     )
 }
 

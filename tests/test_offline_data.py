@@ -60,7 +60,7 @@ def test_nothing_stored_is_overwritten_and_a_missing_dataset_says_how_to_make_it
     with pytest.raises(FileExistsError, match="already exists"):
         offline_data.create(NAME)
     assert (path / "data" / "main_data.hdf5").read_bytes() == before
-    with pytest.raises(ValueError, match=r"unknown offline dataset 'cheetah'; valid datasets: \['cheetah-velocity-pe"):
+    with pytest.raises(ValueError, match=r"unknown offline dataset 'cheetah'; valid datasets: \['ant-direction-pearl'"):
         offline_data.load("cheetah")
 
 

@@ -78,8 +78,13 @@ def test_buffers_follow_pearl_and_table_e5_keeps_whole_episodes():
     assert method.encoder_buffers.last(task, 50) == method.rl_buffers.episodes[task][1:2]
     with pytest.raises(ValueError, match=r"the first 60 transitions of task \d+ are not whole episodes"):
         method.rl_buffers.first(task, 60)
-    episodes, indices = method.offline_episodes(50, 50)
+    episodes, indices = method.offline_episodes(50, 50)  # Cheetah's rule: the RL buffer's first transitions
     assert len(episodes) == 200 and np.array_equal(np.bincount(indices), np.full(100, 2))
+    assert episodes[2 * task] is method.rl_buffers.episodes[task][0]
+    episodes, _ = method.offline_episodes(50, 50, rl_end="last")  # Ant's: its last
+    assert episodes[2 * task] is method.rl_buffers.episodes[task][-1]
+    with pytest.raises(ValueError, match="rl_end must be 'first' or 'last', got 'middle'"):
+        method.offline_episodes(50, 50, rl_end="middle")
 
 
 def test_a_pearl_made_dataset_loads_for_the_offline_methods():
