@@ -1,4 +1,5 @@
-"""rerun-sdk recordings (``.rrd``) of each evaluation: rollouts, goals and what the method proposed.
+"""rerun-sdk recordings (``.rrd``) of each evaluation: rollouts, goals, the evaluator's paths (XY per task and
+episode, as line strips) and what the method proposed.
 
 One file per evaluation (``recordings/<run_id>/eval-<step>.rrd``), so a resumed run rewrites only the
 evaluations it repeats. Open with ``rerun recordings/<run_id>/eval-000010.rrd``.
@@ -47,6 +48,10 @@ def write_evaluation_recording(
                 _log_array(stream, f"rollouts/{index}/{name}", array[None])
             else:
                 _log_array(stream, f"rollouts/{index}/{name}", array)
+    for name, array in result.artifacts.items():
+        array = np.asarray(array)
+        if array.ndim >= 3 and array.shape[-1] == 2 and array.dtype.kind == "f":  # paths: the meta-evaluator's XY
+            stream.log(f"artifacts/{name}", rr.LineStrips2D(list(array.reshape(-1, *array.shape[-2:]))))
     for name, array in method_arrays.items():
         _log_array(stream, f"method/{name}", array)
     stream.flush()

@@ -815,6 +815,44 @@ def trace_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None
     return _svg(chart), sources
 
 
+def paths_figure(table: ResultTable, figure: dict[str, Any]) -> tuple[str | None, list[str]]:
+    """XY paths of one run's evaluation (Figs 5.11, E.3): per panel the artifact (default ``xy_trajectories``, tasks ×
+    episodes × steps + 1 × 2, the meta-evaluator's) as one line per task and episode, coloured by the episode's
+    number within its task (the last is the post-adaptation one), a panel per chart."""
+    charts, sources = [], []
+    for panel in _panels(table, figure):
+        found = _panel_artifact(table, {"artifact": "xy_trajectories", **panel})
+        if found is None:
+            continue
+        run, step, array = found
+        paths = np.asarray(array, dtype=float)
+        rows = [
+            {"x": float(x), "y": float(y), "t": t, "path": f"{task}-{episode}", "episode": f"episode {episode + 1}"}
+            for task, episodes in enumerate(paths)
+            for episode, path in enumerate(episodes)
+            for t, (x, y) in enumerate(path)
+        ]
+        chart = (
+            alt.Chart(alt.Data(values=rows))
+            .mark_line(opacity=0.7)
+            .encode(
+                x=alt.X("x:Q", title=figure.get("x_label", "x")),
+                y=alt.Y("y:Q", title=figure.get("y_label", "y")),
+                order="t:Q",
+                detail="path:N",
+                color=alt.Color("episode:N", title=None),
+            )
+            .properties(title=f"{panel['label']} (step {step})", width=300, height=300)
+        )
+        charts.append(chart)
+        sources.append(
+            f"{panel['label']}: run {run.run_id} ({run.task}), artifact {panel.get('artifact', 'xy_trajectories')} at step {step}"
+        )
+    if not charts:
+        return None, []
+    return _svg(alt.hconcat(*charts).properties(title=figure["title"])), sources
+
+
 def _versions_text(versions: dict[str, str]) -> str:
     return ", ".join(f"{k} {v}" for k, v in sorted(versions.items()) if v != "not installed")
 
@@ -1013,7 +1051,8 @@ def spec_report(
             if sheets:
                 md_part, html_part = _image_figure(folder, name, figure["title"], sheets, sources)
         else:
-            maker = trace_figure if figure["kind"] == "trace" else heatmap_figure  # spec.FIGURE_KINDS
+            makers = {"trace": trace_figure, "heatmaps": heatmap_figure, "paths": paths_figure}  # spec.FIGURE_KINDS
+            maker = makers[figure["kind"]]
             svg, sources = maker(drawn.table, figure)
             if svg is not None:
                 md_part, html_part = _svg_figure(folder, name, figure["title"], svg, sources)

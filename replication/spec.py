@@ -293,7 +293,7 @@ def _parse(data: dict[str, Any], name: str) -> Spec:
 
 # curve: a metric over training; trace: a stored per-step array; heatmaps: stored 2-D arrays; strips: stored
 # evaluation images (goal, reconstruction, rollout frames: Fig 3.2); goal_grid: stored proposed goals (Figs 3.9, C.8).
-FIGURE_KINDS = ("curve", "trace", "heatmaps", "strips", "goal_grid")
+FIGURE_KINDS = ("curve", "trace", "heatmaps", "strips", "goal_grid", "paths")
 # A curve's band over seeds, as the thesis draws it: one standard deviation (ddof 1; Chapters 2 and 3.2) or the
 # 95% t-interval of the mean (RIG's figures: "each plot shows a 95% confidence interval of the mean").
 CURVE_BANDS = ("std", "ci95")

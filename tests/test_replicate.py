@@ -533,3 +533,38 @@ def test_per_task_settings_for_a_task_not_in_the_spec_are_refused():
     uneven = PER_TASK_SPEC.replace("budget = 3000", "budget = 3500")
     with pytest.raises(SpecError, match="task goalbench/Box2D-v1: budget must be a positive multiple"):
         _parse(tomllib.loads(uneven), "test.toml")
+
+
+@pytest.mark.slow
+def test_chapter5_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsys):
+    """Issues #20 and #21's CI check: every chapter-5 result at smoke scale through the CLI (DisCo RL and its
+    baselines, SMAC and meta-BC on datasets made on first use), no claim evaluated, the meta-evaluator's XY paths
+    drawn in the report and kept in the recordings."""
+    out = tmp_path / "ch5"
+    assert replicate("chapter5", "--scale", "smoke", "--jobs", "2", "--out", str(out)) == 0
+    printed = capsys.readouterr().out
+    specs = [spec for spec in load_specs().values() if spec.chapter == "chapter5"]
+    distinct = {unit.run_id for spec in specs for unit in plan_runs(spec, "smoke", 2)}
+    assert f"runs: {len(distinct)} finished" in printed
+    index = (out / "report" / "index.md").read_text()
+    for spec in specs:
+        for claim in spec.claims:
+            assert re.search(rf"\| {re.escape(claim['id'])} \| ⏸ not evaluated \(smoke scale\) \|", index), claim["id"]
+    paths = next(i for i, f in enumerate(load_specs()["fig-5.10-offline"].figures, 1) if f["kind"] == "paths")
+    svg = (out / "report" / f"fig-5.10-offline-smoke-figure-{paths}.svg").read_text()
+    assert "SMAC" in svg and "meta behaviour cloning" in svg and "episode 3" in svg
+    with sqlite3.connect(out / "results.sqlite") as connection:
+        (ant_run,) = connection.execute(
+            "SELECT run_id FROM runs WHERE task = 'goalbench/AntDirection-smoke-v1' AND seed = 0 AND method LIKE '%SMAC'"
+        ).fetchone()
+    recording = sorted((out / "recordings" / ant_run).glob("*.rrd"))[-1]
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    printed = subprocess.run(
+        [str(rerun_cli), "rrd", "print", "--verbose", str(recording)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "HOME": str(tmp_path)},
+        timeout=120,
+    )
+    assert printed.returncode == 0, printed.stderr
+    assert "/artifacts/xy_trajectories" in printed.stdout
