@@ -7,7 +7,8 @@ A recipe (``DatasetRecipe``) names its Minari id, its task, its family's train t
 one train task: ``infos["task_index"]`` is its index in the family's train split
 (meta-RL methods group context by task), the observations are what a meta-RL agent sees (the task's parameter,
 ``desired_goal``, is left out), the rewards are the task's own. Beside Minari's files the dataset keeps
-``goalbench.json``: the recipe, the command that made it, the family's name and hash and the SHA-256 of its arrays.
+``goalbench.json``: the recipe, its seed and settings, the command that made it, the family's name and hash, the
+SHA-256 of its arrays, and the goalbench commit and package versions that made it.
 ``load`` refuses a dataset whose arrays no longer match that hash, or one made for another version of the family, and
 says how to make the right one; ``create`` never writes over a dataset that exists.
 
@@ -53,6 +54,7 @@ import numpy as np
 
 from .. import envs  # noqa: F401  (registers the goalbench ids)
 from ..envs.meta_tasks import ANT_DIRECTIONS, CHEETAH_VELOCITIES, POINT_DIRECTIONS, TaskFamily
+from .provenance import git_commit, package_versions
 
 HIDDEN = "desired_goal"  # the task's parameter, left out of the stored observations
 SIDECAR = "goalbench.json"
@@ -288,6 +290,10 @@ def create(name: str) -> Path:
         "family_hash": recipe.family.content_hash(),
         "arrays_sha256": arrays_hash(episodes, indices),
         "episodes": len(episodes),
+        "seed": recipe.seed,
+        "settings": recipe.settings,
+        "git_commit": git_commit(),
+        "versions": package_versions(),
     }
     (path / SIDECAR).write_text(json.dumps(sidecar, indent=1, sort_keys=True) + "\n")
     return path

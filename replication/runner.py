@@ -14,40 +14,23 @@ from __future__ import annotations
 
 import hashlib
 import json
-import platform
 import resource
 import socket
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field, fields
-from importlib import metadata
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from ..benchmark.interfaces import Method, MethodVariant, config_to_dict, make_config, merge_overrides, run_config
+from ..benchmark.provenance import git_commit, package_versions
 from ..benchmark.registry import OutsideMethod, load_method, method_path, protocol_for
 from .recording import write_evaluation_recording
 from .spec import Spec
 from .store import Store
 
 PROPOSED_GOAL_IMAGES = 16  # goals stored per evaluation from methods that propose them (Figs 3.9, C.8)
-TRACKED_PACKAGES = (
-    "goalbench",
-    "numpy",
-    "scipy",
-    "torch",
-    "gymnasium",
-    "mujoco",
-    "dm-control",
-    "gymnasium-robotics",
-    "metaworld",
-    "rerun-sdk",
-    "ray",
-)
-
 Outcome = Literal["finished", "skipped", "busy", "failed", "stopped"]  # stopped: at ``stop_at``, resumable
 
 
@@ -162,36 +145,6 @@ def _applicable(cls: type[Method] | MethodVariant, overrides: dict[str, Any]) ->
     """Scale- and task-wide overrides apply to the methods that have those keys (an outside method may not)."""
     fields = set(config_to_dict(make_config(cls.config_class, {})))
     return {key: value for key, value in overrides.items() if key in fields}
-
-
-def package_versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
-    for name in TRACKED_PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
-
-
-def git_commit() -> str | None:
-    """The commit of the goalbench checkout, with ``-dirty`` when it has uncommitted changes."""
-    source = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=source, capture_output=True, text=True, check=True, timeout=10
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=source,
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=10,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return commit + ("-dirty" if dirty else "")
 
 
 def _evaluate_and_record(

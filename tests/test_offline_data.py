@@ -49,6 +49,8 @@ def test_a_made_dataset_loads_through_minari_grouped_by_train_task_without_the_t
     sidecar = json.loads((path / "goalbench.json").read_text())
     assert sidecar["command"] == "python -m goalbench.benchmark.offline_data create point-direction-scripted"
     assert sidecar["family_hash"] == POINT_DIRECTIONS.content_hash()
+    assert sidecar["seed"] == 5207 and sidecar["versions"]["numpy"] == np.__version__
+    assert sidecar["git_commit"] is None or len(sidecar["git_commit"]) >= 40  # where the code that made it is
     env.close()
 
 
