@@ -13,6 +13,8 @@ Per train task i an RL buffer B_i and an encoder buffer C_i (``core/task_buffers
     actor   mean (log π(ã | s, z̄) − min_j Q_j(s, ã, z̄))
     V̄ ← (1 − τ) V̄ + τ V
 The critic is the only loss besides the KL that reaches the encoder (SMAC's differs here: its decoder trains it).
+Unlike the authors' code: every posterior episode acts on the posterior (theirs draws the first from the prior), the
+context holds s′ too (``core/context.py``), and the policy's small mean and log σ penalties are left out.
 Exploration samples π; evaluation adapts by posterior sampling (``ContextAgent``) and acts with π's mean.
 ``offline_dataset`` runs it on a task family and keeps, per train task, the first (Cheetah) or last (Ant) transitions
 of B_i and the last of C_i (Table E.5: 1,200 and 400), as whole episodes.
