@@ -83,7 +83,15 @@ class TaskFamily:
     def _splits(self) -> dict[str, np.ndarray]:
         rng = np.random.default_rng(self.seed)
         parameters = np.asarray(self.sampler(self.train_count + self.test_count, rng), dtype=np.float64)
-        return {"train": parameters[: self.train_count], "test": parameters[self.train_count :]}
+        train, test = parameters[: self.train_count], parameters[self.train_count :]
+        for j, task in enumerate(test):
+            same = np.flatnonzero(np.all(train == task, axis=-1))
+            if same.size:
+                raise ValueError(
+                    f"task family {self.name}: test task {j} {task.tolist()} is train task {int(same[0])}: the splits "
+                    "overlap, so an evaluation on them would not be on unseen tasks"
+                )
+        return {"train": train, "test": test}
 
     def tasks(self, split: str) -> np.ndarray:
         """The split's task parameters (a copy: nothing a caller does changes the family)."""

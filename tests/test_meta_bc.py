@@ -55,3 +55,17 @@ def test_it_evaluates_before_training_and_learns_to_follow_the_task_its_offline_
 def test_bad_configs_and_another_family_s_data_are_refused(task_id, config, message):
     with pytest.raises(ValueError, match=message):
         build("meta-bc", task_id, config)
+
+
+def test_a_dataset_with_episodes_of_tasks_the_family_lacks_is_refused(monkeypatch):
+    from goalbench.benchmark import offline_data
+
+    real = offline_data.load_or_create
+
+    def with_a_stray_task(name):
+        dataset, tasks = real(name)
+        return dataset, np.where(np.arange(len(tasks)) == 7, 100, tasks)  # one episode of "train task 100"
+
+    monkeypatch.setattr(offline_data, "load_or_create", with_a_stray_task)
+    with pytest.raises(ValueError, match=r"train task indices \[100\], which point_direction does not have .*0-99"):
+        build("meta-bc", TOY, SMALL)

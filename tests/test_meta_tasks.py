@@ -38,6 +38,11 @@ def test_a_family_splits_its_tasks_once_into_disjoint_fixed_train_and_test_sets(
         ValueError, match=r"unknown task split 'validation' of point_direction; valid splits: \['train', 'test'\]"
     ):
         POINT_DIRECTIONS.tasks("validation")
+    coarse = TaskFamily("coarse", lambda n, rng: rng.integers(0, 3, size=(n, 1)).astype(float), 10, 5, 0)
+    with pytest.raises(
+        ValueError, match=r"task family coarse: test task 0 \[.*\] is train task \d+: the splits overlap"
+    ):
+        coarse.tasks("test")  # three distinct targets cannot make 15 distinct tasks
 
 
 def test_the_point_moves_by_its_velocity_and_is_rewarded_along_the_hidden_direction():

@@ -92,6 +92,12 @@ def offline_tasks(task_id: str, dataset: str) -> tuple[OfflineTasks, gym.spaces.
             f"datasets: {sorted(offline_data.RECIPES)}"
         )
     minari_dataset, tasks = offline_data.load_or_create(dataset)
+    unknown = sorted(set(tasks.tolist()) - set(range(recipe.family.train_count)))
+    if unknown:
+        raise ValueError(
+            f"dataset {dataset!r} holds episodes of train task indices {unknown[:5]}, which {recipe.family.name} does not "
+            f"have (its train tasks are 0-{recipe.family.train_count - 1})"
+        )
     env = gym.make(task_id)
     action_space = env.action_space
     env.close()
