@@ -178,6 +178,12 @@ class Method(ABC):
         evaluator's metrics stay the evaluator's. Read right after each evaluation; {} for a method with none."""
         return {}
 
+    def evaluation_artifacts(self) -> dict[str, np.ndarray]:
+        """Arrays the method's own ``evaluation_diagnostics`` produced of its agent (e.g. SMAC's XY paths on z from
+        offline and from online histories, Fig 5.11), stored as ``agent/<name>`` artifacts beside the evaluator's and
+        never mixed with them. Read right after ``evaluation_diagnostics``; {} for a method with none."""
+        return {}
+
     def reconstruct(self, images: np.ndarray) -> np.ndarray | None:
         """What the method's learned representation makes of ``images`` (n, H, W, 3) uint8, as uint8 images
         (any size; gray or RGB), or None for a method without one. The harness stores it beside the

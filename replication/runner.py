@@ -171,6 +171,7 @@ def _evaluate_and_record(
     scalars = {f"train/{name}": value for name, value in diagnostics.items()}
     scalars.update({f"eval/{name}": value for name, value in result.metrics.items()})
     scalars.update({f"agent/{name}": value for name, value in method.evaluation_diagnostics().items()})
+    result.artifacts.update({f"agent/{name}": np.asarray(a) for name, a in method.evaluation_artifacts().items()})
     step = method.progress
     store.record(
         unit.run_id,

@@ -553,6 +553,8 @@ def test_chapter5_smoke_runs_every_result_and_evaluates_no_claim(tmp_path, capsy
     paths = next(i for i, f in enumerate(load_specs()["fig-5.10-offline"].figures, 1) if f["kind"] == "paths")
     svg = (out / "report" / f"fig-5.10-offline-smoke-figure-{paths}.svg").read_text()
     assert "SMAC" in svg and "meta behaviour cloning" in svg and "episode 3" in svg
+    svg = (out / "report" / f"fig-5.10-offline-smoke-figure-{paths + 1}.svg").read_text()  # the method's own paths
+    assert "SMAC, h_offline" in svg and "SMAC, h_online" in svg
     with sqlite3.connect(out / "results.sqlite") as connection:
         (ant_run,) = connection.execute(
             "SELECT run_id FROM runs WHERE task = 'goalbench/AntDirection-smoke-v1' AND seed = 0 AND method LIKE '%SMAC'"

@@ -74,6 +74,11 @@ def test_it_learns_the_task_from_rewards_and_adapts_from_its_own_exploration():
     assert shift["return_offline_z"] > 40 and shift["return_offline_z"] > shift["return_online_z"]
     assert shift["kl_offline"] > 0.5 and shift["kl_online"] > 0.5  # both posteriors hold information
     assert shift == method.evaluation_diagnostics()  # the same numbers every time
+    paths = method.evaluation_artifacts()  # Fig 5.11's XY paths of those episodes, one per diagnostic task
+    assert paths["xy_offline_z"].shape == paths["xy_online_z"].shape == (8, 1, 51, 2)
+    directions = POINT_DIRECTIONS.tasks("train")[method.data.task_ids[:8]]
+    along = np.sum(paths["xy_offline_z"][:, 0, -1] * directions, axis=1)  # where each ended, along its direction
+    assert along.mean() == pytest.approx(0.1 * shift["return_offline_z"])  # the episodes that earned the returns
 
 
 ONLINE = {**SMALL, "offline_steps": 20, "updates_per_transition": 1, "context_size": 16}

@@ -10,7 +10,7 @@ import copy
 from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -21,6 +21,9 @@ from ...benchmark.interfaces import Method
 from .context import ContextAgent, ContextEncoder, kl_to_prior, sample_latent, transition_features
 from .networks import TanhGaussianActor
 from .state import declared_state, load_declared_state
+
+if TYPE_CHECKING:
+    from ...envs.core import GoalTask
 
 DIAGNOSTIC_TASKS = 8  # train tasks Fig 5.7's diagnostics are measured on
 DIAGNOSTIC_SEED = 5208  # their draws' own seed (any constant)
@@ -143,6 +146,7 @@ class OfflineMetaMethod(Method):
         self.generator = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.steps = 0
+        self._paths: dict[str, np.ndarray] = {}  # the last diagnostics' XY paths (not state: remade every evaluation)
 
     @property
     def progress(self) -> int:
@@ -173,13 +177,15 @@ class OfflineMetaMethod(Method):
         """Fig 5.7's z-shift on ``DIAGNOSTIC_TASKS`` train tasks, from draws of its own (the method's are untouched):
         the mean KL(q_φ(z | h) ‖ N(0, I)) of offline histories h (``context_size`` of the task's offline
         transitions) and of online ones (one episode of the policy on z ~ N(0, I), the exploration SMAC's online
-        phase collects with), and the return of an episode acting on z ~ q_φ(z | h) for each."""
+        phase collects with), and the return of an episode acting on z ~ q_φ(z | h) for each; where the task reports
+        a position, those episodes' XY paths are ``evaluation_artifacts`` (Fig 5.11)."""
         rng, generator = np.random.default_rng(DIAGNOSTIC_SEED), torch.Generator().manual_seed(DIAGNOSTIC_SEED)
         positions = np.arange(min(DIAGNOSTIC_TASKS, len(self.data.tasks)))
         parameters = offline_data.recipe_for(self.config.dataset).family.tasks("train")[self.data.task_ids[positions]]
         offline = transition_features(*self.data.sample(positions, self.config.context_size, rng, offline_only=True))
         offline = offline.to(self.device)
         env = gym.make(self.task_id)
+        self._paths = {}
         try:
             online = []
             for task in parameters:
@@ -189,18 +195,29 @@ class OfflineMetaMethod(Method):
             for name, histories in (("offline", [offline[i] for i in range(len(positions))]), ("online", online)):
                 posteriors = [self.encoder.posterior(history[None].to(self.device)) for history in histories]
                 results[f"kl_{name}"] = float(np.mean([kl_to_prior(*posterior).item() for posterior in posteriors]))
-                returns = [
-                    self._rollout(env, task, sample_latent(*posterior, generator)[0].cpu(), int(rng.integers(2**31)))[0]
+                episodes = [
+                    self._rollout(env, task, sample_latent(*posterior, generator)[0].cpu(), int(rng.integers(2**31)))
                     for task, posterior in zip(parameters, posteriors)
                 ]
-                results[f"return_{name}_z"] = float(np.mean(returns))
+                results[f"return_{name}_z"] = float(np.mean([episode[0] for episode in episodes]))
+                paths = [episode[2] for episode in episodes if episode[2] is not None]
+                if paths:  # tasks × one episode × steps + 1 × 2, as the meta-evaluator's
+                    self._paths[f"xy_{name}_z"] = np.stack(paths)[:, None]
             return results
         finally:
             env.close()
 
-    def _rollout(self, env: gym.Env, task: np.ndarray, latent: torch.Tensor, seed: int) -> tuple[float, torch.Tensor]:
-        """One episode of ``task`` acting on the policy's mean at ``latent``: its return and its transitions."""
+    def evaluation_artifacts(self) -> dict[str, np.ndarray]:
+        return dict(self._paths)
+
+    def _rollout(
+        self, env: gym.Env, task: np.ndarray, latent: torch.Tensor, seed: int
+    ) -> tuple[float, torch.Tensor, np.ndarray | None]:
+        """One episode of ``task`` acting on the policy's mean at ``latent``: its return, its transitions and, where
+        the task reports one, its XY path."""
         observation, _ = env.reset(seed=seed, options={"goal": task})
+        task_env = cast("GoalTask", env.unwrapped)
+        path = [task_env.evaluation_state()["xy"]] if "xy" in task_env.evaluation_state() else None
         total, transitions, done = 0.0, [], False
         while not done:
             state = torch.as_tensor(observation["observation"], dtype=torch.float32)
@@ -209,8 +226,10 @@ class OfflineMetaMethod(Method):
             transitions.append(
                 transition_features(state, action, np.array(reward, np.float32), observation["observation"])
             )
+            if path is not None:
+                path.append(task_env.evaluation_state()["xy"])
             total, done = total + float(reward), terminated or truncated
-        return total, torch.stack(transitions)
+        return total, torch.stack(transitions), None if path is None else np.asarray(path)
 
     def state_dict(self) -> dict[str, Any]:
         return declared_state(self)
