@@ -203,6 +203,10 @@ class SMAC(OfflineMetaMethod):
         self.data.append(task, [part.cpu().numpy() for part in transitions])
         self.online_env_steps += len(actions)
 
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        # a checkpoint from before the online phase existed holds neither: nothing appended, no online steps
+        super().load_state_dict({"data": self.data.state_dict(), "online_env_steps": 0, **state})
+
     def close(self) -> None:
         if self._env is not None:
             self._env.close()

@@ -112,6 +112,17 @@ def test_the_online_phase_labels_its_own_episodes_and_trains_only_the_actor_and_
     assert not all(torch.equal(before, now) for before, now in zip(trained, method.actor.parameters()))
 
 
+def test_a_checkpoint_from_before_the_online_phase_still_loads():
+    method = build("smac", TOY, {**ONLINE, "offline_steps": None})
+    method.train(3)
+    state = method.state_dict()
+    del state["data"], state["online_env_steps"]  # what an offline-only SMAC's checkpoint held
+    resumed = build("smac", TOY, {**ONLINE, "offline_steps": None}, seed=1)
+    resumed.load_state_dict(state)
+    assert resumed.steps == 3 and resumed.online_env_steps == 0
+    assert resumed.train(2) == method.train(2)
+
+
 @pytest.mark.parametrize(("online_context", "sees_online"), [("offline", False), ("all", True)])
 def test_the_online_context_comes_from_the_dataset_alone_unless_asked(online_context, sees_online):
     method = build("smac", TOY, {**ONLINE, "online_context": online_context, "meta_batch": 100})
